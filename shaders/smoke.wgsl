@@ -1,0 +1,10 @@
+// A trivial kernel proving WGSL runs on the chosen adapter: y[i] = 2 * x[i] + 1.
+@group(0) @binding(0) var<storage, read> x: array<f32>;
+@group(0) @binding(1) var<storage, read_write> y: array<f32>;
+
+@compute @workgroup_size(64)
+fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = gid.x + gid.y * nwg.x * 64u;
+    if (i >= arrayLength(&x)) { return; }
+    y[i] = 2.0 * x[i] + 1.0;
+}

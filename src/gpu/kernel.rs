@@ -1,0 +1,216 @@
+//! "Run on this device": compute pipelines with explicit bind-group layouts, buffer
+//! creation checked against the adapter's limits, dispatch splitting and readback.
+//!
+//! Every kernel family owns a small host struct holding [`Kernel`]s built once (see the kernel
+//! registries of the `gpu` submodules); nothing here builds a pipeline per dispatch.
+
+use super::{GpuContext, GpuError};
+use wgpu::util::DeviceExt;
+
+/// Workgroup size used by all kernels (`@workgroup_size(64)`).
+pub const WORKGROUP: u32 = 64;
+
+/// The kind of one binding, in binding-index order.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Binding {
+    /// `var<uniform>`.
+    Uniform,
+    /// `var<storage, read>`.
+    ReadOnly,
+    /// `var<storage, read_write>`.
+    ReadWrite,
+}
+
+/// One compute pipeline with its explicit bind-group layout (group 0).
+pub struct Kernel {
+    pub label: &'static str,
+    pub pipeline: wgpu::ComputePipeline,
+    pub layout: wgpu::BindGroupLayout,
+    pub bindings: Vec<Binding>,
+}
+
+impl Kernel {
+    /// Compile `entry` of `wgsl` with group 0 laid out as `bindings`. Shader or layout
+    /// validation errors come back as [`GpuError::Shader`], not as a panic.
+    pub fn new(
+        ctx: &GpuContext,
+        label: &'static str,
+        wgsl: &str,
+        entry: &str,
+        bindings: &[Binding],
+    ) -> Result<Kernel, GpuError> {
+        let device = &ctx.device;
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some(label),
+            source: wgpu::ShaderSource::Wgsl(wgsl.into()),
+        });
+        let entries: Vec<wgpu::BindGroupLayoutEntry> = bindings
+            .iter()
+            .enumerate()
+            .map(|(i, b)| wgpu::BindGroupLayoutEntry {
+                binding: i as u32,
+                visibility: wgpu::ShaderStages::COMPUTE,
+                ty: wgpu::BindingType::Buffer {
+                    ty: match b {
+                        Binding::Uniform => wgpu::BufferBindingType::Uniform,
+                        Binding::ReadOnly => wgpu::BufferBindingType::Storage { read_only: true },
+                        Binding::ReadWrite => wgpu::BufferBindingType::Storage { read_only: false },
+                    },
+                    has_dynamic_offset: false,
+                    min_binding_size: None,
+                },
+                count: None,
+            })
+            .collect();
+        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some(label), entries: &entries });
+        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some(label),
+            bind_group_layouts: &[Some(&layout)],
+            immediate_size: 0,
+        });
+        let pipeline = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some(label),
+            layout: Some(&pipeline_layout),
+            module: &module,
+            entry_point: Some(entry),
+            compilation_options: Default::default(),
+            cache: None,
+        });
+        if let Some(err) = pollster::block_on(scope.pop()) {
+            return Err(GpuError::Shader { kernel: label, msg: err.to_string() });
+        }
+        Ok(Kernel { label, pipeline, layout, bindings: bindings.to_vec() })
+    }
+
+    /// A bind group over `buffers`, one per binding in order (whole buffers).
+    pub fn bind(&self, ctx: &GpuContext, buffers: &[&wgpu::Buffer]) -> wgpu::BindGroup {
+        assert_eq!(buffers.len(), self.bindings.len(), "kernel {}: wrong number of buffers", self.label);
+        let entries: Vec<wgpu::BindGroupEntry> = buffers
+            .iter()
+            .enumerate()
+            .map(|(i, b)| wgpu::BindGroupEntry { binding: i as u32, resource: b.as_entire_binding() })
+            .collect();
+        ctx.device.create_bind_group(&wgpu::BindGroupDescriptor { label: Some(self.label), layout: &self.layout, entries: &entries })
+    }
+
+    /// Record a dispatch covering `invocations` invocations of `@workgroup_size(64)`. Above
+    /// 65535 workgroups the grid is split over y; the shader linearises with
+    /// `gid.x + gid.y * (num_workgroups.x * 64)` and bounds-checks.
+    pub fn dispatch(&self, pass: &mut wgpu::ComputePass<'_>, group: &wgpu::BindGroup, invocations: u32) {
+        let (x, y) = dispatch_grid(invocations);
+        pass.set_pipeline(&self.pipeline);
+        pass.set_bind_group(0, group, &[]);
+        pass.dispatch_workgroups(x, y, 1);
+    }
+}
+
+/// Workgroup grid (x, y) for `invocations` invocations of 64, with x <= 65535.
+pub fn dispatch_grid(invocations: u32) -> (u32, u32) {
+    let groups = invocations.div_ceil(WORKGROUP).max(1);
+    if groups <= 65535 {
+        (groups, 1)
+    } else {
+        let y = groups.div_ceil(65535);
+        (groups.div_ceil(y), y)
+    }
+}
+
+/// Check a buffer of `bytes` against the device's limits; `storage` also checks the largest
+/// storage binding.
+pub fn check_size(ctx: &GpuContext, what: &str, bytes: u64, storage: bool) -> Result<(), GpuError> {
+    let max_buffer = ctx.limits.max_buffer_size;
+    if bytes > max_buffer {
+        return Err(GpuError::BufferTooLarge { what: what.to_string(), bytes, limit: max_buffer, limit_name: "max_buffer_size" });
+    }
+    let max_binding = ctx.limits.max_storage_buffer_binding_size as u64;
+    if storage && bytes > max_binding {
+        return Err(GpuError::BufferTooLarge {
+            what: what.to_string(),
+            bytes,
+            limit: max_binding,
+            limit_name: "max_storage_buffer_binding_size",
+        });
+    }
+    Ok(())
+}
+
+/// Usage of a storage buffer that can also be filled, copied and read back.
+pub const STORAGE: wgpu::BufferUsages = wgpu::BufferUsages::STORAGE
+    .union(wgpu::BufferUsages::COPY_DST)
+    .union(wgpu::BufferUsages::COPY_SRC);
+
+/// A storage buffer initialised from `data` (at least 4 bytes, so empty inputs still bind).
+pub fn storage_from<T: bytemuck::Pod>(ctx: &GpuContext, label: &str, data: &[T]) -> Result<wgpu::Buffer, GpuError> {
+    let bytes: &[u8] = bytemuck::cast_slice(data);
+    check_size(ctx, label, bytes.len() as u64, true)?;
+    let contents: Vec<u8> = if bytes.is_empty() { vec![0; 4] } else { bytes.to_vec() };
+    Ok(ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents: &contents, usage: STORAGE }))
+}
+
+/// A zeroed storage buffer of `bytes` bytes (rounded up to 4).
+pub fn storage_zeroed(ctx: &GpuContext, label: &str, bytes: u64) -> Result<wgpu::Buffer, GpuError> {
+    let bytes = bytes.max(4).div_ceil(4) * 4;
+    check_size(ctx, label, bytes, true)?;
+    Ok(ctx.device.create_buffer(&wgpu::BufferDescriptor { label: Some(label), size: bytes, usage: STORAGE, mapped_at_creation: false }))
+}
+
+/// A uniform buffer initialised from `data` (checked against max_uniform_buffer_binding_size).
+pub fn uniform_from<T: bytemuck::Pod>(ctx: &GpuContext, label: &str, data: &[T]) -> Result<wgpu::Buffer, GpuError> {
+    let bytes: &[u8] = bytemuck::cast_slice(data);
+    let limit = ctx.limits.max_uniform_buffer_binding_size as u64;
+    if bytes.len() as u64 > limit {
+        return Err(GpuError::BufferTooLarge {
+            what: label.to_string(),
+            bytes: bytes.len() as u64,
+            limit,
+            limit_name: "max_uniform_buffer_binding_size",
+        });
+    }
+    let mut contents = bytes.to_vec();
+    contents.resize(contents.len().max(16).div_ceil(16) * 16, 0);
+    Ok(ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+        label: Some(label),
+        contents: &contents,
+        usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+    }))
+}
+
+/// Copy `buffer` (or its first `bytes` bytes) back to the host and wait. For tests, benchmarks
+/// and log intervals only: never inside a step loop.
+pub fn read_back<T: bytemuck::Pod>(ctx: &GpuContext, buffer: &wgpu::Buffer, count: usize) -> Result<Vec<T>, GpuError> {
+    let bytes = (count * std::mem::size_of::<T>()) as u64;
+    if bytes == 0 {
+        return Ok(Vec::new());
+    }
+    let staging = ctx.device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("readback"),
+        size: bytes,
+        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
+    let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("readback") });
+    enc.copy_buffer_to_buffer(buffer, 0, &staging, 0, bytes);
+    let idx = ctx.queue.submit([enc.finish()]);
+    let slice = staging.slice(..);
+    let (tx, rx) = std::sync::mpsc::channel();
+    slice.map_async(wgpu::MapMode::Read, move |r| {
+        let _ = tx.send(r);
+    });
+    ctx.device
+        .poll(wgpu::PollType::Wait { submission_index: Some(idx), timeout: None })
+        .map_err(|e| GpuError::Device(e.to_string()))?;
+    rx.recv()
+        .map_err(|e| GpuError::Device(e.to_string()))?
+        .map_err(|e| GpuError::Device(e.to_string()))?;
+    let data = slice.get_mapped_range().map_err(|e| GpuError::Device(e.to_string()))?;
+    let out = bytemuck::cast_slice::<u8, T>(&data).to_vec();
+    drop(data);
+    staging.unmap();
+    Ok(out)
+}
+
+/// Submit nothing new and wait until the queue is idle.
+pub fn wait_idle(ctx: &GpuContext) -> Result<(), GpuError> {
+    ctx.device.poll(wgpu::PollType::wait_indefinitely()).map(|_| ()).map_err(|e| GpuError::Device(e.to_string()))
+}
