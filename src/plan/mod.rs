@@ -1,1 +1,33 @@
+//! Planners: exact A* and the Dijkstra distance field ([`astar`]).
 
+pub mod astar;
+
+pub use astar::{distance_field, octile, path_length, AStar, SearchResult};
+
+use crate::map::{Grid, Pos};
+
+/// Errors in a planning query: each names the cell and what is wrong with it.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum PlanError {
+    #[error("{what} {pos} is outside the {width}x{height} map")]
+    OutOfBounds { what: &'static str, pos: Pos, width: usize, height: usize },
+    #[error("{what} {pos} is on an obstacle")]
+    OnObstacle { what: &'static str, pos: Pos },
+    #[error("goal {goal} is unreachable from start {start}")]
+    Unreachable { start: Pos, goal: Pos },
+    #[error("unknown algorithm `{0}`")]
+    UnknownAlgo(String),
+}
+
+/// Check that `start` and `goal` are free cells inside `grid`.
+pub fn check_query(grid: &Grid, start: Pos, goal: Pos) -> Result<(), PlanError> {
+    for (what, pos) in [("start", start), ("goal", goal)] {
+        if !grid.contains(pos) {
+            return Err(PlanError::OutOfBounds { what, pos, width: grid.width(), height: grid.height() });
+        }
+        if grid.is_blocked(pos) {
+            return Err(PlanError::OnObstacle { what, pos });
+        }
+    }
+    Ok(())
+}
