@@ -70,21 +70,34 @@ pub struct Grid {
     width: usize,
     height: usize,
     blocked: Vec<bool>,
+    /// The same mask with a one-cell blocked border, `[(height + 2) * (width + 2)]`, so that
+    /// planners check neighbours without bounds tests.
+    padded: Vec<bool>,
 }
 
 impl Grid {
     /// An all-free grid. Panics only on a zero or oversized side (a programming error);
     /// file input is validated by the reader before it gets here.
     pub fn new(width: usize, height: usize) -> Self {
-        assert!(width > 0 && height > 0 && width <= MAX_SIDE && height <= MAX_SIDE);
-        Grid { width, height, blocked: vec![false; width * height] }
+        Self::from_blocked(width, height, vec![false; width * height])
     }
 
     /// A grid from a row-major blocked mask of `width * height` cells.
     pub fn from_blocked(width: usize, height: usize, blocked: Vec<bool>) -> Self {
         assert_eq!(blocked.len(), width * height);
         assert!(width > 0 && height > 0 && width <= MAX_SIDE && height <= MAX_SIDE);
-        Grid { width, height, blocked }
+        let pw = width + 2;
+        let mut padded = vec![true; pw * (height + 2)];
+        for y in 0..height {
+            padded[(y + 1) * pw + 1..(y + 1) * pw + 1 + width].copy_from_slice(&blocked[y * width..(y + 1) * width]);
+        }
+        Grid { width, height, blocked, padded }
+    }
+
+    /// The blocked mask with a one-cell blocked border, `[(height + 2) * (width + 2)]`; cell
+    /// (x, y) is at `(y + 1) * (width + 2) + x + 1`.
+    pub fn padded_mask(&self) -> &[bool] {
+        &self.padded
     }
 
     pub fn width(&self) -> usize {
@@ -131,6 +144,7 @@ impl Grid {
     pub fn set_blocked(&mut self, p: Pos, blocked: bool) {
         let i = self.index(p);
         self.blocked[i] = blocked;
+        self.padded[(p.y as usize + 1) * (self.width + 2) + p.x as usize + 1] = blocked;
     }
 
     pub fn free_cells(&self) -> usize {

@@ -15,19 +15,14 @@ fn parse_err(file: &str, line: usize, col: usize, msg: impl Into<String>) -> Map
 
 /// Decode file bytes as UTF-8 text, naming the line and column of the first bad byte.
 fn decode<'a>(file: &str, bytes: &'a [u8]) -> Result<&'a str, MapError> {
-    match std::str::from_utf8(bytes) {
-        Ok(s) => {
-            if let Some(off) = s.find('\0') {
-                let (line, col) = line_col(bytes, off);
-                return Err(parse_err(file, line, col, "binary data (NUL byte): not a text map file"));
-            }
-            Ok(s)
-        }
-        Err(e) => {
-            let (line, col) = line_col(bytes, e.valid_up_to());
-            Err(parse_err(file, line, col, "not UTF-8 text: not a map file"))
-        }
+    if let Some(off) = bytes.iter().position(|b| *b == 0) {
+        let (line, col) = line_col(bytes, off);
+        return Err(parse_err(file, line, col, "binary data (NUL byte): not a text map file"));
     }
+    std::str::from_utf8(bytes).map_err(|e| {
+        let (line, col) = line_col(bytes, e.valid_up_to());
+        parse_err(file, line, col, "not UTF-8 text: not a map file")
+    })
 }
 
 fn line_col(bytes: &[u8], offset: usize) -> (usize, usize) {

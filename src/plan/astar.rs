@@ -36,20 +36,35 @@ pub struct SearchResult {
 /// reallocating (per-cell arrays are invalidated by a generation stamp, not cleared).
 #[derive(Default)]
 pub struct AStar {
-    g: Vec<f64>,
-    parent: Vec<u32>,
-    /// Generation at which `g`/`parent` were last written.
-    seen: Vec<u32>,
-    /// Generation at which the cell was closed.
-    closed: Vec<u32>,
-    generation: u32,
-    open: BinaryHeap<Reverse<((u64, u64), u32)>>,
+    /// Per padded cell: best g, parent, and a stamp saying whether this search has seen or
+    /// closed it (one 16-byte record, one cache line per neighbour test).
+    nodes: Vec<Node>,
+    /// Stamps of this search: `open_stamp` = seen, `open_stamp + 1` = closed.
+    open_stamp: u32,
+    open: BinaryHeap<Reverse<(u64, u32)>>,
+    /// Nodes whose f equals the f being expanded: taken before the heap (no node in the heap
+    /// has a smaller f, and these are the deepest among equals), skipping two heap operations.
+    same_f: Vec<(u64, u32)>,
 }
 
-/// Order key for the open list: f ascending, then g descending (deeper first among ties).
-/// Non-negative f64s order like their bit patterns.
-fn key(f: f64, g: f64) -> (u64, u64) {
-    (f.to_bits(), u64::MAX - g.to_bits())
+#[derive(Clone, Copy, Default)]
+struct Node {
+    g: f64,
+    parent: u32,
+    stamp: u32,
+}
+
+/// Order key for the open list, one u64 so the heap compares one word: f ascending in the top
+/// 44 bits, then g descending (deeper first among ties) in the low 20 bits. f is quantised to
+/// 1e-5, so lengths equal in exact arithmetic (sums of 1 and sqrt 2 in different orders) tie
+/// and the g tie-break applies; nodes whose f differ by less than 1e-5 may be taken in either
+/// order, which bounds any suboptimality far below the 1e-3 the MovingAI files print.
+/// 44 bits hold f up to 1.7e8, beyond any path on a 4096 x 4096 map.
+fn key(f: f64, g: f64) -> u64 {
+    const TIE: u64 = (1 << 20) - 1;
+    let fq = (f * 1.0e5 + 0.5) as i64 as u64;
+    let gq = ((g * 16.0) as i64 as u64).min(TIE);
+    (fq << 20) | (TIE - gq)
 }
 
 impl AStar {
@@ -58,64 +73,96 @@ impl AStar {
     }
 
     fn prepare(&mut self, cells: usize) {
-        if self.g.len() != cells {
-            self.g = vec![0.0; cells];
-            self.parent = vec![u32::MAX; cells];
-            self.seen = vec![0; cells];
-            self.closed = vec![0; cells];
-            self.generation = 0;
+        if self.nodes.len() != cells {
+            self.nodes = vec![Node::default(); cells];
+            self.open_stamp = 0;
         }
-        self.generation = self.generation.wrapping_add(1);
-        if self.generation == 0 {
-            self.seen.iter_mut().for_each(|s| *s = 0);
-            self.closed.iter_mut().for_each(|s| *s = 0);
-            self.generation = 1;
+        self.open_stamp = self.open_stamp.wrapping_add(2);
+        if self.open_stamp == 0 {
+            self.nodes.iter_mut().for_each(|n| n.stamp = 0);
+            self.open_stamp = 2;
         }
         self.open.clear();
+        self.same_f.clear();
     }
 
     /// Shortest path from `start` to `goal`. Both must be free cells of `grid` (see
-    /// [`super::check_query`]); the result is exact (octile is consistent).
+    /// [`super::check_query`]); the result is exact (octile is consistent). Works on the
+    /// grid's padded mask, so neighbour tests need no bounds checks.
     pub fn search(&mut self, grid: &Grid, start: Pos, goal: Pos, corner_cutting: bool) -> SearchResult {
-        self.prepare(grid.len());
-        let gen = self.generation;
-        let (s, t) = (grid.index(start), grid.index(goal));
-        self.g[s] = 0.0;
-        self.parent[s] = u32::MAX;
-        self.seen[s] = gen;
-        self.open.push(Reverse((key(octile(start, goal), 0.0), s as u32)));
+        let pw = grid.width() + 2;
+        let pad = grid.padded_mask();
+        self.prepare(pad.len());
+        let (seen, closed) = (self.open_stamp, self.open_stamp + 1);
+        let id = |p: Pos| (p.y as usize + 1) * pw + p.x as usize + 1;
+        let (s, t) = (id(start), id(goal));
+        let (gx, gy) = (goal.x as f64 + 1.0, goal.y as f64 + 1.0);
+        let h = |x: f64, y: f64| {
+            let dx = (x - gx).abs();
+            let dy = (y - gy).abs();
+            dx.max(dy) + (SQRT2 - 1.0) * dx.min(dy)
+        };
+        // neighbour offsets in action order [N, S, W, E, NW, NE, SW, SE]; a diagonal's two
+        // cardinal neighbours are the moves (vertical, horizontal) that make it up
+        let (n, so, w, e) = (-(pw as isize), pw as isize, -1isize, 1isize);
+        let offsets = [n, so, w, e, n + w, n + e, so + w, so + e];
+        let deltas: [(f64, f64); 8] = [(0., -1.), (0., 1.), (-1., 0.), (1., 0.), (-1., -1.), (1., -1.), (-1., 1.), (1., 1.)];
+        let parts: [(isize, isize); 4] = [(n, w), (n, e), (so, w), (so, e)];
+        self.nodes[s] = Node { g: 0.0, parent: u32::MAX, stamp: seen };
+        self.open.push(Reverse((key(h(start.x as f64 + 1.0, start.y as f64 + 1.0), 0.0), s as u32)));
         let mut expanded = 0;
-        while let Some(Reverse((_, u))) = self.open.pop() {
+        loop {
+            let (ku, u) = match self.same_f.pop() {
+                Some(e) => e,
+                None => match self.open.pop() {
+                    Some(Reverse(e)) => e,
+                    None => break,
+                },
+            };
+            let f_u = ku >> 20;
             let u = u as usize;
-            if self.closed[u] == gen {
+            if self.nodes[u].stamp == closed {
                 continue;
             }
-            self.closed[u] = gen;
+            self.nodes[u].stamp = closed;
             if u == t {
+                let cell = |v: usize| Pos::new((v % pw - 1) as u32, (v / pw - 1) as u32);
                 let mut path = vec![goal];
                 let mut c = u;
-                while self.parent[c] != u32::MAX {
-                    c = self.parent[c] as usize;
-                    path.push(grid.pos(c));
+                while self.nodes[c].parent != u32::MAX {
+                    c = self.nodes[c].parent as usize;
+                    path.push(cell(c));
                 }
                 path.reverse();
-                return SearchResult { path: Some(path), length: Some(self.g[u]), expanded };
+                return SearchResult { path: Some(path), length: Some(self.nodes[u].g), expanded };
             }
             expanded += 1;
-            let p = grid.pos(u);
-            let gu = self.g[u];
-            for a in 0..NUM_ACTIONS {
-                let Move::To(q) = grid.apply(p, a, corner_cutting) else { continue };
-                let v = grid.index(q);
-                if self.closed[v] == gen {
+            let gu = self.nodes[u].g;
+            let (ux, uy) = ((u as u32 % pw as u32) as f64, (u as u32 / pw as u32) as f64);
+            for (a, off) in offsets.iter().enumerate() {
+                let v = (u as isize + off) as usize;
+                let node = self.nodes[v];
+                if pad[v] || node.stamp == closed {
                     continue;
                 }
-                let gv = gu + if a < 4 { 1.0 } else { SQRT2 };
-                if self.seen[v] != gen || gv < self.g[v] {
-                    self.seen[v] = gen;
-                    self.g[v] = gv;
-                    self.parent[v] = u as u32;
-                    self.open.push(Reverse((key(gv + octile(q, goal), gv), v as u32)));
+                let cost = if a < 4 {
+                    1.0
+                } else {
+                    let (dv, dh) = parts[a - 4];
+                    if !corner_cutting && (pad[(u as isize + dv) as usize] || pad[(u as isize + dh) as usize]) {
+                        continue;
+                    }
+                    SQRT2
+                };
+                let gv = gu + cost;
+                if node.stamp != seen || gv < node.g {
+                    self.nodes[v] = Node { g: gv, parent: u as u32, stamp: seen };
+                    let kv = key(gv + h(ux + deltas[a].0, uy + deltas[a].1), gv);
+                    if kv >> 20 == f_u {
+                        self.same_f.push((kv, v as u32));
+                    } else {
+                        self.open.push(Reverse((kv, v as u32)));
+                    }
                 }
             }
         }

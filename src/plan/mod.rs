@@ -1,6 +1,7 @@
 //! Planners: exact A* and the Dijkstra distance field ([`astar`]).
 
 pub mod astar;
+pub mod bench;
 
 pub use astar::{distance_field, octile, path_length, AStar, SearchResult};
 
