@@ -23,6 +23,10 @@ enum Command {
         /// Print one JSON object.
         #[arg(long)]
         json: bool,
+        /// Also open this device and run a trivial kernel on it (auto: a hardware GPU if
+        /// there is one, else the native CPU backend).
+        #[arg(long, value_enum, env = "GRIDNAV_DEVICE", default_value = "auto")]
+        device: DeviceKind,
     },
     /// Plan paths on a map (exact A*), from a scenario file or a given start and goal.
     Plan(PlanArgs),
@@ -212,7 +216,7 @@ fn exit_code(e: &anyhow::Error) -> i32 {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
-        Command::Info { json } => info(json),
+        Command::Info { json, device } => info(json, device),
         Command::Plan(args) => plan_cmd(args),
         Command::Maps { what } => match what {
             MapsCommand::Generate { size, coverage, seed, out, scen } => maps_generate(size, coverage, seed, &out, scen.as_deref()),
@@ -460,7 +464,23 @@ fn render_cmd(args: RenderArgs) -> Result<()> {
     Ok(())
 }
 
-fn info(json: bool) -> Result<()> {
+/// Resolve `device` and prove it runs: the smoke kernel on a wgpu device, nothing for `cpu`.
+fn check_device(device: DeviceKind) -> Result<(String, String)> {
+    match gpu::resolve(device)? {
+        gpu::Selected::Cpu => Ok(("cpu".into(), "native".into())),
+        gpu::Selected::Wgpu(ctx) => {
+            let y = gpu::smoke::Smoke::new(&ctx)?.run(&ctx, &[1.0, 2.0, 3.0])?;
+            if y != [3.0, 5.0, 7.0] {
+                bail!("smoke kernel on {} returned {y:?}, expected [3, 5, 7]", ctx.describe());
+            }
+            let kind = if ctx.summary().hardware { "gpu" } else { "software" };
+            Ok((kind.into(), ctx.info.name.clone()))
+        }
+    }
+}
+
+fn info(json: bool, device: DeviceKind) -> Result<()> {
+    let (resolved, resolved_adapter) = check_device(device)?;
     let adapters = gpu::device::enumerate_adapters();
     let summaries: Vec<_> = adapters.iter().map(|a| gpu::AdapterSummary::from_info(&a.get_info())).collect();
     let auto = gpu::device::auto_choice(&adapters);
@@ -489,6 +509,9 @@ fn info(json: bool) -> Result<()> {
                 "max_bind_groups": l.max_bind_groups,
             })),
             "features": features.map(|f| format!("{f:?}")),
+            "device": device.name(),
+            "device_resolved": resolved,
+            "device_adapter": resolved_adapter,
         });
         println!("{obj}");
         return Ok(());
@@ -518,5 +541,6 @@ fn info(json: bool) -> Result<()> {
         println!("  max_compute_workgroups_per_dimension {}", l.max_compute_workgroups_per_dimension);
         println!("features: {f:?}");
     }
+    println!("device {}: {resolved} ({resolved_adapter}), kernel check ok", device.name());
     Ok(())
 }

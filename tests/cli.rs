@@ -160,5 +160,17 @@ fn info_lists_the_software_adapter() {
     // no hardware GPU here: auto chooses the native CPU backend
     if !adapters.iter().any(|a| a["hardware"] == true) {
         assert_eq!(v["auto"], "cpu");
+        assert_eq!(v["device_resolved"], "cpu");
+        // asking for a GPU where there is none is a clear error, not a panic
+        let out = Command::new(env!("CARGO_BIN_EXE_gridnav")).args(["info"]).env("GRIDNAV_DEVICE", "gpu").env("XDG_RUNTIME_DIR", "/tmp").output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1));
+        assert!(err.contains("no gpu adapter found") && !err.contains("panicked"), "{err}");
     }
+    // GRIDNAV_DEVICE picks the device; the software adapter runs the smoke kernel
+    let out = Command::new(env!("CARGO_BIN_EXE_gridnav")).args(["info", "--json"]).env("GRIDNAV_DEVICE", "software").env("XDG_RUNTIME_DIR", "/tmp").output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["device_resolved"], "software");
+    assert!(v["device_adapter"].as_str().unwrap().contains("llvmpipe") || v["device_adapter"].as_str().unwrap().len() > 0);
 }

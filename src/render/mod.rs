@@ -77,6 +77,11 @@ pub fn render(grid: &Grid, start: Option<Pos>, goal: Option<Pos>, paths: &[Style
             }
         }
     }
+    let thickness = (s as f32 / 7.0).max(1.0);
+    for path in paths {
+        draw_polyline(&mut img, &path.cells, s, path.color, path.style, thickness);
+    }
+    // markers on top of the paths
     let marker = |img: &mut RgbImage, p: Pos, c: Color| {
         let m = (s / 6).max(1);
         fill_rect(img, p.x * s + m, p.y * s + m, s - 2 * m, s - 2 * m, c);
@@ -86,10 +91,6 @@ pub fn render(grid: &Grid, start: Option<Pos>, goal: Option<Pos>, paths: &[Style
     }
     if let Some(p) = goal {
         marker(&mut img, p, GOAL);
-    }
-    let thickness = (s as f32 / 7.0).max(1.0);
-    for path in paths {
-        draw_polyline(&mut img, &path.cells, s, path.color, path.style, thickness);
     }
     img
 }
