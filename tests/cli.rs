@@ -174,3 +174,31 @@ fn info_lists_the_software_adapter() {
     assert_eq!(v["device_resolved"], "software");
     assert!(v["device_adapter"].as_str().unwrap().contains("llvmpipe") || v["device_adapter"].as_str().unwrap().len() > 0);
 }
+
+#[test]
+fn plan_with_aco_and_value_iteration() {
+    let (code, out, err) = gridnav(&["plan", "--map", MAP, "--scen", SCEN, "--algo", "aco", "--seed", "3", "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    assert_eq!(v["algo"], "aco");
+    assert!(v["length"].as_f64().unwrap() >= 32.14213562 - 1e-9);
+    assert_eq!(v["seed"], 3);
+
+    let (code, out, err) = gridnav(&["plan", "--map", MAP, "--scen", SCEN, "--algo", "value-iteration", "--preset", "shortest", "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    assert_eq!(v["preset"], "shortest");
+    assert_eq!(v["reached_goal"], true);
+    assert!((v["optimal_return"].as_f64().unwrap() - v["return"].as_f64().unwrap()).abs() < 1e-6);
+    assert!((v["length"].as_f64().unwrap() - 32.14213562).abs() < 0.01 * 32.2);
+
+    // the literal paper reward: the optimum avoids the goal here; reported, not an error
+    let (code, out, err) = gridnav(&["plan", "--map", MAP, "--scen", SCEN, "--algo", "value-iteration", "--preset", "paper-2d", "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    assert_eq!(v["reached_goal"], false);
+    assert_eq!(v["length"], serde_json::Value::Null);
+
+    assert_bad_input(&["plan", "--map", MAP, "--scen", SCEN, "--algo", "aco", "--ants", "0"], "ACO ants = 0 is out of range");
+    assert_bad_input(&["plan", "--map", MAP, "--scen", SCEN, "--preset", "paper"], "unknown preset `paper`");
+}

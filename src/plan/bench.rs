@@ -29,7 +29,7 @@ pub fn queries(n: usize, seed: u64, corner_cutting: bool) -> Vec<(Grid, Pos, Pos
             if s.x.abs_diff(g.x).max(s.y.abs_diff(g.y)) < (n / 2) as u32 {
                 continue;
             }
-            if astar.search(&grid, s, g, false).length.is_some() {
+            if astar.search(&grid, s, g, corner_cutting).length.is_some() {
                 got.push((s, g));
             }
         }

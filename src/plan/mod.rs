@@ -1,7 +1,10 @@
-//! Planners: exact A* and the Dijkstra distance field ([`astar`]).
+//! Planners: exact A* and the Dijkstra distance field ([`astar`]), the exact reward optimum by
+//! value iteration ([`value_iteration`]), and ant colony optimisation ([`aco`]).
 
+pub mod aco;
 pub mod astar;
 pub mod bench;
+pub mod value_iteration;
 
 pub use astar::{distance_field, octile, path_length, AStar, SearchResult};
 
@@ -18,6 +21,8 @@ pub enum PlanError {
     Unreachable { start: Pos, goal: Pos },
     #[error("unknown algorithm `{0}`")]
     UnknownAlgo(String),
+    #[error("{0}")]
+    BadParam(String),
 }
 
 /// Check that `start` and `goal` are free cells inside `grid`.
