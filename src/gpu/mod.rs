@@ -2,6 +2,7 @@
 //! module per kernel family.
 
 pub mod device;
+pub mod env;
 pub mod kernel;
 pub mod smoke;
 

@@ -1,0 +1,325 @@
+//! The CPU backend's env step, which is also the reference of `shaders/env.wgsl`: the same
+//! per-environment functions ([`act_one`], [`step_one`], [`reset_env`], [`observe`]) the kernels
+//! implement, run in parallel over environments with rayon.
+
+use super::bank::{path_cost, Cell, MapBank, MapInfo};
+use super::params::{ActParams, EnvConfig, StepParams, MAX_ENVS, OBS_DIM, RAY_RANGE};
+use super::stats::{self, EnvStats, EpisodeSummary};
+use super::EnvError;
+use crate::hash::{hash4, purpose, unit_f32};
+use crate::map::{AreaType, ACTIONS, NUM_ACTIONS};
+use rayon::prelude::*;
+
+/// State of one environment (WGSL `EnvState`, 12 words).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct EnvState {
+    pub x: u32,
+    pub y: u32,
+    pub gx: u32,
+    pub gy: u32,
+    /// Map index in the bank.
+    pub map: u32,
+    /// Steps taken in the current episode (the step-in-episode of the next transition).
+    pub step: u32,
+    /// Iteration counter k of this env (the hash counter; all envs advance together).
+    pub iteration: u32,
+    /// Straight and diagonal moves made in this episode (path cost = c + d sqrt 2).
+    pub cardinal: u32,
+    pub diagonal: u32,
+    /// Move counts of the optimal path of this episode's start/goal pair.
+    pub opt_cardinal: u32,
+    pub opt_diagonal: u32,
+    /// Undiscounted return of this episode so far.
+    pub ret: f32,
+}
+
+/// One replay ring slot (WGSL `Transition`, 28 words = 112 bytes).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct Transition {
+    /// o_t.
+    pub obs: [f32; OBS_DIM],
+    /// The true o_{t+1} (before any auto-reset).
+    pub next_obs: [f32; OBS_DIM],
+    pub action: u32,
+    pub reward: f32,
+    /// Discount of the target cell's area type (paper eq. 10); use (1 - terminal) to bootstrap.
+    pub gamma: f32,
+    /// 1 when the episode ended at the goal or by a collision (`collision = end`), else 0.
+    pub terminal: u32,
+    /// 1 when the episode was cut at the step limit (not terminal), else 0.
+    pub truncated: u32,
+    /// Step-in-episode t of o_t (0 for the first step of an episode).
+    pub step: u32,
+}
+
+/// Observation at (x, y) with goal (gx, gy) on map `m`, where `cell` is the cell at (x, y).
+pub fn observe(cell: &Cell, x: u32, y: u32, gx: u32, gy: u32, m: &MapInfo) -> [f32; OBS_DIM] {
+    let mut o = [0.0f32; OBS_DIM];
+    for (a, v) in o.iter_mut().take(NUM_ACTIONS).enumerate() {
+        *v = ((cell.rays >> (4 * a)) & 15) as f32 * (1.0 / RAY_RANGE as f32);
+    }
+    let dx = (gx as i32 - x as i32) as f32;
+    let dy = (gy as i32 - y as i32) as f32;
+    o[8] = dx / m.width as f32;
+    o[9] = dy / m.height as f32;
+    o[10] = (dx * dx + dy * dy).sqrt() / m.diagonal;
+    o
+}
+
+/// The state of env `e` beginning an episode at iteration `iteration` on map `map`: its pair is
+/// hash(seed, iteration, e, START_GOAL) mod (pairs of the map).
+pub fn reset_env(bank: &MapBank, seed: u32, e: u32, iteration: u32, map: u32) -> EnvState {
+    let m = &bank.maps[map as usize];
+    let h = hash4(seed, iteration, e, purpose::START_GOAL);
+    let p = bank.pairs[(m.pair_base + h % m.pair_count) as usize];
+    EnvState {
+        x: p.sx,
+        y: p.sy,
+        gx: p.gx,
+        gy: p.gy,
+        map,
+        step: 0,
+        iteration,
+        cardinal: 0,
+        diagonal: 0,
+        opt_cardinal: p.opt_cardinal,
+        opt_diagonal: p.opt_diagonal,
+        ret: 0.0,
+    }
+}
+
+/// Epsilon-greedy action of env `e` at iteration `iteration` from its Q values `q` (8 floats).
+pub fn act_one(p: &ActParams, e: u32, iteration: u32, q: &[f32]) -> u32 {
+    let u = unit_f32(hash4(p.seed, iteration, e, purpose::EPSILON));
+    if u < p.epsilon {
+        return hash4(p.seed, iteration, e, purpose::RANDOM_ACTION) % NUM_ACTIONS as u32;
+    }
+    let mut best = 0;
+    let mut best_q = q[0];
+    for (a, &v) in q.iter().enumerate().take(NUM_ACTIONS).skip(1) {
+        if v > best_q {
+            best = a as u32;
+            best_q = v;
+        }
+    }
+    best
+}
+
+/// One step of env `e` with `action`: updates its state `s` and statistics `st`, writes its
+/// current observation into `obs` (after an auto-reset: the new episode's first one) and the
+/// transition into `tr`, its ring slot for this step.
+#[allow(clippy::too_many_arguments)]
+pub fn step_one(
+    bank: &MapBank,
+    p: &StepParams,
+    e: u32,
+    s: &mut EnvState,
+    st: &mut EnvStats,
+    action: u32,
+    obs: &mut [f32],
+    tr: &mut Transition,
+) {
+    let a = (action % NUM_ACTIONS as u32) as usize;
+    let m = &bank.maps[s.map as usize];
+    let cell = bank.cell(s.map, s.x, s.y);
+    let o_t = observe(cell, s.x, s.y, s.gx, s.gy, m);
+    let legal = (cell.rays >> (4 * a)) & 15 != 0;
+    let (mut next, mut nx, mut ny) = (cell, s.x, s.y);
+    let (reward, gamma, terminal, reached);
+    if !legal {
+        reward = p.r_obstacle;
+        gamma = p.gamma_obstacle;
+        terminal = p.collision_end != 0;
+        reached = false;
+        st.collisions += 1;
+    } else {
+        let (dx, dy) = ACTIONS[a];
+        nx = (s.x as i32 + dx) as u32;
+        ny = (s.y as i32 + dy) as u32;
+        next = bank.cell(s.map, nx, ny);
+        let pen = if a >= 4 { p.pen_diagonal } else { p.pen_cardinal };
+        if a >= 4 {
+            s.diagonal += 1;
+        } else {
+            s.cardinal += 1;
+        }
+        reached = nx == s.gx && ny == s.gy;
+        terminal = reached;
+        if reached {
+            reward = p.r_goal + pen;
+            gamma = p.gamma_goal;
+        } else {
+            reward = next.reward + pen;
+            gamma = if next.area == AreaType::Critical as u32 { p.gamma_critical } else { p.gamma_otherwise };
+        }
+    }
+    let t1 = s.step + 1;
+    let truncated = !terminal && t1 >= m.step_limit;
+    s.x = nx;
+    s.y = ny;
+    s.ret += reward;
+    let o_next = observe(next, nx, ny, s.gx, s.gy, m);
+    *tr = Transition {
+        obs: o_t,
+        next_obs: o_next,
+        action: a as u32,
+        reward,
+        gamma,
+        terminal: terminal as u32,
+        truncated: truncated as u32,
+        step: s.step,
+    };
+    let k1 = s.iteration.wrapping_add(1);
+    if terminal || truncated {
+        st.episodes += 1;
+        st.length_sum += t1;
+        st.return_sum += s.ret;
+        st.truncations += truncated as u32;
+        if reached {
+            st.successes += 1;
+            let same = s.cardinal == s.opt_cardinal && s.diagonal == s.opt_diagonal;
+            let ratio = path_cost(s.cardinal, s.diagonal) / path_cost(s.opt_cardinal, s.opt_diagonal);
+            st.ratio_sum += if same { 1.0 } else { ratio };
+        }
+        *s = reset_env(bank, p.seed, e, k1, s.map);
+        let start = bank.cell(s.map, s.x, s.y);
+        obs.copy_from_slice(&observe(start, s.x, s.y, s.gx, s.gy, m));
+    } else {
+        s.step = t1;
+        s.iteration = k1;
+        obs.copy_from_slice(&o_next);
+    }
+}
+
+/// Check `cfg` against `bank` and return each environment's map index.
+pub fn check_config(bank: &MapBank, cfg: &EnvConfig) -> Result<Vec<u32>, EnvError> {
+    let n = cfg.n;
+    if n == 0 || n > MAX_ENVS {
+        return Err(EnvError::BadCount { n, max: MAX_ENVS });
+    }
+    if cfg.capacity == 0 || cfg.capacity % n != 0 || cfg.capacity / n > u32::MAX as usize {
+        return Err(EnvError::BadCapacity { capacity: cfg.capacity, n });
+    }
+    let maps = bank.num_maps() as u32;
+    let map_of = match &cfg.map_of {
+        None => (0..n as u32).map(|e| e % maps).collect(),
+        Some(v) => {
+            if v.len() != n {
+                return Err(EnvError::Invalid(format!("map_of has {} entries for {n} environments", v.len())));
+            }
+            if let Some((e, m)) = v.iter().enumerate().find(|(_, m)| **m >= maps) {
+                return Err(EnvError::Invalid(format!("environment {e} uses map {m} but the bank has {maps} maps")));
+            }
+            v.clone()
+        }
+    };
+    Ok(map_of)
+}
+
+/// Initial states (every env begins an episode at iteration 0) and observations `[N, 11]`.
+pub fn initial_state(bank: &MapBank, cfg: &EnvConfig) -> Result<(Vec<EnvState>, Vec<f32>), EnvError> {
+    let map_of = check_config(bank, cfg)?;
+    let state: Vec<EnvState> =
+        map_of.iter().enumerate().map(|(e, &m)| reset_env(bank, cfg.seed, e as u32, 0, m)).collect();
+    let mut obs = vec![0.0; cfg.n * OBS_DIM];
+    for (s, o) in state.iter().zip(obs.chunks_mut(OBS_DIM)) {
+        let m = &bank.maps[s.map as usize];
+        o.copy_from_slice(&observe(bank.cell(s.map, s.x, s.y), s.x, s.y, s.gx, s.gy, m));
+    }
+    Ok((state, obs))
+}
+
+/// N environments on the CPU. Buffers (row-major, as on the GPU): `state [N]`, `stats [N]`,
+/// `obs [N, 11]`, `q [N, 8]`, `actions [N]`, `ring [capacity]`.
+pub struct EnvCpu {
+    pub cfg: EnvConfig,
+    pub bank: MapBank,
+    pub params: StepParams,
+    pub act_params: ActParams,
+    pub state: Vec<EnvState>,
+    pub stats: Vec<EnvStats>,
+    pub obs: Vec<f32>,
+    pub q: Vec<f32>,
+    pub actions: Vec<u32>,
+    pub ring: Vec<Transition>,
+}
+
+/// Environments per rayon task.
+const MIN_TASK: usize = 512;
+
+impl EnvCpu {
+    pub fn new(bank: MapBank, cfg: &EnvConfig) -> Result<EnvCpu, EnvError> {
+        let (state, obs) = initial_state(&bank, cfg)?;
+        let n = cfg.n;
+        let params = StepParams::new(cfg, bank.stride, bank.num_maps() as u32);
+        Ok(EnvCpu {
+            cfg: cfg.clone(),
+            params,
+            act_params: ActParams { n: n as u32, seed: cfg.seed, epsilon: 1.0, _pad: 0 },
+            bank,
+            state,
+            stats: vec![EnvStats::default(); n],
+            obs,
+            q: vec![0.0; n * NUM_ACTIONS],
+            actions: vec![0; n],
+            ring: vec![Transition::default(); cfg.capacity],
+        })
+    }
+
+    pub fn n(&self) -> usize {
+        self.cfg.n
+    }
+
+    /// Probability of a random action in [`EnvCpu::act`].
+    pub fn set_epsilon(&mut self, epsilon: f32) {
+        self.act_params.epsilon = epsilon;
+    }
+
+    /// Epsilon-greedy actions from `q` into `actions`.
+    pub fn act(&mut self) {
+        let p = self.act_params;
+        let state = &self.state;
+        self.actions.par_iter_mut().zip(self.q.par_chunks(NUM_ACTIONS)).enumerate().with_min_len(MIN_TASK).for_each(
+            |(e, (a, q))| *a = act_one(&p, e as u32, state[e].iteration, q),
+        );
+    }
+
+    /// One step of every environment with `actions`.
+    pub fn step(&mut self) {
+        let n = self.cfg.n;
+        let row = (self.state[0].iteration % self.params.ring_rows) as usize;
+        let ring = &mut self.ring[row * n..(row + 1) * n];
+        let (bank, p) = (&self.bank, &self.params);
+        self.state
+            .par_iter_mut()
+            .zip(self.stats.par_iter_mut())
+            .zip(self.obs.par_chunks_mut(OBS_DIM))
+            .zip(ring.par_iter_mut())
+            .zip(self.actions.par_iter())
+            .enumerate()
+            .with_min_len(MIN_TASK)
+            .for_each(|(e, ((((s, st), o), tr), &a))| step_one(bank, p, e as u32, s, st, a, o, tr));
+    }
+
+    /// `steps` iterations: epsilon-greedy from `q` then a step when `act`, else steps with the
+    /// current `actions`.
+    pub fn run(&mut self, steps: usize, act: bool) {
+        for _ in 0..steps {
+            if act {
+                self.act();
+            }
+            self.step();
+        }
+    }
+
+    /// The fixed-order reduction of the statistics since the last clear.
+    pub fn stats(&self) -> EpisodeSummary {
+        EpisodeSummary::from_total(stats::reduce(&self.stats))
+    }
+
+    pub fn clear_stats(&mut self) {
+        self.stats.iter_mut().for_each(|s| *s = EnvStats::default());
+    }
+}

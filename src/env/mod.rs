@@ -1,0 +1,64 @@
+//! Environments: many robots on a bank of grid maps, stepped together (DESIGN section 3).
+//!
+//! This module is the CPU backend's env and the reference the WGSL kernels
+//! (`shaders/env.wgsl`, host side [`crate::gpu::env::EnvGpu`]) are checked against. Both use the
+//! same functions with the same shapes:
+//!
+//! - [`act_one`] / kernel `act`: epsilon-greedy action from the Q buffer `[N, 8]`.
+//! - [`step_one`] / kernel `step`: move rules, reward, discount, terminal / truncated flags, the
+//!   next observation, the replay ring write, statistics, auto-reset in the same step.
+//! - [`stats::reduce`] / kernels `stats_partial` + `stats_total`: fixed-order reduction.
+//!
+//! Semantics, decided here:
+//! - Actions in the paper's order [N, S, W, E, NW, NE, SW, SE]; an action index above 7 is taken
+//!   modulo 8. No corner cutting; leaving the map is a collision.
+//! - Reward for entering a free cell: its static reward (critical Gaussian or 0), or r_goal for
+//!   the goal, plus the step cost times the move length. A collision gives r_obstacle (no step
+//!   cost: the robot did not move) and gamma_obstacle; with `collision = end` it is terminal,
+//!   with `stay` the robot keeps its cell. Reaching the goal is terminal with gamma_goal.
+//! - The step counter t counts the steps of the current episode; after the step that makes it
+//!   reach the map's step limit the episode is truncated: not terminal (the transition
+//!   bootstraps). A transition is never both terminal and truncated.
+//! - Observation (11 floats, [`OBS_DIM`]): the 8 ray lengths of [`bank::ray`] divided by R = 8,
+//!   then (gx - x) / W, (gy - y) / H and sqrt(dx^2 + dy^2) / sqrt(W^2 + H^2) with the map's own
+//!   W and H. The rays are a static property of a cell and are precomputed into the map bank.
+//! - Randomness: `hash4(seed, iteration, env, purpose)` with the env's own iteration counter k
+//!   (all envs advance together). Epsilon-greedy at iteration k: u = unit(hash(.., EPSILON)),
+//!   random action hash(.., RANDOM_ACTION) mod 8 when u < epsilon, else the first argmax. An
+//!   episode that begins at iteration k draws pair hash(seed, k, e, START_GOAL) mod P of its
+//!   map's table (the initial episodes: k = 0; after an auto-reset at step k: k + 1).
+//! - Replay ring: step k of env e is stored at slot (k mod (capacity / N)) * N + e, which equals
+//!   (k * N + e) mod capacity because capacity is a multiple of N. See [`Transition`].
+
+pub mod bank;
+pub mod bench;
+pub mod cpu;
+pub mod params;
+pub mod stats;
+
+pub use bank::{path_cost, Cell, MapBank, MapInfo, PairRec};
+pub use cpu::{act_one, initial_state, observe, reset_env, step_one, EnvCpu, EnvState, Transition};
+pub use params::{ActParams, Collision, EnvConfig, StepParams, MAX_ENVS, OBS_DIM, RAY_RANGE};
+pub use stats::{EnvStats, EpisodeSummary};
+
+use crate::gpu::GpuError;
+use crate::map::MapError;
+
+/// Errors of building or running environments; each says what was asked and what is allowed.
+#[derive(Debug, thiserror::Error)]
+pub enum EnvError {
+    #[error("the number of environments must be between 1 and {max}, got {n}")]
+    BadCount { n: usize, max: usize },
+    #[error("replay capacity {capacity} must be a positive multiple of the number of environments {n} (step k of env e is stored at slot (k * N + e) mod capacity)")]
+    BadCapacity { capacity: usize, n: usize },
+    #[error("map bank: {0}")]
+    Bank(String),
+    #[error("map {map}: {msg}")]
+    Pairs { map: usize, msg: String },
+    #[error("{0}")]
+    Invalid(String),
+    #[error(transparent)]
+    Map(#[from] MapError),
+    #[error(transparent)]
+    Gpu(#[from] GpuError),
+}

@@ -1,0 +1,144 @@
+//! Environment parameters (DESIGN section 3) and the constants shared by the CPU reference and
+//! the WGSL kernels (`shaders/env.wgsl`).
+
+use crate::map::{Preset, RewardParams};
+
+/// Floats per observation: 8 ray lengths in action order, then (gx - x) / W, (gy - y) / H and
+/// the Euclidean distance to the goal over the map diagonal.
+pub const OBS_DIM: usize = 11;
+
+/// Ray range R: a ray counts at most this many cells; the observation holds count / R.
+pub const RAY_RANGE: u32 = 8;
+
+/// Largest number of environments stepped in one dispatch.
+pub const MAX_ENVS: usize = 65536;
+
+/// Environments per partial sum of the statistics reduction (CPU and GPU use the same order).
+pub const STATS_CHUNK: usize = 256;
+
+/// What a collision (obstacle cell, border, cut corner) does.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Collision {
+    /// The episode ends (terminal transition). The paper's rule and the default.
+    #[default]
+    End,
+    /// The robot stays where it is and the episode goes on.
+    Stay,
+}
+
+/// Everything that defines a set of environments. The same value drives the CPU reference
+/// ([`super::EnvCpu`]) and the GPU kernels ([`crate::gpu::env::EnvGpu`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct EnvConfig {
+    /// Number of environments N (1 ..= [`MAX_ENVS`]).
+    pub n: usize,
+    /// Replay ring slots: a positive multiple of `n`. Step k of environment e is stored at slot
+    /// (k * N + e) mod capacity, so the ring holds the last capacity / N steps of every env.
+    pub capacity: usize,
+    /// Seed of the counter-based hash (start/goal draws, epsilon, random actions).
+    pub seed: u32,
+    pub collision: Collision,
+    /// Steps after which an episode is truncated (not terminal). `None`: 4 * (W + H) of the
+    /// environment's map.
+    pub step_limit: Option<u32>,
+    /// Name of the reward preset, recorded with results.
+    pub preset: Preset,
+    /// The reward constants (`preset.params()` unless changed on purpose).
+    pub reward: RewardParams,
+    /// Map index of each environment (length `n`). `None`: environment e uses map e mod M.
+    pub map_of: Option<Vec<u32>>,
+}
+
+impl EnvConfig {
+    /// `n` environments with a ring of 8 steps each, seed 0, the preset's rewards, collision
+    /// ends the episode, the default step limit, maps assigned round-robin.
+    pub fn new(n: usize, preset: Preset) -> Self {
+        EnvConfig {
+            n,
+            capacity: n * 8,
+            seed: 0,
+            collision: Collision::End,
+            step_limit: None,
+            preset,
+            reward: preset.params(),
+            map_of: None,
+        }
+    }
+}
+
+/// The constants of one step, as the WGSL uniform `StepParams` holds them (4-byte scalars only,
+/// 64 bytes). Step costs are premultiplied by the move length on the host so that a reward is
+/// one addition on both backends (bit-identical).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct StepParams {
+    /// Number of environments N.
+    pub n: u32,
+    /// Ring rows: capacity / N.
+    pub ring_rows: u32,
+    pub seed: u32,
+    /// 1: a collision ends the episode; 0: the robot stays.
+    pub collision_end: u32,
+    pub r_goal: f32,
+    pub r_obstacle: f32,
+    /// step_cost * 1.
+    pub pen_cardinal: f32,
+    /// step_cost * sqrt(2).
+    pub pen_diagonal: f32,
+    pub gamma_goal: f32,
+    pub gamma_obstacle: f32,
+    pub gamma_critical: f32,
+    pub gamma_otherwise: f32,
+    /// Row stride of the padded map bank (the largest width).
+    pub stride: u32,
+    /// Number of maps in the bank.
+    pub num_maps: u32,
+    pub _pad0: u32,
+    pub _pad1: u32,
+}
+
+impl StepParams {
+    pub fn new(cfg: &EnvConfig, stride: u32, num_maps: u32) -> Self {
+        let r = &cfg.reward;
+        StepParams {
+            n: cfg.n as u32,
+            ring_rows: (cfg.capacity / cfg.n.max(1)) as u32,
+            seed: cfg.seed,
+            collision_end: (cfg.collision == Collision::End) as u32,
+            r_goal: r.r_goal,
+            r_obstacle: r.r_obstacle,
+            pen_cardinal: r.step_cost,
+            pen_diagonal: r.step_cost * std::f32::consts::SQRT_2,
+            gamma_goal: r.gamma_goal,
+            gamma_obstacle: r.gamma_obstacle,
+            gamma_critical: r.gamma_critical,
+            gamma_otherwise: r.gamma_otherwise,
+            stride,
+            num_maps,
+            _pad0: 0,
+            _pad1: 0,
+        }
+    }
+}
+
+/// The uniform of the epsilon-greedy kernel (16 bytes).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct ActParams {
+    pub n: u32,
+    pub seed: u32,
+    /// Probability of a uniformly random action.
+    pub epsilon: f32,
+    pub _pad: u32,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    #[test]
+    fn uniform_structs_have_the_wgsl_sizes() {
+        assert_eq!(std::mem::size_of::<StepParams>(), 64);
+        assert_eq!(std::mem::size_of::<ActParams>(), 16);
+    }
+}

@@ -1,0 +1,225 @@
+//! Host side of `shaders/env.wgsl`: N grid environments stepped on the GPU, the twin of
+//! [`crate::env::EnvCpu`] (same buffers, same names, same shapes; see `src/env/mod.rs` for the
+//! semantics). Pipelines and bind groups are built once; nothing is read back inside the step
+//! loop. Buffers:
+//!
+//! - `maps [M]` MapInfo, `cells [M * stride * max_height]` Cell, `pairs [P]` PairRec (the map bank)
+//! - `q [N, 8]` f32 (input of `act`), `actions [N]` u32
+//! - `state [N]` EnvState, `stats [N]` EnvStats, `obs [N, 11]` f32 (the current observations)
+//! - `ring [capacity]` Transition (the replay ring)
+//! - `partials [ceil(N / 256)]`, `total [1]` EnvStats (the statistics reduction)
+
+use super::kernel::{self, read_back, storage_from, storage_zeroed, uniform_from, Binding, Kernel};
+use super::{GpuContext, GpuError};
+use crate::env::cpu::initial_state;
+use crate::env::params::STATS_CHUNK;
+use crate::env::stats::EpisodeSummary;
+use crate::env::{ActParams, EnvConfig, EnvError, EnvState, EnvStats, MapBank, StepParams, Transition, OBS_DIM};
+use crate::map::NUM_ACTIONS;
+
+const HASH: &str = include_str!("../../shaders/hash.wgsl");
+const WGSL: &str = include_str!("../../shaders/env.wgsl");
+
+/// Iterations recorded per submit by [`EnvGpu::run`] (several dispatches per submit: wgpu30.md).
+pub const ITERATIONS_PER_SUBMIT: usize = 16;
+
+/// The source of one kernel of env.wgsl: the hash, the common part, and the section
+/// `// ---- kernel <name> ----` (its bindings and entry point).
+fn kernel_source(name: &str) -> String {
+    let marker = "// ---- kernel ";
+    let mut parts = WGSL.split(marker);
+    let common = parts.next().unwrap_or_default();
+    let section = parts
+        .find(|p| p.starts_with(&format!("{name} ----")))
+        .unwrap_or_else(|| panic!("env.wgsl has no kernel section {name}"));
+    format!("{HASH}\n{common}\n{marker}{section}")
+}
+
+/// N environments on a wgpu device.
+pub struct EnvGpu {
+    pub cfg: EnvConfig,
+    pub n: usize,
+    pub act_params: ActParams,
+    act_uniform: wgpu::Buffer,
+    pub q: wgpu::Buffer,
+    pub actions: wgpu::Buffer,
+    pub state: wgpu::Buffer,
+    pub stats: wgpu::Buffer,
+    pub obs: wgpu::Buffer,
+    pub ring: wgpu::Buffer,
+    pub partials: wgpu::Buffer,
+    total: wgpu::Buffer,
+    act_kernel: Kernel,
+    step_kernel: Kernel,
+    partial_kernel: Kernel,
+    total_kernel: Kernel,
+    act_group: wgpu::BindGroup,
+    step_group: wgpu::BindGroup,
+    partial_group: wgpu::BindGroup,
+    total_group: wgpu::BindGroup,
+}
+
+impl EnvGpu {
+    /// Upload `bank`, build the pipelines and the initial state (the same as the CPU's). Errors:
+    /// a bad config (N = 0, N above 65536, capacity), buffers above the adapter's limits.
+    pub fn new(ctx: &GpuContext, bank: &MapBank, cfg: &EnvConfig) -> Result<EnvGpu, EnvError> {
+        let (state0, obs0) = initial_state(bank, cfg)?;
+        let n = cfg.n;
+        let ring_bytes = cfg.capacity as u64 * std::mem::size_of::<Transition>() as u64;
+        kernel::check_size(ctx, "env replay ring", ring_bytes, true)?;
+        let step_params = StepParams::new(cfg, bank.stride, bank.num_maps() as u32);
+        let act_params = ActParams { n: n as u32, seed: cfg.seed, epsilon: 1.0, _pad: 0 };
+        let step_uniform = uniform_from(ctx, "env.step_params", &[step_params])?;
+        let act_uniform = uniform_from(ctx, "env.act_params", &[act_params])?;
+        let maps = storage_from(ctx, "env map bank: maps", &bank.maps)?;
+        let cells = storage_from(ctx, "env map bank: cells", &bank.cells)?;
+        let pairs = storage_from(ctx, "env map bank: pairs", &bank.pairs)?;
+        let q = storage_zeroed(ctx, "env.q", (n * NUM_ACTIONS * 4) as u64)?;
+        let actions = storage_zeroed(ctx, "env.actions", (n * 4) as u64)?;
+        let state = storage_from(ctx, "env.state", &state0)?;
+        let stats = storage_zeroed(ctx, "env.stats", (n * std::mem::size_of::<EnvStats>()) as u64)?;
+        let obs = storage_from(ctx, "env.obs", &obs0)?;
+        let ring = storage_zeroed(ctx, "env replay ring", ring_bytes)?;
+        let chunks = n.div_ceil(STATS_CHUNK);
+        let partials = storage_zeroed(ctx, "env.stats_partials", (chunks * std::mem::size_of::<EnvStats>()) as u64)?;
+        let total = storage_zeroed(ctx, "env.stats_total", std::mem::size_of::<EnvStats>() as u64)?;
+
+        use Binding::{ReadOnly as R, ReadWrite as W, Uniform as U};
+        let act_kernel = Kernel::new(ctx, "env.act_one", &kernel_source("act"), "act_one", &[U, R, R, W])?;
+        let step_kernel =
+            Kernel::new(ctx, "env.step_one", &kernel_source("step"), "step_one", &[U, R, R, R, R, W, W, W, W])?;
+        let partial_kernel =
+            Kernel::new(ctx, "env.stats_partial", &kernel_source("stats_partial"), "stats_partial", &[U, R, W])?;
+        let total_kernel = Kernel::new(ctx, "env.stats_total", &kernel_source("stats_total"), "stats_total", &[U, R, W])?;
+        let act_group = act_kernel.bind(ctx, &[&act_uniform, &state, &q, &actions]);
+        let step_group =
+            step_kernel.bind(ctx, &[&step_uniform, &maps, &cells, &pairs, &actions, &state, &stats, &obs, &ring]);
+        let partial_group = partial_kernel.bind(ctx, &[&step_uniform, &stats, &partials]);
+        let total_group = total_kernel.bind(ctx, &[&step_uniform, &partials, &total]);
+        Ok(EnvGpu {
+            cfg: cfg.clone(),
+            n,
+            act_params,
+            act_uniform,
+            q,
+            actions,
+            state,
+            stats,
+            obs,
+            ring,
+            partials,
+            total,
+            act_kernel,
+            step_kernel,
+            partial_kernel,
+            total_kernel,
+            act_group,
+            step_group,
+            partial_group,
+            total_group,
+        })
+    }
+
+    /// Probability of a random action in [`EnvGpu::encode_act`]; takes effect with the next submit.
+    pub fn set_epsilon(&mut self, ctx: &GpuContext, epsilon: f32) {
+        self.act_params.epsilon = epsilon;
+        ctx.queue.write_buffer(&self.act_uniform, 0, bytemuck::bytes_of(&self.act_params));
+    }
+
+    /// Replace the Q buffer `[N, 8]` (tests and benchmarks; a trainer writes it on the GPU).
+    pub fn write_q(&self, ctx: &GpuContext, q: &[f32]) -> Result<(), GpuError> {
+        if q.len() != self.n * NUM_ACTIONS {
+            return Err(GpuError::Invalid(format!("q has {} values, expected N * 8 = {}", q.len(), self.n * NUM_ACTIONS)));
+        }
+        ctx.queue.write_buffer(&self.q, 0, bytemuck::cast_slice(q));
+        Ok(())
+    }
+
+    /// Replace the actions `[N]`.
+    pub fn write_actions(&self, ctx: &GpuContext, actions: &[u32]) -> Result<(), GpuError> {
+        if actions.len() != self.n {
+            return Err(GpuError::Invalid(format!("{} actions for {} environments", actions.len(), self.n)));
+        }
+        ctx.queue.write_buffer(&self.actions, 0, bytemuck::cast_slice(actions));
+        Ok(())
+    }
+
+    /// Record epsilon-greedy actions from `q` into `actions`.
+    pub fn encode_act(&self, pass: &mut wgpu::ComputePass<'_>) {
+        self.act_kernel.dispatch(pass, &self.act_group, self.n as u32);
+    }
+
+    /// Record one step of every environment with `actions`.
+    pub fn encode_step(&self, pass: &mut wgpu::ComputePass<'_>) {
+        self.step_kernel.dispatch(pass, &self.step_group, self.n as u32);
+    }
+
+    /// Submit `steps` iterations (epsilon-greedy then step when `act`, else steps with the
+    /// current actions), [`ITERATIONS_PER_SUBMIT`] per submit. Does not wait.
+    pub fn run(&self, ctx: &GpuContext, steps: usize, act: bool) {
+        let mut left = steps;
+        while left > 0 {
+            let batch = left.min(ITERATIONS_PER_SUBMIT);
+            let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("env.run") });
+            {
+                let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("env.run"), timestamp_writes: None });
+                for _ in 0..batch {
+                    if act {
+                        self.encode_act(&mut pass);
+                    }
+                    self.encode_step(&mut pass);
+                }
+            }
+            ctx.queue.submit([enc.finish()]);
+            left -= batch;
+        }
+    }
+
+    /// Reduce the statistics on the GPU in the fixed order and read back one EnvStats.
+    pub fn stats(&self, ctx: &GpuContext) -> Result<EpisodeSummary, GpuError> {
+        let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("env.stats") });
+        {
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("env.stats"), timestamp_writes: None });
+            self.partial_kernel.dispatch(&mut pass, &self.partial_group, self.n.div_ceil(STATS_CHUNK) as u32);
+            self.total_kernel.dispatch(&mut pass, &self.total_group, 1);
+        }
+        ctx.queue.submit([enc.finish()]);
+        let total: Vec<EnvStats> = read_back(ctx, &self.total, 1)?;
+        Ok(EpisodeSummary::from_total(total[0]))
+    }
+
+    /// Zero the per-environment statistics.
+    pub fn clear_stats(&self, ctx: &GpuContext) {
+        let mut enc = ctx.device.create_command_encoder(&Default::default());
+        enc.clear_buffer(&self.stats, 0, None);
+        ctx.queue.submit([enc.finish()]);
+    }
+
+    /// Read-backs for tests and log intervals (never inside the step loop).
+    pub fn read_state(&self, ctx: &GpuContext) -> Result<Vec<EnvState>, GpuError> {
+        read_back(ctx, &self.state, self.n)
+    }
+    pub fn read_stats(&self, ctx: &GpuContext) -> Result<Vec<EnvStats>, GpuError> {
+        read_back(ctx, &self.stats, self.n)
+    }
+    pub fn read_obs(&self, ctx: &GpuContext) -> Result<Vec<f32>, GpuError> {
+        read_back(ctx, &self.obs, self.n * OBS_DIM)
+    }
+    pub fn read_actions(&self, ctx: &GpuContext) -> Result<Vec<u32>, GpuError> {
+        read_back(ctx, &self.actions, self.n)
+    }
+    pub fn read_ring(&self, ctx: &GpuContext) -> Result<Vec<Transition>, GpuError> {
+        read_back(ctx, &self.ring, self.cfg.capacity)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn every_kernel_section_exists() {
+        for k in ["act", "step", "stats_partial", "stats_total"] {
+            let s = super::kernel_source(k);
+            assert!(s.contains("fn hash4") && s.contains("struct EnvState"), "{k}");
+        }
+    }
+}
