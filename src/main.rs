@@ -55,6 +55,19 @@ enum BenchWhat {
         #[arg(long)]
         quick: bool,
     },
+    /// Env-steps/s (epsilon-greedy + step + observation + replay write) on a 20x20 map for
+    /// N = 1024, 4096, 16384, 65536 environments; `auto`: every device available.
+    Env {
+        /// Print one JSON object per measurement.
+        #[arg(long)]
+        json: bool,
+        /// Devices to measure (repeatable).
+        #[arg(long, value_enum, default_value = "auto")]
+        device: Vec<DeviceKind>,
+        /// Fewer, shorter repeats.
+        #[arg(long)]
+        quick: bool,
+    },
 }
 
 #[derive(Clone, Copy, Debug, ValueEnum)]
@@ -225,8 +238,15 @@ fn run(cli: Cli) -> Result<()> {
         Command::Render(args) => render_cmd(args),
         Command::Bench { what } => match what {
             BenchWhat::Astar { json, quick } => print_records(&plan::bench::run(quick), json),
+            BenchWhat::Env { json, device, quick } => bench_env(&device, quick, json),
         },
     }
+}
+
+/// `gridnav bench env`: see [`gridnav::env::bench`].
+fn bench_env(devices: &[DeviceKind], quick: bool, json: bool) -> Result<()> {
+    let records = gridnav::env::bench::run(devices, quick)?;
+    print_records(&records, json)
 }
 
 /// Print benchmark records as JSON Lines or as an aligned table.
