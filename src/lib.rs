@@ -6,5 +6,6 @@
 pub mod gpu;
 pub mod hash;
 pub mod map;
+pub mod nn;
 pub mod plan;
 pub mod render;

@@ -1,0 +1,1 @@
+//! Benchmark of one double-DQN update (filled in below).
