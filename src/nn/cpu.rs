@@ -134,6 +134,11 @@ pub struct Tape<T> {
 }
 
 impl<T: Real> Tape<T> {
+    /// The input of dense layer `k` recorded by the last forward.
+    pub fn dense_input(&self, k: usize) -> &[T] {
+        &self.dense_in[k]
+    }
+
     pub fn new(spec: &NetSpec) -> Self {
         let (n, h) = (spec.window, spec.hidden);
         let (gru, gru_mask) = if spec.model == Model::Gru {
