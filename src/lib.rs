@@ -7,5 +7,6 @@ pub mod env;
 pub mod gpu;
 pub mod hash;
 pub mod map;
+pub mod nn;
 pub mod plan;
 pub mod render;
