@@ -4,6 +4,7 @@
 //! reward and discount fields), `plan` (exact A*, Dijkstra), `gpu` (device selection,
 //! kernel registry), `render` (path PNGs).
 pub mod env;
+pub mod agent;
 pub mod gpu;
 pub mod hash;
 pub mod map;

@@ -2,7 +2,7 @@
 //! one clear line on stderr and a non-zero exit (2 for bad input, 1 otherwise).
 
 use anyhow::{anyhow, bail, Context, Result};
-use clap::{Args, Parser, Subcommand, ValueEnum};
+use clap::{Args, CommandFactory, Parser, Subcommand, ValueEnum};
 use gridnav::gpu::{self, DeviceKind};
 use gridnav::map::{self, Grid, Pos, ScenRow};
 use gridnav::map::Preset;
@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 
 #[derive(Parser)]
 #[command(name = "gridnav", version, about = "GRU-DDQN path planners on 2-D grid maps, trained with WGSL compute shaders")]
-struct Cli {
+pub struct Cli {
     #[command(subcommand)]
     command: Command,
 }
@@ -40,6 +40,10 @@ enum Command {
     },
     /// Draw a map with paths to a PNG.
     Render(RenderArgs),
+    /// Train a GRU-DDQN (or DDQN) planner; writes a run folder (the main job).
+    Train(Box<cli_train::TrainArgs>),
+    /// Greedy rollouts of a trained planner, scored against A* and the reward optimum.
+    Eval(cli_train::EvalArgs),
     /// Benchmarks (speed is measured here, never in tests).
     Bench {
         #[command(subcommand)]
@@ -227,9 +231,12 @@ fn parse_pos(s: &str) -> std::result::Result<Pos, String> {
     Ok(Pos::new(x, y))
 }
 
+mod cli_train;
+
 fn main() {
-    let cli = match Cli::try_parse() {
-        Ok(cli) => cli,
+    use clap::FromArgMatches;
+    let matches = match Cli::command().try_get_matches() {
+        Ok(m) => m,
         Err(e) if !e.use_stderr() => e.exit(), // --help, --version
         Err(e) => {
             // clap's message, on one line: "error: invalid value ... for '--start <START>': ..."
@@ -239,7 +246,14 @@ fn main() {
             std::process::exit(2);
         }
     };
-    if let Err(e) = run(cli) {
+    let cli = match Cli::from_arg_matches(&matches) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("error: {e}");
+            std::process::exit(2);
+        }
+    };
+    if let Err(e) = run(cli, &matches) {
         eprintln!("error: {e:#}");
         std::process::exit(exit_code(&e));
     }
@@ -251,6 +265,8 @@ fn exit_code(e: &anyhow::Error) -> i32 {
         c.downcast_ref::<map::MapError>().is_some()
             || c.downcast_ref::<plan::PlanError>().is_some()
             || c.downcast_ref::<BadInput>().is_some()
+            || c.downcast_ref::<cli_train::BadInput>().is_some()
+            || c.downcast_ref::<gridnav::agent::ConfigError>().is_some()
     });
     if input {
         2
@@ -259,8 +275,10 @@ fn exit_code(e: &anyhow::Error) -> i32 {
     }
 }
 
-fn run(cli: Cli) -> Result<()> {
+fn run(cli: Cli, matches: &clap::ArgMatches) -> Result<()> {
     match cli.command {
+        Command::Train(args) => cli_train::train_cmd(*args, matches.subcommand_matches("train").expect("train matches")),
+        Command::Eval(args) => cli_train::eval_cmd(args),
         Command::Info { json, device } => info(json, device),
         Command::Plan(args) => plan_cmd(args),
         Command::Maps { what } => match what {

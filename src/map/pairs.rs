@@ -32,6 +32,20 @@ impl PairTable {
         Ok(PairTable { pairs: vec![Pair { start, goal, optimal: len as f32 }] })
     }
 
+    /// Every free cell that reaches `goal` (other than the goal) as a start, with the goal:
+    /// exploring starts for a fixed-goal task. Errors if no cell reaches the goal.
+    pub fn all_starts(grid: &Grid, goal: Pos) -> Result<PairTable, MapError> {
+        let dist = distance_field(grid, goal, false);
+        let pairs: Vec<Pair> = (0..grid.len())
+            .filter(|&i| dist[i].is_finite() && grid.pos(i) != goal)
+            .map(|i| Pair { start: grid.pos(i), goal, optimal: dist[i] as f32 })
+            .collect();
+        if pairs.is_empty() {
+            return Err(MapError::Invalid(format!("no free cell reaches the goal {goal}")));
+        }
+        Ok(PairTable { pairs })
+    }
+
     /// Up to `count` distinct random reachable pairs with start != goal and Chebyshev distance
     /// at least `min_distance`, drawn from `seed`. Goals are drawn first; each gets a Dijkstra
     /// field and starts are drawn among the cells it reaches. Errors if no such pair exists.

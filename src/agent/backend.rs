@@ -1,0 +1,171 @@
+//! The device abstraction the training loop runs over: the same five operations on the native
+//! CPU backend ([`CpuBackend`]) and on a wgpu device ([`crate::agent::gpu_backend`]), with the
+//! same buffers and semantics, so a CPU run reproduces a GPU run from the same seed.
+
+use super::replay::Ring;
+use super::AgentError;
+use crate::env::{EnvCpu, EpisodeSummary, OBS_DIM};
+use crate::nn::{cpu, Batch, CpuUpdater, NetSpec};
+use rayon::prelude::*;
+
+/// What the loop reads back at a log interval (the only readbacks in the loop).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LogCounters {
+    /// Episodes finished since the last log, with their statistics.
+    pub episodes: EpisodeSummary,
+    /// Mean loss over the updates since the last log (NaN without updates).
+    pub loss: f64,
+    /// Mean over the N environments of max_a Q_main(window, a) at the last act, in reward
+    /// units (divided by the reward scale).
+    pub mean_q: f64,
+    /// Updates since the last log.
+    pub updates: u64,
+}
+
+/// Parameters and optimiser state: what a checkpoint holds.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LearnerState {
+    pub main: Vec<f32>,
+    pub target: Vec<f32>,
+    /// Adam moments (zeros for SGD) and the optimiser's step count.
+    pub adam_m: Vec<f32>,
+    pub adam_v: Vec<f32>,
+    pub opt_steps: u32,
+}
+
+/// One device's implementation of the loop's steps. Shapes: N environments, windows
+/// [N, n, 11], Q [N, 8], the replay ring [replay_steps * N] transitions.
+pub trait Backend {
+    /// 1. act: the main net (eval mode) on every env's window, then epsilon-greedy actions.
+    fn act(&mut self, epsilon: f32) -> Result<(), AgentError>;
+    /// 2. step: every env steps with its action and writes the transition into the ring.
+    fn step(&mut self) -> Result<(), AgentError>;
+    /// 3. learn: one double-DQN update on the ring slots `slots` [B].
+    fn learn(&mut self, slots: &[u32]) -> Result<(), AgentError>;
+    /// 4. target sync: hard copy (`tau` = None) or Polyak with rate `tau`.
+    fn sync_target(&mut self, tau: Option<f32>) -> Result<(), AgentError>;
+    /// 5. log: read back and clear the counters.
+    fn read_log(&mut self) -> Result<LogCounters, AgentError>;
+    /// The learner's parameters and optimiser state.
+    fn learner_state(&mut self) -> Result<LearnerState, AgentError>;
+    /// Replace the learner's parameters and optimiser state (resume).
+    fn load_learner_state(&mut self, s: &LearnerState) -> Result<(), AgentError>;
+    /// "cpu", "software" or "gpu", and the adapter's name ("native" for the CPU).
+    fn device(&self) -> (String, String);
+}
+
+/// The native CPU backend: [`EnvCpu`] for the envs and the ring, [`CpuUpdater`] for learning,
+/// both parallel over environments / samples with fixed-order reductions.
+pub struct CpuBackend {
+    pub env: EnvCpu,
+    pub learner: CpuUpdater,
+    pub ring: Ring,
+    /// Reward multiplier of the TD target (Q-values are in reward units times this).
+    pub reward_scale: f32,
+    /// Acting windows [N, n, 11].
+    windows: Vec<f32>,
+    loss_sum: f64,
+    updates: u64,
+}
+
+impl CpuBackend {
+    pub fn new(env: EnvCpu, learner: CpuUpdater, reward_scale: f32) -> Self {
+        let n = env.n();
+        let window = learner.spec.window;
+        let ring = Ring { envs: n, rows: env.cfg.capacity / n, window };
+        CpuBackend { windows: vec![0.0; n * window * OBS_DIM], env, learner, ring, reward_scale, loss_sum: 0.0, updates: 0 }
+    }
+
+    pub fn spec(&self) -> &NetSpec {
+        &self.learner.spec
+    }
+}
+
+impl Backend for CpuBackend {
+    fn act(&mut self, epsilon: f32) -> Result<(), AgentError> {
+        let wl = self.ring.window * OBS_DIM;
+        let (ring, env) = (&self.ring, &self.env);
+        self.windows.par_chunks_mut(wl).enumerate().for_each(|(e, w)| {
+            let s = &env.state[e];
+            ring.act_window(&env.ring, s.iteration as u64, e, s.step, &env.obs[e * OBS_DIM..(e + 1) * OBS_DIM], w);
+        });
+        self.env.q = cpu::forward(&self.learner.spec, &self.learner.main, &self.windows, None);
+        self.env.set_epsilon(epsilon);
+        self.env.act();
+        // HACK: legal random actions
+        let p = self.env.act_params;
+        for e in 0..self.env.n() {
+            let st = self.env.state[e];
+            let k = st.iteration;
+            let u = crate::hash::unit_f32(crate::hash::hash4(p.seed, k, e as u32, crate::hash::purpose::EPSILON));
+            if u < p.epsilon {
+                let rays = self.env.bank.cell(st.map, st.x, st.y).rays;
+                let legal: Vec<u32> = (0..8).filter(|a| (rays >> (4 * a)) & 15 != 0).collect();
+                if !legal.is_empty() {
+                    let h = crate::hash::hash4(p.seed, k, e as u32, crate::hash::purpose::RANDOM_ACTION);
+                    self.env.actions[e] = legal[(h % legal.len() as u32) as usize];
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn step(&mut self) -> Result<(), AgentError> {
+        self.env.step();
+        Ok(())
+    }
+
+    fn learn(&mut self, slots: &[u32]) -> Result<(), AgentError> {
+        let batch: Batch = self.ring.gather(&self.env.ring, slots, self.reward_scale);
+        let stats = self.learner.update(&batch);
+        self.loss_sum += stats.loss as f64;
+        self.updates += 1;
+        Ok(())
+    }
+
+    fn sync_target(&mut self, tau: Option<f32>) -> Result<(), AgentError> {
+        match tau {
+            None => self.learner.sync_target(),
+            Some(t) => {
+                for (tp, mp) in self.learner.target.iter_mut().zip(&self.learner.main) {
+                    *tp += t * (mp - *tp);
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn read_log(&mut self) -> Result<LogCounters, AgentError> {
+        let episodes = self.env.stats();
+        self.env.clear_stats();
+        let a = self.learner.spec.actions;
+        let mean_q = self.env.q.chunks(a).map(|q| q.iter().cloned().fold(f32::NEG_INFINITY, f32::max) as f64).sum::<f64>()
+            / self.env.n() as f64
+            / self.reward_scale as f64;
+        let loss = if self.updates == 0 { f64::NAN } else { self.loss_sum / self.updates as f64 };
+        let out = LogCounters { episodes, loss, mean_q, updates: self.updates };
+        self.loss_sum = 0.0;
+        self.updates = 0;
+        Ok(out)
+    }
+
+    fn learner_state(&mut self) -> Result<LearnerState, AgentError> {
+        let l = &self.learner;
+        Ok(LearnerState { main: l.main.clone(), target: l.target.clone(), adam_m: l.opt.m.clone(), adam_v: l.opt.v.clone(), opt_steps: l.opt.t })
+    }
+
+    fn load_learner_state(&mut self, s: &LearnerState) -> Result<(), AgentError> {
+        let l = &mut self.learner;
+        l.main.copy_from_slice(&s.main);
+        l.target.copy_from_slice(&s.target);
+        l.opt.m.copy_from_slice(&s.adam_m);
+        l.opt.v.copy_from_slice(&s.adam_v);
+        l.opt.t = s.opt_steps;
+        l.updates = s.opt_steps;
+        Ok(())
+    }
+
+    fn device(&self) -> (String, String) {
+        ("cpu".into(), "native".into())
+    }
+}

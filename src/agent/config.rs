@@ -1,0 +1,271 @@
+//! The training configuration: every field has a one-line doc and a default, is settable in a
+//! TOML file (`--config`) and as a `gridnav train` flag (flags win over the file, the file over
+//! the defaults), and is checked before any work starts.
+
+use crate::env::Collision;
+use crate::map::Preset;
+use crate::nn::{LossKind, Model, OptimKind};
+use serde::{Deserialize, Serialize};
+
+fn parse_model(s: &str) -> Result<Model, String> {
+    match s {
+        "gru" => Ok(Model::Gru),
+        "mlp" => Ok(Model::Mlp),
+        _ => Err(format!("unknown model `{s}` (expected gru or mlp)")),
+    }
+}
+fn parse_collision(s: &str) -> Result<Collision, String> {
+    match s {
+        "end" => Ok(Collision::End),
+        "stay" => Ok(Collision::Stay),
+        _ => Err(format!("unknown collision rule `{s}` (expected end or stay)")),
+    }
+}
+fn parse_loss(s: &str) -> Result<LossKind, String> {
+    match s {
+        "mse" => Ok(LossKind::Mse),
+        "huber" => Ok(LossKind::Huber),
+        _ => Err(format!("unknown loss `{s}` (expected mse or huber)")),
+    }
+}
+fn parse_optim(s: &str) -> Result<OptimKind, String> {
+    match s {
+        "adam" => Ok(OptimKind::Adam),
+        "sgd" => Ok(OptimKind::Sgd),
+        _ => Err(format!("unknown optimizer `{s}` (expected adam or sgd)")),
+    }
+}
+
+/// How a GRU-DDQN (or DDQN) agent is trained. Defaults: the paper's network with the
+/// `clearance` preset, tuned to converge on the shipped 20x20 map in well under a minute on
+/// two CPU cores.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, clap::Args)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrainConfig {
+    /// Reward preset: clearance, shortest, paper-2d or paper-3d.
+    #[arg(long, default_value = "clearance")]
+    pub preset: Preset,
+    /// Q-network: gru (GRU-DDQN, the paper) or mlp (the DDQN baseline).
+    #[arg(long, default_value = "gru", value_parser = parse_model)]
+    pub model: Model,
+    /// Observation window length n (steps fed to the GRU).
+    #[arg(long, default_value_t = 8)]
+    pub window: usize,
+    /// GRU layers L.
+    #[arg(long, default_value_t = 3)]
+    pub layers: usize,
+    /// GRU hidden size H.
+    #[arg(long, default_value_t = 8)]
+    pub hidden: usize,
+    /// Dropout rate between GRU layers and after the ReLU (train forward only).
+    #[arg(long, default_value_t = 0.0)]
+    pub dropout: f32,
+    /// Parallel environments N.
+    #[arg(long, default_value_t = 32)]
+    pub envs: usize,
+    /// Seed of everything random (initialisation, replay draws, exploration, starts).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Iterations of the loop (each steps all N environments once).
+    #[arg(long, default_value_t = 6000)]
+    pub iterations: u64,
+    /// Steps of each environment kept in the replay ring (capacity = replay_steps * N).
+    #[arg(long, default_value_t = 2000)]
+    pub replay_steps: usize,
+    /// Minibatch size B of one update.
+    #[arg(long, default_value_t = 128)]
+    pub batch: usize,
+    /// Learn every this many iterations.
+    #[arg(long, default_value_t = 1)]
+    pub train_every: u64,
+    /// Updates per learning iteration.
+    #[arg(long, default_value_t = 1)]
+    pub updates: u32,
+    /// Iterations before the first update (at least the window length).
+    #[arg(long, default_value_t = 100)]
+    pub learning_starts: u64,
+    /// Optimiser: adam or sgd.
+    #[arg(long, default_value = "adam", value_parser = parse_optim)]
+    pub optimizer: OptimKind,
+    /// Learning rate.
+    #[arg(long, default_value_t = 1e-3)]
+    pub lr: f32,
+    /// Global gradient-norm clip (0 = off).
+    #[arg(long, default_value_t = 10.0)]
+    pub clip: f32,
+    /// Regression loss: mse (the paper) or huber.
+    #[arg(long, default_value = "huber", value_parser = parse_loss)]
+    pub loss: LossKind,
+    /// Rewards are multiplied by this in the TD target, so Q-values stay near 1 (the greedy
+    /// policy does not depend on it; logged Q-values are divided back).
+    #[arg(long, default_value_t = 0.01)]
+    pub reward_scale: f32,
+    /// Hard target sync every this many updates (ignored when tau > 0).
+    #[arg(long, default_value_t = 250)]
+    pub target_sync: u64,
+    /// Polyak rate: target <- tau main + (1 - tau) target after every update (0 = hard sync).
+    #[arg(long, default_value_t = 0.0)]
+    pub tau: f32,
+    /// Exploration epsilon at the first iteration.
+    #[arg(long, default_value_t = 1.0)]
+    pub epsilon_start: f32,
+    /// Exploration epsilon after the decay.
+    #[arg(long, default_value_t = 0.05)]
+    pub epsilon_end: f32,
+    /// Fraction of the iterations over which epsilon decays linearly.
+    #[arg(long, default_value_t = 0.4)]
+    pub epsilon_decay: f32,
+    /// What a collision does: end (the episode, the paper) or stay (the robot stays).
+    #[arg(long, default_value = "end", value_parser = parse_collision)]
+    pub collision: Collision,
+    /// Episode step limit (0 = 4 * (W + H) of the map); reaching it truncates, not terminates.
+    #[arg(long, default_value_t = 0)]
+    pub step_limit: u32,
+    /// Log (metrics row, greedy evaluation, checkpoint) every this many iterations.
+    #[arg(long, default_value_t = 250)]
+    pub log_every: u64,
+    /// Training episodes start from every free cell that reaches the goal (exploring starts),
+    /// not only from the scenario's start; the greedy evaluation still starts there.
+    #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
+    pub exploring_starts: bool,
+    /// Stop once the greedy path has been reward-optimal (return regret <= 0.01) at this many
+    /// consecutive logs (0 = always run all iterations).
+    #[arg(long, default_value_t = 3)]
+    pub stop_after_optimal: u32,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        use clap::Parser;
+        #[derive(clap::Parser)]
+        struct Defaults {
+            #[command(flatten)]
+            cfg: TrainConfig,
+        }
+        Defaults::parse_from(["defaults"]).cfg
+    }
+}
+
+/// A config value out of range: names the field, the value and the allowed range.
+#[derive(Debug, thiserror::Error)]
+#[error("config: {0}")]
+pub struct ConfigError(pub String);
+
+impl TrainConfig {
+    /// Check every field (and their combinations) before any work starts.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let bad = |m: String| Err(ConfigError(m));
+        if self.window == 0 {
+            return bad("window = 0: the observation window needs at least 1 step".into());
+        }
+        if self.model == Model::Gru && (self.layers == 0 || self.hidden == 0) {
+            return bad(format!("layers = {}, hidden = {}: a GRU needs at least 1 layer of at least 1 unit", self.layers, self.hidden));
+        }
+        if !(0.0..1.0).contains(&self.dropout) {
+            return bad(format!("dropout = {} is outside [0, 1)", self.dropout));
+        }
+        if self.envs == 0 || self.envs > crate::env::MAX_ENVS {
+            return bad(format!("envs = {} is outside 1..={}", self.envs, crate::env::MAX_ENVS));
+        }
+        if self.iterations == 0 || self.iterations > u32::MAX as u64 / 2 {
+            return bad(format!("iterations = {} is outside 1..={}", self.iterations, u32::MAX / 2));
+        }
+        if self.replay_steps < self.window + 1 {
+            return bad(format!("replay_steps = {} must be at least window + 1 = {}", self.replay_steps, self.window + 1));
+        }
+        if self.batch == 0 {
+            return bad("batch = 0: a minibatch needs at least 1 sample".into());
+        }
+        let capacity = self.replay_steps as u64 * self.envs as u64;
+        if self.batch as u64 > capacity {
+            return bad(format!("batch = {} is larger than the replay ring ({} steps x {} envs = {capacity})", self.batch, self.replay_steps, self.envs));
+        }
+        if self.train_every == 0 || self.log_every == 0 {
+            return bad(format!("train_every = {} and log_every = {} must be positive", self.train_every, self.log_every));
+        }
+        if self.learning_starts < self.window as u64 {
+            return bad(format!("learning_starts = {} must be at least the window length {}", self.learning_starts, self.window));
+        }
+        if !(self.lr.is_finite() && self.lr > 0.0) {
+            return bad(format!("lr = {} must be a positive number", self.lr));
+        }
+        if !(self.reward_scale.is_finite() && self.reward_scale > 0.0) {
+            return bad(format!("reward_scale = {} must be a positive number", self.reward_scale));
+        }
+        if !(self.clip.is_finite() && self.clip >= 0.0) {
+            return bad(format!("clip = {} must be >= 0", self.clip));
+        }
+        if !(0.0..=1.0).contains(&self.tau) {
+            return bad(format!("tau = {} is outside [0, 1]", self.tau));
+        }
+        if self.tau == 0.0 && self.target_sync == 0 {
+            return bad("target_sync = 0 with tau = 0: the target net would never be updated".into());
+        }
+        for (name, v) in [("epsilon_start", self.epsilon_start), ("epsilon_end", self.epsilon_end), ("epsilon_decay", self.epsilon_decay)] {
+            if !(0.0..=1.0).contains(&v) {
+                return bad(format!("{name} = {v} is outside [0, 1]"));
+            }
+        }
+        Ok(())
+    }
+
+    /// Epsilon at iteration `it`: linear from epsilon_start to epsilon_end over the first
+    /// epsilon_decay * iterations, then constant.
+    pub fn epsilon(&self, it: u64) -> f32 {
+        let span = (self.epsilon_decay as f64 * self.iterations as f64).max(1.0);
+        let f = (it as f64 / span).min(1.0) as f32;
+        self.epsilon_start + f * (self.epsilon_end - self.epsilon_start)
+    }
+
+    /// The network this config trains.
+    pub fn net_spec(&self) -> crate::nn::NetSpec {
+        let spec = match self.model {
+            Model::Gru => crate::nn::NetSpec::gru(crate::env::OBS_DIM, self.window, self.layers, self.hidden),
+            Model::Mlp => crate::nn::NetSpec::mlp(crate::env::OBS_DIM, self.window),
+        };
+        spec.with_dropout(self.dropout)
+    }
+
+    /// Read a TOML config; unknown keys and bad values are errors naming the file.
+    pub fn from_toml(path: &std::path::Path) -> Result<TrainConfig, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|e| ConfigError(format!("{}: {e}", path.display())))?;
+        toml::from_str(&text).map_err(|e| ConfigError(format!("{}: {}", path.display(), e.to_string().trim())))
+    }
+
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("config serialises")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    #[test]
+    fn defaults_validate_and_round_trip_through_toml() {
+        let c = TrainConfig::default();
+        c.validate().unwrap();
+        assert_eq!(c.window, 8);
+        assert_eq!(c.preset, Preset::Clearance);
+        let back: TrainConfig = toml::from_str(&c.to_toml()).unwrap();
+        assert_eq!(back, c);
+        assert_eq!(c.epsilon(0), 1.0);
+        assert!((c.epsilon(c.iterations) - 0.05).abs() < 1e-6);
+    }
+
+    #[test]
+    fn out_of_range_values_are_named() {
+        let check = |f: &dyn Fn(&mut TrainConfig), needle: &str| {
+            let mut c = TrainConfig::default();
+            f(&mut c);
+            let e = c.validate().unwrap_err().to_string();
+            assert!(e.contains(needle), "{e}");
+        };
+        check(&|c| c.lr = -1e-3, "lr = -0.001");
+        check(&|c| c.epsilon_start = 1.5, "epsilon_start = 1.5");
+        check(&|c| c.window = 0, "window = 0");
+        check(&|c| c.batch = 10_000_000, "larger than the replay ring");
+        check(&|c| c.envs = 0, "envs = 0");
+        check(&|c| c.dropout = 1.0, "dropout = 1");
+        check(&|c| c.replay_steps = 3, "replay_steps = 3");
+    }
+}

@@ -1,0 +1,172 @@
+//! Greedy evaluation: roll out the learned policy (epsilon = 0, the main net in eval mode) from
+//! a start to a goal with the env's own step function, and score it twice (DESIGN section 3):
+//! `length_ratio` = path length / A* optimum and `return_regret` = (V*(start) - G) /
+//! max(|V*(start)|, 1), with G the discounted return of the rollout and V* from value iteration.
+
+use super::replay::Ring;
+use super::AgentError;
+use crate::env::{Collision, EnvConfig, EnvCpu, MapBank, OBS_DIM};
+use crate::map::pairs::PairTable;
+use crate::map::{Grid, Move, Pos, Preset};
+use crate::nn::{cpu, NetSpec};
+use crate::plan::value_iteration::{self, Model};
+use crate::plan::AStar;
+use serde::Serialize;
+
+/// One step of a greedy rollout, as `gridnav eval --trace` writes it.
+#[derive(Clone, Debug, Serialize)]
+pub struct TraceStep {
+    pub x: u32,
+    pub y: u32,
+    /// The n x 11 observation window fed to the net.
+    pub window: Vec<Vec<f32>>,
+    pub q: Vec<f32>,
+    pub action: u32,
+    pub reward: f32,
+    pub gamma: f32,
+}
+
+/// The result of one greedy rollout, scored.
+#[derive(Clone, Debug, Serialize)]
+pub struct EvalResult {
+    pub success: bool,
+    pub collided: bool,
+    /// Cells visited from the start (the goal last on success).
+    pub path: Vec<Pos>,
+    pub steps: u32,
+    /// Path length (1 per straight move, sqrt 2 per diagonal).
+    pub length: f64,
+    /// A* shortest length.
+    pub optimal_length: f64,
+    /// length / optimal_length (only meaningful on success).
+    pub length_ratio: f64,
+    /// Discounted return sum_t (prod_{k<t} gamma_k) r_t of the rollout.
+    #[serde(rename = "return")]
+    pub ret: f64,
+    /// V*(start) of value iteration for the same reward.
+    pub optimal_return: f64,
+    /// (V* - G) / max(|V*|, 1).
+    pub return_regret: f64,
+    /// Whether the value-iteration optimum itself reaches the goal.
+    pub optimum_reaches_goal: bool,
+    #[serde(skip)]
+    pub trace: Vec<TraceStep>,
+}
+
+/// The reference numbers of one (map, start, goal, reward): A* length and V*(start).
+#[derive(Clone, Debug)]
+pub struct Reference {
+    pub optimal_length: f64,
+    pub optimal_return: f64,
+    pub optimum_reaches_goal: bool,
+    pub optimum_path: Vec<Pos>,
+    pub astar_path: Vec<Pos>,
+}
+
+impl Reference {
+    pub fn new(grid: &Grid, start: Pos, goal: Pos, preset: Preset, collision: Collision, step_limit: u32) -> Result<Self, AgentError> {
+        let astar = AStar::new().search(grid, start, goal, false);
+        let (Some(len), Some(path)) = (astar.length, astar.path) else {
+            return Err(AgentError::Invalid(format!("goal {goal} is unreachable from start {start}")));
+        };
+        let model = Model::new(grid, goal, preset.params(), collision == Collision::End);
+        let table = value_iteration::solve(&model);
+        let opt = table.rollout(&model, start, step_limit as usize);
+        Ok(Reference {
+            optimal_length: len,
+            optimal_return: table.value(start),
+            optimum_reaches_goal: opt.reached_goal,
+            optimum_path: opt.path,
+            astar_path: path,
+        })
+    }
+}
+
+/// Greedy rollout of `params` from `start` to `goal` on `grid` under `preset` with the env's
+/// step function (at most the step limit, 0 = 4 (W + H)); `trace` records every step.
+#[allow(clippy::too_many_arguments)]
+pub fn greedy_rollout(
+    spec: &NetSpec,
+    params: &[f32],
+    grid: &Grid,
+    start: Pos,
+    goal: Pos,
+    preset: Preset,
+    collision: Collision,
+    step_limit: u32,
+    reference: &Reference,
+    trace: bool,
+) -> Result<EvalResult, AgentError> {
+    let table = PairTable::fixed(grid, start, goal)?;
+    let mut cfg = EnvConfig::new(1, preset);
+    cfg.collision = collision;
+    cfg.step_limit = (step_limit > 0).then_some(step_limit);
+    cfg.capacity = spec.window.max(1);
+    let bank = MapBank::new(&[(grid, &table)], &cfg)?;
+    let limit = bank.maps[0].step_limit;
+    let mut env = EnvCpu::new(bank, &cfg)?;
+    env.set_epsilon(0.0);
+    let ring = Ring { envs: 1, rows: cfg.capacity, window: spec.window };
+    let mut window = vec![0.0; spec.window * OBS_DIM];
+    let mut r = EvalResult {
+        success: false,
+        collided: false,
+        path: vec![start],
+        steps: 0,
+        length: 0.0,
+        optimal_length: reference.optimal_length,
+        length_ratio: f64::NAN,
+        ret: 0.0,
+        optimal_return: reference.optimal_return,
+        return_regret: f64::NAN,
+        optimum_reaches_goal: reference.optimum_reaches_goal,
+        trace: Vec::new(),
+    };
+    let mut discount = 1.0f64;
+    for _ in 0..limit {
+        let s = env.state[0];
+        ring.act_window(&env.ring, s.iteration as u64, 0, s.step, &env.obs[..OBS_DIM], &mut window);
+        let q = cpu::forward(spec, params, &window, None);
+        env.q.copy_from_slice(&q);
+        env.act();
+        let action = env.actions[0];
+        let k = s.iteration as u64;
+        env.step();
+        let tr = env.ring[ring.slot(k, 0)];
+        if trace {
+            r.trace.push(TraceStep {
+                x: s.x,
+                y: s.y,
+                window: window.chunks(OBS_DIM).map(|c| c.to_vec()).collect(),
+                q: q.clone(),
+                action,
+                reward: tr.reward,
+                gamma: tr.gamma,
+            });
+        }
+        r.steps += 1;
+        r.ret += discount * tr.reward as f64;
+        discount *= tr.gamma as f64;
+        let hit = match grid.apply(Pos::new(s.x, s.y), action as usize, false) {
+            Move::Collision => true,
+            Move::To(next) => {
+                r.length += if action >= 4 { std::f64::consts::SQRT_2 } else { 1.0 };
+                r.path.push(next);
+                false
+            }
+        };
+        r.collided |= hit;
+        if tr.terminal != 0 {
+            r.success = !hit;
+            break;
+        }
+        if tr.truncated != 0 {
+            break;
+        }
+    }
+    if r.success {
+        r.length_ratio = r.length / r.optimal_length.max(1e-12);
+    }
+    r.return_regret = (r.optimal_return - r.ret) / r.optimal_return.abs().max(1.0);
+    Ok(r)
+}

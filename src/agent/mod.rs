@@ -1,0 +1,40 @@
+//! The DDQN trainer (DESIGN section 5): configuration ([`config`]), replay windows
+//! ([`replay`]), the device abstraction ([`backend`]), the training loop ([`train`]), greedy
+//! evaluation ([`eval`]) and checkpoints ([`checkpoint`]).
+
+pub mod backend;
+pub mod checkpoint;
+pub mod config;
+pub mod eval;
+pub mod replay;
+pub mod train;
+
+pub use backend::{Backend, CpuBackend, LearnerState, LogCounters};
+pub use config::{ConfigError, TrainConfig};
+pub use train::{train, MetricsRow, RunDir, Summary, TrainTask};
+
+/// Errors of training and evaluation; each says what went wrong and, where it applies, what
+/// was kept.
+#[derive(Debug, thiserror::Error)]
+pub enum AgentError {
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    #[error(transparent)]
+    Env(#[from] crate::env::EnvError),
+    #[error(transparent)]
+    Gpu(#[from] crate::gpu::GpuError),
+    #[error(transparent)]
+    Map(#[from] crate::map::MapError),
+    #[error(transparent)]
+    Checkpoint(#[from] checkpoint::CheckpointError),
+    #[error("{file}: {source}")]
+    Io {
+        file: String,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("training diverged at iteration {iteration}: {what}; the last good checkpoint is kept{kept}")]
+    Diverged { iteration: u64, what: String, kept: String },
+    #[error("{0}")]
+    Invalid(String),
+}

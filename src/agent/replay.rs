@@ -1,0 +1,182 @@
+//! Windows over the replay ring (DESIGN section 5), shared by acting and learning.
+//!
+//! The env step writes step k of environment e to slot (k mod rows) * N + e, rows = capacity / N
+//! ([`crate::env`]). A state is the window of the last n observations of one episode, zero
+//! before the episode began:
+//! - acting at iteration K: window[n-1] = the current observation, window[n-1-i] = o_t of slot
+//!   (K - i) for 1 <= i <= t (t = the env's step-in-episode), zero for i > t;
+//! - learning from slot k with step-in-episode t: s[n-1-i] = o_t of slot (k - i) for i <= t;
+//!   s'[n-1] = the true o_{t+1} of slot k and s'[n-1-i] = o_t of slot (k - i + 1) for
+//!   1 <= i <= t + 1.
+//! A step k can be drawn once k - (n - 1) is still in the ring: K - rows + n - 1 <= k <= K - 1
+//! after K steps. The GPU gather kernel implements the same functions.
+
+use crate::env::{Transition, OBS_DIM};
+use crate::nn::Batch;
+use rand::RngExt;
+
+/// Geometry of a replay ring: N environments, `rows` steps per environment.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Ring {
+    pub envs: usize,
+    pub rows: usize,
+    /// Window length n.
+    pub window: usize,
+}
+
+impl Ring {
+    /// Slot of step `k` of env `e`.
+    pub fn slot(&self, k: u64, e: usize) -> usize {
+        (k % self.rows as u64) as usize * self.envs + e
+    }
+
+    /// The steps that may be drawn after `steps` iterations: `Some((lo, hi))` inclusive.
+    pub fn valid_steps(&self, steps: u64) -> Option<(u64, u64)> {
+        if steps == 0 {
+            return None;
+        }
+        let lo = (steps + self.window as u64 - 1).saturating_sub(self.rows as u64);
+        (lo < steps).then_some((lo, steps - 1))
+    }
+
+    /// Number of transitions that may be drawn after `steps` iterations.
+    pub fn valid_count(&self, steps: u64) -> u64 {
+        self.valid_steps(steps).map_or(0, |(lo, hi)| (hi - lo + 1) * self.envs as u64)
+    }
+
+    /// `b` uniformly drawn (step, env) pairs, as ring slots. Panics if nothing is valid (the
+    /// trainer starts learning only after `learning_starts` >= n steps).
+    pub fn draw(&self, rng: &mut impl rand::Rng, steps: u64, b: usize) -> Vec<u32> {
+        let (lo, hi) = self.valid_steps(steps).expect("no valid replay step yet");
+        (0..b)
+            .map(|_| {
+                let k = rng.random_range(lo..=hi);
+                let e = rng.random_range(0..self.envs);
+                self.slot(k, e) as u32
+            })
+            .collect()
+    }
+
+    /// The acting window `[n, D]` of env `e` at iteration `k_now` with step-in-episode `t` and
+    /// current observation `obs`.
+    pub fn act_window(&self, ring: &[Transition], k_now: u64, e: usize, t: u32, obs: &[f32], out: &mut [f32]) {
+        let n = self.window;
+        out.fill(0.0);
+        out[(n - 1) * OBS_DIM..].copy_from_slice(obs);
+        for i in 1..n.min(t as usize + 1) {
+            let tr = &ring[self.slot(k_now - i as u64, e)];
+            out[(n - 1 - i) * OBS_DIM..(n - i) * OBS_DIM].copy_from_slice(&tr.obs);
+        }
+    }
+
+    /// Windows s and s' `[n, D]` of ring slot `slot` (the step it holds and its env follow from
+    /// the slot; earlier steps of the same env are `envs` slots apart, wrapping).
+    pub fn sample_windows(&self, ring: &[Transition], slot: usize, s: &mut [f32], s2: &mut [f32]) {
+        let n = self.window;
+        let cap = self.rows * self.envs;
+        let back = |i: usize| (slot + cap - (i % self.rows) * self.envs) % cap;
+        let t = ring[slot].step as usize;
+        s.fill(0.0);
+        s2.fill(0.0);
+        for i in 0..n.min(t + 1) {
+            s[(n - 1 - i) * OBS_DIM..(n - i) * OBS_DIM].copy_from_slice(&ring[back(i)].obs);
+        }
+        s2[(n - 1) * OBS_DIM..].copy_from_slice(&ring[slot].next_obs);
+        for i in 1..n.min(t + 2) {
+            s2[(n - 1 - i) * OBS_DIM..(n - i) * OBS_DIM].copy_from_slice(&ring[back(i - 1)].obs);
+        }
+    }
+
+    /// The learning batch of `slots`, rewards multiplied by `reward_scale`.
+    pub fn gather(&self, ring: &[Transition], slots: &[u32], reward_scale: f32) -> Batch {
+        let wl = self.window * OBS_DIM;
+        let b = slots.len();
+        let mut batch = Batch {
+            s: vec![0.0; b * wl],
+            a: Vec::with_capacity(b),
+            r: Vec::with_capacity(b),
+            gamma: Vec::with_capacity(b),
+            done: Vec::with_capacity(b),
+            s2: vec![0.0; b * wl],
+        };
+        for (i, &slot) in slots.iter().enumerate() {
+            let tr = &ring[slot as usize];
+            self.sample_windows(ring, slot as usize, &mut batch.s[i * wl..(i + 1) * wl], &mut batch.s2[i * wl..(i + 1) * wl]);
+            batch.a.push(tr.action);
+            batch.r.push(tr.reward * reward_scale);
+            batch.gamma.push(tr.gamma);
+            batch.done.push(tr.terminal as f32);
+        }
+        batch
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A ring of 2 envs x 5 rows where o_t of step k, env e is filled with 10 k + e, next_obs
+    /// with 10 k + e + 0.5; env 0's episode began at step 3, env 1's at step 0.
+    fn ring_after(steps: u64) -> (Ring, Vec<Transition>) {
+        let r = Ring { envs: 2, rows: 5, window: 3 };
+        let mut ring = vec![Transition::default(); 10];
+        for k in 0..steps {
+            for e in 0..2 {
+                let v = (10 * k + e as u64) as f32;
+                let start = if e == 0 { 3 } else { 0 };
+                ring[r.slot(k, e)] = Transition {
+                    obs: [v; OBS_DIM],
+                    next_obs: [v + 0.5; OBS_DIM],
+                    step: k.saturating_sub(start) as u32,
+                    ..Default::default()
+                };
+            }
+        }
+        (r, ring)
+    }
+
+    fn firsts(w: &[f32]) -> Vec<f32> {
+        w.chunks(OBS_DIM).map(|c| c[0]).collect()
+    }
+
+    #[test]
+    fn windows_follow_the_episode_and_the_ring() {
+        let (r, ring) = ring_after(7);
+        // steps 2..=6 are in the ring; drawable: k >= 7 + 3 - 1 - 5 = 4
+        assert_eq!(r.valid_steps(7), Some((4, 6)));
+        let (mut s, mut s2) = (vec![0.0; 3 * OBS_DIM], vec![0.0; 3 * OBS_DIM]);
+        // env 1, step 6 (t = 6): s = o4 o5 o6, s' = o5 o6 o6'
+        r.sample_windows(&ring, r.slot(6, 1), &mut s, &mut s2);
+        assert_eq!(firsts(&s), vec![41.0, 51.0, 61.0]);
+        assert_eq!(firsts(&s2), vec![51.0, 61.0, 61.5]);
+        // env 0, step 4 (t = 1, the episode began at step 3): s = 0 o3 o4, s' = o3 o4 o4'
+        r.sample_windows(&ring, r.slot(4, 0), &mut s, &mut s2);
+        assert_eq!(firsts(&s), vec![0.0, 30.0, 40.0]);
+        assert_eq!(firsts(&s2), vec![30.0, 40.0, 40.5]);
+        // env 0, step 3 (t = 0): s = 0 0 o3, s' = 0 o3 o3'
+        r.sample_windows(&ring, r.slot(3, 0), &mut s, &mut s2);
+        assert_eq!(firsts(&s), vec![0.0, 0.0, 30.0]);
+        assert_eq!(firsts(&s2), vec![0.0, 30.0, 30.5]);
+        // acting at K = 7 for env 0 (t = 4): o5 o6 then the current observation
+        let mut w = vec![0.0; 3 * OBS_DIM];
+        r.act_window(&ring, 7, 0, 4, &[99.0; OBS_DIM], &mut w);
+        assert_eq!(firsts(&w), vec![50.0, 60.0, 99.0]);
+        r.act_window(&ring, 7, 0, 0, &[99.0; OBS_DIM], &mut w);
+        assert_eq!(firsts(&w), vec![0.0, 0.0, 99.0]);
+    }
+
+    #[test]
+    fn draws_stay_in_the_valid_steps() {
+        let r = Ring { envs: 4, rows: 10, window: 8 };
+        assert_eq!(r.valid_steps(0), None);
+        assert_eq!(r.valid_steps(3), Some((0, 2)));
+        assert_eq!(r.valid_steps(100), Some((97, 99)));
+        assert_eq!(r.valid_count(100), 12);
+        let mut rng = rand::rngs::StdRng::seed_from_u64(1);
+        for slot in r.draw(&mut rng, 100, 1000) {
+            let row = slot as usize / 4;
+            assert!([7, 8, 9].contains(&row), "row {row}");
+        }
+    }
+    use rand::SeedableRng;
+}

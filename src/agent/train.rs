@@ -1,0 +1,360 @@
+//! The training loop (DESIGN section 5), top to bottom in one function: act, step, store,
+//! sample, learn, sync, log. It runs over a [`Backend`], so the GPU path (everything resident,
+//! small counters read back at log intervals) and the native CPU path are the same loop.
+
+use super::backend::{Backend, LearnerState};
+use super::checkpoint::{self, Tensor};
+use super::config::TrainConfig;
+use super::eval::{greedy_rollout, EvalResult, Reference};
+use super::replay::Ring;
+use super::AgentError;
+use crate::map::pairs::PairTable;
+use crate::map::{Grid, Pos};
+use rand::SeedableRng;
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// What to train on: one or more maps with their start/goal tables, and the query the greedy
+/// evaluation scores (map index, start, goal).
+pub struct TrainTask {
+    pub maps: Vec<(String, Grid, PairTable)>,
+    pub eval_map: usize,
+    pub eval_start: Pos,
+    pub eval_goal: Pos,
+}
+
+/// One row of metrics.csv (one per log interval).
+#[derive(Clone, Debug, Serialize)]
+pub struct MetricsRow {
+    pub iteration: u64,
+    pub env_steps: u64,
+    pub updates: u64,
+    pub wall_s: f64,
+    pub env_steps_per_s: f64,
+    pub epsilon: f32,
+    /// Training episodes finished in this interval and in total.
+    pub episodes: u32,
+    pub episodes_total: u64,
+    pub success_rate: f64,
+    pub mean_length: f64,
+    pub mean_return: f64,
+    pub mean_optimality_ratio: f64,
+    pub loss: f64,
+    pub mean_q: f64,
+    /// The greedy policy's rollout on the evaluation query at this log.
+    pub greedy_success: bool,
+    pub greedy_length: f64,
+    pub greedy_return: f64,
+    pub greedy_return_regret: f64,
+}
+
+/// summary.json: the result of a run.
+#[derive(Clone, Debug, Serialize)]
+pub struct Summary {
+    /// Greedy evaluation at the end (one deterministic rollout: 0 or 1).
+    pub success_rate: f64,
+    pub mean_length: f64,
+    pub optimal_length: f64,
+    pub length_ratio: f64,
+    #[serde(rename = "return")]
+    pub ret: f64,
+    pub optimal_return: f64,
+    pub return_regret: f64,
+    /// Whether the value-iteration optimum of this reward reaches the goal.
+    pub optimum_reaches_goal: bool,
+    pub wall_s: f64,
+    pub env_steps: u64,
+    pub updates: u64,
+    pub iterations: u64,
+    pub episodes: u64,
+    /// First log at which the greedy path was reward-optimal (regret <= 0.01), if any.
+    pub time_to_optimal_s: Option<f64>,
+    pub episodes_to_optimal: Option<u64>,
+    pub env_steps_to_optimal: Option<u64>,
+    pub stopped_early: bool,
+    pub device: String,
+    pub adapter: String,
+    pub model: String,
+    pub preset: String,
+    pub map: String,
+    pub start: [u32; 2],
+    pub goal: [u32; 2],
+    pub seed: u64,
+    #[serde(skip)]
+    pub greedy: Option<EvalResult>,
+    #[serde(skip)]
+    pub history: Vec<MetricsRow>,
+}
+
+/// The run folder: config.toml, metrics.csv, summary.json, checkpoint.safetensors,
+/// resume.safetensors, path.png, curves.png.
+pub struct RunDir {
+    pub dir: PathBuf,
+}
+
+/// Where a resumed run picks up.
+pub struct ResumePoint {
+    pub learner: LearnerState,
+    pub iteration: u64,
+    pub updates: u64,
+    pub episodes: u64,
+    pub wall_s: f64,
+}
+
+/// Regret at or below which a greedy path counts as reward-optimal.
+pub const OPTIMAL_REGRET: f64 = 0.01;
+
+impl RunDir {
+    pub fn create(dir: &Path) -> Result<RunDir, AgentError> {
+        std::fs::create_dir_all(dir).map_err(|e| io_err(dir, e))?;
+        Ok(RunDir { dir: dir.to_path_buf() })
+    }
+    pub fn path(&self, name: &str) -> PathBuf {
+        self.dir.join(name)
+    }
+
+    /// Write checkpoint.safetensors (main net, PyTorch keys) and resume.safetensors (+ target,
+    /// Adam moments, counters), each atomically.
+    pub fn write_checkpoint(&self, spec: &crate::nn::NetSpec, s: &LearnerState, meta: BTreeMap<String, String>) -> Result<(), AgentError> {
+        let mut m = meta.clone();
+        m.insert("format".into(), "pt".into());
+        checkpoint::write(&self.path("checkpoint.safetensors"), &checkpoint::named(spec, &s.main, ""), &m)?;
+        let mut all = checkpoint::named(spec, &s.main, "");
+        all.extend(checkpoint::named(spec, &s.target, "target."));
+        all.extend(checkpoint::named(spec, &s.adam_m, "adam_m."));
+        all.extend(checkpoint::named(spec, &s.adam_v, "adam_v."));
+        all.push(Tensor { name: "opt_steps".into(), shape: vec![1], data: vec![s.opt_steps as f32] });
+        m.insert("opt_steps".into(), s.opt_steps.to_string());
+        checkpoint::write(&self.path("resume.safetensors"), &all, &m)?;
+        Ok(())
+    }
+
+    /// Read resume.safetensors back.
+    pub fn read_resume(&self, spec: &crate::nn::NetSpec) -> Result<ResumePoint, AgentError> {
+        let p = self.path("resume.safetensors");
+        let (tensors, meta) = checkpoint::read(&p)?;
+        let file = p.display().to_string();
+        let num = |k: &str| -> Result<f64, AgentError> {
+            meta.get(k)
+                .and_then(|v| v.parse().ok())
+                .ok_or_else(|| AgentError::Invalid(format!("{file}: metadata `{k}` is missing")))
+        };
+        Ok(ResumePoint {
+            learner: LearnerState {
+                main: checkpoint::flat(spec, &tensors, "", &file)?,
+                target: checkpoint::flat(spec, &tensors, "target.", &file)?,
+                adam_m: checkpoint::flat(spec, &tensors, "adam_m.", &file)?,
+                adam_v: checkpoint::flat(spec, &tensors, "adam_v.", &file)?,
+                opt_steps: num("opt_steps")? as u32,
+            },
+            iteration: num("iteration")? as u64,
+            updates: num("updates")? as u64,
+            episodes: num("episodes")? as u64,
+            wall_s: num("wall_s")?,
+        })
+    }
+}
+
+fn io_err(p: &Path, e: std::io::Error) -> AgentError {
+    AgentError::Io { file: p.display().to_string(), source: e }
+}
+
+fn csv_header() -> String {
+    "iteration,env_steps,updates,wall_s,env_steps_per_s,epsilon,episodes,episodes_total,success_rate,mean_length,mean_return,mean_optimality_ratio,loss,mean_q,greedy_success,greedy_length,greedy_return,greedy_return_regret\n".into()
+}
+
+fn csv_row(r: &MetricsRow) -> String {
+    format!(
+        "{},{},{},{:.3},{:.0},{:.4},{},{},{:.4},{:.3},{:.4},{:.5},{:.6},{:.4},{},{:.4},{:.4},{:.5}\n",
+        r.iteration, r.env_steps, r.updates, r.wall_s, r.env_steps_per_s, r.epsilon, r.episodes, r.episodes_total, r.success_rate,
+        r.mean_length, r.mean_return, r.mean_optimality_ratio, r.loss, r.mean_q, r.greedy_success as u8, r.greedy_length,
+        r.greedy_return, r.greedy_return_regret
+    )
+}
+
+/// Train `backend` under `cfg` on `task`. Writes the run folder when `run` is given (metrics and
+/// a checkpoint at every log interval, the summary at the end) and calls `progress` with each
+/// metrics row. NaN or Inf in the loss or the parameters stops training with
+/// [`AgentError::Diverged`]; the checkpoint of the last healthy log stays on disk.
+pub fn train(
+    cfg: &TrainConfig,
+    task: &TrainTask,
+    backend: &mut dyn Backend,
+    run: Option<&RunDir>,
+    resume: Option<ResumePoint>,
+    progress: &mut dyn FnMut(&MetricsRow),
+) -> Result<Summary, AgentError> {
+    cfg.validate()?;
+    let spec = cfg.net_spec();
+    let (map_name, grid, _) = &task.maps[task.eval_map];
+    let reference = Reference::new(grid, task.eval_start, task.eval_goal, cfg.preset, cfg.collision, effective_limit(cfg, grid))?;
+    let ring = Ring { envs: cfg.envs, rows: cfg.replay_steps, window: cfg.window };
+    let (device, adapter) = backend.device();
+
+    let (mut first_it, mut updates, mut episodes_total, mut wall_before) = (0u64, 0u64, 0u64, 0.0f64);
+    if let Some(r) = resume {
+        backend.load_learner_state(&r.learner)?;
+        (first_it, updates, episodes_total, wall_before) = (r.iteration, r.updates, r.episodes, r.wall_s);
+    }
+    let mut metrics = match run {
+        Some(rd) => {
+            let p = rd.path("metrics.csv");
+            let fresh = first_it == 0 || !p.exists();
+            let mut f = std::fs::OpenOptions::new().create(true).append(true).open(&p).map_err(|e| io_err(&p, e))?;
+            if fresh {
+                f.set_len(0).map_err(|e| io_err(&p, e))?;
+                f.write_all(csv_header().as_bytes()).map_err(|e| io_err(&p, e))?;
+            }
+            Some((p, f))
+        }
+        None => None,
+    };
+    // host-side replay draws: seeded from the run seed and the first iteration
+    let mut rng = rand::rngs::StdRng::seed_from_u64(cfg.seed ^ first_it.wrapping_mul(0x9E37_79B9_7F4A_7C15));
+    let t0 = Instant::now();
+    let mut steps_this_run = 0u64; // ring steps since this (re)start: what the ring holds
+    let mut history = Vec::new();
+    let (mut optimal_streak, mut first_optimal, mut stopped_early) = (0u32, None, false);
+    let mut last = None;
+    let mut it = first_it;
+    while it < cfg.iterations {
+        // 1. act (main net, eval mode, epsilon-greedy)  2. step + store into the replay ring
+        backend.act(cfg.epsilon(it))?;
+        backend.step()?;
+        steps_this_run += 1;
+        it += 1;
+
+        // 3. learn: the host draws B valid ring slots, the device gathers and updates
+        if steps_this_run >= cfg.learning_starts && it % cfg.train_every == 0 {
+            for _ in 0..cfg.updates {
+                let slots = ring.draw(&mut rng, steps_this_run, cfg.batch);
+                backend.learn(&slots)?;
+                updates += 1;
+                // 4. target sync (hard every K updates, or Polyak after every update)
+                if cfg.tau > 0.0 {
+                    backend.sync_target(Some(cfg.tau))?;
+                } else if updates % cfg.target_sync == 0 {
+                    backend.sync_target(None)?;
+                }
+            }
+        }
+
+        // 5. log: the only readbacks; greedy evaluation, metrics row, checkpoint
+        if it % cfg.log_every == 0 || it == cfg.iterations {
+            let counters = backend.read_log()?;
+            let learner = backend.learner_state()?;
+            if let Some(what) = unhealthy(counters.loss, counters.updates, &learner.main) {
+                let kept = run.map_or(String::new(), |r| format!(" in {}", r.dir.display()));
+                return Err(AgentError::Diverged { iteration: it, what, kept });
+            }
+            let greedy = greedy_rollout(&spec, &learner.main, grid, task.eval_start, task.eval_goal, cfg.preset, cfg.collision, cfg.step_limit, &reference, false)?;
+            episodes_total += counters.episodes.episodes as u64;
+            let wall_s = wall_before + t0.elapsed().as_secs_f64();
+            let row = MetricsRow {
+                iteration: it,
+                env_steps: it * cfg.envs as u64,
+                updates,
+                wall_s,
+                env_steps_per_s: (steps_this_run * cfg.envs as u64) as f64 / t0.elapsed().as_secs_f64().max(1e-9),
+                epsilon: cfg.epsilon(it),
+                episodes: counters.episodes.episodes,
+                episodes_total,
+                success_rate: counters.episodes.success_rate,
+                mean_length: counters.episodes.mean_length,
+                mean_return: counters.episodes.mean_return,
+                mean_optimality_ratio: counters.episodes.mean_optimality_ratio,
+                loss: counters.loss,
+                mean_q: counters.mean_q,
+                greedy_success: greedy.success,
+                greedy_length: if greedy.success { greedy.length } else { f64::NAN },
+                greedy_return: greedy.ret,
+                greedy_return_regret: greedy.return_regret,
+            };
+            if greedy.return_regret <= OPTIMAL_REGRET {
+                optimal_streak += 1;
+                first_optimal.get_or_insert((wall_s, episodes_total, it * cfg.envs as u64));
+            } else {
+                optimal_streak = 0;
+            }
+            if let (Some(rd), Some((p, f))) = (run, metrics.as_mut()) {
+                f.write_all(csv_row(&row).as_bytes()).map_err(|e| io_err(p, e))?;
+                let meta = BTreeMap::from([
+                    ("iteration".to_string(), it.to_string()),
+                    ("updates".to_string(), updates.to_string()),
+                    ("episodes".to_string(), episodes_total.to_string()),
+                    ("wall_s".to_string(), wall_s.to_string()),
+                    ("model".to_string(), format!("{:?}", cfg.model).to_lowercase()),
+                    ("preset".to_string(), cfg.preset.name().to_string()),
+                ]);
+                rd.write_checkpoint(&spec, &learner, meta)?;
+            }
+            progress(&row);
+            history.push(row);
+            last = Some((greedy, learner));
+            if cfg.stop_after_optimal > 0 && optimal_streak >= cfg.stop_after_optimal {
+                stopped_early = it < cfg.iterations;
+                break;
+            }
+        }
+    }
+    let (greedy, _) = last.ok_or_else(|| AgentError::Invalid("no log interval was reached".into()))?;
+    let wall_s = wall_before + t0.elapsed().as_secs_f64();
+    let summary = Summary {
+        success_rate: greedy.success as u8 as f64,
+        mean_length: if greedy.success { greedy.length } else { f64::NAN },
+        optimal_length: reference.optimal_length,
+        length_ratio: greedy.length_ratio,
+        ret: greedy.ret,
+        optimal_return: reference.optimal_return,
+        return_regret: greedy.return_regret,
+        optimum_reaches_goal: reference.optimum_reaches_goal,
+        wall_s,
+        env_steps: it * cfg.envs as u64,
+        updates,
+        iterations: it,
+        episodes: episodes_total,
+        time_to_optimal_s: first_optimal.map(|f| f.0),
+        episodes_to_optimal: first_optimal.map(|f| f.1),
+        env_steps_to_optimal: first_optimal.map(|f| f.2),
+        stopped_early,
+        device,
+        adapter,
+        model: format!("{:?}", cfg.model).to_lowercase(),
+        preset: cfg.preset.name().to_string(),
+        map: map_name.clone(),
+        start: [task.eval_start.x, task.eval_start.y],
+        goal: [task.eval_goal.x, task.eval_goal.y],
+        seed: cfg.seed,
+        greedy: Some(greedy),
+        history,
+    };
+    if let Some(rd) = run {
+        let p = rd.path("summary.json");
+        let text = serde_json::to_string_pretty(&summary).unwrap();
+        crate::map::movingai::write_atomic(&p, text.as_bytes())?;
+    }
+    Ok(summary)
+}
+
+/// The step limit the env uses on this map.
+pub fn effective_limit(cfg: &TrainConfig, grid: &Grid) -> u32 {
+    if cfg.step_limit > 0 {
+        cfg.step_limit
+    } else {
+        4 * (grid.width() + grid.height()) as u32
+    }
+}
+
+/// Why a learner is unhealthy: NaN/Inf in the loss or in the parameters.
+fn unhealthy(loss: f64, updates: u64, params: &[f32]) -> Option<String> {
+    if updates > 0 && !loss.is_finite() {
+        return Some(format!("the loss is {loss}"));
+    }
+    if let Some(i) = params.iter().position(|v| !v.is_finite()) {
+        return Some(format!("parameter {i} is {}", params[i]));
+    }
+    None
+}

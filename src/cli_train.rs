@@ -1,0 +1,415 @@
+//! `gridnav train` and `gridnav eval`: argument handling, the run folder, progress and the
+//! summary. The loop itself is [`gridnav::agent::train`].
+
+use anyhow::{anyhow, bail, Context, Result};
+use clap::{parser::ValueSource, ArgMatches, Args};
+use gridnav::agent::eval::{greedy_rollout, Reference};
+use gridnav::agent::train::{effective_limit, RunDir};
+use gridnav::agent::{self, Backend, CpuBackend, TrainConfig, TrainTask};
+use gridnav::env::{EnvConfig, EnvCpu, MapBank};
+use gridnav::gpu::{self, DeviceKind};
+use gridnav::map::pairs::PairTable;
+use gridnav::map::{self, Grid, Pos};
+use gridnav::render::{self, Style, StyledPath};
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+
+/// The default task: the shipped 20x20 map at 20% coverage and its scenario, embedded so that
+/// `gridnav train` works from any folder.
+const DEFAULT_MAP: &str = include_str!("../maps/paper-20x20-20.map");
+const DEFAULT_SCEN: &str = include_str!("../maps/paper-20x20-20.map.scen");
+const DEFAULT_MAP_NAME: &str = "maps/paper-20x20-20.map";
+
+#[derive(Args)]
+pub struct TrainArgs {
+    /// A TOML file with any of the config fields below (flags given here override it).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Map to train on (default: the shipped maps/paper-20x20-20.map with its scenario).
+    #[arg(long, conflicts_with = "maps")]
+    pub map: Option<PathBuf>,
+    /// Scenario with the start and goal (with --map; without it, random reachable pairs).
+    #[arg(long, requires = "map")]
+    pub scen: Option<PathBuf>,
+    /// Scenario row (0-based).
+    #[arg(long, default_value_t = 0)]
+    pub row: usize,
+    /// Train on several maps at once: a glob such as 'maps/paper-20x20-*.map' (`*` and `?` in
+    /// the file name); each map's `<map>.scen` gives its pairs when present.
+    #[arg(long)]
+    pub maps: Option<String>,
+    /// Device: auto (a hardware GPU if there is one, else cpu), gpu, software or cpu.
+    #[arg(long, value_enum, env = "GRIDNAV_DEVICE", default_value = "auto")]
+    pub device: DeviceKind,
+    /// Run folder (default: runs/<preset>-<model>-seed<seed>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Continue the run in this folder (its config.toml, resume.safetensors and metrics.csv).
+    #[arg(long, conflicts_with = "out")]
+    pub resume: Option<PathBuf>,
+    /// Print the summary as one JSON object.
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub cfg: TrainConfig,
+}
+
+#[derive(Args)]
+pub struct EvalArgs {
+    /// A run folder (its config.toml and checkpoint.safetensors).
+    #[arg(long, conflicts_with = "checkpoint")]
+    pub run: Option<PathBuf>,
+    /// A checkpoint file (the network shape is read from config.toml beside it, else the
+    /// paper's defaults with --model).
+    #[arg(long)]
+    pub checkpoint: Option<PathBuf>,
+    /// Map to evaluate on.
+    #[arg(long)]
+    pub map: PathBuf,
+    /// Scenario with the queries (default: its every row is evaluated unless --row).
+    #[arg(long)]
+    pub scen: Option<PathBuf>,
+    /// Scenario row (0-based).
+    #[arg(long, requires = "scen")]
+    pub row: Option<usize>,
+    /// Random reachable queries when no scenario is given.
+    #[arg(long, default_value_t = 1)]
+    pub episodes: usize,
+    /// Draw the map with the learned and A* paths (first query).
+    #[arg(long)]
+    pub png: Option<PathBuf>,
+    /// Write one JSON object per step of the first query: x, y, window, q, action.
+    #[arg(long)]
+    pub trace: Option<PathBuf>,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// A bad-input error (exit code 2).
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct BadInput(pub String);
+
+fn bad(msg: impl Into<String>) -> anyhow::Error {
+    anyhow!(BadInput(msg.into()))
+}
+
+/// The config: defaults < --config file (or the resumed run's config.toml) < flags given.
+fn resolve_config(args: &TrainArgs, matches: &ArgMatches) -> Result<TrainConfig> {
+    let file = match (&args.resume, &args.config) {
+        (Some(dir), _) => Some(dir.join("config.toml")),
+        (None, Some(f)) => Some(f.clone()),
+        _ => None,
+    };
+    let Some(file) = file else { return Ok(args.cfg.clone()) };
+    let base = TrainConfig::from_toml(&file).map_err(|e| bad(e.to_string()))?;
+    let mut table = toml::Value::try_from(&base)?;
+    let flags = toml::Value::try_from(&args.cfg)?;
+    let cmd = TrainConfig::augment_args(clap::Command::new("x"));
+    for arg in cmd.get_arguments() {
+        let id = arg.get_id().as_str();
+        if matches!(matches.value_source(id), Some(ValueSource::CommandLine) | Some(ValueSource::EnvVariable)) {
+            if let (Some(t), Some(v)) = (table.as_table_mut(), flags.get(id)) {
+                t.insert(id.to_string(), v.clone());
+            }
+        }
+    }
+    Ok(table.try_into()?)
+}
+
+/// Match a file name against a pattern with `*` and `?`.
+fn wildcard(pat: &[u8], name: &[u8]) -> bool {
+    match (pat.first(), name.first()) {
+        (None, None) => true,
+        (Some(b'*'), _) => wildcard(&pat[1..], name) || (!name.is_empty() && wildcard(pat, &name[1..])),
+        (Some(b'?'), Some(_)) => wildcard(&pat[1..], &name[1..]),
+        (Some(p), Some(n)) if p == n => wildcard(&pat[1..], &name[1..]),
+        _ => false,
+    }
+}
+
+fn glob(pattern: &str) -> Result<Vec<PathBuf>> {
+    let p = Path::new(pattern);
+    let dir = p.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let name = p.file_name().and_then(|n| n.to_str()).ok_or_else(|| bad(format!("--maps `{pattern}` has no file pattern")))?;
+    if dir.to_string_lossy().contains(['*', '?']) {
+        bail!(bad(format!("--maps `{pattern}`: wildcards are supported in the file name only")));
+    }
+    let mut out: Vec<PathBuf> = std::fs::read_dir(dir)
+        .with_context(|| format!("--maps `{pattern}`: reading {}", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|f| f.file_name().and_then(|n| n.to_str()).is_some_and(|n| wildcard(name.as_bytes(), n.as_bytes())))
+        .collect();
+    out.sort();
+    if out.is_empty() {
+        bail!(bad(format!("--maps `{pattern}` matches no file")));
+    }
+    Ok(out)
+}
+
+/// The pair table of a map from its scenario rows (all rows, or one), checked.
+fn pairs_from_scen(grid: &Grid, scen: &Path, row: Option<usize>) -> Result<PairTable> {
+    let rows = map::read_scen(scen)?;
+    let pick: Vec<_> = match row {
+        Some(k) => vec![rows.get(k).cloned().ok_or_else(|| bad(format!("{}: --row {k} is out of range (the file has {} rows)", scen.display(), rows.len())))?],
+        None => rows,
+    };
+    let mut pairs = Vec::new();
+    for r in pick {
+        if r.start == r.goal {
+            continue;
+        }
+        let t = PairTable::fixed(grid, r.start, r.goal).map_err(|e| bad(format!("{}: {e}", scen.display())))?;
+        pairs.extend(t.pairs);
+    }
+    if pairs.is_empty() {
+        bail!(bad(format!("{}: no usable start/goal row (all have start = goal)", scen.display())));
+    }
+    Ok(PairTable { pairs })
+}
+
+fn build_task(args: &TrainArgs, cfg: &TrainConfig) -> Result<TrainTask> {
+    let mut maps = Vec::new();
+    if let Some(pattern) = &args.maps {
+        for path in glob(pattern)? {
+            let grid = map::read_map(&path)?;
+            let scen = PathBuf::from(format!("{}.scen", path.display()));
+            let table = if scen.exists() { pairs_from_scen(&grid, &scen, None)? } else { PairTable::random(&grid, 256, 2, cfg.seed)? };
+            maps.push((path.display().to_string(), grid, table));
+        }
+    } else if let Some(path) = &args.map {
+        let grid = map::read_map(path)?;
+        let table = match &args.scen {
+            Some(s) => pairs_from_scen(&grid, s, Some(args.row))?,
+            None => PairTable::random(&grid, 256, ((grid.width().min(grid.height())) / 2) as u32, cfg.seed)?,
+        };
+        maps.push((path.display().to_string(), grid, table));
+    } else {
+        let grid = map::movingai::parse_map(DEFAULT_MAP_NAME, DEFAULT_MAP.as_bytes())?;
+        let rows = map::movingai::parse_scen("maps/paper-20x20-20.map.scen", DEFAULT_SCEN.as_bytes())?;
+        let table = PairTable::fixed(&grid, rows[0].start, rows[0].goal)?;
+        maps.push((DEFAULT_MAP_NAME.to_string(), grid, table));
+    }
+    let first = maps[0].2.pairs[0];
+    // exploring starts: with one fixed goal per map, train from every cell that reaches it
+    if cfg.exploring_starts {
+        for (_, grid, table) in maps.iter_mut() {
+            let goals: std::collections::BTreeSet<Pos> = table.pairs.iter().map(|p| p.goal).collect();
+            if goals.len() == 1 {
+                *table = PairTable::all_starts(grid, *goals.iter().next().unwrap())?;
+            }
+        }
+    }
+    Ok(TrainTask { maps, eval_map: 0, eval_start: first.start, eval_goal: first.goal })
+}
+
+/// Build the backend the device asks for.
+pub fn make_backend(device: DeviceKind, cfg: &TrainConfig, task: &TrainTask) -> Result<Box<dyn Backend>> {
+    let mut env_cfg = EnvConfig::new(cfg.envs, cfg.preset);
+    env_cfg.capacity = cfg.replay_steps * cfg.envs;
+    env_cfg.seed = (cfg.seed as u32) ^ 0x9e37_79b9;
+    env_cfg.collision = cfg.collision;
+    env_cfg.step_limit = (cfg.step_limit > 0).then_some(cfg.step_limit);
+    let refs: Vec<(&Grid, &PairTable)> = task.maps.iter().map(|(_, g, t)| (g, t)).collect();
+    let bank = MapBank::new(&refs, &env_cfg)?;
+    let spec = cfg.net_spec();
+    let update = gridnav::nn::UpdateConfig {
+        loss: cfg.loss,
+        optim: gridnav::nn::OptimConfig { kind: cfg.optimizer, lr: cfg.lr, clip: cfg.clip, ..Default::default() },
+        dropout_seed: cfg.seed as u32 ^ 0x5eed,
+    };
+    match gpu::resolve(device)? {
+        gpu::Selected::Cpu => {
+            let env = EnvCpu::new(bank, &env_cfg)?;
+            let learner = gridnav::nn::CpuUpdater::new(&spec, update, cfg.seed);
+            Ok(Box::new(CpuBackend::new(env, learner, cfg.reward_scale)))
+        }
+        gpu::Selected::Wgpu(ctx) => bail!("training on {} is not wired yet (GPU backend pending); use --device cpu", ctx.describe()),
+    }
+}
+
+/// A one-line progress display: redrawn in place on a terminal, plain lines otherwise.
+struct Progress {
+    total: u64,
+    tty: bool,
+}
+
+impl Progress {
+    fn show(&self, r: &agent::MetricsRow) {
+        let frac = r.iteration as f64 / self.total.max(1) as f64;
+        let bar: String = (0..24).map(|i| if (i as f64) < frac * 24.0 { '#' } else { '.' }).collect();
+        let line = format!(
+            "[{bar}] it {}/{} | {:.0} env-steps/s | eps {:.2} | loss {:.4} | success {:.2} | ratio {} | greedy {}",
+            r.iteration,
+            self.total,
+            r.env_steps_per_s,
+            r.epsilon,
+            r.loss,
+            r.success_rate,
+            if r.mean_optimality_ratio.is_nan() { "-".to_string() } else { format!("{:.3}", r.mean_optimality_ratio) },
+            if r.greedy_success { format!("len {:.2} regret {:.4}", r.greedy_length, r.greedy_return_regret) } else { "fails".to_string() }
+        );
+        if self.tty {
+            eprint!("\r{line}\x1b[K");
+        } else {
+            eprintln!("{line}");
+        }
+    }
+}
+
+pub fn train_cmd(args: TrainArgs, matches: &ArgMatches) -> Result<()> {
+    let cfg = resolve_config(&args, matches)?;
+    cfg.validate().map_err(|e| bad(e.to_string()))?;
+    let task = build_task(&args, &cfg)?;
+    let out = match (&args.resume, &args.out) {
+        (Some(d), _) => d.clone(),
+        (None, Some(o)) => o.clone(),
+        (None, None) => PathBuf::from(format!("runs/{}-{}-seed{}", cfg.preset, format!("{:?}", cfg.model).to_lowercase(), cfg.seed)),
+    };
+    let mut backend = make_backend(args.device, &cfg, &task)?;
+    let run = RunDir::create(&out)?;
+    let resume = match &args.resume {
+        Some(_) => Some(run.read_resume(&cfg.net_spec())?),
+        None => None,
+    };
+    map::movingai::write_atomic(&run.path("config.toml"), cfg.to_toml().as_bytes())?;
+    let progress = Progress { total: cfg.iterations, tty: std::io::stderr().is_terminal() };
+    let result = agent::train(&cfg, &task, backend.as_mut(), Some(&run), resume, &mut |row| progress.show(row));
+    if progress.tty {
+        eprintln!();
+    }
+    let summary = result?;
+    let (_, grid, _) = &task.maps[task.eval_map];
+    write_pictures(&run, grid, &summary, &cfg)?;
+    if args.json {
+        println!("{}", serde_json::to_string(&summary)?);
+    } else {
+        print_summary(&summary, &run.dir);
+    }
+    Ok(())
+}
+
+fn print_summary(s: &agent::Summary, dir: &Path) {
+    let greedy = if s.success_rate > 0.0 {
+        format!("reaches the goal: path length {:.3} vs A* {:.3} (ratio {:.3})", s.mean_length, s.optimal_length, s.length_ratio)
+    } else {
+        format!("does not reach the goal (A* length {:.3})", s.optimal_length)
+    };
+    println!("greedy policy {greedy}");
+    println!(
+        "return {:.3} vs value-iteration optimum {:.3} (regret {:.4}){}",
+        s.ret,
+        s.optimal_return,
+        s.return_regret,
+        if s.optimum_reaches_goal { "" } else { "; note: the reward's optimum itself does not reach the goal" }
+    );
+    println!(
+        "{:.1} s wall, {} env steps, {} updates, {} episodes, device {} ({}), model {}, preset {}{}",
+        s.wall_s,
+        s.env_steps,
+        s.updates,
+        s.episodes,
+        s.device,
+        s.adapter,
+        s.model,
+        s.preset,
+        if s.stopped_early { ", stopped early: optimal at 3 consecutive logs" } else { "" }
+    );
+    println!("run folder: {}", dir.display());
+}
+
+/// path.png: map, critical shading, the learned greedy path (blue), the A* optimum (orange,
+/// dashed) and the reward optimum of value iteration (teal, dashed).
+fn write_pictures(run: &RunDir, grid: &Grid, s: &agent::Summary, cfg: &TrainConfig) -> Result<()> {
+    let start = Pos::new(s.start[0], s.start[1]);
+    let goal = Pos::new(s.goal[0], s.goal[1]);
+    let reference = Reference::new(grid, start, goal, cfg.preset, cfg.collision, effective_limit(cfg, grid))?;
+    let mut paths = vec![
+        StyledPath { cells: reference.astar_path.clone(), color: render::ORANGE, style: Style::Dashed },
+        StyledPath { cells: reference.optimum_path.clone(), color: render::TEAL, style: Style::Dashed },
+    ];
+    if let Some(g) = &s.greedy {
+        paths.push(StyledPath { cells: g.path.clone(), color: render::BLUE, style: Style::Solid });
+    }
+    let img = render::render(grid, Some(start), Some(goal), &paths, 24);
+    render::save_png(&img, &run.path("path.png"))?;
+    Ok(())
+}
+
+pub fn eval_cmd(args: EvalArgs) -> Result<()> {
+    let (cfg, ckpt) = match (&args.run, &args.checkpoint) {
+        (Some(dir), _) => (TrainConfig::from_toml(&dir.join("config.toml")).map_err(|e| bad(e.to_string()))?, dir.join("checkpoint.safetensors")),
+        (None, Some(f)) => {
+            let beside = f.parent().map(|d| d.join("config.toml"));
+            let cfg = match beside.filter(|p| p.exists()) {
+                Some(p) => TrainConfig::from_toml(&p).map_err(|e| bad(e.to_string()))?,
+                None => TrainConfig::default(),
+            };
+            (cfg, f.clone())
+        }
+        (None, None) => bail!(bad("give --run DIR or --checkpoint FILE")),
+    };
+    let spec = cfg.net_spec();
+    let (tensors, _) = agent::checkpoint::read(&ckpt).map_err(|e| bad(e.to_string()))?;
+    let params = agent::checkpoint::flat(&spec, &tensors, "", &ckpt.display().to_string()).map_err(|e| bad(e.to_string()))?;
+    let grid = map::read_map(&args.map)?;
+    let queries: Vec<(Pos, Pos)> = match &args.scen {
+        Some(s) => pairs_from_scen(&grid, s, args.row)?.pairs.iter().map(|p| (p.start, p.goal)).collect(),
+        None => PairTable::random(&grid, args.episodes.max(1), 1, cfg.seed)?.pairs.iter().map(|p| (p.start, p.goal)).collect(),
+    };
+    let limit = effective_limit(&cfg, &grid);
+    let mut results = Vec::new();
+    for (i, (start, goal)) in queries.iter().enumerate() {
+        let reference = Reference::new(&grid, *start, *goal, cfg.preset, cfg.collision, limit)?;
+        let want_trace = i == 0 && args.trace.is_some();
+        let r = greedy_rollout(&spec, &params, &grid, *start, *goal, cfg.preset, cfg.collision, cfg.step_limit, &reference, want_trace)?;
+        if i == 0 {
+            if let Some(t) = &args.trace {
+                let text: String = r.trace.iter().map(|s| serde_json::to_string(s).unwrap() + "\n").collect();
+                map::movingai::write_atomic(t, text.as_bytes())?;
+            }
+            if let Some(png) = &args.png {
+                let paths = vec![
+                    StyledPath { cells: reference.astar_path.clone(), color: render::ORANGE, style: Style::Dashed },
+                    StyledPath { cells: r.path.clone(), color: render::BLUE, style: Style::Solid },
+                ];
+                render::save_png(&render::render(&grid, Some(*start), Some(*goal), &paths, 24), png)?;
+            }
+        }
+        results.push(r);
+    }
+    let n = results.len() as f64;
+    let succ: Vec<_> = results.iter().filter(|r| r.success).collect();
+    let mean = |f: &dyn Fn(&gridnav::agent::eval::EvalResult) -> f64, v: &[&gridnav::agent::eval::EvalResult]| {
+        if v.is_empty() { f64::NAN } else { v.iter().map(|r| f(r)).sum::<f64>() / v.len() as f64 }
+    };
+    let all: Vec<_> = results.iter().collect();
+    let obj = serde_json::json!({
+        "episodes": results.len(),
+        "success_rate": succ.len() as f64 / n,
+        "mean_length": mean(&|r| r.length, &succ),
+        "mean_optimal_length": mean(&|r| r.optimal_length, &all),
+        "length_ratio": mean(&|r| r.length_ratio, &succ),
+        "return": mean(&|r| r.ret, &all),
+        "optimal_return": mean(&|r| r.optimal_return, &all),
+        "return_regret": mean(&|r| r.return_regret, &all),
+        "model": format!("{:?}", cfg.model).to_lowercase(),
+        "preset": cfg.preset.name(),
+        "checkpoint": ckpt.display().to_string(),
+    });
+    if args.json {
+        println!("{obj}");
+    } else {
+        println!(
+            "{} episode(s): success rate {:.3}, mean length {:.3} (A* {:.3}, ratio {:.3}), mean return regret {:.4}",
+            results.len(),
+            obj["success_rate"].as_f64().unwrap_or(f64::NAN),
+            obj["mean_length"].as_f64().unwrap_or(f64::NAN),
+            obj["mean_optimal_length"].as_f64().unwrap_or(f64::NAN),
+            obj["length_ratio"].as_f64().unwrap_or(f64::NAN),
+            obj["return_regret"].as_f64().unwrap_or(f64::NAN),
+        );
+    }
+    Ok(())
+}
