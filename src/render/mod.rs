@@ -2,6 +2,9 @@
 //! start green, goal red, each path a coloured polyline through cell centres, solid or dashed
 //! (as the paper's Figs. 6/7).
 
+pub mod font;
+pub mod plot;
+
 use crate::map::{AreaType, Grid, Pos, Preset, RewardField};
 use image::{Rgb, RgbImage};
 use std::path::Path;
@@ -142,6 +145,23 @@ fn draw_polyline(img: &mut RgbImage, cells: &[Pos], s: u32, c: Color, style: Sty
         }
         arc += len;
     }
+}
+
+/// Draw a legend box in the top-right corner of a map image: solid white background, grey
+/// edge, one row per entry with a short line sample in the entry's colour and style, then
+/// its name. Text scale follows the image size ([`plot::font_scale`]); a box larger than the
+/// image is clipped at the left/bottom.
+pub fn draw_legend(img: &mut RgbImage, entries: &[(String, Color, Style)]) {
+    if entries.is_empty() {
+        return;
+    }
+    let items: Vec<plot::LegendItem> =
+        entries.iter().map(|(n, c, st)| plot::LegendItem { name: n, color: *c, style: *st, band: false }).collect();
+    let s = plot::font_scale(img.width(), img.height());
+    let (w, _) = plot::legend_size(&items, s);
+    let margin = 2 * s as i64 + 2;
+    let x = (img.width() as i64 - w as i64 - margin).max(0);
+    plot::draw_legend_box(img, x, margin, &items, s, 1.0 + s as f32, 1.0);
 }
 
 /// Write `img` as a PNG atomically (temp file + rename).
