@@ -191,4 +191,42 @@ mod tests {
         assert_eq!(px(30, 70), BLUE); // segment (0,3)->(1,3) through centres at y = 70
         assert_eq!(px(110, 10), CRITICAL); // (5,0) two cells from the obstacle
     }
+
+    #[test]
+    fn legend_draws_each_entry_in_the_top_right() {
+        let g = Grid::new(12, 8);
+        let before = render(&g, None, None, &[], 30);
+        let mut img = before.clone();
+        let entries = vec![
+            ("A*".to_string(), BLUE, Style::Solid),
+            ("ACO".to_string(), TEAL, Style::Solid),
+            ("GRU-DDQN".to_string(), ORANGE, Style::Dashed),
+        ];
+        draw_legend(&mut img, &entries);
+        let (w, h) = img.dimensions();
+        // left half and bottom half untouched
+        for (x, y, p) in img.enumerate_pixels() {
+            if x < w / 2 || y > h / 2 {
+                assert_eq!(p, before.get_pixel(x, y), "changed at {x},{y}");
+            }
+        }
+        let rows_of = |c: Color| -> Vec<u32> {
+            (0..h).filter(|&y| (0..w).any(|x| img.get_pixel(x, y).0 == c)).collect()
+        };
+        let (b, t, o) = (rows_of(BLUE), rows_of(TEAL), rows_of(ORANGE));
+        assert!(!b.is_empty() && !t.is_empty() && !o.is_empty());
+        assert!(b.last() < t.first() && t.last() < o.first(), "entries in order, one row each");
+        let runs = |c: Color, y: u32| {
+            let xs: Vec<u32> = (0..w).filter(|&x| img.get_pixel(x, y).0 == c).collect();
+            1 + xs.windows(2).filter(|p| p[1] != p[0] + 1).count()
+        };
+        assert_eq!(runs(BLUE, b[0]), 1); // solid sample
+        assert!(runs(ORANGE, o[0]) >= 2); // dashed sample
+        // names in dark ink on the white box
+        let ink = img.pixels().filter(|p| p.0 == [30, 30, 30]).count();
+        assert!(ink > 100);
+        draw_legend(&mut img, &[]); // no-op
+        let mut tiny = RgbImage::new(5, 5);
+        draw_legend(&mut tiny, &entries); // clipped, no panic
+    }
 }

@@ -308,7 +308,7 @@ impl LinePlot {
         let th = text_height(s) as i32;
         let tick = 3 * s as i32;
         let pad = 4 * s as i32;
-        let lw = 1.0 + 0.5 * s as f32;
+        let lw = (1.0 + 0.5 * s as f32).max(2.0);
 
         // grid lines
         let mut occupancy = vec![0u32; (ax.width() * ax.height()) as usize];
@@ -527,7 +527,7 @@ fn draw_series(img: &mut RgbImage, ax: &Axes, sr: &Series, lw: f32, occ: &mut [u
             (Some(a), None) => {
                 let lone = i == 0 || pts[i - 1].is_none();
                 if lone {
-                    splat(&mut cov, a, a, 0.0, false, 1.5 * half + 0.5);
+                    splat(&mut cov, a, a, 0.0, false, 2.0 * half + 0.5);
                 }
                 arc = 0.0;
             }
@@ -552,6 +552,9 @@ pub(crate) struct LegendItem<'a> {
     pub band: bool,
 }
 
+/// Gap between a legend's line sample and its text, in font pixels.
+const LEGEND_GAP: i64 = 4;
+
 /// Length of a legend's line sample at font scale `s`.
 pub(crate) fn legend_sample_len(s: u32) -> u32 {
     18 * s + 4
@@ -565,7 +568,7 @@ fn legend_row_h(s: u32) -> u32 {
 pub(crate) fn legend_size(items: &[LegendItem], s: u32) -> (u32, u32) {
     let pad = 4 * s;
     let text = items.iter().map(|i| text_width(i.name, s)).max().unwrap_or(0);
-    (pad + legend_sample_len(s) + 2 * s + text + pad - s, 2 * pad - 2 * s + items.len() as u32 * legend_row_h(s))
+    (pad + legend_sample_len(s) + LEGEND_GAP as u32 * s + text + pad - s, 2 * pad - 2 * s + items.len() as u32 * legend_row_h(s))
 }
 
 /// Legend box with its top-left corner at (x, y): background white at `bg_alpha`, grey edge,
@@ -605,7 +608,7 @@ pub(crate) fn draw_legend_box(img: &mut RgbImage, x: i64, y: i64, items: &[Legen
             fill(img, sx + px, mid - thick / 2, run, thick, it.color);
             px += run + gap;
         }
-        draw_text(img, (sx + sample + 2 * s as i64) as i32, ty as i32, it.name, INK, s);
+        draw_text(img, (sx + sample + LEGEND_GAP * s as i64) as i32, ty as i32, it.name, INK, s);
     }
 }
 
@@ -637,6 +640,178 @@ mod tests {
         ]
     }
 
+    fn near(img: &RgbImage, p: (f64, f64), r: i64, c: Color) -> bool {
+        let (cx, cy) = (p.0.floor() as i64, p.1.floor() as i64);
+        (cy - r..=cy + r).any(|y| {
+            (cx - r..=cx + r).any(|x| {
+                x >= 0 && y >= 0 && x < img.width() as i64 && y < img.height() as i64 && img.get_pixel(x as u32, y as u32).0 == c
+            })
+        })
+    }
+
+    fn count(img: &RgbImage, x0: u32, y0: u32, x1: u32, y1: u32, c: Color) -> usize {
+        (y0..y1).flat_map(|y| (x0..x1).map(move |x| (x, y))).filter(|&(x, y)| img.get_pixel(x, y).0 == c).count()
+    }
+
+    #[test]
+    fn ticks_follow_the_1_2_5_rule() {
+        let close = |a: Vec<f64>, b: &[f64]| a.len() == b.len() && a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-9);
+        assert!(close(nice_ticks(0.0, 7.3, 5), &[0.0, 2.0, 4.0, 6.0]));
+        assert!(close(nice_ticks(0.0, 7.3, 10), &[0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0]));
+        assert!(close(nice_ticks(-1.0, 1.0, 5), &[-1.0, -0.5, 0.0, 0.5, 1.0]));
+        assert!(close(nice_ticks(0.013, 0.0871, 4), &[0.02, 0.04, 0.06, 0.08]));
+        assert!(close(nice_ticks(-365.0, 7665.0, 5), &[0.0, 2000.0, 4000.0, 6000.0]));
+        assert_eq!(nice_step(7.3, 5), 2.0);
+        assert_eq!(nice_step(100.0, 4), 50.0);
+        assert!(nice_step(0.0, 5).is_nan() && nice_step(f64::NAN, 5).is_nan());
+        assert!(nice_ticks(1.0, f64::INFINITY, 5).is_empty());
+        assert_eq!(format_ticks(&[-1.0, -0.5, 0.0, 0.5]), ["-1.0", "-0.5", "0.0", "0.5"]);
+        assert_eq!(format_ticks(&[0.0, 50.0, 100.0]), ["0", "50", "100"]);
+        assert_eq!(format_ticks(&[0.0, 0.02 * 3.0, 0.12]), ["0.00", "0.06", "0.12"]);
+        assert_eq!(format_ticks(&[0.0, 2e6, 4e6]), ["0", "2e6", "4e6"]);
+        assert_eq!(format_ticks(&[1e-4, 1.5e-4]), ["1e-4", "1.5e-4"]);
+        assert_eq!(format_ticks(&[-1e-17, 1.0]), ["0", "1"]);
+    }
+
+    #[test]
+    fn series_lands_on_the_axis_mapping() {
+        let p = LinePlot::new("t", "x", "y").with_series(Series::new("", BLUE, vec![(0.0, 0.0), (10.0, 10.0)]));
+        let img = p.draw(480, 480);
+        let ax = p.axes(480, 480);
+        assert_eq!(ax.font_scale, 2);
+        assert_eq!((ax.x_range, ax.y_range), ((-0.5, 10.5), (-0.5, 10.5)));
+        let (px0, py0) = ax.to_px(0.0, 0.0);
+        let w = (ax.right - ax.left) as f64;
+        assert!((px0 - (ax.left as f64 + w / 22.0)).abs() < 1e-9);
+        assert!((py0 - (ax.bottom as f64 - (ax.bottom - ax.top) as f64 / 22.0)).abs() < 1e-9);
+        assert!(close_ticks(&ax.x_ticks, &[0.0, 2.0, 4.0, 6.0, 8.0, 10.0]) || ax.x_ticks.len() >= 6, "{:?}", ax.x_ticks);
+        for t in [0.0, 1.0, 2.5, 5.0, 7.5, 9.0, 10.0] {
+            assert!(near(&img, ax.to_px(t, t), 1, BLUE), "no line at {t}");
+        }
+        for (x, y) in [(8.0, 2.0), (2.0, 8.0), (5.0, 3.0)] {
+            assert!(!near(&img, ax.to_px(x, y), 4, BLUE), "line at {x},{y}");
+        }
+        // frame just outside the data area
+        assert_eq!(img.get_pixel(ax.left - 1, (ax.top + ax.bottom) / 2).0, FRAME);
+        assert_eq!(img.get_pixel((ax.left + ax.right) / 2, ax.bottom).0, FRAME);
+        // tick labels: ink below the frame and left of it, inside the image
+        assert!(count(&img, ax.left, ax.bottom + 1, ax.right, 480, INK) > 50);
+        assert!(count(&img, 0, ax.top, ax.left - 1, ax.bottom, INK) > 50);
+    }
+
+    fn close_ticks(a: &[f64], b: &[f64]) -> bool {
+        a.len() == b.len() && a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-9)
+    }
+
+    #[test]
+    fn non_finite_points_leave_gaps() {
+        let pts = vec![(0.0, 0.0), (1.0, 1.0), (2.0, f64::NAN), (3.0, 3.0), (f64::INFINITY, 3.5), (4.0, 4.0), (5.0, 5.0)];
+        let p = LinePlot::new("", "", "").with_series(Series::new("", ORANGE, pts));
+        let img = p.draw(400, 400);
+        let ax = p.axes(400, 400);
+        assert_eq!(ax.x_range, (-0.25, 5.25));
+        assert!(near(&img, ax.to_px(0.5, 0.5), 1, ORANGE));
+        assert!(near(&img, ax.to_px(4.5, 4.5), 1, ORANGE));
+        assert!(!near(&img, ax.to_px(2.0, 2.0), 5, ORANGE)); // (1,1)-(3,3) not joined
+        assert!(!near(&img, ax.to_px(3.5, 3.5), 3, ORANGE)); // (3,3)-(4,4) not joined
+        assert!(near(&img, ax.to_px(3.0, 3.0), 1, ORANGE)); // lone point drawn as a dot
+        // degenerate inputs do not panic
+        let all_nan = Series::new("nan", BLUE, vec![(f64::NAN, 1.0), (2.0, f64::NEG_INFINITY)]);
+        let empty = Series::new("empty", TEAL, vec![]).with_band(vec![(f64::NAN, 0.0, 1.0)]);
+        let p = LinePlot::new("all bad", "x", "y").with_series(all_nan).with_series(empty);
+        assert_eq!(p.axes(300, 200).x_range, (0.0, 1.0));
+        for (w, h) in [(300, 200), (40, 30), (1, 1), (0, 0)] {
+            let img = p.draw(w, h);
+            assert_eq!(img.dimensions(), (w.max(1), h.max(1)));
+        }
+        assert_eq!(LinePlot::default().draw(50, 50).dimensions(), (50, 50));
+    }
+
+    #[test]
+    fn constant_and_single_point_series() {
+        let p = LinePlot::new("", "", "").with_series(Series::new("", TEAL, (0..=10).map(|i| (i as f64, 5.0)).collect()));
+        let ax = p.axes(400, 300);
+        assert_eq!(ax.y_range, (4.5, 5.5));
+        assert!(!ax.y_ticks.is_empty() && ax.y_ticks.iter().all(|t| t.is_finite() && (4.5..=5.5).contains(t)));
+        let img = p.draw(400, 300);
+        assert!(near(&img, ax.to_px(5.0, 5.0), 1, TEAL));
+        let p = LinePlot::new("", "", "").with_series(Series::new("", PURPLE, vec![(3.0, 0.0)]));
+        let ax = p.axes(400, 300);
+        assert_eq!(ax.y_range, (-0.5, 0.5));
+        assert!((ax.x_range.0 - 2.7).abs() < 1e-12 && (ax.x_range.1 - 3.3).abs() < 1e-12);
+        let img = p.draw(400, 300);
+        let (cx, cy) = ax.to_px(3.0, 0.0);
+        assert_eq!(img.get_pixel(cx as u32, cy as u32).0, PURPLE);
+    }
+
+    #[test]
+    fn band_is_shaded_between_lo_and_hi() {
+        let p = LinePlot::new("", "", "").with_series(
+            Series::new("", BLUE, vec![(0.0, 5.0), (10.0, 5.0)]).with_band(vec![(0.0, 0.0, 10.0), (10.0, 2.0, 8.0)]),
+        );
+        let (img, ax) = (p.draw(400, 300), p.axes(400, 300));
+        let at = |x: f64, y: f64| {
+            let (px, py) = ax.to_px(x, y);
+            img.get_pixel(px as u32, py as u32).0
+        };
+        let shade = [0, 1, 2].map(|k| (255.0 * (1.0 - BAND_ALPHA) + BLUE[k] as f32 * BAND_ALPHA).round() as u8);
+        assert_eq!(at(1.1, 8.7), shade); // inside: hi at x=1.1 is 9.78
+        assert_eq!(at(9.1, 3.1), shade);
+        assert_eq!(at(9.1, 8.6), WHITE); // above hi(9.1) = 8.18
+        assert!(near(&img, ax.to_px(5.1, 5.0), 1, BLUE));
+    }
+
+    #[test]
+    fn legend_lists_every_series_and_avoids_data() {
+        // data in the lower half only: legend goes upper right
+        let p = LinePlot::new("", "", "")
+            .with_series(Series::new("A*", BLUE, vec![(0.0, 0.0), (10.0, 1.0)]))
+            .with_series(Series::new("DDQN", ORANGE, vec![(0.0, 1.0), (10.0, 0.0)]).dashed())
+            .with_series(Series::new("", TEAL, vec![(0.0, 10.0), (0.0, 0.0), (10.0, 0.0)]));
+        let (img, ax) = (p.draw(400, 300), p.axes(400, 300));
+        let (mx, my) = ((ax.left + ax.right) / 2, ax.top + (ax.bottom - ax.top) / 3);
+        assert!(count(&img, mx, ax.top, ax.right - 20, my, BLUE) >= 10);
+        assert!(count(&img, mx, ax.top, ax.right - 20, my, ORANGE) >= 10);
+        assert!(count(&img, mx, ax.top, ax.right - 20, my, INK) >= 20); // names
+        assert!(count(&img, mx, ax.top, ax.right - 20, my, LEGEND_EDGE) >= 40);
+        assert_eq!(count(&img, ax.left, ax.top, mx, my, LEGEND_EDGE), 0);
+        // a diagonal up to the upper right corner: legend moves to the upper left
+        let p = LinePlot::new("", "", "").with_series(Series::new("rising", PURPLE, vec![(0.0, 0.0), (10.0, 10.0)]));
+        let (img, ax) = (p.draw(400, 300), p.axes(400, 300));
+        assert!(count(&img, ax.left, ax.top, mx, my, LEGEND_EDGE) >= 40);
+        assert_eq!(count(&img, mx, ax.top, ax.right, my, LEGEND_EDGE), 0);
+    }
+
+    #[test]
+    fn x_tick_labels_never_overlap() {
+        for (lo, hi) in [(0.0, 7.3), (0.0, 30000.0), (-123456.0, 987654.0), (0.001, 0.0123), (1e6, 3e7), (-2.5, -2.4)] {
+            for w in [160, 240, 400, 640, 1200] {
+                let p = LinePlot::new("", "", "").with_series(Series::new("", BLUE, vec![(lo, 0.0), (hi, 1.0)]));
+                let ax = p.axes(w, 300);
+                let labels = format_ticks(&ax.x_ticks);
+                assert!(!labels.is_empty());
+                for k in 1..ax.x_ticks.len() {
+                    let d = ax.to_px(ax.x_ticks[k], 0.0).0 - ax.to_px(ax.x_ticks[k - 1], 0.0).0;
+                    let need = (text_width(&labels[k], ax.font_scale) + text_width(&labels[k - 1], ax.font_scale)) as f64 / 2.0;
+                    assert!(d >= need || ax.x_ticks.len() <= 2, "{lo}..{hi} at {w}: {labels:?}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn grid_of_tiles_panels() {
+        let plots = curves();
+        let img = grid_of(&plots[2..], 2, 200, 150);
+        assert_eq!(img.dimensions(), (400, 150));
+        let right = plots[3].draw(200, 150);
+        assert!(right.enumerate_pixels().all(|(x, y, p)| img.get_pixel(200 + x, y) == p));
+        let img = grid_of(&plots, 3, 100, 80);
+        assert_eq!(img.dimensions(), (300, 160));
+        assert_eq!(img.get_pixel(250, 120).0, WHITE); // empty sixth cell
+        assert_eq!(grid_of(&[], 0, 10, 10).dimensions(), (10, 10));
+    }
+
     /// `GRIDNAV_PLOT_DEMO_DIR=/tmp cargo test --release --lib render::plot::tests::demo`
     /// writes the demo figures there.
     #[test]
@@ -650,6 +825,22 @@ mod tests {
             super::super::save_png(&single, &dir.join("gridnav_plot.png")).unwrap();
             super::super::save_png(&grid, &dir.join("gridnav_curves.png")).unwrap();
             super::super::save_png(&plots[0].draw(320, 240), &dir.join("gridnav_plot_small.png")).unwrap();
+            use crate::map::{Grid, Pos};
+            use super::super::{render, draw_legend, StyledPath};
+            let mut g = Grid::new(20, 14);
+            for y in 3..11 {
+                g.set_blocked(Pos::new(9, y), true);
+            }
+            let a: Vec<Pos> = (1..=8).map(|x| Pos::new(x, 12 - x)).chain((9..=18).map(|x| Pos::new(x, 2))).collect();
+            let d: Vec<Pos> = (1..=18).map(|x| Pos::new(x, 11 + (x == 9) as u32)).collect();
+            let paths = [
+                StyledPath { cells: a, color: BLUE, style: Style::Solid },
+                StyledPath { cells: d, color: ORANGE, style: Style::Dashed },
+            ];
+            let mut map = render(&g, Some(Pos::new(1, 11)), Some(Pos::new(18, 2)), &paths, 24);
+            let entries = [("A*".to_string(), BLUE, Style::Solid), ("GRU-DDQN".to_string(), ORANGE, Style::Dashed)];
+            draw_legend(&mut map, &entries);
+            super::super::save_png(&map, &dir.join("gridnav_map_legend.png")).unwrap();
         }
     }
 }
