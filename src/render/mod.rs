@@ -147,21 +147,45 @@ fn draw_polyline(img: &mut RgbImage, cells: &[Pos], s: u32, c: Color, style: Sty
     }
 }
 
-/// Draw a legend box in the top-right corner of a map image: solid white background, grey
-/// edge, one row per entry with a short line sample in the entry's colour and style, then
-/// its name. Text scale follows the image size ([`plot::font_scale`]); a box larger than the
-/// image is clipped at the left/bottom.
+/// Draw a legend box in a corner of a map image: the top-right one unless it would hide path
+/// or marker pixels (anything but free, obstacle, critical and grid-line colours) and another
+/// corner (top-left, bottom-right, bottom-left, in that order) hides fewer. Solid white
+/// background, grey edge, one row per entry with a short line sample in the entry's colour
+/// and style, then its name. Text scale 1 up to about 270 px on the short side, then one
+/// more per 180 px; a box larger than the image is clipped.
 pub fn draw_legend(img: &mut RgbImage, entries: &[(String, Color, Style)]) {
     if entries.is_empty() {
         return;
     }
     let items: Vec<plot::LegendItem> =
         entries.iter().map(|(n, c, st)| plot::LegendItem { name: n, color: *c, style: *st, band: false }).collect();
-    let s = plot::font_scale(img.width(), img.height());
-    let (w, _) = plot::legend_size(&items, s);
+    let s = ((img.width().min(img.height()) as f64 / 180.0).round() as u32).max(1);
+    let (w, h) = plot::legend_size(&items, s);
+    let (w, h) = (w as i64, h as i64);
     let margin = 2 * s as i64 + 2;
-    let x = (img.width() as i64 - w as i64 - margin).max(0);
-    plot::draw_legend_box(img, x, margin, &items, s, 1.0 + s as f32, 1.0);
+    let (iw, ih) = (img.width() as i64, img.height() as i64);
+    let (xr, yb) = ((iw - w - margin).max(0), (ih - h - margin).max(0));
+    let background = [FREE, OBSTACLE, CRITICAL, GRID_LINE];
+    let hidden = |x0: i64, y0: i64| {
+        let mut n = 0usize;
+        for y in y0..(y0 + h).min(ih) {
+            for x in x0..(x0 + w).min(iw) {
+                n += !background.contains(&img.get_pixel(x as u32, y as u32).0) as usize;
+            }
+        }
+        n
+    };
+    let mut best = (usize::MAX, 0, 0);
+    for (x, y) in [(xr, margin), (margin, margin), (xr, yb), (margin, yb)] {
+        let n = hidden(x, y);
+        if n < best.0 {
+            best = (n, x, y);
+        }
+        if n == 0 {
+            break;
+        }
+    }
+    plot::draw_legend_box(img, best.1, best.2, &items, s, 1.0 + s as f32, 1.0);
 }
 
 /// Write `img` as a PNG atomically (temp file + rename).
@@ -193,7 +217,7 @@ mod tests {
     }
 
     #[test]
-    fn legend_draws_each_entry_in_the_top_right() {
+    fn legend_draws_each_entry_in_a_free_corner() {
         let g = Grid::new(12, 8);
         let before = render(&g, None, None, &[], 30);
         let mut img = before.clone();
@@ -226,6 +250,11 @@ mod tests {
         let ink = img.pixels().filter(|p| p.0 == [30, 30, 30]).count();
         assert!(ink > 100);
         draw_legend(&mut img, &[]); // no-op
+        // a goal marker under the top-right corner moves the legend to the top-left
+        let mut moved = render(&g, None, Some(Pos::new(11, 0)), &[], 30);
+        draw_legend(&mut moved, &entries);
+        assert_eq!(moved.get_pixel(345, 15).0, GOAL);
+        assert!((0..w / 2).any(|x| moved.get_pixel(x, b[0]).0 == BLUE));
         let mut tiny = RgbImage::new(5, 5);
         draw_legend(&mut tiny, &entries); // clipped, no panic
     }
