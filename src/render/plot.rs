@@ -439,8 +439,8 @@ fn fill(img: &mut RgbImage, x: i64, y: i64, w: i64, h: i64, c: Color) {
 
 fn blend(img: &mut RgbImage, x: u32, y: u32, c: Color, a: f32) {
     let p = img.get_pixel_mut(x, y);
-    for k in 0..3 {
-        p.0[k] = (p.0[k] as f32 * (1.0 - a) + c[k] as f32 * a).round() as u8;
+    for (v, &ck) in p.0.iter_mut().zip(&c) {
+        *v = (*v as f32 * (1.0 - a) + ck as f32 * a).round() as u8;
     }
 }
 
