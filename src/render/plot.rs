@@ -841,6 +841,17 @@ mod tests {
             let entries = [("A*".to_string(), BLUE, Style::Solid), ("GRU-DDQN".to_string(), ORANGE, Style::Dashed)];
             draw_legend(&mut map, &entries);
             super::super::save_png(&map, &dir.join("gridnav_map_legend.png")).unwrap();
+            let mut sheet = RgbImage::from_pixel(680, 140, Rgb(WHITE));
+            let lines = [
+                "0123456789 ABCDEFGHIJKLMNOPQRSTUVWXYZ",
+                "abcdefghijklmnopqrstuvwxyz",
+                ".,-+_:/()%=*#<>[]'\" !?;|&~\u{b1} @",
+                "Mean Q: 3.14 (+-0.5), loss=1e-4 [ep 250/300] GRU_DDQN",
+            ];
+            for (i, l) in lines.iter().enumerate() {
+                font::draw_text(&mut sheet, 8, 8 + 32 * i as i32, l, INK, 2);
+            }
+            super::super::save_png(&sheet, &dir.join("gridnav_font.png")).unwrap();
         }
     }
 }
