@@ -3,6 +3,7 @@
 
 pub mod device;
 pub mod kernel;
+pub mod nn;
 pub mod smoke;
 
 pub use device::{open, resolve, AdapterSummary, DeviceKind, GpuContext, Selected};

@@ -1,0 +1,37 @@
+// Dense layers of the Q-network head on the per-sample record `rec` (train mode), forward and
+// backward side by side. W is [nout, nin] row-major at `w`, bias at `b`; record offsets are
+// relative to the sample's record base `rb`.
+
+// rec[yout + i] = b[i] + sum_j W[i, j] rec[xin + j]   (the pre-activation)
+fn dense_fwd(rb: u32, w: u32, b: u32, nin: u32, nout: u32, xin: u32, yout: u32) {
+    for (var i = 0u; i < nout; i++) {
+        var acc = 0.0;
+        let row = w + i * nin;
+        for (var j = 0u; j < nin; j++) {
+            acc += WM(row + j) * rec[rb + xin + j];
+        }
+        rec[rb + yout + i] = WM(b + i) + acc;
+    }
+}
+
+// rec[out + j] = relu(rec[pre + j]) * mask(site0 + j)   (the next layer's input)
+fn relu_drop(rb: u32, pre: u32, out: u32, n: u32, sample: u32, site0: u32) {
+    for (var j = 0u; j < n; j++) {
+        let m = drop_mask(up.seed, up.iteration, sample, site0 + j);
+        rec[rb + out + j] = max(rec[rb + pre + j], 0.0) * m;
+    }
+}
+
+// Backward of `dense_fwd` followed by `relu_drop`: given the deltas dL/dpre at `dl_out`
+// [nout], write dL/dpre of the previous layer at `dl_in` [nin] (overwriting its pre-activation):
+// (W^T delta)_j * mask_j where the kept ReLU output `a_in` is positive, else 0. (The input a is
+// relu(pre) * mask, so a > 0 exactly where both the ReLU and the mask let the gradient through.)
+fn dense_relu_back(rb: u32, w: u32, nin: u32, nout: u32, dl_out: u32, a_in: u32, dl_in: u32) {
+    for (var j = 0u; j < nin; j++) {
+        var acc = 0.0;
+        for (var i = 0u; i < nout; i++) {
+            acc += WM(w + i * nin + j) * rec[rb + dl_out + i];
+        }
+        rec[rb + dl_in + j] = select(0.0, acc * INV_KEEP, rec[rb + a_in + j] > 0.0);
+    }
+}

@@ -1,0 +1,23 @@
+// The mlp model's eval forward on the newest observation of the window (template: see gru.wgsl).
+fn qnet_WGT(i: u32) -> array<f32, A> {
+    let xb = i * N * D + (N - 1u) * D;
+    var a: array<f32, F>;
+    for (var k = 0u; k < F; k++) {
+        var acc = 0.0;
+        for (var j = 0u; j < D; j++) { acc += WGT(DW0 + k * D + j) * win[xb + j]; }
+        a[k] = max(WGT(DB0 + k) + acc, 0.0);
+    }
+    var a2: array<f32, F>;
+    for (var k = 0u; k < F; k++) {
+        var acc = 0.0;
+        for (var j = 0u; j < F; j++) { acc += WGT(DW1 + k * F + j) * a[j]; }
+        a2[k] = max(WGT(DB1 + k) + acc, 0.0);
+    }
+    var q: array<f32, A>;
+    for (var k = 0u; k < A; k++) {
+        var acc = 0.0;
+        for (var j = 0u; j < F; j++) { acc += WGT(DW2 + k * F + j) * a2[j]; }
+        q[k] = WGT(DB2 + k) + acc;
+    }
+    return q;
+}

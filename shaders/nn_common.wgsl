@@ -1,0 +1,46 @@
+// Shared helpers of the network kernels. The host prepends a header of constants for one
+// network spec (D, N, L, H, F, A, P, SITES, P_DROP, INV_KEEP, REC, the dense offsets DWk/DBk and
+// the record offsets INk/DLk) and hash.wgsl; see src/gpu/nn.rs.
+
+fn sigmoid(x: f32) -> f32 {
+    return 1.0 / (1.0 + exp(-x));
+}
+
+// tanh from one exp, stable for any |x| (exp(-2|x|) only underflows); the builtin's precision
+// and overflow behaviour vary between drivers.
+fn tanh_f(x: f32) -> f32 {
+    let e = exp(-2.0 * abs(x));
+    let t = (1.0 - e) / (1.0 + e);
+    return select(t, -t, x < 0.0);
+}
+
+// Dropout multiplier (0 or 1 / (1 - p)) of `site` of global sample `sample`, as
+// nn::cpu::Dropout::scale: slot = sample * SITES + site (wrapping u32).
+fn drop_mask(seed: u32, iteration: u32, sample: u32, site: u32) -> f32 {
+    if (P_DROP <= 0.0) { return 1.0; }
+    let u = unit_f32(hash4(seed, iteration, sample * SITES + site, PURPOSE_DROPOUT));
+    return select(INV_KEEP, 0.0, u < P_DROP);
+}
+
+// ---- flat parameter layout of the gru model (nn::spec::NetSpec::gru_offsets) ----
+fn in_size(l: u32) -> u32 {
+    return select(H, D, l == 0u);
+}
+fn layer_base(l: u32) -> u32 {
+    if (l == 0u) { return 0u; }
+    return 3u * H * D + 3u * H * H + 6u * H + (l - 1u) * (6u * H * H + 6u * H);
+}
+fn off_wih(l: u32) -> u32 { return layer_base(l); }
+fn off_whh(l: u32) -> u32 { return layer_base(l) + 3u * H * in_size(l); }
+fn off_bih(l: u32) -> u32 { return off_whh(l) + 3u * H * H; }
+fn off_bhh(l: u32) -> u32 { return off_bih(l) + 3u * H; }
+
+// ---- per-sample record of a training forward (gpu::nn::record_layout) ----
+// For layer l and step t, a block of in_size(l) + 5H floats: [x | h_prev | r z nn hn], where
+// backward overwrites r z nn hn with the deltas d_r d_z d_n d_hn.
+fn block_size(l: u32) -> u32 { return in_size(l) + 5u * H; }
+fn block(l: u32, t: u32) -> u32 {
+    var base = 0u;
+    if (l > 0u) { base = N * block_size(0u) + (l - 1u) * N * block_size(1u); }
+    return base + t * block_size(l);
+}

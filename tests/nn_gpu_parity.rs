@@ -1,0 +1,78 @@
+//! The network kernels on the software adapter against the CPU backend, with the same random
+//! inputs (B >= 300, more than one workgroup): eval forward (rel. err <= 1e-5), TD targets
+//! (1e-5), gradient of one update (1e-4), mean loss and gradient norm (1e-4), parameters after
+//! 3 Adam updates (1e-4). Cases cover H in {8, 32}, L in {1, 3}, n in {1, 8}, both models,
+//! MSE and Huber, SGD and Adam, dropout, clipping, weights in storage (too large for a uniform
+//! binding) and a batch split into chunks.
+mod common;
+use common::assert_close;
+use gridnav::gpu::{self, nn::GpuUpdater, nn::WeightAccess, DeviceKind};
+use gridnav::nn::{cpu, loss, Batch, CpuUpdater, LossKind, NetSpec, OptimKind, UpdateConfig};
+
+fn case(spec: NetSpec, cfg: UpdateConfig, b: usize, max_chunk: usize, access: WeightAccess) {
+    let ctx = gpu::open(DeviceKind::Software).expect("software adapter (run scripts/setup.sh)");
+    let name = format!("{:?} D{} n{} L{} H{} p{}", spec.model, spec.obs, spec.window, spec.layers, spec.hidden, spec.dropout);
+    let mut c = CpuUpdater::new(&spec, cfg, 17);
+    let mut g = GpuUpdater::with_max_chunk(&ctx, &spec, cfg, b, &c.main, max_chunk).unwrap();
+    assert_eq!(g.kernels.access, access, "{name}");
+    let batch = Batch::random(&spec, b, 5);
+    // a target net that differs from the main net
+    c.target = spec.init(99);
+    g.set_target(&ctx, &c.target).unwrap();
+
+    let q_cpu = cpu::forward(&spec, &c.main, &batch.s, None);
+    assert_close(&format!("{name}: forward Q"), &g.forward(&ctx, &batch.s).unwrap(), &q_cpu, 1e-5);
+
+    let y = loss::td_target(&spec, &c.main, &c.target, &batch.s2, &batch.r, &batch.gamma, &batch.done);
+    g.upload_batch(&ctx, &batch).unwrap();
+    g.update(&ctx);
+    assert_close(&format!("{name}: TD targets"), &g.targets(&ctx).unwrap(), &y, 1e-5);
+    let (loss_cpu, grad_cpu) = c.loss_and_grad(&batch);
+    assert_close(&format!("{name}: gradient"), &g.grad(&ctx).unwrap(), &grad_cpu, 1e-4);
+    let st = c.update(&batch);
+    let sg = g.stats(&ctx).unwrap();
+    eprintln!("{name}: loss {loss_cpu}, grad norm {} (clip {})", st.grad_norm, cfg.optim.clip);
+    assert_close(&format!("{name}: loss, grad norm"), &[sg.loss, sg.grad_norm], &[loss_cpu, st.grad_norm], 1e-4);
+    for k in 0..2 {
+        let bk = Batch::random(&spec, b, 100 + k);
+        g.upload_batch(&ctx, &bk).unwrap();
+        g.update(&ctx);
+        c.update(&bk);
+    }
+    assert_close(&format!("{name}: parameters after 3 updates"), &g.params(&ctx).unwrap(), &c.main, 1e-4);
+}
+
+fn adam(loss: LossKind) -> UpdateConfig {
+    UpdateConfig { loss, ..Default::default() }
+}
+
+#[test]
+fn paper_net_h8_l3_n8_with_dropout() {
+    case(NetSpec::paper().with_dropout(0.1), adam(LossKind::Mse), 300, usize::MAX, WeightAccess::Uniform);
+}
+
+#[test]
+fn gru_h32_l1_n8_huber() {
+    case(NetSpec::gru(11, 8, 1, 32), adam(LossKind::Huber), 320, usize::MAX, WeightAccess::Uniform);
+}
+
+/// 19624 parameters: too large for a 64 KiB uniform binding, so the weights are read from storage.
+#[test]
+fn gru_h32_l3_n1_weights_in_storage_chunked() {
+    case(NetSpec::gru(11, 1, 3, 32), adam(LossKind::Mse), 300, 128, WeightAccess::Storage);
+}
+
+#[test]
+fn gru_h8_l1_n1_sgd() {
+    let mut cfg = adam(LossKind::Mse);
+    cfg.optim.kind = OptimKind::Sgd;
+    cfg.optim.lr = 0.05;
+    case(NetSpec::gru(11, 1, 1, 8), cfg, 310, usize::MAX, WeightAccess::Uniform);
+}
+
+#[test]
+fn mlp_n8_with_dropout_and_clipping() {
+    let mut cfg = adam(LossKind::Mse);
+    cfg.optim.clip = 0.5; // small enough to clip
+    case(NetSpec::mlp(11, 8).with_dropout(0.2), cfg, 300, usize::MAX, WeightAccess::Uniform);
+}
