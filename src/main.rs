@@ -20,6 +20,27 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Benchmarks (each prints a table, or one JSON object per measurement with --json).
+    Bench {
+        #[command(subcommand)]
+        what: BenchWhat,
+    },
+}
+
+#[derive(Subcommand)]
+enum BenchWhat {
+    /// One double-DQN update (paper net and H = 64; B = 256, 4096, 16384) on every device.
+    Nn {
+        /// Print one JSON object per measurement.
+        #[arg(long)]
+        json: bool,
+        /// Devices to run on (repeat or comma-separate); `auto` = every device present.
+        #[arg(long, value_enum, value_delimiter = ',', default_value = "auto")]
+        device: Vec<DeviceKind>,
+        /// Fewer cases, shorter timing.
+        #[arg(long)]
+        quick: bool,
+    },
 }
 
 fn main() {
@@ -42,7 +63,41 @@ fn exit_code(e: &anyhow::Error) -> i32 {
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Info { json } => info(json),
+        Command::Bench { what } => match what {
+            BenchWhat::Nn { json, device, quick } => bench_nn(json, &device, quick),
+        },
     }
+}
+
+fn bench_nn(json: bool, devices: &[DeviceKind], quick: bool) -> Result<()> {
+    if !json {
+        println!(
+            "{:<6} {:<9} {:<34} {:>5} {:>3} {:>3} {:>6} {:>10} {:>12} {:>10}",
+            "net", "device", "adapter", "H", "L", "n", "B", "updates/s", "samples/s", "dispatches"
+        );
+    }
+    gridnav::nn::bench::run(devices, quick, |v| {
+        if json {
+            println!("{v}");
+        } else {
+            let s = |k: &str| v[k].as_str().unwrap_or("").to_string();
+            let u = |k: &str| v[k].as_u64().map(|x| x.to_string()).unwrap_or_else(|| "-".into());
+            println!(
+                "{:<6} {:<9} {:<34} {:>5} {:>3} {:>3} {:>6} {:>10.1} {:>12.0} {:>10}",
+                s("net"),
+                s("device"),
+                s("adapter"),
+                u("H"),
+                u("L"),
+                u("n"),
+                u("B"),
+                v["updates_per_s"].as_f64().unwrap_or(0.0),
+                v["samples_per_s"].as_f64().unwrap_or(0.0),
+                u("dispatches_per_update")
+            );
+        }
+    })?;
+    Ok(())
 }
 
 fn info(json: bool) -> Result<()> {
