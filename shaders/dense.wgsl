@@ -1,6 +1,6 @@
 // Dense layers of the Q-network head on the per-sample record `rec` (train mode), forward and
-// backward side by side. W is [nout, nin] row-major at `w`, bias at `b`; record offsets are
-// relative to the sample's record base `rb`.
+// backward side by side. W is [nout, nin] row-major at `w`, bias at `b`; `rb` is the sample's
+// index in the chunk and the other offsets are record fields (rec[ri(rb, field)]).
 
 // rec[yout + i] = b[i] + sum_j W[i, j] rec[xin + j]   (the pre-activation)
 fn dense_fwd(rb: u32, w: u32, b: u32, nin: u32, nout: u32, xin: u32, yout: u32) {
@@ -8,9 +8,9 @@ fn dense_fwd(rb: u32, w: u32, b: u32, nin: u32, nout: u32, xin: u32, yout: u32) 
         var acc = 0.0;
         let row = w + i * nin;
         for (var j = 0u; j < nin; j++) {
-            acc += WM(row + j) * rec[rb + xin + j];
+            acc += WM(row + j) * rec[ri(rb, xin + j)];
         }
-        rec[rb + yout + i] = WM(b + i) + acc;
+        rec[ri(rb, yout + i)] = WM(b + i) + acc;
     }
 }
 
@@ -18,7 +18,7 @@ fn dense_fwd(rb: u32, w: u32, b: u32, nin: u32, nout: u32, xin: u32, yout: u32) 
 fn relu_drop(rb: u32, pre: u32, out: u32, n: u32, sample: u32, site0: u32) {
     for (var j = 0u; j < n; j++) {
         let m = drop_mask(up.seed, up.iteration, sample, site0 + j);
-        rec[rb + out + j] = max(rec[rb + pre + j], 0.0) * m;
+        rec[ri(rb, out + j)] = max(rec[ri(rb, pre + j)], 0.0) * m;
     }
 }
 
@@ -30,8 +30,8 @@ fn dense_relu_back(rb: u32, w: u32, nin: u32, nout: u32, dl_out: u32, a_in: u32,
     for (var j = 0u; j < nin; j++) {
         var acc = 0.0;
         for (var i = 0u; i < nout; i++) {
-            acc += WM(w + i * nin + j) * rec[rb + dl_out + i];
+            acc += WM(w + i * nin + j) * rec[ri(rb, dl_out + i)];
         }
-        rec[rb + dl_in + j] = select(0.0, acc * INV_KEEP, rec[rb + a_in + j] > 0.0);
+        rec[ri(rb, dl_in + j)] = select(0.0, acc * INV_KEEP, rec[ri(rb, a_in + j)] > 0.0);
     }
 }

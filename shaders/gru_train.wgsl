@@ -1,26 +1,26 @@
 // The gru model in train mode, one invocation per sample: the forward records what backward
-// needs in the sample's record (rec[bl * REC ..], layout in nn_common.wgsl), the backward (BPTT
+// needs in the sample's record (field k at rec[ri(bl, k)], layout in nn_common.wgsl), the backward (BPTT
 // over the window) turns the recorded gates into deltas in place. The gradient itself is
 // summed over the batch by reduce.wgsl. Dropout: on the inputs of layers l >= 1 and after ReLU.
 
-// Forward of local sample bl (global index bg): Q ends up at rec[bl * REC + DQ ..].
+// Forward of local sample bl (global index bg): Q ends up in record fields DQ ...
 fn train_forward(bl: u32, bg: u32) {
-    let rb = bl * REC;
+    let rb = bl;
     var h: array<f32, LH>;
     let xb = bg * N * D;
     for (var t = 0u; t < N; t++) {
         for (var l = 0u; l < L; l++) {
-            let blk = rb + block(l, t);
+            let blk = block(l, t);
             let inp = in_size(l);
             if (l == 0u) {
-                for (var j = 0u; j < D; j++) { rec[blk + j] = win[xb + t * D + j]; }
+                for (var j = 0u; j < D; j++) { rec[ri(rb, blk + j)] = win[xb + t * D + j]; }
             } else {
                 for (var j = 0u; j < H; j++) {
                     let m = drop_mask(up.seed, up.iteration, bg, ((l - 1u) * N + t) * H + j);
-                    rec[blk + j] = h[(l - 1u) * H + j] * m;
+                    rec[ri(rb, blk + j)] = h[(l - 1u) * H + j] * m;
                 }
             }
-            for (var j = 0u; j < H; j++) { rec[blk + inp + j] = h[l * H + j]; }
+            for (var j = 0u; j < H; j++) { rec[ri(rb, blk + inp + j)] = h[l * H + j]; }
             let wih = off_wih(l);
             let whh = off_whh(l);
             let bih = off_bih(l);
@@ -29,14 +29,14 @@ fn train_forward(bl: u32, bg: u32) {
             for (var u = 0u; u < H; u++) {
                 var xr = 0.0; var xz = 0.0; var xn = 0.0;
                 for (var j = 0u; j < inp; j++) {
-                    let xj = rec[blk + j];
+                    let xj = rec[ri(rb, blk + j)];
                     xr += WM(wih + u * inp + j) * xj;
                     xz += WM(wih + (H + u) * inp + j) * xj;
                     xn += WM(wih + (2u * H + u) * inp + j) * xj;
                 }
                 var hr = 0.0; var hz = 0.0; var hh = 0.0;
                 for (var j = 0u; j < H; j++) {
-                    let hj = rec[blk + inp + j];
+                    let hj = rec[ri(rb, blk + inp + j)];
                     hr += WM(whh + u * H + j) * hj;
                     hz += WM(whh + (H + u) * H + j) * hj;
                     hh += WM(whh + (2u * H + u) * H + j) * hj;
@@ -45,37 +45,37 @@ fn train_forward(bl: u32, bg: u32) {
                 let z = sigmoid(WM(bih + H + u) + xz + WM(bhh + H + u) + hz);
                 let hnv = WM(bhh + 2u * H + u) + hh;
                 let nn = tanh_f(WM(bih + 2u * H + u) + xn + r * hnv);
-                rec[g + u] = r;
-                rec[g + H + u] = z;
-                rec[g + 2u * H + u] = nn;
-                rec[g + 3u * H + u] = hnv;
-                h[l * H + u] = (1.0 - z) * nn + z * rec[blk + inp + u];
+                rec[ri(rb, g + u)] = r;
+                rec[ri(rb, g + H + u)] = z;
+                rec[ri(rb, g + 2u * H + u)] = nn;
+                rec[ri(rb, g + 3u * H + u)] = hnv;
+                h[l * H + u] = (1.0 - z) * nn + z * rec[ri(rb, blk + inp + u)];
             }
         }
     }
-    for (var j = 0u; j < H; j++) { rec[rb + IN0 + j] = h[(L - 1u) * H + j]; }
+    for (var j = 0u; j < H; j++) { rec[ri(rb, IN0 + j)] = h[(L - 1u) * H + j]; }
     dense_fwd(rb, DW0, DB0, H, F, IN0, DL0);
     relu_drop(rb, DL0, IN1, F, bg, (L - 1u) * N * H);
     dense_fwd(rb, DW1, DB1, F, A, IN1, DL1);
 }
 
-// Backward of local sample bl, given dL/dQ at rec[bl * REC + DQ ..].
+// Backward of local sample bl, given dL/dQ in record fields DQ ...
 fn train_backward(bl: u32, bg: u32) {
-    let rb = bl * REC;
+    let rb = bl;
     var dh: array<f32, LH>;   // dL/dh(l): from step t + 1, then the total at step t
     var dx: array<f32, H>;    // dL/d(input of layer l + 1) at step t
     var dhp: array<f32, H>;
     dense_relu_back(rb, DW1, F, A, DL1, IN1, DL0);
     for (var j = 0u; j < H; j++) {
         var acc = 0.0;
-        for (var i = 0u; i < F; i++) { acc += WM(DW0 + i * H + j) * rec[rb + DL0 + i]; }
+        for (var i = 0u; i < F; i++) { acc += WM(DW0 + i * H + j) * rec[ri(rb, DL0 + i)]; }
         dh[(L - 1u) * H + j] = acc;
     }
     for (var tt = 0u; tt < N; tt++) {
         let t = N - 1u - tt;
         for (var ll = 0u; ll < L; ll++) {
             let l = L - 1u - ll;
-            let blk = rb + block(l, t);
+            let blk = block(l, t);
             let inp = in_size(l);
             let g = blk + inp + H;
             if (l + 1u < L) {
@@ -84,26 +84,26 @@ fn train_backward(bl: u32, bg: u32) {
                 }
             }
             for (var u = 0u; u < H; u++) {
-                let r = rec[g + u];
-                let z = rec[g + H + u];
-                let nn = rec[g + 2u * H + u];
-                let hn = rec[g + 3u * H + u];
+                let r = rec[ri(rb, g + u)];
+                let z = rec[ri(rb, g + H + u)];
+                let nn = rec[ri(rb, g + 2u * H + u)];
+                let hn = rec[ri(rb, g + 3u * H + u)];
                 let d = dh[l * H + u];
                 let dnn = d * (1.0 - z);
-                let dz = d * (rec[blk + inp + u] - nn);
+                let dz = d * (rec[ri(rb, blk + inp + u)] - nn);
                 dhp[u] = d * z;
                 let dan = dnn * (1.0 - nn * nn);
                 let dr = dan * hn;
-                rec[g + u] = dr * r * (1.0 - r);
-                rec[g + H + u] = dz * z * (1.0 - z);
-                rec[g + 2u * H + u] = dan;
-                rec[g + 3u * H + u] = dan * r;
+                rec[ri(rb, g + u)] = dr * r * (1.0 - r);
+                rec[ri(rb, g + H + u)] = dz * z * (1.0 - z);
+                rec[ri(rb, g + 2u * H + u)] = dan;
+                rec[ri(rb, g + 3u * H + u)] = dan * r;
             }
             let whh = off_whh(l);
             for (var j = 0u; j < H; j++) {
                 var acc = 0.0;
                 for (var k = 0u; k < 3u * H; k++) {
-                    acc += WM(whh + k * H + j) * rec[g + k + select(0u, H, k >= 2u * H)];
+                    acc += WM(whh + k * H + j) * rec[ri(rb, g + k + select(0u, H, k >= 2u * H))];
                 }
                 dh[l * H + j] = dhp[j] + acc;
             }
@@ -111,7 +111,7 @@ fn train_backward(bl: u32, bg: u32) {
                 let wih = off_wih(l);
                 for (var j = 0u; j < H; j++) {
                     var acc = 0.0;
-                    for (var k = 0u; k < 3u * H; k++) { acc += WM(wih + k * H + j) * rec[g + k]; }
+                    for (var k = 0u; k < 3u * H; k++) { acc += WM(wih + k * H + j) * rec[ri(rb, g + k)]; }
                     dx[j] = acc;
                 }
             }

@@ -1,6 +1,6 @@
 // Eval forward of the main net: Q [count, A] for windows win [count, N, D].
 // Binding 0 (the weights, WM) is declared by the host.
-struct Chunk { count: u32, offset: u32, accumulate: u32, pad: u32 }
+struct Chunk { count: u32, offset: u32, accumulate: u32, stride: u32 }
 @group(0) @binding(1) var<uniform> chunk: Chunk;
 @group(0) @binding(2) var<storage, read> win: array<f32>;
 @group(0) @binding(3) var<storage, read_write> q_out: array<f32>;

@@ -3,7 +3,8 @@
 // parameter. Each tensor k has a descriptor desc[k] (gpu::nn::GradDesc):
 //   grad[offset + i * cols + j] = sum_b sum_{r < rows_per_sample}
 //       rec[b, d0 + r * dstep + i + (i >= gap_at ? gap : 0)] * (cols == 0 ? 1 : rec[b, x0 + r * xstep + j])
-struct Chunk { count: u32, offset: u32, accumulate: u32, pad: u32 }
+// where rec[b, k] = rec[k * stride + b] (field-major, see train.wgsl).
+struct Chunk { count: u32, offset: u32, accumulate: u32, stride: u32 }
 struct Desc {
     offset: u32, rows: u32, cols: u32, per_sample: u32,
     d0: u32, dstep: u32, gap_at: u32, gap: u32,
@@ -29,17 +30,16 @@ fn reduce(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
     let j = e % cols;
     let di = ds.d0 + i + select(0u, ds.gap, i >= ds.gap_at);
     let xj = ds.x0 + j;
+    let cs = chunk.stride;
     var acc = 0.0;
     if (ds.cols == 0u) {
         for (var b = 0u; b < chunk.count; b++) {
-            let rb = b * REC;
-            for (var r = 0u; r < ds.per_sample; r++) { acc += rec[rb + di + r * ds.dstep]; }
+            for (var r = 0u; r < ds.per_sample; r++) { acc += rec[(di + r * ds.dstep) * cs + b]; }
         }
     } else {
         for (var b = 0u; b < chunk.count; b++) {
-            let rb = b * REC;
             for (var r = 0u; r < ds.per_sample; r++) {
-                acc += rec[rb + di + r * ds.dstep] * rec[rb + xj + r * ds.xstep];
+                acc += rec[(di + r * ds.dstep) * cs + b] * rec[(xj + r * ds.xstep) * cs + b];
             }
         }
     }

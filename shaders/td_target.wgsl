@@ -1,7 +1,7 @@
 // Double-DQN TD target (nn::loss::td_target), both nets in eval mode:
 //   a* = argmax_a Q_main(s', a) (first maximum);  y = r + gamma * (1 - done) * Q_target(s', a*)
 // Bindings 0 (WM) and 1 (WT) are declared by the host. rgd[i] = (r, gamma, done, 0).
-struct Chunk { count: u32, offset: u32, accumulate: u32, pad: u32 }
+struct Chunk { count: u32, offset: u32, accumulate: u32, stride: u32 }
 @group(0) @binding(2) var<uniform> chunk: Chunk;
 @group(0) @binding(3) var<storage, read> win: array<f32>;
 @group(0) @binding(4) var<storage, read> rgd: array<vec4<f32>>;

@@ -1,7 +1,7 @@
 // Train step of one chunk of samples: forward main(s) in train mode, the loss term and dL/dQ
 // (nn::cpu::loss_term: MSE or Huber, mean over the whole batch), then backward. One invocation
 // per sample; binding 0 (WM) is declared by the host.
-struct Chunk { count: u32, offset: u32, accumulate: u32, pad: u32 }
+struct Chunk { count: u32, offset: u32, accumulate: u32, stride: u32 }
 struct Update {
     iteration: u32, seed: u32, loss_kind: u32, batch: u32,
     lr: f32, beta1: f32, beta2: f32, eps: f32,
@@ -15,15 +15,21 @@ struct Update {
 @group(0) @binding(6) var<storage, read_write> rec: array<f32>;
 @group(0) @binding(7) var<storage, read_write> loss: array<f32>;
 
+// Records are stored field-major: field k of local sample b at rec[k * stride + b], so that
+// neighbouring invocations (samples) touch neighbouring addresses.
+fn ri(b: u32, k: u32) -> u32 {
+    return k * chunk.stride + b;
+}
+
 @compute @workgroup_size(64)
 fn train(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let bl = gid.x + gid.y * nwg.x * 64u;
     if (bl >= chunk.count) { return; }
     let bg = chunk.offset + bl;
     train_forward(bl, bg);
-    let rb = bl * REC;
+    let rb = bl;
     let a = actions[bg];
-    let d = rec[rb + DQ + a] - y[bg];
+    let d = rec[ri(rb, DQ + a)] - y[bg];
     let inv_b = 1.0 / f32(up.batch);
     var l = d * d;
     var g = 2.0 * d * inv_b;
@@ -37,6 +43,6 @@ fn train(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups)
         }
     }
     loss[bg] = l;
-    for (var k = 0u; k < A; k++) { rec[rb + DQ + k] = select(0.0, g, k == a); }
+    for (var k = 0u; k < A; k++) { rec[ri(rb, DQ + k)] = select(0.0, g, k == a); }
     train_backward(bl, bg);
 }

@@ -162,7 +162,8 @@ pub struct ChunkParams {
     pub offset: u32,
     /// 0 for the first chunk of an update (reduce writes), 1 after (reduce adds).
     pub accumulate: u32,
-    pub pad: u32,
+    /// Samples per chunk as allocated: record field k of sample b is at k * stride + b.
+    pub stride: u32,
 }
 
 /// `struct Update` of the shaders: the settings of one update (written before each submit).
@@ -394,14 +395,14 @@ impl GpuUpdater {
         let stats = kernel::storage_zeroed(ctx, "nn stats", 16)?;
         let descs = kernel::storage_from(ctx, "nn grad descriptors", &grad_descs(spec))?;
         let up = uniform_rw(ctx, "nn update params", &UpdateParams::zeroed())?;
-        let all = ChunkParams { count: batch as u32, offset: 0, accumulate: 0, pad: 0 };
+        let all = ChunkParams { count: batch as u32, offset: 0, accumulate: 0, stride: batch as u32 };
         let all_buf = uniform_rw(ctx, "nn batch chunk", &all)?;
         let chunks: Vec<ChunkParams> = (0..batch.div_ceil(chunk))
             .map(|c| ChunkParams {
                 count: (chunk.min(batch - c * chunk)) as u32,
                 offset: (c * chunk) as u32,
                 accumulate: (c > 0) as u32,
-                pad: 0,
+                stride: chunk as u32,
             })
             .collect();
         let chunk_bufs: Vec<wgpu::Buffer> =
@@ -548,6 +549,46 @@ impl GpuUpdater {
         Ok(())
     }
 
+    /// Seconds per update spent in each stage (td_target, train, reduce, norm + step), each
+    /// stage submitted alone `reps` times on the uploaded batch and waited for. For the
+    /// benchmark; it changes the gradient and optimiser state buffers.
+    pub fn time_stages(&self, ctx: &GpuContext, reps: usize) -> Result<Vec<(&'static str, f64)>, GpuError> {
+        let k = &self.kernels;
+        let p = self.spec().num_params() as u32;
+        let mut out = Vec::new();
+        for (stage, name) in ["td_target", "train", "reduce", "norm_step"].into_iter().enumerate() {
+            kernel::wait_idle(ctx)?;
+            let t0 = std::time::Instant::now();
+            for _ in 0..reps {
+                let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(name) });
+                {
+                    let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(name), timestamp_writes: None });
+                    match stage {
+                        0 => k.td_target.dispatch(&mut pass, &self.g_td, self.batch as u32),
+                        1 => {
+                            for (c, ch) in self.chunks.iter().enumerate() {
+                                k.train.dispatch(&mut pass, &self.g_train[c], ch.count);
+                            }
+                        }
+                        2 => {
+                            for g in &self.g_reduce {
+                                k.reduce.dispatch(&mut pass, g, p);
+                            }
+                        }
+                        _ => {
+                            k.grad_norm.dispatch(&mut pass, &self.g_norm, 64);
+                            k.step.dispatch(&mut pass, &self.g_step, p);
+                        }
+                    }
+                }
+                ctx.queue.submit([enc.finish()]);
+            }
+            kernel::wait_idle(ctx)?;
+            out.push((name, t0.elapsed().as_secs_f64() / reps as f64));
+        }
+        Ok(out)
+    }
+
     /// The main net's parameters (readback).
     pub fn params(&self, ctx: &GpuContext) -> Result<Vec<f32>, GpuError> {
         kernel::read_back(ctx, &self.w, self.spec().num_params())
@@ -581,7 +622,7 @@ impl GpuUpdater {
         let b = windows.len() / spec.window_len();
         let x = kernel::storage_from(ctx, "nn forward windows", windows)?;
         let q = kernel::storage_zeroed(ctx, "nn forward q", (b * spec.actions) as u64 * 4)?;
-        let cb = uniform_rw(ctx, "nn forward chunk", &ChunkParams { count: b as u32, offset: 0, accumulate: 0, pad: 0 })?;
+        let cb = uniform_rw(ctx, "nn forward chunk", &ChunkParams { count: b as u32, offset: 0, accumulate: 0, stride: b as u32 })?;
         let wm_view = self.wu.as_ref().unwrap_or(&self.w);
         let g = self.kernels.forward.bind(ctx, &[wm_view, &cb, &x, &q]);
         let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("nn forward") });
@@ -621,3 +662,4 @@ mod tests {
         }
     }
 }
+

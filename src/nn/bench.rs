@@ -133,7 +133,10 @@ pub fn run(devices: &[DeviceKind], quick: bool, mut progress: impl FnMut(&Value)
                         }
                         kernel::wait_idle(ctx)
                     })?;
-                    record(&case, dev.name(), &ctx.info.name, n, secs, Some(u.dispatches_per_update()))
+                    let mut v = record(&case, dev.name(), &ctx.info.name, n, secs, Some(u.dispatches_per_update()));
+                    let stages = u.time_stages(ctx, 2)?;
+                    v["stage_ms"] = stages.iter().map(|(k, t)| (k.to_string(), json!(t * 1e3))).collect::<serde_json::Map<_, _>>().into();
+                    v
                 }
             };
             progress(&v);
