@@ -28,8 +28,9 @@ fn gru_forward_matches_torch_in_f64_and_f32() {
     common::assert_close("Q f32 vs torch", &q32, &Q, 1e-5);
     // the hidden state itself: the head's input is the tape's first dense input
     let mut tape = cpu::Tape::new(&spec);
+    let net = cpu::Net::new(&spec, &w);
     for b in 0..2 {
-        cpu::forward_sample(&spec, &w, &x[b * 12..(b + 1) * 12], None, Some(&mut tape));
+        net.forward_sample(&x[b * 12..(b + 1) * 12], None, &mut tape);
         common::assert_close("h_last f64 vs torch", tape.dense_input(0), &H_LAST[b * 5..(b + 1) * 5], 1e-12);
     }
 }

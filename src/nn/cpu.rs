@@ -54,8 +54,16 @@ impl Real for f32 {
     fn exp(self) -> Self {
         f32::exp(self)
     }
+    /// tanh from one exp, as the WGSL kernels compute it (shaders/nn_common.wgsl): about 3x
+    /// faster than libm's tanhf, within 1e-7 absolute of it.
     fn tanh(self) -> Self {
-        f32::tanh(self)
+        let e = f32::exp(-2.0 * self.abs());
+        let t = (1.0 - e) / (1.0 + e);
+        if self < 0.0 {
+            -t
+        } else {
+            t
+        }
     }
 }
 
@@ -117,7 +125,8 @@ pub struct SampleDropout {
     pub sample: usize,
 }
 
-/// What the backward pass of one sample needs from its forward pass.
+/// What the backward pass of one sample needs from its forward pass, and the scratch space
+/// of both passes (allocated once per chunk of samples, reused for each sample).
 #[derive(Clone, Debug)]
 pub struct Tape<T> {
     /// Per GRU layer l and step t (index l * n + t): [x (in_l), h_prev, r, z, nn, hn] with
@@ -127,10 +136,20 @@ pub struct Tape<T> {
     gru_mask: Vec<Vec<T>>,
     /// Input of each dense layer (after ReLU and dropout for k >= 1).
     dense_in: Vec<Vec<T>>,
-    /// Pre-activation output of each dense layer.
+    /// Pre-activation output of each dense layer (the last one is Q).
     dense_pre: Vec<Vec<T>>,
     /// Dropout multipliers of the input of dense layer k >= 1 (index k - 1).
     dense_mask: Vec<Vec<T>>,
+    // scratch: hidden state per layer, W x and W h of one step [3H], gradient buffers
+    h: Vec<Vec<T>>,
+    acc_x: Vec<T>,
+    acc_h: Vec<T>,
+    dh: Vec<Vec<T>>,
+    dx: Vec<T>,
+    dhp: Vec<T>,
+    d_ih: Vec<T>,
+    d_hh: Vec<T>,
+    dense_d: Vec<Vec<T>>,
 }
 
 impl<T: Real> Tape<T> {
@@ -139,209 +158,270 @@ impl<T: Real> Tape<T> {
         &self.dense_in[k]
     }
 
+    /// Q [A] of the last forward.
+    pub fn q(&self) -> &[T] {
+        self.dense_pre.last().unwrap()
+    }
+
     pub fn new(spec: &NetSpec) -> Self {
         let (n, h) = (spec.window, spec.hidden);
-        let (gru, gru_mask) = if spec.model == Model::Gru {
-            let gru = (0..spec.layers * n).map(|i| vec![zero(); spec.gru_input(i / n) + 5 * h]).collect();
-            let mask = (0..(spec.layers - 1) * n).map(|_| vec![one(); h]).collect();
-            (gru, mask)
-        } else {
-            (Vec::new(), Vec::new())
-        };
+        let gru_on = spec.model == Model::Gru;
+        let layers = if gru_on { spec.layers } else { 0 };
+        let v = |len: usize| vec![zero::<T>(); len];
         let shapes = spec.dense_shapes();
         Tape {
-            gru,
-            gru_mask,
-            dense_in: shapes.iter().map(|&(_, i)| vec![zero(); i]).collect(),
-            dense_pre: shapes.iter().map(|&(o, _)| vec![zero(); o]).collect(),
+            gru: (0..layers * n).map(|i| v(spec.gru_input(i / n) + 5 * h)).collect(),
+            gru_mask: (0..layers.saturating_sub(1) * n).map(|_| vec![one(); h]).collect(),
+            dense_in: shapes.iter().map(|&(_, i)| v(i)).collect(),
+            dense_pre: shapes.iter().map(|&(o, _)| v(o)).collect(),
             dense_mask: shapes.iter().skip(1).map(|&(_, i)| vec![one(); i]).collect(),
+            h: (0..layers).map(|_| v(h)).collect(),
+            acc_x: v(3 * h),
+            acc_h: v(3 * h),
+            dh: (0..layers).map(|_| v(h)).collect(),
+            dx: v(spec.obs.max(h)),
+            dhp: v(h),
+            d_ih: v(3 * h),
+            d_hh: v(3 * h),
+            dense_d: shapes.iter().map(|&(o, i)| v(o.max(i))).collect(),
         }
     }
 }
 
-fn dot<T: Real>(a: &[T], b: &[T]) -> T {
-    let mut s = zero();
-    for (x, y) in a.iter().zip(b) {
-        s += *x * *y;
+/// out[i] = sum_j W[i, j] x[j] from the transposed matrix `wt` [len(x), len(out)], summed over
+/// j in order (the same sums as row-by-row dot products, but all rows at once, which the
+/// compiler vectorises).
+fn matvec_t<T: Real>(wt: &[T], x: &[T], out: &mut [T]) {
+    let m = out.len();
+    out.fill(zero());
+    for (j, xj) in x.iter().enumerate() {
+        for (o, w) in out.iter_mut().zip(&wt[j * m..(j + 1) * m]) {
+            *o += *w * *xj;
+        }
     }
-    s
 }
 
-/// Q-values [A] of one window `x` [n, D] (row-major). With `drop`, the dropout masks of that
-/// sample are applied (train mode). The tape, when given, records what backward needs.
-pub fn forward_sample<T: Real>(
-    spec: &NetSpec,
-    w: &[T],
-    x: &[T],
-    drop: Option<SampleDropout>,
-    mut tape: Option<&mut Tape<T>>,
-) -> Vec<T> {
-    let sites = spec.dropout_sites();
-    let mask = |site: usize| -> T {
-        match drop {
-            Some(d) => T::of(d.dropout.scale(d.sample, site, sites)),
-            None => one(),
+/// W [rows, cols] (row-major at `w[off..]`) transposed to [cols, rows].
+fn transpose<T: Real>(w: &[T], off: usize, rows: usize, cols: usize) -> Vec<T> {
+    let mut t = vec![zero::<T>(); rows * cols];
+    for i in 0..rows {
+        for j in 0..cols {
+            t[j * rows + i] = w[off + i * cols + j];
         }
-    };
-    let (n, d_obs) = (spec.window, spec.obs);
-    // input of the first dense layer
-    let head_in: Vec<T> = match spec.model {
-        Model::Mlp => x[(n - 1) * d_obs..n * d_obs].to_vec(),
-        Model::Gru => {
-            let (h, layers) = (spec.hidden, spec.layers);
-            let mut state = vec![vec![zero::<T>(); h]; layers];
-            for t in 0..n {
-                let mut input: Vec<T> = x[t * d_obs..(t + 1) * d_obs].to_vec();
-                for l in 0..layers {
-                    if l > 0 {
-                        for (j, v) in input.iter_mut().enumerate() {
-                            let m = mask(spec.dropout_site_gru(l, t, j));
-                            *v = *v * m;
-                            if let Some(tp) = tape.as_deref_mut() {
-                                tp.gru_mask[(l - 1) * n + t][j] = m;
+    }
+    t
+}
+
+/// A network ready to run: the flat parameters and, for the forward pass, every weight matrix
+/// transposed once (so that one step's matrix-vector products run over contiguous rows).
+pub struct Net<'a, T> {
+    pub spec: &'a NetSpec,
+    pub w: &'a [T],
+    /// Per GRU layer: W_ih^T [in, 3H] and W_hh^T [H, 3H].
+    wih_t: Vec<Vec<T>>,
+    whh_t: Vec<Vec<T>>,
+    /// Per dense layer: W^T [in, out].
+    dense_t: Vec<Vec<T>>,
+}
+
+impl<'a, T: Real> Net<'a, T> {
+    pub fn new(spec: &'a NetSpec, w: &'a [T]) -> Self {
+        let (mut wih_t, mut whh_t) = (Vec::new(), Vec::new());
+        if spec.model == Model::Gru {
+            for l in 0..spec.layers {
+                let o = spec.gru_offsets(l);
+                wih_t.push(transpose(w, o.w_ih, 3 * spec.hidden, o.input));
+                whh_t.push(transpose(w, o.w_hh, 3 * spec.hidden, spec.hidden));
+            }
+        }
+        let dense_t = spec.dense_offsets().iter().map(|d| transpose(w, d.w, d.out, d.input)).collect();
+        Net { spec, w, wih_t, whh_t, dense_t }
+    }
+
+    /// Q-values [A] of one window `x` [n, D] (row-major), left in `tape` (see [`Tape::q`]),
+    /// which also records what backward needs. With `drop`, that sample's dropout masks apply
+    /// (train mode).
+    pub fn forward_sample<'t>(&self, x: &[T], drop: Option<SampleDropout>, tape: &'t mut Tape<T>) -> &'t [T] {
+        let spec = self.spec;
+        let w = self.w;
+        let sites = spec.dropout_sites();
+        let mask = |site: usize| -> T {
+            match drop {
+                Some(d) => T::of(d.dropout.scale(d.sample, site, sites)),
+                None => one(),
+            }
+        };
+        let (n, d_obs) = (spec.window, spec.obs);
+        let Tape { gru, gru_mask, dense_in, dense_pre, dense_mask, h: state, acc_x, acc_h, .. } = tape;
+        match spec.model {
+            Model::Mlp => dense_in[0].copy_from_slice(&x[(n - 1) * d_obs..n * d_obs]),
+            Model::Gru => {
+                let (h, layers) = (spec.hidden, spec.layers);
+                for s in state.iter_mut() {
+                    s.fill(zero());
+                }
+                for t in 0..n {
+                    for l in 0..layers {
+                        let o = spec.gru_offsets(l);
+                        let inp = o.input;
+                        let (xs, rest) = gru[l * n + t].split_at_mut(inp);
+                        let (hp, gates) = rest.split_at_mut(h);
+                        if l == 0 {
+                            xs.copy_from_slice(&x[t * d_obs..(t + 1) * d_obs]);
+                        } else {
+                            let ms = &mut gru_mask[(l - 1) * n + t];
+                            for j in 0..h {
+                                ms[j] = mask(spec.dropout_site_gru(l, t, j));
+                                xs[j] = state[l - 1][j] * ms[j];
                             }
                         }
-                    }
-                    let o = spec.gru_offsets(l);
-                    let inp = o.input;
-                    let hp = &state[l];
-                    let mut hnew = vec![zero::<T>(); h];
-                    let mut rec: Option<&mut Vec<T>> = tape.as_deref_mut().map(|tp| &mut tp.gru[l * n + t]);
-                    if let Some(r) = rec.as_deref_mut() {
-                        r[..inp].copy_from_slice(&input);
-                        r[inp..inp + h].copy_from_slice(hp);
-                    }
-                    for i in 0..h {
-                        let row = |base: usize, g: usize, len: usize| &w[base + (g * h + i) * len..base + (g * h + i + 1) * len];
-                        let ar = w[o.b_ih + i] + dot(row(o.w_ih, 0, inp), &input) + w[o.b_hh + i] + dot(row(o.w_hh, 0, h), hp);
-                        let az = w[o.b_ih + h + i] + dot(row(o.w_ih, 1, inp), &input) + w[o.b_hh + h + i] + dot(row(o.w_hh, 1, h), hp);
-                        let an = w[o.b_ih + 2 * h + i] + dot(row(o.w_ih, 2, inp), &input);
-                        let hn = w[o.b_hh + 2 * h + i] + dot(row(o.w_hh, 2, h), hp);
-                        let r = sigmoid(ar);
-                        let z = sigmoid(az);
-                        let nn = (an + r * hn).tanh();
-                        hnew[i] = (one::<T>() - z) * nn + z * hp[i];
-                        if let Some(rc) = rec.as_deref_mut() {
-                            let b = inp + h;
-                            rc[b + i] = r;
-                            rc[b + h + i] = z;
-                            rc[b + 2 * h + i] = nn;
-                            rc[b + 3 * h + i] = hn;
+                        hp.copy_from_slice(&state[l]);
+                        matvec_t(&self.wih_t[l], xs, acc_x);
+                        matvec_t(&self.whh_t[l], hp, acc_h);
+                        for i in 0..h {
+                            let r = sigmoid(w[o.b_ih + i] + acc_x[i] + w[o.b_hh + i] + acc_h[i]);
+                            let z = sigmoid(w[o.b_ih + h + i] + acc_x[h + i] + w[o.b_hh + h + i] + acc_h[h + i]);
+                            let hn = w[o.b_hh + 2 * h + i] + acc_h[2 * h + i];
+                            let nn = (w[o.b_ih + 2 * h + i] + acc_x[2 * h + i] + r * hn).tanh();
+                            gates[i] = r;
+                            gates[h + i] = z;
+                            gates[2 * h + i] = nn;
+                            gates[3 * h + i] = hn;
+                            state[l][i] = (one::<T>() - z) * nn + z * hp[i];
                         }
                     }
-                    state[l] = hnew;
-                    input = state[l].clone();
                 }
-            }
-            state[layers - 1].clone()
-        }
-    };
-    // dense head: ReLU (then dropout) between layers
-    let dense = spec.dense_offsets();
-    let mut a = head_in;
-    for (k, d) in dense.iter().enumerate() {
-        if k > 0 {
-            for (j, v) in a.iter_mut().enumerate() {
-                let m = mask(spec.dropout_site_dense(k - 1, j));
-                let relu = if *v > zero() { *v } else { zero() };
-                *v = relu * m;
-                if let Some(tp) = tape.as_deref_mut() {
-                    tp.dense_mask[k - 1][j] = m;
-                }
+                dense_in[0].copy_from_slice(&state[layers - 1]);
             }
         }
-        let mut out = vec![zero::<T>(); d.out];
-        for (i, o) in out.iter_mut().enumerate() {
-            *o = w[d.b + i] + dot(&w[d.w + i * d.input..d.w + (i + 1) * d.input], &a);
+        // dense head: ReLU (then dropout) between layers
+        for (k, d) in spec.dense_offsets().iter().enumerate() {
+            if k > 0 {
+                let cur = &mut dense_in[k..];
+                for j in 0..d.input {
+                    let m = mask(spec.dropout_site_dense(k - 1, j));
+                    let v = dense_pre[k - 1][j];
+                    let relu = if v > zero() { v } else { zero() };
+                    cur[0][j] = relu * m;
+                    dense_mask[k - 1][j] = m;
+                }
+            }
+            let out = &mut dense_pre[k];
+            matvec_t(&self.dense_t[k], &dense_in[k], out);
+            for (i, o) in out.iter_mut().enumerate() {
+                *o = w[d.b + i] + *o;
+            }
         }
-        if let Some(tp) = tape.as_deref_mut() {
-            tp.dense_in[k].copy_from_slice(&a);
-            tp.dense_pre[k].copy_from_slice(&out);
-        }
-        a = out;
+        dense_pre.last().unwrap()
     }
-    a
-}
 
-/// Add the gradient of one sample to `grad` (length P), given dL/dQ `dq` [A] and the sample's
-/// tape. Backpropagates through the dense head and through time over the GRU window.
-pub fn backward_sample<T: Real>(spec: &NetSpec, w: &[T], tape: &Tape<T>, dq: &[T], grad: &mut [T]) {
-    let dense = spec.dense_offsets();
-    let mut dout: Vec<T> = dq.to_vec();
-    let mut din: Vec<T> = Vec::new();
-    for k in (0..dense.len()).rev() {
-        let d = dense[k];
-        let x = &tape.dense_in[k];
-        din = vec![zero(); d.input];
-        for i in 0..d.out {
-            let g = dout[i];
-            grad[d.b + i] += g;
-            let row = d.w + i * d.input;
-            for j in 0..d.input {
-                grad[row + j] += g * x[j];
-                din[j] += w[row + j] * g;
-            }
-        }
-        if k > 0 {
-            // through dropout and ReLU of the previous layer's output
-            let pre = &tape.dense_pre[k - 1];
-            let m = &tape.dense_mask[k - 1];
-            dout = (0..d.input).map(|j| if pre[j] > zero() { din[j] * m[j] } else { zero() }).collect();
-        }
-    }
-    if spec.model == Model::Mlp {
-        return;
-    }
-    // GRU, BPTT: time backwards, within a step from the top layer down
-    let (n, h, layers) = (spec.window, spec.hidden, spec.layers);
-    let mut dh_next: Vec<Vec<T>> = vec![vec![zero(); h]; layers]; // dL/dh(l, t) from step t+1
-    dh_next[layers - 1] = din; // dL/d(last h of the top layer)
-    for t in (0..n).rev() {
-        let mut dx_above: Vec<T> = Vec::new();
-        for l in (0..layers).rev() {
-            let o = spec.gru_offsets(l);
-            let inp = o.input;
-            let rec = &tape.gru[l * n + t];
-            let (x, hp) = (&rec[..inp], &rec[inp..inp + h]);
-            let b = inp + h;
-            let mut dh = dh_next[l].clone();
-            if l + 1 < layers {
-                let m = &tape.gru_mask[l * n + t];
-                for j in 0..h {
-                    dh[j] += dx_above[j] * m[j];
+    /// Add the gradient of one sample to `grad` (length P), given dL/dQ `dq` [A] and the tape
+    /// of that sample's forward. Backpropagates through the dense head and through time over
+    /// the GRU window.
+    pub fn backward_sample(&self, tape: &mut Tape<T>, dq: &[T], grad: &mut [T]) {
+        let spec = self.spec;
+        let w = self.w;
+        let dense = spec.dense_offsets();
+        let Tape { gru, gru_mask, dense_in, dense_pre, dense_mask, dh, dx, dhp, d_ih, d_hh, dense_d, .. } = tape;
+        // dense_d[k][..out] = dL/dpre_k
+        let last = dense.len() - 1;
+        dense_d[last][..dq.len()].copy_from_slice(dq);
+        for k in (0..dense.len()).rev() {
+            let d = dense[k];
+            let x = &dense_in[k];
+            let (lower, upper) = dense_d.split_at_mut(k);
+            let dout = &upper[0][..d.out];
+            // din = W^T dout, into the layer below's delta buffer (or dh of the top GRU layer)
+            let din: &mut [T] = if k > 0 {
+                &mut lower[k - 1][..d.input]
+            } else if spec.model == Model::Gru {
+                &mut dh[spec.layers - 1][..]
+            } else {
+                &mut dx[..0]
+            };
+            din.fill(zero());
+            let dl = din.len();
+            for i in 0..d.out {
+                let g = dout[i];
+                grad[d.b + i] += g;
+                let row = d.w + i * d.input;
+                for (gr, xj) in grad[row..row + d.input].iter_mut().zip(x) {
+                    *gr += g * *xj;
+                }
+                for (dj, wj) in din.iter_mut().zip(&w[row..row + dl]) {
+                    *dj += *wj * g;
                 }
             }
-            let mut dx = vec![zero::<T>(); inp];
-            let mut dhp = vec![zero::<T>(); h];
-            for i in 0..h {
-                let (r, z, nn, hn) = (rec[b + i], rec[b + h + i], rec[b + 2 * h + i], rec[b + 3 * h + i]);
-                let dnn = dh[i] * (one::<T>() - z);
-                let dz = dh[i] * (hp[i] - nn);
-                dhp[i] += dh[i] * z;
-                let dan = dnn * (one::<T>() - nn * nn);
-                let dr = dan * hn;
-                let dhn = dan * r;
-                let dar = dr * r * (one::<T>() - r);
-                let daz = dz * z * (one::<T>() - z);
-                let d_ih = [dar, daz, dan];
-                let d_hh = [dar, daz, dhn];
-                for g in 0..3 {
-                    let row = g * h + i;
-                    grad[o.b_ih + row] += d_ih[g];
-                    grad[o.b_hh + row] += d_hh[g];
-                    let (wi, wh) = (o.w_ih + row * inp, o.w_hh + row * h);
-                    for j in 0..inp {
-                        grad[wi + j] += d_ih[g] * x[j];
-                        dx[j] += w[wi + j] * d_ih[g];
-                    }
+            if k > 0 {
+                // through dropout and ReLU of the previous layer's output
+                let pre = &dense_pre[k - 1];
+                let m = &dense_mask[k - 1];
+                for j in 0..d.input {
+                    din[j] = if pre[j] > zero() { din[j] * m[j] } else { zero() };
+                }
+            }
+        }
+        if spec.model == Model::Mlp {
+            return;
+        }
+        // GRU, BPTT: time backwards, within a step from the top layer down. dh[l] holds
+        // dL/dh(l, t) (from step t + 1, plus from the layer above at step t).
+        let (n, h, layers) = (spec.window, spec.hidden, spec.layers);
+        for l in 0..layers - 1 {
+            dh[l].fill(zero());
+        }
+        for t in (0..n).rev() {
+            for l in (0..layers).rev() {
+                let o = spec.gru_offsets(l);
+                let inp = o.input;
+                let rec = &gru[l * n + t];
+                let (x, hp) = (&rec[..inp], &rec[inp..inp + h]);
+                let b = inp + h;
+                if l + 1 < layers {
+                    let m = &gru_mask[l * n + t];
                     for j in 0..h {
-                        grad[wh + j] += d_hh[g] * hp[j];
-                        dhp[j] += w[wh + j] * d_hh[g];
+                        dh[l][j] += dx[j] * m[j];
                     }
                 }
+                for i in 0..h {
+                    let (r, z, nn, hn) = (rec[b + i], rec[b + h + i], rec[b + 2 * h + i], rec[b + 3 * h + i]);
+                    let d = dh[l][i];
+                    let dnn = d * (one::<T>() - z);
+                    let dz = d * (hp[i] - nn);
+                    dhp[i] = d * z;
+                    let dan = dnn * (one::<T>() - nn * nn);
+                    let dr = dan * hn;
+                    d_ih[i] = dr * r * (one::<T>() - r);
+                    d_ih[h + i] = dz * z * (one::<T>() - z);
+                    d_ih[2 * h + i] = dan;
+                    d_hh[i] = d_ih[i];
+                    d_hh[h + i] = d_ih[h + i];
+                    d_hh[2 * h + i] = dan * r;
+                }
+                let dxl = &mut dx[..inp];
+                dxl.fill(zero());
+                for row in 0..3 * h {
+                    grad[o.b_ih + row] += d_ih[row];
+                    grad[o.b_hh + row] += d_hh[row];
+                    let (wi, wh) = (o.w_ih + row * inp, o.w_hh + row * h);
+                    let (gi, gh) = (d_ih[row], d_hh[row]);
+                    for (gr, xj) in grad[wi..wi + inp].iter_mut().zip(x) {
+                        *gr += gi * *xj;
+                    }
+                    for (gr, hj) in grad[wh..wh + h].iter_mut().zip(hp) {
+                        *gr += gh * *hj;
+                    }
+                    if l > 0 {
+                        for (dj, wj) in dxl.iter_mut().zip(&w[wi..wi + inp]) {
+                            *dj += *wj * gi;
+                        }
+                    }
+                    for (dj, wj) in dhp.iter_mut().zip(&w[wh..wh + h]) {
+                        *dj += *wj * gh;
+                    }
+                }
+                dh[l].copy_from_slice(dhp);
             }
-            dh_next[l] = dhp;
-            dx_above = dx;
         }
     }
 }
@@ -353,11 +433,13 @@ pub fn forward<T: Real>(spec: &NetSpec, w: &[T], x: &[T], drop: Option<Dropout>)
     let a = spec.actions;
     let b = x.len() / wl;
     let mut q = vec![zero::<T>(); b * a];
+    let net = Net::new(spec, w);
     q.par_chunks_mut(CHUNK * a).enumerate().for_each(|(c, qc)| {
+        let mut tape = Tape::new(spec);
         for (k, qs) in qc.chunks_mut(a).enumerate() {
             let s = c * CHUNK + k;
             let sd = drop.map(|dropout| SampleDropout { dropout, sample: s });
-            qs.copy_from_slice(&forward_sample(spec, w, &x[s * wl..(s + 1) * wl], sd, None));
+            qs.copy_from_slice(net.forward_sample(&x[s * wl..(s + 1) * wl], sd, &mut tape));
         }
     });
     q
@@ -406,21 +488,23 @@ pub fn loss_and_grad<T: Real>(
     let wl = spec.window_len();
     let b = actions.len();
     let p = spec.num_params();
+    let net = Net::new(spec, w);
     let chunks: Vec<(T, Vec<T>)> = (0..b.div_ceil(CHUNK))
         .into_par_iter()
         .map(|c| {
             let mut g = vec![zero::<T>(); p];
             let mut loss = zero::<T>();
             let mut tape = Tape::new(spec);
+            let mut dq = vec![zero::<T>(); spec.actions];
             for i in c * CHUNK..((c + 1) * CHUNK).min(b) {
                 let sd = drop.map(|dropout| SampleDropout { dropout, sample: i });
-                let q = forward_sample(spec, w, &s[i * wl..(i + 1) * wl], sd, Some(&mut tape));
                 let a = actions[i] as usize;
-                let (l, dqa) = loss_term(kind, q[a], y[i], b);
+                let q_a = net.forward_sample(&s[i * wl..(i + 1) * wl], sd, &mut tape)[a];
+                let (l, dqa) = loss_term(kind, q_a, y[i], b);
                 loss += l;
-                let mut dq = vec![zero::<T>(); spec.actions];
+                dq.fill(zero());
                 dq[a] = dqa;
-                backward_sample(spec, w, &tape, &dq, &mut g);
+                net.backward_sample(&mut tape, &dq, &mut g);
             }
             (loss, g)
         })
