@@ -1,4 +1,4 @@
-// Gradient of every parameter, summed over the chunk's samples in sample order (no atomics;
+// Gradient of every parameter, summed over the chunk's records in a fixed order (no atomics;
 // the chunks are added in chunk order: accumulate = 0 for the first). One invocation per
 // parameter. Each tensor k has a descriptor desc[k] (gpu::nn::GradDesc):
 //   grad[offset + i * cols + j] = sum_b sum_{r < rows_per_sample}
@@ -33,13 +33,16 @@ fn reduce(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
     let cs = chunk.stride;
     var acc = 0.0;
     if (ds.cols == 0u) {
-        for (var b = 0u; b < chunk.count; b++) {
-            for (var r = 0u; r < ds.per_sample; r++) { acc += rec[(di + r * ds.dstep) * cs + b]; }
+        for (var r = 0u; r < ds.per_sample; r++) {
+            let d_base = (di + r * ds.dstep) * cs;
+            for (var b = 0u; b < chunk.count; b++) { acc += rec[d_base + b]; }
         }
     } else {
-        for (var b = 0u; b < chunk.count; b++) {
-            for (var r = 0u; r < ds.per_sample; r++) {
-                acc += rec[(di + r * ds.dstep) * cs + b] * rec[(xj + r * ds.xstep) * cs + b];
+        for (var r = 0u; r < ds.per_sample; r++) {
+            let d_base = (di + r * ds.dstep) * cs;
+            let x_base = (xj + r * ds.xstep) * cs;
+            for (var b = 0u; b < chunk.count; b++) {
+                acc += rec[d_base + b] * rec[x_base + b];
             }
         }
     }
