@@ -52,22 +52,83 @@ pub fn available_devices() -> Vec<DeviceKind> {
     v
 }
 
-/// Time `step` (which runs `per` updates and returns when they are done): a warm-up call, then
-/// calls until `min_s` seconds have passed (at least 2 calls); returns (updates, seconds).
-fn time_updates(min_s: f64, per: usize, mut step: impl FnMut() -> Result<(), GpuError>) -> Result<(usize, f64), GpuError> {
-    step()?;
-    let t0 = Instant::now();
-    let mut n = 0;
-    while n < 2 || t0.elapsed().as_secs_f64() < min_s {
-        step()?;
-        n += per;
+/// CPU seconds used by the whole machine (busy jiffies of /proc/stat) and by this process
+/// (utime + stime of /proc/self/stat), or None off Linux.
+fn cpu_clocks() -> Option<(f64, f64)> {
+    let tick = 100.0; // USER_HZ on Linux
+    let stat = std::fs::read_to_string("/proc/stat").ok()?;
+    let v: Vec<f64> = stat.lines().next()?.split_whitespace().skip(1).take(8).filter_map(|x| x.parse().ok()).collect();
+    if v.len() < 8 {
+        return None;
     }
-    Ok((n, t0.elapsed().as_secs_f64()))
+    let busy = (v.iter().sum::<f64>() - v[3] - v[4]) / tick;
+    let me = std::fs::read_to_string("/proc/self/stat").ok()?;
+    let f: Vec<&str> = me.rsplit_once(')')?.1.split_whitespace().collect();
+    let own = (f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?) / tick;
+    Some((busy, own))
 }
 
-fn record(case: &Case, device: &str, adapter: &str, updates: usize, secs: f64, dispatches: Option<usize>) -> Value {
+/// Cores' worth of CPU that other processes used during `dt` seconds since `start`.
+fn foreign_load(start: Option<(f64, f64)>, dt: f64) -> f64 {
+    match (start, cpu_clocks()) {
+        (Some((b0, o0)), Some((b1, o1))) if dt > 0.0 => (((b1 - b0) - (o1 - o0)) / dt).max(0.0),
+        _ => 0.0,
+    }
+}
+
+/// Other processes may use at most this many cores during a timed repeat (this 2-core machine
+/// is shared with builds); busier repeats are discarded and retried after a pause.
+const FOREIGN_MAX: f64 = 0.15;
+
+/// What [`time_updates`] measured.
+struct Timing {
+    /// Median updates per second over the accepted repeats.
+    updates_per_s: f64,
+    repeats: usize,
+    rejected: usize,
+    /// Mean foreign load (cores) over the accepted repeats.
+    foreign: f64,
+}
+
+/// Time `step` (which runs `per` updates and returns when they are done): a warm-up call, then
+/// `repeats` timed repeats of at least `min_s` seconds each (at least 2 calls each); repeats
+/// during which other processes used more than [`FOREIGN_MAX`] cores are retried (at most 3x
+/// as many tries, then the busy ones count too). Returns the median rate.
+fn time_updates(min_s: f64, repeats: usize, per: usize, mut step: impl FnMut() -> Result<(), GpuError>) -> Result<Timing, GpuError> {
+    step()?;
+    let (mut rates, mut busy, mut foreign) = (Vec::new(), Vec::new(), Vec::new());
+    let mut rejected = 0;
+    while rates.len() < repeats {
+        let c0 = cpu_clocks();
+        let t0 = Instant::now();
+        let mut n = 0;
+        while n < 2 * per || t0.elapsed().as_secs_f64() < min_s {
+            step()?;
+            n += per;
+        }
+        let dt = t0.elapsed().as_secs_f64();
+        let f = foreign_load(c0, dt);
+        if f > FOREIGN_MAX && rejected < 2 * repeats {
+            rejected += 1;
+            busy.push(n as f64 / dt);
+            std::thread::sleep(std::time::Duration::from_millis(500));
+            continue;
+        }
+        rates.push(n as f64 / dt);
+        foreign.push(f);
+    }
+    rates.sort_by(|a, b| a.total_cmp(b));
+    Ok(Timing {
+        updates_per_s: rates[rates.len() / 2],
+        repeats: rates.len(),
+        rejected,
+        foreign: foreign.iter().sum::<f64>() / foreign.len() as f64,
+    })
+}
+
+fn record(case: &Case, device: &str, adapter: &str, t: &Timing, dispatches: Option<usize>) -> Value {
     let s = &case.spec;
-    let ups = updates as f64 / secs;
+    let ups = t.updates_per_s;
     json!({
         "what": "nn_update",
         "net": case.name,
@@ -80,8 +141,9 @@ fn record(case: &Case, device: &str, adapter: &str, updates: usize, secs: f64, d
         "H": s.hidden,
         "params": s.num_params(),
         "B": case.batch,
-        "updates": updates,
-        "seconds": secs,
+        "repeats": t.repeats,
+        "rejected_busy_repeats": t.rejected,
+        "foreign_load": t.foreign,
         "updates_per_s": ups,
         "samples_per_s": ups * case.batch as f64,
         "dispatches_per_update": dispatches,
@@ -90,7 +152,10 @@ fn record(case: &Case, device: &str, adapter: &str, updates: usize, secs: f64, d
 }
 
 /// Run every case on every device in `devices` (`Auto` = [`available_devices`]); one JSON object
-/// per measurement (see the module doc). `quick` runs fewer cases for a shorter time.
+/// per measurement: "what", "net", "device", "adapter", "model", "D", "n", "L", "H", "params",
+/// "B", "updates_per_s", "samples_per_s" (medians over repeats), "dispatches_per_update" (null
+/// on the cpu), "repeats", "rejected_busy_repeats", "foreign_load", "threads", and for wgpu
+/// devices "stage_ms" (time of each kernel stage alone). `quick` runs fewer cases, shorter.
 pub fn run(devices: &[DeviceKind], quick: bool, mut progress: impl FnMut(&Value)) -> Result<Vec<Value>, GpuError> {
     let mut list: Vec<DeviceKind> = Vec::new();
     for d in devices {
@@ -101,7 +166,7 @@ pub fn run(devices: &[DeviceKind], quick: bool, mut progress: impl FnMut(&Value)
             }
         }
     }
-    let min_s = if quick { 0.3 } else { 1.0 };
+    let (min_s, repeats) = if quick { (0.3, 3) } else { (0.5, 5) };
     let cfg = UpdateConfig::default();
     let mut out = Vec::new();
     for dev in list {
@@ -115,25 +180,25 @@ pub fn run(devices: &[DeviceKind], quick: bool, mut progress: impl FnMut(&Value)
                 None => {
                     let mut u = CpuUpdater::new(&case.spec, cfg, 7);
                     let mut i = 0;
-                    let (n, secs) = time_updates(min_s, 1, || {
+                    let t = time_updates(min_s, repeats, 1, || {
                         u.update(&batches[i % 2]);
                         i += 1;
                         Ok(())
                     })?;
-                    record(&case, "cpu", "native", n, secs, None)
+                    record(&case, "cpu", "native", &t, None)
                 }
                 Some(ctx) => {
                     let mut u = GpuUpdater::new(ctx, &case.spec, cfg, case.batch, &case.spec.init(7))?;
                     u.upload_batch(ctx, &batches[0])?;
                     // several updates per wait, as a training loop submits them
                     let per = 4;
-                    let (n, secs) = time_updates(min_s, per, || {
+                    let t = time_updates(min_s, repeats, per, || {
                         for _ in 0..per {
                             u.update(ctx);
                         }
                         kernel::wait_idle(ctx)
                     })?;
-                    let mut v = record(&case, dev.name(), &ctx.info.name, n, secs, Some(u.dispatches_per_update()));
+                    let mut v = record(&case, dev.name(), &ctx.info.name, &t, Some(u.dispatches_per_update()));
                     let stages = u.time_stages(ctx, 2)?;
                     v["stage_ms"] = stages.iter().map(|(k, t)| (k.to_string(), json!(t * 1e3))).collect::<serde_json::Map<_, _>>().into();
                     v
