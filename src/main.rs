@@ -44,7 +44,7 @@ enum Command {
     Train(Box<cli_train::TrainArgs>),
     /// Greedy rollouts of a trained planner, scored against A* and the reward optimum.
     Eval(cli_train::EvalArgs),
-    /// Benchmarks (speed is measured here, never in tests).
+    /// Benchmarks (speed is measured here, never in tests; each prints a table, or one JSON object per measurement with --json).
     Bench {
         #[command(subcommand)]
         what: BenchWhat,
@@ -53,6 +53,18 @@ enum Command {
 
 #[derive(Subcommand)]
 enum BenchWhat {
+    /// One double-DQN update (paper net and H = 64; B = 256, 4096, 16384) on every device.
+    Nn {
+        /// Print one JSON object per measurement.
+        #[arg(long)]
+        json: bool,
+        /// Devices to run on (repeat or comma-separate); `auto` = every device present.
+        #[arg(long, value_enum, value_delimiter = ',', default_value = "auto")]
+        device: Vec<DeviceKind>,
+        /// Fewer cases, shorter timing.
+        #[arg(long)]
+        quick: bool,
+    },
     /// A* searches/s on 20x20 and 100x100 random maps with 20% obstacles (single thread).
     Astar {
         /// Print one JSON object per measurement.
@@ -289,6 +301,7 @@ fn run(cli: Cli, matches: &clap::ArgMatches) -> Result<()> {
         Command::Bench { what } => match what {
             BenchWhat::Astar { json, quick } => print_records(&plan::bench::run(quick), json),
             BenchWhat::Env { json, device, quick } => bench_env(&device, quick, json),
+            BenchWhat::Nn { json, device, quick } => bench_nn(json, &device, quick),
         },
     }
 }
@@ -576,6 +589,37 @@ fn render_cmd(args: RenderArgs) -> Result<()> {
     let img = render::render(&grid, start, goal, &paths, args.scale);
     render::save_png(&img, &args.out).with_context(|| format!("writing {}", args.out.display()))?;
     println!("wrote {} ({}x{} px)", args.out.display(), img.width(), img.height());
+    Ok(())
+}
+
+fn bench_nn(json: bool, devices: &[DeviceKind], quick: bool) -> Result<()> {
+    if !json {
+        println!(
+            "{:<6} {:<9} {:<34} {:>5} {:>3} {:>3} {:>6} {:>10} {:>12} {:>10}",
+            "net", "device", "adapter", "H", "L", "n", "B", "updates/s", "samples/s", "dispatches"
+        );
+    }
+    gridnav::nn::bench::run(devices, quick, |v| {
+        if json {
+            println!("{v}");
+        } else {
+            let s = |k: &str| v[k].as_str().unwrap_or("").to_string();
+            let u = |k: &str| v[k].as_u64().map(|x| x.to_string()).unwrap_or_else(|| "-".into());
+            println!(
+                "{:<6} {:<9} {:<34} {:>5} {:>3} {:>3} {:>6} {:>10.1} {:>12.0} {:>10}",
+                s("net"),
+                s("device"),
+                s("adapter"),
+                u("H"),
+                u("L"),
+                u("n"),
+                u("B"),
+                v["updates_per_s"].as_f64().unwrap_or(0.0),
+                v["samples_per_s"].as_f64().unwrap_or(0.0),
+                u("dispatches_per_update")
+            );
+        }
+    })?;
     Ok(())
 }
 

@@ -4,6 +4,7 @@
 pub mod device;
 pub mod env;
 pub mod kernel;
+pub mod nn;
 pub mod smoke;
 
 pub use device::{open, resolve, AdapterSummary, DeviceKind, GpuContext, Selected};
