@@ -153,3 +153,21 @@ fn gpu_env_matches_cpu_reference_collision_stay_with_step_cost_and_given_actions
     let s = c.stats();
     assert!(s.truncations > 0 && s.collisions > 0, "{s:?}");
 }
+
+#[test]
+fn the_largest_n_steps_in_one_dispatch() {
+    let ctx = gpu::open(DeviceKind::Software).unwrap();
+    let maps = maps();
+    let refs: Vec<(&Grid, &PairTable)> = maps.iter().map(|(g, t)| (g, t)).collect();
+    let mut cfg = EnvConfig::new(gridnav::env::MAX_ENVS, Preset::Clearance);
+    cfg.capacity = cfg.n * 2;
+    let bank = MapBank::new(&refs, &cfg).unwrap();
+    let mut g = EnvGpu::new(&ctx, &bank, &cfg).unwrap();
+    let mut c = EnvCpu::new(bank, &cfg).unwrap();
+    g.set_epsilon(&ctx, 1.0);
+    c.set_epsilon(1.0);
+    g.run(&ctx, 8, true);
+    c.run(8, true);
+    compare_state(8, &g.read_state(&ctx).unwrap(), &c.state);
+    compare_ring(8, &g.read_ring(&ctx).unwrap(), &c.ring);
+}

@@ -57,10 +57,10 @@ fn steps_for(n: usize, rate: f64, target_s: f64) -> usize {
     ((rate * target_s / n as f64) as usize).clamp(16, 100_000).div_ceil(16) * 16
 }
 
-fn bench_cpu(quick: bool) -> Result<Vec<Value>, EnvError> {
+fn bench_cpu(sizes: &[usize], quick: bool) -> Result<Vec<Value>, EnvError> {
     let mut out = Vec::new();
     let target = if quick { 0.1 } else { 0.5 };
-    for n in SIZES {
+    for &n in sizes {
         let (bank, cfg, q) = setup(n)?;
         let mut env = EnvCpu::new(bank, &cfg)?;
         env.q.copy_from_slice(&q);
@@ -84,10 +84,10 @@ fn bench_cpu(quick: bool) -> Result<Vec<Value>, EnvError> {
     Ok(out)
 }
 
-fn bench_wgpu(ctx: &GpuContext, kind: DeviceKind, quick: bool) -> Result<Vec<Value>, EnvError> {
+fn bench_wgpu(ctx: &GpuContext, kind: DeviceKind, sizes: &[usize], quick: bool) -> Result<Vec<Value>, EnvError> {
     let mut out = Vec::new();
     let target = if quick { 0.2 } else { 1.0 };
-    for n in SIZES {
+    for &n in sizes {
         let (bank, cfg, q) = setup(n)?;
         let mut env = gpu::env::EnvGpu::new(ctx, &bank, &cfg)?;
         env.write_q(ctx, &q)?;
@@ -122,9 +122,15 @@ fn bench_wgpu(ctx: &GpuContext, kind: DeviceKind, quick: bool) -> Result<Vec<Val
     Ok(out)
 }
 
-/// One JSON object per (device, N): "what", "device", "adapter", "N", "env_steps_per_s".
-/// `Auto` measures every device available (cpu, and gpu and/or software when present).
+/// One JSON object per (device, N) for N in [`SIZES`]: "what", "device", "adapter", "N",
+/// "env_steps_per_s". `Auto` measures every device available (cpu, and gpu and/or software
+/// when present).
 pub fn run(devices: &[DeviceKind], quick: bool) -> Result<Vec<Value>, EnvError> {
+    run_sizes(devices, &SIZES, quick)
+}
+
+/// [`run`] for the given numbers of environments.
+pub fn run_sizes(devices: &[DeviceKind], sizes: &[usize], quick: bool) -> Result<Vec<Value>, EnvError> {
     let mut kinds: Vec<DeviceKind> = Vec::new();
     for d in devices {
         match d {
@@ -143,12 +149,26 @@ pub fn run(devices: &[DeviceKind], quick: bool) -> Result<Vec<Value>, EnvError> 
     let mut out = Vec::new();
     for k in kinds {
         match k {
-            DeviceKind::Cpu => out.extend(bench_cpu(quick)?),
+            DeviceKind::Cpu => out.extend(bench_cpu(sizes, quick)?),
             _ => {
                 let ctx = gpu::open(k)?;
-                out.extend(bench_wgpu(&ctx, k, quick)?);
+                out.extend(bench_wgpu(&ctx, k, sizes, quick)?);
             }
         }
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    #[test]
+    fn records_carry_the_required_keys() {
+        let r = run_sizes(&[DeviceKind::Cpu], &[64], true).unwrap();
+        assert_eq!(r.len(), 1);
+        for k in ["what", "device", "adapter", "N", "env_steps_per_s"] {
+            assert!(r[0].get(k).is_some(), "{k} missing in {}", r[0]);
+        }
+        assert!(r[0]["env_steps_per_s"].as_f64().unwrap() > 0.0);
+    }
 }

@@ -54,6 +54,11 @@ pub struct Transition {
     pub step: u32,
 }
 
+/// Words (4 bytes) per [`Transition`]: obs at 0..11, next_obs at 11..22, then action 22,
+/// reward 23, gamma 24, terminal 25, truncated 26, step 27 (a gather kernel may read the ring as
+/// `array<u32>` with this stride).
+pub const TRANSITION_WORDS: usize = 28;
+
 /// Observation at (x, y) with goal (gx, gy) on map `m`, where `cell` is the cell at (x, y).
 pub fn observe(cell: &Cell, x: u32, y: u32, gx: u32, gy: u32, m: &MapInfo) -> [f32; OBS_DIM] {
     let mut o = [0.0f32; OBS_DIM];
@@ -321,5 +326,23 @@ impl EnvCpu {
 
     pub fn clear_stats(&mut self) {
         self.stats.iter_mut().for_each(|s| *s = EnvStats::default());
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::env::{Cell, EnvStats, MapInfo, PairRec};
+    #[test]
+    fn buffer_structs_have_the_wgsl_sizes() {
+        use std::mem::size_of;
+        assert_eq!(size_of::<Transition>(), TRANSITION_WORDS * 4);
+        assert_eq!(size_of::<EnvState>(), 48);
+        assert_eq!(size_of::<EnvStats>(), 32);
+        assert_eq!(size_of::<MapInfo>(), 32);
+        assert_eq!(size_of::<Cell>(), 12);
+        assert_eq!(size_of::<PairRec>(), 24);
+        assert_eq!(std::mem::offset_of!(Transition, action), 22 * 4);
+        assert_eq!(std::mem::offset_of!(Transition, step), 27 * 4);
     }
 }

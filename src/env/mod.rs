@@ -28,7 +28,9 @@
 //!   episode that begins at iteration k draws pair hash(seed, k, e, START_GOAL) mod P of its
 //!   map's table (the initial episodes: k = 0; after an auto-reset at step k: k + 1).
 //! - Replay ring: step k of env e is stored at slot (k mod (capacity / N)) * N + e, which equals
-//!   (k * N + e) mod capacity because capacity is a multiple of N. See [`Transition`].
+//!   (k * N + e) mod capacity because capacity is a multiple of N. See [`Transition`] for the
+//!   record. The window of the last n observations of env e (for acting) is the `obs` of its
+//!   last min(t, n - 1) ring slots followed by its current observation, t = its state's `step`.
 
 pub mod bank;
 pub mod bench;
@@ -37,7 +39,7 @@ pub mod params;
 pub mod stats;
 
 pub use bank::{path_cost, Cell, MapBank, MapInfo, PairRec};
-pub use cpu::{act_one, initial_state, observe, reset_env, step_one, EnvCpu, EnvState, Transition};
+pub use cpu::{act_one, initial_state, observe, reset_env, step_one, EnvCpu, EnvState, Transition, TRANSITION_WORDS};
 pub use params::{ActParams, Collision, EnvConfig, StepParams, MAX_ENVS, OBS_DIM, RAY_RANGE};
 pub use stats::{EnvStats, EpisodeSummary};
 
