@@ -39,17 +39,73 @@ pub fn setup(n: usize) -> Result<(MapBank, EnvConfig, Vec<f32>), EnvError> {
     Ok((bank, cfg, q))
 }
 
-/// Median of `repeats` timings of `steps` iterations, as env-steps/s.
-fn measure(n: usize, repeats: usize, mut once: impl FnMut() -> (usize, f64)) -> (f64, usize) {
-    let mut rates: Vec<f64> = Vec::new();
-    let mut steps = 0;
-    for _ in 0..repeats {
+/// Busy CPU seconds of the whole machine and of this process (all threads, the software
+/// adapter's worker threads included), from /proc (Linux, 100 ticks/s); None elsewhere.
+fn cpu_seconds() -> Option<(f64, f64)> {
+    let stat = std::fs::read_to_string("/proc/stat").ok()?;
+    let v: Vec<f64> = stat.lines().next()?.split_whitespace().skip(1).filter_map(|x| x.parse().ok()).collect();
+    if v.len() < 8 {
+        return None;
+    }
+    let busy = v[..8].iter().sum::<f64>() - v[3] - v[4];
+    let me = std::fs::read_to_string("/proc/self/stat").ok()?;
+    let f: Vec<f64> = me.rsplit_once(')')?.1.split_whitespace().filter_map(|x| x.parse().ok()).collect();
+    Some((busy / 100.0, (f.get(11)? + f.get(12)?) / 100.0))
+}
+
+/// Cores used by other processes over `dt` seconds since `t0` (0 where /proc is missing).
+fn foreign_cores(t0: Option<(f64, f64)>, dt: f64) -> f64 {
+    match (t0, cpu_seconds()) {
+        (Some((b0, s0)), Some((b1, s1))) => (((b1 - b0) - (s1 - s0)) / dt).max(0.0),
+        _ => 0.0,
+    }
+}
+
+/// Wait (up to `max_s`) until other processes use less than [`FOREIGN_MAX`] cores.
+fn wait_quiet(max_s: f64) {
+    let end = Instant::now();
+    while end.elapsed().as_secs_f64() < max_s {
+        let t0 = cpu_seconds();
+        std::thread::sleep(std::time::Duration::from_millis(500));
+        if foreign_cores(t0, 0.5) < FOREIGN_MAX {
+            return;
+        }
+    }
+}
+
+/// Foreign load (cores) above which a timed repeat is discarded: this 2-core machine is shared.
+const FOREIGN_MAX: f64 = 0.15;
+
+/// A measurement: median env-steps/s over clean repeats, steps per repeat, repeats rejected
+/// for foreign load, and the largest foreign load among the kept repeats.
+struct Measured {
+    rate: f64,
+    steps: usize,
+    rejected: usize,
+    foreign: f64,
+}
+
+/// Median of `repeats` timed repeats (`once` returns steps done and seconds) as env-steps/s;
+/// repeats disturbed by other processes are discarded and retried (at most 4x as many tries).
+fn measure(n: usize, repeats: usize, quick: bool, mut once: impl FnMut() -> (usize, f64)) -> Measured {
+    let mut rates: Vec<(f64, f64)> = Vec::new();
+    let (mut steps, mut rejected, mut tries) = (0, 0, 0);
+    while rates.len() < repeats {
+        tries += 1;
+        let t0 = cpu_seconds();
         let (s, secs) = once();
         steps = s;
-        rates.push((s * n) as f64 / secs);
+        let foreign = foreign_cores(t0, secs);
+        if foreign > FOREIGN_MAX && secs >= 0.05 && tries < 4 * repeats {
+            rejected += 1;
+            wait_quiet(if quick { 2.0 } else { 10.0 });
+            continue;
+        }
+        rates.push(((s * n) as f64 / secs, foreign));
     }
-    rates.sort_by(|a, b| a.partial_cmp(b).unwrap());
-    (rates[rates.len() / 2], steps)
+    rates.sort_by(|a, b| a.0.partial_cmp(&b.0).unwrap());
+    let foreign = rates.iter().map(|r| r.1).fold(0.0, f64::max);
+    Measured { rate: rates[rates.len() / 2].0, steps, rejected, foreign }
 }
 
 /// Iterations per timed repeat so that one repeat takes about `target_s` at `rate` env-steps/s.
@@ -69,7 +125,7 @@ fn bench_cpu(sizes: &[usize], quick: bool) -> Result<Vec<Value>, EnvError> {
         env.run(16, true);
         let rate = (16 * n) as f64 / t.elapsed().as_secs_f64();
         let steps = steps_for(n, rate, target);
-        let (rate, steps) = measure(n, if quick { 3 } else { 5 }, || {
+        let m = measure(n, if quick { 3 } else { 5 }, quick, || {
             let t = Instant::now();
             env.run(steps, true);
             (steps, t.elapsed().as_secs_f64())
@@ -77,7 +133,8 @@ fn bench_cpu(sizes: &[usize], quick: bool) -> Result<Vec<Value>, EnvError> {
         let threads = rayon::current_num_threads();
         out.push(json!({
             "what": "env", "device": "cpu", "adapter": format!("native (rayon, {threads} threads)"),
-            "N": n, "env_steps_per_s": rate, "steps_per_repeat": steps, "map": "20x20, 20% obstacles",
+            "N": n, "env_steps_per_s": m.rate, "steps_per_repeat": m.steps,
+            "rejected_repeats": m.rejected, "max_foreign_cores": m.foreign, "map": "20x20, 20% obstacles",
             "includes": "epsilon-greedy + step + observation + replay write",
         }));
     }
@@ -101,7 +158,7 @@ fn bench_wgpu(ctx: &GpuContext, kind: DeviceKind, sizes: &[usize], quick: bool) 
         let rate = (32 * n) as f64 / t.elapsed().as_secs_f64();
         let steps = steps_for(n, rate, target);
         let mut err = None;
-        let (rate, steps) = measure(n, 3, || {
+        let m = measure(n, if quick { 3 } else { 5 }, quick, || {
             let t = Instant::now();
             env.run(ctx, steps, true);
             if let Err(e) = gpu::kernel::wait_idle(ctx) {
@@ -114,7 +171,8 @@ fn bench_wgpu(ctx: &GpuContext, kind: DeviceKind, sizes: &[usize], quick: bool) 
         }
         out.push(json!({
             "what": "env", "device": kind.name(), "adapter": ctx.describe(),
-            "N": n, "env_steps_per_s": rate, "steps_per_repeat": steps, "map": "20x20, 20% obstacles",
+            "N": n, "env_steps_per_s": m.rate, "steps_per_repeat": m.steps,
+            "rejected_repeats": m.rejected, "max_foreign_cores": m.foreign, "map": "20x20, 20% obstacles",
             "includes": "epsilon-greedy + step + observation + replay write",
             "iterations_per_submit": gpu::env::ITERATIONS_PER_SUBMIT,
         }));
