@@ -26,7 +26,7 @@ struct ActParams {
     n: u32,
     seed: u32,
     epsilon: f32,
-    _pad: u32,
+    safe: u32,
 }
 
 struct MapInfo {
@@ -152,6 +152,7 @@ fn linear_id(gid: vec3<u32>, nwg: vec3<u32>) -> u32 {
 @group(0) @binding(1) var<storage, read> state: array<EnvState>;
 @group(0) @binding(2) var<storage, read> q: array<f32>;
 @group(0) @binding(3) var<storage, read_write> actions: array<u32>;
+@group(0) @binding(4) var<storage, read> obs: array<f32>;
 
 @compute @workgroup_size(64)
 fn act_one(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
@@ -160,8 +161,25 @@ fn act_one(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroup
     let k = state[e].iteration;
     let u = unit_f32(hash4(ap.seed, k, e, PURPOSE_EPSILON));
     if (u < ap.epsilon) {
-        actions[e] = hash4(ap.seed, k, e, PURPOSE_RANDOM_ACTION) % 8u;
-        return;
+        let h = hash4(ap.seed, k, e, PURPOSE_RANDOM_ACTION);
+        var free = 0u;
+        for (var a = 0u; a < 8u; a++) {
+            if (obs[e * 11u + a] > 0.0) { free += 1u; }
+        }
+        if (ap.safe == 0u || free == 0u) {
+            actions[e] = h % 8u;
+            return;
+        }
+        var pick = h % free;
+        for (var a = 0u; a < 8u; a++) {
+            if (obs[e * 11u + a] > 0.0) {
+                if (pick == 0u) {
+                    actions[e] = a;
+                    return;
+                }
+                pick -= 1u;
+            }
+        }
     }
     let base = e * 8u;
     var best = 0u;

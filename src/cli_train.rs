@@ -211,6 +211,7 @@ pub fn make_backend(device: DeviceKind, cfg: &TrainConfig, task: &TrainTask) -> 
     env_cfg.seed = (cfg.seed as u32) ^ 0x9e37_79b9;
     env_cfg.collision = cfg.collision;
     env_cfg.step_limit = (cfg.step_limit > 0).then_some(cfg.step_limit);
+    env_cfg.safe_exploration = cfg.safe_exploration;
     let refs: Vec<(&Grid, &PairTable)> = task.maps.iter().map(|(_, g, t)| (g, t)).collect();
     let bank = MapBank::new(&refs, &env_cfg)?;
     let spec = cfg.net_spec();

@@ -92,21 +92,6 @@ impl Backend for CpuBackend {
         self.env.q = cpu::forward(&self.learner.spec, &self.learner.main, &self.windows, None);
         self.env.set_epsilon(epsilon);
         self.env.act();
-        // HACK: legal random actions
-        let p = self.env.act_params;
-        for e in 0..self.env.n() {
-            let st = self.env.state[e];
-            let k = st.iteration;
-            let u = crate::hash::unit_f32(crate::hash::hash4(p.seed, k, e as u32, crate::hash::purpose::EPSILON));
-            if u < p.epsilon {
-                let rays = self.env.bank.cell(st.map, st.x, st.y).rays;
-                let legal: Vec<u32> = (0..8).filter(|a| (rays >> (4 * a)) & 15 != 0).collect();
-                if !legal.is_empty() {
-                    let h = crate::hash::hash4(p.seed, k, e as u32, crate::hash::purpose::RANDOM_ACTION);
-                    self.env.actions[e] = legal[(h % legal.len() as u32) as usize];
-                }
-            }
-        }
         Ok(())
     }
 

@@ -101,7 +101,7 @@ pub struct TrainConfig {
     #[arg(long, default_value_t = 0.01)]
     pub reward_scale: f32,
     /// Hard target sync every this many updates (ignored when tau > 0).
-    #[arg(long, default_value_t = 250)]
+    #[arg(long, default_value_t = 50)]
     pub target_sync: u64,
     /// Polyak rate: target <- tau main + (1 - tau) target after every update (0 = hard sync).
     #[arg(long, default_value_t = 0.0)]
@@ -124,6 +124,10 @@ pub struct TrainConfig {
     /// Log (metrics row, greedy evaluation, checkpoint) every this many iterations.
     #[arg(long, default_value_t = 250)]
     pub log_every: u64,
+    /// Random exploration actions only among the moves the laser scan shows free (greedy
+    /// actions can still collide, and do early on, so collisions are learned).
+    #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
+    pub safe_exploration: bool,
     /// Training episodes start from every free cell that reaches the goal (exploring starts),
     /// not only from the scenario's start; the greedy evaluation still starts there.
     #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]

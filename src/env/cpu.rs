@@ -94,12 +94,27 @@ pub fn reset_env(bank: &MapBank, seed: u32, e: u32, iteration: u32, map: u32) ->
         ret: 0.0,
     }
 }
-
-/// Epsilon-greedy action of env `e` at iteration `iteration` from its Q values `q` (8 floats).
-pub fn act_one(p: &ActParams, e: u32, iteration: u32, q: &[f32]) -> u32 {
+/// Epsilon-greedy action of env `e` at iteration `iteration` from its Q values `q` (8 floats)
+/// and its current observation `obs` (11 floats). With probability epsilon the action is
+/// random: hash(.., RANDOM_ACTION) mod 8, or with `safe` the (hash mod c)-th of the c moves
+/// whose ray is not 0 (a ray of 0 means the move collides); else the first argmax of `q`.
+pub fn act_one(p: &ActParams, e: u32, iteration: u32, q: &[f32], obs: &[f32]) -> u32 {
     let u = unit_f32(hash4(p.seed, iteration, e, purpose::EPSILON));
     if u < p.epsilon {
-        return hash4(p.seed, iteration, e, purpose::RANDOM_ACTION) % NUM_ACTIONS as u32;
+        let h = hash4(p.seed, iteration, e, purpose::RANDOM_ACTION);
+        let free = obs.iter().take(NUM_ACTIONS).filter(|r| **r > 0.0).count() as u32;
+        if p.safe == 0 || free == 0 {
+            return h % NUM_ACTIONS as u32;
+        }
+        let mut pick = h % free;
+        for (a, r) in obs.iter().take(NUM_ACTIONS).enumerate() {
+            if *r > 0.0 {
+                if pick == 0 {
+                    return a as u32;
+                }
+                pick -= 1;
+            }
+        }
     }
     let mut best = 0;
     let mut best_q = q[0];
@@ -262,7 +277,7 @@ impl EnvCpu {
         Ok(EnvCpu {
             cfg: cfg.clone(),
             params,
-            act_params: ActParams { n: n as u32, seed: cfg.seed, epsilon: 1.0, _pad: 0 },
+            act_params: ActParams { n: n as u32, seed: cfg.seed, epsilon: 1.0, safe: cfg.safe_exploration as u32 },
             bank,
             state,
             stats: vec![EnvStats::default(); n],
@@ -285,9 +300,9 @@ impl EnvCpu {
     /// Epsilon-greedy actions from `q` into `actions`.
     pub fn act(&mut self) {
         let p = self.act_params;
-        let state = &self.state;
+        let (state, obs) = (&self.state, &self.obs);
         self.actions.par_iter_mut().zip(self.q.par_chunks(NUM_ACTIONS)).enumerate().with_min_len(MIN_TASK).for_each(
-            |(e, (a, q))| *a = act_one(&p, e as u32, state[e].iteration, q),
+            |(e, (a, q))| *a = act_one(&p, e as u32, state[e].iteration, q, &obs[e * OBS_DIM..(e + 1) * OBS_DIM]),
         );
     }
 

@@ -48,6 +48,8 @@ pub struct EnvConfig {
     pub reward: RewardParams,
     /// Map index of each environment (length `n`). `None`: environment e uses map e mod M.
     pub map_of: Option<Vec<u32>>,
+    /// Random actions only among free moves (see [`ActParams::safe`]).
+    pub safe_exploration: bool,
 }
 
 impl EnvConfig {
@@ -63,6 +65,7 @@ impl EnvConfig {
             preset,
             reward: preset.params(),
             map_of: None,
+            safe_exploration: false,
         }
     }
 }
@@ -128,9 +131,11 @@ impl StepParams {
 pub struct ActParams {
     pub n: u32,
     pub seed: u32,
-    /// Probability of a uniformly random action.
+    /// Probability of a random action.
     pub epsilon: f32,
-    pub _pad: u32,
+    /// 1: a random action is drawn among the moves the observation's rays show free (safe
+    /// exploration; greedy actions can still collide); 0: among all 8 actions.
+    pub safe: u32,
 }
 
 #[cfg(test)]

@@ -68,7 +68,7 @@ impl EnvGpu {
         let ring_bytes = cfg.capacity as u64 * std::mem::size_of::<Transition>() as u64;
         kernel::check_size(ctx, "env replay ring", ring_bytes, true)?;
         let step_params = StepParams::new(cfg, bank.stride, bank.num_maps() as u32);
-        let act_params = ActParams { n: n as u32, seed: cfg.seed, epsilon: 1.0, _pad: 0 };
+        let act_params = ActParams { n: n as u32, seed: cfg.seed, epsilon: 1.0, safe: cfg.safe_exploration as u32 };
         let step_uniform = uniform_from(ctx, "env.step_params", &[step_params])?;
         let act_uniform = uniform_from(ctx, "env.act_params", &[act_params])?;
         let maps = storage_from(ctx, "env map bank: maps", &bank.maps)?;
@@ -85,13 +85,13 @@ impl EnvGpu {
         let total = storage_zeroed(ctx, "env.stats_total", std::mem::size_of::<EnvStats>() as u64)?;
 
         use Binding::{ReadOnly as R, ReadWrite as W, Uniform as U};
-        let act_kernel = Kernel::new(ctx, "env.act_one", &kernel_source("act"), "act_one", &[U, R, R, W])?;
+        let act_kernel = Kernel::new(ctx, "env.act_one", &kernel_source("act"), "act_one", &[U, R, R, W, R])?;
         let step_kernel =
             Kernel::new(ctx, "env.step_one", &kernel_source("step"), "step_one", &[U, R, R, R, R, W, W, W, W])?;
         let partial_kernel =
             Kernel::new(ctx, "env.stats_partial", &kernel_source("stats_partial"), "stats_partial", &[U, R, W])?;
         let total_kernel = Kernel::new(ctx, "env.stats_total", &kernel_source("stats_total"), "stats_total", &[U, R, W])?;
-        let act_group = act_kernel.bind(ctx, &[&act_uniform, &state, &q, &actions]);
+        let act_group = act_kernel.bind(ctx, &[&act_uniform, &state, &q, &actions, &obs]);
         let step_group =
             step_kernel.bind(ctx, &[&step_uniform, &maps, &cells, &pairs, &actions, &state, &stats, &obs, &ring]);
         let partial_group = partial_kernel.bind(ctx, &[&step_uniform, &stats, &partials]);

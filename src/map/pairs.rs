@@ -33,12 +33,18 @@ impl PairTable {
     }
 
     /// Every free cell that reaches `goal` (other than the goal) as a start, with the goal:
-    /// exploring starts for a fixed-goal task. Errors if no cell reaches the goal.
+    /// exploring starts for a fixed-goal task. Cells near the goal appear more often (a start at
+    /// path distance d is listed 1 + floor(8 / (1 + d / 2)) times: 6x next to the goal, 1x from
+    /// 14 cells away), so the goal's value is learned first and spreads outwards (a reverse
+    /// curriculum). Errors if no cell reaches the goal.
     pub fn all_starts(grid: &Grid, goal: Pos) -> Result<PairTable, MapError> {
         let dist = distance_field(grid, goal, false);
         let pairs: Vec<Pair> = (0..grid.len())
             .filter(|&i| dist[i].is_finite() && grid.pos(i) != goal)
-            .map(|i| Pair { start: grid.pos(i), goal, optimal: dist[i] as f32 })
+            .flat_map(|i| {
+                let copies = 1 + (32.0 / (1.0 + dist[i] / 2.0)).floor() as usize;
+                std::iter::repeat_n(Pair { start: grid.pos(i), goal, optimal: dist[i] as f32 }, copies)
+            })
             .collect();
         if pairs.is_empty() {
             return Err(MapError::Invalid(format!("no free cell reaches the goal {goal}")));
