@@ -333,9 +333,40 @@ fn write_pictures(run: &RunDir, grid: &Grid, s: &agent::Summary, cfg: &TrainConf
     if let Some(g) = &s.greedy {
         paths.push(StyledPath { cells: g.path.clone(), color: render::BLUE, style: Style::Solid });
     }
-    let img = render::render(grid, Some(start), Some(goal), &paths, 24);
+    let scale = (480 / grid.width().max(grid.height()) as u32).max(8);
+    let mut img = render::render(grid, Some(start), Some(goal), &paths, scale);
+    let legend = vec![
+        ("GRU-DDQN (greedy)".replace("GRU-DDQN", if s.model == "mlp" { "DDQN" } else { "GRU-DDQN" }), render::BLUE, Style::Solid),
+        ("A* shortest".to_string(), render::ORANGE, Style::Dashed),
+        (format!("reward optimum ({})", s.preset), render::TEAL, Style::Dashed),
+    ];
+    render::draw_legend(&mut img, &legend);
     render::save_png(&img, &run.path("path.png"))?;
+    render::save_png(&curves(s), &run.path("curves.png"))?;
     Ok(())
+}
+
+/// curves.png: path length per episode (the paper's Figs. 8/9), return, loss and mean Q
+/// (Figs. 11-13), one point per log interval against the training episodes so far.
+pub fn curves(s: &agent::Summary) -> image::RgbImage {
+    use gridnav::render::plot::{grid_of, LinePlot, Series};
+    let h = &s.history;
+    let x = |r: &agent::MetricsRow| r.episodes_total as f64;
+    let pts = |f: &dyn Fn(&agent::MetricsRow) -> f64| h.iter().map(|r| (x(r), f(r))).collect::<Vec<_>>();
+    let span = |v: f64| h.first().zip(h.last()).map(|(a, b)| vec![(x(a), v), (x(b), v)]).unwrap_or_default();
+    let length = LinePlot::new("Path length per episode", "episodes", "path length (steps / cells)")
+        .with_series(Series::new("training episodes (mean steps)", render::PURPLE, pts(&|r| r.mean_length)))
+        .with_series(Series::new("greedy path length", render::BLUE, pts(&|r| r.greedy_length)))
+        .with_series(Series::new("A* optimum", render::ORANGE, span(s.optimal_length)).dashed());
+    let ret = LinePlot::new("Return", "episodes", "return")
+        .with_series(Series::new("training episodes (mean, undiscounted)", render::PURPLE, pts(&|r| r.mean_return)))
+        .with_series(Series::new("greedy (discounted)", render::BLUE, pts(&|r| r.greedy_return)))
+        .with_series(Series::new("value-iteration optimum", render::TEAL, span(s.optimal_return)).dashed());
+    let loss = LinePlot::new("Loss", "episodes", "TD loss (scaled rewards)").with_series(Series::new("mean loss", render::MAGENTA, pts(&|r| r.loss)));
+    let q = LinePlot::new("Mean Q", "episodes", "mean max Q (reward units)")
+        .with_series(Series::new("mean max_a Q", render::BLUE, pts(&|r| r.mean_q)))
+        .with_series(Series::new("V*(start)", render::TEAL, span(s.optimal_return)).dashed());
+    grid_of(&[length, ret, loss, q], 2, 560, 400)
 }
 
 pub fn eval_cmd(args: EvalArgs) -> Result<()> {
