@@ -129,7 +129,8 @@ fn wildcard(pat: &[u8], name: &[u8]) -> bool {
     }
 }
 
-fn glob(pattern: &str) -> Result<Vec<PathBuf>> {
+/// The files matching `pattern` (wildcards in the file name only), sorted.
+pub fn glob_maps(pattern: &str) -> Result<Vec<PathBuf>> {
     let p = Path::new(pattern);
     let dir = p.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
     let name = p.file_name().and_then(|n| n.to_str()).ok_or_else(|| bad(format!("--maps `{pattern}` has no file pattern")))?;
@@ -172,7 +173,7 @@ fn pairs_from_scen(grid: &Grid, scen: &Path, row: Option<usize>) -> Result<PairT
 fn build_task(args: &TrainArgs, cfg: &TrainConfig) -> Result<TrainTask> {
     let mut maps = Vec::new();
     if let Some(pattern) = &args.maps {
-        for path in glob(pattern)? {
+        for path in glob_maps(pattern)? {
             let grid = map::read_map(&path)?;
             let scen = PathBuf::from(format!("{}.scen", path.display()));
             let table = if scen.exists() { pairs_from_scen(&grid, &scen, None)? } else { PairTable::random(&grid, 256, 2, cfg.seed)? };
@@ -191,8 +192,13 @@ fn build_task(args: &TrainArgs, cfg: &TrainConfig) -> Result<TrainTask> {
         let table = PairTable::fixed(&grid, rows[0].start, rows[0].goal)?;
         maps.push((DEFAULT_MAP_NAME.to_string(), grid, table));
     }
+    finish_task(maps, cfg)
+}
+
+/// The task over `maps`, evaluated on the first pair of the first map; with exploring starts,
+/// a map whose table has one goal trains from every cell that reaches it.
+pub fn finish_task(mut maps: Vec<(String, Grid, PairTable)>, cfg: &TrainConfig) -> Result<TrainTask> {
     let first = maps[0].2.pairs[0];
-    // exploring starts: with one fixed goal per map, train from every cell that reaches it
     if cfg.exploring_starts {
         for (_, grid, table) in maps.iter_mut() {
             let goals: std::collections::BTreeSet<Pos> = table.pairs.iter().map(|p| p.goal).collect();

@@ -44,6 +44,8 @@ enum Command {
     Train(Box<cli_train::TrainArgs>),
     /// Greedy rollouts of a trained planner, scored against A* and the reward optimum.
     Eval(cli_train::EvalArgs),
+    /// A*, ACO, DDQN and GRU-DDQN on every map with K seeds: tables and figures.
+    Compare(cli_compare::CompareArgs),
     /// Benchmarks (speed is measured here, never in tests; each prints a table, or one JSON object per measurement with --json).
     Bench {
         #[command(subcommand)]
@@ -243,6 +245,7 @@ fn parse_pos(s: &str) -> std::result::Result<Pos, String> {
     Ok(Pos::new(x, y))
 }
 
+mod cli_compare;
 mod cli_train;
 
 fn main() {
@@ -291,6 +294,7 @@ fn run(cli: Cli, matches: &clap::ArgMatches) -> Result<()> {
     match cli.command {
         Command::Train(args) => cli_train::train_cmd(*args, matches.subcommand_matches("train").expect("train matches")),
         Command::Eval(args) => cli_train::eval_cmd(args),
+        Command::Compare(args) => cli_compare::compare_cmd(args),
         Command::Info { json, device } => info(json, device),
         Command::Plan(args) => plan_cmd(args),
         Command::Maps { what } => match what {
