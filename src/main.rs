@@ -41,6 +41,7 @@ enum Command {
     /// Draw a map with paths to a PNG.
     Render(RenderArgs),
     /// Train a GRU-DDQN (or DDQN) planner; writes a run folder (the main job).
+    #[command(allow_negative_numbers = true)]
     Train(Box<cli_train::TrainArgs>),
     /// Greedy rollouts of a trained planner, scored against A* and the reward optimum.
     Eval(cli_train::EvalArgs),

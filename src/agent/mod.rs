@@ -33,7 +33,7 @@ pub enum AgentError {
         #[source]
         source: std::io::Error,
     },
-    #[error("training diverged at iteration {iteration}: {what}; the last good checkpoint is kept{kept}")]
+    #[error("training diverged at iteration {iteration}: {what}{kept}")]
     Diverged { iteration: u64, what: String, kept: String },
     #[error("{0}")]
     Invalid(String),

@@ -219,6 +219,7 @@ pub fn train(
     let mut history = Vec::new();
     let (mut optimal_streak, mut first_optimal, mut stopped_early) = (0u32, None, false);
     let mut last = None;
+    let mut last_checkpoint: Option<u64> = (first_it > 0).then_some(first_it);
     let mut it = first_it;
     while it < cfg.iterations {
         // 1. act (main net, eval mode, epsilon-greedy)  2. step + store into the replay ring
@@ -247,7 +248,11 @@ pub fn train(
             let counters = backend.read_log()?;
             let learner = backend.learner_state()?;
             if let Some(what) = unhealthy(counters.loss, counters.updates, &learner.main) {
-                let kept = run.map_or(String::new(), |r| format!(" in {}", r.dir.display()));
+                let kept = match (run, last_checkpoint) {
+                    (Some(r), Some(at)) => format!("; the last good checkpoint (iteration {at}) is kept in {}", r.dir.display()),
+                    (Some(_), None) => "; no checkpoint had been written yet".to_string(),
+                    (None, _) => String::new(),
+                };
                 return Err(AgentError::Diverged { iteration: it, what, kept });
             }
             let greedy = greedy_rollout(&spec, &learner.main, grid, task.eval_start, task.eval_goal, cfg.preset, cfg.collision, cfg.step_limit, &reference, false)?;
@@ -290,6 +295,7 @@ pub fn train(
                     ("preset".to_string(), cfg.preset.name().to_string()),
                 ]);
                 rd.write_checkpoint(&spec, &learner, meta)?;
+                last_checkpoint = Some(it);
             }
             progress(&row);
             history.push(row);

@@ -1,0 +1,122 @@
+//! `gridnav train` / `eval` as a user runs them: a short training smoke run writes the whole
+//! run folder, the checkpoint is valid safetensors with PyTorch's keys, `--resume` continues,
+//! a diverging run stops with a clear message and keeps its last good checkpoint, and bad
+//! config values are rejected before any work starts.
+
+use std::path::Path;
+use std::process::Command;
+
+fn gridnav(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_gridnav"))
+        .args(args)
+        .env("XDG_RUNTIME_DIR", "/tmp")
+        .env_remove("GRIDNAV_DEVICE")
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stdout).into(), String::from_utf8_lossy(&out.stderr).into())
+}
+
+fn tmp(name: &str) -> String {
+    let d = std::env::temp_dir().join(format!("gridnav-train-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d.display().to_string()
+}
+
+const MAP: &str = "maps/paper-10x10-20.map";
+const SCEN: &str = "maps/paper-10x10-20.map.scen";
+
+#[test]
+fn train_smoke_writes_the_run_folder_and_resume_continues() {
+    let out = tmp("smoke");
+    let args = ["train", "--device", "cpu", "--map", MAP, "--scen", SCEN, "--iterations", "300", "--log-every", "100", "--envs", "16", "--batch", "32", "--out", &out, "--json"];
+    let (code, stdout, err) = gridnav(&args);
+    assert_eq!(code, 0, "{err}");
+    let s: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
+    for key in ["success_rate", "mean_length", "optimal_length", "length_ratio", "return", "optimal_return", "return_regret", "wall_s", "env_steps", "updates", "device", "adapter", "model", "preset"] {
+        assert!(s.get(key).is_some(), "summary lacks {key}: {s}");
+    }
+    assert_eq!(s["env_steps"], 300 * 16);
+    assert_eq!(s["device"], "cpu");
+    assert_eq!(s["model"], "gru");
+    assert_eq!(s["preset"], "clearance");
+    assert!((s["optimal_length"].as_f64().unwrap() - 15.24264069).abs() < 1e-6);
+    let dir = Path::new(&out);
+    for f in ["config.toml", "metrics.csv", "summary.json", "checkpoint.safetensors", "resume.safetensors", "path.png", "curves.png"] {
+        assert!(dir.join(f).is_file(), "{f} missing");
+    }
+    let metrics = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
+    assert_eq!(metrics.lines().count(), 1 + 3, "{metrics}");
+    // the checkpoint holds the PyTorch state_dict keys and shapes of nn.GRU(11, 8, 3) + fc1/fc2
+    let bytes = std::fs::read(dir.join("checkpoint.safetensors")).unwrap();
+    let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    let header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + n]).unwrap();
+    assert_eq!(header["gru.weight_ih_l0"]["shape"], serde_json::json!([24, 11]));
+    assert_eq!(header["gru.weight_hh_l2"]["shape"], serde_json::json!([24, 8]));
+    assert_eq!(header["fc1.weight"]["shape"], serde_json::json!([64, 8]));
+    assert_eq!(header["fc2.bias"]["shape"], serde_json::json!([8]));
+    // eval reads the run back and writes a trace with one object per step
+    let trace = format!("{out}/trace.jsonl");
+    let (code, stdout, err) = gridnav(&["eval", "--run", &out, "--map", MAP, "--scen", SCEN, "--trace", &trace, "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let e: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
+    assert!(e["success_rate"].as_f64().is_some());
+    let first: serde_json::Value = serde_json::from_str(std::fs::read_to_string(&trace).unwrap().lines().next().unwrap()).unwrap();
+    assert_eq!(first["window"].as_array().unwrap().len(), 8);
+    assert_eq!(first["window"][7].as_array().unwrap().len(), 11);
+    assert_eq!(first["q"].as_array().unwrap().len(), 8);
+    assert_eq!((first["x"].as_u64(), first["y"].as_u64()), (Some(0), Some(0)));
+    // resume: continue the same run to 500 iterations
+    let (code, stdout, err) = gridnav(&["train", "--device", "cpu", "--map", MAP, "--scen", SCEN, "--resume", &out, "--iterations", "500", "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let s2: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
+    assert_eq!(s2["iterations"], 500);
+    assert!(s2["updates"].as_u64().unwrap() > s["updates"].as_u64().unwrap());
+    let metrics = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
+    let last_it: Vec<&str> = metrics.lines().skip(1).map(|l| l.split(',').next().unwrap()).collect();
+    assert_eq!(last_it, vec!["100", "200", "300", "400", "500"]);
+}
+
+#[test]
+fn divergence_stops_with_a_clear_message_and_keeps_the_last_checkpoint() {
+    let out = tmp("nan");
+    // an absurd learning rate with SGD blows the parameters up to Inf/NaN; learning starts
+    // after the first log, so a healthy checkpoint exists before it diverges
+    let (code, _, err) = gridnav(&[
+        "train", "--device", "cpu", "--map", MAP, "--scen", SCEN, "--iterations", "2000", "--log-every", "20", "--learning-starts", "30",
+        "--envs", "8", "--batch", "16", "--optimizer", "sgd", "--lr", "1e30", "--clip", "0", "--out", &out,
+    ]);
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("training diverged at iteration") && err.contains("the last good checkpoint (iteration 20) is kept"), "{err}");
+    assert!(!err.contains("panicked"));
+    // the kept checkpoint is finite
+    let bytes = std::fs::read(format!("{out}/checkpoint.safetensors")).unwrap();
+    let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+    let data = &bytes[8 + n..];
+    assert!(data.chunks_exact(4).all(|c| f32::from_le_bytes(c.try_into().unwrap()).is_finite()));
+}
+
+#[test]
+fn bad_config_values_are_rejected_before_work_starts() {
+    for (args, needle) in [
+        (vec!["--lr", "-0.001"], "lr = -0.001"),
+        (vec!["--epsilon-start", "1.5"], "epsilon_start = 1.5"),
+        (vec!["--window", "0"], "window = 0"),
+        (vec!["--batch", "100000", "--envs", "2", "--replay-steps", "100"], "larger than the replay ring"),
+        (vec!["--envs", "0"], "envs = 0"),
+    ] {
+        let mut a = vec!["train", "--device", "cpu", "--out", "/nonexistent/should-not-be-created"];
+        a.extend(args);
+        let (code, _, err) = gridnav(&a);
+        assert_eq!(code, 2, "{a:?}: {err}");
+        assert!(err.contains(needle) && err.lines().count() == 1, "{a:?}: {err}");
+    }
+    // an unknown key in a config file names the file
+    let dir = tmp("cfg");
+    std::fs::create_dir_all(&dir).unwrap();
+    let f = format!("{dir}/c.toml");
+    std::fs::write(&f, "lr = 0.01\nlearning_rat = 3\n").unwrap();
+    let (code, _, err) = gridnav(&["train", "--device", "cpu", "--config", &f, "--out", &dir]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("c.toml") && err.contains("learning_rat"), "{err}");
+}
