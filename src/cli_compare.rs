@@ -324,11 +324,11 @@ fn write_map_figures(out: &Path, name: &str, grid: &Grid, start: Pos, goal: Pos,
         }
     }
     let scale = (480 / grid.width().max(grid.height()) as u32).max(8);
-    let mut img = render::render(grid, Some(start), Some(goal), &paths, scale);
-    render::draw_legend(&mut img, &legend);
+    let img = render::render(grid, Some(start), Some(goal), &paths, scale);
+    let img = render::with_legend_below(&img, &legend);
     render::save_png(&img, &out.join(format!("paths-{name}.png")))?;
 
-    let mut plot = LinePlot::new(format!("Greedy path length, {name}"), "environment steps", "path length");
+    let mut plot = LinePlot::new(name.to_string(), "environment steps", "greedy path length");
     for (i, label, color, dashed) in [(3usize, "DDQN", render::YELLOW, true), (4, "GRU-DDQN", render::BLUE, false)] {
         let curves = &runs[i].curves;
         let Some(first) = curves.first() else { continue };

@@ -340,13 +340,13 @@ fn write_pictures(run: &RunDir, grid: &Grid, s: &agent::Summary, cfg: &TrainConf
         paths.push(StyledPath { cells: g.path.clone(), color: render::BLUE, style: Style::Solid });
     }
     let scale = (480 / grid.width().max(grid.height()) as u32).max(8);
-    let mut img = render::render(grid, Some(start), Some(goal), &paths, scale);
+    let img = render::render(grid, Some(start), Some(goal), &paths, scale);
     let legend = vec![
         ("GRU-DDQN (greedy)".replace("GRU-DDQN", if s.model == "mlp" { "DDQN" } else { "GRU-DDQN" }), render::BLUE, Style::Solid),
         ("A* shortest".to_string(), render::ORANGE, Style::Dashed),
         (format!("reward optimum ({})", s.preset), render::TEAL, Style::Dashed),
     ];
-    render::draw_legend(&mut img, &legend);
+    let img = render::with_legend_below(&img, &legend);
     render::save_png(&img, &run.path("path.png"))?;
     render::save_png(&curves(s), &run.path("curves.png"))?;
     Ok(())

@@ -188,6 +188,23 @@ pub fn draw_legend(img: &mut RgbImage, entries: &[(String, Color, Style)]) {
     plot::draw_legend_box(img, best.1, best.2, &items, s, 1.0 + s as f32, 1.0);
 }
 
+/// The map image with a legend strip added below it (nothing covers the map); text at scale 1
+/// for images under 400 px wide, else 2.
+pub fn with_legend_below(img: &RgbImage, entries: &[(String, Color, Style)]) -> RgbImage {
+    if entries.is_empty() {
+        return img.clone();
+    }
+    let items: Vec<plot::LegendItem> =
+        entries.iter().map(|(n, c, st)| plot::LegendItem { name: n, color: *c, style: *st, band: false }).collect();
+    let s = if img.width() < 400 { 1 } else { 2 };
+    let (w, h) = plot::legend_size(&items, s);
+    let margin = 4 * s;
+    let mut out = RgbImage::from_pixel(img.width().max(w + 2 * margin), img.height() + h + 2 * margin, Rgb(FREE));
+    image::imageops::overlay(&mut out, img, 0, 0);
+    plot::draw_legend_box(&mut out, margin as i64, (img.height() + margin) as i64, &items, s, 1.0 + s as f32, 1.0);
+    out
+}
+
 /// Write `img` as a PNG atomically (temp file + rename).
 pub fn save_png(img: &RgbImage, path: &Path) -> Result<(), image::ImageError> {
     let mut tmp = path.as_os_str().to_owned();
