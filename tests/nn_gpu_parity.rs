@@ -76,3 +76,31 @@ fn mlp_n8_with_dropout_and_clipping() {
     cfg.optim.clip = 0.5; // small enough to clip
     case(NetSpec::mlp(11, 8).with_dropout(0.2), cfg, 300, usize::MAX, WeightAccess::Uniform);
 }
+
+#[test]
+fn same_inputs_give_bit_identical_updates() {
+    let ctx = gpu::open(DeviceKind::Software).unwrap();
+    let spec = NetSpec::paper().with_dropout(0.1);
+    let cfg = adam(LossKind::Mse);
+    let batch = Batch::random(&spec, 300, 8);
+    let run = || {
+        let mut g = GpuUpdater::with_max_chunk(&ctx, &spec, cfg, 300, &spec.init(4), 128).unwrap();
+        g.upload_batch(&ctx, &batch).unwrap();
+        g.update(&ctx);
+        g.update(&ctx);
+        g.params(&ctx).unwrap()
+    };
+    let (a, b) = (run(), run());
+    assert!(a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()));
+}
+
+#[test]
+fn a_net_too_large_for_a_storage_binding_is_a_clear_error() {
+    let ctx = gpu::open(DeviceKind::Software).unwrap();
+    let spec = NetSpec::gru(11, 2, 3, 1600);
+    let bytes = spec.num_params() as u64 * 4;
+    assert!(bytes > ctx.limits.max_storage_buffer_binding_size as u64, "pick a larger net for this adapter");
+    let w = vec![0.0f32; spec.num_params()];
+    let err = GpuUpdater::new(&ctx, &spec, adam(LossKind::Mse), 64, &w).err().expect("must fail");
+    assert!(err.to_string().contains("max_storage_buffer_binding_size"), "{err}");
+}

@@ -355,8 +355,11 @@ impl GpuUpdater {
         main: &[f32],
         max_chunk: usize,
     ) -> Result<Self, GpuError> {
-        let kernels = NetKernels::new(ctx, spec)?;
+        spec.validate().map_err(|e| GpuError::Invalid(e.to_string()))?;
         let p = spec.num_params();
+        // sizes first: compiling the kernels of a net that cannot run would only waste time
+        kernel::check_size(ctx, "nn weights", p as u64 * 4, true)?;
+        kernel::check_size(ctx, "nn windows", (batch * spec.window_len()) as u64 * 4, true)?;
         if main.len() != p {
             return Err(GpuError::Invalid(format!("{} parameters given, the spec has {p}", main.len())));
         }
@@ -376,6 +379,7 @@ impl GpuUpdater {
             });
         }
         let chunk = batch.min(fit).min((max_chunk / 64 * 64).max(64));
+        let kernels = NetKernels::new(ctx, spec)?;
         let wl = spec.window_len();
         let f4 = 4u64;
         let w = kernel::storage_from(ctx, "nn w", main)?;
