@@ -43,18 +43,14 @@ fn qnet_WGT(i: u32) -> array<f32, A> {
             }
         }
     }
-    // head: fc1, ReLU, fc2
-    var a: array<f32, F>;
+    // head: fc1, ReLU, fc2, one fc1 unit at a time (no private array of the F activations)
+    var q: array<f32, A>;
     for (var k = 0u; k < F; k++) {
         var acc = 0.0;
         for (var j = 0u; j < H; j++) { acc += WGT(DW0 + k * H + j) * x[j]; }
-        a[k] = max(WGT(DB0 + k) + acc, 0.0);
+        let a = max(WGT(DB0 + k) + acc, 0.0);
+        for (var m = 0u; m < A; m++) { q[m] += WGT(DW1 + m * F + k) * a; }
     }
-    var q: array<f32, A>;
-    for (var k = 0u; k < A; k++) {
-        var acc = 0.0;
-        for (var j = 0u; j < F; j++) { acc += WGT(DW1 + k * F + j) * a[j]; }
-        q[k] = WGT(DB1 + k) + acc;
-    }
+    for (var m = 0u; m < A; m++) { q[m] = WGT(DB1 + m) + q[m]; }
     return q;
 }

@@ -7,17 +7,14 @@ fn qnet_WGT(i: u32) -> array<f32, A> {
         for (var j = 0u; j < D; j++) { acc += WGT(DW0 + k * D + j) * win[xb + j]; }
         a[k] = max(WGT(DB0 + k) + acc, 0.0);
     }
-    var a2: array<f32, F>;
+    // fc2, ReLU and fc3 one fc2 unit at a time
+    var q: array<f32, A>;
     for (var k = 0u; k < F; k++) {
         var acc = 0.0;
         for (var j = 0u; j < F; j++) { acc += WGT(DW1 + k * F + j) * a[j]; }
-        a2[k] = max(WGT(DB1 + k) + acc, 0.0);
+        let a2 = max(WGT(DB1 + k) + acc, 0.0);
+        for (var m = 0u; m < A; m++) { q[m] += WGT(DW2 + m * F + k) * a2; }
     }
-    var q: array<f32, A>;
-    for (var k = 0u; k < A; k++) {
-        var acc = 0.0;
-        for (var j = 0u; j < F; j++) { acc += WGT(DW2 + k * F + j) * a2[j]; }
-        q[k] = WGT(DB2 + k) + acc;
-    }
+    for (var m = 0u; m < A; m++) { q[m] = WGT(DB2 + m) + q[m]; }
     return q;
 }
