@@ -91,18 +91,26 @@ struct Timing {
 }
 
 /// Time `step` (which runs `per` updates and returns when they are done): a warm-up call, then
-/// `repeats` timed repeats of at least `min_s` seconds each (at least 2 calls each); repeats
+/// `repeats` timed repeats of at least `min_s` seconds each (at least one call each); repeats
 /// during which other processes used more than [`FOREIGN_MAX`] cores are retried (at most 3x
 /// as many tries, then the busy ones count too). Returns the median rate.
 fn time_updates(min_s: f64, repeats: usize, per: usize, mut step: impl FnMut() -> Result<(), GpuError>) -> Result<Timing, GpuError> {
     step()?;
-    let (mut rates, mut busy, mut foreign) = (Vec::new(), Vec::new(), Vec::new());
+    // a slow case (one call longer than 4 repeats' worth): one timed call is the measurement
+    let c0 = cpu_clocks();
+    let t0 = Instant::now();
+    step()?;
+    let dt = t0.elapsed().as_secs_f64();
+    if dt > 4.0 * min_s {
+        return Ok(Timing { updates_per_s: per as f64 / dt, repeats: 1, rejected: 0, foreign: foreign_load(c0, dt) });
+    }
+    let (mut rates, mut foreign) = (Vec::new(), Vec::new());
     let mut rejected = 0;
     while rates.len() < repeats {
         let c0 = cpu_clocks();
         let t0 = Instant::now();
         let mut n = 0;
-        while n < 2 * per || t0.elapsed().as_secs_f64() < min_s {
+        while n < per || t0.elapsed().as_secs_f64() < min_s {
             step()?;
             n += per;
         }
@@ -110,7 +118,6 @@ fn time_updates(min_s: f64, repeats: usize, per: usize, mut step: impl FnMut() -
         let f = foreign_load(c0, dt);
         if f > FOREIGN_MAX && rejected < 2 * repeats {
             rejected += 1;
-            busy.push(n as f64 / dt);
             std::thread::sleep(std::time::Duration::from_millis(500));
             continue;
         }
@@ -199,8 +206,11 @@ pub fn run(devices: &[DeviceKind], quick: bool, mut progress: impl FnMut(&Value)
                         kernel::wait_idle(ctx)
                     })?;
                     let mut v = record(&case, dev.name(), &ctx.info.name, &t, Some(u.dispatches_per_update()));
-                    let stages = u.time_stages(ctx, 2)?;
-                    v["stage_ms"] = stages.iter().map(|(k, t)| (k.to_string(), json!(t * 1e3))).collect::<serde_json::Map<_, _>>().into();
+                    // per-stage times, unless one update takes seconds
+                    if t.updates_per_s > 0.5 {
+                        let stages = u.time_stages(ctx, 2)?;
+                        v["stage_ms"] = stages.iter().map(|(k, t)| (k.to_string(), json!(t * 1e3))).collect::<serde_json::Map<_, _>>().into();
+                    }
                     v
                 }
             };
