@@ -1,0 +1,232 @@
+//! `gridnav bench env`: env-steps/s of one full env iteration (epsilon-greedy from a Q buffer,
+//! step, observation, replay write) on a 20x20 map, for N = 1024 .. 65536, on each device.
+
+use super::{EnvConfig, EnvCpu, EnvError, MapBank};
+use crate::gpu::{self, DeviceKind, GpuContext};
+use crate::map::pairs::PairTable;
+use crate::map::{Grid, Pos, Preset};
+use rand::{RngExt, SeedableRng};
+use serde_json::{json, Value};
+use std::time::Instant;
+
+/// A `w` x `h` grid with each cell blocked with probability `coverage`, from `seed` (no
+/// connectivity guarantee: pair tables only hold reachable pairs).
+pub fn random_grid(w: usize, h: usize, coverage: f64, seed: u64) -> Grid {
+    let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+    let mut g = Grid::new(w, h);
+    for y in 0..h {
+        for x in 0..w {
+            if rng.random::<f64>() < coverage {
+                g.set_blocked(Pos::new(x as u32, y as u32), true);
+            }
+        }
+    }
+    g
+}
+
+/// Sizes measured.
+pub const SIZES: [usize; 4] = [1024, 4096, 16384, 65536];
+
+/// The bench setup for `n` environments: one 20x20 map at 20% coverage, 256 random pairs,
+/// the default preset, a ring of 8 steps per env, epsilon 0.1 over random Q values.
+pub fn setup(n: usize) -> Result<(MapBank, EnvConfig, Vec<f32>), EnvError> {
+    let grid = random_grid(20, 20, 0.2, 7);
+    let table = PairTable::random(&grid, 256, 3, 7)?;
+    let cfg = EnvConfig::new(n, Preset::Clearance);
+    let bank = MapBank::new(&[(&grid, &table)], &cfg)?;
+    let mut rng = rand::rngs::StdRng::seed_from_u64(11);
+    let q: Vec<f32> = (0..n * 8).map(|_| rng.random::<f32>()).collect();
+    Ok((bank, cfg, q))
+}
+
+/// Busy CPU seconds of the whole machine and of this process (all threads, the software
+/// adapter's worker threads included), from /proc (Linux, 100 ticks/s); None elsewhere.
+fn cpu_seconds() -> Option<(f64, f64)> {
+    let stat = std::fs::read_to_string("/proc/stat").ok()?;
+    let v: Vec<f64> = stat.lines().next()?.split_whitespace().skip(1).filter_map(|x| x.parse().ok()).collect();
+    if v.len() < 8 {
+        return None;
+    }
+    let busy = v[..8].iter().sum::<f64>() - v[3] - v[4];
+    let me = std::fs::read_to_string("/proc/self/stat").ok()?;
+    let f: Vec<f64> = me.rsplit_once(')')?.1.split_whitespace().filter_map(|x| x.parse().ok()).collect();
+    Some((busy / 100.0, (f.get(11)? + f.get(12)?) / 100.0))
+}
+
+/// Cores used by other processes over `dt` seconds since `t0` (0 where /proc is missing).
+fn foreign_cores(t0: Option<(f64, f64)>, dt: f64) -> f64 {
+    match (t0, cpu_seconds()) {
+        (Some((b0, s0)), Some((b1, s1))) => (((b1 - b0) - (s1 - s0)) / dt).max(0.0),
+        _ => 0.0,
+    }
+}
+
+/// Wait (up to `max_s`) until other processes use less than [`FOREIGN_MAX`] cores.
+fn wait_quiet(max_s: f64) {
+    let end = Instant::now();
+    while end.elapsed().as_secs_f64() < max_s {
+        let t0 = cpu_seconds();
+        std::thread::sleep(std::time::Duration::from_millis(500));
+        if foreign_cores(t0, 0.5) < FOREIGN_MAX {
+            return;
+        }
+    }
+}
+
+/// Foreign load (cores) above which a timed repeat is discarded: this 2-core machine is shared.
+const FOREIGN_MAX: f64 = 0.15;
+
+/// A measurement: median env-steps/s over clean repeats, steps per repeat, repeats rejected
+/// for foreign load, and the largest foreign load among the kept repeats.
+struct Measured {
+    rate: f64,
+    steps: usize,
+    rejected: usize,
+    foreign: f64,
+}
+
+/// Median of `repeats` timed repeats (`once` returns steps done and seconds) as env-steps/s;
+/// repeats disturbed by other processes are discarded and retried (at most 4x as many tries).
+fn measure(n: usize, repeats: usize, quick: bool, mut once: impl FnMut() -> (usize, f64)) -> Measured {
+    let mut rates: Vec<(f64, f64)> = Vec::new();
+    let (mut steps, mut rejected, mut tries) = (0, 0, 0);
+    while rates.len() < repeats {
+        tries += 1;
+        let t0 = cpu_seconds();
+        let (s, secs) = once();
+        steps = s;
+        let foreign = foreign_cores(t0, secs);
+        if foreign > FOREIGN_MAX && secs >= 0.05 && tries < 4 * repeats {
+            rejected += 1;
+            wait_quiet(if quick { 2.0 } else { 10.0 });
+            continue;
+        }
+        rates.push(((s * n) as f64 / secs, foreign));
+    }
+    rates.sort_by(|a, b| a.0.partial_cmp(&b.0).unwrap());
+    let foreign = rates.iter().map(|r| r.1).fold(0.0, f64::max);
+    Measured { rate: rates[rates.len() / 2].0, steps, rejected, foreign }
+}
+
+/// Iterations per timed repeat so that one repeat takes about `target_s` at `rate` env-steps/s.
+fn steps_for(n: usize, rate: f64, target_s: f64) -> usize {
+    ((rate * target_s / n as f64) as usize).clamp(16, 100_000).div_ceil(16) * 16
+}
+
+fn bench_cpu(sizes: &[usize], quick: bool) -> Result<Vec<Value>, EnvError> {
+    let mut out = Vec::new();
+    let target = if quick { 0.1 } else { 0.5 };
+    for &n in sizes {
+        let (bank, cfg, q) = setup(n)?;
+        let mut env = EnvCpu::new(bank, &cfg)?;
+        env.q.copy_from_slice(&q);
+        env.set_epsilon(0.1);
+        let t = Instant::now();
+        env.run(16, true);
+        let rate = (16 * n) as f64 / t.elapsed().as_secs_f64();
+        let steps = steps_for(n, rate, target);
+        let m = measure(n, if quick { 3 } else { 5 }, quick, || {
+            let t = Instant::now();
+            env.run(steps, true);
+            (steps, t.elapsed().as_secs_f64())
+        });
+        let threads = rayon::current_num_threads();
+        out.push(json!({
+            "what": "env", "device": "cpu", "adapter": format!("native (rayon, {threads} threads)"),
+            "N": n, "env_steps_per_s": m.rate, "steps_per_repeat": m.steps,
+            "rejected_repeats": m.rejected, "max_foreign_cores": m.foreign, "map": "20x20, 20% obstacles",
+            "includes": "epsilon-greedy + step + observation + replay write",
+        }));
+    }
+    Ok(out)
+}
+
+fn bench_wgpu(ctx: &GpuContext, kind: DeviceKind, sizes: &[usize], quick: bool) -> Result<Vec<Value>, EnvError> {
+    let mut out = Vec::new();
+    let target = if quick { 0.2 } else { 1.0 };
+    for &n in sizes {
+        let (bank, cfg, q) = setup(n)?;
+        let mut env = gpu::env::EnvGpu::new(ctx, &bank, &cfg)?;
+        env.write_q(ctx, &q)?;
+        env.set_epsilon(ctx, 0.1);
+        // warm-up (the first dispatch compiles the shader on lavapipe)
+        env.run(ctx, 16, true);
+        gpu::kernel::wait_idle(ctx)?;
+        let t = Instant::now();
+        env.run(ctx, 32, true);
+        gpu::kernel::wait_idle(ctx)?;
+        let rate = (32 * n) as f64 / t.elapsed().as_secs_f64();
+        let steps = steps_for(n, rate, target);
+        let mut err = None;
+        let m = measure(n, if quick { 3 } else { 5 }, quick, || {
+            let t = Instant::now();
+            env.run(ctx, steps, true);
+            if let Err(e) = gpu::kernel::wait_idle(ctx) {
+                err = Some(e);
+            }
+            (steps, t.elapsed().as_secs_f64())
+        });
+        if let Some(e) = err {
+            return Err(e.into());
+        }
+        out.push(json!({
+            "what": "env", "device": kind.name(), "adapter": ctx.describe(),
+            "N": n, "env_steps_per_s": m.rate, "steps_per_repeat": m.steps,
+            "rejected_repeats": m.rejected, "max_foreign_cores": m.foreign, "map": "20x20, 20% obstacles",
+            "includes": "epsilon-greedy + step + observation + replay write",
+            "iterations_per_submit": gpu::env::ITERATIONS_PER_SUBMIT,
+        }));
+    }
+    Ok(out)
+}
+
+/// One JSON object per (device, N) for N in [`SIZES`]: "what", "device", "adapter", "N",
+/// "env_steps_per_s". `Auto` measures every device available (cpu, and gpu and/or software
+/// when present).
+pub fn run(devices: &[DeviceKind], quick: bool) -> Result<Vec<Value>, EnvError> {
+    run_sizes(devices, &SIZES, quick)
+}
+
+/// [`run`] for the given numbers of environments.
+pub fn run_sizes(devices: &[DeviceKind], sizes: &[usize], quick: bool) -> Result<Vec<Value>, EnvError> {
+    let mut kinds: Vec<DeviceKind> = Vec::new();
+    for d in devices {
+        match d {
+            DeviceKind::Auto => {
+                kinds.push(DeviceKind::Cpu);
+                for k in [DeviceKind::Gpu, DeviceKind::Software] {
+                    if gpu::open(k).is_ok() {
+                        kinds.push(k);
+                    }
+                }
+            }
+            k => kinds.push(*k),
+        }
+    }
+    kinds.dedup();
+    let mut out = Vec::new();
+    for k in kinds {
+        match k {
+            DeviceKind::Cpu => out.extend(bench_cpu(sizes, quick)?),
+            _ => {
+                let ctx = gpu::open(k)?;
+                out.extend(bench_wgpu(&ctx, k, sizes, quick)?);
+            }
+        }
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    #[test]
+    fn records_carry_the_required_keys() {
+        let r = run_sizes(&[DeviceKind::Cpu], &[64], true).unwrap();
+        assert_eq!(r.len(), 1);
+        for k in ["what", "device", "adapter", "N", "env_steps_per_s"] {
+            assert!(r[0].get(k).is_some(), "{k} missing in {}", r[0]);
+        }
+        assert!(r[0]["env_steps_per_s"].as_f64().unwrap() > 0.0);
+    }
+}
