@@ -220,32 +220,22 @@ fn step_one(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
     let cell = cell_at(m, s.x, s.y);
     let o_t = observe(cell, s.x, s.y, s.gx, s.gy, m);
     let legal = ((cell.rays >> (4u * a)) & 15u) != 0u;
-    var next = cell;
-    var nx = s.x;
-    var ny = s.y;
-    var reward = p.r_obstacle;
-    var gamma = p.gamma_obstacle;
-    var terminal = p.collision_end != 0u;
-    var reached = false;
-    if (!legal) {
-        st.collisions += 1u;
-    } else {
-        nx = u32(i32(s.x) + action_dx(a));
-        ny = u32(i32(s.y) + action_dy(a));
-        next = cell_at(m, nx, ny);
-        let diag = a >= 4u;
-        let pen = select(p.pen_cardinal, p.pen_diagonal, diag);
-        if (diag) { s.diagonal += 1u; } else { s.cardinal += 1u; }
-        reached = nx == s.gx && ny == s.gy;
-        terminal = reached;
-        if (reached) {
-            reward = p.r_goal + pen;
-            gamma = p.gamma_goal;
-        } else {
-            reward = next.reward + pen;
-            gamma = select(p.gamma_otherwise, p.gamma_critical, next.area == AREA_CRITICAL);
-        }
-    }
+    // branch-free: a collision "moves" by (0, 0), so the target cell is the current one
+    let dx = select(0, action_dx(a), legal);
+    let dy = select(0, action_dy(a), legal);
+    let nx = u32(i32(s.x) + dx);
+    let ny = u32(i32(s.y) + dy);
+    let next = cell_at(m, nx, ny);
+    let diag = a >= 4u;
+    let reached = legal && nx == s.gx && ny == s.gy;
+    let pen = select(p.pen_cardinal, p.pen_diagonal, diag);
+    let reward = select(p.r_obstacle, select(next.reward, p.r_goal, reached) + pen, legal);
+    let gamma_free = select(p.gamma_otherwise, p.gamma_critical, next.area == AREA_CRITICAL);
+    let gamma = select(p.gamma_obstacle, select(gamma_free, p.gamma_goal, reached), legal);
+    let terminal = select(p.collision_end != 0u, reached, legal);
+    s.diagonal += u32(legal && diag);
+    s.cardinal += u32(legal && !diag);
+    st.collisions += u32(!legal);
     let t1 = s.step + 1u;
     let truncated = !terminal && t1 >= m.step_limit;
     s.x = nx;
@@ -272,6 +262,7 @@ fn step_one(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
     ring[slot].step = s.step;
 
     let k1 = s.iteration + 1u;
+    var o_now = o_next;
     if (terminal || truncated) {
         st.episodes += 1u;
         st.length_sum += t1;
@@ -284,12 +275,12 @@ fn step_one(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
             st.ratio_sum = st.ratio_sum + select(ratio, 1.0, same);
         }
         s = reset_env(e, k1, s.map);
-        write_obs(e, observe(cell_at(m, s.x, s.y), s.x, s.y, s.gx, s.gy, m));
+        o_now = observe(cell_at(m, s.x, s.y), s.x, s.y, s.gx, s.gy, m);
     } else {
         s.step = t1;
         s.iteration = k1;
-        write_obs(e, o_next);
     }
+    write_obs(e, o_now);
     state[e] = s;
     stats[e] = st;
 }

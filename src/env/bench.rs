@@ -49,8 +49,10 @@ fn cpu_seconds() -> Option<(f64, f64)> {
     }
     let busy = v[..8].iter().sum::<f64>() - v[3] - v[4];
     let me = std::fs::read_to_string("/proc/self/stat").ok()?;
-    let f: Vec<f64> = me.rsplit_once(')')?.1.split_whitespace().filter_map(|x| x.parse().ok()).collect();
-    Some((busy / 100.0, (f.get(11)? + f.get(12)?) / 100.0))
+    // fields after the command: state, ppid, ..., utime (index 11), stime (12)
+    let f: Vec<&str> = me.rsplit_once(')')?.1.split_whitespace().collect();
+    let ticks = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+    Some((busy / 100.0, ticks / 100.0))
 }
 
 /// Cores used by other processes over `dt` seconds since `t0` (0 where /proc is missing).
