@@ -226,7 +226,10 @@ pub fn make_backend(device: DeviceKind, cfg: &TrainConfig, task: &TrainTask) -> 
             let learner = gridnav::nn::CpuUpdater::new(&spec, update, cfg.seed);
             Ok(Box::new(CpuBackend::new(env, learner, cfg.reward_scale)))
         }
-        gpu::Selected::Wgpu(ctx) => bail!("training on {} is not wired yet (GPU backend pending); use --device cpu", ctx.describe()),
+        gpu::Selected::Wgpu(ctx) => {
+            let backend = agent::GpuBackend::new(*ctx, &bank, &env_cfg, &spec, update, cfg.seed, cfg.batch, cfg.reward_scale)?;
+            Ok(Box::new(backend))
+        }
     }
 }
 

@@ -6,10 +6,12 @@ pub mod backend;
 pub mod checkpoint;
 pub mod config;
 pub mod eval;
+pub mod gpu_backend;
 pub mod replay;
 pub mod train;
 
 pub use backend::{Backend, CpuBackend, LearnerState, LogCounters};
+pub use gpu_backend::GpuBackend;
 pub use config::{ConfigError, TrainConfig};
 pub use train::{train, MetricsRow, RunDir, Summary, TrainTask};
 

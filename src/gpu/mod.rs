@@ -5,6 +5,7 @@ pub mod device;
 pub mod env;
 pub mod kernel;
 pub mod nn;
+pub mod replay;
 pub mod smoke;
 
 pub use device::{open, resolve, AdapterSummary, DeviceKind, GpuContext, Selected};

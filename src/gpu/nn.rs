@@ -637,6 +637,34 @@ impl GpuUpdater {
         ctx.queue.submit([enc.finish()]);
         kernel::read_back(ctx, &q, b * spec.actions)
     }
+
+    // ---- buffers for a trainer that builds batches on the device (agent::gpu_backend) ----
+
+    /// The batch inputs: s, s2 [B, n, D] f32, actions [B] u32, rgd [B] ([r, gamma, done, 0]).
+    pub fn batch_buffers(&self) -> [&wgpu::Buffer; 4] {
+        [&self.s, &self.s2, &self.actions, &self.rgd]
+    }
+
+    /// The main net's weights [P]: the storage buffer, and the uniform copy the kernels read
+    /// when the access is [`WeightAccess::Uniform`].
+    pub fn main_buffers(&self) -> (&wgpu::Buffer, Option<&wgpu::Buffer>) {
+        (&self.w, self.wu.as_ref())
+    }
+
+    /// The target net's weights [P], as [`GpuUpdater::main_buffers`].
+    pub fn target_buffers(&self) -> (&wgpu::Buffer, Option<&wgpu::Buffer>) {
+        (&self.wt, self.wtu.as_ref())
+    }
+
+    /// The Adam moments m, v [P] (zeros for SGD): the first two buffers of `_keep`.
+    pub fn adam_buffers(&self) -> (&wgpu::Buffer, &wgpu::Buffer) {
+        (&self._keep[0], &self._keep[1])
+    }
+
+    /// [grad norm, clip scale, mean loss, 0] of the last update.
+    pub fn stats_buffer(&self) -> &wgpu::Buffer {
+        &self.stats
+    }
 }
 
 #[cfg(test)]

@@ -1,0 +1,208 @@
+//! The GPU-resident backend: the loop's five operations as WGSL kernels on a wgpu device
+//! (hardware GPU or the software adapter), with the semantics of [`CpuBackend`]
+//! (`super::backend`), which is its reference.
+//!
+//! Everything lives on the device: env state, observations and the replay ring ([`EnvGpu`]),
+//! the acting windows and the batch gather ([`ReplayGpu`]), the nets, Adam state and batch
+//! buffers ([`GpuUpdater`]). Per iteration the host writes epsilon (16 bytes) and, per update,
+//! the B ring slots it drew (B * 4 bytes); it reads back only in [`Backend::read_log`] (episode
+//! statistics, the loss sum, Q [N, 8] for the mean max-Q) and [`Backend::learner_state`].
+//!
+//! Submits: commands are recorded into one pending encoder and submitted when the host must
+//! write a buffer that recorded commands read (epsilon, slots, the Polyak rate), before an
+//! update (the updater submits its own pass) and before any readback. A non-learning iteration
+//! is one submit (act windows, eval forward, epsilon-greedy, env step); a learning iteration
+//! adds the gather to it, then the update's own submit.
+//!
+//! [`CpuBackend`]: super::backend::CpuBackend
+
+use super::backend::{Backend, LearnerState, LogCounters};
+use super::replay::Ring;
+use super::AgentError;
+use crate::env::{EnvConfig, MapBank};
+use crate::gpu::env::EnvGpu;
+use crate::gpu::kernel::{read_back, uniform_from};
+use crate::gpu::nn::{ChunkParams, GpuUpdater};
+use crate::gpu::replay::ReplayGpu;
+use crate::gpu::{GpuContext, GpuError};
+use crate::nn::{NetSpec, UpdateConfig};
+
+/// The training loop's device operations on a wgpu device.
+pub struct GpuBackend {
+    pub ctx: GpuContext,
+    pub env: EnvGpu,
+    pub learner: GpuUpdater,
+    pub replay: ReplayGpu,
+    /// Reward multiplier of the TD target (Q-values are in reward units times this).
+    pub reward_scale: f32,
+    /// Eval forward of the main net: [weights, chunk (count N), windows, env q].
+    forward_group: wgpu::BindGroup,
+    _forward_chunk: wgpu::Buffer,
+    pending: Option<wgpu::CommandEncoder>,
+    tau: Option<f32>,
+    updates: u64,
+}
+
+impl GpuBackend {
+    /// Envs over `bank` with `env_cfg` (N = env_cfg.n, ring capacity env_cfg.capacity), a learner
+    /// for `spec` initialised as the CPU backend's (`spec.init(seed)`, target = main) with
+    /// batches of `batch`, rewards multiplied by `reward_scale` in the TD target.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        ctx: GpuContext,
+        bank: &MapBank,
+        env_cfg: &EnvConfig,
+        spec: &NetSpec,
+        update: UpdateConfig,
+        seed: u64,
+        batch: usize,
+        reward_scale: f32,
+    ) -> Result<Self, AgentError> {
+        let env = EnvGpu::new(&ctx, bank, env_cfg)?;
+        let learner = GpuUpdater::new(&ctx, spec, update, batch, &spec.init(seed))?;
+        let replay = ReplayGpu::new(&ctx, &env, &learner, reward_scale)?;
+        let n = env.n as u32;
+        let chunk = uniform_from(&ctx, "act forward chunk", &[ChunkParams { count: n, offset: 0, accumulate: 0, stride: n }])?;
+        let (w, wu) = learner.main_buffers();
+        let forward_group = learner.kernels.forward.bind(&ctx, &[wu.unwrap_or(w), &chunk, &replay.windows, &env.q]);
+        Ok(GpuBackend { ctx, env, learner, replay, reward_scale, forward_group, _forward_chunk: chunk, pending: None, tau: None, updates: 0 })
+    }
+
+    pub fn spec(&self) -> &NetSpec {
+        self.learner.spec()
+    }
+
+    /// Ring geometry (N envs, rows per env, window).
+    pub fn ring(&self) -> Ring {
+        self.replay.ring
+    }
+
+    /// Record a compute pass into the pending encoder.
+    fn record(&mut self, label: &str, f: impl FnOnce(&Self, &mut wgpu::ComputePass<'_>)) {
+        let mut enc = self
+            .pending
+            .take()
+            .unwrap_or_else(|| self.ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("gpu backend") }));
+        {
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(label), timestamp_writes: None });
+            f(self, &mut pass);
+        }
+        self.pending = Some(enc);
+    }
+
+    /// Submit the pending commands, if any (does not wait).
+    pub fn flush(&mut self) {
+        if let Some(enc) = self.pending.take() {
+            self.ctx.queue.submit([enc.finish()]);
+        }
+    }
+
+    fn read<T: bytemuck::Pod>(&self, buf: &wgpu::Buffer, count: usize) -> Result<Vec<T>, GpuError> {
+        read_back(&self.ctx, buf, count)
+    }
+}
+
+impl Backend for GpuBackend {
+    fn act(&mut self, epsilon: f32) -> Result<(), AgentError> {
+        // the recorded commands of the previous iteration read the old epsilon
+        self.flush();
+        self.env.set_epsilon(&self.ctx, epsilon);
+        self.record("act", |b, pass| {
+            b.replay.encode_act_window(pass);
+            b.learner.kernels.forward.dispatch(pass, &b.forward_group, b.env.n as u32);
+            b.env.encode_act(pass);
+        });
+        Ok(())
+    }
+
+    fn step(&mut self) -> Result<(), AgentError> {
+        self.record("step", |b, pass| b.env.encode_step(pass));
+        Ok(())
+    }
+
+    fn learn(&mut self, slots: &[u32]) -> Result<(), AgentError> {
+        // every gather recorded before has been submitted (below), so the slots may be replaced
+        self.replay.write_slots(&self.ctx, slots)?;
+        self.record("gather", |b, pass| b.replay.encode_gather(pass));
+        self.flush();
+        self.learner.update(&self.ctx);
+        self.record("loss", |b, pass| b.replay.encode_loss_add(pass));
+        self.updates += 1;
+        Ok(())
+    }
+
+    fn sync_target(&mut self, tau: Option<f32>) -> Result<(), AgentError> {
+        match tau {
+            None => {
+                self.flush();
+                self.learner.sync_target(&self.ctx);
+            }
+            Some(t) => {
+                if self.tau != Some(t) {
+                    self.flush();
+                    self.replay.set_tau(&self.ctx, t);
+                    self.tau = Some(t);
+                }
+                self.record("polyak", |b, pass| b.replay.encode_polyak(pass));
+                if let (wt, Some(wtu)) = self.learner.target_buffers() {
+                    let bytes = self.learner.spec().num_params() as u64 * 4;
+                    self.pending.as_mut().expect("recorded above").copy_buffer_to_buffer(wt, 0, wtu, 0, bytes);
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn read_log(&mut self) -> Result<LogCounters, AgentError> {
+        self.flush();
+        let episodes = self.env.stats(&self.ctx)?;
+        self.env.clear_stats(&self.ctx);
+        let a = self.spec().actions;
+        let q: Vec<f32> = self.read(&self.env.q, self.env.n * a)?;
+        // the same expression as the CPU backend's
+        let mean_q = q.chunks(a).map(|q| q.iter().cloned().fold(f32::NEG_INFINITY, f32::max) as f64).sum::<f64>()
+            / self.env.n as f64
+            / self.reward_scale as f64;
+        let loss = if self.updates == 0 { f64::NAN } else { self.replay.take_loss_sum(&self.ctx)? / self.updates as f64 };
+        let out = LogCounters { episodes, loss, mean_q, updates: self.updates };
+        self.updates = 0;
+        Ok(out)
+    }
+
+    fn learner_state(&mut self) -> Result<LearnerState, AgentError> {
+        self.flush();
+        let p = self.spec().num_params();
+        let (w, _) = self.learner.main_buffers();
+        let (wt, _) = self.learner.target_buffers();
+        let (m, v) = self.learner.adam_buffers();
+        Ok(LearnerState {
+            main: self.read(w, p)?,
+            target: self.read(wt, p)?,
+            adam_m: self.read(m, p)?,
+            adam_v: self.read(v, p)?,
+            opt_steps: self.learner.updates,
+        })
+    }
+
+    fn load_learner_state(&mut self, s: &LearnerState) -> Result<(), AgentError> {
+        self.flush();
+        let p = self.spec().num_params();
+        for (name, len) in [("main", s.main.len()), ("target", s.target.len()), ("adam_m", s.adam_m.len()), ("adam_v", s.adam_v.len())] {
+            if len != p {
+                return Err(AgentError::Invalid(format!("learner state: {name} has {len} values, the net has {p} parameters")));
+            }
+        }
+        self.learner.set_params(&self.ctx, &s.main)?;
+        self.learner.set_target(&self.ctx, &s.target)?;
+        let (m, v) = self.learner.adam_buffers();
+        self.ctx.queue.write_buffer(m, 0, bytemuck::cast_slice(&s.adam_m));
+        self.ctx.queue.write_buffer(v, 0, bytemuck::cast_slice(&s.adam_v));
+        self.learner.updates = s.opt_steps;
+        Ok(())
+    }
+
+    fn device(&self) -> (String, String) {
+        let kind = if self.ctx.info.device_type == wgpu::DeviceType::Cpu { "software" } else { "gpu" };
+        (kind.into(), self.ctx.info.name.clone())
+    }
+}

@@ -1,0 +1,259 @@
+//! Host side of `shaders/replay.wgsl`: the replay-ring windows on the device, the twin of
+//! [`crate::agent::replay::Ring`] (same functions, same shapes), plus two small kernels of the
+//! training loop. Pipelines and bind groups are built once in [`ReplayGpu::new`]:
+//!
+//! - `act_window` (N * n invocations): the acting windows `[N, n, 11]` from the env state
+//!   (step-in-episode, iteration), the current observations and the ring, as
+//!   [`Ring::act_window`]; the eval forward reads them.
+//! - `gather` (B * n invocations): for the B ring slots uploaded with [`ReplayGpu::write_slots`]
+//!   (B * 4 bytes per update), s, s' `[B, n, 11]`, actions `[B]` and `[r * reward_scale, gamma,
+//!   terminal, 0]` `[B]` written straight into the updater's batch buffers, as
+//!   [`Ring::sample_windows`] and [`Ring::gather`].
+//! - `loss_add` (1 invocation): adds the last update's mean loss to a device accumulator (Kahan
+//!   sum, no float atomics, nothing read back per update).
+//! - `polyak` (P invocations): target <- target + tau (main - target).
+
+use super::env::EnvGpu;
+use super::kernel::{read_back, storage_zeroed, uniform_from, Binding, Kernel};
+use super::nn::GpuUpdater;
+use super::{GpuContext, GpuError};
+use crate::agent::replay::Ring;
+use crate::env::{EnvState, Transition, OBS_DIM};
+use bytemuck::{Pod, Zeroable};
+use std::mem::{offset_of, size_of};
+
+const WGSL: &str = include_str!("../../shaders/replay.wgsl");
+
+/// `struct Replay` of replay.wgsl.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable)]
+pub struct ReplayParams {
+    pub envs: u32,
+    pub rows: u32,
+    pub window: u32,
+    /// Samples of the gather (B), or parameters of the Polyak update (P).
+    pub count: u32,
+    pub reward_scale: f32,
+    pub tau: f32,
+    pub pad: [u32; 2],
+}
+
+/// The layout constants of replay.wgsl, taken from the Rust structs (word offsets).
+pub fn header() -> String {
+    let w = |bytes: usize| bytes / 4;
+    let consts = [
+        ("D", OBS_DIM),
+        ("TW", w(size_of::<Transition>())),
+        ("T_OBS", w(offset_of!(Transition, obs))),
+        ("T_NEXT", w(offset_of!(Transition, next_obs))),
+        ("T_ACTION", w(offset_of!(Transition, action))),
+        ("T_REWARD", w(offset_of!(Transition, reward))),
+        ("T_GAMMA", w(offset_of!(Transition, gamma))),
+        ("T_TERMINAL", w(offset_of!(Transition, terminal))),
+        ("T_STEP", w(offset_of!(Transition, step))),
+        ("SW", w(size_of::<EnvState>())),
+        ("S_STEP", w(offset_of!(EnvState, step))),
+        ("S_ITER", w(offset_of!(EnvState, iteration))),
+    ];
+    consts.iter().map(|(n, v)| format!("const {n}: u32 = {v}u;\n")).collect()
+}
+
+/// The source of one kernel: the header, the common part, the ring helpers when `ring`, and the
+/// section `// ---- kernel <name> ----`.
+fn kernel_source(name: &str, ring: bool) -> String {
+    let marker = "// ---- ";
+    let mut parts = WGSL.split(marker);
+    let common = parts.next().unwrap_or_default();
+    let sections: Vec<&str> = parts.collect();
+    let find = |head: &str| {
+        sections
+            .iter()
+            .find(|p| p.starts_with(head))
+            .unwrap_or_else(|| panic!("replay.wgsl has no section `{head}`"))
+            .to_string()
+    };
+    let helpers = if ring { format!("{marker}{}", find("ring helpers ----")) } else { String::new() };
+    format!("{}\n{common}\n{helpers}\n{marker}{}", header(), find(&format!("kernel {name} ----")))
+}
+
+/// The replay kernels of one trainer, bound to its env and updater buffers.
+pub struct ReplayGpu {
+    pub ring: Ring,
+    pub batch: usize,
+    pub params: ReplayParams,
+    /// Acting windows [N, n, 11].
+    pub windows: wgpu::Buffer,
+    /// Ring slots of the next gather [B].
+    pub slots: wgpu::Buffer,
+    /// Loss accumulator [sum, compensation, 0, 0].
+    pub loss_acc: wgpu::Buffer,
+    polyak_uniform: wgpu::Buffer,
+    _keep: [wgpu::Buffer; 2],
+    act_window: Kernel,
+    gather: Kernel,
+    loss_add: Kernel,
+    polyak: Kernel,
+    act_group: wgpu::BindGroup,
+    gather_group: wgpu::BindGroup,
+    loss_group: wgpu::BindGroup,
+    polyak_group: wgpu::BindGroup,
+    /// Parameters P of the net.
+    params_len: usize,
+}
+
+impl ReplayGpu {
+    /// Kernels over `env`'s state, observations and ring, writing `learner`'s batch buffers for
+    /// batches of `learner.batch` slots with rewards multiplied by `reward_scale`.
+    pub fn new(ctx: &GpuContext, env: &EnvGpu, learner: &GpuUpdater, reward_scale: f32) -> Result<Self, GpuError> {
+        let n = env.n;
+        let spec = learner.spec();
+        if spec.obs != OBS_DIM {
+            return Err(GpuError::Invalid(format!("the net reads {} observation floats, the env writes {OBS_DIM}", spec.obs)));
+        }
+        let ring = Ring { envs: n, rows: env.cfg.capacity / n, window: spec.window };
+        if ring.rows < ring.window {
+            return Err(GpuError::Invalid(format!("the replay ring holds {} steps per env, fewer than the window {}", ring.rows, ring.window)));
+        }
+        let batch = learner.batch;
+        let p = spec.num_params();
+        let base = ReplayParams {
+            envs: n as u32,
+            rows: ring.rows as u32,
+            window: ring.window as u32,
+            count: 0,
+            reward_scale,
+            tau: 0.0,
+            pad: [0; 2],
+        };
+        let params = ReplayParams { count: batch as u32, ..base };
+        let act_uniform = uniform_from(ctx, "replay act params", &[base])?;
+        let gather_uniform = uniform_from(ctx, "replay gather params", &[params])?;
+        let polyak_uniform = uniform_from(ctx, "replay polyak params", &[ReplayParams { count: p as u32, ..base }])?;
+        let windows = storage_zeroed(ctx, "replay act windows", (n * ring.window * OBS_DIM * 4) as u64)?;
+        let slots = storage_zeroed(ctx, "replay slots", (batch * 4) as u64)?;
+        let loss_acc = storage_zeroed(ctx, "replay loss accumulator", 16)?;
+
+        use Binding::{ReadOnly as R, ReadWrite as W, Uniform as U};
+        let act_window = Kernel::new(ctx, "replay.act_window", &kernel_source("act_window", true), "act_window", &[U, R, R, R, W])?;
+        let gather = Kernel::new(ctx, "replay.gather", &kernel_source("gather", true), "gather", &[U, R, R, W, W, W, W])?;
+        let loss_add = Kernel::new(ctx, "replay.loss_add", &kernel_source("loss_add", false), "loss_add", &[R, W])?;
+        let polyak = Kernel::new(ctx, "replay.polyak", &kernel_source("polyak", false), "polyak", &[U, R, W])?;
+        let act_group = act_window.bind(ctx, &[&act_uniform, &env.state, &env.obs, &env.ring, &windows]);
+        let [s, s2, actions, rgd] = learner.batch_buffers();
+        let gather_group = gather.bind(ctx, &[&gather_uniform, &slots, &env.ring, s, s2, actions, rgd]);
+        let loss_group = loss_add.bind(ctx, &[learner.stats_buffer(), &loss_acc]);
+        let (w, _) = learner.main_buffers();
+        let (wt, _) = learner.target_buffers();
+        let polyak_group = polyak.bind(ctx, &[&polyak_uniform, w, wt]);
+        Ok(ReplayGpu {
+            ring,
+            batch,
+            params,
+            windows,
+            slots,
+            loss_acc,
+            polyak_uniform,
+            _keep: [act_uniform, gather_uniform],
+            act_window,
+            gather,
+            loss_add,
+            polyak,
+            act_group,
+            gather_group,
+            loss_group,
+            polyak_group,
+            params_len: p,
+        })
+    }
+
+    /// Upload the B ring slots of the next gather (takes effect with the next submit; a gather
+    /// recorded before must be submitted first). Errors: wrong count, a slot outside the ring.
+    pub fn write_slots(&self, ctx: &GpuContext, slots: &[u32]) -> Result<(), GpuError> {
+        if slots.len() != self.batch {
+            return Err(GpuError::Invalid(format!("{} slots for a batch of {}", slots.len(), self.batch)));
+        }
+        let cap = (self.ring.rows * self.ring.envs) as u32;
+        if let Some(s) = slots.iter().find(|s| **s >= cap) {
+            return Err(GpuError::Invalid(format!("ring slot {s} is outside the ring of {cap} slots")));
+        }
+        ctx.queue.write_buffer(&self.slots, 0, bytemuck::cast_slice(slots));
+        Ok(())
+    }
+
+    /// Set the Polyak rate (takes effect with the next submit).
+    pub fn set_tau(&mut self, ctx: &GpuContext, tau: f32) {
+        self.params.tau = tau;
+        let p = ReplayParams { count: self.params_len as u32, ..self.params };
+        ctx.queue.write_buffer(&self.polyak_uniform, 0, bytemuck::bytes_of(&p));
+    }
+
+    /// Record the acting windows.
+    pub fn encode_act_window(&self, pass: &mut wgpu::ComputePass<'_>) {
+        self.act_window.dispatch(pass, &self.act_group, (self.ring.envs * self.ring.window) as u32);
+    }
+
+    /// Record the gather of the uploaded slots into the updater's batch buffers.
+    pub fn encode_gather(&self, pass: &mut wgpu::ComputePass<'_>) {
+        self.gather.dispatch(pass, &self.gather_group, (self.batch * self.ring.window) as u32);
+    }
+
+    /// Record adding the last update's mean loss to the accumulator.
+    pub fn encode_loss_add(&self, pass: &mut wgpu::ComputePass<'_>) {
+        pass.set_pipeline(&self.loss_add.pipeline);
+        pass.set_bind_group(0, &self.loss_group, &[]);
+        pass.dispatch_workgroups(1, 1, 1);
+    }
+
+    /// Record target <- target + tau (main - target) on the storage copy of the target.
+    pub fn encode_polyak(&self, pass: &mut wgpu::ComputePass<'_>) {
+        self.polyak.dispatch(pass, &self.polyak_group, self.params_len as u32);
+    }
+
+    /// Read the accumulated loss sum back and zero the accumulator (log intervals only).
+    pub fn take_loss_sum(&self, ctx: &GpuContext) -> Result<f64, GpuError> {
+        let acc: Vec<f32> = read_back(ctx, &self.loss_acc, 2)?;
+        let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("replay loss clear") });
+        enc.clear_buffer(&self.loss_acc, 0, None);
+        ctx.queue.submit([enc.finish()]);
+        Ok(acc[0] as f64 - acc[1] as f64)
+    }
+
+    /// The acting windows [N, n, 11] (tests).
+    pub fn read_windows(&self, ctx: &GpuContext) -> Result<Vec<f32>, GpuError> {
+        read_back(ctx, &self.windows, self.ring.envs * self.ring.window * OBS_DIM)
+    }
+
+    /// Record the acting windows alone and submit (tests).
+    pub fn run_act_window(&self, ctx: &GpuContext) {
+        submit_pass(ctx, "replay act windows", |pass| self.encode_act_window(pass));
+    }
+
+    /// Upload `slots`, record the gather alone and submit (tests).
+    pub fn run_gather(&self, ctx: &GpuContext, slots: &[u32]) -> Result<(), GpuError> {
+        self.write_slots(ctx, slots)?;
+        submit_pass(ctx, "replay gather", |pass| self.encode_gather(pass));
+        Ok(())
+    }
+}
+
+/// One compute pass recorded by `f`, submitted without waiting.
+pub fn submit_pass(ctx: &GpuContext, label: &str, f: impl FnOnce(&mut wgpu::ComputePass<'_>)) {
+    let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(label) });
+    {
+        let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(label), timestamp_writes: None });
+        f(&mut pass);
+    }
+    ctx.queue.submit([enc.finish()]);
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn every_kernel_section_exists() {
+        for (k, ring) in [("act_window", true), ("gather", true), ("loss_add", false), ("polyak", false)] {
+            let s = super::kernel_source(k, ring);
+            assert!(s.contains(&format!("fn {k}(")) && s.contains("const TW: u32 = 28u;"), "{k}");
+            assert_eq!(s.contains("fn back("), ring, "{k}");
+        }
+    }
+}
