@@ -5,8 +5,7 @@ use anyhow::{anyhow, bail, Context, Result};
 use clap::{parser::ValueSource, ArgMatches, Args};
 use gridnav::agent::eval::{greedy_rollout, Reference};
 use gridnav::agent::train::{effective_limit, RunDir};
-use gridnav::agent::{self, Backend, CpuBackend, TrainConfig, TrainTask};
-use gridnav::env::{EnvConfig, EnvCpu, MapBank};
+use gridnav::agent::{self, Backend, TrainConfig, TrainTask};
 use gridnav::gpu::{self, DeviceKind};
 use gridnav::map::pairs::PairTable;
 use gridnav::map::{self, Grid, Pos};
@@ -206,31 +205,7 @@ fn build_task(args: &TrainArgs, cfg: &TrainConfig) -> Result<TrainTask> {
 
 /// Build the backend the device asks for.
 pub fn make_backend(device: DeviceKind, cfg: &TrainConfig, task: &TrainTask) -> Result<Box<dyn Backend>> {
-    let mut env_cfg = EnvConfig::new(cfg.envs, cfg.preset);
-    env_cfg.capacity = cfg.replay_steps * cfg.envs;
-    env_cfg.seed = (cfg.seed as u32) ^ 0x9e37_79b9;
-    env_cfg.collision = cfg.collision;
-    env_cfg.step_limit = (cfg.step_limit > 0).then_some(cfg.step_limit);
-    env_cfg.safe_exploration = cfg.safe_exploration;
-    let refs: Vec<(&Grid, &PairTable)> = task.maps.iter().map(|(_, g, t)| (g, t)).collect();
-    let bank = MapBank::new(&refs, &env_cfg)?;
-    let spec = cfg.net_spec();
-    let update = gridnav::nn::UpdateConfig {
-        loss: cfg.loss,
-        optim: gridnav::nn::OptimConfig { kind: cfg.optimizer, lr: cfg.lr, clip: cfg.clip, ..Default::default() },
-        dropout_seed: cfg.seed as u32 ^ 0x5eed,
-    };
-    match gpu::resolve(device)? {
-        gpu::Selected::Cpu => {
-            let env = EnvCpu::new(bank, &env_cfg)?;
-            let learner = gridnav::nn::CpuUpdater::new(&spec, update, cfg.seed);
-            Ok(Box::new(CpuBackend::new(env, learner, cfg.reward_scale)))
-        }
-        gpu::Selected::Wgpu(ctx) => {
-            let backend = agent::GpuBackend::new(*ctx, &bank, &env_cfg, &spec, update, cfg.seed, cfg.batch, cfg.reward_scale)?;
-            Ok(Box::new(backend))
-        }
-    }
+    Ok(agent::backend::make_backend(gpu::resolve(device)?, cfg, task)?)
 }
 
 /// A one-line progress display: redrawn in place on a terminal, plain lines otherwise.

@@ -154,3 +154,30 @@ impl Backend for CpuBackend {
         ("cpu".into(), "native".into())
     }
 }
+
+/// The backend of a run: the native CPU backend, or the GPU-resident one on a wgpu device
+/// ([`crate::agent::GpuBackend`]), both built from the same config and task, with the same
+/// initial parameters (`spec.init(seed)`), so the two reproduce each other.
+pub fn make_backend(device: crate::gpu::Selected, cfg: &super::TrainConfig, task: &super::TrainTask) -> Result<Box<dyn Backend>, AgentError> {
+    let env_cfg = cfg.env_config();
+    let refs: Vec<(&crate::map::Grid, &crate::map::pairs::PairTable)> = task.maps.iter().map(|(_, g, t)| (g, t)).collect();
+    let bank = crate::env::MapBank::new(&refs, &env_cfg)?;
+    let spec = cfg.net_spec();
+    match device {
+        crate::gpu::Selected::Cpu => {
+            let env = EnvCpu::new(bank, &env_cfg)?;
+            let learner = CpuUpdater::new(&spec, cfg.update_config(), cfg.seed);
+            Ok(Box::new(CpuBackend::new(env, learner, cfg.reward_scale)))
+        }
+        crate::gpu::Selected::Wgpu(ctx) => Ok(Box::new(super::GpuBackend::new(
+            *ctx,
+            &bank,
+            &env_cfg,
+            &spec,
+            cfg.update_config(),
+            cfg.seed,
+            cfg.batch,
+            cfg.reward_scale,
+        )?)),
+    }
+}

@@ -230,6 +230,26 @@ impl TrainConfig {
         spec.with_dropout(self.dropout)
     }
 
+    /// The environment configuration of this run (seeds derived from `seed`).
+    pub fn env_config(&self) -> crate::env::EnvConfig {
+        let mut e = crate::env::EnvConfig::new(self.envs, self.preset);
+        e.capacity = self.replay_steps * self.envs;
+        e.seed = (self.seed as u32) ^ 0x9e37_79b9;
+        e.collision = self.collision;
+        e.step_limit = (self.step_limit > 0).then_some(self.step_limit);
+        e.safe_exploration = self.safe_exploration;
+        e
+    }
+
+    /// The learner's update settings (dropout seed derived from `seed`).
+    pub fn update_config(&self) -> crate::nn::UpdateConfig {
+        crate::nn::UpdateConfig {
+            loss: self.loss,
+            optim: crate::nn::OptimConfig { kind: self.optimizer, lr: self.lr, clip: self.clip, ..Default::default() },
+            dropout_seed: self.seed as u32 ^ 0x5eed,
+        }
+    }
+
     /// Read a TOML config; unknown keys and bad values are errors naming the file.
     pub fn from_toml(path: &std::path::Path) -> Result<TrainConfig, ConfigError> {
         let text = std::fs::read_to_string(path).map_err(|e| ConfigError(format!("{}: {e}", path.display())))?;

@@ -10,7 +10,7 @@ pub mod gpu_backend;
 pub mod replay;
 pub mod train;
 
-pub use backend::{Backend, CpuBackend, LearnerState, LogCounters};
+pub use backend::{make_backend, Backend, CpuBackend, LearnerState, LogCounters};
 pub use gpu_backend::GpuBackend;
 pub use config::{ConfigError, TrainConfig};
 pub use train::{train, MetricsRow, RunDir, Summary, TrainTask};
