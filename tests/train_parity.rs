@@ -11,8 +11,9 @@
 //! and the gradient reduction (about 1e-7 relative per update), carried through ~180 Adam
 //! updates. Adam divides by sqrt(v), so a gradient entry near zero can turn a rounding
 //! difference into a visibly different step for that entry; `assert_close` judges entries
-//! against max(|want|, 0.1 max|want|) of their tensor for that reason. Measured here: worst
-//! relative error a few 1e-6 (see the printed values); the bound is 1e-4.
+//! against max(|want|, 0.1 max|want|) of their tensor for that reason. Measured on lavapipe
+//! (printed with --nocapture): worst relative error 1.5e-6 to 8.3e-6 on the parameters,
+//! below 4e-6 on the Adam moments; the bound is 1e-4 (about 10x the worst seen).
 //! With epsilon < 1 the greedy actions come from Q of the acting forward, computed in a
 //! different order on each device: an argmax between two Q-values closer than rounding could
 //! pick different actions and the runs would then diverge legitimately. The decaying-epsilon
