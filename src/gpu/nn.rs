@@ -355,8 +355,11 @@ impl GpuUpdater {
         main: &[f32],
         max_chunk: usize,
     ) -> Result<Self, GpuError> {
-        let kernels = NetKernels::new(ctx, spec)?;
+        spec.validate().map_err(|e| GpuError::Invalid(e.to_string()))?;
         let p = spec.num_params();
+        // sizes first: compiling the kernels of a net that cannot run would only waste time
+        kernel::check_size(ctx, "nn weights", p as u64 * 4, true)?;
+        kernel::check_size(ctx, "nn windows", (batch * spec.window_len()) as u64 * 4, true)?;
         if main.len() != p {
             return Err(GpuError::Invalid(format!("{} parameters given, the spec has {p}", main.len())));
         }
@@ -376,6 +379,7 @@ impl GpuUpdater {
             });
         }
         let chunk = batch.min(fit).min((max_chunk / 64 * 64).max(64));
+        let kernels = NetKernels::new(ctx, spec)?;
         let wl = spec.window_len();
         let f4 = 4u64;
         let w = kernel::storage_from(ctx, "nn w", main)?;
@@ -632,6 +636,34 @@ impl GpuUpdater {
         }
         ctx.queue.submit([enc.finish()]);
         kernel::read_back(ctx, &q, b * spec.actions)
+    }
+
+    // ---- buffers for a trainer that builds batches on the device (agent::gpu_backend) ----
+
+    /// The batch inputs: s, s2 [B, n, D] f32, actions [B] u32, rgd [B] ([r, gamma, done, 0]).
+    pub fn batch_buffers(&self) -> [&wgpu::Buffer; 4] {
+        [&self.s, &self.s2, &self.actions, &self.rgd]
+    }
+
+    /// The main net's weights [P]: the storage buffer, and the uniform copy the kernels read
+    /// when the access is [`WeightAccess::Uniform`].
+    pub fn main_buffers(&self) -> (&wgpu::Buffer, Option<&wgpu::Buffer>) {
+        (&self.w, self.wu.as_ref())
+    }
+
+    /// The target net's weights [P], as [`GpuUpdater::main_buffers`].
+    pub fn target_buffers(&self) -> (&wgpu::Buffer, Option<&wgpu::Buffer>) {
+        (&self.wt, self.wtu.as_ref())
+    }
+
+    /// The Adam moments m, v [P] (zeros for SGD): the first two buffers of `_keep`.
+    pub fn adam_buffers(&self) -> (&wgpu::Buffer, &wgpu::Buffer) {
+        (&self._keep[0], &self._keep[1])
+    }
+
+    /// [grad norm, clip scale, mean loss, 0] of the last update.
+    pub fn stats_buffer(&self) -> &wgpu::Buffer {
+        &self.stats
     }
 }
 
