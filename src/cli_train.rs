@@ -196,21 +196,14 @@ fn build_task(args: &TrainArgs, cfg: &TrainConfig) -> Result<TrainTask> {
 
 /// The task over `maps`, evaluated on the first pair of the first map; with exploring starts,
 /// a map whose table has one goal trains from every cell that reaches it (weighted toward the
-/// goal, see [`PairTable::all_starts`]) and from its own starts in 1/8 of the episodes.
+/// goal, see [`PairTable::all_starts`]).
 pub fn finish_task(mut maps: Vec<(String, Grid, PairTable)>, cfg: &TrainConfig) -> Result<TrainTask> {
     let first = maps[0].2.pairs[0];
     if cfg.exploring_starts {
         for (_, grid, table) in maps.iter_mut() {
             let goals: std::collections::BTreeSet<Pos> = table.pairs.iter().map(|p| p.goal).collect();
             if goals.len() == 1 {
-                // every reachable cell as a start, and the task's own starts as 1/8 of the draws
-                let mut all = PairTable::all_starts(grid, *goals.iter().next().unwrap())?;
-                let own = table.pairs.clone();
-                let copies = (all.pairs.len() / (7 * own.len())).max(1);
-                for _ in 0..copies {
-                    all.pairs.extend(own.iter().copied());
-                }
-                *table = all;
+                *table = PairTable::all_starts(grid, *goals.iter().next().unwrap())?;
             }
         }
     }
