@@ -42,6 +42,8 @@ pub trait Backend {
     fn step(&mut self) -> Result<(), AgentError>;
     /// 3. learn: one double-DQN update on the ring slots `slots` [B].
     fn learn(&mut self, slots: &[u32]) -> Result<(), AgentError>;
+    /// The learning rate of the next updates (the loop's schedule).
+    fn set_lr(&mut self, lr: f32);
     /// 4. target sync: hard copy (`tau` = None) or Polyak with rate `tau`.
     fn sync_target(&mut self, tau: Option<f32>) -> Result<(), AgentError>;
     /// 5. log: read back and clear the counters.
@@ -106,6 +108,11 @@ impl Backend for CpuBackend {
         self.loss_sum += stats.loss as f64;
         self.updates += 1;
         Ok(())
+    }
+
+    fn set_lr(&mut self, lr: f32) {
+        self.learner.cfg.optim.lr = lr;
+        self.learner.opt.cfg.lr = lr;
     }
 
     fn sync_target(&mut self, tau: Option<f32>) -> Result<(), AgentError> {

@@ -90,6 +90,10 @@ pub struct TrainConfig {
     /// Learning rate.
     #[arg(long, default_value_t = 1e-3)]
     pub lr: f32,
+    /// Final learning rate as a fraction of lr: the rate decays linearly from lr to
+    /// lr * lr_end over the iterations (1 = constant).
+    #[arg(long, default_value_t = 0.1)]
+    pub lr_end: f32,
     /// Global gradient-norm clip (0 = off).
     #[arg(long, default_value_t = 10.0)]
     pub clip: f32,
@@ -193,6 +197,9 @@ impl TrainConfig {
         if !(self.lr.is_finite() && self.lr > 0.0) {
             return bad(format!("lr = {} must be a positive number", self.lr));
         }
+        if !(self.lr_end > 0.0 && self.lr_end <= 1.0) {
+            return bad(format!("lr_end = {} is outside (0, 1]", self.lr_end));
+        }
         if !(self.reward_scale.is_finite() && self.reward_scale > 0.0) {
             return bad(format!("reward_scale = {} must be a positive number", self.reward_scale));
         }
@@ -219,6 +226,12 @@ impl TrainConfig {
         let span = (self.epsilon_decay as f64 * self.iterations as f64).max(1.0);
         let f = (it as f64 / span).min(1.0) as f32;
         self.epsilon_start + f * (self.epsilon_end - self.epsilon_start)
+    }
+
+    /// Learning rate at iteration `it`: linear from lr to lr * lr_end.
+    pub fn lr_at(&self, it: u64) -> f32 {
+        let f = (it as f64 / self.iterations.max(1) as f64).min(1.0) as f32;
+        self.lr * (1.0 + f * (self.lr_end - 1.0))
     }
 
     /// The network this config trains.

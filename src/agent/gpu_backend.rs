@@ -103,6 +103,10 @@ impl GpuBackend {
 }
 
 impl Backend for GpuBackend {
+    fn set_lr(&mut self, lr: f32) {
+        self.learner.cfg.optim.lr = lr;
+    }
+
     fn act(&mut self, epsilon: f32) -> Result<(), AgentError> {
         // the recorded commands of the previous iteration read the old epsilon
         self.flush();

@@ -230,6 +230,7 @@ pub fn train(
 
         // 3. learn: the host draws B valid ring slots, the device gathers and updates
         if steps_this_run >= cfg.learning_starts && it % cfg.train_every == 0 {
+            backend.set_lr(cfg.lr_at(it));
             for _ in 0..cfg.updates {
                 let slots = ring.draw(&mut rng, steps_this_run, cfg.batch);
                 backend.learn(&slots)?;
