@@ -71,3 +71,21 @@ fn results_do_not_depend_on_the_thread_count() {
     assert_eq!(l1.to_bits(), l3.to_bits());
     assert!(g1.iter().zip(&g3).all(|(a, b)| a.to_bits() == b.to_bits()));
 }
+
+/// The lane-wise f32 eval forward (used by `cpu::forward` in eval mode) against the per-sample
+/// reference forward, batch sizes that leave partial groups and chunks.
+#[test]
+fn lane_forward_matches_the_per_sample_forward() {
+    for spec in [NetSpec::paper(), NetSpec::gru(5, 3, 1, 32), NetSpec::gru(4, 1, 2, 3), NetSpec::mlp(11, 8)] {
+        for b in [1usize, 13, 200] {
+            let batch = Batch::random(&spec, b, 21);
+            let w: Vec<f32> = spec.init(2).iter().map(|x| x * 3.0).collect();
+            let q = cpu::forward(&spec, &w, &batch.s, None);
+            let net = cpu::Net::new(&spec, &w);
+            let mut tape = cpu::Tape::new(&spec);
+            let wl = spec.window_len();
+            let want: Vec<f32> = (0..b).flat_map(|i| net.forward_sample(&batch.s[i * wl..(i + 1) * wl], None, &mut tape).to_vec()).collect();
+            common::assert_close(&format!("{:?} H{} L{} B{b}: lane forward", spec.model, spec.hidden, spec.layers), &q, &want, 1e-5);
+        }
+    }
+}

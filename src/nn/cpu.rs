@@ -42,6 +42,11 @@ pub trait Real:
     fn to_f64(self) -> f64;
     fn exp(self) -> Self;
     fn tanh(self) -> Self;
+    /// A faster batched eval forward for this float type, if it has one (f32: the lane-wise
+    /// forward of [`super::lanes`]); Q [B, A] of windows `x` [B, n, D].
+    fn fast_forward(_net: &Net<'_, Self>, _x: &[Self]) -> Option<Vec<Self>> {
+        None
+    }
 }
 
 impl Real for f32 {
@@ -54,6 +59,9 @@ impl Real for f32 {
     fn exp(self) -> Self {
         f32::exp(self)
     }
+    fn fast_forward(net: &Net<'_, f32>, x: &[f32]) -> Option<Vec<f32>> {
+        Some(forward_lanes(net, x))
+    }
     /// tanh from one exp, as the WGSL kernels compute it (shaders/nn_common.wgsl): about 3x
     /// faster than libm's tanhf, within 1e-7 absolute of it.
     fn tanh(self) -> Self {
@@ -65,6 +73,24 @@ impl Real for f32 {
             t
         }
     }
+}
+
+/// The lane-wise eval forward over fixed chunks of samples, in parallel.
+fn forward_lanes(net: &Net<'_, f32>, x: &[f32]) -> Vec<f32> {
+    use super::lanes::{self, LANES};
+    let spec = net.spec;
+    let (wl, a) = (spec.window_len(), spec.actions);
+    let mut q = vec![0.0f32; x.len() / wl * a];
+    q.par_chunks_mut(CHUNK * a).enumerate().for_each(|(c, qc)| {
+        let mut s = lanes::Scratch::new(net);
+        let count = qc.len() / a;
+        for g in (0..count).step_by(LANES) {
+            let cnt = LANES.min(count - g);
+            let s0 = c * CHUNK + g;
+            lanes::forward_group(net, &x[s0 * wl..(s0 + cnt) * wl], cnt, &mut qc[g * a..(g + cnt) * a], &mut s);
+        }
+    });
+    q
 }
 
 impl Real for f64 {
@@ -218,10 +244,10 @@ pub struct Net<'a, T> {
     pub spec: &'a NetSpec,
     pub w: &'a [T],
     /// Per GRU layer: W_ih^T [in, 3H] and W_hh^T [H, 3H].
-    wih_t: Vec<Vec<T>>,
-    whh_t: Vec<Vec<T>>,
+    pub(crate) wih_t: Vec<Vec<T>>,
+    pub(crate) whh_t: Vec<Vec<T>>,
     /// Per dense layer: W^T [in, out].
-    dense_t: Vec<Vec<T>>,
+    pub(crate) dense_t: Vec<Vec<T>>,
 }
 
 impl<'a, T: Real> Net<'a, T> {
@@ -432,8 +458,13 @@ pub fn forward<T: Real>(spec: &NetSpec, w: &[T], x: &[T], drop: Option<Dropout>)
     let wl = spec.window_len();
     let a = spec.actions;
     let b = x.len() / wl;
-    let mut q = vec![zero::<T>(); b * a];
     let net = Net::new(spec, w);
+    if drop.is_none() {
+        if let Some(q) = T::fast_forward(&net, x) {
+            return q;
+        }
+    }
+    let mut q = vec![zero::<T>(); b * a];
     q.par_chunks_mut(CHUNK * a).enumerate().for_each(|(c, qc)| {
         let mut tape = Tape::new(spec);
         for (k, qs) in qc.chunks_mut(a).enumerate() {

@@ -5,6 +5,7 @@
 
 pub mod bench;
 pub mod cpu;
+pub mod lanes;
 pub mod loss;
 pub mod optim;
 pub mod spec;
