@@ -47,6 +47,10 @@ pub trait Real:
     fn fast_forward(_net: &Net<'_, Self>, _x: &[Self]) -> Option<Vec<Self>> {
         None
     }
+    /// As `fast_forward` for two nets on the same windows: (Q of `a`, Q of `b`).
+    fn fast_forward2(_a: &Net<'_, Self>, _b: &Net<'_, Self>, _x: &[Self]) -> Option<(Vec<Self>, Vec<Self>)> {
+        None
+    }
 }
 
 impl Real for f32 {
@@ -60,7 +64,11 @@ impl Real for f32 {
         f32::exp(self)
     }
     fn fast_forward(net: &Net<'_, f32>, x: &[f32]) -> Option<Vec<f32>> {
-        Some(forward_lanes(net, x))
+        Some(forward_lanes(net, None, x).0)
+    }
+    fn fast_forward2(a: &Net<'_, f32>, b: &Net<'_, f32>, x: &[f32]) -> Option<(Vec<f32>, Vec<f32>)> {
+        let (qa, qb) = forward_lanes(a, Some(b), x);
+        Some((qa, qb.unwrap()))
     }
     /// tanh from one exp, as the WGSL kernels compute it (shaders/nn_common.wgsl): about 3x
     /// faster than libm's tanhf, within 1e-7 absolute of it.
@@ -75,22 +83,29 @@ impl Real for f32 {
     }
 }
 
-/// The lane-wise eval forward over fixed chunks of samples, in parallel.
-fn forward_lanes(net: &Net<'_, f32>, x: &[f32]) -> Vec<f32> {
+/// The lane-wise eval forward over fixed chunks of samples, in parallel, of one net or two
+/// (on the same windows).
+fn forward_lanes(net: &Net<'_, f32>, second: Option<&Net<'_, f32>>, x: &[f32]) -> (Vec<f32>, Option<Vec<f32>>) {
     use super::lanes::{self, LANES};
     let spec = net.spec;
     let (wl, a) = (spec.window_len(), spec.actions);
     let mut q = vec![0.0f32; x.len() / wl * a];
-    q.par_chunks_mut(CHUNK * a).enumerate().for_each(|(c, qc)| {
+    let mut q2 = second.map(|_| vec![0.0f32; q.len()]);
+    let mut q2s: Vec<Option<&mut [f32]>> = match q2.as_mut() {
+        Some(v) => v.chunks_mut(CHUNK * a).map(Some).collect(),
+        None => (0..q.len().div_ceil(CHUNK * a)).map(|_| None).collect(),
+    };
+    q.par_chunks_mut(CHUNK * a).zip(q2s.par_iter_mut()).enumerate().for_each(|(c, (qc, q2c))| {
         let mut s = lanes::Scratch::new(net);
         let count = qc.len() / a;
         for g in (0..count).step_by(LANES) {
             let cnt = LANES.min(count - g);
             let s0 = c * CHUNK + g;
-            lanes::forward_group(net, &x[s0 * wl..(s0 + cnt) * wl], cnt, &mut qc[g * a..(g + cnt) * a], &mut s);
+            let q2g = q2c.as_deref_mut().map(|v| &mut v[g * a..(g + cnt) * a]);
+            lanes::forward_group2(net, second, &x[s0 * wl..(s0 + cnt) * wl], cnt, &mut qc[g * a..(g + cnt) * a], q2g, &mut s);
         }
     });
-    q
+    (q, q2)
 }
 
 impl Real for f64 {
@@ -474,6 +489,15 @@ pub fn forward<T: Real>(spec: &NetSpec, w: &[T], x: &[T], drop: Option<Dropout>)
         }
     });
     q
+}
+
+/// Eval-mode Q [B, A] of two nets (e.g. main and target) on the same windows `x` [B, n, D].
+pub fn forward2<T: Real>(spec: &NetSpec, a: &[T], b: &[T], x: &[T]) -> (Vec<T>, Vec<T>) {
+    let (na, nb) = (Net::new(spec, a), Net::new(spec, b));
+    if let Some(q) = T::fast_forward2(&na, &nb, x) {
+        return q;
+    }
+    (forward(spec, a, x, None), forward(spec, b, x, None))
 }
 
 /// Argmax with the first maximum winning (as `torch.argmax` on CPU and the WGSL kernels).

@@ -88,6 +88,8 @@ fn matvec_t(wt: &[f32], x: &[V], out: &mut [V]) {
 
 /// Scratch of one group, allocated once per chunk of samples.
 pub struct Scratch {
+    /// The group's windows, lane-wise [n * D].
+    xg: Vec<V>,
     h: Vec<V>,
     x: Vec<V>,
     acc_x: Vec<V>,
@@ -102,6 +104,7 @@ impl Scratch {
         let (l, h) = if s.model == Model::Gru { (s.layers, s.hidden) } else { (0, 0) };
         let widest = s.dense_shapes().iter().map(|&(o, i)| o.max(i)).max().unwrap_or(0);
         Scratch {
+            xg: vec![ZERO; s.window * s.obs],
             h: vec![ZERO; l * h],
             x: vec![ZERO; s.obs.max(h)],
             acc_x: vec![ZERO; 3 * h],
@@ -117,36 +120,64 @@ impl Scratch {
 /// per value; chosen at run time). Both do the same operations in the same order (no fused
 /// multiply-add), so their results are bit-identical.
 pub fn forward_group(net: &Net<f32>, x: &[f32], count: usize, q: &mut [f32], s: &mut Scratch) {
+    forward_group2(net, None, x, count, q, None, s)
+}
+
+/// As [`forward_group`] for two nets on the same windows (the main and target nets of a TD
+/// target), loading the windows once.
+pub fn forward_group2(
+    net: &Net<f32>,
+    second: Option<&Net<f32>>,
+    x: &[f32],
+    count: usize,
+    q: &mut [f32],
+    q2: Option<&mut [f32]>,
+    s: &mut Scratch,
+) {
     #[cfg(target_arch = "x86_64")]
     if std::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU has AVX2 (checked just above).
-        return unsafe { forward_group_avx2(net, x, count, q, s) };
+        return unsafe { group_avx2(net, second, x, count, q, q2, s) };
     }
-    forward_group_impl(net, x, count, q, s)
+    group_impl(net, second, x, count, q, q2, s)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn forward_group_avx2(net: &Net<f32>, x: &[f32], count: usize, q: &mut [f32], s: &mut Scratch) {
-    forward_group_impl(net, x, count, q, s)
+unsafe fn group_avx2(
+    net: &Net<f32>,
+    second: Option<&Net<f32>>,
+    x: &[f32],
+    count: usize,
+    q: &mut [f32],
+    q2: Option<&mut [f32]>,
+    s: &mut Scratch,
+) {
+    group_impl(net, second, x, count, q, q2, s)
 }
 
 #[inline(always)]
-fn forward_group_impl(net: &Net<f32>, x: &[f32], count: usize, q: &mut [f32], s: &mut Scratch) {
+fn group_impl(net: &Net<f32>, second: Option<&Net<f32>>, x: &[f32], count: usize, q: &mut [f32], q2: Option<&mut [f32]>, s: &mut Scratch) {
+    let wl = net.spec.window_len();
+    for (e, v) in s.xg.iter_mut().enumerate() {
+        for k in 0..LANES {
+            v[k] = if k < count { x[k * wl + e] } else { 0.0 };
+        }
+    }
+    run_group(net, count, q, s);
+    if let (Some(n2), Some(q2)) = (second, q2) {
+        run_group(n2, count, q2, s);
+    }
+}
+
+#[inline(always)]
+fn run_group(net: &Net<f32>, count: usize, q: &mut [f32], s: &mut Scratch) {
     let spec = net.spec;
     let w = net.w;
     let (n, d) = (spec.window, spec.obs);
-    let wl = n * d;
-    let load = |v: &mut [V], t: usize| {
-        for (j, vj) in v.iter_mut().enumerate().take(d) {
-            for k in 0..LANES {
-                vj[k] = if k < count { x[k * wl + t * d + j] } else { 0.0 };
-            }
-        }
-    };
     let input_len = match spec.model {
         Model::Mlp => {
-            load(&mut s.a, n - 1);
+            s.a[..d].copy_from_slice(&s.xg[(n - 1) * d..n * d]);
             d
         }
         Model::Gru => {
@@ -155,7 +186,7 @@ fn forward_group_impl(net: &Net<f32>, x: &[f32], count: usize, q: &mut [f32], s:
                 *v = ZERO;
             }
             for t in 0..n {
-                load(&mut s.x, t);
+                s.x[..d].copy_from_slice(&s.xg[t * d..(t + 1) * d]);
                 for l in 0..layers {
                     let o = spec.gru_offsets(l);
                     let inp = o.input;

@@ -34,8 +34,7 @@ impl LossKind {
 /// terminal flags `done` (1.0 = terminal, no bootstrap), both nets in eval mode.
 pub fn td_target<T: Real>(spec: &NetSpec, main: &[T], target: &[T], s2: &[T], r: &[T], gamma: &[T], done: &[T]) -> Vec<T> {
     let a = spec.actions;
-    let qm = cpu::forward(spec, main, s2, None);
-    let qt = cpu::forward(spec, target, s2, None);
+    let (qm, qt) = cpu::forward2(spec, main, target, s2);
     (0..r.len())
         .map(|i| {
             let best = cpu::argmax(&qm[i * a..(i + 1) * a]);
