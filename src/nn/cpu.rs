@@ -42,6 +42,15 @@ pub trait Real:
     fn to_f64(self) -> f64;
     fn exp(self) -> Self;
     fn tanh(self) -> Self;
+    /// A faster batched eval forward for this float type, if it has one (f32: the lane-wise
+    /// forward of [`super::lanes`]); Q [B, A] of windows `x` [B, n, D].
+    fn fast_forward(_net: &Net<'_, Self>, _x: &[Self]) -> Option<Vec<Self>> {
+        None
+    }
+    /// As `fast_forward` for two nets on the same windows: (Q of `a`, Q of `b`).
+    fn fast_forward2(_a: &Net<'_, Self>, _b: &Net<'_, Self>, _x: &[Self]) -> Option<(Vec<Self>, Vec<Self>)> {
+        None
+    }
 }
 
 impl Real for f32 {
@@ -54,6 +63,13 @@ impl Real for f32 {
     fn exp(self) -> Self {
         f32::exp(self)
     }
+    fn fast_forward(net: &Net<'_, f32>, x: &[f32]) -> Option<Vec<f32>> {
+        Some(forward_lanes(net, None, x).0)
+    }
+    fn fast_forward2(a: &Net<'_, f32>, b: &Net<'_, f32>, x: &[f32]) -> Option<(Vec<f32>, Vec<f32>)> {
+        let (qa, qb) = forward_lanes(a, Some(b), x);
+        Some((qa, qb.unwrap()))
+    }
     /// tanh from one exp, as the WGSL kernels compute it (shaders/nn_common.wgsl): about 3x
     /// faster than libm's tanhf, within 1e-7 absolute of it.
     fn tanh(self) -> Self {
@@ -65,6 +81,31 @@ impl Real for f32 {
             t
         }
     }
+}
+
+/// The lane-wise eval forward over fixed chunks of samples, in parallel, of one net or two
+/// (on the same windows).
+fn forward_lanes(net: &Net<'_, f32>, second: Option<&Net<'_, f32>>, x: &[f32]) -> (Vec<f32>, Option<Vec<f32>>) {
+    use super::lanes::{self, LANES};
+    let spec = net.spec;
+    let (wl, a) = (spec.window_len(), spec.actions);
+    let mut q = vec![0.0f32; x.len() / wl * a];
+    let mut q2 = second.map(|_| vec![0.0f32; q.len()]);
+    let mut q2s: Vec<Option<&mut [f32]>> = match q2.as_mut() {
+        Some(v) => v.chunks_mut(CHUNK * a).map(Some).collect(),
+        None => (0..q.len().div_ceil(CHUNK * a)).map(|_| None).collect(),
+    };
+    q.par_chunks_mut(CHUNK * a).zip(q2s.par_iter_mut()).enumerate().for_each(|(c, (qc, q2c))| {
+        let mut s = lanes::Scratch::new(net);
+        let count = qc.len() / a;
+        for g in (0..count).step_by(LANES) {
+            let cnt = LANES.min(count - g);
+            let s0 = c * CHUNK + g;
+            let q2g = q2c.as_deref_mut().map(|v| &mut v[g * a..(g + cnt) * a]);
+            lanes::forward_group2(net, second, &x[s0 * wl..(s0 + cnt) * wl], cnt, &mut qc[g * a..(g + cnt) * a], q2g, &mut s);
+        }
+    });
+    (q, q2)
 }
 
 impl Real for f64 {
@@ -218,10 +259,10 @@ pub struct Net<'a, T> {
     pub spec: &'a NetSpec,
     pub w: &'a [T],
     /// Per GRU layer: W_ih^T [in, 3H] and W_hh^T [H, 3H].
-    wih_t: Vec<Vec<T>>,
-    whh_t: Vec<Vec<T>>,
+    pub(crate) wih_t: Vec<Vec<T>>,
+    pub(crate) whh_t: Vec<Vec<T>>,
     /// Per dense layer: W^T [in, out].
-    dense_t: Vec<Vec<T>>,
+    pub(crate) dense_t: Vec<Vec<T>>,
 }
 
 impl<'a, T: Real> Net<'a, T> {
@@ -432,8 +473,13 @@ pub fn forward<T: Real>(spec: &NetSpec, w: &[T], x: &[T], drop: Option<Dropout>)
     let wl = spec.window_len();
     let a = spec.actions;
     let b = x.len() / wl;
-    let mut q = vec![zero::<T>(); b * a];
     let net = Net::new(spec, w);
+    if drop.is_none() {
+        if let Some(q) = T::fast_forward(&net, x) {
+            return q;
+        }
+    }
+    let mut q = vec![zero::<T>(); b * a];
     q.par_chunks_mut(CHUNK * a).enumerate().for_each(|(c, qc)| {
         let mut tape = Tape::new(spec);
         for (k, qs) in qc.chunks_mut(a).enumerate() {
@@ -443,6 +489,15 @@ pub fn forward<T: Real>(spec: &NetSpec, w: &[T], x: &[T], drop: Option<Dropout>)
         }
     });
     q
+}
+
+/// Eval-mode Q [B, A] of two nets (e.g. main and target) on the same windows `x` [B, n, D].
+pub fn forward2<T: Real>(spec: &NetSpec, a: &[T], b: &[T], x: &[T]) -> (Vec<T>, Vec<T>) {
+    let (na, nb) = (Net::new(spec, a), Net::new(spec, b));
+    if let Some(q) = T::fast_forward2(&na, &nb, x) {
+        return q;
+    }
+    (forward(spec, a, x, None), forward(spec, b, x, None))
 }
 
 /// Argmax with the first maximum winning (as `torch.argmax` on CPU and the WGSL kernels).
