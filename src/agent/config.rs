@@ -67,7 +67,7 @@ pub struct TrainConfig {
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Iterations of the loop (each steps all N environments once).
-    #[arg(long, default_value_t = 6000)]
+    #[arg(long, default_value_t = 15000)]
     pub iterations: u64,
     /// Steps of each environment kept in the replay ring (capacity = replay_steps * N).
     #[arg(long, default_value_t = 2000)]
