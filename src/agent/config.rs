@@ -7,33 +7,24 @@ use crate::map::Preset;
 use crate::nn::{LossKind, Model, OptimKind};
 use serde::{Deserialize, Serialize};
 
+/// One of a fixed set of names, or an error listing them.
+fn choice<T: Copy>(s: &str, what: &str, options: &[(&str, T)]) -> Result<T, String> {
+    options.iter().find(|(n, _)| *n == s).map(|(_, v)| *v).ok_or_else(|| {
+        let names: Vec<&str> = options.iter().map(|(n, _)| *n).collect();
+        format!("unknown {what} `{s}` (expected {})", names.join(" or "))
+    })
+}
 fn parse_model(s: &str) -> Result<Model, String> {
-    match s {
-        "gru" => Ok(Model::Gru),
-        "mlp" => Ok(Model::Mlp),
-        _ => Err(format!("unknown model `{s}` (expected gru or mlp)")),
-    }
+    choice(s, "model", &[("gru", Model::Gru), ("mlp", Model::Mlp)])
 }
 fn parse_collision(s: &str) -> Result<Collision, String> {
-    match s {
-        "end" => Ok(Collision::End),
-        "stay" => Ok(Collision::Stay),
-        _ => Err(format!("unknown collision rule `{s}` (expected end or stay)")),
-    }
+    choice(s, "collision rule", &[("end", Collision::End), ("stay", Collision::Stay)])
 }
 fn parse_loss(s: &str) -> Result<LossKind, String> {
-    match s {
-        "mse" => Ok(LossKind::Mse),
-        "huber" => Ok(LossKind::Huber),
-        _ => Err(format!("unknown loss `{s}` (expected mse or huber)")),
-    }
+    choice(s, "loss", &[("mse", LossKind::Mse), ("huber", LossKind::Huber)])
 }
 fn parse_optim(s: &str) -> Result<OptimKind, String> {
-    match s {
-        "adam" => Ok(OptimKind::Adam),
-        "sgd" => Ok(OptimKind::Sgd),
-        _ => Err(format!("unknown optimizer `{s}` (expected adam or sgd)")),
-    }
+    choice(s, "optimizer", &[("adam", OptimKind::Adam), ("sgd", OptimKind::Sgd)])
 }
 
 /// How a GRU-DDQN (or DDQN) agent is trained. Defaults: the paper's network with the
