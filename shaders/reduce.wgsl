@@ -31,21 +31,45 @@ fn reduce(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
     let di = ds.d0 + i + select(0u, ds.gap, i >= ds.gap_at);
     let xj = ds.x0 + j;
     let cs = chunk.stride;
-    var acc = 0.0;
-    if (ds.cols == 0u) {
-        for (var r = 0u; r < ds.per_sample; r++) {
-            let d_base = (di + r * ds.dstep) * cs;
-            for (var b = 0u; b < chunk.count; b++) { acc += rec[d_base + b]; }
+    // eight interleaved partial sums (sample b goes to partial b % 8), added pairwise at the end:
+    // more accurate than one running sum over the whole chunk, and independent chains
+    var a0 = 0.0; var a1 = 0.0; var a2 = 0.0; var a3 = 0.0;
+    var a4 = 0.0; var a5 = 0.0; var a6 = 0.0; var a7 = 0.0;
+    let n8 = chunk.count / 8u * 8u;
+    let bias = ds.cols == 0u;
+    for (var r = 0u; r < ds.per_sample; r++) {
+        let db = (di + r * ds.dstep) * cs;
+        let xb = (xj + r * ds.xstep) * cs;
+        for (var b = 0u; b < n8; b += 8u) {
+            if (bias) {
+                a0 += rec[db + b]; a1 += rec[db + b + 1u]; a2 += rec[db + b + 2u]; a3 += rec[db + b + 3u];
+                a4 += rec[db + b + 4u]; a5 += rec[db + b + 5u]; a6 += rec[db + b + 6u]; a7 += rec[db + b + 7u];
+            } else {
+                a0 += rec[db + b] * rec[xb + b];
+                a1 += rec[db + b + 1u] * rec[xb + b + 1u];
+                a2 += rec[db + b + 2u] * rec[xb + b + 2u];
+                a3 += rec[db + b + 3u] * rec[xb + b + 3u];
+                a4 += rec[db + b + 4u] * rec[xb + b + 4u];
+                a5 += rec[db + b + 5u] * rec[xb + b + 5u];
+                a6 += rec[db + b + 6u] * rec[xb + b + 6u];
+                a7 += rec[db + b + 7u] * rec[xb + b + 7u];
+            }
         }
-    } else {
-        for (var r = 0u; r < ds.per_sample; r++) {
-            let d_base = (di + r * ds.dstep) * cs;
-            let x_base = (xj + r * ds.xstep) * cs;
-            for (var b = 0u; b < chunk.count; b++) {
-                acc += rec[d_base + b] * rec[x_base + b];
+        for (var b = n8; b < chunk.count; b++) {
+            var v = rec[db + b];
+            if (!bias) { v *= rec[xb + b]; }
+            switch (b - n8) {
+                case 0u: { a0 += v; }
+                case 1u: { a1 += v; }
+                case 2u: { a2 += v; }
+                case 3u: { a3 += v; }
+                case 4u: { a4 += v; }
+                case 5u: { a5 += v; }
+                default: { a6 += v; }
             }
         }
     }
+    var acc = ((a0 + a1) + (a2 + a3)) + ((a4 + a5) + (a6 + a7));
     if (chunk.accumulate != 0u) { acc = grad[p] + acc; }
     grad[p] = acc;
 }

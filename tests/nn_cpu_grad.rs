@@ -89,3 +89,28 @@ fn lane_forward_matches_the_per_sample_forward() {
         }
     }
 }
+
+/// The lane-wise f32 train pass (used by `cpu::loss_and_grad` for f32) against the per-sample
+/// reference run in f64 on the same f32 inputs: loss and every gradient entry.
+#[test]
+fn lane_gradient_matches_the_per_sample_reference() {
+    let cases = [
+        (NetSpec::paper().with_dropout(0.2), Some(cpu::Dropout { p: 0.2, seed: 3, iteration: 1 })),
+        (NetSpec::gru(5, 3, 1, 32), None),
+        (NetSpec::mlp(11, 8).with_dropout(0.1), Some(cpu::Dropout { p: 0.1, seed: 5, iteration: 7 })),
+    ];
+    for (spec, drop) in cases {
+        for b in [3usize, 77] {
+            let batch = Batch::random(&spec, b, 31);
+            let w = spec.init(6);
+            let (l32, g32) = cpu::loss_and_grad(&spec, &w, &batch.s, &batch.a, &batch.r, LossKind::Huber, drop);
+            let w64: Vec<f64> = w.iter().map(|x| *x as f64).collect();
+            let s64: Vec<f64> = batch.s.iter().map(|x| *x as f64).collect();
+            let y64: Vec<f64> = batch.r.iter().map(|x| *x as f64).collect();
+            let (l64, g64) = cpu::loss_and_grad(&spec, &w64, &s64, &batch.a, &y64, LossKind::Huber, drop);
+            let name = format!("{:?} H{} L{} B{b}", spec.model, spec.hidden, spec.layers);
+            common::assert_close(&format!("{name}: loss"), &[l32], &[l64], 1e-5);
+            common::assert_close(&format!("{name}: gradient"), &g32, &g64, 1e-4);
+        }
+    }
+}

@@ -47,6 +47,20 @@ pub trait Real:
     fn fast_forward(_net: &Net<'_, Self>, _x: &[Self]) -> Option<Vec<Self>> {
         None
     }
+    /// A faster loss-and-gradient of chunk `c` (see [`loss_and_grad`]), if this type has one
+    /// (f32: the lane-wise train pass of [`super::lanes`]).
+    #[allow(clippy::too_many_arguments)]
+    fn fast_grad_chunk(
+        _net: &Net<'_, Self>,
+        _s: &[Self],
+        _actions: &[u32],
+        _y: &[Self],
+        _kind: super::LossKind,
+        _drop: Option<Dropout>,
+        _c: usize,
+    ) -> Option<(Self, Vec<Self>)> {
+        None
+    }
     /// As `fast_forward` for two nets on the same windows: (Q of `a`, Q of `b`).
     fn fast_forward2(_a: &Net<'_, Self>, _b: &Net<'_, Self>, _x: &[Self]) -> Option<(Vec<Self>, Vec<Self>)> {
         None
@@ -65,6 +79,17 @@ impl Real for f32 {
     }
     fn fast_forward(net: &Net<'_, f32>, x: &[f32]) -> Option<Vec<f32>> {
         Some(forward_lanes(net, None, x).0)
+    }
+    fn fast_grad_chunk(
+        net: &Net<'_, f32>,
+        s: &[f32],
+        actions: &[u32],
+        y: &[f32],
+        kind: super::LossKind,
+        drop: Option<Dropout>,
+        c: usize,
+    ) -> Option<(f32, Vec<f32>)> {
+        Some(grad_chunk_lanes(net, s, actions, y, kind, drop, c))
     }
     fn fast_forward2(a: &Net<'_, f32>, b: &Net<'_, f32>, x: &[f32]) -> Option<(Vec<f32>, Vec<f32>)> {
         let (qa, qb) = forward_lanes(a, Some(b), x);
@@ -106,6 +131,39 @@ fn forward_lanes(net: &Net<'_, f32>, second: Option<&Net<'_, f32>>, x: &[f32]) -
         }
     });
     (q, q2)
+}
+
+/// Loss terms and gradient of chunk `c`, lane-wise: groups of LANES samples in order, each lane
+/// accumulating its own gradient, the lanes added in lane order at the end.
+fn grad_chunk_lanes(
+    net: &Net<'_, f32>,
+    s: &[f32],
+    actions: &[u32],
+    y: &[f32],
+    kind: super::LossKind,
+    drop: Option<Dropout>,
+    c: usize,
+) -> (f32, Vec<f32>) {
+    use super::lanes::{self, LANES};
+    let wl = net.spec.window_len();
+    let b = actions.len();
+    let mut ts = lanes::TrainScratch::new(net);
+    let mut loss = 0.0f32;
+    let end = ((c + 1) * CHUNK).min(b);
+    let mut g0 = c * CHUNK;
+    while g0 < end {
+        let cnt = LANES.min(end - g0);
+        loss += lanes::train_group(net, &s[g0 * wl..(g0 + cnt) * wl], &actions[g0..g0 + cnt], &y[g0..g0 + cnt], cnt, g0, b, kind, drop, &mut ts);
+        g0 += cnt;
+    }
+    let grad = ts.grad.iter().map(|v| {
+        let mut acc = 0.0f32;
+        for x in v {
+            acc += *x;
+        }
+        acc
+    }).collect();
+    (loss, grad)
 }
 
 impl Real for f64 {
@@ -547,6 +605,9 @@ pub fn loss_and_grad<T: Real>(
     let chunks: Vec<(T, Vec<T>)> = (0..b.div_ceil(CHUNK))
         .into_par_iter()
         .map(|c| {
+            if let Some(r) = T::fast_grad_chunk(&net, s, actions, y, kind, drop, c) {
+                return r;
+            }
             let mut g = vec![zero::<T>(); p];
             let mut loss = zero::<T>();
             let mut tape = Tape::new(spec);

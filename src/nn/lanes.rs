@@ -249,3 +249,385 @@ fn run_group(net: &Net<f32>, count: usize, q: &mut [f32], s: &mut Scratch) {
         }
     }
 }
+
+// ---------------------------------------------------------------------------------------------
+// Train mode: forward with dropout and a tape, loss, backward through time, lane-wise. Every
+// lane accumulates its own gradient (`TrainScratch::grad`, [P] of lanes); the lanes are added
+// in lane order at the end of a chunk. Same equations as cpu::Net::{forward_sample,
+// backward_sample}; padded lanes get dL/dQ = 0 and so add nothing.
+
+use super::cpu::{loss_term, Dropout};
+use super::LossKind;
+
+/// Tape and gradient accumulators of one chunk's groups.
+pub struct TrainScratch {
+    xg: Vec<V>,
+    /// Per (l, t) a block [x (in_l), h_prev, r, z, nn, hn] at `block[l] + t * (in_l + 5H)`.
+    gru: Vec<V>,
+    block: Vec<usize>,
+    gru_mask: Vec<V>,
+    dense_in: Vec<Vec<V>>,
+    dense_pre: Vec<Vec<V>>,
+    dense_mask: Vec<Vec<V>>,
+    dense_d: Vec<Vec<V>>,
+    h: Vec<V>,
+    acc_x: Vec<V>,
+    acc_h: Vec<V>,
+    dh: Vec<V>,
+    dx: Vec<V>,
+    dhp: Vec<V>,
+    d_ih: Vec<V>,
+    d_hh: Vec<V>,
+    /// Per-lane gradient [P].
+    pub grad: Vec<V>,
+}
+
+impl TrainScratch {
+    pub fn new(net: &Net<f32>) -> Self {
+        let s = net.spec;
+        let (l, h) = if s.model == Model::Gru { (s.layers, s.hidden) } else { (0, 0) };
+        let mut block = Vec::new();
+        let mut off = 0;
+        for k in 0..l {
+            block.push(off);
+            off += s.window * (s.gru_input(k) + 5 * h);
+        }
+        let shapes = s.dense_shapes();
+        TrainScratch {
+            xg: vec![ZERO; s.window * s.obs],
+            gru: vec![ZERO; off],
+            block,
+            gru_mask: vec![[1.0; LANES]; l.saturating_sub(1) * s.window * h],
+            dense_in: shapes.iter().map(|&(_, i)| vec![ZERO; i]).collect(),
+            dense_pre: shapes.iter().map(|&(o, _)| vec![ZERO; o]).collect(),
+            dense_mask: shapes.iter().skip(1).map(|&(_, i)| vec![[1.0; LANES]; i]).collect(),
+            dense_d: shapes.iter().map(|&(o, i)| vec![ZERO; o.max(i)]).collect(),
+            h: vec![ZERO; l * h],
+            acc_x: vec![ZERO; 3 * h],
+            acc_h: vec![ZERO; 3 * h],
+            dh: vec![ZERO; l * h],
+            dx: vec![ZERO; s.obs.max(h)],
+            dhp: vec![ZERO; h],
+            d_ih: vec![ZERO; 3 * h],
+            d_hh: vec![ZERO; 3 * h],
+            grad: vec![ZERO; s.num_params()],
+        }
+    }
+}
+
+/// One group of `count` samples starting at sample `b0` of the batch (windows `x` [count, n, D],
+/// actions, targets y): forward in train mode, loss terms (returned, summed in sample order),
+/// backward into `ts.grad`. `batch` is B (the mean's divisor).
+#[allow(clippy::too_many_arguments)]
+pub fn train_group(
+    net: &Net<f32>,
+    x: &[f32],
+    actions: &[u32],
+    y: &[f32],
+    count: usize,
+    b0: usize,
+    batch: usize,
+    kind: LossKind,
+    drop: Option<Dropout>,
+    ts: &mut TrainScratch,
+) -> f32 {
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU has AVX2 (checked just above).
+        return unsafe { train_group_avx2(net, x, actions, y, count, b0, batch, kind, drop, ts) };
+    }
+    train_group_impl(net, x, actions, y, count, b0, batch, kind, drop, ts)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn train_group_avx2(
+    net: &Net<f32>,
+    x: &[f32],
+    actions: &[u32],
+    y: &[f32],
+    count: usize,
+    b0: usize,
+    batch: usize,
+    kind: LossKind,
+    drop: Option<Dropout>,
+    ts: &mut TrainScratch,
+) -> f32 {
+    train_group_impl(net, x, actions, y, count, b0, batch, kind, drop, ts)
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn train_group_impl(
+    net: &Net<f32>,
+    x: &[f32],
+    actions: &[u32],
+    y: &[f32],
+    count: usize,
+    b0: usize,
+    batch: usize,
+    kind: LossKind,
+    drop: Option<Dropout>,
+    ts: &mut TrainScratch,
+) -> f32 {
+    let spec = net.spec;
+    let w = net.w;
+    let (n, d) = (spec.window, spec.obs);
+    let wl = n * d;
+    let sites = spec.dropout_sites();
+    let mask = |site: usize| -> V {
+        let mut m = [1.0f32; LANES];
+        if let Some(dr) = drop {
+            for (k, mk) in m.iter_mut().enumerate().take(count) {
+                *mk = dr.scale(b0 + k, site, sites);
+            }
+        }
+        m
+    };
+    for (e, v) in ts.xg.iter_mut().enumerate() {
+        for k in 0..LANES {
+            v[k] = if k < count { x[k * wl + e] } else { 0.0 };
+        }
+    }
+    // ---- forward ----
+    match spec.model {
+        Model::Mlp => {
+            let xs = &ts.xg[(n - 1) * d..n * d];
+            ts.dense_in[0].copy_from_slice(xs);
+        }
+        Model::Gru => {
+            let (h, layers) = (spec.hidden, spec.layers);
+            for v in ts.h.iter_mut() {
+                *v = ZERO;
+            }
+            for t in 0..n {
+                for l in 0..layers {
+                    let o = spec.gru_offsets(l);
+                    let inp = o.input;
+                    let base = ts.block[l] + t * (inp + 5 * h);
+                    let (xs, rest) = ts.gru[base..base + inp + 5 * h].split_at_mut(inp);
+                    let (hp, gates) = rest.split_at_mut(h);
+                    if l == 0 {
+                        xs.copy_from_slice(&ts.xg[t * d..(t + 1) * d]);
+                    } else {
+                        for j in 0..h {
+                            let m = mask(spec.dropout_site_gru(l, t, j));
+                            ts.gru_mask[((l - 1) * n + t) * h + j] = m;
+                            let hv = ts.h[(l - 1) * h + j];
+                            for k in 0..LANES {
+                                xs[j][k] = hv[k] * m[k];
+                            }
+                        }
+                    }
+                    hp.copy_from_slice(&ts.h[l * h..(l + 1) * h]);
+                    matvec_t(&net.wih_t[l], xs, &mut ts.acc_x);
+                    matvec_t(&net.whh_t[l], hp, &mut ts.acc_h);
+                    let (ax, ah) = (&ts.acc_x, &ts.acc_h);
+                    for i in 0..h {
+                        let mut pr = ZERO;
+                        let mut pz = ZERO;
+                        let mut hn = ZERO;
+                        for k in 0..LANES {
+                            pr[k] = w[o.b_ih + i] + ax[i][k] + w[o.b_hh + i] + ah[i][k];
+                            pz[k] = w[o.b_ih + h + i] + ax[h + i][k] + w[o.b_hh + h + i] + ah[h + i][k];
+                            hn[k] = w[o.b_hh + 2 * h + i] + ah[2 * h + i][k];
+                        }
+                        let r = sigmoid(&pr);
+                        let z = sigmoid(&pz);
+                        let mut pn = ZERO;
+                        for k in 0..LANES {
+                            pn[k] = w[o.b_ih + 2 * h + i] + ax[2 * h + i][k] + r[k] * hn[k];
+                        }
+                        let nn = tanh(&pn);
+                        gates[i] = r;
+                        gates[h + i] = z;
+                        gates[2 * h + i] = nn;
+                        gates[3 * h + i] = hn;
+                        let st = &mut ts.h[l * h + i];
+                        for k in 0..LANES {
+                            st[k] = (1.0 - z[k]) * nn[k] + z[k] * hp[i][k];
+                        }
+                    }
+                }
+            }
+            ts.dense_in[0].copy_from_slice(&ts.h[(layers - 1) * h..layers * h]);
+        }
+    }
+    let dense = spec.dense_offsets();
+    for (kd, dl) in dense.iter().enumerate() {
+        if kd > 0 {
+            for j in 0..dl.input {
+                let m = mask(spec.dropout_site_dense(kd - 1, j));
+                let pre = ts.dense_pre[kd - 1][j];
+                let mut v = ZERO;
+                for k in 0..LANES {
+                    v[k] = (if pre[k] > 0.0 { pre[k] } else { 0.0 }) * m[k];
+                }
+                ts.dense_in[kd][j] = v;
+                ts.dense_mask[kd - 1][j] = m;
+            }
+        }
+        let out = &mut ts.dense_pre[kd];
+        matvec_t(&net.dense_t[kd], &ts.dense_in[kd], out);
+        for (i, v) in out.iter_mut().enumerate() {
+            for k in 0..LANES {
+                v[k] = w[dl.b + i] + v[k];
+            }
+        }
+    }
+    // ---- loss and dL/dQ ----
+    let last = dense.len() - 1;
+    let mut loss = 0.0f32;
+    {
+        let q = &ts.dense_pre[last];
+        let dq = &mut ts.dense_d[last];
+        for v in dq.iter_mut() {
+            *v = ZERO;
+        }
+        for k in 0..count {
+            let a = actions[k] as usize;
+            let (l, g) = loss_term(kind, q[a][k], y[k], batch);
+            loss += l;
+            dq[a][k] = g;
+        }
+    }
+    // ---- backward: dense head ----
+    for kd in (0..dense.len()).rev() {
+        let dl = dense[kd];
+        let (lower, upper) = ts.dense_d.split_at_mut(kd);
+        let dout = &upper[0][..dl.out];
+        let xin = &ts.dense_in[kd];
+        let din: &mut [V] = if kd > 0 {
+            &mut lower[kd - 1][..dl.input]
+        } else if spec.model == Model::Gru {
+            let lh = (spec.layers - 1) * spec.hidden;
+            &mut ts.dh[lh..lh + spec.hidden]
+        } else {
+            &mut ts.dx[..0]
+        };
+        for v in din.iter_mut() {
+            *v = ZERO;
+        }
+        let dlen = din.len();
+        for i in 0..dl.out {
+            let g = dout[i];
+            let gb = &mut ts.grad[dl.b + i];
+            for k in 0..LANES {
+                gb[k] += g[k];
+            }
+            let row = dl.w + i * dl.input;
+            for (gr, xj) in ts.grad[row..row + dl.input].iter_mut().zip(xin) {
+                for k in 0..LANES {
+                    gr[k] += g[k] * xj[k];
+                }
+            }
+            for (dj, wj) in din.iter_mut().zip(&w[row..row + dlen]) {
+                for k in 0..LANES {
+                    dj[k] += *wj * g[k];
+                }
+            }
+        }
+        if kd > 0 {
+            let pre = &ts.dense_pre[kd - 1];
+            let m = &ts.dense_mask[kd - 1];
+            for j in 0..dl.input {
+                for k in 0..LANES {
+                    din[j][k] = if pre[j][k] > 0.0 { din[j][k] * m[j][k] } else { 0.0 };
+                }
+            }
+        }
+    }
+    if spec.model == Model::Mlp {
+        return loss;
+    }
+    // ---- backward: GRU through time ----
+    let (h, layers) = (spec.hidden, spec.layers);
+    for v in ts.dh[..(layers - 1) * h].iter_mut() {
+        *v = ZERO;
+    }
+    for t in (0..n).rev() {
+        for l in (0..layers).rev() {
+            let o = spec.gru_offsets(l);
+            let inp = o.input;
+            let base = ts.block[l] + t * (inp + 5 * h);
+            let rec = &ts.gru[base..base + inp + 5 * h];
+            let (xs, hp) = (&rec[..inp], &rec[inp..inp + h]);
+            let b = inp + h;
+            let dh = &mut ts.dh[l * h..(l + 1) * h];
+            if l + 1 < layers {
+                let m = &ts.gru_mask[(l * n + t) * h..(l * n + t + 1) * h];
+                for j in 0..h {
+                    for k in 0..LANES {
+                        dh[j][k] += ts.dx[j][k] * m[j][k];
+                    }
+                }
+            }
+            for i in 0..h {
+                let (r, z, nn, hn) = (rec[b + i], rec[b + h + i], rec[b + 2 * h + i], rec[b + 3 * h + i]);
+                let mut dar = ZERO;
+                let mut daz = ZERO;
+                let mut dan = ZERO;
+                let mut dhn = ZERO;
+                let mut dp = ZERO;
+                for k in 0..LANES {
+                    let dv = dh[i][k];
+                    let dnn = dv * (1.0 - z[k]);
+                    let dz = dv * (hp[i][k] - nn[k]);
+                    dp[k] = dv * z[k];
+                    dan[k] = dnn * (1.0 - nn[k] * nn[k]);
+                    let dr = dan[k] * hn[k];
+                    dar[k] = dr * r[k] * (1.0 - r[k]);
+                    daz[k] = dz * z[k] * (1.0 - z[k]);
+                    dhn[k] = dan[k] * r[k];
+                }
+                ts.dhp[i] = dp;
+                ts.d_ih[i] = dar;
+                ts.d_ih[h + i] = daz;
+                ts.d_ih[2 * h + i] = dan;
+                ts.d_hh[i] = dar;
+                ts.d_hh[h + i] = daz;
+                ts.d_hh[2 * h + i] = dhn;
+            }
+            let dxl = &mut ts.dx[..inp];
+            for v in dxl.iter_mut() {
+                *v = ZERO;
+            }
+            for row in 0..3 * h {
+                let (gi, gh) = (ts.d_ih[row], ts.d_hh[row]);
+                let (bi, bh) = (o.b_ih + row, o.b_hh + row);
+                for k in 0..LANES {
+                    ts.grad[bi][k] += gi[k];
+                }
+                for k in 0..LANES {
+                    ts.grad[bh][k] += gh[k];
+                }
+                let (wi, wh) = (o.w_ih + row * inp, o.w_hh + row * h);
+                for (gr, xj) in ts.grad[wi..wi + inp].iter_mut().zip(xs) {
+                    for k in 0..LANES {
+                        gr[k] += gi[k] * xj[k];
+                    }
+                }
+                for (gr, hj) in ts.grad[wh..wh + h].iter_mut().zip(hp) {
+                    for k in 0..LANES {
+                        gr[k] += gh[k] * hj[k];
+                    }
+                }
+                if l > 0 {
+                    for (dj, wj) in dxl.iter_mut().zip(&w[wi..wi + inp]) {
+                        for k in 0..LANES {
+                            dj[k] += *wj * gi[k];
+                        }
+                    }
+                }
+                for (dj, wj) in ts.dhp.iter_mut().zip(&w[wh..wh + h]) {
+                    for k in 0..LANES {
+                        dj[k] += *wj * gh[k];
+                    }
+                }
+            }
+            ts.dh[l * h..(l + 1) * h].copy_from_slice(&ts.dhp);
+        }
+    }
+    loss
+}
