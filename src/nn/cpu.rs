@@ -3,7 +3,9 @@
 //! This is also the reference the WGSL kernels are checked against.
 //!
 //! Everything is generic over [`Real`] so that the finite-difference tests can run the very
-//! same code in f64; the backend itself runs in f32.
+//! same code in f64. In f32 (the backend) [`forward`] (eval mode) and [`loss_and_grad`] run the
+//! lane-wise versions of [`super::lanes`] (8 samples per vector, same equations), which the tests
+//! check against this per-sample code.
 //!
 //! GRU equations exactly as `torch.nn.GRU` (gate rows in the order reset, update, new):
 //!

@@ -3,7 +3,8 @@
 //! head is a handful of wide vector operations, as the WGSL kernels run one sample per
 //! invocation. Same equations and the same summation order as [`super::cpu::Net::forward_sample`];
 //! only e^x differs (a polynomial, [`exp_lanes`], within a few ulp of libm), which the tests
-//! bound at 1e-5 relative. `cpu::forward` uses it for f32 in eval mode (act, TD targets).
+//! bound at 1e-5 relative. `cpu::forward` uses it for f32 in eval mode (act, TD targets), and
+//! `cpu::loss_and_grad` uses the train pass below for f32.
 
 use super::cpu::Net;
 use super::spec::Model;

@@ -1,7 +1,8 @@
 //! The Q-network (DESIGN section 4): its spec and flat parameter layout ([`spec`]), the native
 //! CPU backend's forward and backward ([`cpu`], also the reference for the WGSL kernels in
-//! [`crate::gpu::nn`]), the double-DQN target and loss ([`loss`]), optimisers and clipping
-//! ([`optim`]), one full update on the CPU ([`CpuUpdater`]) and the benchmark ([`bench`]).
+//! [`crate::gpu::nn`]; its fast f32 lane-wise form in [`lanes`]), the double-DQN target and loss
+//! ([`loss`]), optimisers and clipping ([`optim`]), one full update on the CPU ([`CpuUpdater`];
+//! the GPU one is [`crate::gpu::nn::GpuUpdater`]) and the benchmark ([`bench`]).
 
 pub mod bench;
 pub mod cpu;
