@@ -78,8 +78,8 @@ pub struct TrainConfig {
     /// Optimiser: adam or sgd.
     #[arg(long, default_value = "adam", value_parser = parse_optim)]
     pub optimizer: OptimKind,
-    /// Learning rate.
-    #[arg(long, default_value_t = 1e-3)]
+    /// Learning rate (Adam's 1e-3 default learns the paper's small GRU too slowly here).
+    #[arg(long, default_value_t = 3e-3)]
     pub lr: f32,
     /// Final learning rate as a fraction of lr: the rate decays linearly from lr to
     /// lr * lr_end over the iterations (1 = constant).
@@ -105,10 +105,10 @@ pub struct TrainConfig {
     #[arg(long, default_value_t = 1.0)]
     pub epsilon_start: f32,
     /// Exploration epsilon after the decay.
-    #[arg(long, default_value_t = 0.05)]
+    #[arg(long, default_value_t = 0.1)]
     pub epsilon_end: f32,
     /// Fraction of the iterations over which epsilon decays linearly.
-    #[arg(long, default_value_t = 0.4)]
+    #[arg(long, default_value_t = 0.8)]
     pub epsilon_decay: f32,
     /// What a collision does: end (the episode, the paper) or stay (the robot stays).
     #[arg(long, default_value = "end", value_parser = parse_collision)]
@@ -277,7 +277,7 @@ mod tests {
         let back: TrainConfig = toml::from_str(&c.to_toml()).unwrap();
         assert_eq!(back, c);
         assert_eq!(c.epsilon(0), 1.0);
-        assert!((c.epsilon(c.iterations) - 0.05).abs() < 1e-6);
+        assert!((c.epsilon(c.iterations) - 0.1).abs() < 1e-6);
     }
 
     #[test]
