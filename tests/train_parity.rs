@@ -25,6 +25,7 @@ mod common;
 use common::assert_close;
 use gridnav::agent::gpu_backend::GpuBackend;
 use gridnav::agent::replay::Ring;
+use gridnav::agent::train::ResumePoint;
 use gridnav::agent::{self, make_backend, Backend, LearnerState, TrainConfig, TrainTask};
 use gridnav::env::{EnvState, MapBank, Transition, OBS_DIM};
 use gridnav::gpu::{self, kernel::read_back, DeviceKind, GpuContext, Selected};
@@ -147,9 +148,13 @@ struct Run {
 }
 
 fn run(device: Selected, cfg: &TrainConfig) -> Run {
+    run_from(device, cfg, None)
+}
+
+fn run_from(device: Selected, cfg: &TrainConfig, resume: Option<ResumePoint>) -> Run {
     let task = task();
     let mut b = make_backend(device, cfg, &task).unwrap();
-    let s = agent::train(cfg, &task, b.as_mut(), None, None, &mut |_| {}).unwrap();
+    let s = agent::train(cfg, &task, b.as_mut(), None, resume, &mut |_| {}).unwrap();
     Run { state: b.learner_state().unwrap(), history: s.history, device: b.device() }
 }
 
@@ -218,4 +223,35 @@ fn training_with_polyak_and_dropout_reproduces_the_cpu_backend() {
 #[test]
 fn training_with_greedy_actions_stays_on_the_same_trajectory() {
     compare("epsilon 1 -> 0.1", &small(0.1));
+}
+
+/// Resume: the CPU backend's learner state after 100 of 200 iterations (Adam moments and step
+/// count 81 included) loaded into both backends, which then train the second half from fresh
+/// envs; the GPU backend's load and read-back are bit-exact, and both continue alike.
+#[test]
+fn resuming_from_a_cpu_state_continues_alike_on_both_backends() {
+    let half = TrainConfig { iterations: 100, ..small(1.0) };
+    let first = run(Selected::Cpu, &half);
+    assert_eq!(first.state.opt_steps, 81);
+    let point = |s: &LearnerState| ResumePoint { learner: s.clone(), iteration: 100, updates: 81, episodes: 0, wall_s: 0.0 };
+
+    // load + read back, no training in between
+    let task = task();
+    let mut b = make_backend(Selected::Wgpu(Box::new(software())), &small(1.0), &task).unwrap();
+    b.load_learner_state(&first.state).unwrap();
+    let back = b.learner_state().unwrap();
+    assert_eq!(back.opt_steps, first.state.opt_steps);
+    for (what, g, w) in [("main", &back.main, &first.state.main), ("target", &back.target, &first.state.target), ("m", &back.adam_m, &first.state.adam_m), ("v", &back.adam_v, &first.state.adam_v)] {
+        assert_eq!(bits(g), bits(w), "{what} after load");
+    }
+    drop(b);
+
+    let cfg = small(1.0);
+    let g = run_from(Selected::Wgpu(Box::new(software())), &cfg, Some(point(&first.state)));
+    let c = run_from(Selected::Cpu, &cfg, Some(point(&first.state)));
+    // the ring starts empty again: learning resumes after learning_starts, 81 + 81 updates
+    assert_eq!((g.state.opt_steps, c.state.opt_steps), (162, 162));
+    assert_eq!(g.history.iter().map(|r| r.episodes).collect::<Vec<_>>(), c.history.iter().map(|r| r.episodes).collect::<Vec<_>>());
+    assert_close("resumed: main parameters", &g.state.main, &c.state.main, 1e-4);
+    assert_close("resumed: Adam v", &g.state.adam_v, &c.state.adam_v, 1e-4);
 }
