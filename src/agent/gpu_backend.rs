@@ -8,11 +8,14 @@
 //! the B ring slots it drew (B * 4 bytes); it reads back only in [`Backend::read_log`] (episode
 //! statistics, the loss sum, Q [N, 8] for the mean max-Q) and [`Backend::learner_state`].
 //!
-//! Submits: commands are recorded into one pending encoder and submitted when the host must
-//! write a buffer that recorded commands read (epsilon, slots, the Polyak rate), before an
-//! update (the updater submits its own pass) and before any readback. A non-learning iteration
-//! is one submit (act windows, eval forward, epsilon-greedy, env step); a learning iteration
-//! adds the gather to it, then the update's own submit.
+//! Submits: commands are recorded into one pending encoder and submitted only when the host
+//! must write a buffer that recorded commands read (epsilon, the slots, the Polyak rate), before
+//! an update (the updater submits its own pass) and before any readback. A non-learning
+//! iteration is one submit (act windows, eval forward, epsilon-greedy, env step); a learning
+//! iteration is two: that one with the gather added, then the update (the loss accumulation and
+//! the Polyak step ride with the next iteration's submit). Measured on lavapipe with the default
+//! config (N = 32, B = 128): act + step 0.4-0.8 ms, a learn 14.2 ms of which the update alone
+//! is 13.9 ms.
 //!
 //! [`CpuBackend`]: super::backend::CpuBackend
 
@@ -39,6 +42,8 @@ pub struct GpuBackend {
     forward_group: wgpu::BindGroup,
     _forward_chunk: wgpu::Buffer,
     pending: Option<wgpu::CommandEncoder>,
+    /// Whether the pending commands include an env act (which reads the epsilon uniform).
+    pending_act: bool,
     tau: Option<f32>,
     updates: u64,
 }
@@ -65,7 +70,7 @@ impl GpuBackend {
         let chunk = uniform_from(&ctx, "act forward chunk", &[ChunkParams { count: n, offset: 0, accumulate: 0, stride: n }])?;
         let (w, wu) = learner.main_buffers();
         let forward_group = learner.kernels.forward.bind(&ctx, &[wu.unwrap_or(w), &chunk, &replay.windows, &env.q]);
-        Ok(GpuBackend { ctx, env, learner, replay, reward_scale, forward_group, _forward_chunk: chunk, pending: None, tau: None, updates: 0 })
+        Ok(GpuBackend { ctx, env, learner, replay, reward_scale, forward_group, _forward_chunk: chunk, pending: None, pending_act: false, tau: None, updates: 0 })
     }
 
     pub fn spec(&self) -> &NetSpec {
@@ -95,6 +100,7 @@ impl GpuBackend {
         if let Some(enc) = self.pending.take() {
             self.ctx.queue.submit([enc.finish()]);
         }
+        self.pending_act = false;
     }
 
     fn read<T: bytemuck::Pod>(&self, buf: &wgpu::Buffer, count: usize) -> Result<Vec<T>, GpuError> {
@@ -104,14 +110,17 @@ impl GpuBackend {
 
 impl Backend for GpuBackend {
     fn act(&mut self, epsilon: f32) -> Result<(), AgentError> {
-        // the recorded commands of the previous iteration read the old epsilon
-        self.flush();
+        // a recorded act of the previous iteration reads the old epsilon
+        if self.pending_act {
+            self.flush();
+        }
         self.env.set_epsilon(&self.ctx, epsilon);
         self.record("act", |b, pass| {
             b.replay.encode_act_window(pass);
             b.learner.kernels.forward.dispatch(pass, &b.forward_group, b.env.n as u32);
             b.env.encode_act(pass);
         });
+        self.pending_act = true;
         Ok(())
     }
 
