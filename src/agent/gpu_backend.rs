@@ -109,6 +109,10 @@ impl GpuBackend {
 }
 
 impl Backend for GpuBackend {
+    fn set_lr(&mut self, lr: f32) {
+        self.learner.cfg.optim.lr = lr;
+    }
+
     fn act(&mut self, epsilon: f32) -> Result<(), AgentError> {
         // a recorded act of the previous iteration reads the old epsilon
         if self.pending_act {
