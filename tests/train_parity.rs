@@ -108,6 +108,14 @@ fn act_window_and_gather_kernels_equal_the_ring_functions() {
         let w = [want.r[i], want.gamma[i], want.done[i], 0.0];
         assert_eq!(v.map(f32::to_bits), w.map(f32::to_bits), "sample {i} (slot {}): [r, gamma, done, 0]", slots[i]);
     }
+
+    // bad slots are errors, not panics or out-of-bounds reads on the device
+    let e = b.learn(&slots[..3]).unwrap_err().to_string();
+    assert!(e.contains("3 slots for a batch of 1024"), "{e}");
+    let mut bad = slots.clone();
+    bad[7] = (ring.rows * ring.envs) as u32;
+    let e = b.learn(&bad).unwrap_err().to_string();
+    assert!(e.contains("ring slot 3840 is outside the ring of 3840 slots"), "{e}");
 }
 
 fn bits(v: &[f32]) -> Vec<u32> {
