@@ -603,12 +603,12 @@ impl GpuUpdater {
         kernel::read_back(ctx, &self.grad, self.spec().num_params())
     }
 
-    /// The last update's TD targets [B] (readback).
+    /// The last update's TD targets `[B]` (readback).
     pub fn targets(&self, ctx: &GpuContext) -> Result<Vec<f32>, GpuError> {
         kernel::read_back(ctx, &self.y, self.batch)
     }
 
-    /// The last update's per-sample loss terms [B] (readback).
+    /// The last update's per-sample loss terms `[B]` (readback).
     pub fn losses(&self, ctx: &GpuContext) -> Result<Vec<f32>, GpuError> {
         kernel::read_back(ctx, &self.loss, self.batch)
     }
@@ -619,7 +619,7 @@ impl GpuUpdater {
         Ok(UpdateStats { loss: s[2], grad_norm: s[0] })
     }
 
-    /// Eval-mode Q [B, A] of the main net for windows [B, n, D]. A convenience for tests and
+    /// Eval-mode Q `[B, A]` of the main net for windows [B, n, D]. A convenience for tests and
     /// evaluation: it allocates its own buffers and waits for the result.
     pub fn forward(&self, ctx: &GpuContext, windows: &[f32]) -> Result<Vec<f32>, GpuError> {
         let spec = self.spec();

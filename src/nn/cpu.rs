@@ -45,7 +45,7 @@ pub trait Real:
     fn exp(self) -> Self;
     fn tanh(self) -> Self;
     /// A faster batched eval forward for this float type, if it has one (f32: the lane-wise
-    /// forward of [`super::lanes`]); Q [B, A] of windows `x` [B, n, D].
+    /// forward of [`super::lanes`]); Q `[B, A]` of windows `x` [B, n, D].
     fn fast_forward(_net: &Net<'_, Self>, _x: &[Self]) -> Option<Vec<Self>> {
         None
     }
@@ -259,7 +259,7 @@ impl<T: Real> Tape<T> {
         &self.dense_in[k]
     }
 
-    /// Q [A] of the last forward.
+    /// Q `[A]` of the last forward.
     pub fn q(&self) -> &[T] {
         self.dense_pre.last().unwrap()
     }
@@ -302,7 +302,7 @@ fn matvec_t<T: Real>(wt: &[T], x: &[T], out: &mut [T]) {
     }
 }
 
-/// W [rows, cols] (row-major at `w[off..]`) transposed to [cols, rows].
+/// W `[rows, cols]` (row-major at `w[off..]`) transposed to `[cols, rows]`.
 fn transpose<T: Real>(w: &[T], off: usize, rows: usize, cols: usize) -> Vec<T> {
     let mut t = vec![zero::<T>(); rows * cols];
     for i in 0..rows {
@@ -318,10 +318,10 @@ fn transpose<T: Real>(w: &[T], off: usize, rows: usize, cols: usize) -> Vec<T> {
 pub struct Net<'a, T> {
     pub spec: &'a NetSpec,
     pub w: &'a [T],
-    /// Per GRU layer: W_ih^T [in, 3H] and W_hh^T [H, 3H].
+    /// Per GRU layer: W_ih^T `[in, 3H]` and W_hh^T `[H, 3H]`.
     pub(crate) wih_t: Vec<Vec<T>>,
     pub(crate) whh_t: Vec<Vec<T>>,
-    /// Per dense layer: W^T [in, out].
+    /// Per dense layer: W^T `[in, out]`.
     pub(crate) dense_t: Vec<Vec<T>>,
 }
 
@@ -339,7 +339,7 @@ impl<'a, T: Real> Net<'a, T> {
         Net { spec, w, wih_t, whh_t, dense_t }
     }
 
-    /// Q-values [A] of one window `x` [n, D] (row-major), left in `tape` (see [`Tape::q`]),
+    /// Q-values `[A]` of one window `x` [n, D] (row-major), left in `tape` (see [`Tape::q`]),
     /// which also records what backward needs. With `drop`, that sample's dropout masks apply
     /// (train mode).
     pub fn forward_sample<'t>(&self, x: &[T], drop: Option<SampleDropout>, tape: &'t mut Tape<T>) -> &'t [T] {
@@ -416,7 +416,7 @@ impl<'a, T: Real> Net<'a, T> {
         dense_pre.last().unwrap()
     }
 
-    /// Add the gradient of one sample to `grad` (length P), given dL/dQ `dq` [A] and the tape
+    /// Add the gradient of one sample to `grad` (length P), given dL/dQ `dq` `[A]` and the tape
     /// of that sample's forward. Backpropagates through the dense head and through time over
     /// the GRU window.
     pub fn backward_sample(&self, tape: &mut Tape<T>, dq: &[T], grad: &mut [T]) {
@@ -527,7 +527,7 @@ impl<'a, T: Real> Net<'a, T> {
     }
 }
 
-/// Q-values [B, A] of a batch of windows `x` [B, n, D]; `drop` = Some for a train-mode forward
+/// Q-values `[B, A]` of a batch of windows `x` [B, n, D]; `drop` = Some for a train-mode forward
 /// (sample indices are positions in this batch).
 pub fn forward<T: Real>(spec: &NetSpec, w: &[T], x: &[T], drop: Option<Dropout>) -> Vec<T> {
     let wl = spec.window_len();
@@ -551,7 +551,7 @@ pub fn forward<T: Real>(spec: &NetSpec, w: &[T], x: &[T], drop: Option<Dropout>)
     q
 }
 
-/// Eval-mode Q [B, A] of two nets (e.g. main and target) on the same windows `x` [B, n, D].
+/// Eval-mode Q `[B, A]` of two nets (e.g. main and target) on the same windows `x` [B, n, D].
 pub fn forward2<T: Real>(spec: &NetSpec, a: &[T], b: &[T], x: &[T]) -> (Vec<T>, Vec<T>) {
     let (na, nb) = (Net::new(spec, a), Net::new(spec, b));
     if let Some(q) = T::fast_forward2(&na, &nb, x) {
@@ -590,7 +590,7 @@ pub fn loss_term<T: Real>(kind: super::LossKind, q_a: T, y: T, batch: usize) -> 
 }
 
 /// Loss (mean over the batch) of Q_main(s, a) against the targets `y`, and its gradient
-/// with respect to every parameter (length P). `s` [B, n, D], `actions` [B], `y` [B].
+/// with respect to every parameter (length P). `s` [B, n, D], `actions` `[B]`, `y` `[B]`.
 pub fn loss_and_grad<T: Real>(
     spec: &NetSpec,
     w: &[T],

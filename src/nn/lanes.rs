@@ -116,7 +116,7 @@ impl Scratch {
     }
 }
 
-/// Q [count, A] of windows `x` [count, n, D] (count <= LANES; missing lanes compute on zeros),
+/// Q `[count, A]` of windows `x` [count, n, D] (count <= LANES; missing lanes compute on zeros),
 /// written to `q`. Compiled twice: for the baseline target and with AVX2 (one 8-wide register
 /// per value; chosen at run time). Both do the same operations in the same order (no fused
 /// multiply-add), so their results are bit-identical.
@@ -279,7 +279,7 @@ pub struct TrainScratch {
     dhp: Vec<V>,
     d_ih: Vec<V>,
     d_hh: Vec<V>,
-    /// Per-lane gradient [P].
+    /// Per-lane gradient `[P]`.
     pub grad: Vec<V>,
 }
 

@@ -30,7 +30,7 @@ impl LossKind {
     }
 }
 
-/// TD targets y [B] for next windows `s2` [B, n, D], rewards `r`, discounts `gamma` and
+/// TD targets y `[B]` for next windows `s2` [B, n, D], rewards `r`, discounts `gamma` and
 /// terminal flags `done` (1.0 = terminal, no bootstrap), both nets in eval mode.
 pub fn td_target<T: Real>(spec: &NetSpec, main: &[T], target: &[T], s2: &[T], r: &[T], gamma: &[T], done: &[T]) -> Vec<T> {
     let a = spec.actions;

@@ -2,7 +2,7 @@
 //! CPU backend's forward and backward ([`cpu`], also the reference for the WGSL kernels in
 //! [`crate::gpu::nn`]; its fast f32 lane-wise form in [`lanes`]), the double-DQN target and loss
 //! ([`loss`]), optimisers and clipping ([`optim`]), one full update on the CPU ([`CpuUpdater`];
-//! the GPU one is [`crate::gpu::nn::GpuUpdater`]) and the benchmark ([`bench`]).
+//! the GPU one is [`crate::gpu::nn::GpuUpdater`]) and the benchmark (`bench`).
 
 pub mod bench;
 pub mod cpu;
@@ -17,8 +17,8 @@ pub use spec::{Model, NetSpec, TensorInfo};
 
 use rand::{RngExt, SeedableRng};
 
-/// A batch of replay transitions: windows s and s' [B, n, D], actions [B], rewards [B],
-/// discounts [B] and terminal flags [B] (1.0 = terminal).
+/// A batch of replay transitions: windows s and s' [B, n, D], actions `[B]`, rewards `[B]`,
+/// discounts `[B]` and terminal flags `[B]` (1.0 = terminal).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Batch {
     pub s: Vec<f32>,

@@ -8,15 +8,15 @@
 //!
 //! | name | shape |
 //! |---|---|
-//! | `gru.weight_ih_l{l}` | [3H, in_l] (in_0 = D, else H); rows: reset, update, new gate |
-//! | `gru.weight_hh_l{l}` | [3H, H] |
-//! | `gru.bias_ih_l{l}` | [3H] |
-//! | `gru.bias_hh_l{l}` | [3H] |
-//! | `fc1.weight`, `fc1.bias` | [64, H], [64] |
-//! | `fc2.weight`, `fc2.bias` | [8, 64], [8] |
+//! | `gru.weight_ih_l{l}` | `[3H, in_l]` (in_0 = D, else H); rows: reset, update, new gate |
+//! | `gru.weight_hh_l{l}` | `[3H, H]` |
+//! | `gru.bias_ih_l{l}` | `[3H]` |
+//! | `gru.bias_hh_l{l}` | `[3H]` |
+//! | `fc1.weight`, `fc1.bias` | `[64, H]`, `[64]` |
+//! | `fc2.weight`, `fc2.bias` | `[8, 64]`, `[8]` |
 //!
 //! model `mlp` (the DDQN baseline on the newest observation o_t only):
-//! `fc1` [64, D], `fc2` [64, 64], `fc3` [8, 64], each with its bias, ReLU after fc1 and fc2.
+//! `fc1` `[64, D]`, `fc2` `[64, 64]`, `fc3` `[8, 64]`, each with its bias, ReLU after fc1 and fc2.
 //!
 //! Dropout with rate p (train forward of the main net only): on the input of every GRU layer
 //! above the first (as `nn.GRU(dropout = p)`), and after every ReLU. Its mask comes from the
@@ -61,7 +61,7 @@ pub struct NetSpec {
 pub struct TensorInfo {
     /// PyTorch `state_dict` key, e.g. `gru.weight_ih_l0`.
     pub name: String,
-    /// Shape, row-major: [rows, cols] for weights, [len] for biases.
+    /// Shape, row-major: `[rows, cols]` for weights, `[len]` for biases.
     pub shape: Vec<usize>,
     /// First element in the flat buffer.
     pub offset: usize,
