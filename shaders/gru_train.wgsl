@@ -7,20 +7,26 @@
 fn train_forward(bl: u32, bg: u32) {
     let rb = bl;
     var h: array<f32, LH>;
+    var x: array<f32, XMAX>; // this layer's input (also recorded)
+    var hp: array<f32, H>;   // this layer's previous state (also recorded)
     let xb = bg * N * D;
     for (var t = 0u; t < N; t++) {
         for (var l = 0u; l < L; l++) {
             let blk = block(l, t);
             let inp = in_size(l);
             if (l == 0u) {
-                for (var j = 0u; j < D; j++) { rec[ri(rb, blk + j)] = win[xb + t * D + j]; }
+                for (var j = 0u; j < D; j++) { x[j] = win[xb + t * D + j]; }
             } else {
                 for (var j = 0u; j < H; j++) {
                     let m = drop_mask(up.seed, up.iteration, bg, ((l - 1u) * N + t) * H + j);
-                    rec[ri(rb, blk + j)] = h[(l - 1u) * H + j] * m;
+                    x[j] = h[(l - 1u) * H + j] * m;
                 }
             }
-            for (var j = 0u; j < H; j++) { rec[ri(rb, blk + inp + j)] = h[l * H + j]; }
+            for (var j = 0u; j < inp; j++) { rec[ri(rb, blk + j)] = x[j]; }
+            for (var j = 0u; j < H; j++) {
+                hp[j] = h[l * H + j];
+                rec[ri(rb, blk + inp + j)] = hp[j];
+            }
             let wih = off_wih(l);
             let whh = off_whh(l);
             let bih = off_bih(l);
@@ -29,14 +35,14 @@ fn train_forward(bl: u32, bg: u32) {
             for (var u = 0u; u < H; u++) {
                 var xr = 0.0; var xz = 0.0; var xn = 0.0;
                 for (var j = 0u; j < inp; j++) {
-                    let xj = rec[ri(rb, blk + j)];
+                    let xj = x[j];
                     xr += WM(wih + u * inp + j) * xj;
                     xz += WM(wih + (H + u) * inp + j) * xj;
                     xn += WM(wih + (2u * H + u) * inp + j) * xj;
                 }
                 var hr = 0.0; var hz = 0.0; var hh = 0.0;
                 for (var j = 0u; j < H; j++) {
-                    let hj = rec[ri(rb, blk + inp + j)];
+                    let hj = hp[j];
                     hr += WM(whh + u * H + j) * hj;
                     hz += WM(whh + (H + u) * H + j) * hj;
                     hh += WM(whh + (2u * H + u) * H + j) * hj;
@@ -49,7 +55,7 @@ fn train_forward(bl: u32, bg: u32) {
                 rec[ri(rb, g + H + u)] = z;
                 rec[ri(rb, g + 2u * H + u)] = nn;
                 rec[ri(rb, g + 3u * H + u)] = hnv;
-                h[l * H + u] = (1.0 - z) * nn + z * rec[ri(rb, blk + inp + u)];
+                h[l * H + u] = (1.0 - z) * nn + z * hp[u];
             }
         }
     }
@@ -65,6 +71,7 @@ fn train_backward(bl: u32, bg: u32) {
     var dh: array<f32, LH>;   // dL/dh(l): from step t + 1, then the total at step t
     var dx: array<f32, H>;    // dL/d(input of layer l + 1) at step t
     var dhp: array<f32, H>;
+    var dg: array<f32, H4>;   // this step's deltas d_r d_z d_n d_hn (also recorded)
     dense_relu_back(rb, DW1, F, A, DL1, IN1, DL0);
     for (var j = 0u; j < H; j++) {
         var acc = 0.0;
@@ -94,16 +101,17 @@ fn train_backward(bl: u32, bg: u32) {
                 dhp[u] = d * z;
                 let dan = dnn * (1.0 - nn * nn);
                 let dr = dan * hn;
-                rec[ri(rb, g + u)] = dr * r * (1.0 - r);
-                rec[ri(rb, g + H + u)] = dz * z * (1.0 - z);
-                rec[ri(rb, g + 2u * H + u)] = dan;
-                rec[ri(rb, g + 3u * H + u)] = dan * r;
+                dg[u] = dr * r * (1.0 - r);
+                dg[H + u] = dz * z * (1.0 - z);
+                dg[2u * H + u] = dan;
+                dg[3u * H + u] = dan * r;
             }
+            for (var k = 0u; k < 4u * H; k++) { rec[ri(rb, g + k)] = dg[k]; }
             let whh = off_whh(l);
             for (var j = 0u; j < H; j++) {
                 var acc = 0.0;
                 for (var k = 0u; k < 3u * H; k++) {
-                    acc += WM(whh + k * H + j) * rec[ri(rb, g + k + select(0u, H, k >= 2u * H))];
+                    acc += WM(whh + k * H + j) * dg[k + select(0u, H, k >= 2u * H)];
                 }
                 dh[l * H + j] = dhp[j] + acc;
             }
@@ -111,7 +119,7 @@ fn train_backward(bl: u32, bg: u32) {
                 let wih = off_wih(l);
                 for (var j = 0u; j < H; j++) {
                     var acc = 0.0;
-                    for (var k = 0u; k < 3u * H; k++) { acc += WM(wih + k * H + j) * rec[ri(rb, g + k)]; }
+                    for (var k = 0u; k < 3u * H; k++) { acc += WM(wih + k * H + j) * dg[k]; }
                     dx[j] = acc;
                 }
             }

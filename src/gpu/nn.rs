@@ -201,6 +201,7 @@ pub fn header(spec: &NetSpec) -> String {
     c("L", l);
     c("H", h);
     c("LH", l * h);
+    c("H4", 4 * h);
     c("XMAX", spec.obs.max(h));
     c("F", spec.fc);
     c("A", spec.actions);
