@@ -1,24 +1,32 @@
 //! The GPU-resident training backend (software adapter) against the CPU reference:
 //! (a) the replay kernels (acting windows, batch gather) equal `Ring::act_window` /
 //!     `Ring::sample_windows` / `Ring::gather` bit for bit on a ring filled by real env steps;
-//! (b) end to end: `agent::train` on both backends from one seed, then the learner state
-//!     (main, target, Adam m and v, step count) and the logged counters are compared.
+//! (b) end to end, 200 iterations from one seed (N = 64, B = 64, window 8, the paper's net,
+//!     181 updates): the learner state (main, target, Adam m and v, step count) and the logged
+//!     counters of both backends are compared: in lockstep (the Backend calls of `agent::train`
+//!     in its order, both backends side by side), through `agent::train` itself, and after a
+//!     resume.
 //!
 //! Tolerance of (b), and why. With epsilon = 1 every action comes from the counter hash, so
 //! both backends step the same trajectories, fill the same ring and (the host draws the slots
 //! from one seeded generator) learn from the same batches; the envs and the gather are exact
 //! copies. What differs is the float summation order inside the forward, the BPTT backward
-//! and the gradient reduction (about 1e-7 relative per update), carried through ~180 Adam
+//! and the gradient reduction (about 1e-7 relative per update), carried through the Adam
 //! updates. Adam divides by sqrt(v), so a gradient entry near zero can turn a rounding
 //! difference into a visibly different step for that entry; `assert_close` judges entries
-//! against max(|want|, 0.1 max|want|) of their tensor for that reason. Measured on lavapipe
-//! (printed with --nocapture): worst relative error 1.5e-6 to 8.3e-6 on the parameters,
-//! below 4e-6 on the Adam moments; the bound is 1e-4 (about 10x the worst seen).
-//! With epsilon < 1 the greedy actions come from Q of the acting forward, computed in a
-//! different order on each device: an argmax between two Q-values closer than rounding could
-//! pick different actions and the runs would then diverge legitimately. The decaying-epsilon
-//! case below checks that the trajectories stayed identical (same episode counts at every log)
-//! before comparing parameters, and says so if they did not.
+//! against max(|want|, 0.1 max|want|) of their tensor for that reason. The bound is 1e-4;
+//! measured on lavapipe (printed with --nocapture): 1e-7 to 4e-6 on the parameters, below 6e-6
+//! on the Adam moments.
+//!
+//! Two argmaxes are discrete and can legitimately differ when two Q-values are closer than the
+//! devices' rounding difference: the greedy action (epsilon < 1) and a* = argmax Q_main(s') of
+//! the double-DQN target. One flip of the latter changes that sample's target by
+//! |Q_target(s', a1) - Q_target(s', a2)| and the Adam moments visibly (seen with this seed at
+//! update 135, relative top-2 margin 6e-8: Adam m then differed by 4e-3 relative at the end).
+//! The lockstep tests catch every flip: a differing action or TD target must come with a
+//! near-tie (relative margin < 1e-4) in the CPU's Q, else the test fails; the GPU then takes
+//! the CPU's action or learner state and the comparison goes on. The flips are printed and
+//! at most 5 are accepted.
 
 mod common;
 
@@ -213,24 +221,14 @@ fn worst(got: &[f32], want: &[f32]) -> f64 {
     got.iter().zip(want).map(|(g, w)| (*g as f64 - *w as f64).abs() / (w.abs() as f64).max(floor).max(1e-30)).fold(0.0, f64::max)
 }
 
-/// (b) epsilon = 1 throughout, hard target sync every 50 updates, Huber loss, Adam.
-#[test]
-fn training_on_the_software_adapter_reproduces_the_cpu_backend() {
-    compare("epsilon 1, hard sync", &small(1.0));
-}
-
-/// (b) Polyak averaging (tau = 0.05 after every update), MSE loss, dropout 0.1, epsilon 1.
+/// (b) through `agent::train` and `make_backend` (the real loop): Polyak averaging (tau = 0.05
+/// after every update), MSE loss, dropout 0.1, epsilon 1. Deterministic; should a future change
+/// of summation order make a TD-target argmax near-tie flip here, the lockstep tests below say
+/// whether that is what happened.
 #[test]
 fn training_with_polyak_and_dropout_reproduces_the_cpu_backend() {
     let cfg = TrainConfig { tau: 0.05, dropout: 0.1, loss: gridnav::nn::LossKind::Mse, ..small(1.0) };
     compare("epsilon 1, polyak, dropout", &cfg);
-}
-
-/// (b) epsilon decaying from 1 to 0.1 over the first 100 iterations: the greedy actions come
-/// from the acting forward of each device (see the module doc on near-ties).
-#[test]
-fn training_with_greedy_actions_stays_on_the_same_trajectory() {
-    compare("epsilon 1 -> 0.1", &small(0.1));
 }
 
 /// Resume: the CPU backend's learner state after 100 of 200 iterations (Adam moments and step
@@ -262,4 +260,140 @@ fn resuming_from_a_cpu_state_continues_alike_on_both_backends() {
     assert_eq!(g.history.iter().map(|r| r.episodes).collect::<Vec<_>>(), c.history.iter().map(|r| r.episodes).collect::<Vec<_>>());
     assert_close("resumed: main parameters", &g.state.main, &c.state.main, 1e-4);
     assert_close("resumed: Adam v", &g.state.adam_v, &c.state.adam_v, 1e-4);
+}
+
+/// What the lockstep run saw.
+#[derive(Debug, Default)]
+struct Lockstep {
+    /// (iteration, env, relative top-2 margin of the CPU's Q) of acting argmax flips.
+    act_flips: Vec<(u64, usize, f32)>,
+    /// (update, sample, relative top-2 margin of the CPU's Q_main(s')) of TD-target flips.
+    td_flips: Vec<(u64, usize, f32)>,
+}
+
+/// Relative margin between the best and the second best of `q`.
+fn margin(q: &[f32]) -> f32 {
+    let mut v = q.to_vec();
+    v.sort_by(|a, b| b.total_cmp(a));
+    (v[0] - v[1]) / v[0].abs().max(1e-3)
+}
+
+/// Below this relative top-2 margin an argmax may legitimately differ between devices.
+const NEAR_TIE: f32 = 1e-4;
+
+/// (b) the Backend calls of `agent::train` in its order (act, step, set_lr, draw + learn, sync),
+/// on both backends at once, with every argmax flip caught and explained:
+/// - acting: after each act the GPU's actions are read back; an env whose action differs must
+///   have a near-tie in the CPU's Q (else the test fails), and gets the CPU's action;
+/// - learning: after each update the GPU's TD targets are read back and compared with the CPU's;
+///   a sample whose target differs beyond rounding must have a near-tie in Q_main(s') (else the
+///   test fails); the GPU learner then takes the CPU's state (main, target, Adam) and goes on.
+/// At the end everything is compared with the 1e-4 tolerance; the flips are printed.
+fn lockstep(name: &str, cfg: &TrainConfig) -> Lockstep {
+    use gridnav::agent::CpuBackend;
+    use gridnav::env::EnvCpu;
+    use gridnav::nn::{cpu, loss, CpuUpdater};
+    let task = task();
+    let (_, grid, table) = &task.maps[0];
+    let env_cfg = cfg.env_config();
+    let bank = MapBank::new(&[(grid, table)], &env_cfg).unwrap();
+    let spec = cfg.net_spec();
+    let mut g = GpuBackend::new(software(), &bank, &env_cfg, &spec, cfg.update_config(), cfg.seed, cfg.batch, cfg.reward_scale).unwrap();
+    let mut c = CpuBackend::new(EnvCpu::new(bank, &env_cfg).unwrap(), CpuUpdater::new(&spec, cfg.update_config(), cfg.seed), cfg.reward_scale);
+    let ring = g.ring();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(cfg.seed);
+    let mut out = Lockstep::default();
+    let (mut updates, a) = (0u64, spec.actions);
+    for it in 1..=cfg.iterations {
+        let eps = cfg.epsilon(it - 1);
+        g.act(eps).unwrap();
+        c.act(eps).unwrap();
+        if eps < 1.0 {
+            g.flush();
+            let ga = g.env.read_actions(&g.ctx).unwrap();
+            if ga != c.env.actions {
+                for e in (0..ga.len()).filter(|&e| ga[e] != c.env.actions[e]) {
+                    let m = margin(&c.env.q[e * a..(e + 1) * a]);
+                    assert!(m < NEAR_TIE, "{name}: iteration {it}, env {e}: gpu action {} cpu action {} with a clear Q margin {m:.2e}", ga[e], c.env.actions[e]);
+                    out.act_flips.push((it, e, m));
+                }
+                g.env.write_actions(&g.ctx, &c.env.actions).unwrap();
+            }
+        }
+        g.step().unwrap();
+        c.step().unwrap();
+        if it >= cfg.learning_starts && it % cfg.train_every == 0 {
+            g.set_lr(cfg.lr_at(it));
+            c.set_lr(cfg.lr_at(it));
+            for _ in 0..cfg.updates {
+                let slots = ring.draw(&mut rng, it, cfg.batch);
+                let batch = c.ring.gather(&c.env.ring, &slots, cfg.reward_scale);
+                let l = &c.learner;
+                let y = loss::td_target(&spec, &l.main, &l.target, &batch.s2, &batch.r, &batch.gamma, &batch.done);
+                let q2 = cpu::forward(&spec, &l.main, &batch.s2, None);
+                g.learn(&slots).unwrap();
+                c.learn(&slots).unwrap();
+                updates += 1;
+                g.flush();
+                let gy = g.learner.targets(&g.ctx).unwrap();
+                let scale = y.iter().map(|v| v.abs()).fold(0.0f32, f32::max).max(1e-3);
+                let mut flipped = false;
+                for (i, (gv, cv)) in gy.iter().zip(&y).enumerate() {
+                    if (gv - cv).abs() > 1e-5 * scale {
+                        let m = margin(&q2[i * a..(i + 1) * a]);
+                        assert!(m < NEAR_TIE, "{name}: update {updates}, sample {i}: TD target gpu {gv} cpu {cv} with a clear argmax margin {m:.2e}");
+                        out.td_flips.push((updates, i, m));
+                        flipped = true;
+                    }
+                }
+                if flipped {
+                    g.load_learner_state(&c.learner_state().unwrap()).unwrap();
+                }
+                if cfg.tau > 0.0 {
+                    g.sync_target(Some(cfg.tau)).unwrap();
+                    c.sync_target(Some(cfg.tau)).unwrap();
+                } else if updates % cfg.target_sync == 0 {
+                    g.sync_target(None).unwrap();
+                    c.sync_target(None).unwrap();
+                }
+            }
+        }
+        if it % cfg.log_every == 0 {
+            let (lg, lc) = (g.read_log().unwrap(), c.read_log().unwrap());
+            assert_eq!((lg.episodes.episodes, lg.updates), (lc.episodes.episodes, lc.updates), "{name}: log at {it}");
+            assert_close(&format!("{name}: loss, mean Q at {it}"), &[lg.loss, lg.mean_q], &[lc.loss, lc.mean_q], 1e-4);
+        }
+    }
+    let (gs, cs) = (g.learner_state().unwrap(), c.learner_state().unwrap());
+    eprintln!(
+        "{name}: {updates} updates; acting flips {:?}; TD-target flips (update, sample, margin) {:?}; worst relative error: main {:.2e}, target {:.2e}, Adam m {:.2e}, v {:.2e}",
+        out.act_flips,
+        out.td_flips,
+        worst(&gs.main, &cs.main),
+        worst(&gs.target, &cs.target),
+        worst(&gs.adam_m, &cs.adam_m),
+        worst(&gs.adam_v, &cs.adam_v)
+    );
+    assert_eq!(gs.opt_steps, cs.opt_steps);
+    assert_close(&format!("{name}: main parameters"), &gs.main, &cs.main, 1e-4);
+    assert_close(&format!("{name}: target parameters"), &gs.target, &cs.target, 1e-4);
+    assert_close(&format!("{name}: Adam m"), &gs.adam_m, &cs.adam_m, 1e-4);
+    assert_close(&format!("{name}: Adam v"), &gs.adam_v, &cs.adam_v, 1e-4);
+    // flips are rare events, not the rule: more would mean the devices drift apart
+    assert!(out.act_flips.len() + out.td_flips.len() <= 5, "{name}: {out:?}");
+    out
+}
+
+/// (b) lockstep, hard target sync every 50 updates, Huber loss, Adam with the lr schedule,
+/// epsilon decaying from 1 to 0.1 over the first 100 iterations (greedy actions after that).
+#[test]
+fn lockstep_training_with_hard_sync_and_greedy_actions_matches_the_cpu_backend() {
+    lockstep("lockstep, hard sync, epsilon 1 -> 0.1", &small(0.1));
+}
+
+/// (b) lockstep, epsilon 1, hard sync: the configuration in which a TD-target argmax near-tie
+/// (relative margin 6e-8 at update 135) was seen to flip with this seed.
+#[test]
+fn lockstep_training_with_epsilon_one_matches_the_cpu_backend() {
+    lockstep("lockstep, hard sync, epsilon 1", &small(1.0));
 }
