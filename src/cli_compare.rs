@@ -261,49 +261,60 @@ pub fn compare_cmd(args: CompareArgs) -> Result<()> {
 /// paths and 5-8% less time than the other methods).
 fn verdict(maps: &[(String, Vec<Runs>)], preset: Preset) -> String {
     let mut out = String::from("## Verdict\n\n");
-    let (mut shorter_than_ddqn, mut shorter_than_aco, mut n) = (Vec::new(), Vec::new(), 0);
-    let (mut gru_opt, mut ddqn_opt) = (0, 0);
+    // per map: how much shorter (+) or longer (-) GRU-DDQN's path is than another's, in %
+    let pct = |other: f64, gru: f64| 100.0 * (other - gru) / other;
+    let (mut vs_ddqn, mut vs_aco, mut time_vs_ddqn) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut gru_opt, mut ddqn_opt, mut gru_fail) = (0, 0, 0);
     for (_, runs) in maps {
-        let gru = mean(&runs[4].length);
-        let ddqn = mean(&runs[3].length);
-        let aco = mean(&runs[2].length);
+        let (gru, ddqn, aco) = (mean(&runs[4].length), mean(&runs[3].length), mean(&runs[2].length));
         if gru.is_finite() && ddqn.is_finite() {
-            shorter_than_ddqn.push(100.0 * (ddqn - gru) / ddqn);
+            vs_ddqn.push(pct(ddqn, gru));
         }
         if gru.is_finite() && aco.is_finite() {
-            shorter_than_aco.push(100.0 * (aco - gru) / aco);
+            vs_aco.push(pct(aco, gru));
         }
-        if mean(&runs[4].regret) <= agent::train::OPTIMAL_REGRET {
-            gru_opt += 1;
-        }
-        if mean(&runs[3].regret) <= agent::train::OPTIMAL_REGRET {
-            ddqn_opt += 1;
-        }
-        n += 1;
+        time_vs_ddqn.push(pct(mean(&runs[3].time_s), mean(&runs[4].time_s)));
+        gru_opt += (mean(&runs[4].regret) <= agent::train::OPTIMAL_REGRET) as usize;
+        ddqn_opt += (mean(&runs[3].regret) <= agent::train::OPTIMAL_REGRET) as usize;
+        gru_fail += (mean(&runs[4].success) < 1.0) as usize;
     }
+    let n = maps.len();
+    let list = |v: &[f64]| v.iter().map(|x| format!("{x:+.1}%")).collect::<Vec<_>>().join(", ");
+    let words = |x: f64| if x >= 0.0 { format!("{x:.1}% shorter") } else { format!("{:.1}% longer", -x) };
     out.push_str(&format!(
-        "On {n} map(s) with the `{preset}` reward, GRU-DDQN's greedy path was reward-optimal (mean regret <= {}) on {gru_opt} and DDQN's on {ddqn_opt}. ",
+        "Reward `{preset}`, {n} map(s). GRU-DDQN's greedy path was reward-optimal (mean return regret <= {}) on {gru_opt} map(s), \
+         DDQN's on {ddqn_opt}; GRU-DDQN failed to reach the goal in some run on {gru_fail}. ",
         agent::train::OPTIMAL_REGRET
     ));
-    if !shorter_than_ddqn.is_empty() {
+    if !vs_ddqn.is_empty() {
         out.push_str(&format!(
-            "Where both reached the goal, GRU-DDQN's path was {:.1}% shorter than DDQN's on average (per map: {}) ",
-            mean(&shorter_than_ddqn),
-            shorter_than_ddqn.iter().map(|v| format!("{v:+.1}%")).collect::<Vec<_>>().join(", ")
+            "Where both reached the goal, GRU-DDQN's path was on average {} than DDQN's (per map: {}) ",
+            words(mean(&vs_ddqn)),
+            list(&vs_ddqn)
         ));
     }
-    if !shorter_than_aco.is_empty() {
-        out.push_str(&format!("and {:.1}% shorter than ACO's. ", mean(&shorter_than_aco)));
+    if !vs_aco.is_empty() {
+        out.push_str(&format!("and {} than ACO's. ", words(mean(&vs_aco))));
     }
+    out.push_str(&format!(
+        "Its training took on average {} than DDQN's (per map: {}). ",
+        words(mean(&time_vs_ddqn)).replace("shorter", "less time").replace("longer", "more time"),
+        list(&time_vs_ddqn)
+    ));
+    let holds = mean(&vs_ddqn) >= 3.0 && mean(&vs_aco) >= 3.0 && mean(&time_vs_ddqn) >= 5.0;
+    out.push_str(if holds {
+        "On these maps the data agree with the paper's claim of 3-8% shorter paths and 5-8% less time. "
+    } else {
+        "On these maps the data do not support the paper's claim of 3-8% shorter paths and 5-8% less time than the other methods. "
+    });
     out.push_str(
-        "A* is the exact shortest path, so no method can be shorter than it; a learner's length ratio above 1 is \
-         the clearance it buys (the reward optimum itself is longer than A* under `clearance`). ",
+        "A* is the exact shortest path and nothing can be shorter; a length ratio above 1 for the value-iteration row is the \
+         clearance the reward buys, so a learner matching that row is optimal for its reward even when longer than A*. ",
     );
-    out.push_str("The paper's claim of 3-8% shorter paths than the other methods is therefore only meaningful against DDQN and ACO, and the numbers above say whether it holds here. ");
     if preset == Preset::Paper2d {
         out.push_str("Under the literal `paper-2d` reward the value-iteration optimum usually avoids the goal (DESIGN section 3), so success rates, not lengths, are the finding for this preset. ");
     }
-    out.push_str("Training time is wall time on this machine; planners' times are per query.\n");
+    out.push_str("Training times are wall time on this machine; planner times are per query.\n");
     out
 }
 
