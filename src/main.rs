@@ -251,6 +251,11 @@ mod cli_train;
 
 fn main() {
     use clap::FromArgMatches;
+    // Mesa's software drivers print "XDG_RUNTIME_DIR is invalid or not set" on every device
+    // open without it; point it at the temp folder (before any thread starts).
+    if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
+        std::env::set_var("XDG_RUNTIME_DIR", std::env::temp_dir());
+    }
     let matches = match Cli::command().try_get_matches() {
         Ok(m) => m,
         Err(e) if !e.use_stderr() => e.exit(), // --help, --version
