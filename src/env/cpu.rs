@@ -131,34 +131,28 @@ pub fn step_one(
     let cell = bank.cell(s.map, s.x, s.y);
     let o_t = observe(cell, s.x, s.y, s.gx, s.gy, m);
     let legal = (cell.rays >> (4 * a)) & 15 != 0;
-    let (mut next, mut nx, mut ny) = (cell, s.x, s.y);
-    let (reward, gamma, terminal, reached);
-    if !legal {
-        reward = p.r_obstacle;
-        gamma = p.gamma_obstacle;
-        terminal = p.collision_end != 0;
-        reached = false;
-        st.collisions += 1;
+    // a collision "moves" by (0, 0): the target cell is the current one (as in env.wgsl)
+    let (dx, dy) = if legal { ACTIONS[a] } else { (0, 0) };
+    let nx = (s.x as i32 + dx) as u32;
+    let ny = (s.y as i32 + dy) as u32;
+    let next = bank.cell(s.map, nx, ny);
+    let diag = a >= 4;
+    let reached = legal && nx == s.gx && ny == s.gy;
+    let pen = if diag { p.pen_diagonal } else { p.pen_cardinal };
+    let reward = if legal { (if reached { p.r_goal } else { next.reward }) + pen } else { p.r_obstacle };
+    let gamma_free = if next.area == AreaType::Critical as u32 { p.gamma_critical } else { p.gamma_otherwise };
+    let gamma = if !legal {
+        p.gamma_obstacle
+    } else if reached {
+        p.gamma_goal
     } else {
-        let (dx, dy) = ACTIONS[a];
-        nx = (s.x as i32 + dx) as u32;
-        ny = (s.y as i32 + dy) as u32;
-        next = bank.cell(s.map, nx, ny);
-        let pen = if a >= 4 { p.pen_diagonal } else { p.pen_cardinal };
-        if a >= 4 {
-            s.diagonal += 1;
-        } else {
-            s.cardinal += 1;
-        }
-        reached = nx == s.gx && ny == s.gy;
-        terminal = reached;
-        if reached {
-            reward = p.r_goal + pen;
-            gamma = p.gamma_goal;
-        } else {
-            reward = next.reward + pen;
-            gamma = if next.area == AreaType::Critical as u32 { p.gamma_critical } else { p.gamma_otherwise };
-        }
+        gamma_free
+    };
+    let terminal = if legal { reached } else { p.collision_end != 0 };
+    s.diagonal += (legal && diag) as u32;
+    s.cardinal += (legal && !diag) as u32;
+    if !legal {
+        st.collisions += 1;
     }
     let t1 = s.step + 1;
     let truncated = !terminal && t1 >= m.step_limit;
@@ -177,6 +171,7 @@ pub fn step_one(
         step: s.step,
     };
     let k1 = s.iteration.wrapping_add(1);
+    let mut o_now = o_next;
     if terminal || truncated {
         st.episodes += 1;
         st.length_sum += t1;
@@ -189,13 +184,12 @@ pub fn step_one(
             st.ratio_sum += if same { 1.0 } else { ratio };
         }
         *s = reset_env(bank, p.seed, e, k1, s.map);
-        let start = bank.cell(s.map, s.x, s.y);
-        obs.copy_from_slice(&observe(start, s.x, s.y, s.gx, s.gy, m));
+        o_now = observe(bank.cell(s.map, s.x, s.y), s.x, s.y, s.gx, s.gy, m);
     } else {
         s.step = t1;
         s.iteration = k1;
-        obs.copy_from_slice(&o_next);
     }
+    obs.copy_from_slice(&o_now);
 }
 
 /// Check `cfg` against `bank` and return each environment's map index.
