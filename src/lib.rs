@@ -4,8 +4,10 @@
 //! reward and discount fields), `plan` (exact A*, Dijkstra), `gpu` (device selection,
 //! kernel registry), `render` (path PNGs).
 pub mod env;
+pub mod agent;
 pub mod gpu;
 pub mod hash;
 pub mod map;
+pub mod nn;
 pub mod plan;
 pub mod render;

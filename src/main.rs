@@ -2,16 +2,19 @@
 //! one clear line on stderr and a non-zero exit (2 for bad input, 1 otherwise).
 
 use anyhow::{anyhow, bail, Context, Result};
-use clap::{Args, Parser, Subcommand, ValueEnum};
+use clap::{Args, CommandFactory, Parser, Subcommand, ValueEnum};
 use gridnav::gpu::{self, DeviceKind};
 use gridnav::map::{self, Grid, Pos, ScenRow};
+use gridnav::map::Preset;
+use gridnav::plan::aco::AcoParams;
+use gridnav::plan::value_iteration::{self, Model};
 use gridnav::plan::{self, AStar};
 use gridnav::render::{self, Style, StyledPath};
 use std::path::{Path, PathBuf};
 
 #[derive(Parser)]
 #[command(name = "gridnav", version, about = "GRU-DDQN path planners on 2-D grid maps, trained with WGSL compute shaders")]
-struct Cli {
+pub struct Cli {
     #[command(subcommand)]
     command: Command,
 }
@@ -37,7 +40,14 @@ enum Command {
     },
     /// Draw a map with paths to a PNG.
     Render(RenderArgs),
-    /// Benchmarks (speed is measured here, never in tests).
+    /// Train a GRU-DDQN (or DDQN) planner; writes a run folder (the main job).
+    #[command(allow_negative_numbers = true)]
+    Train(Box<cli_train::TrainArgs>),
+    /// Greedy rollouts of a trained planner, scored against A* and the reward optimum.
+    Eval(cli_train::EvalArgs),
+    /// A*, ACO, DDQN and GRU-DDQN on every map with K seeds: tables and figures.
+    Compare(cli_compare::CompareArgs),
+    /// Benchmarks (speed is measured here, never in tests; each prints a table, or one JSON object per measurement with --json).
     Bench {
         #[command(subcommand)]
         what: BenchWhat,
@@ -46,6 +56,18 @@ enum Command {
 
 #[derive(Subcommand)]
 enum BenchWhat {
+    /// One double-DQN update (paper net and H = 64; B = 256, 4096, 16384) on every device.
+    Nn {
+        /// Print one JSON object per measurement.
+        #[arg(long)]
+        json: bool,
+        /// Devices to run on (repeat or comma-separate); `auto` = every device present.
+        #[arg(long, value_enum, value_delimiter = ',', default_value = "auto")]
+        device: Vec<DeviceKind>,
+        /// Fewer cases, shorter timing.
+        #[arg(long)]
+        quick: bool,
+    },
     /// A* searches/s on 20x20 and 100x100 random maps with 20% obstacles (single thread).
     Astar {
         /// Print one JSON object per measurement.
@@ -70,10 +92,24 @@ enum BenchWhat {
     },
 }
 
-#[derive(Clone, Copy, Debug, ValueEnum)]
+#[derive(Clone, Copy, Debug, PartialEq, ValueEnum)]
 enum Algo {
-    /// Exact A*, octile heuristic.
+    /// Exact A*, octile heuristic: the shortest path.
     Astar,
+    /// Ant colony optimisation (seeded; see --ants, --iterations).
+    Aco,
+    /// Exact optimum of the preset's reward by value iteration: the reward-optimal path.
+    ValueIteration,
+}
+
+impl Algo {
+    fn name(self) -> &'static str {
+        match self {
+            Algo::Astar => "astar",
+            Algo::Aco => "aco",
+            Algo::ValueIteration => "value-iteration",
+        }
+    }
 }
 
 /// Where the query comes from: a scenario file (all rows, or one) or --start/--goal.
@@ -103,9 +139,24 @@ struct PlanArgs {
     /// Planner.
     #[arg(long, value_enum, default_value = "astar")]
     algo: Algo,
-    /// Allow a diagonal move past a blocked corner (off by default: the MovingAI rule).
+    /// Allow a diagonal move past a blocked corner (A* only; off by default: the MovingAI rule).
     #[arg(long)]
     corner_cutting: bool,
+    /// Random seed (aco).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Ants per iteration (aco).
+    #[arg(long, default_value_t = AcoParams::default().ants)]
+    ants: usize,
+    /// Iterations (aco).
+    #[arg(long, default_value_t = AcoParams::default().iterations)]
+    iterations: usize,
+    /// Reward preset whose optimum value-iteration finds: clearance, shortest, paper-2d, paper-3d.
+    #[arg(long, default_value = "clearance")]
+    preset: Preset,
+    /// Collisions let the robot stay instead of ending the episode (value-iteration).
+    #[arg(long)]
+    collision_stay: bool,
     /// Draw the map and the path(s) to this PNG.
     #[arg(long)]
     png: Option<PathBuf>,
@@ -195,9 +246,13 @@ fn parse_pos(s: &str) -> std::result::Result<Pos, String> {
     Ok(Pos::new(x, y))
 }
 
+mod cli_compare;
+mod cli_train;
+
 fn main() {
-    let cli = match Cli::try_parse() {
-        Ok(cli) => cli,
+    use clap::FromArgMatches;
+    let matches = match Cli::command().try_get_matches() {
+        Ok(m) => m,
         Err(e) if !e.use_stderr() => e.exit(), // --help, --version
         Err(e) => {
             // clap's message, on one line: "error: invalid value ... for '--start <START>': ..."
@@ -207,7 +262,14 @@ fn main() {
             std::process::exit(2);
         }
     };
-    if let Err(e) = run(cli) {
+    let cli = match Cli::from_arg_matches(&matches) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("error: {e}");
+            std::process::exit(2);
+        }
+    };
+    if let Err(e) = run(cli, &matches) {
         eprintln!("error: {e:#}");
         std::process::exit(exit_code(&e));
     }
@@ -219,6 +281,8 @@ fn exit_code(e: &anyhow::Error) -> i32 {
         c.downcast_ref::<map::MapError>().is_some()
             || c.downcast_ref::<plan::PlanError>().is_some()
             || c.downcast_ref::<BadInput>().is_some()
+            || c.downcast_ref::<cli_train::BadInput>().is_some()
+            || c.downcast_ref::<gridnav::agent::ConfigError>().is_some()
     });
     if input {
         2
@@ -227,8 +291,11 @@ fn exit_code(e: &anyhow::Error) -> i32 {
     }
 }
 
-fn run(cli: Cli) -> Result<()> {
+fn run(cli: Cli, matches: &clap::ArgMatches) -> Result<()> {
     match cli.command {
+        Command::Train(args) => cli_train::train_cmd(*args, matches.subcommand_matches("train").expect("train matches")),
+        Command::Eval(args) => cli_train::eval_cmd(args),
+        Command::Compare(args) => cli_compare::compare_cmd(args),
         Command::Info { json, device } => info(json, device),
         Command::Plan(args) => plan_cmd(args),
         Command::Maps { what } => match what {
@@ -239,6 +306,7 @@ fn run(cli: Cli) -> Result<()> {
         Command::Bench { what } => match what {
             BenchWhat::Astar { json, quick } => print_records(&plan::bench::run(quick), json),
             BenchWhat::Env { json, device, quick } => bench_env(&device, quick, json),
+            BenchWhat::Nn { json, device, quick } => bench_nn(json, &device, quick),
         },
     }
 }
@@ -316,48 +384,93 @@ fn plan_cmd(args: PlanArgs) -> Result<()> {
         (None, Some(s), Some(g)) => vec![(s, g)],
         _ => bail!(bad("give a query: --scen FILE [--row K], or --start X,Y --goal X,Y")),
     };
+    if args.corner_cutting && args.algo != Algo::Astar {
+        bail!(bad("--corner-cutting applies to --algo astar only (the other planners use the environment's move rule)"));
+    }
+    let aco_params = AcoParams { ants: args.ants, iterations: args.iterations, ..Default::default() };
+    aco_params.validate()?;
     let mut astar = AStar::new();
     let mut styled = Vec::new();
     let mut unreachable = None;
     for (i, (start, goal)) in queries.iter().copied().enumerate() {
         plan::check_query(&grid, start, goal)?;
         let t0 = std::time::Instant::now();
-        let r = match args.algo {
-            Algo::Astar => astar.search(&grid, start, goal, args.corner_cutting),
+        // every planner gives a path (or none), its length, and a work count
+        let mut extra = serde_json::Map::new();
+        let (path, length, expanded) = match args.algo {
+            Algo::Astar => {
+                let r = astar.search(&grid, start, goal, args.corner_cutting);
+                (r.path, r.length, r.expanded)
+            }
+            Algo::Aco => {
+                let r = plan::aco::plan(&grid, start, goal, &aco_params, args.seed)?;
+                extra.insert("seed".into(), args.seed.into());
+                extra.insert("params".into(), serde_json::to_value(aco_params).unwrap());
+                (r.path, r.length, r.moves)
+            }
+            Algo::ValueIteration => {
+                let model = Model::new(&grid, goal, args.preset.params(), !args.collision_stay);
+                let table = value_iteration::solve(&model);
+                let r = table.rollout(&model, start, 4 * (grid.width() + grid.height()));
+                extra.insert("preset".into(), args.preset.name().into());
+                extra.insert("optimal_return".into(), table.value(start).into());
+                extra.insert("return".into(), r.ret.into());
+                extra.insert("reached_goal".into(), r.reached_goal.into());
+                extra.insert("collided".into(), r.collided.into());
+                extra.insert("sweeps".into(), table.sweeps.into());
+                let length = r.reached_goal.then_some(r.length);
+                (Some(r.path), length, table.sweeps * grid.free_cells())
+            }
         };
         let micros = t0.elapsed().as_secs_f64() * 1e6;
-        let steps = r.path.as_ref().map(|p| p.len() - 1);
+        let steps = path.as_ref().map(|p| p.len() - 1);
+        let name = args.algo.name();
         if args.json {
-            let obj = serde_json::json!({
-                "algo": "astar",
+            let mut obj = serde_json::json!({
+                "algo": name,
                 "map": args.map.display().to_string(),
                 "start": [start.x, start.y],
                 "goal": [goal.x, goal.y],
-                "length": r.length,
+                "length": length,
                 "steps": steps,
-                "expanded": r.expanded,
+                "expanded": expanded,
                 "micros": micros,
                 "corner_cutting": args.corner_cutting,
-                "path": r.path.as_ref().map(|p| p.iter().map(|c| [c.x, c.y]).collect::<Vec<_>>()),
+                "path": path.as_ref().map(|p| p.iter().map(|c| [c.x, c.y]).collect::<Vec<_>>()),
             });
+            obj.as_object_mut().unwrap().extend(extra.clone());
             println!("{obj}");
         } else {
-            match r.length {
-                Some(len) => println!(
-                    "astar {start} -> {goal}: length {len:.4}, {} steps, {} expanded, {micros:.1} us",
-                    steps.unwrap(),
-                    r.expanded
-                ),
-                None => println!("astar {start} -> {goal}: unreachable, {} expanded", r.expanded),
+            match length {
+                Some(len) => print!("{name} {start} -> {goal}: length {len:.4}, {} steps, {expanded} expanded, {micros:.1} us", steps.unwrap()),
+                None => print!("{name} {start} -> {goal}: no path to the goal, {expanded} expanded, {micros:.1} us"),
             }
+            if args.algo == Algo::ValueIteration {
+                print!(
+                    " (preset {}: V*(start) {:.4}, rollout return {:.4}{})",
+                    args.preset,
+                    extra["optimal_return"].as_f64().unwrap(),
+                    extra["return"].as_f64().unwrap(),
+                    if extra["reached_goal"] == true { "" } else { ", the reward-optimal policy does not reach the goal" }
+                );
+            }
+            println!();
         }
-        match r.path {
-            Some(cells) => styled.push(StyledPath {
-                cells,
-                color: render::PALETTE[i % render::PALETTE.len()],
-                style: Style::Solid,
-            }),
-            None => unreachable = unreachable.or(Some(plan::PlanError::Unreachable { start, goal })),
+        match (path, length) {
+            (Some(cells), _) => styled.push(StyledPath { cells, color: render::PALETTE[i % render::PALETTE.len()], style: Style::Solid }),
+            (None, _) => {}
+        }
+        // an unreachable goal is bad input; a reward optimum that avoids the goal is a result
+        if length.is_none() && args.algo != Algo::ValueIteration {
+            let reachable = astar.search(&grid, start, goal, args.corner_cutting).length.is_some();
+            if !reachable {
+                unreachable = unreachable.or(Some(anyhow!(plan::PlanError::Unreachable { start, goal })));
+            } else {
+                // the planner failed on a solvable query: not bad input, exit 1
+                unreachable = unreachable.or(Some(anyhow!(
+                    "{name} found no path from {start} to {goal} (one exists); try more --iterations or --ants"
+                )));
+            }
         }
     }
     if let Some(png) = &args.png {
@@ -369,7 +482,7 @@ fn plan_cmd(args: PlanArgs) -> Result<()> {
         }
     }
     match unreachable {
-        Some(e) => Err(anyhow!(e).context(args.map.display().to_string())),
+        Some(e) => Err(e.context(args.map.display().to_string())),
         None => Ok(()),
     }
 }
@@ -481,6 +594,37 @@ fn render_cmd(args: RenderArgs) -> Result<()> {
     let img = render::render(&grid, start, goal, &paths, args.scale);
     render::save_png(&img, &args.out).with_context(|| format!("writing {}", args.out.display()))?;
     println!("wrote {} ({}x{} px)", args.out.display(), img.width(), img.height());
+    Ok(())
+}
+
+fn bench_nn(json: bool, devices: &[DeviceKind], quick: bool) -> Result<()> {
+    if !json {
+        println!(
+            "{:<6} {:<9} {:<34} {:>5} {:>3} {:>3} {:>6} {:>10} {:>12} {:>10}",
+            "net", "device", "adapter", "H", "L", "n", "B", "updates/s", "samples/s", "dispatches"
+        );
+    }
+    gridnav::nn::bench::run(devices, quick, |v| {
+        if json {
+            println!("{v}");
+        } else {
+            let s = |k: &str| v[k].as_str().unwrap_or("").to_string();
+            let u = |k: &str| v[k].as_u64().map(|x| x.to_string()).unwrap_or_else(|| "-".into());
+            println!(
+                "{:<6} {:<9} {:<34} {:>5} {:>3} {:>3} {:>6} {:>10.1} {:>12.0} {:>10}",
+                s("net"),
+                s("device"),
+                s("adapter"),
+                u("H"),
+                u("L"),
+                u("n"),
+                u("B"),
+                v["updates_per_s"].as_f64().unwrap_or(0.0),
+                v["samples_per_s"].as_f64().unwrap_or(0.0),
+                u("dispatches_per_update")
+            );
+        }
+    })?;
     Ok(())
 }
 

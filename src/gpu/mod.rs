@@ -4,6 +4,8 @@
 pub mod device;
 pub mod env;
 pub mod kernel;
+pub mod nn;
+pub mod replay;
 pub mod smoke;
 
 pub use device::{open, resolve, AdapterSummary, DeviceKind, GpuContext, Selected};

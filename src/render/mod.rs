@@ -2,6 +2,9 @@
 //! start green, goal red, each path a coloured polyline through cell centres, solid or dashed
 //! (as the paper's Figs. 6/7).
 
+pub mod font;
+pub mod plot;
+
 use crate::map::{AreaType, Grid, Pos, Preset, RewardField};
 use image::{Rgb, RgbImage};
 use std::path::Path;
@@ -144,6 +147,64 @@ fn draw_polyline(img: &mut RgbImage, cells: &[Pos], s: u32, c: Color, style: Sty
     }
 }
 
+/// Draw a legend box in a corner of a map image: the top-right one unless it would hide path
+/// or marker pixels (anything but free, obstacle, critical and grid-line colours) and another
+/// corner (top-left, bottom-right, bottom-left, in that order) hides fewer. Solid white
+/// background, grey edge, one row per entry with a short line sample in the entry's colour
+/// and style, then its name. Text scale 1 up to about 270 px on the short side, then one
+/// more per 180 px; a box larger than the image is clipped.
+pub fn draw_legend(img: &mut RgbImage, entries: &[(String, Color, Style)]) {
+    if entries.is_empty() {
+        return;
+    }
+    let items: Vec<plot::LegendItem> =
+        entries.iter().map(|(n, c, st)| plot::LegendItem { name: n, color: *c, style: *st, band: false }).collect();
+    let s = ((img.width().min(img.height()) as f64 / 180.0).round() as u32).max(1);
+    let (w, h) = plot::legend_size(&items, s);
+    let (w, h) = (w as i64, h as i64);
+    let margin = 2 * s as i64 + 2;
+    let (iw, ih) = (img.width() as i64, img.height() as i64);
+    let (xr, yb) = ((iw - w - margin).max(0), (ih - h - margin).max(0));
+    let background = [FREE, OBSTACLE, CRITICAL, GRID_LINE];
+    let hidden = |x0: i64, y0: i64| {
+        let mut n = 0usize;
+        for y in y0..(y0 + h).min(ih) {
+            for x in x0..(x0 + w).min(iw) {
+                n += !background.contains(&img.get_pixel(x as u32, y as u32).0) as usize;
+            }
+        }
+        n
+    };
+    let mut best = (usize::MAX, 0, 0);
+    for (x, y) in [(xr, margin), (margin, margin), (xr, yb), (margin, yb)] {
+        let n = hidden(x, y);
+        if n < best.0 {
+            best = (n, x, y);
+        }
+        if n == 0 {
+            break;
+        }
+    }
+    plot::draw_legend_box(img, best.1, best.2, &items, s, 1.0 + s as f32, 1.0);
+}
+
+/// The map image with a legend strip added below it (nothing covers the map); text at scale 1
+/// for images under 400 px wide, else 2.
+pub fn with_legend_below(img: &RgbImage, entries: &[(String, Color, Style)]) -> RgbImage {
+    if entries.is_empty() {
+        return img.clone();
+    }
+    let items: Vec<plot::LegendItem> =
+        entries.iter().map(|(n, c, st)| plot::LegendItem { name: n, color: *c, style: *st, band: false }).collect();
+    let s = if img.width() < 400 { 1 } else { 2 };
+    let (w, h) = plot::legend_size(&items, s);
+    let margin = 4 * s;
+    let mut out = RgbImage::from_pixel(img.width().max(w + 2 * margin), img.height() + h + 2 * margin, Rgb(FREE));
+    image::imageops::overlay(&mut out, img, 0, 0);
+    plot::draw_legend_box(&mut out, margin as i64, (img.height() + margin) as i64, &items, s, 1.0 + s as f32, 1.0);
+    out
+}
+
 /// Write `img` as a PNG atomically (temp file + rename).
 pub fn save_png(img: &RgbImage, path: &Path) -> Result<(), image::ImageError> {
     let mut tmp = path.as_os_str().to_owned();
@@ -170,5 +231,48 @@ mod tests {
         assert_eq!(px(110, 70), GOAL); // centre of (5,3) marker? corner area of the cell
         assert_eq!(px(30, 70), BLUE); // segment (0,3)->(1,3) through centres at y = 70
         assert_eq!(px(110, 10), CRITICAL); // (5,0) two cells from the obstacle
+    }
+
+    #[test]
+    fn legend_draws_each_entry_in_a_free_corner() {
+        let g = Grid::new(12, 8);
+        let before = render(&g, None, None, &[], 30);
+        let mut img = before.clone();
+        let entries = vec![
+            ("A*".to_string(), BLUE, Style::Solid),
+            ("ACO".to_string(), TEAL, Style::Solid),
+            ("GRU-DDQN".to_string(), ORANGE, Style::Dashed),
+        ];
+        draw_legend(&mut img, &entries);
+        let (w, h) = img.dimensions();
+        // left half and bottom half untouched
+        for (x, y, p) in img.enumerate_pixels() {
+            if x < w / 2 || y > h / 2 {
+                assert_eq!(p, before.get_pixel(x, y), "changed at {x},{y}");
+            }
+        }
+        let rows_of = |c: Color| -> Vec<u32> {
+            (0..h).filter(|&y| (0..w).any(|x| img.get_pixel(x, y).0 == c)).collect()
+        };
+        let (b, t, o) = (rows_of(BLUE), rows_of(TEAL), rows_of(ORANGE));
+        assert!(!b.is_empty() && !t.is_empty() && !o.is_empty());
+        assert!(b.last() < t.first() && t.last() < o.first(), "entries in order, one row each");
+        let runs = |c: Color, y: u32| {
+            let xs: Vec<u32> = (0..w).filter(|&x| img.get_pixel(x, y).0 == c).collect();
+            1 + xs.windows(2).filter(|p| p[1] != p[0] + 1).count()
+        };
+        assert_eq!(runs(BLUE, b[0]), 1); // solid sample
+        assert!(runs(ORANGE, o[0]) >= 2); // dashed sample
+        // names in dark ink on the white box
+        let ink = img.pixels().filter(|p| p.0 == [30, 30, 30]).count();
+        assert!(ink > 100);
+        draw_legend(&mut img, &[]); // no-op
+        // a goal marker under the top-right corner moves the legend to the top-left
+        let mut moved = render(&g, None, Some(Pos::new(11, 0)), &[], 30);
+        draw_legend(&mut moved, &entries);
+        assert_eq!(moved.get_pixel(345, 15).0, GOAL);
+        assert!((0..w / 2).any(|x| moved.get_pixel(x, b[0]).0 == BLUE));
+        let mut tiny = RgbImage::new(5, 5);
+        draw_legend(&mut tiny, &entries); // clipped, no panic
     }
 }
