@@ -24,7 +24,8 @@
 //!   W and H. The rays are a static property of a cell and are precomputed into the map bank.
 //! - Randomness: `hash4(seed, iteration, env, purpose)` with the env's own iteration counter k
 //!   (all envs advance together). Epsilon-greedy at iteration k: u = unit(hash(.., EPSILON)),
-//!   random action hash(.., RANDOM_ACTION) mod 8 when u < epsilon, else the first argmax. An
+//!   random action hash(.., RANDOM_ACTION) mod 8 when u < epsilon (with `safe_exploration`:
+//!   among the moves whose ray is not 0, see [`act_one`]), else the first argmax of Q. An
 //!   episode that begins at iteration k draws pair hash(seed, k, e, START_GOAL) mod P of its
 //!   map's table (the initial episodes: k = 0; after an auto-reset at step k: k + 1).
 //! - Replay ring: step k of env e is stored at slot (k mod (capacity / N)) * N + e, which equals
