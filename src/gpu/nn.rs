@@ -1,5 +1,5 @@
 //! The network kernels (DESIGN sections 4-6): eval forward, double-DQN TD target, train forward
-//! + loss + backward (BPTT), gradient reduction, gradient norm + clipping, optimiser step, and
+//! with loss and backward (BPTT), gradient reduction, gradient norm and clipping, optimiser step, and
 //! the host side that owns their pipelines ([`NetKernels`], the registry, built once per network
 //! spec) and the buffers of one learner ([`GpuUpdater`]).
 //!
@@ -258,7 +258,7 @@ impl NetKernels {
     pub fn new(ctx: &GpuContext, spec: &NetSpec) -> Result<Self, GpuError> {
         spec.validate().map_err(|e| GpuError::Invalid(e.to_string()))?;
         let p = spec.num_params();
-        let access = if (p.div_ceil(4) * 16) as u64 <= ctx.limits.max_uniform_buffer_binding_size as u64 {
+        let access = if (p.div_ceil(4) * 16) as u64 <= ctx.limits.max_uniform_buffer_binding_size {
             WeightAccess::Uniform
         } else {
             WeightAccess::Storage
@@ -369,7 +369,7 @@ impl GpuUpdater {
         }
         let rl = RecordLayout::new(spec);
         let rec_bytes = rl.len as u64 * 4;
-        let budget = MAX_RECORD_BYTES.min(ctx.limits.max_storage_buffer_binding_size as u64);
+        let budget = MAX_RECORD_BYTES.min(ctx.limits.max_storage_buffer_binding_size);
         let fit = (budget / rec_bytes) as usize / 64 * 64;
         if fit == 0 {
             return Err(GpuError::BufferTooLarge {

@@ -468,8 +468,8 @@ impl<'a, T: Real> Net<'a, T> {
         // GRU, BPTT: time backwards, within a step from the top layer down. dh[l] holds
         // dL/dh(l, t) (from step t + 1, plus from the layer above at step t).
         let (n, h, layers) = (spec.window, spec.hidden, spec.layers);
-        for l in 0..layers - 1 {
-            dh[l].fill(zero());
+        for d in dh.iter_mut().take(layers - 1) {
+            d.fill(zero());
         }
         for t in (0..n).rev() {
             for l in (0..layers).rev() {

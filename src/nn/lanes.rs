@@ -6,6 +6,8 @@
 //! bound at 1e-5 relative. `cpu::forward` uses it for f32 in eval mode (act, TD targets), and
 //! `cpu::loss_and_grad` uses the train pass below for f32.
 
+#![allow(clippy::needless_range_loop)] // lane loops `for k in 0..LANES` are the point here
+
 use super::cpu::Net;
 use super::spec::Model;
 
@@ -31,7 +33,7 @@ pub fn exp_lanes(x: &V) -> V {
         p = p * r + 8.333_452e-3;
         p = p * r + 4.166_579_6e-2;
         p = p * r + 1.666_666_5e-1;
-        p = p * r + 5.000_000_1e-1;
+        p = p * r + 0.5;
         let e = p * r * r + r + 1.0;
         // n as an integer is bits(t) - bits(magic) (|n| < 2^22)
         let ni = t.to_bits().wrapping_sub(magic.to_bits());
@@ -237,7 +239,7 @@ fn run_group(net: &Net<f32>, count: usize, q: &mut [f32], s: &mut Scratch) {
         matvec_t(&net.dense_t[kd], &s.a[..dl.input], &mut s.b[..dl.out]);
         for (i, v) in s.b[..dl.out].iter_mut().enumerate() {
             for k in 0..LANES {
-                v[k] = w[dl.b + i] + v[k];
+                v[k] += w[dl.b + i];
             }
         }
         std::mem::swap(&mut s.a, &mut s.b);
@@ -473,7 +475,7 @@ fn train_group_impl(
         matvec_t(&net.dense_t[kd], &ts.dense_in[kd], out);
         for (i, v) in out.iter_mut().enumerate() {
             for k in 0..LANES {
-                v[k] = w[dl.b + i] + v[k];
+                v[k] += w[dl.b + i];
             }
         }
     }
