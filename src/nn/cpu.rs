@@ -25,6 +25,10 @@ use std::ops::{Add, AddAssign, Div, Mul, Neg, Sub};
 /// chunk sums are added in chunk order, so results do not depend on the number of threads.
 pub const CHUNK: usize = 64;
 
+/// Largest per-lane gradient (bytes, all lanes) for which [`loss_and_grad`] in f32 takes the
+/// lane-wise path.
+pub const LANE_GRAD_BYTES: usize = 512 << 10;
+
 /// The float type the network code runs in (f32 for the backend, f64 for the tests).
 pub trait Real:
     Copy
@@ -91,6 +95,11 @@ impl Real for f32 {
         drop: Option<Dropout>,
         c: usize,
     ) -> Option<(f32, Vec<f32>)> {
+        // per-lane gradient accumulators must stay in cache: for large nets the per-sample
+        // path, which accumulates one gradient, is faster
+        if net.spec.num_params() * super::lanes::LANES * 4 > LANE_GRAD_BYTES {
+            return None;
+        }
         Some(grad_chunk_lanes(net, s, actions, y, kind, drop, c))
     }
     fn fast_forward2(a: &Net<'_, f32>, b: &Net<'_, f32>, x: &[f32]) -> Option<(Vec<f32>, Vec<f32>)> {
