@@ -5,8 +5,7 @@ use anyhow::{anyhow, bail, Context, Result};
 use clap::{parser::ValueSource, ArgMatches, Args};
 use gridnav::agent::eval::{greedy_rollout, Reference};
 use gridnav::agent::train::{effective_limit, RunDir};
-use gridnav::agent::{self, Backend, CpuBackend, TrainConfig, TrainTask};
-use gridnav::env::{EnvConfig, EnvCpu, MapBank};
+use gridnav::agent::{self, Backend, TrainConfig, TrainTask};
 use gridnav::gpu::{self, DeviceKind};
 use gridnav::map::pairs::PairTable;
 use gridnav::map::{self, Grid, Pos};
@@ -129,7 +128,8 @@ fn wildcard(pat: &[u8], name: &[u8]) -> bool {
     }
 }
 
-fn glob(pattern: &str) -> Result<Vec<PathBuf>> {
+/// The files matching `pattern` (wildcards in the file name only), sorted.
+pub fn glob_maps(pattern: &str) -> Result<Vec<PathBuf>> {
     let p = Path::new(pattern);
     let dir = p.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
     let name = p.file_name().and_then(|n| n.to_str()).ok_or_else(|| bad(format!("--maps `{pattern}` has no file pattern")))?;
@@ -172,7 +172,7 @@ fn pairs_from_scen(grid: &Grid, scen: &Path, row: Option<usize>) -> Result<PairT
 fn build_task(args: &TrainArgs, cfg: &TrainConfig) -> Result<TrainTask> {
     let mut maps = Vec::new();
     if let Some(pattern) = &args.maps {
-        for path in glob(pattern)? {
+        for path in glob_maps(pattern)? {
             let grid = map::read_map(&path)?;
             let scen = PathBuf::from(format!("{}.scen", path.display()));
             let table = if scen.exists() { pairs_from_scen(&grid, &scen, None)? } else { PairTable::random(&grid, 256, 2, cfg.seed)? };
@@ -191,8 +191,14 @@ fn build_task(args: &TrainArgs, cfg: &TrainConfig) -> Result<TrainTask> {
         let table = PairTable::fixed(&grid, rows[0].start, rows[0].goal)?;
         maps.push((DEFAULT_MAP_NAME.to_string(), grid, table));
     }
+    finish_task(maps, cfg)
+}
+
+/// The task over `maps`, evaluated on the first pair of the first map; with exploring starts,
+/// a map whose table has one goal trains from every cell that reaches it (weighted toward the
+/// goal, see [`PairTable::all_starts`]).
+pub fn finish_task(mut maps: Vec<(String, Grid, PairTable)>, cfg: &TrainConfig) -> Result<TrainTask> {
     let first = maps[0].2.pairs[0];
-    // exploring starts: with one fixed goal per map, train from every cell that reaches it
     if cfg.exploring_starts {
         for (_, grid, table) in maps.iter_mut() {
             let goals: std::collections::BTreeSet<Pos> = table.pairs.iter().map(|p| p.goal).collect();
@@ -206,28 +212,7 @@ fn build_task(args: &TrainArgs, cfg: &TrainConfig) -> Result<TrainTask> {
 
 /// Build the backend the device asks for.
 pub fn make_backend(device: DeviceKind, cfg: &TrainConfig, task: &TrainTask) -> Result<Box<dyn Backend>> {
-    let mut env_cfg = EnvConfig::new(cfg.envs, cfg.preset);
-    env_cfg.capacity = cfg.replay_steps * cfg.envs;
-    env_cfg.seed = (cfg.seed as u32) ^ 0x9e37_79b9;
-    env_cfg.collision = cfg.collision;
-    env_cfg.step_limit = (cfg.step_limit > 0).then_some(cfg.step_limit);
-    env_cfg.safe_exploration = cfg.safe_exploration;
-    let refs: Vec<(&Grid, &PairTable)> = task.maps.iter().map(|(_, g, t)| (g, t)).collect();
-    let bank = MapBank::new(&refs, &env_cfg)?;
-    let spec = cfg.net_spec();
-    let update = gridnav::nn::UpdateConfig {
-        loss: cfg.loss,
-        optim: gridnav::nn::OptimConfig { kind: cfg.optimizer, lr: cfg.lr, clip: cfg.clip, ..Default::default() },
-        dropout_seed: cfg.seed as u32 ^ 0x5eed,
-    };
-    match gpu::resolve(device)? {
-        gpu::Selected::Cpu => {
-            let env = EnvCpu::new(bank, &env_cfg)?;
-            let learner = gridnav::nn::CpuUpdater::new(&spec, update, cfg.seed);
-            Ok(Box::new(CpuBackend::new(env, learner, cfg.reward_scale)))
-        }
-        gpu::Selected::Wgpu(ctx) => bail!("training on {} is not wired yet (GPU backend pending); use --device cpu", ctx.describe()),
-    }
+    Ok(agent::backend::make_backend(gpu::resolve(device)?, cfg, task)?)
 }
 
 /// A one-line progress display: redrawn in place on a terminal, plain lines otherwise.
@@ -334,13 +319,13 @@ fn write_pictures(run: &RunDir, grid: &Grid, s: &agent::Summary, cfg: &TrainConf
         paths.push(StyledPath { cells: g.path.clone(), color: render::BLUE, style: Style::Solid });
     }
     let scale = (480 / grid.width().max(grid.height()) as u32).max(8);
-    let mut img = render::render(grid, Some(start), Some(goal), &paths, scale);
+    let img = render::render(grid, Some(start), Some(goal), &paths, scale);
     let legend = vec![
         ("GRU-DDQN (greedy)".replace("GRU-DDQN", if s.model == "mlp" { "DDQN" } else { "GRU-DDQN" }), render::BLUE, Style::Solid),
         ("A* shortest".to_string(), render::ORANGE, Style::Dashed),
         (format!("reward optimum ({})", s.preset), render::TEAL, Style::Dashed),
     ];
-    render::draw_legend(&mut img, &legend);
+    let img = render::with_legend_below(&img, &legend);
     render::save_png(&img, &run.path("path.png"))?;
     render::save_png(&curves(s), &run.path("curves.png"))?;
     Ok(())

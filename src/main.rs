@@ -41,9 +41,12 @@ enum Command {
     /// Draw a map with paths to a PNG.
     Render(RenderArgs),
     /// Train a GRU-DDQN (or DDQN) planner; writes a run folder (the main job).
+    #[command(allow_negative_numbers = true)]
     Train(Box<cli_train::TrainArgs>),
     /// Greedy rollouts of a trained planner, scored against A* and the reward optimum.
     Eval(cli_train::EvalArgs),
+    /// A*, ACO, DDQN and GRU-DDQN on every map with K seeds: tables and figures.
+    Compare(cli_compare::CompareArgs),
     /// Benchmarks (speed is measured here, never in tests; each prints a table, or one JSON object per measurement with --json).
     Bench {
         #[command(subcommand)]
@@ -243,10 +246,16 @@ fn parse_pos(s: &str) -> std::result::Result<Pos, String> {
     Ok(Pos::new(x, y))
 }
 
+mod cli_compare;
 mod cli_train;
 
 fn main() {
     use clap::FromArgMatches;
+    // Mesa's software drivers print "XDG_RUNTIME_DIR is invalid or not set" on every device
+    // open without it; point it at the temp folder (before any thread starts).
+    if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
+        std::env::set_var("XDG_RUNTIME_DIR", std::env::temp_dir());
+    }
     let matches = match Cli::command().try_get_matches() {
         Ok(m) => m,
         Err(e) if !e.use_stderr() => e.exit(), // --help, --version
@@ -291,6 +300,7 @@ fn run(cli: Cli, matches: &clap::ArgMatches) -> Result<()> {
     match cli.command {
         Command::Train(args) => cli_train::train_cmd(*args, matches.subcommand_matches("train").expect("train matches")),
         Command::Eval(args) => cli_train::eval_cmd(args),
+        Command::Compare(args) => cli_compare::compare_cmd(args),
         Command::Info { json, device } => info(json, device),
         Command::Plan(args) => plan_cmd(args),
         Command::Maps { what } => match what {

@@ -7,33 +7,24 @@ use crate::map::Preset;
 use crate::nn::{LossKind, Model, OptimKind};
 use serde::{Deserialize, Serialize};
 
+/// One of a fixed set of names, or an error listing them.
+fn choice<T: Copy>(s: &str, what: &str, options: &[(&str, T)]) -> Result<T, String> {
+    options.iter().find(|(n, _)| *n == s).map(|(_, v)| *v).ok_or_else(|| {
+        let names: Vec<&str> = options.iter().map(|(n, _)| *n).collect();
+        format!("unknown {what} `{s}` (expected {})", names.join(" or "))
+    })
+}
 fn parse_model(s: &str) -> Result<Model, String> {
-    match s {
-        "gru" => Ok(Model::Gru),
-        "mlp" => Ok(Model::Mlp),
-        _ => Err(format!("unknown model `{s}` (expected gru or mlp)")),
-    }
+    choice(s, "model", &[("gru", Model::Gru), ("mlp", Model::Mlp)])
 }
 fn parse_collision(s: &str) -> Result<Collision, String> {
-    match s {
-        "end" => Ok(Collision::End),
-        "stay" => Ok(Collision::Stay),
-        _ => Err(format!("unknown collision rule `{s}` (expected end or stay)")),
-    }
+    choice(s, "collision rule", &[("end", Collision::End), ("stay", Collision::Stay)])
 }
 fn parse_loss(s: &str) -> Result<LossKind, String> {
-    match s {
-        "mse" => Ok(LossKind::Mse),
-        "huber" => Ok(LossKind::Huber),
-        _ => Err(format!("unknown loss `{s}` (expected mse or huber)")),
-    }
+    choice(s, "loss", &[("mse", LossKind::Mse), ("huber", LossKind::Huber)])
 }
 fn parse_optim(s: &str) -> Result<OptimKind, String> {
-    match s {
-        "adam" => Ok(OptimKind::Adam),
-        "sgd" => Ok(OptimKind::Sgd),
-        _ => Err(format!("unknown optimizer `{s}` (expected adam or sgd)")),
-    }
+    choice(s, "optimizer", &[("adam", OptimKind::Adam), ("sgd", OptimKind::Sgd)])
 }
 
 /// How a GRU-DDQN (or DDQN) agent is trained. Defaults: the paper's network with the
@@ -67,7 +58,7 @@ pub struct TrainConfig {
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Iterations of the loop (each steps all N environments once).
-    #[arg(long, default_value_t = 6000)]
+    #[arg(long, default_value_t = 15000)]
     pub iterations: u64,
     /// Steps of each environment kept in the replay ring (capacity = replay_steps * N).
     #[arg(long, default_value_t = 2000)]
@@ -87,9 +78,13 @@ pub struct TrainConfig {
     /// Optimiser: adam or sgd.
     #[arg(long, default_value = "adam", value_parser = parse_optim)]
     pub optimizer: OptimKind,
-    /// Learning rate.
-    #[arg(long, default_value_t = 1e-3)]
+    /// Learning rate (Adam's 1e-3 default learns the paper's small GRU too slowly here).
+    #[arg(long, default_value_t = 3e-3)]
     pub lr: f32,
+    /// Final learning rate as a fraction of lr: the rate decays linearly from lr to
+    /// lr * lr_end over the iterations (1 = constant).
+    #[arg(long, default_value_t = 0.1)]
+    pub lr_end: f32,
     /// Global gradient-norm clip (0 = off).
     #[arg(long, default_value_t = 10.0)]
     pub clip: f32,
@@ -110,10 +105,10 @@ pub struct TrainConfig {
     #[arg(long, default_value_t = 1.0)]
     pub epsilon_start: f32,
     /// Exploration epsilon after the decay.
-    #[arg(long, default_value_t = 0.05)]
+    #[arg(long, default_value_t = 0.1)]
     pub epsilon_end: f32,
     /// Fraction of the iterations over which epsilon decays linearly.
-    #[arg(long, default_value_t = 0.4)]
+    #[arg(long, default_value_t = 0.8)]
     pub epsilon_decay: f32,
     /// What a collision does: end (the episode, the paper) or stay (the robot stays).
     #[arg(long, default_value = "end", value_parser = parse_collision)]
@@ -193,6 +188,9 @@ impl TrainConfig {
         if !(self.lr.is_finite() && self.lr > 0.0) {
             return bad(format!("lr = {} must be a positive number", self.lr));
         }
+        if !(self.lr_end > 0.0 && self.lr_end <= 1.0) {
+            return bad(format!("lr_end = {} is outside (0, 1]", self.lr_end));
+        }
         if !(self.reward_scale.is_finite() && self.reward_scale > 0.0) {
             return bad(format!("reward_scale = {} must be a positive number", self.reward_scale));
         }
@@ -221,6 +219,12 @@ impl TrainConfig {
         self.epsilon_start + f * (self.epsilon_end - self.epsilon_start)
     }
 
+    /// Learning rate at iteration `it`: linear from lr to lr * lr_end.
+    pub fn lr_at(&self, it: u64) -> f32 {
+        let f = (it as f64 / self.iterations.max(1) as f64).min(1.0) as f32;
+        self.lr * (1.0 + f * (self.lr_end - 1.0))
+    }
+
     /// The network this config trains.
     pub fn net_spec(&self) -> crate::nn::NetSpec {
         let spec = match self.model {
@@ -228,6 +232,26 @@ impl TrainConfig {
             Model::Mlp => crate::nn::NetSpec::mlp(crate::env::OBS_DIM, self.window),
         };
         spec.with_dropout(self.dropout)
+    }
+
+    /// The environment configuration of this run (seeds derived from `seed`).
+    pub fn env_config(&self) -> crate::env::EnvConfig {
+        let mut e = crate::env::EnvConfig::new(self.envs, self.preset);
+        e.capacity = self.replay_steps * self.envs;
+        e.seed = (self.seed as u32) ^ 0x9e37_79b9;
+        e.collision = self.collision;
+        e.step_limit = (self.step_limit > 0).then_some(self.step_limit);
+        e.safe_exploration = self.safe_exploration;
+        e
+    }
+
+    /// The learner's update settings (dropout seed derived from `seed`).
+    pub fn update_config(&self) -> crate::nn::UpdateConfig {
+        crate::nn::UpdateConfig {
+            loss: self.loss,
+            optim: crate::nn::OptimConfig { kind: self.optimizer, lr: self.lr, clip: self.clip, ..Default::default() },
+            dropout_seed: self.seed as u32 ^ 0x5eed,
+        }
     }
 
     /// Read a TOML config; unknown keys and bad values are errors naming the file.
@@ -253,7 +277,7 @@ mod tests {
         let back: TrainConfig = toml::from_str(&c.to_toml()).unwrap();
         assert_eq!(back, c);
         assert_eq!(c.epsilon(0), 1.0);
-        assert!((c.epsilon(c.iterations) - 0.05).abs() < 1e-6);
+        assert!((c.epsilon(c.iterations) - 0.1).abs() < 1e-6);
     }
 
     #[test]

@@ -6,10 +6,12 @@ pub mod backend;
 pub mod checkpoint;
 pub mod config;
 pub mod eval;
+pub mod gpu_backend;
 pub mod replay;
 pub mod train;
 
-pub use backend::{Backend, CpuBackend, LearnerState, LogCounters};
+pub use backend::{make_backend, Backend, CpuBackend, LearnerState, LogCounters};
+pub use gpu_backend::GpuBackend;
 pub use config::{ConfigError, TrainConfig};
 pub use train::{train, MetricsRow, RunDir, Summary, TrainTask};
 
@@ -33,7 +35,7 @@ pub enum AgentError {
         #[source]
         source: std::io::Error,
     },
-    #[error("training diverged at iteration {iteration}: {what}; the last good checkpoint is kept{kept}")]
+    #[error("training diverged at iteration {iteration}: {what}{kept}")]
     Diverged { iteration: u64, what: String, kept: String },
     #[error("{0}")]
     Invalid(String),
