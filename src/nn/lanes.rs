@@ -73,6 +73,28 @@ fn tanh(x: &V) -> V {
     o
 }
 
+/// Unit `i` of one GRU step over the lanes (torch.nn.GRU, gate rows reset, update, new), from
+/// the products `ax` = W_ih x and `ah` = W_hh h [3H lanes] and the biases at `b_ih`, `b_hh`:
+/// (r, z, nn, hn) with hn = W_hn h + b_hn.
+#[allow(clippy::too_many_arguments)]
+fn gru_gates(w: &[f32], b_ih: usize, b_hh: usize, h: usize, i: usize, ax: &[V], ah: &[V]) -> (V, V, V, V) {
+    let mut pr = ZERO;
+    let mut pz = ZERO;
+    let mut hn = ZERO;
+    for k in 0..LANES {
+        pr[k] = w[b_ih + i] + ax[i][k] + w[b_hh + i] + ah[i][k];
+        pz[k] = w[b_ih + h + i] + ax[h + i][k] + w[b_hh + h + i] + ah[h + i][k];
+        hn[k] = w[b_hh + 2 * h + i] + ah[2 * h + i][k];
+    }
+    let r = sigmoid(&pr);
+    let z = sigmoid(&pz);
+    let mut pn = ZERO;
+    for k in 0..LANES {
+        pn[k] = w[b_ih + 2 * h + i] + ax[2 * h + i][k] + r[k] * hn[k];
+    }
+    (r, z, tanh(&pn), hn)
+}
+
 /// out[i] = sum_j W[i, j] x[j] (lane by lane) from W^T `wt` [len(x), len(out)], j in order.
 #[inline(always)]
 fn matvec_t(wt: &[f32], x: &[V], out: &mut [V]) {
@@ -197,21 +219,7 @@ fn run_group(net: &Net<f32>, count: usize, q: &mut [f32], s: &mut Scratch) {
                     matvec_t(&net.whh_t[l], &s.h[l * h..(l + 1) * h], &mut s.acc_h);
                     let (ax, ah) = (&s.acc_x, &s.acc_h);
                     for i in 0..h {
-                        let mut pr = ZERO;
-                        let mut pz = ZERO;
-                        let mut hn = ZERO;
-                        for k in 0..LANES {
-                            pr[k] = w[o.b_ih + i] + ax[i][k] + w[o.b_hh + i] + ah[i][k];
-                            pz[k] = w[o.b_ih + h + i] + ax[h + i][k] + w[o.b_hh + h + i] + ah[h + i][k];
-                            hn[k] = w[o.b_hh + 2 * h + i] + ah[2 * h + i][k];
-                        }
-                        let r = sigmoid(&pr);
-                        let z = sigmoid(&pz);
-                        let mut pn = ZERO;
-                        for k in 0..LANES {
-                            pn[k] = w[o.b_ih + 2 * h + i] + ax[2 * h + i][k] + r[k] * hn[k];
-                        }
-                        let nn = tanh(&pn);
+                        let (_, z, nn, _) = gru_gates(w, o.b_ih, o.b_hh, h, i, ax, ah);
                         let hp = &mut s.h[l * h + i];
                         for k in 0..LANES {
                             hp[k] = (1.0 - z[k]) * nn[k] + z[k] * hp[k];
@@ -428,21 +436,7 @@ fn train_group_impl(
                     matvec_t(&net.whh_t[l], hp, &mut ts.acc_h);
                     let (ax, ah) = (&ts.acc_x, &ts.acc_h);
                     for i in 0..h {
-                        let mut pr = ZERO;
-                        let mut pz = ZERO;
-                        let mut hn = ZERO;
-                        for k in 0..LANES {
-                            pr[k] = w[o.b_ih + i] + ax[i][k] + w[o.b_hh + i] + ah[i][k];
-                            pz[k] = w[o.b_ih + h + i] + ax[h + i][k] + w[o.b_hh + h + i] + ah[h + i][k];
-                            hn[k] = w[o.b_hh + 2 * h + i] + ah[2 * h + i][k];
-                        }
-                        let r = sigmoid(&pr);
-                        let z = sigmoid(&pz);
-                        let mut pn = ZERO;
-                        for k in 0..LANES {
-                            pn[k] = w[o.b_ih + 2 * h + i] + ax[2 * h + i][k] + r[k] * hn[k];
-                        }
-                        let nn = tanh(&pn);
+                        let (r, z, nn, hn) = gru_gates(w, o.b_ih, o.b_hh, h, i, ax, ah);
                         gates[i] = r;
                         gates[h + i] = z;
                         gates[2 * h + i] = nn;
