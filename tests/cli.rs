@@ -172,7 +172,10 @@ fn info_lists_the_software_adapter() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["device_resolved"], "software");
-    assert!(v["device_adapter"].as_str().unwrap().contains("llvmpipe") || v["device_adapter"].as_str().unwrap().len() > 0);
+    // the adapter it opened is one of the listed software (Cpu-type) adapters
+    let opened = v["device_adapter"].as_str().unwrap();
+    let listed = v["adapters"].as_array().unwrap();
+    assert!(listed.iter().any(|a| a["name"] == opened && a["device_type"] == "Cpu"), "{opened} not among {listed:?}");
 }
 
 #[test]
