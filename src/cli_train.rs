@@ -282,7 +282,8 @@ fn print_summary(s: &agent::Summary, dir: &Path) {
     } else {
         format!("does not reach the goal (A* length {:.3})", s.optimal_length)
     };
-    println!("greedy policy {greedy}");
+    let which = if s.result_iteration == s.iterations { String::new() } else { format!(" (best greedy return, the net of iteration {})", s.result_iteration) };
+    println!("greedy policy{which} {greedy}");
     println!(
         "return {:.3} vs value-iteration optimum {:.3} (regret {:.4}){}",
         s.ret,

@@ -65,6 +65,12 @@ fn train_smoke_writes_the_run_folder_and_resume_continues() {
     assert_eq!(first["window"].as_array().unwrap().len(), 8);
     assert_eq!(first["window"][7].as_array().unwrap().len(), 11);
     assert_eq!(first["q"].as_array().unwrap().len(), 8);
+    // q_star: Q* of value iteration at the start, whose max is V*(start)
+    let q_star: Vec<f64> = first["q_star"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+    assert_eq!(q_star.len(), 8);
+    let v_start = e["optimal_return"].as_f64().unwrap();
+    let max_q = q_star.iter().cloned().fold(f64::MIN, f64::max);
+    assert!((max_q - v_start).abs() < 1e-9 * v_start.abs().max(1.0), "max Q* {max_q} vs V*(start) {v_start}");
     assert_eq!((first["x"].as_u64(), first["y"].as_u64()), (Some(0), Some(0)));
     // resume: continue the same run to 500 iterations
     let (code, stdout, err) = gridnav(&["train", "--device", "cpu", "--map", MAP, "--scen", SCEN, "--resume", &out, "--iterations", "500", "--json"]);
@@ -75,6 +81,19 @@ fn train_smoke_writes_the_run_folder_and_resume_continues() {
     let metrics = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
     let last_it: Vec<&str> = metrics.lines().skip(1).map(|l| l.split(',').next().unwrap()).collect();
     assert_eq!(last_it, vec!["100", "200", "300", "400", "500"]);
+    // keep_best (default): the result is the log with the highest greedy return, over the
+    // resumed run too (later logs win ties)
+    let greedy: Vec<(u64, f64)> = metrics
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let c: Vec<&str> = l.split(',').collect();
+            (c[0].parse().unwrap(), c[16].parse().unwrap())
+        })
+        .collect();
+    let best = greedy.iter().cloned().fold((0, f64::MIN), |b, (i, g)| if g >= b.1 { (i, g) } else { b });
+    assert_eq!(s2["result_iteration"].as_u64(), Some(best.0), "{greedy:?}");
+    assert!((s2["return"].as_f64().unwrap() - best.1).abs() < 1e-3, "{} vs {greedy:?}", s2["return"]);
 }
 
 #[test]

@@ -131,6 +131,11 @@ pub struct TrainConfig {
     /// consecutive logs (0 = always run all iterations).
     #[arg(long, default_value_t = 3)]
     pub stop_after_optimal: u32,
+    /// The run's result (summary.json, checkpoint.safetensors, path.png) is the net whose greedy
+    /// rollout had the highest discounted return at a log, later logs winning ties; false: the
+    /// net at the last log. resume.safetensors always holds the latest state.
+    #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
+    pub keep_best: bool,
 }
 
 impl Default for TrainConfig {

@@ -20,7 +20,11 @@ pub struct TraceStep {
     pub y: u32,
     /// The n x 11 observation window fed to the net.
     pub window: Vec<Vec<f32>>,
+    /// The net's 8 Q-values (reward units times the run's `reward_scale`).
     pub q: Vec<f32>,
+    /// The exact optimal Q*(cell, a) of value iteration for the 8 actions, in reward units:
+    /// the learned values should be `reward_scale` times these.
+    pub q_star: Vec<f64>,
     pub action: u32,
     pub reward: f32,
     pub gamma: f32,
@@ -61,6 +65,8 @@ pub struct Reference {
     pub optimum_reaches_goal: bool,
     pub optimum_path: Vec<Pos>,
     pub astar_path: Vec<Pos>,
+    /// V* of every cell `[H * W]` (row-major), for Q* in traces.
+    pub v_star: Vec<f64>,
 }
 
 impl Reference {
@@ -78,6 +84,7 @@ impl Reference {
             optimum_reaches_goal: opt.reached_goal,
             optimum_path: opt.path,
             astar_path: path,
+            v_star: table.v,
         })
     }
 }
@@ -122,6 +129,7 @@ pub fn greedy_rollout(
         optimum_reaches_goal: reference.optimum_reaches_goal,
         trace: Vec::new(),
     };
+    let vi_model = Model::new(grid, goal, preset.params(), collision == Collision::End);
     let mut discount = 1.0f64;
     for _ in 0..limit {
         let s = env.state[0];
@@ -139,6 +147,7 @@ pub fn greedy_rollout(
                 y: s.y,
                 window: window.chunks(OBS_DIM).map(|c| c.to_vec()).collect(),
                 q: q.clone(),
+                q_star: (0..q.len()).map(|a| value_iteration::q_value(&vi_model, &reference.v_star, Pos::new(s.x, s.y), a)).collect(),
                 action,
                 reward: tr.reward,
                 gamma: tr.gamma,

@@ -75,6 +75,9 @@ pub struct Summary {
     pub episodes_to_optimal: Option<u64>,
     pub env_steps_to_optimal: Option<u64>,
     pub stopped_early: bool,
+    /// The log whose net the result above is (the best greedy return with `keep_best`, else
+    /// the last log).
+    pub result_iteration: u64,
     pub device: String,
     pub adapter: String,
     pub model: String,
@@ -116,12 +119,17 @@ impl RunDir {
         self.dir.join(name)
     }
 
-    /// Write checkpoint.safetensors (main net, PyTorch keys) and resume.safetensors (+ target,
-    /// Adam moments, counters), each atomically.
-    pub fn write_checkpoint(&self, spec: &crate::nn::NetSpec, s: &LearnerState, meta: BTreeMap<String, String>) -> Result<(), AgentError> {
+    /// Write checkpoint.safetensors: the main net `params` under PyTorch keys, atomically.
+    pub fn write_net(&self, spec: &crate::nn::NetSpec, params: &[f32], meta: &BTreeMap<String, String>) -> Result<(), AgentError> {
         let mut m = meta.clone();
         m.insert("format".into(), "pt".into());
-        checkpoint::write(&self.path("checkpoint.safetensors"), &checkpoint::named(spec, &s.main, ""), &m)?;
+        checkpoint::write(&self.path("checkpoint.safetensors"), &checkpoint::named(spec, params, ""), &m)?;
+        Ok(())
+    }
+
+    /// Write resume.safetensors (main and target nets, Adam moments, counters), atomically.
+    pub fn write_resume(&self, spec: &crate::nn::NetSpec, s: &LearnerState, meta: &BTreeMap<String, String>) -> Result<(), AgentError> {
+        let mut m = meta.clone();
         let mut all = checkpoint::named(spec, &s.main, "");
         all.extend(checkpoint::named(spec, &s.target, "target."));
         all.extend(checkpoint::named(spec, &s.adam_m, "adam_m."));
@@ -130,6 +138,19 @@ impl RunDir {
         m.insert("opt_steps".into(), s.opt_steps.to_string());
         checkpoint::write(&self.path("resume.safetensors"), &all, &m)?;
         Ok(())
+    }
+
+    /// The net in checkpoint.safetensors and the iteration it was written at, if there is one.
+    pub fn read_net(&self, spec: &crate::nn::NetSpec) -> Result<Option<(Vec<f32>, u64)>, AgentError> {
+        let p = self.path("checkpoint.safetensors");
+        if !p.exists() {
+            return Ok(None);
+        }
+        let (tensors, meta) = checkpoint::read(&p)?;
+        let file = p.display().to_string();
+        let it = meta.get("iteration").and_then(|v| v.parse().ok());
+        let it = it.ok_or_else(|| AgentError::Invalid(format!("{file}: no `iteration` in the metadata")))?;
+        Ok(Some((checkpoint::flat(spec, &tensors, "", &file)?, it)))
     }
 
     /// Read resume.safetensors back.
@@ -218,7 +239,14 @@ pub fn train(
     let mut steps_this_run = 0u64; // ring steps since this (re)start: what the ring holds
     let mut history = Vec::new();
     let (mut optimal_streak, mut first_optimal, mut stopped_early) = (0u32, None, false);
-    let mut last = None;
+    // the result: (greedy rollout, iteration) of the best net so far (keep_best) or the last
+    let mut result: Option<(EvalResult, u64)> = None;
+    if let (Some(rd), true) = (run, first_it > 0 && cfg.keep_best) {
+        if let Some((params, at)) = rd.read_net(&spec)? {
+            let g = greedy_rollout(&spec, &params, grid, task.eval_start, task.eval_goal, cfg.preset, cfg.collision, cfg.step_limit, &reference, false)?;
+            result = Some((g, at));
+        }
+    }
     let mut last_checkpoint: Option<u64> = (first_it > 0).then_some(first_it);
     let mut it = first_it;
     while it < cfg.iterations {
@@ -285,6 +313,7 @@ pub fn train(
             } else {
                 optimal_streak = 0;
             }
+            let is_result = !cfg.keep_best || result.as_ref().is_none_or(|(best, _)| greedy.ret >= best.ret);
             if let (Some(rd), Some((p, f))) = (run, metrics.as_mut()) {
                 f.write_all(csv_row(&row).as_bytes()).map_err(|e| io_err(p, e))?;
                 let meta = BTreeMap::from([
@@ -295,19 +324,24 @@ pub fn train(
                     ("model".to_string(), format!("{:?}", cfg.model).to_lowercase()),
                     ("preset".to_string(), cfg.preset.name().to_string()),
                 ]);
-                rd.write_checkpoint(&spec, &learner, meta)?;
+                rd.write_resume(&spec, &learner, &meta)?;
+                if is_result {
+                    rd.write_net(&spec, &learner.main, &meta)?;
+                }
                 last_checkpoint = Some(it);
             }
             progress(&row);
             history.push(row);
-            last = Some((greedy, learner));
+            if is_result {
+                result = Some((greedy, it));
+            }
             if cfg.stop_after_optimal > 0 && optimal_streak >= cfg.stop_after_optimal {
                 stopped_early = it < cfg.iterations;
                 break;
             }
         }
     }
-    let (greedy, _) = last.ok_or_else(|| AgentError::Invalid("no log interval was reached".into()))?;
+    let (greedy, result_iteration) = result.ok_or_else(|| AgentError::Invalid("no log interval was reached".into()))?;
     let wall_s = wall_before + t0.elapsed().as_secs_f64();
     let summary = Summary {
         success_rate: greedy.success as u8 as f64,
@@ -327,6 +361,7 @@ pub fn train(
         episodes_to_optimal: first_optimal.map(|f| f.1),
         env_steps_to_optimal: first_optimal.map(|f| f.2),
         stopped_early,
+        result_iteration,
         device,
         adapter,
         model: format!("{:?}", cfg.model).to_lowercase(),

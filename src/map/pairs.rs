@@ -34,8 +34,8 @@ impl PairTable {
 
     /// Every free cell that reaches `goal` (other than the goal) as a start, with the goal:
     /// exploring starts for a fixed-goal task. Cells near the goal appear more often (a start at
-    /// path distance d is listed 1 + floor(8 / (1 + d / 2)) times: 6x next to the goal, 1x from
-    /// 14 cells away), so the goal's value is learned first and spreads outwards (a reverse
+    /// path distance d is listed 1 + floor(32 / (1 + d / 2)) times: 22x next to the goal, 3x from
+    /// 30 cells away), so the goal's value is learned first and spreads outwards (a reverse
     /// curriculum). Errors if no cell reaches the goal.
     pub fn all_starts(grid: &Grid, goal: Pos) -> Result<PairTable, MapError> {
         let dist = distance_field(grid, goal, false);

@@ -1,0 +1,52 @@
+#!/usr/bin/env bash
+# The training acceptance matrix (issue 5): every shipped paper map, from its scenario, for
+# GRU-DDQN and the mlp DDQN baseline, under each preset, with configs/acceptance-<model>.toml.
+# Each run is a normal `gridnav train` run folder; finished runs are skipped, so the script can
+# be stopped and restarted. Writes OUT/acceptance.md (one row per run) at the end.
+#
+#   scripts/acceptance.sh OUT [DEVICE]        DEVICE: cpu (default), software, gpu, auto
+#   env: MAPS="paper-10x10-10 ...", MODELS="mlp gru", PRESETS="clearance shortest paper-2d",
+#        GRIDNAV=path/to/gridnav (default target/release/gridnav)
+set -euo pipefail
+out=${1:?usage: scripts/acceptance.sh OUT_DIR [DEVICE]}
+device=${2:-cpu}
+bin=${GRIDNAV:-target/release/gridnav}
+maps=${MAPS:-"paper-10x10-10 paper-10x10-20 paper-10x10-30 paper-20x20-10 paper-20x20-20 paper-20x20-30"}
+models=${MODELS:-"mlp gru"}
+presets=${PRESETS:-"clearance shortest paper-2d"}
+mkdir -p "$out"
+for preset in $presets; do
+  for model in $models; do
+    for map in $maps; do
+      run="$out/$preset-$model-$map-$device"
+      [ -f "$run/summary.json" ] && continue
+      rm -rf "$run"
+      echo "$(date +%T) $preset $model $map ($device)"
+      "$bin" train --config "configs/acceptance-$model.toml" --preset "$preset" \
+        --map "maps/$map.map" --scen "maps/$map.map.scen" --device "$device" --out "$run" \
+        > "$run.log" 2>&1 || echo "  failed: see $run.log"
+    done
+  done
+done
+python3 - "$out" > "$out/acceptance.md" <<'PY'
+import glob, json, os, sys
+rows = []
+for f in sorted(glob.glob(os.path.join(sys.argv[1], "*", "summary.json"))):
+    s = json.load(open(f))
+    rows.append(s)
+print("| preset | model | map | device | success | return regret | length ratio | optimal | wall s | env steps | updates | stopped early |")
+print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+order = {"clearance": 0, "shortest": 1, "paper-2d": 2, "paper-3d": 3}
+for s in sorted(rows, key=lambda s: (order.get(s["preset"], 9), s["model"] != "mlp", s["map"], s["device"])):
+    regret, ratio = s["return_regret"], s["length_ratio"]
+    ok = regret <= 0.01 and (s["preset"] != "shortest" or (ratio == ratio and ratio <= 1.01))
+    if s["preset"].startswith("paper"):
+        ok = "n/a"
+    else:
+        ok = "**yes**" if ok and s["success_rate"] == 1.0 else "no"
+    name = os.path.basename(s["map"]).removesuffix(".map")
+    model = "GRU-DDQN" if s["model"] == "gru" else "DDQN (mlp)"
+    print(f"| {s['preset']} | {model} | {name} | {s['device']} | {s['success_rate']:.0f} | {regret:.4f} | "
+          f"{ratio:.3f} | {ok} | {s['wall_s']:.1f} | {s['env_steps']} | {s['updates']} | {str(s['stopped_early']).lower()} |")
+PY
+cat "$out/acceptance.md"
