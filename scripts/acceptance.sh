@@ -39,6 +39,7 @@ print("|---|---|---|---|---|---|---|---|---|---|---|---|")
 order = {"clearance": 0, "shortest": 1, "paper-2d": 2, "paper-3d": 3}
 for s in sorted(rows, key=lambda s: (order.get(s["preset"], 9), s["model"] != "mlp", s["map"], s["device"])):
     regret, ratio = s["return_regret"], s["length_ratio"]
+    regret = 0.0 if abs(regret) < 5e-5 else regret  # -0.0000 from float rounding
     ok = regret <= 0.01 and (s["preset"] != "shortest" or (ratio == ratio and ratio <= 1.01))
     if s["preset"].startswith("paper"):
         ok = "n/a"
