@@ -6,7 +6,8 @@
 #
 #   scripts/acceptance.sh OUT [DEVICE]        DEVICE: cpu (default), software, gpu, auto
 #   env: MAPS="paper-10x10-10 ...", MODELS="mlp gru", PRESETS="clearance shortest paper-2d",
-#        GRIDNAV=path/to/gridnav (default target/release/gridnav)
+#        GRIDNAV=path/to/gridnav (default target/release/gridnav),
+#        EXTRA="--iterations 40000" (more `gridnav train` flags, after the config file)
 set -euo pipefail
 out=${1:?usage: scripts/acceptance.sh OUT_DIR [DEVICE]}
 device=${2:-cpu}
@@ -23,7 +24,7 @@ for preset in $presets; do
       rm -rf "$run"
       echo "$(date +%T) $preset $model $map ($device)"
       "$bin" train --config "configs/acceptance-$model.toml" --preset "$preset" \
-        --map "maps/$map.map" --scen "maps/$map.map.scen" --device "$device" --out "$run" \
+        --map "maps/$map.map" --scen "maps/$map.map.scen" --device "$device" --out "$run" ${EXTRA:-} \
         > "$run.log" 2>&1 || echo "  failed: see $run.log"
     done
   done
@@ -34,11 +35,12 @@ rows = []
 for f in sorted(glob.glob(os.path.join(sys.argv[1], "*", "summary.json"))):
     s = json.load(open(f))
     rows.append(s)
-print("| preset | model | map | device | success | return regret | length ratio | optimal | wall s | env steps | updates | stopped early |")
-print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+print("| preset | model | map | device | success | return regret | length ratio | optimal | VI optimum reaches goal | wall s | env steps | updates | stopped early |")
+print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
 order = {"clearance": 0, "shortest": 1, "paper-2d": 2, "paper-3d": 3}
 for s in sorted(rows, key=lambda s: (order.get(s["preset"], 9), s["model"] != "mlp", s["map"], s["device"])):
     regret, ratio = s["return_regret"], s["length_ratio"]
+    ratio = float("nan") if ratio is None else ratio  # no success: no length ratio
     regret = 0.0 if abs(regret) < 5e-5 else regret  # -0.0000 from float rounding
     ok = regret <= 0.01 and (s["preset"] != "shortest" or (ratio == ratio and ratio <= 1.01))
     if s["preset"].startswith("paper"):
@@ -48,6 +50,6 @@ for s in sorted(rows, key=lambda s: (order.get(s["preset"], 9), s["model"] != "m
     name = os.path.basename(s["map"]).removesuffix(".map")
     model = "GRU-DDQN" if s["model"] == "gru" else "DDQN (mlp)"
     print(f"| {s['preset']} | {model} | {name} | {s['device']} | {s['success_rate']:.0f} | {regret:.4f} | "
-          f"{ratio:.3f} | {ok} | {s['wall_s']:.1f} | {s['env_steps']} | {s['updates']} | {str(s['stopped_early']).lower()} |")
+          f"{'-' if ratio != ratio else f'{ratio:.3f}'} | {ok} | {'yes' if s['optimum_reaches_goal'] else 'no'} | {s['wall_s']:.1f} | {s['env_steps']} | {s['updates']} | {str(s['stopped_early']).lower()} |")
 PY
 cat "$out/acceptance.md"
