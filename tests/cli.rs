@@ -4,15 +4,8 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-fn gridnav(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_gridnav"))
-        .args(args)
-        .env("XDG_RUNTIME_DIR", "/tmp")
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .unwrap();
-    (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stdout).into(), String::from_utf8_lossy(&out.stderr).into())
-}
+mod common;
+use common::gridnav;
 
 fn tmp_dir(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("gridnav-cli-{name}-{}", std::process::id()));

@@ -4,18 +4,9 @@
 //! config values are rejected before any work starts.
 
 use std::path::Path;
-use std::process::Command;
 
-fn gridnav(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_gridnav"))
-        .args(args)
-        .env("XDG_RUNTIME_DIR", "/tmp")
-        .env_remove("GRIDNAV_DEVICE")
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .unwrap();
-    (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stdout).into(), String::from_utf8_lossy(&out.stderr).into())
-}
+mod common;
+use common::gridnav;
 
 fn tmp(name: &str) -> String {
     let d = std::env::temp_dir().join(format!("gridnav-train-{name}-{}", std::process::id()));

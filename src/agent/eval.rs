@@ -129,7 +129,8 @@ pub fn greedy_rollout(
         optimum_reaches_goal: reference.optimum_reaches_goal,
         trace: Vec::new(),
     };
-    let vi_model = Model::new(grid, goal, preset.params(), collision == Collision::End);
+    // the value-iteration model, for Q* in the trace only
+    let vi_model = trace.then(|| Model::new(grid, goal, preset.params(), collision == Collision::End));
     let mut discount = 1.0f64;
     for _ in 0..limit {
         let s = env.state[0];
@@ -141,13 +142,13 @@ pub fn greedy_rollout(
         let k = s.iteration as u64;
         env.step();
         let tr = env.ring[ring.slot(k, 0)];
-        if trace {
+        if let Some(vi_model) = &vi_model {
             r.trace.push(TraceStep {
                 x: s.x,
                 y: s.y,
                 window: window.chunks(OBS_DIM).map(|c| c.to_vec()).collect(),
                 q: q.clone(),
-                q_star: (0..q.len()).map(|a| value_iteration::q_value(&vi_model, &reference.v_star, Pos::new(s.x, s.y), a)).collect(),
+                q_star: (0..q.len()).map(|a| value_iteration::q_value(vi_model, &reference.v_star, Pos::new(s.x, s.y), a)).collect(),
                 action,
                 reward: tr.reward,
                 gamma: tr.gamma,

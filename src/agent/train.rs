@@ -278,7 +278,10 @@ pub fn train(
             let learner = backend.learner_state()?;
             if let Some(what) = unhealthy(counters.loss, counters.updates, &learner.main) {
                 let kept = match (run, last_checkpoint) {
-                    (Some(r), Some(at)) => format!("; the last good checkpoint (iteration {at}) is kept in {}", r.dir.display()),
+                    (Some(r), Some(at)) => format!(
+                        "; the last good checkpoint (iteration {at}) is kept in {} (resume.safetensors; checkpoint.safetensors holds the result net)",
+                        r.dir.display()
+                    ),
                     (Some(_), None) => "; no checkpoint had been written yet".to_string(),
                     (None, _) => String::new(),
                 };

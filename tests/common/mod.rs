@@ -1,4 +1,4 @@
-//! The one tolerance helper of the nn tests.
+//! Helpers shared by the integration tests: the tolerance helper of the nn tests and the CLI runner.
 #![allow(dead_code)]
 
 /// Assert `got` matches `want` element-wise: |got - want| <= rtol * max(|want|, floor) with
@@ -26,4 +26,17 @@ pub fn assert_close<A: Into<f64> + Copy, B: Into<f64> + Copy>(what: &str, got: &
         want[i].into(),
         got.len()
     );
+}
+
+/// Run the `gridnav` binary in the crate root with `args` (GRIDNAV_DEVICE of the caller's
+/// environment removed): (exit code, stdout, stderr).
+pub fn gridnav(args: &[&str]) -> (i32, String, String) {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_gridnav"))
+        .args(args)
+        .env("XDG_RUNTIME_DIR", "/tmp")
+        .env_remove("GRIDNAV_DEVICE")
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stdout).into(), String::from_utf8_lossy(&out.stderr).into())
 }
