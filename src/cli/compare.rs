@@ -2,7 +2,8 @@
 //! value-iteration optimum of the preset's reward as the reference row; writes results.md,
 //! results.csv, paths-<map>.png and convergence-<map>.png (the paper's Tables 1-4, Figs. 6-9).
 
-use crate::cli_train::{finish_task, make_backend, BadInput};
+use super::input::{glob_maps, BadInput};
+use super::train::{finish_task, make_backend};
 use anyhow::{anyhow, bail, Result};
 use clap::Args;
 use gridnav::agent::eval::Reference;
@@ -88,8 +89,8 @@ fn cell(m: f64, s: f64, digits: usize) -> String {
 
 const ALGOS: [&str; 5] = ["value-iteration", "astar", "aco", "ddqn", "gru-ddqn"];
 
-pub fn compare_cmd(args: CompareArgs) -> Result<()> {
-    let paths = crate::cli_train::glob_maps(&args.maps)?;
+pub fn run(args: CompareArgs) -> Result<()> {
+    let paths = glob_maps(&args.maps)?;
     let seeds = if args.quick { 1 } else { args.seeds.max(1) };
     let iterations = args.iterations.unwrap_or(if args.quick { 1500 } else { 20000 });
     std::fs::create_dir_all(&args.out).map_err(|e| anyhow!("{}: {e}", args.out.display()))?;

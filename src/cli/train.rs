@@ -1,9 +1,10 @@
-//! `gridnav train` and `gridnav eval`: argument handling, the run folder, progress and the
-//! summary. The loop itself is [`gridnav::agent::train`].
+//! `gridnav train`: argument handling, the run folder, progress and the summary. The loop
+//! itself is [`gridnav::agent::train`].
 
-use anyhow::{anyhow, bail, Context, Result};
+use super::input::{bad, glob_maps, pairs_from_scen, DEFAULT_MAP, DEFAULT_MAP_NAME, DEFAULT_SCEN};
+use anyhow::Result;
 use clap::{parser::ValueSource, ArgMatches, Args};
-use gridnav::agent::eval::{greedy_rollout, Reference};
+use gridnav::agent::eval::Reference;
 use gridnav::agent::train::{effective_limit, RunDir};
 use gridnav::agent::{self, Backend, TrainConfig, TrainTask};
 use gridnav::gpu::{self, DeviceKind};
@@ -12,12 +13,6 @@ use gridnav::map::{self, Grid, Pos};
 use gridnav::render::{self, Style, StyledPath};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
-
-/// The default task: the shipped 20x20 map at 20% coverage and its scenario, embedded so that
-/// `gridnav train` works from any folder.
-const DEFAULT_MAP: &str = include_str!("../maps/paper-20x20-20.map");
-const DEFAULT_SCEN: &str = include_str!("../maps/paper-20x20-20.map.scen");
-const DEFAULT_MAP_NAME: &str = "maps/paper-20x20-20.map";
 
 #[derive(Args)]
 pub struct TrainArgs {
@@ -53,47 +48,6 @@ pub struct TrainArgs {
     pub cfg: TrainConfig,
 }
 
-#[derive(Args)]
-pub struct EvalArgs {
-    /// A run folder (its config.toml and checkpoint.safetensors).
-    #[arg(long, conflicts_with = "checkpoint")]
-    pub run: Option<PathBuf>,
-    /// A checkpoint file (the network shape is read from config.toml beside it, else the
-    /// paper's defaults with --model).
-    #[arg(long)]
-    pub checkpoint: Option<PathBuf>,
-    /// Map to evaluate on.
-    #[arg(long)]
-    pub map: PathBuf,
-    /// Scenario with the queries (default: its every row is evaluated unless --row).
-    #[arg(long)]
-    pub scen: Option<PathBuf>,
-    /// Scenario row (0-based).
-    #[arg(long, requires = "scen")]
-    pub row: Option<usize>,
-    /// Random reachable queries when no scenario is given.
-    #[arg(long, default_value_t = 1)]
-    pub episodes: usize,
-    /// Draw the map with the learned and A* paths (first query).
-    #[arg(long)]
-    pub png: Option<PathBuf>,
-    /// Write one JSON object per step of the first query: x, y, window, q, action.
-    #[arg(long)]
-    pub trace: Option<PathBuf>,
-    /// Print one JSON object.
-    #[arg(long)]
-    pub json: bool,
-}
-
-/// A bad-input error (exit code 2).
-#[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-pub struct BadInput(pub String);
-
-fn bad(msg: impl Into<String>) -> anyhow::Error {
-    anyhow!(BadInput(msg.into()))
-}
-
 /// The config: defaults < --config file (or the resumed run's config.toml) < flags given.
 fn resolve_config(args: &TrainArgs, matches: &ArgMatches) -> Result<TrainConfig> {
     let file = match (&args.resume, &args.config) {
@@ -115,58 +69,6 @@ fn resolve_config(args: &TrainArgs, matches: &ArgMatches) -> Result<TrainConfig>
         }
     }
     Ok(table.try_into()?)
-}
-
-/// Match a file name against a pattern with `*` and `?`.
-fn wildcard(pat: &[u8], name: &[u8]) -> bool {
-    match (pat.first(), name.first()) {
-        (None, None) => true,
-        (Some(b'*'), _) => wildcard(&pat[1..], name) || (!name.is_empty() && wildcard(pat, &name[1..])),
-        (Some(b'?'), Some(_)) => wildcard(&pat[1..], &name[1..]),
-        (Some(p), Some(n)) if p == n => wildcard(&pat[1..], &name[1..]),
-        _ => false,
-    }
-}
-
-/// The files matching `pattern` (wildcards in the file name only), sorted.
-pub fn glob_maps(pattern: &str) -> Result<Vec<PathBuf>> {
-    let p = Path::new(pattern);
-    let dir = p.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let name = p.file_name().and_then(|n| n.to_str()).ok_or_else(|| bad(format!("--maps `{pattern}` has no file pattern")))?;
-    if dir.to_string_lossy().contains(['*', '?']) {
-        bail!(bad(format!("--maps `{pattern}`: wildcards are supported in the file name only")));
-    }
-    let mut out: Vec<PathBuf> = std::fs::read_dir(dir)
-        .with_context(|| format!("--maps `{pattern}`: reading {}", dir.display()))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|f| f.file_name().and_then(|n| n.to_str()).is_some_and(|n| wildcard(name.as_bytes(), n.as_bytes())))
-        .collect();
-    out.sort();
-    if out.is_empty() {
-        bail!(bad(format!("--maps `{pattern}` matches no file")));
-    }
-    Ok(out)
-}
-
-/// The pair table of a map from its scenario rows (all rows, or one), checked.
-fn pairs_from_scen(grid: &Grid, scen: &Path, row: Option<usize>) -> Result<PairTable> {
-    let rows = map::read_scen(scen)?;
-    let pick: Vec<_> = match row {
-        Some(k) => vec![rows.get(k).cloned().ok_or_else(|| bad(format!("{}: --row {k} is out of range (the file has {} rows)", scen.display(), rows.len())))?],
-        None => rows,
-    };
-    let mut pairs = Vec::new();
-    for r in pick {
-        if r.start == r.goal {
-            continue;
-        }
-        let t = PairTable::fixed(grid, r.start, r.goal).map_err(|e| bad(format!("{}: {e}", scen.display())))?;
-        pairs.extend(t.pairs);
-    }
-    if pairs.is_empty() {
-        bail!(bad(format!("{}: no usable start/goal row (all have start = goal)", scen.display())));
-    }
-    Ok(PairTable { pairs })
 }
 
 fn build_task(args: &TrainArgs, cfg: &TrainConfig) -> Result<TrainTask> {
@@ -244,7 +146,7 @@ impl Progress {
     }
 }
 
-pub fn train_cmd(args: TrainArgs, matches: &ArgMatches) -> Result<()> {
+pub fn run(args: TrainArgs, matches: &ArgMatches) -> Result<()> {
     let cfg = resolve_config(&args, matches)?;
     cfg.validate().map_err(|e| bad(e.to_string()))?;
     let task = build_task(&args, &cfg)?;
@@ -353,81 +255,4 @@ pub fn curves(s: &agent::Summary) -> image::RgbImage {
         .with_series(Series::new("mean max_a Q", render::BLUE, pts(&|r| r.mean_q)))
         .with_series(Series::new("V*(start)", render::TEAL, span(s.optimal_return)).dashed());
     grid_of(&[length, ret, loss, q], 2, 560, 400)
-}
-
-pub fn eval_cmd(args: EvalArgs) -> Result<()> {
-    let (cfg, ckpt) = match (&args.run, &args.checkpoint) {
-        (Some(dir), _) => (TrainConfig::from_toml(&dir.join("config.toml")).map_err(|e| bad(e.to_string()))?, dir.join("checkpoint.safetensors")),
-        (None, Some(f)) => {
-            let beside = f.parent().map(|d| d.join("config.toml"));
-            let cfg = match beside.filter(|p| p.exists()) {
-                Some(p) => TrainConfig::from_toml(&p).map_err(|e| bad(e.to_string()))?,
-                None => TrainConfig::default(),
-            };
-            (cfg, f.clone())
-        }
-        (None, None) => bail!(bad("give --run DIR or --checkpoint FILE")),
-    };
-    let spec = cfg.net_spec();
-    let (tensors, _) = agent::checkpoint::read(&ckpt).map_err(|e| bad(e.to_string()))?;
-    let params = agent::checkpoint::flat(&spec, &tensors, "", &ckpt.display().to_string()).map_err(|e| bad(e.to_string()))?;
-    let grid = map::read_map(&args.map)?;
-    let queries: Vec<(Pos, Pos)> = match &args.scen {
-        Some(s) => pairs_from_scen(&grid, s, args.row)?.pairs.iter().map(|p| (p.start, p.goal)).collect(),
-        None => PairTable::random(&grid, args.episodes.max(1), 1, cfg.seed)?.pairs.iter().map(|p| (p.start, p.goal)).collect(),
-    };
-    let limit = effective_limit(&cfg, &grid);
-    let mut results = Vec::new();
-    for (i, (start, goal)) in queries.iter().enumerate() {
-        let reference = Reference::new(&grid, *start, *goal, cfg.preset, cfg.collision, limit)?;
-        let want_trace = i == 0 && args.trace.is_some();
-        let r = greedy_rollout(&spec, &params, &grid, *start, *goal, cfg.preset, cfg.collision, cfg.step_limit, &reference, want_trace)?;
-        if i == 0 {
-            if let Some(t) = &args.trace {
-                let text: String = r.trace.iter().map(|s| serde_json::to_string(s).unwrap() + "\n").collect();
-                map::movingai::write_atomic(t, text.as_bytes())?;
-            }
-            if let Some(png) = &args.png {
-                let paths = vec![
-                    StyledPath { cells: reference.astar_path.clone(), color: render::ORANGE, style: Style::Dashed },
-                    StyledPath { cells: r.path.clone(), color: render::BLUE, style: Style::Solid },
-                ];
-                render::save_png(&render::render(&grid, Some(*start), Some(*goal), &paths, 24), png)?;
-            }
-        }
-        results.push(r);
-    }
-    let n = results.len() as f64;
-    let succ: Vec<_> = results.iter().filter(|r| r.success).collect();
-    let mean = |f: &dyn Fn(&gridnav::agent::eval::EvalResult) -> f64, v: &[&gridnav::agent::eval::EvalResult]| {
-        if v.is_empty() { f64::NAN } else { v.iter().map(|r| f(r)).sum::<f64>() / v.len() as f64 }
-    };
-    let all: Vec<_> = results.iter().collect();
-    let obj = serde_json::json!({
-        "episodes": results.len(),
-        "success_rate": succ.len() as f64 / n,
-        "mean_length": mean(&|r| r.length, &succ),
-        "mean_optimal_length": mean(&|r| r.optimal_length, &all),
-        "length_ratio": mean(&|r| r.length_ratio, &succ),
-        "return": mean(&|r| r.ret, &all),
-        "optimal_return": mean(&|r| r.optimal_return, &all),
-        "return_regret": mean(&|r| r.return_regret, &all),
-        "model": format!("{:?}", cfg.model).to_lowercase(),
-        "preset": cfg.preset.name(),
-        "checkpoint": ckpt.display().to_string(),
-    });
-    if args.json {
-        println!("{obj}");
-    } else {
-        println!(
-            "{} episode(s): success rate {:.3}, mean length {:.3} (A* {:.3}, ratio {:.3}), mean return regret {:.4}",
-            results.len(),
-            obj["success_rate"].as_f64().unwrap_or(f64::NAN),
-            obj["mean_length"].as_f64().unwrap_or(f64::NAN),
-            obj["mean_optimal_length"].as_f64().unwrap_or(f64::NAN),
-            obj["length_ratio"].as_f64().unwrap_or(f64::NAN),
-            obj["return_regret"].as_f64().unwrap_or(f64::NAN),
-        );
-    }
-    Ok(())
 }
