@@ -8,12 +8,14 @@ pub mod config;
 pub mod eval;
 pub mod gpu_backend;
 pub mod replay;
+pub mod task;
 pub mod train;
 
 pub use backend::{make_backend, Backend, CpuBackend, LearnerState, LogCounters};
 pub use gpu_backend::GpuBackend;
 pub use config::{ConfigError, TrainConfig};
-pub use train::{train, MetricsRow, RunDir, Summary, TrainTask};
+pub use task::{TaskRecord, TrainTask};
+pub use train::{train, MetricsRow, RunDir, Summary};
 
 /// Errors of training and evaluation; each says what went wrong and, where it applies, what
 /// was kept.
@@ -39,4 +41,8 @@ pub enum AgentError {
     Diverged { iteration: u64, what: String, kept: String },
     #[error("{0}")]
     Invalid(String),
+    /// Bad input to a run: a run folder in use or holding another run, a task record that
+    /// does not fit, nothing to resume (exit code 2 at the CLI).
+    #[error("{0}")]
+    BadInput(String),
 }

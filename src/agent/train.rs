@@ -8,23 +8,14 @@ use super::config::TrainConfig;
 use super::eval::{greedy_rollout, EvalResult, Reference};
 use super::replay::Ring;
 use super::AgentError;
-use crate::map::pairs::PairTable;
-use crate::map::{Grid, Pos};
+pub use super::task::TrainTask;
+use crate::map::Grid;
 use rand::SeedableRng;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
-
-/// What to train on: one or more maps with their start/goal tables, and the query the greedy
-/// evaluation scores (map index, start, goal).
-pub struct TrainTask {
-    pub maps: Vec<(String, Grid, PairTable)>,
-    pub eval_map: usize,
-    pub eval_start: Pos,
-    pub eval_goal: Pos,
-}
 
 /// One row of metrics.csv (one per log interval).
 #[derive(Clone, Debug, Serialize)]
@@ -92,10 +83,13 @@ pub struct Summary {
     pub history: Vec<MetricsRow>,
 }
 
-/// The run folder: config.toml, metrics.csv, summary.json, checkpoint.safetensors,
-/// resume.safetensors, path.png, curves.png.
+/// The run folder: config.toml, task.json (and task/), metrics.csv, summary.json,
+/// checkpoint.safetensors, resume.safetensors, path.png, curves.png. While a `RunDir` lives it
+/// holds an exclusive lock on `.lock` in the folder, so two processes never write one run.
 pub struct RunDir {
     pub dir: PathBuf,
+    /// The locked `.lock` file (the lock is released when this is dropped).
+    _lock: std::fs::File,
 }
 
 /// Where a resumed run picks up.
@@ -110,11 +104,86 @@ pub struct ResumePoint {
 /// Regret at or below which a greedy path counts as reward-optimal.
 pub const OPTIMAL_REGRET: f64 = 0.01;
 
+/// The files a run writes into its folder (what `--overwrite` removes).
+pub const RUN_FILES: [&str; 9] = [
+    "config.toml",
+    "task.json",
+    "metrics.csv",
+    "summary.json",
+    "checkpoint.safetensors",
+    "resume.safetensors",
+    "path.png",
+    "curves.png",
+    "task",
+];
+
 impl RunDir {
+    /// Open the run folder `dir` (created if missing) and take its lock; a folder another
+    /// process holds is [`AgentError::BadInput`] naming that process.
     pub fn create(dir: &Path) -> Result<RunDir, AgentError> {
         std::fs::create_dir_all(dir).map_err(|e| io_err(dir, e))?;
-        Ok(RunDir { dir: dir.to_path_buf() })
+        let p = dir.join(".lock");
+        let mut f = std::fs::OpenOptions::new().create(true).truncate(false).read(true).write(true).open(&p).map_err(|e| io_err(&p, e))?;
+        match f.try_lock() {
+            Ok(()) => {}
+            Err(std::fs::TryLockError::WouldBlock) => {
+                let holder = std::fs::read_to_string(&p).unwrap_or_default();
+                let holder = holder.trim();
+                return Err(AgentError::BadInput(format!(
+                    "{} is in use by another gridnav process{}: wait for it to finish or choose another run folder",
+                    dir.display(),
+                    if holder.is_empty() { String::new() } else { format!(" ({holder})") }
+                )));
+            }
+            Err(std::fs::TryLockError::Error(e)) => return Err(io_err(&p, e)),
+        }
+        f.set_len(0).map_err(|e| io_err(&p, e))?;
+        f.write_all(format!("pid {}", std::process::id()).as_bytes()).map_err(|e| io_err(&p, e))?;
+        Ok(RunDir { dir: dir.to_path_buf(), _lock: f })
     }
+
+    /// The first run file the folder holds, if any (a folder with one holds a run).
+    pub fn holds_run(&self) -> Option<&'static str> {
+        RUN_FILES.into_iter().find(|f| self.path(f).exists())
+    }
+
+    /// Remove the files of the run the folder holds (for `--overwrite`); other files stay.
+    pub fn clear(&self) -> Result<(), AgentError> {
+        for f in RUN_FILES {
+            let p = self.path(f);
+            let r = if p.is_dir() { std::fs::remove_dir_all(&p) } else { std::fs::remove_file(&p) };
+            match r {
+                Err(e) if e.kind() != std::io::ErrorKind::NotFound => return Err(io_err(&p, e)),
+                _ => {}
+            }
+        }
+        Ok(())
+    }
+
+    /// The rows of metrics.csv up to and including iteration `upto` (a resumed run drops the
+    /// rows logged after its checkpoint, which it will log again).
+    pub fn read_metrics(&self, upto: u64) -> Result<Vec<MetricsRow>, AgentError> {
+        let p = self.path("metrics.csv");
+        let text = match std::fs::read_to_string(&p) {
+            Ok(t) => t,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+            Err(e) => return Err(io_err(&p, e)),
+        };
+        let mut lines = text.lines();
+        let header = lines.next().unwrap_or("");
+        if header.trim_end() != csv_header().trim_end() {
+            return Err(AgentError::BadInput(format!("{}: the header is not the metrics header of this gridnav version", p.display())));
+        }
+        let mut rows = Vec::new();
+        for (i, line) in lines.enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+            let row = parse_csv_row(line).ok_or_else(|| AgentError::BadInput(format!("{}:{}: not a metrics row", p.display(), i + 2)))?;
+            if row.iteration <= upto {
+                rows.push(row);
+            }
+        }
+        Ok(rows)
+    }
+
     pub fn path(&self, name: &str) -> PathBuf {
         self.dir.join(name)
     }
@@ -187,6 +256,36 @@ fn csv_header() -> String {
     "iteration,env_steps,updates,wall_s,env_steps_per_s,epsilon,episodes,episodes_total,success_rate,mean_length,mean_return,mean_optimality_ratio,loss,mean_q,greedy_success,greedy_length,greedy_return,greedy_return_regret\n".into()
 }
 
+/// A metrics.csv line back into its row (the inverse of [`csv_row`] up to its rounding).
+fn parse_csv_row(line: &str) -> Option<MetricsRow> {
+    let f: Vec<&str> = line.trim_end().split(',').collect();
+    if f.len() != 18 {
+        return None;
+    }
+    let num = |i: usize| f[i].parse::<f64>().ok();
+    let int = |i: usize| f[i].parse::<u64>().ok();
+    Some(MetricsRow {
+        iteration: int(0)?,
+        env_steps: int(1)?,
+        updates: int(2)?,
+        wall_s: num(3)?,
+        env_steps_per_s: num(4)?,
+        epsilon: num(5)? as f32,
+        episodes: f[6].parse().ok()?,
+        episodes_total: int(7)?,
+        success_rate: num(8)?,
+        mean_length: num(9)?,
+        mean_return: num(10)?,
+        mean_optimality_ratio: num(11)?,
+        loss: num(12)?,
+        mean_q: num(13)?,
+        greedy_success: int(14)? == 1,
+        greedy_length: num(15)?,
+        greedy_return: num(16)?,
+        greedy_return_regret: num(17)?,
+    })
+}
+
 fn csv_row(r: &MetricsRow) -> String {
     format!(
         "{},{},{},{:.3},{:.0},{:.4},{},{},{:.4},{:.3},{:.4},{:.5},{:.6},{:.4},{},{:.4},{:.4},{:.5}\n",
@@ -220,15 +319,17 @@ pub fn train(
         backend.load_learner_state(&r.learner)?;
         (first_it, updates, episodes_total, wall_before) = (r.iteration, r.updates, r.episodes, r.wall_s);
     }
+    // a resumed run keeps the rows up to its checkpoint (curves and counters see the whole run)
+    let mut history = match run {
+        Some(rd) if first_it > 0 => rd.read_metrics(first_it)?,
+        _ => Vec::new(),
+    };
     let mut metrics = match run {
         Some(rd) => {
             let p = rd.path("metrics.csv");
-            let fresh = first_it == 0 || !p.exists();
-            let mut f = std::fs::OpenOptions::new().create(true).append(true).open(&p).map_err(|e| io_err(&p, e))?;
-            if fresh {
-                f.set_len(0).map_err(|e| io_err(&p, e))?;
-                f.write_all(csv_header().as_bytes()).map_err(|e| io_err(&p, e))?;
-            }
+            let text: String = std::iter::once(csv_header()).chain(history.iter().map(csv_row)).collect();
+            crate::map::movingai::write_atomic(&p, text.as_bytes())?;
+            let f = std::fs::OpenOptions::new().append(true).open(&p).map_err(|e| io_err(&p, e))?;
             Some((p, f))
         }
         None => None,
@@ -237,8 +338,15 @@ pub fn train(
     let mut rng = rand::rngs::StdRng::seed_from_u64(cfg.seed ^ first_it.wrapping_mul(0x9E37_79B9_7F4A_7C15));
     let t0 = Instant::now();
     let mut steps_this_run = 0u64; // ring steps since this (re)start: what the ring holds
-    let mut history = Vec::new();
     let (mut optimal_streak, mut first_optimal, mut stopped_early) = (0u32, None, false);
+    for row in &history {
+        if row.greedy_return_regret <= OPTIMAL_REGRET {
+            optimal_streak += 1;
+            first_optimal.get_or_insert((row.wall_s, row.episodes_total, row.env_steps));
+        } else {
+            optimal_streak = 0;
+        }
+    }
     // the result: (greedy rollout, iteration) of the best net so far (keep_best) or the last
     let mut result: Option<(EvalResult, u64)> = None;
     if let (Some(rd), true) = (run, first_it > 0 && cfg.keep_best) {

@@ -14,6 +14,7 @@ mod train;
 
 use anyhow::Result;
 use clap::{Parser, Subcommand};
+use gridnav::agent::AgentError;
 use gridnav::map;
 
 #[derive(Parser)]
@@ -71,6 +72,7 @@ pub fn exit_code(e: &anyhow::Error) -> i32 {
             || c.downcast_ref::<gridnav::plan::PlanError>().is_some()
             || c.downcast_ref::<input::BadInput>().is_some()
             || c.downcast_ref::<gridnav::agent::ConfigError>().is_some()
+            || matches!(c.downcast_ref::<AgentError>(), Some(AgentError::BadInput(_) | AgentError::Config(_) | AgentError::Map(_)))
     });
     if input {
         2

@@ -2,11 +2,11 @@
 //! itself is [`gridnav::agent::train`].
 
 use super::input::{bad, glob_maps, pairs_from_scen, DEFAULT_MAP, DEFAULT_MAP_NAME, DEFAULT_SCEN};
-use anyhow::Result;
+use anyhow::{bail, Result};
 use clap::{parser::ValueSource, ArgMatches, Args};
 use gridnav::agent::eval::Reference;
 use gridnav::agent::train::{effective_limit, RunDir};
-use gridnav::agent::{self, Backend, TrainConfig, TrainTask};
+use gridnav::agent::{self, Backend, TaskRecord, TrainConfig, TrainTask};
 use gridnav::gpu::{self, DeviceKind};
 use gridnav::map::pairs::PairTable;
 use gridnav::map::{self, Grid, Pos};
@@ -38,9 +38,13 @@ pub struct TrainArgs {
     /// Run folder (default: runs/<preset>-<model>-seed<seed>).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Continue the run in this folder (its config.toml, resume.safetensors and metrics.csv).
-    #[arg(long, conflicts_with = "out")]
+    /// Continue the run in this folder (its config.toml, task.json, resume.safetensors and
+    /// metrics.csv); the task is the run's own, flags that would change it are errors.
+    #[arg(long, conflicts_with_all = ["out", "overwrite"])]
     pub resume: Option<PathBuf>,
+    /// Replace the run that --out holds (without it, a folder that holds a run is refused).
+    #[arg(long, requires = "out")]
+    pub overwrite: bool,
     /// Print the summary as one JSON object.
     #[arg(long)]
     pub json: bool,
@@ -71,9 +75,13 @@ fn resolve_config(args: &TrainArgs, matches: &ArgMatches) -> Result<TrainConfig>
     Ok(table.try_into()?)
 }
 
-fn build_task(args: &TrainArgs, cfg: &TrainConfig) -> Result<TrainTask> {
+/// The task the flags ask for, before exploring starts: (its description, the maps with the
+/// pairs they were given).
+fn task_from_flags(args: &TrainArgs, cfg: &TrainConfig) -> Result<(String, Vec<(String, Grid, PairTable)>)> {
     let mut maps = Vec::new();
+    let source;
     if let Some(pattern) = &args.maps {
+        source = format!("--maps {pattern}");
         for path in glob_maps(pattern)? {
             let grid = map::read_map(&path)?;
             let scen = PathBuf::from(format!("{}.scen", path.display()));
@@ -83,33 +91,60 @@ fn build_task(args: &TrainArgs, cfg: &TrainConfig) -> Result<TrainTask> {
     } else if let Some(path) = &args.map {
         let grid = map::read_map(path)?;
         let table = match &args.scen {
-            Some(s) => pairs_from_scen(&grid, s, Some(args.row))?,
-            None => PairTable::random(&grid, 256, ((grid.width().min(grid.height())) / 2) as u32, cfg.seed)?,
+            Some(s) => {
+                source = format!("--map {} --scen {} --row {}", path.display(), s.display(), args.row);
+                pairs_from_scen(&grid, s, Some(args.row))?
+            }
+            None => {
+                source = format!("--map {} (256 random pairs from seed {})", path.display(), cfg.seed);
+                PairTable::random(&grid, 256, ((grid.width().min(grid.height())) / 2) as u32, cfg.seed)?
+            }
         };
         maps.push((path.display().to_string(), grid, table));
     } else {
+        source = format!("the default map {DEFAULT_MAP_NAME} and row 0 of its scenario");
         let grid = map::movingai::parse_map(DEFAULT_MAP_NAME, DEFAULT_MAP.as_bytes())?;
         let rows = map::movingai::parse_scen("maps/paper-20x20-20.map.scen", DEFAULT_SCEN.as_bytes())?;
         let table = PairTable::fixed(&grid, rows[0].start, rows[0].goal)?;
         maps.push((DEFAULT_MAP_NAME.to_string(), grid, table));
     }
-    finish_task(maps, cfg)
+    Ok((source, maps))
 }
 
-/// The task over `maps`, evaluated on the first pair of the first map; with exploring starts,
-/// a map whose table has one goal trains from every cell that reaches it (weighted toward the
-/// goal, see [`PairTable::all_starts`]).
-pub fn finish_task(mut maps: Vec<(String, Grid, PairTable)>, cfg: &TrainConfig) -> Result<TrainTask> {
-    let first = maps[0].2.pairs[0];
-    if cfg.exploring_starts {
-        for (_, grid, table) in maps.iter_mut() {
-            let goals: std::collections::BTreeSet<Pos> = table.pairs.iter().map(|p| p.goal).collect();
-            if goals.len() == 1 {
-                *table = PairTable::all_starts(grid, *goals.iter().next().unwrap())?;
+/// The task over `maps` (see [`TrainTask::new`]).
+pub fn finish_task(maps: Vec<(String, Grid, PairTable)>, cfg: &TrainConfig) -> Result<TrainTask> {
+    Ok(TrainTask::new(maps, cfg)?)
+}
+
+/// The folder of a new run, locked: `--out DIR` (refused if it holds a run, unless
+/// `--overwrite`), else the first free one of `runs/<preset>-<model>-seed<S>`, `...-2`, `...-3`.
+fn open_new_run(args: &TrainArgs, cfg: &TrainConfig) -> Result<RunDir> {
+    if let Some(out) = &args.out {
+        let run = RunDir::create(out)?;
+        if let Some(file) = run.holds_run() {
+            if !args.overwrite {
+                bail!(bad(format!(
+                    "{} holds a run (it has {file}): continue it with --resume {}, replace it with --overwrite, or choose another --out",
+                    out.display(),
+                    out.display()
+                )));
             }
+            run.clear()?;
+        }
+        return Ok(run);
+    }
+    let base = format!("runs/{}-{}-seed{}", cfg.preset, format!("{:?}", cfg.model).to_lowercase(), cfg.seed);
+    for k in 1.. {
+        let dir = if k == 1 { PathBuf::from(&base) } else { PathBuf::from(format!("{base}-{k}")) };
+        if dir.exists() && std::fs::read_dir(&dir).map(|mut d| d.next().is_some()).unwrap_or(true) {
+            continue; // holds something (a run, or a run being written)
+        }
+        let run = RunDir::create(&dir)?;
+        if run.holds_run().is_none() {
+            return Ok(run);
         }
     }
-    Ok(TrainTask { maps, eval_map: 0, eval_start: first.start, eval_goal: first.goal })
+    unreachable!("an unbounded search finds a free folder name")
 }
 
 /// Build the backend the device asks for.
@@ -149,19 +184,37 @@ impl Progress {
 pub fn run(args: TrainArgs, matches: &ArgMatches) -> Result<()> {
     let cfg = resolve_config(&args, matches)?;
     cfg.validate().map_err(|e| bad(e.to_string()))?;
-    let task = build_task(&args, &cfg)?;
-    let out = match (&args.resume, &args.out) {
-        (Some(d), _) => d.clone(),
-        (None, Some(o)) => o.clone(),
-        (None, None) => PathBuf::from(format!("runs/{}-{}-seed{}", cfg.preset, format!("{:?}", cfg.model).to_lowercase(), cfg.seed)),
+    let (run, source, maps, resume) = match &args.resume {
+        Some(dir) => {
+            // the run's own task: a flag that would change it is an error, not ignored
+            let given = ["map", "maps", "scen", "row"].into_iter().find(|id| matches.value_source(id) == Some(ValueSource::CommandLine));
+            if let Some(flag) = given {
+                bail!(bad(format!(
+                    "--resume {} continues the task recorded in the run folder (task.json); --{flag} cannot change it (start a new run with --out instead)",
+                    dir.display()
+                )));
+            }
+            let run = RunDir::create(dir)?;
+            let (source, maps) = TaskRecord::read(dir)?;
+            let resume = run.read_resume(&cfg.net_spec())?;
+            (run, source, maps, Some(resume))
+        }
+        None => {
+            let (source, maps) = task_from_flags(&args, &cfg)?;
+            let run = open_new_run(&args, &cfg)?;
+            TaskRecord::write(&run.dir, &source, &maps)?;
+            (run, source, maps, None)
+        }
     };
+    let task = finish_task(maps, &cfg)?;
     let mut backend = make_backend(args.device, &cfg, &task)?;
-    let run = RunDir::create(&out)?;
-    let resume = match &args.resume {
-        Some(_) => Some(run.read_resume(&cfg.net_spec())?),
-        None => None,
-    };
     map::movingai::write_atomic(&run.path("config.toml"), cfg.to_toml().as_bytes())?;
+    eprintln!(
+        "{} {} on {source}: run folder {}",
+        if resume.is_some() { "resuming" } else { "training" },
+        format!("{:?}", cfg.model).to_lowercase(),
+        run.dir.display()
+    );
     let progress = Progress { total: cfg.iterations, tty: std::io::stderr().is_terminal() };
     let result = agent::train(&cfg, &task, backend.as_mut(), Some(&run), resume, &mut |row| progress.show(row));
     if progress.tty {
