@@ -166,6 +166,8 @@ impl Backend for CpuBackend {
 /// ([`crate::agent::GpuBackend`]), both built from the same config and task, with the same
 /// initial parameters (`spec.init(seed)`), so the two reproduce each other.
 pub fn make_backend(device: crate::gpu::Selected, cfg: &super::TrainConfig, task: &super::TrainTask) -> Result<Box<dyn Backend>, AgentError> {
+    let gpu = matches!(device, crate::gpu::Selected::Wgpu(_));
+    super::memory::MemoryEstimate::new(cfg, task, gpu).check(&device, cfg)?;
     let env_cfg = cfg.env_config();
     let refs: Vec<(&crate::map::Grid, &crate::map::pairs::PairTable)> = task.maps.iter().map(|(_, g, t)| (g, t)).collect();
     let bank = crate::env::MapBank::new(&refs, &env_cfg)?;

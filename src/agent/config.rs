@@ -150,6 +150,21 @@ impl Default for TrainConfig {
     }
 }
 
+/// Largest observation window n.
+pub const MAX_WINDOW: u64 = 256;
+/// Largest GRU hidden size H.
+pub const MAX_HIDDEN: u64 = 1024;
+/// Most GRU layers L.
+pub const MAX_LAYERS: u64 = 16;
+/// Most replay steps per environment.
+pub const MAX_REPLAY_STEPS: u64 = 1 << 24;
+/// Largest minibatch B.
+pub const MAX_BATCH: u64 = 1 << 16;
+/// Most updates per learning iteration.
+pub const MAX_UPDATES: u64 = 256;
+/// Largest episode step limit.
+pub const MAX_STEP_LIMIT: u64 = 1 << 20;
+
 /// A config value out of range: names the field, the value and the allowed range.
 #[derive(Debug, thiserror::Error)]
 #[error("config: {0}")]
@@ -159,6 +174,22 @@ impl TrainConfig {
     /// Check every field (and their combinations) before any work starts.
     pub fn validate(&self) -> Result<(), ConfigError> {
         let bad = |m: String| Err(ConfigError(m));
+        // upper bounds: sizes beyond these are typos, not experiments (memory is checked separately)
+        let sizes: [(&str, u64, u64, u64); 8] = [
+            ("window", self.window as u64, 1, MAX_WINDOW),
+            ("hidden", self.hidden as u64, 0, MAX_HIDDEN),
+            ("layers", self.layers as u64, 0, MAX_LAYERS),
+            ("replay_steps", self.replay_steps as u64, 1, MAX_REPLAY_STEPS),
+            ("batch", self.batch as u64, 1, MAX_BATCH),
+            ("updates", self.updates as u64, 1, MAX_UPDATES),
+            ("step_limit", self.step_limit as u64, 0, MAX_STEP_LIMIT),
+            ("seed", self.seed, 0, i64::MAX as u64),
+        ];
+        for (name, v, lo, hi) in sizes {
+            if v < lo || v > hi {
+                return bad(format!("{name} = {v} is outside {lo}..={hi}"));
+            }
+        }
         if self.window == 0 {
             return bad("window = 0: the observation window needs at least 1 step".into());
         }
@@ -181,6 +212,9 @@ impl TrainConfig {
             return bad("batch = 0: a minibatch needs at least 1 sample".into());
         }
         let capacity = self.replay_steps as u64 * self.envs as u64;
+        if capacity > u32::MAX as u64 {
+            return bad(format!("replay_steps x envs = {} x {} = {capacity} transitions: the replay ring holds at most {}", self.replay_steps, self.envs, u32::MAX));
+        }
         if self.batch as u64 > capacity {
             return bad(format!("batch = {} is larger than the replay ring ({} steps x {} envs = {capacity})", self.batch, self.replay_steps, self.envs));
         }
@@ -259,10 +293,22 @@ impl TrainConfig {
         }
     }
 
-    /// Read a TOML config; unknown keys and bad values are errors naming the file.
+    /// Read a TOML config and check it; unknown keys and bad values are one-line errors naming
+    /// the file, the line and column, and the key.
     pub fn from_toml(path: &std::path::Path) -> Result<TrainConfig, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|e| ConfigError(format!("{}: {e}", path.display())))?;
-        toml::from_str(&text).map_err(|e| ConfigError(format!("{}: {}", path.display(), e.to_string().trim())))
+        let file = path.display();
+        let text = std::fs::read_to_string(path).map_err(|e| ConfigError(format!("{file}: {e}")))?;
+        let cfg: TrainConfig = toml::from_str(&text).map_err(|e| {
+            let Some(span) = e.span() else { return ConfigError(format!("{file}: {}", e.message().trim())) };
+            let before = &text[..span.start.min(text.len())];
+            let line = before.matches('\n').count() + 1;
+            let col = before.len() - before.rfind('\n').map_or(0, |i| i + 1) + 1;
+            let key = text.lines().nth(line - 1).and_then(|l| l.split_once('=')).map(|(k, _)| k.trim().to_string());
+            let key = key.filter(|k| !k.is_empty()).map(|k| format!(" (key `{k}`)")).unwrap_or_default();
+            ConfigError(format!("{file}:{line}:{col}: {}{key}", e.message().trim()))
+        })?;
+        cfg.validate().map_err(|e| ConfigError(format!("{file}: {}", e.0)))?;
+        Ok(cfg)
     }
 
     pub fn to_toml(&self) -> String {
@@ -300,5 +346,9 @@ mod tests {
         check(&|c| c.envs = 0, "envs = 0");
         check(&|c| c.dropout = 1.0, "dropout = 1");
         check(&|c| c.replay_steps = 3, "replay_steps = 3");
+        check(&|c| c.hidden = 100_000, "hidden = 100000 is outside 0..=1024");
+        check(&|c| c.layers = 1000, "layers = 1000 is outside 0..=16");
+        check(&|c| c.replay_steps = 1_000_000_000, "replay_steps = 1000000000 is outside");
+        check(&|c| c.seed = u64::MAX, "seed = 18446744073709551615 is outside");
     }
 }

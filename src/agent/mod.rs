@@ -7,6 +7,7 @@ pub mod checkpoint;
 pub mod config;
 pub mod eval;
 pub mod gpu_backend;
+pub mod memory;
 pub mod replay;
 pub mod task;
 pub mod train;

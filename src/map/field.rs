@@ -46,9 +46,10 @@ pub struct RewardParams {
     pub gamma_otherwise: f32,
 }
 
-/// The named reward presets; the name is recorded with every result.
+/// The named reward presets; the name is recorded with every result. Its spelling
+/// ([`Preset::name`]: `paper-2d`, ...) is the one of the CLI, TOML configs and JSON output alike.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, Default)]
-#[serde(rename_all = "kebab-case")]
+#[serde(try_from = "String", into = "&'static str")]
 pub enum Preset {
     /// The paper's reward shape retuned so that its optimum reaches the goal (default).
     #[default]
@@ -103,6 +104,19 @@ impl Preset {
 impl std::fmt::Display for Preset {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(self.name())
+    }
+}
+
+impl From<Preset> for &'static str {
+    fn from(p: Preset) -> Self {
+        p.name()
+    }
+}
+
+impl TryFrom<String> for Preset {
+    type Error = String;
+    fn try_from(s: String) -> Result<Self, String> {
+        s.parse()
     }
 }
 
