@@ -434,6 +434,7 @@ pub fn train(
                     ("wall_s".to_string(), wall_s.to_string()),
                     ("model".to_string(), format!("{:?}", cfg.model).to_lowercase()),
                     ("preset".to_string(), cfg.preset.name().to_string()),
+                    ("window".to_string(), cfg.window.to_string()),
                 ]);
                 rd.write_resume(&spec, &learner, &meta)?;
                 if is_result {

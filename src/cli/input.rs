@@ -30,9 +30,12 @@ pub fn parse_pos(s: &str) -> std::result::Result<Pos, String> {
     Ok(Pos::new(x, y))
 }
 
-/// Read a scenario and check it belongs to a map of this size.
+/// Read a scenario and check it: at least one row, every row for a map of this size.
 pub fn read_scen_for(path: &Path, grid: &Grid) -> Result<Vec<ScenRow>> {
     let rows = map::read_scen(path)?;
+    if rows.is_empty() {
+        bail!(bad(format!("{}: the scenario has no rows (after its `version` line)", path.display())));
+    }
     for (i, r) in rows.iter().enumerate() {
         if (r.width, r.height) != (grid.width(), grid.height()) {
             bail!(bad(format!(
@@ -48,6 +51,19 @@ pub fn read_scen_for(path: &Path, grid: &Grid) -> Result<Vec<ScenRow>> {
     Ok(rows)
 }
 
+/// Warn on stderr when a scenario row's optimal length disagrees with A* on the map (the
+/// scenario belongs to another map version, or was written with another move rule); the A*
+/// length is what gridnav scores against.
+pub fn warn_if_optimal_differs(scen: &Path, index: usize, row: &ScenRow, astar: f64) {
+    if row.optimal > 0.0 && (row.optimal - astar).abs() > 1e-3 * astar.max(1.0) {
+        eprintln!(
+            "warning: {}: row {index} says the optimal length is {:.4} but A* finds {astar:.4} on this map (8-connected, no corner cutting); gridnav scores against A*",
+            scen.display(),
+            row.optimal
+        );
+    }
+}
+
 /// Row `row` (0-based) of a scenario's rows.
 pub fn pick_row(rows: Vec<ScenRow>, row: usize, path: &Path) -> Result<ScenRow> {
     let n = rows.len();
@@ -59,16 +75,17 @@ pub fn pick_row(rows: Vec<ScenRow>, row: usize, path: &Path) -> Result<ScenRow> 
 /// The pair table of a map from its scenario rows (all rows, or one), checked.
 pub fn pairs_from_scen(grid: &Grid, scen: &Path, row: Option<usize>) -> Result<PairTable> {
     let rows = read_scen_for(scen, grid)?;
-    let pick: Vec<_> = match row {
-        Some(k) => vec![pick_row(rows, k, scen)?],
-        None => rows,
+    let pick: Vec<(usize, ScenRow)> = match row {
+        Some(k) => vec![(k, pick_row(rows, k, scen)?)],
+        None => rows.into_iter().enumerate().collect(),
     };
     let mut pairs = Vec::new();
-    for r in pick {
+    for (i, r) in pick {
         if r.start == r.goal {
             continue;
         }
-        let t = PairTable::fixed(grid, r.start, r.goal).map_err(|e| bad(format!("{}: {e}", scen.display())))?;
+        let t = PairTable::fixed(grid, r.start, r.goal).map_err(|e| bad(format!("{}: row {i}: {e}", scen.display())))?;
+        warn_if_optimal_differs(scen, i, &r, t.pairs[0].optimal as f64);
         pairs.extend(t.pairs);
     }
     if pairs.is_empty() {
@@ -106,4 +123,20 @@ pub fn glob_maps(pattern: &str) -> Result<Vec<PathBuf>> {
         bail!(bad(format!("--maps `{pattern}` matches no file")));
     }
     Ok(out)
+}
+
+/// The model's name in configs and results: `gru` or `mlp`.
+pub fn model_name(m: gridnav::nn::Model) -> &'static str {
+    match m {
+        gridnav::nn::Model::Gru => "gru",
+        gridnav::nn::Model::Mlp => "mlp",
+    }
+}
+
+/// The model's name in the paper's words: GRU-DDQN or DDQN.
+pub fn paper_name(m: gridnav::nn::Model) -> &'static str {
+    match m {
+        gridnav::nn::Model::Gru => "GRU-DDQN",
+        gridnav::nn::Model::Mlp => "DDQN",
+    }
 }

@@ -1,9 +1,9 @@
 //! `gridnav plan`: exact A*, ACO or value iteration on a map, from a scenario or a given query.
 
-use super::input::{bad, parse_pos, pick_row, read_scen_for};
+use super::input::{bad, parse_pos, pick_row, read_scen_for, warn_if_optimal_differs};
 use anyhow::{anyhow, bail, Context, Result};
 use clap::{Args, ValueEnum};
-use gridnav::map::{self, Pos, Preset};
+use gridnav::map::{self, Pos, Preset, ScenRow};
 use gridnav::plan::aco::AcoParams;
 use gridnav::plan::value_iteration::{self, Model};
 use gridnav::plan::{self, AStar};
@@ -91,11 +91,17 @@ pub fn run(args: PlanArgs) -> Result<()> {
     let queries: Vec<(Pos, Pos)> = match (&args.query.scen, args.query.start, args.query.goal) {
         (Some(scen), _, _) => {
             let rows = read_scen_for(scen, &grid)?;
-            let rows = match args.query.row {
-                Some(k) => vec![pick_row(rows, k, scen)?],
-                None => rows,
+            let rows: Vec<(usize, ScenRow)> = match args.query.row {
+                Some(k) => vec![(k, pick_row(rows, k, scen)?)],
+                None => rows.into_iter().enumerate().collect(),
             };
-            rows.into_iter().map(|r| (r.start, r.goal)).collect()
+            let mut check = AStar::new();
+            for (i, r) in &rows {
+                if let Some(len) = check.search(&grid, r.start, r.goal, false).length {
+                    warn_if_optimal_differs(scen, *i, r, len);
+                }
+            }
+            rows.into_iter().map(|(_, r)| (r.start, r.goal)).collect()
         }
         (None, Some(s), Some(g)) => vec![(s, g)],
         _ => bail!(bad("give a query: --scen FILE [--row K], or --start X,Y --goal X,Y")),

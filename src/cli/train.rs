@@ -152,20 +152,29 @@ pub fn make_backend(device: DeviceKind, cfg: &TrainConfig, task: &TrainTask) -> 
     Ok(agent::backend::make_backend(gpu::resolve(device)?, cfg, task)?)
 }
 
-/// A one-line progress display: redrawn in place on a terminal, plain lines otherwise.
+/// A one-line progress display: redrawn in place on a terminal, plain lines otherwise; elapsed
+/// time and an ETA from the pace of this process (a resumed run starts at its checkpoint).
 struct Progress {
     total: u64,
     tty: bool,
+    started: std::time::Instant,
+    /// The iteration this process started at (0, or the resumed checkpoint's).
+    first: u64,
 }
 
 impl Progress {
-    fn show(&self, r: &agent::MetricsRow) {
+    fn show(&mut self, r: &agent::MetricsRow) {
         let frac = r.iteration as f64 / self.total.max(1) as f64;
         let bar: String = (0..24).map(|i| if (i as f64) < frac * 24.0 { '#' } else { '.' }).collect();
+        let elapsed = self.started.elapsed().as_secs_f64();
+        let done = r.iteration.saturating_sub(self.first).max(1) as f64;
+        let eta = elapsed / done * self.total.saturating_sub(r.iteration) as f64;
         let line = format!(
-            "[{bar}] it {}/{} | {:.0} env-steps/s | eps {:.2} | loss {:.4} | success {:.2} | ratio {} | greedy {}",
+            "[{bar}] it {}/{} | {} elapsed, ETA {} | {:.0} env-steps/s | eps {:.2} | loss {:.4} | success {:.2} | ratio {} | greedy {}",
             r.iteration,
             self.total,
+            clock(elapsed),
+            clock(eta),
             r.env_steps_per_s,
             r.epsilon,
             r.loss,
@@ -178,6 +187,16 @@ impl Progress {
         } else {
             eprintln!("{line}");
         }
+    }
+}
+
+/// Seconds as `m:ss` (or `h:mm:ss`).
+fn clock(s: f64) -> String {
+    let s = s.max(0.0).round() as u64;
+    if s >= 3600 {
+        format!("{}:{:02}:{:02}", s / 3600, s / 60 % 60, s % 60)
+    } else {
+        format!("{}:{:02}", s / 60, s % 60)
     }
 }
 
@@ -215,7 +234,7 @@ pub fn run(args: TrainArgs, matches: &ArgMatches) -> Result<()> {
         format!("{:?}", cfg.model).to_lowercase(),
         run.dir.display()
     );
-    let progress = Progress { total: cfg.iterations, tty: std::io::stderr().is_terminal() };
+    let mut progress = Progress { total: cfg.iterations, tty: std::io::stderr().is_terminal(), started: std::time::Instant::now(), first: resume.as_ref().map_or(0, |r| r.iteration) };
     let result = agent::train(&cfg, &task, backend.as_mut(), Some(&run), resume, &mut |row| progress.show(row));
     if progress.tty {
         eprintln!();
