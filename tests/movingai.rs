@@ -6,9 +6,19 @@ use gridnav::map::{read_map, read_scen, Grid, Move, Pos, NUM_ACTIONS};
 use gridnav::plan::{distance_field, path_length, AStar};
 use std::path::{Path, PathBuf};
 
+/// ../shared/movingai, or None (the check is skipped, and says so) on a machine without
+/// ../shared. Where ../shared exists (CI, the developers' machines) the data must be there: a
+/// missing or empty movingai folder fails instead of passing with 0 checks.
 fn shared_movingai() -> Option<PathBuf> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/movingai");
-    dir.is_dir().then_some(dir)
+    let shared = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared");
+    let dir = shared.join("movingai");
+    if !shared.is_dir() {
+        eprintln!("SKIPPED: {} not found: the MovingAI ground-truth check did not run", dir.display());
+        return None;
+    }
+    let has_scen = std::fs::read_dir(&dir).map(|d| d.flatten().any(|e| e.path().extension().is_some_and(|x| x == "scen"))).unwrap_or(false);
+    assert!(has_scen, "{} exists but {} has no .scen files: the ground truth is missing", shared.display(), dir.display());
+    Some(dir)
 }
 
 /// A legal path: consecutive cells one legal move apart (no blocked cell, no cut corner).
@@ -21,10 +31,7 @@ pub fn assert_legal(grid: &Grid, path: &[Pos]) {
 
 #[test]
 fn astar_matches_every_movingai_scenario_row() {
-    let Some(dir) = shared_movingai() else {
-        eprintln!("../shared/movingai not found: skipping the ground-truth check");
-        return;
-    };
+    let Some(dir) = shared_movingai() else { return };
     let mut astar = AStar::new();
     let (mut rows, mut files) = (0, 0);
     let mut scens: Vec<PathBuf> = std::fs::read_dir(&dir)

@@ -64,7 +64,7 @@ fn train_smoke_writes_the_run_folder_and_resume_continues() {
     assert!((max_q - v_start).abs() < 1e-9 * v_start.abs().max(1.0), "max Q* {max_q} vs V*(start) {v_start}");
     assert_eq!((first["x"].as_u64(), first["y"].as_u64()), (Some(0), Some(0)));
     // resume: continue the same run to 500 iterations
-    let (code, stdout, err) = gridnav(&["train", "--device", "cpu", "--map", MAP, "--scen", SCEN, "--resume", &out, "--iterations", "500", "--json"]);
+    let (code, stdout, err) = gridnav(&["train", "--device", "cpu", "--resume", &out, "--iterations", "500", "--json"]);
     assert_eq!(code, 0, "{err}");
     let s2: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
     assert_eq!(s2["iterations"], 500);
@@ -112,7 +112,7 @@ fn bad_config_values_are_rejected_before_work_starts() {
         (vec!["--lr", "-0.001"], "lr = -0.001"),
         (vec!["--epsilon-start", "1.5"], "epsilon_start = 1.5"),
         (vec!["--window", "0"], "window = 0"),
-        (vec!["--batch", "100000", "--envs", "2", "--replay-steps", "100"], "larger than the replay ring"),
+        (vec!["--batch", "60000", "--envs", "2", "--replay-steps", "100"], "larger than the replay ring"),
         (vec!["--envs", "0"], "envs = 0"),
     ] {
         let mut a = vec!["train", "--device", "cpu", "--out", "/nonexistent/should-not-be-created"];

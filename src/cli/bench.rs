@@ -34,8 +34,8 @@ pub enum BenchWhat {
         /// Print one JSON object per measurement.
         #[arg(long)]
         json: bool,
-        /// Devices to measure (repeatable).
-        #[arg(long, value_enum, default_value = "auto")]
+        /// Devices to measure (repeat or comma-separate); `auto` = every device present.
+        #[arg(long, value_enum, value_delimiter = ',', default_value = "auto")]
         device: Vec<DeviceKind>,
         /// Fewer, shorter repeats.
         #[arg(long)]

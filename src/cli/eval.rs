@@ -65,6 +65,11 @@ pub struct EvalReport {
     pub mean_astar_length: Option<f64>,
     /// Mean over the successful queries of (path length / that query's A* length).
     pub length_ratio: Option<f64>,
+    /// Mean over all queries of the greedy rollout's discounted return G.
+    #[serde(rename = "return")]
+    pub ret: f64,
+    /// Mean over all queries of V*(start), the value-iteration optimum of the same reward.
+    pub optimal_return: f64,
     /// Mean over all queries of (V*(start) - G) / max(|V*(start)|, 1) (0 = reward-optimal).
     pub return_regret: f64,
     pub model: String,
@@ -85,6 +90,8 @@ impl EvalReport {
             mean_length: mean_over(&succ, &|r| r.length),
             mean_astar_length: mean_over(&succ, &|r| r.optimal_length),
             length_ratio: mean_over(&succ, &|r| r.length_ratio),
+            ret: mean_over(&all, &|r| r.ret).unwrap_or(0.0),
+            optimal_return: mean_over(&all, &|r| r.optimal_return).unwrap_or(0.0),
             return_regret: mean_over(&all, &|r| r.return_regret).unwrap_or(0.0),
             model: model_name(cfg.model).to_string(),
             preset: cfg.preset.name().to_string(),
@@ -103,8 +110,10 @@ impl EvalReport {
             _ => println!("no query reached the goal: no length or length ratio"),
         }
         println!(
-            "over all {}: mean return regret {:.4} ((V*(start) - return) / max(|V*(start)|, 1); 0 = reward-optimal, preset {})",
+            "over all {}: mean return {:.3} vs mean V*(start) {:.3}; mean return regret {:.4} ((V*(start) - return) / max(|V*(start)|, 1); 0 = reward-optimal, preset {})",
             self.queries,
+            self.ret,
+            self.optimal_return,
             clean_zero(self.return_regret),
             self.preset
         );

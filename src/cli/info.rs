@@ -11,12 +11,21 @@ pub struct InfoArgs {
     json: bool,
     /// Also open this device and run a trivial kernel on it (auto: a hardware GPU if
     /// there is one, else the native CPU backend).
-    #[arg(long, value_enum, env = "GRIDNAV_DEVICE", default_value = "auto")]
-    device: DeviceKind,
+    /// A comma-separated list (gpu,cpu) checks the first that opens.
+    #[arg(long, value_enum, value_delimiter = ',', env = "GRIDNAV_DEVICE", default_value = "auto")]
+    device: Vec<DeviceKind>,
 }
 
 pub fn run(args: InfoArgs) -> Result<()> {
-    info(args.json, args.device)
+    // the first device of the list that opens (every one failing: the last error)
+    let mut last = None;
+    for kind in &args.device {
+        match gpu::resolve(*kind) {
+            Ok(_) => return info(args.json, *kind),
+            Err(e) => last = Some(e),
+        }
+    }
+    Err(last.map(anyhow::Error::from).unwrap_or_else(|| anyhow::anyhow!("--device: no device given")))
 }
 
 /// Resolve `device` and prove it runs: the smoke kernel on a wgpu device, nothing for `cpu`.

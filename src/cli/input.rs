@@ -2,6 +2,7 @@
 //! the scenario-row picker, map globbing and the default task's embedded map.
 
 use anyhow::{anyhow, bail, Context, Result};
+use gridnav::gpu::{self, DeviceKind};
 use gridnav::map::pairs::PairTable;
 use gridnav::map::{self, Grid, Pos, ScenRow};
 use std::path::{Path, PathBuf};
@@ -139,4 +140,18 @@ pub fn paper_name(m: gridnav::nn::Model) -> &'static str {
         gridnav::nn::Model::Gru => "GRU-DDQN",
         gridnav::nn::Model::Mlp => "DDQN",
     }
+}
+
+/// `--device` of every command takes one device or a comma-separated list (`gpu,cpu`); a
+/// command that runs on one device uses the first in the list that opens (the error of the
+/// last one when none does).
+pub fn resolve_device(list: &[DeviceKind]) -> Result<gpu::Selected> {
+    let mut last = None;
+    for kind in list {
+        match gpu::resolve(*kind) {
+            Ok(sel) => return Ok(sel),
+            Err(e) => last = Some(e),
+        }
+    }
+    Err(last.map(anyhow::Error::from).unwrap_or_else(|| bad("--device: no device given")))
 }

@@ -1,7 +1,7 @@
 //! `gridnav train`: argument handling, the run folder, progress and the summary. The loop
 //! itself is [`gridnav::agent::train`].
 
-use super::input::{bad, glob_maps, pairs_from_scen, DEFAULT_MAP, DEFAULT_MAP_NAME, DEFAULT_SCEN};
+use super::input::{bad, glob_maps, pairs_from_scen, resolve_device, DEFAULT_MAP, DEFAULT_MAP_NAME, DEFAULT_SCEN};
 use anyhow::{bail, Result};
 use clap::{parser::ValueSource, ArgMatches, Args};
 use gridnav::agent::eval::Reference;
@@ -32,9 +32,10 @@ pub struct TrainArgs {
     /// the file name); each map's `<map>.scen` gives its pairs when present.
     #[arg(long)]
     pub maps: Option<String>,
-    /// Device: auto (a hardware GPU if there is one, else cpu), gpu, software or cpu.
-    #[arg(long, value_enum, env = "GRIDNAV_DEVICE", default_value = "auto")]
-    pub device: DeviceKind,
+    /// Device: auto (a hardware GPU if there is one, else cpu), gpu, software or cpu; a
+    /// comma-separated list (gpu,cpu) takes the first that opens.
+    #[arg(long, value_enum, value_delimiter = ',', env = "GRIDNAV_DEVICE", default_value = "auto")]
+    pub device: Vec<DeviceKind>,
     /// Run folder (default: runs/<preset>-<model>-seed<seed>).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -216,17 +217,24 @@ pub fn run(args: TrainArgs, matches: &ArgMatches) -> Result<()> {
             let run = RunDir::create(dir)?;
             let (source, maps) = TaskRecord::read(dir)?;
             let resume = run.read_resume(&cfg.net_spec())?;
-            (run, source, maps, Some(resume))
+            (Some(run), source, maps, Some(resume))
         }
         None => {
             let (source, maps) = task_from_flags(&args, &cfg)?;
-            let run = open_new_run(&args, &cfg)?;
-            TaskRecord::write(&run.dir, &source, &maps)?;
-            (run, source, maps, None)
+            (None, source, maps, None)
         }
     };
-    let task = finish_task(maps, &cfg)?;
-    let mut backend = make_backend(args.device, &cfg, &task)?;
+    let task = finish_task(maps.clone(), &cfg)?;
+    // the backend (and its memory check) before a new run folder is created
+    let mut backend = agent::backend::make_backend(resolve_device(&args.device)?, &cfg, &task)?;
+    let run = match run {
+        Some(run) => run,
+        None => {
+            let run = open_new_run(&args, &cfg)?;
+            TaskRecord::write(&run.dir, &source, &maps)?;
+            run
+        }
+    };
     map::movingai::write_atomic(&run.path("config.toml"), cfg.to_toml().as_bytes())?;
     eprintln!(
         "{} {} on {source}: run folder {}",

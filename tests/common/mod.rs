@@ -40,3 +40,24 @@ pub fn gridnav(args: &[&str]) -> (i32, String, String) {
         .unwrap();
     (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stdout).into(), String::from_utf8_lossy(&out.stderr).into())
 }
+
+/// Run the `gridnav` binary in the folder `dir` (for commands that write relative paths, such
+/// as the default run folder `runs/...`): (exit code, stdout, stderr).
+pub fn gridnav_in(dir: &std::path::Path, args: &[&str]) -> (i32, String, String) {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_gridnav"))
+        .args(args)
+        .env("XDG_RUNTIME_DIR", "/tmp")
+        .env_remove("GRIDNAV_DEVICE")
+        .current_dir(dir)
+        .output()
+        .unwrap();
+    (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stdout).into(), String::from_utf8_lossy(&out.stderr).into())
+}
+
+/// A fresh, empty temp folder for one test: `<tmp>/gridnav-<name>-<pid>`.
+pub fn fresh_dir(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("gridnav-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
