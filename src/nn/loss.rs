@@ -4,41 +4,25 @@
 //! a* = argmax_a Q_main(s', a);  y = r + gamma * (1 - terminal) * Q_target(s', a*)
 //! L  = mean over the batch of (y - Q_main(s, a))^2      (option: Huber, delta 1)
 //! ```
+//!
+//! [`td_target`] runs on the CPU backend's passes ([`cpu`]); the loss kind and the loss of one
+//! sample ([`loss_term`]) live in [`super::shared`], next to what the reference and the fast
+//! path share, and are re-exported here.
 
-use super::cpu::{self, Real};
+use super::cpu;
 use super::spec::NetSpec;
-use serde::{Deserialize, Serialize};
 
-/// Which regression loss.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum LossKind {
-    /// Mean squared error (the paper).
-    #[default]
-    Mse,
-    /// Huber with delta 1 (`torch.nn.functional.smooth_l1_loss`).
-    Huber,
-}
-
-impl LossKind {
-    /// 0 = mse, 1 = huber (the code the WGSL kernels take).
-    pub fn code(self) -> u32 {
-        match self {
-            LossKind::Mse => 0,
-            LossKind::Huber => 1,
-        }
-    }
-}
+pub use super::shared::{loss_term, LossKind};
 
 /// TD targets y `[B]` for next windows `s2` [B, n, D], rewards `r`, discounts `gamma` and
 /// terminal flags `done` (1.0 = terminal, no bootstrap), both nets in eval mode.
-pub fn td_target<T: Real>(spec: &NetSpec, main: &[T], target: &[T], s2: &[T], r: &[T], gamma: &[T], done: &[T]) -> Vec<T> {
+pub fn td_target(spec: &NetSpec, main: &[f32], target: &[f32], s2: &[f32], r: &[f32], gamma: &[f32], done: &[f32]) -> Vec<f32> {
     let a = spec.actions;
     let (qm, qt) = cpu::forward2(spec, main, target, s2);
     (0..r.len())
         .map(|i| {
             let best = cpu::argmax(&qm[i * a..(i + 1) * a]);
-            r[i] + gamma[i] * (T::of(1.0) - done[i]) * qt[i * a + best]
+            r[i] + gamma[i] * (1.0 - done[i]) * qt[i * a + best]
         })
         .collect()
 }

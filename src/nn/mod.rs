@@ -1,18 +1,23 @@
-//! The Q-network (DESIGN section 4): its spec and flat parameter layout ([`spec`]), the native
-//! CPU backend's forward and backward ([`cpu`], also the reference for the WGSL kernels in
-//! [`crate::gpu::nn`]; its fast f32 lane-wise form in [`lanes`]), the double-DQN target and loss
-//! ([`loss`]), optimisers and clipping ([`optim`]), one full update on the CPU ([`CpuUpdater`];
-//! the GPU one is [`crate::gpu::nn::GpuUpdater`]) and the benchmark (`bench`).
+//! The Q-network (DESIGN section 4): its spec and flat parameter layout ([`spec`]); the plain
+//! per-sample forward and backward ([`reference`], generic over f32/f64, pinned against torch
+//! and checked against finite differences); the same passes lane-wise in f32 ([`fast`], checked
+//! against the reference); what those two share ([`shared`]: float trait, transposed weights,
+//! dropout masks, per-sample loss); the CPU backend's choice between them ([`cpu`]); the
+//! double-DQN target ([`loss`]); optimisers and clipping ([`optim`]); one full update on the
+//! CPU ([`CpuUpdater`]; the GPU one is [`crate::gpu::nn::GpuUpdater`]) and the benchmark
+//! (`bench`).
 
 pub mod bench;
 pub mod cpu;
-pub mod lanes;
+pub mod fast;
 pub mod loss;
 pub mod optim;
+pub mod reference;
+pub mod shared;
 pub mod spec;
 
-pub use loss::LossKind;
 pub use optim::{OptimConfig, OptimKind, Optimizer};
+pub use shared::LossKind;
 pub use spec::{Model, NetSpec, TensorInfo};
 
 use rand::{RngExt, SeedableRng};

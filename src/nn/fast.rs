@@ -1,15 +1,118 @@
-//! The CPU backend's fast eval forward (no dropout): [`LANES`] samples at once, every value
-//! a `[f32; LANES]` with one sample per lane, so that each step of the GRU and of the dense
-//! head is a handful of wide vector operations, as the WGSL kernels run one sample per
-//! invocation. Same equations and the same summation order as [`super::cpu::Net::forward_sample`];
-//! only e^x differs (a polynomial, [`exp_lanes`], within a few ulp of libm), which the tests
-//! bound at 1e-5 relative. `cpu::forward` uses it for f32 in eval mode (act, TD targets), and
-//! `cpu::loss_and_grad` uses the train pass below for f32.
+//! The CPU backend's fast path: the network of [`super::reference`] (same equations, same
+//! dropout masks and loss) run on [`LANES`] samples at once, every value a `[f32; LANES]` with
+//! one sample per lane, so that each step of the GRU and of the dense head is a handful of wide
+//! vector operations, as the WGSL kernels run one sample per invocation. Batches are split into
+//! fixed chunks of [`CHUNK`] samples run in parallel; in train mode every lane accumulates its
+//! own gradient, the lanes are added in lane order at the end of a chunk and the chunks in
+//! chunk order, so results do not depend on the number of threads.
+//!
+//! The forward sums run in the reference's order; only e^x differs (a polynomial,
+//! `exp_lanes`, within a few ulp of libm), and gradients are summed in a different order (per
+//! lane, then over lanes), so this path and the reference agree to f32 rounding
+//! (tests/nn_fast_vs_reference.rs bounds it: Q and loss 1e-5, gradients 1e-4 relative).
 
 #![allow(clippy::needless_range_loop)] // lane loops `for k in 0..LANES` are the point here
 
-use super::cpu::Net;
-use super::spec::Model;
+use super::shared::{loss_term, Dropout, LossKind, Net};
+use super::spec::{Model, NetSpec};
+use rayon::prelude::*;
+
+/// Samples per parallel work item (a whole number of lane groups).
+pub const CHUNK: usize = 64;
+
+/// Largest per-lane gradient (bytes, all lanes) for which the lane-wise train pass is the faster
+/// one (see [`lane_gradients_fit`]).
+const LANE_GRAD_BYTES: usize = 512 << 10;
+
+/// Whether the per-lane gradient accumulators of `spec` ([`LANES`] copies of the P parameters)
+/// stay in cache. For larger nets the per-sample reference, which accumulates one gradient per
+/// chunk, is faster; the CPU backend then runs that ([`super::cpu::loss_and_grad`]).
+pub fn lane_gradients_fit(spec: &NetSpec) -> bool {
+    spec.num_params() * LANES * 4 <= LANE_GRAD_BYTES
+}
+
+/// Eval-mode Q `[B, A]` of windows `x` [B, n, D].
+pub fn forward(spec: &NetSpec, w: &[f32], x: &[f32]) -> Vec<f32> {
+    forward_lanes(&Net::new(spec, w), None, x).0
+}
+
+/// Eval-mode Q `[B, A]` of two nets (e.g. main and target) on the same windows `x` [B, n, D],
+/// loading each group's windows once.
+pub fn forward2(spec: &NetSpec, a: &[f32], b: &[f32], x: &[f32]) -> (Vec<f32>, Vec<f32>) {
+    let (qa, qb) = forward_lanes(&Net::new(spec, a), Some(&Net::new(spec, b)), x);
+    (qa, qb.unwrap())
+}
+
+/// Loss (mean over the batch) of Q(s, a) against the targets `y`, and its gradient with respect
+/// to every parameter (length P), as [`super::reference::loss_and_grad`]. `s` [B, n, D],
+/// `actions` `[B]`, `y` `[B]`; `drop` = Some for dropout (sample indices are positions in this
+/// batch).
+pub fn loss_and_grad(spec: &NetSpec, w: &[f32], s: &[f32], actions: &[u32], y: &[f32], kind: LossKind, drop: Option<Dropout>) -> (f32, Vec<f32>) {
+    let b = actions.len();
+    let net = Net::new(spec, w);
+    let chunks: Vec<(f32, Vec<f32>)> = (0..b.div_ceil(CHUNK)).into_par_iter().map(|c| grad_chunk(&net, s, actions, y, kind, drop, c)).collect();
+    let mut grad = vec![0.0f32; spec.num_params()];
+    let mut loss = 0.0f32;
+    for (l, g) in chunks {
+        loss += l;
+        for (a, b) in grad.iter_mut().zip(&g) {
+            *a += *b;
+        }
+    }
+    (loss / b as f32, grad)
+}
+
+/// The eval forward over fixed chunks of samples, in parallel, of one net or two (on the same
+/// windows).
+fn forward_lanes(net: &Net<'_, f32>, second: Option<&Net<'_, f32>>, x: &[f32]) -> (Vec<f32>, Option<Vec<f32>>) {
+    let spec = net.spec;
+    let (wl, a) = (spec.window_len(), spec.actions);
+    let mut q = vec![0.0f32; x.len() / wl * a];
+    let mut q2 = second.map(|_| vec![0.0f32; q.len()]);
+    let mut q2s: Vec<Option<&mut [f32]>> = match q2.as_mut() {
+        Some(v) => v.chunks_mut(CHUNK * a).map(Some).collect(),
+        None => (0..q.len().div_ceil(CHUNK * a)).map(|_| None).collect(),
+    };
+    q.par_chunks_mut(CHUNK * a).zip(q2s.par_iter_mut()).enumerate().for_each(|(c, (qc, q2c))| {
+        let mut s = Scratch::new(net);
+        let count = qc.len() / a;
+        for g in (0..count).step_by(LANES) {
+            let cnt = LANES.min(count - g);
+            let s0 = c * CHUNK + g;
+            let q2g = q2c.as_deref_mut().map(|v| &mut v[g * a..(g + cnt) * a]);
+            forward_group(net, second, &x[s0 * wl..(s0 + cnt) * wl], cnt, &mut qc[g * a..(g + cnt) * a], q2g, &mut s);
+        }
+    });
+    (q, q2)
+}
+
+/// Loss terms and gradient of chunk `c`: groups of LANES samples in order, each lane
+/// accumulating its own gradient, the lanes added in lane order at the end.
+fn grad_chunk(net: &Net<'_, f32>, s: &[f32], actions: &[u32], y: &[f32], kind: LossKind, drop: Option<Dropout>, c: usize) -> (f32, Vec<f32>) {
+    let wl = net.spec.window_len();
+    let b = actions.len();
+    let mut ts = TrainScratch::new(net);
+    let mut loss = 0.0f32;
+    let end = ((c + 1) * CHUNK).min(b);
+    let mut g0 = c * CHUNK;
+    while g0 < end {
+        let cnt = LANES.min(end - g0);
+        loss += train_group(net, &s[g0 * wl..(g0 + cnt) * wl], &actions[g0..g0 + cnt], &y[g0..g0 + cnt], cnt, g0, b, kind, drop, &mut ts);
+        g0 += cnt;
+    }
+    let grad = ts
+        .grad
+        .iter()
+        .map(|v| {
+            let mut acc = 0.0f32;
+            for x in v {
+                acc += *x;
+            }
+            acc
+        })
+        .collect();
+    (loss, grad)
+}
 
 /// Samples per group.
 pub const LANES: usize = 8;
@@ -20,7 +123,7 @@ const ZERO: V = [0.0; LANES];
 /// constants, Cephes' degree-6 polynomial for e^r, 2^n built in the exponent bits. x is clamped
 /// to [-87, 88] (e^x is then 1.6e-38 .. 1.7e38).
 #[inline(always)]
-pub fn exp_lanes(x: &V) -> V {
+fn exp_lanes(x: &V) -> V {
     let magic = 12582912.0f32; // 1.5 * 2^23: adding it rounds to an integer kept in the low bits
     let mut out = ZERO;
     for k in 0..LANES {
@@ -57,7 +160,7 @@ fn sigmoid(x: &V) -> V {
     o
 }
 
-/// tanh as the reference computes it: (1 - e) / (1 + e) with e = exp(-2|x|), sign restored.
+/// tanh as the reference computes it in f32: (1 - e) / (1 + e) with e = exp(-2|x|), sign restored.
 #[inline(always)]
 fn tanh(x: &V) -> V {
     let mut m = ZERO;
@@ -112,7 +215,7 @@ fn matvec_t(wt: &[f32], x: &[V], out: &mut [V]) {
 }
 
 /// Scratch of one group, allocated once per chunk of samples.
-pub struct Scratch {
+struct Scratch {
     /// The group's windows, lane-wise [n * D].
     xg: Vec<V>,
     h: Vec<V>,
@@ -124,7 +227,7 @@ pub struct Scratch {
 }
 
 impl Scratch {
-    pub fn new(net: &Net<f32>) -> Self {
+    fn new(net: &Net<f32>) -> Self {
         let s = net.spec;
         let (l, h) = if s.model == Model::Gru { (s.layers, s.hidden) } else { (0, 0) };
         let widest = s.dense_shapes().iter().map(|&(o, i)| o.max(i)).max().unwrap_or(0);
@@ -141,16 +244,11 @@ impl Scratch {
 }
 
 /// Q `[count, A]` of windows `x` [count, n, D] (count <= LANES; missing lanes compute on zeros),
-/// written to `q`. Compiled twice: for the baseline target and with AVX2 (one 8-wide register
-/// per value; chosen at run time). Both do the same operations in the same order (no fused
-/// multiply-add), so their results are bit-identical.
-pub fn forward_group(net: &Net<f32>, x: &[f32], count: usize, q: &mut [f32], s: &mut Scratch) {
-    forward_group2(net, None, x, count, q, None, s)
-}
-
-/// As [`forward_group`] for two nets on the same windows (the main and target nets of a TD
-/// target), loading the windows once.
-pub fn forward_group2(
+/// written to `q`, and with `second` that net's Q on the same windows, written to `q2`.
+/// Compiled twice: for the baseline target and with AVX2 (one 8-wide register per value; chosen
+/// at run time). Both do the same operations in the same order (no fused multiply-add), so their
+/// results are bit-identical.
+fn forward_group(
     net: &Net<f32>,
     second: Option<&Net<f32>>,
     x: &[f32],
@@ -264,14 +362,11 @@ fn run_group(net: &Net<f32>, count: usize, q: &mut [f32], s: &mut Scratch) {
 // ---------------------------------------------------------------------------------------------
 // Train mode: forward with dropout and a tape, loss, backward through time, lane-wise. Every
 // lane accumulates its own gradient (`TrainScratch::grad`, [P] of lanes); the lanes are added
-// in lane order at the end of a chunk. Same equations as cpu::Net::{forward_sample,
+// in lane order at the end of a chunk. Same equations as reference::{forward_sample,
 // backward_sample}; padded lanes get dL/dQ = 0 and so add nothing.
 
-use super::cpu::{loss_term, Dropout};
-use super::LossKind;
-
 /// Tape and gradient accumulators of one chunk's groups.
-pub struct TrainScratch {
+struct TrainScratch {
     xg: Vec<V>,
     /// Per (l, t) a block [x (in_l), h_prev, r, z, nn, hn] at `block[l] + t * (in_l + 5H)`.
     gru: Vec<V>,
@@ -290,11 +385,11 @@ pub struct TrainScratch {
     d_ih: Vec<V>,
     d_hh: Vec<V>,
     /// Per-lane gradient `[P]`.
-    pub grad: Vec<V>,
+    grad: Vec<V>,
 }
 
 impl TrainScratch {
-    pub fn new(net: &Net<f32>) -> Self {
+    fn new(net: &Net<f32>) -> Self {
         let s = net.spec;
         let (l, h) = if s.model == Model::Gru { (s.layers, s.hidden) } else { (0, 0) };
         let mut block = Vec::new();
@@ -330,7 +425,7 @@ impl TrainScratch {
 /// actions, targets y): forward in train mode, loss terms (returned, summed in sample order),
 /// backward into `ts.grad`. `batch` is B (the mean's divisor).
 #[allow(clippy::too_many_arguments)]
-pub fn train_group(
+fn train_group(
     net: &Net<f32>,
     x: &[f32],
     actions: &[u32],
