@@ -96,3 +96,22 @@ fn bad_parameters_and_queries_are_errors() {
     let b = plan(&grid, s, g, &AcoParams::default(), 3).unwrap();
     assert_eq!(a, b);
 }
+
+#[test]
+fn maps_too_large_for_aco_are_refused_before_allocating() {
+    // 4096 x 4096 (16.7M cells): 20 ants x 60 iterations x 4 x 16.7M moves is over the work limit
+    let big = Grid::new(4096, 4096);
+    let e = plan(&big, Pos::new(0, 0), Pos::new(4095, 4095), &AcoParams::default(), 0).unwrap_err().to_string();
+    assert!(e.contains("80530636800 moves") && e.contains("use A*"), "{e}");
+    // 8192 x 8192: the pheromone table alone would be 4 GiB
+    let huge = Grid::new(8192, 8192);
+    let few = AcoParams { ants: 1, iterations: 1, max_moves: Some(10), ..Default::default() };
+    let e = plan(&huge, Pos::new(0, 0), Pos::new(1, 1), &few, 0).unwrap_err().to_string();
+    assert!(e.contains("8192x8192") && e.contains("4096 MiB of pheromone"), "{e}");
+    // a 512 x 512 map fits the table; 20 ants x 60 iterations x 4 x 262144 moves is 1.26e9: allowed,
+    // and 100x the iterations is over the work limit
+    let mid = Grid::new(512, 512);
+    let slow = AcoParams { iterations: 6000, ..Default::default() };
+    let e = plan(&mid, Pos::new(0, 0), Pos::new(511, 511), &slow, 0).unwrap_err().to_string();
+    assert!(e.contains("6000 iterations") && e.contains("moves"), "{e}");
+}

@@ -97,10 +97,40 @@ pub struct AcoResult {
     pub moves: usize,
 }
 
+/// Largest pheromone table (8 f64 per cell) ACO allocates.
+pub const MAX_PHEROMONE_BYTES: u64 = 1 << 30;
+/// Largest worst-case work of one ACO run: ants x iterations x moves per ant.
+pub const MAX_ACO_MOVES: u64 = 10_000_000_000;
+
+/// Refuse a map or a budget ACO cannot finish: the pheromone table over [`MAX_PHEROMONE_BYTES`],
+/// or a worst case over [`MAX_ACO_MOVES`] moves.
+fn check_size(grid: &Grid, params: &AcoParams) -> Result<(), PlanError> {
+    let table = grid.len() as u64 * NUM_ACTIONS as u64 * 8;
+    if table > MAX_PHEROMONE_BYTES {
+        return Err(PlanError::BadParam(format!(
+            "ACO on a {}x{} map needs {} MiB of pheromone (8 edges per cell), more than its limit of {} MiB: use A* for maps this large",
+            grid.width(),
+            grid.height(),
+            table >> 20,
+            MAX_PHEROMONE_BYTES >> 20
+        )));
+    }
+    let per_ant = params.max_moves.unwrap_or(4 * grid.free_cells().max(1)) as u64;
+    let worst = (params.ants as u64).saturating_mul(params.iterations as u64).saturating_mul(per_ant);
+    if worst > MAX_ACO_MOVES {
+        return Err(PlanError::BadParam(format!(
+            "ACO with {} ants x {} iterations x {per_ant} moves per ant (4 x free cells) is up to {worst} moves, more than its limit of {MAX_ACO_MOVES}: lower --ants or --iterations, or use A* on a map this large",
+            params.ants, params.iterations
+        )));
+    }
+    Ok(())
+}
+
 /// Run ACO from `start` to `goal` with a seeded generator.
 pub fn plan(grid: &Grid, start: Pos, goal: Pos, params: &AcoParams, seed: u64) -> Result<AcoResult, PlanError> {
     params.validate()?;
     super::check_query(grid, start, goal)?;
+    check_size(grid, params)?;
     let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
     let cells = grid.len();
     let max_moves = params.max_moves.unwrap_or(4 * grid.free_cells().max(1));
