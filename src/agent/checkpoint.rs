@@ -1,10 +1,14 @@
 //! Checkpoints in the safetensors format (an 8-byte little-endian header length, a JSON header
-//! naming each tensor's dtype, shape and byte range, then the raw little-endian data), written
-//! atomically (temp file + rename). `checkpoint.safetensors` holds the main net under its
-//! PyTorch `state_dict` keys, so `safetensors.torch.load_file` + `load_state_dict` works;
-//! `resume.safetensors` adds the target net, the Adam moments and the counters for `--resume`.
+//! naming each tensor's dtype, shape and byte range, then the raw little-endian data), read and
+//! written with the `safetensors` crate and written atomically (temp file + rename).
+//! `checkpoint.safetensors` holds the main net under its PyTorch `state_dict` keys, so
+//! `safetensors.torch.load_file` + `load_state_dict` works; `resume.safetensors` adds the target
+//! net, the Adam moments and the counters for `--resume`. A net holding NaN or Inf is neither
+//! written nor loaded.
 
-use std::collections::BTreeMap;
+use safetensors::{Dtype, SafeTensors, View};
+use std::borrow::Cow;
+use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
 
 /// One named f32 tensor.
@@ -15,93 +19,100 @@ pub struct Tensor {
     pub data: Vec<f32>,
 }
 
+impl View for &Tensor {
+    fn dtype(&self) -> Dtype {
+        Dtype::F32
+    }
+    fn shape(&self) -> &[usize] {
+        &self.shape
+    }
+    fn data(&self) -> Cow<'_, [u8]> {
+        Cow::Owned(self.data.iter().flat_map(|v| v.to_le_bytes()).collect())
+    }
+    fn data_len(&self) -> usize {
+        self.data.len() * 4
+    }
+}
+
+/// Errors of reading and writing checkpoints; each is one line naming the file. The OS error
+/// of `Io` is part of its message, not a `source()`, so `{e:#}` chains print it once.
 #[derive(Debug, thiserror::Error)]
 pub enum CheckpointError {
-    #[error("{file}: {source}")]
-    Io {
-        file: String,
-        #[source]
-        source: std::io::Error,
-    },
-    #[error("{file}: not a safetensors file: {msg}")]
+    /// Reading or writing the file failed.
+    #[error("{file}: {error}")]
+    Io { file: String, error: std::io::Error },
+    /// Not a safetensors file, or a truncated or corrupt one.
+    #[error("{file}: not a valid safetensors file (truncated or corrupt): {msg}")]
     Format { file: String, msg: String },
+    /// A valid file that does not fit: a missing tensor or metadata entry, a wrong shape.
     #[error("{file}: {msg}")]
     Mismatch { file: String, msg: String },
+    /// A tensor in the file holds NaN or Inf.
+    #[error("{file}: tensor `{key}` holds {value} at index {index}: the net is not usable")]
+    NotFinite { file: String, key: String, index: usize, value: f32 },
+    /// A writer was handed a tensor holding NaN or Inf; the file was left as it was.
+    #[error("{file}: not written: tensor `{key}` holds {value} at index {index}")]
+    NotWritten { file: String, key: String, index: usize, value: f32 },
+    /// `--resume` on a run folder without resume.safetensors.
+    #[error(
+        "{dir}: the run has no checkpoint yet (resume.safetensors is written at the first log{}): nothing to resume",
+        .first_log.map(|n| format!(", iteration {n}")).unwrap_or_default()
+    )]
+    NoCheckpoint { dir: String, first_log: Option<u64> },
 }
 
-/// Serialise tensors (f32) and string metadata to safetensors bytes.
-pub fn to_bytes(tensors: &[Tensor], metadata: &BTreeMap<String, String>) -> Vec<u8> {
-    let mut header = serde_json::Map::new();
-    if !metadata.is_empty() {
-        header.insert("__metadata__".into(), serde_json::to_value(metadata).unwrap());
+impl CheckpointError {
+    /// Whether the error is in the input (a missing, corrupt, truncated, non-finite or
+    /// mismatched checkpoint: exit code 2 at the CLI) rather than a failure to write.
+    pub fn is_bad_input(&self) -> bool {
+        !matches!(self, CheckpointError::Io { .. } | CheckpointError::NotWritten { .. })
     }
-    let mut offset = 0usize;
+}
+
+/// The first NaN or Inf among `tensors`: (tensor name, index in the tensor, value).
+fn first_non_finite(tensors: &[Tensor]) -> Option<(&str, usize, f32)> {
+    tensors.iter().find_map(|t| t.data.iter().position(|v| !v.is_finite()).map(|i| (t.name.as_str(), i, t.data[i])))
+}
+
+/// Serialise tensors (f32) and string metadata to safetensors bytes. Panics when a tensor's
+/// data does not fill its shape.
+pub fn to_bytes(tensors: &[Tensor], metadata: &BTreeMap<String, String>) -> Vec<u8> {
     for t in tensors {
         assert_eq!(t.shape.iter().product::<usize>(), t.data.len(), "tensor {}", t.name);
-        let end = offset + t.data.len() * 4;
-        header.insert(
-            t.name.clone(),
-            serde_json::json!({ "dtype": "F32", "shape": t.shape, "data_offsets": [offset, end] }),
-        );
-        offset = end;
     }
-    let mut h = serde_json::Value::Object(header).to_string().into_bytes();
-    // pad the header with spaces so the data starts 8-byte aligned
-    while (8 + h.len()) % 8 != 0 {
-        h.push(b' ');
-    }
-    let mut out = Vec::with_capacity(8 + h.len() + offset);
-    out.extend_from_slice(&(h.len() as u64).to_le_bytes());
-    out.extend_from_slice(&h);
-    for t in tensors {
-        for v in &t.data {
-            out.extend_from_slice(&v.to_le_bytes());
-        }
-    }
-    out
+    let meta: Option<HashMap<String, String>> = (!metadata.is_empty()).then(|| metadata.clone().into_iter().collect());
+    // with consistent shapes the only error left is a header over 100 MB
+    safetensors::serialize(tensors.iter().map(|t| (t.name.as_str(), t)), meta).expect("safetensors header over 100 MB")
 }
 
-/// Parse safetensors bytes (f32 tensors only), in header order of their data offsets.
+/// Parse safetensors bytes (f32 tensors only), in the order of their data in the file.
 pub fn from_bytes(file: &str, bytes: &[u8]) -> Result<(Vec<Tensor>, BTreeMap<String, String>), CheckpointError> {
     let fmt = |msg: String| CheckpointError::Format { file: file.to_string(), msg };
-    if bytes.len() < 8 {
-        return Err(fmt("shorter than 8 bytes".into()));
-    }
-    let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
-    if n > bytes.len() - 8 {
-        return Err(fmt(format!("header length {n} is beyond the end of the file")));
-    }
-    let header: serde_json::Map<String, serde_json::Value> =
-        serde_json::from_slice(&bytes[8..8 + n]).map_err(|e| fmt(format!("header is not JSON: {e}")))?;
-    let data = &bytes[8 + n..];
-    let mut metadata = BTreeMap::new();
+    let (_, header) = SafeTensors::read_metadata(bytes).map_err(|e| fmt(e.to_string()))?;
+    let st = SafeTensors::deserialize(bytes).map_err(|e| fmt(e.to_string()))?;
     let mut tensors = Vec::new();
-    for (name, v) in header {
-        if name == "__metadata__" {
-            metadata = serde_json::from_value(v).map_err(|e| fmt(format!("metadata: {e}")))?;
-            continue;
+    for name in header.offset_keys() {
+        let view = st.tensor(&name).map_err(|e| fmt(e.to_string()))?;
+        if view.dtype() != Dtype::F32 {
+            return Err(fmt(format!("tensor `{name}` has dtype {} (only F32 is read)", view.dtype())));
         }
-        if v["dtype"] != "F32" {
-            return Err(fmt(format!("tensor {name} has dtype {} (only F32 is read)", v["dtype"])));
-        }
-        let shape: Vec<usize> = serde_json::from_value(v["shape"].clone()).map_err(|e| fmt(format!("tensor {name} shape: {e}")))?;
-        let [a, b]: [usize; 2] =
-            serde_json::from_value(v["data_offsets"].clone()).map_err(|e| fmt(format!("tensor {name} offsets: {e}")))?;
-        if a > b || b > data.len() || (b - a) != shape.iter().product::<usize>() * 4 {
-            return Err(fmt(format!("tensor {name}: byte range {a}..{b} does not fit its shape {shape:?} or the file")));
-        }
-        let values = data[a..b].chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().unwrap())).collect();
-        tensors.push((a, Tensor { name, shape, data: values }));
+        let data = view.data().chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().unwrap())).collect();
+        tensors.push(Tensor { name, shape: view.shape().to_vec(), data });
     }
-    tensors.sort_by_key(|(a, _)| *a);
-    Ok((tensors.into_iter().map(|(_, t)| t).collect(), metadata))
+    let metadata = header.metadata().clone().unwrap_or_default().into_iter().collect();
+    Ok((tensors, metadata))
 }
 
-/// Write a safetensors file atomically.
+/// Write a safetensors file atomically. Tensors holding NaN or Inf are refused
+/// ([`CheckpointError::NotWritten`]) and the file is left as it was.
 pub fn write(path: &Path, tensors: &[Tensor], metadata: &BTreeMap<String, String>) -> Result<(), CheckpointError> {
+    let file = path.display().to_string();
+    if let Some((key, index, value)) = first_non_finite(tensors) {
+        return Err(CheckpointError::NotWritten { file, key: key.to_string(), index, value });
+    }
     crate::map::movingai::write_atomic(path, &to_bytes(tensors, metadata)).map_err(|e| CheckpointError::Io {
-        file: path.display().to_string(),
-        source: match e {
+        file,
+        error: match e {
             crate::map::MapError::Io { source, .. } => source,
             other => std::io::Error::other(other.to_string()),
         },
@@ -111,7 +122,7 @@ pub fn write(path: &Path, tensors: &[Tensor], metadata: &BTreeMap<String, String
 /// Read a safetensors file.
 pub fn read(path: &Path) -> Result<(Vec<Tensor>, BTreeMap<String, String>), CheckpointError> {
     let file = path.display().to_string();
-    let bytes = std::fs::read(path).map_err(|e| CheckpointError::Io { file: file.clone(), source: e })?;
+    let bytes = std::fs::read(path).map_err(|error| CheckpointError::Io { file: file.clone(), error })?;
     from_bytes(&file, &bytes)
 }
 
@@ -123,19 +134,23 @@ pub fn named(spec: &crate::nn::NetSpec, flat: &[f32], prefix: &str) -> Vec<Tenso
         .collect()
 }
 
-/// Assemble a flat parameter buffer from named tensors, checking every name and shape.
+/// Assemble a flat parameter buffer from named tensors, checking every name and shape and
+/// refusing NaN or Inf ([`CheckpointError::NotFinite`]).
 pub fn flat(spec: &crate::nn::NetSpec, tensors: &[Tensor], prefix: &str, file: &str) -> Result<Vec<f32>, CheckpointError> {
     let mut out = vec![0.0; spec.num_params()];
     for t in spec.tensors() {
         let key = format!("{prefix}{}", t.name);
         let Some(found) = tensors.iter().find(|x| x.name == key) else {
-            return Err(CheckpointError::Mismatch { file: file.into(), msg: format!("tensor {key} is missing (is this checkpoint for another network?)") });
+            return Err(CheckpointError::Mismatch { file: file.into(), msg: format!("tensor `{key}` is missing (is this checkpoint for another network?)") });
         };
         if found.shape != t.shape {
             return Err(CheckpointError::Mismatch {
                 file: file.into(),
-                msg: format!("tensor {key} has shape {:?}, the network needs {:?}", found.shape, t.shape),
+                msg: format!("tensor `{key}` has shape {:?}, the network needs {:?}", found.shape, t.shape),
             });
+        }
+        if let Some(index) = found.data.iter().position(|v| !v.is_finite()) {
+            return Err(CheckpointError::NotFinite { file: file.into(), key, index, value: found.data[index] });
         }
         out[t.offset..t.offset + t.len()].copy_from_slice(&found.data);
     }
@@ -157,9 +172,12 @@ mod tests {
         assert_eq!((8 + n) % 8, 0);
         assert_eq!(bytes.len(), 8 + n + 8 * 4);
         let header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + n]).unwrap();
-        assert_eq!(header["fc1.bias"]["data_offsets"], serde_json::json!([24, 32]));
+        // the crate lays the data out by name: fc1.bias first
+        assert_eq!(header["fc1.bias"]["data_offsets"], serde_json::json!([0, 8]));
+        assert_eq!(header["fc1.weight"]["data_offsets"], serde_json::json!([8, 32]));
+        assert_eq!(header["__metadata__"], serde_json::json!({ "format": "pt" }));
         let (back, m) = from_bytes("x", &bytes).unwrap();
-        assert_eq!(back, t);
+        assert_eq!(back, vec![t[1].clone(), t[0].clone()]);
         assert_eq!(m, meta);
         assert!(from_bytes("x", &bytes[..20]).is_err());
         assert!(from_bytes("x", b"\xff\xff\xff\xff\xff\xff\xff\x7f").is_err());

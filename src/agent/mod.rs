@@ -29,12 +29,9 @@ pub enum AgentError {
     Map(#[from] crate::map::MapError),
     #[error(transparent)]
     Checkpoint(#[from] checkpoint::CheckpointError),
-    #[error("{file}: {source}")]
-    Io {
-        file: String,
-        #[source]
-        source: std::io::Error,
-    },
+    /// The OS error is part of the message, not a `source()`, so `{e:#}` prints it once.
+    #[error("{file}: {error}")]
+    Io { file: String, error: std::io::Error },
     #[error("training diverged at iteration {iteration}: {what}{kept}")]
     Diverged { iteration: u64, what: String, kept: String },
     #[error("{0}")]

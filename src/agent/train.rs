@@ -3,7 +3,7 @@
 //! small counters read back at log intervals) and the native CPU path are the same loop.
 
 use super::backend::{Backend, LearnerState};
-use super::checkpoint::{self, Tensor};
+use super::checkpoint::{self, CheckpointError, Tensor};
 use super::config::TrainConfig;
 use super::eval::{greedy_rollout, EvalResult, Reference};
 use super::replay::Ring;
@@ -141,6 +141,7 @@ impl RunDir {
     }
 
     /// The net in checkpoint.safetensors and the iteration it was written at, if there is one.
+    /// A corrupt file, or one holding NaN or Inf, is an error.
     pub fn read_net(&self, spec: &crate::nn::NetSpec) -> Result<Option<(Vec<f32>, u64)>, AgentError> {
         let p = self.path("checkpoint.safetensors");
         if !p.exists() {
@@ -148,21 +149,22 @@ impl RunDir {
         }
         let (tensors, meta) = checkpoint::read(&p)?;
         let file = p.display().to_string();
-        let it = meta.get("iteration").and_then(|v| v.parse().ok());
-        let it = it.ok_or_else(|| AgentError::Invalid(format!("{file}: no `iteration` in the metadata")))?;
-        Ok(Some((checkpoint::flat(spec, &tensors, "", &file)?, it)))
+        let it = metadata_number(&meta, "iteration", &file)?;
+        Ok(Some((checkpoint::flat(spec, &tensors, "", &file)?, it as u64)))
     }
 
-    /// Read resume.safetensors back.
+    /// Read resume.safetensors back. A run without one yet ([`CheckpointError::NoCheckpoint`]),
+    /// a truncated or corrupt file and one holding NaN or Inf are errors.
     pub fn read_resume(&self, spec: &crate::nn::NetSpec) -> Result<ResumePoint, AgentError> {
         let p = self.path("resume.safetensors");
-        let (tensors, meta) = checkpoint::read(&p)?;
-        let file = p.display().to_string();
-        let num = |k: &str| -> Result<f64, AgentError> {
-            meta.get(k)
-                .and_then(|v| v.parse().ok())
-                .ok_or_else(|| AgentError::Invalid(format!("{file}: metadata `{k}` is missing")))
+        let (tensors, meta) = match checkpoint::read(&p) {
+            Err(CheckpointError::Io { error, .. }) if error.kind() == std::io::ErrorKind::NotFound => {
+                return Err(CheckpointError::NoCheckpoint { dir: self.dir.display().to_string(), first_log: self.first_log() }.into());
+            }
+            other => other?,
         };
+        let file = p.display().to_string();
+        let num = |k: &str| metadata_number(&meta, k, &file);
         Ok(ResumePoint {
             learner: LearnerState {
                 main: checkpoint::flat(spec, &tensors, "", &file)?,
@@ -177,10 +179,41 @@ impl RunDir {
             wall_s: num("wall_s")?,
         })
     }
+
+    /// The iteration of the first log of the run in this folder (from its config.toml), when
+    /// the config can be read.
+    fn first_log(&self) -> Option<u64> {
+        let cfg = TrainConfig::from_toml(&self.path("config.toml")).ok()?;
+        Some(cfg.log_every.min(cfg.iterations))
+    }
+
+    /// What a diverged run keeps: resume.safetensors when it loads back as a finite state
+    /// written at `resume_at`, checkpoint.safetensors when it loads back as a finite net written
+    /// at `net_at`; or that there is no good checkpoint.
+    fn kept_after_divergence(&self, spec: &crate::nn::NetSpec, resume_at: Option<u64>, net_at: Option<u64>) -> String {
+        let resume = resume_at.filter(|&at| matches!(self.read_resume(spec), Ok(r) if r.iteration == at));
+        let net = net_at.filter(|&at| matches!(self.read_net(spec), Ok(Some((_, i))) if i == at));
+        let (rp, np) = (self.path("resume.safetensors"), self.path("checkpoint.safetensors"));
+        match (resume, net) {
+            (Some(at), Some(r)) => {
+                format!("; the last good checkpoint (iteration {at}) is kept in {}, the result net (iteration {r}) in {}", rp.display(), np.display())
+            }
+            (Some(at), None) => format!("; the last good checkpoint (iteration {at}) is kept in {}", rp.display()),
+            (None, Some(r)) => format!("; there is no good resume file, the result net (iteration {r}) is kept in {}", np.display()),
+            (None, None) if resume_at.is_none() && net_at.is_none() => "; no checkpoint had been written yet".to_string(),
+            (None, None) => "; there is no good checkpoint to go back to".to_string(),
+        }
+    }
+}
+
+/// A number in a checkpoint's metadata; a missing or malformed one is a mismatch.
+fn metadata_number(meta: &BTreeMap<String, String>, key: &str, file: &str) -> Result<f64, AgentError> {
+    let v = meta.get(key).and_then(|v| v.parse().ok());
+    Ok(v.ok_or_else(|| CheckpointError::Mismatch { file: file.to_string(), msg: format!("metadata `{key}` is missing or not a number") })?)
 }
 
 fn io_err(p: &Path, e: std::io::Error) -> AgentError {
-    AgentError::Io { file: p.display().to_string(), source: e }
+    AgentError::Io { file: p.display().to_string(), error: e }
 }
 
 fn csv_header() -> String {
@@ -198,8 +231,9 @@ fn csv_row(r: &MetricsRow) -> String {
 
 /// Train `backend` under `cfg` on `task`. Writes the run folder when `run` is given (metrics and
 /// a checkpoint at every log interval, the summary at the end) and calls `progress` with each
-/// metrics row. NaN or Inf in the loss or the parameters stops training with
-/// [`AgentError::Diverged`]; the checkpoint of the last healthy log stays on disk.
+/// metrics row. NaN or Inf in the loss or the learner state stops training with
+/// [`AgentError::Diverged`]; the checkpoint of the last healthy log stays on disk (a non-finite
+/// net is never written) and the message names it only after reading it back.
 pub fn train(
     cfg: &TrainConfig,
     task: &TrainTask,
@@ -217,6 +251,9 @@ pub fn train(
 
     let (mut first_it, mut updates, mut episodes_total, mut wall_before) = (0u64, 0u64, 0u64, 0.0f64);
     if let Some(r) = resume {
+        if let Some(what) = non_finite(&r.learner) {
+            return Err(AgentError::Invalid(format!("the resume point is not usable: {what}")));
+        }
         backend.load_learner_state(&r.learner)?;
         (first_it, updates, episodes_total, wall_before) = (r.iteration, r.updates, r.episodes, r.wall_s);
     }
@@ -276,14 +313,10 @@ pub fn train(
         if it % cfg.log_every == 0 || it == cfg.iterations {
             let counters = backend.read_log()?;
             let learner = backend.learner_state()?;
-            if let Some(what) = unhealthy(counters.loss, counters.updates, &learner.main) {
-                let kept = match (run, last_checkpoint) {
-                    (Some(r), Some(at)) => format!(
-                        "; the last good checkpoint (iteration {at}) is kept in {} (resume.safetensors; checkpoint.safetensors holds the result net)",
-                        r.dir.display()
-                    ),
-                    (Some(_), None) => "; no checkpoint had been written yet".to_string(),
-                    (None, _) => String::new(),
+            if let Some(what) = unhealthy(counters.loss, counters.updates, &learner) {
+                let kept = match run {
+                    Some(rd) => rd.kept_after_divergence(&spec, last_checkpoint, result.as_ref().map(|r| r.1)),
+                    None => String::new(),
                 };
                 return Err(AgentError::Diverged { iteration: it, what, kept });
             }
@@ -393,13 +426,16 @@ pub fn effective_limit(cfg: &TrainConfig, grid: &Grid) -> u32 {
     }
 }
 
-/// Why a learner is unhealthy: NaN/Inf in the loss or in the parameters.
-fn unhealthy(loss: f64, updates: u64, params: &[f32]) -> Option<String> {
+/// Why a learner is unhealthy: NaN/Inf in the loss or in its state.
+fn unhealthy(loss: f64, updates: u64, s: &LearnerState) -> Option<String> {
     if updates > 0 && !loss.is_finite() {
         return Some(format!("the loss is {loss}"));
     }
-    if let Some(i) = params.iter().position(|v| !v.is_finite()) {
-        return Some(format!("parameter {i} is {}", params[i]));
-    }
-    None
+    non_finite(s)
+}
+
+/// The first NaN/Inf in a learner state (main and target nets, Adam moments), named.
+fn non_finite(s: &LearnerState) -> Option<String> {
+    let parts = [("parameter", &s.main), ("target-net parameter", &s.target), ("Adam first moment", &s.adam_m), ("Adam second moment", &s.adam_v)];
+    parts.into_iter().find_map(|(what, v)| v.iter().position(|x| !x.is_finite()).map(|i| format!("{what} {i} is {}", v[i])))
 }
