@@ -63,7 +63,10 @@ pub struct Reference {
     pub optimal_length: f64,
     pub optimal_return: f64,
     pub optimum_reaches_goal: bool,
+    /// The path of the value-iteration optimum's greedy rollout (start first; it ends at the
+    /// goal only when `optimum_reaches_goal`) and its length (sum of move costs).
     pub optimum_path: Vec<Pos>,
+    pub optimum_length: f64,
     pub astar_path: Vec<Pos>,
     /// V* of every cell `[H * W]` (row-major), for Q* in traces.
     pub v_star: Vec<f64>,
@@ -83,6 +86,7 @@ impl Reference {
             optimal_return: table.value(start),
             optimum_reaches_goal: opt.reached_goal,
             optimum_path: opt.path,
+            optimum_length: opt.length,
             astar_path: path,
             v_star: table.v,
         })
