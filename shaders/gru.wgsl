@@ -1,7 +1,7 @@
 // The gru model's eval forward (no dropout), one invocation per sample, time-major: all layers
 // inside one loop over the window, the hidden state in a small private array.
-// A template: the host instantiates it once per weight buffer, replacing `WGT` by the
-// accessor (WM = main net, WT = target net) and `qnet_WGT` by qnet_M / qnet_T.
+// A template (gpu::shader::Module::instance): composed once per weight buffer with every `WGT`
+// replaced by the accessor (WM = main net, WT = target net), so this defines qnet_WM / qnet_WT.
 // Input: window i at win[i * N * D], [N, D] row-major. Output: Q [A].
 
 fn qnet_WGT(i: u32) -> array<f32, A> {

@@ -1,6 +1,17 @@
-// Shared helpers of the network kernels. The host prepends a header of constants for one
-// network spec (D, N, L, H, F, A, P, SITES, P_DROP, INV_KEEP, REC, the dense offsets DWk/DBk and
-// the record offsets INk/DLk) and hash.wgsl; see src/gpu/nn.rs.
+// Shared structs and helpers of the network kernels, composed after hash.wgsl. The host
+// generates the constants of one network spec (D, N, L, H, F, A, P, PV4, SITES, P_DROP,
+// INV_KEEP, REC, the dense offsets DWk/DBk and the record offsets INk/DLk; src/gpu/nn.rs, `consts`).
+
+// gpu::nn::ChunkParams: which samples one dispatch covers (record field k of local sample b is
+// at rec[k * stride + b]; accumulate: 0 for the first chunk of an update, 1 after).
+struct Chunk { count: u32, offset: u32, accumulate: u32, stride: u32 }
+
+// gpu::nn::UpdateParams: the settings of one update.
+struct Update {
+    iteration: u32, seed: u32, loss_kind: u32, batch: u32,
+    lr: f32, beta1: f32, beta2: f32, eps: f32,
+    step_size: f32, bc2_sqrt: f32, clip: f32, optim: u32,
+}
 
 fn sigmoid(x: f32) -> f32 {
     return 1.0 / (1.0 + exp(-x));

@@ -1,11 +1,6 @@
 // Global gradient norm, clip factor and mean loss (one workgroup, fixed-order sums), then the
 // optimiser step over the flat buffer (nn::optim: SGD or Adam with host-computed coefficients).
 // stats = [grad norm, clip scale, mean loss, 0].
-struct Update {
-    iteration: u32, seed: u32, loss_kind: u32, batch: u32,
-    lr: f32, beta1: f32, beta2: f32, eps: f32,
-    step_size: f32, bc2_sqrt: f32, clip: f32, optim: u32,
-}
 @group(0) @binding(0) var<uniform> up: Update;
 @group(0) @binding(1) var<storage, read_write> stats: array<f32>;
 @group(0) @binding(2) var<storage, read> grad: array<f32>;
@@ -14,22 +9,22 @@ struct Update {
 @group(0) @binding(5) var<storage, read_write> m: array<f32>;
 @group(0) @binding(6) var<storage, read_write> v: array<f32>;
 
-var<workgroup> part_g: array<f32, 64>;
-var<workgroup> part_l: array<f32, 64>;
+var<workgroup> part_g: array<f32, WG>;
+var<workgroup> part_l: array<f32, WG>;
 
-@compute @workgroup_size(64)
+@compute @workgroup_size(WG)
 fn grad_norm(@builtin(local_invocation_index) li: u32) {
     var s = 0.0;
-    for (var p = li; p < P; p += 64u) { let g = grad[p]; s += g * g; }
+    for (var p = li; p < P; p += WG) { let g = grad[p]; s += g * g; }
     var sl = 0.0;
-    for (var b = li; b < up.batch; b += 64u) { sl += loss[b]; }
+    for (var b = li; b < up.batch; b += WG) { sl += loss[b]; }
     part_g[li] = s;
     part_l[li] = sl;
     workgroupBarrier();
     if (li == 0u) {
         var tg = 0.0;
         var tl = 0.0;
-        for (var k = 0u; k < 64u; k++) { tg += part_g[k]; tl += part_l[k]; }
+        for (var k = 0u; k < WG; k++) { tg += part_g[k]; tl += part_l[k]; }
         let norm = sqrt(tg);
         var scale = 1.0;
         if (up.clip > 0.0) {
@@ -43,9 +38,9 @@ fn grad_norm(@builtin(local_invocation_index) li: u32) {
     }
 }
 
-@compute @workgroup_size(64)
+@compute @workgroup_size(WG)
 fn step(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
-    let p = gid.x + gid.y * nwg.x * 64u;
+    let p = linear_id(gid, nwg);
     if (p >= P) { return; }
     let g = grad[p] * stats[1];
     if (up.optim == 0u) {

@@ -4,7 +4,6 @@
 //   grad[offset + i * cols + j] = sum_b sum_{r < rows_per_sample}
 //       rec[b, d0 + r * dstep + i + (i >= gap_at ? gap : 0)] * (cols == 0 ? 1 : rec[b, x0 + r * xstep + j])
 // where rec[b, k] = rec[k * stride + b] (field-major, see train.wgsl).
-struct Chunk { count: u32, offset: u32, accumulate: u32, stride: u32 }
 struct Desc {
     offset: u32, rows: u32, cols: u32, per_sample: u32,
     d0: u32, dstep: u32, gap_at: u32, gap: u32,
@@ -15,9 +14,9 @@ struct Desc {
 @group(0) @binding(2) var<storage, read> rec: array<f32>;
 @group(0) @binding(3) var<storage, read_write> grad: array<f32>;
 
-@compute @workgroup_size(64)
+@compute @workgroup_size(WG)
 fn reduce(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
-    let p = gid.x + gid.y * nwg.x * 64u;
+    let p = linear_id(gid, nwg);
     if (p >= P) { return; }
     var k = 0u;
     for (var t = 1u; t < NT; t++) {

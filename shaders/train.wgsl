@@ -1,12 +1,6 @@
 // Train step of one chunk of samples: forward main(s) in train mode, the loss term and dL/dQ
 // (nn::cpu::loss_term: MSE or Huber, mean over the whole batch), then backward. One invocation
-// per sample; binding 0 (WM) is declared by the host.
-struct Chunk { count: u32, offset: u32, accumulate: u32, stride: u32 }
-struct Update {
-    iteration: u32, seed: u32, loss_kind: u32, batch: u32,
-    lr: f32, beta1: f32, beta2: f32, eps: f32,
-    step_size: f32, bc2_sqrt: f32, clip: f32, optim: u32,
-}
+// per sample; binding 0 (WM) is declared by nn_wm_*.wgsl.
 @group(0) @binding(1) var<uniform> chunk: Chunk;
 @group(0) @binding(2) var<uniform> up: Update;
 @group(0) @binding(3) var<storage, read> win: array<f32>;
@@ -21,9 +15,9 @@ fn ri(b: u32, k: u32) -> u32 {
     return k * chunk.stride + b;
 }
 
-@compute @workgroup_size(64)
+@compute @workgroup_size(WG)
 fn train(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
-    let bl = gid.x + gid.y * nwg.x * 64u;
+    let bl = linear_id(gid, nwg);
     if (bl >= chunk.count) { return; }
     let bg = chunk.offset + bl;
     train_forward(bl, bg);

@@ -31,19 +31,6 @@ impl DeviceKind {
     }
 }
 
-impl std::str::FromStr for DeviceKind {
-    type Err = GpuError;
-    fn from_str(s: &str) -> Result<Self, GpuError> {
-        match s.trim().to_ascii_lowercase().as_str() {
-            "auto" => Ok(DeviceKind::Auto),
-            "gpu" => Ok(DeviceKind::Gpu),
-            "software" => Ok(DeviceKind::Software),
-            "cpu" => Ok(DeviceKind::Cpu),
-            _ => Err(GpuError::BadDeviceName(s.to_string())),
-        }
-    }
-}
-
 /// What one wgpu adapter is, as `gridnav info` prints it.
 #[derive(Clone, Debug, Serialize)]
 pub struct AdapterSummary {
@@ -167,24 +154,6 @@ pub enum Selected {
     Wgpu(Box<GpuContext>),
     /// The native CPU backend.
     Cpu,
-}
-
-impl Selected {
-    /// `gpu`, `software` or `cpu`: the resolved kind recorded with results.
-    pub fn kind(&self) -> DeviceKind {
-        match self {
-            Selected::Wgpu(c) if is_hardware(&c.info) => DeviceKind::Gpu,
-            Selected::Wgpu(_) => DeviceKind::Software,
-            Selected::Cpu => DeviceKind::Cpu,
-        }
-    }
-    /// The adapter's name, or "native" for the CPU backend.
-    pub fn adapter_name(&self) -> String {
-        match self {
-            Selected::Wgpu(c) => c.info.name.clone(),
-            Selected::Cpu => "native".to_string(),
-        }
-    }
 }
 
 /// What `auto` would choose without opening anything: "gpu" or "cpu".

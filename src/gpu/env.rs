@@ -1,4 +1,4 @@
-//! Host side of `shaders/env.wgsl`: N grid environments stepped on the GPU, the twin of
+//! Host side of `shaders/env*.wgsl`: N grid environments stepped on the GPU, the twin of
 //! [`crate::env::EnvCpu`] (same buffers, same names, same shapes; see `src/env/mod.rs` for the
 //! semantics). Pipelines and bind groups are built once; nothing is read back inside the step
 //! loop. Buffers:
@@ -10,29 +10,26 @@
 //! - `partials [ceil(N / 256)]`, `total [1]` EnvStats (the statistics reduction)
 
 use super::kernel::{self, read_back, storage_from, storage_zeroed, uniform_from, Binding, Kernel};
+use super::shader::{self, compose, Const, Module};
 use super::{GpuContext, GpuError};
 use crate::env::cpu::initial_state;
 use crate::env::params::STATS_CHUNK;
 use crate::env::stats::EpisodeSummary;
 use crate::env::{ActParams, EnvConfig, EnvError, EnvState, EnvStats, MapBank, StepParams, Transition, OBS_DIM};
-use crate::map::NUM_ACTIONS;
-
-const HASH: &str = include_str!("../../shaders/hash.wgsl");
-const WGSL: &str = include_str!("../../shaders/env.wgsl");
+use crate::map::{AreaType, NUM_ACTIONS};
 
 /// Iterations recorded per submit by [`EnvGpu::run`] (several dispatches per submit: wgpu30.md).
 pub const ITERATIONS_PER_SUBMIT: usize = 16;
 
-/// The source of one kernel of env.wgsl: the hash, the common part, and the section
-/// `// ---- kernel <name> ----` (its bindings and entry point).
-fn kernel_source(name: &str) -> String {
-    let marker = "// ---- kernel ";
-    let mut parts = WGSL.split(marker);
-    let common = parts.next().unwrap_or_default();
-    let section = parts
-        .find(|p| p.starts_with(&format!("{name} ----")))
-        .unwrap_or_else(|| panic!("env.wgsl has no kernel section {name}"));
-    format!("{HASH}\n{common}\n{marker}{section}")
+/// The source of one env kernel: the hash, env.wgsl (structs and helpers) and `kernel` (its
+/// bindings and entry point), with the constants the env shares with the CPU twin.
+pub(crate) fn kernel_source(label: &str, kernel: Module) -> String {
+    let consts = [
+        Const::u32("OBS_DIM", OBS_DIM),
+        Const::u32("STATS_CHUNK", STATS_CHUNK),
+        Const::u32("AREA_CRITICAL", AreaType::Critical as usize),
+    ];
+    compose(label, &[shader::HASH, shader::ENV, kernel], &consts)
 }
 
 /// N environments on a wgpu device.
@@ -85,12 +82,13 @@ impl EnvGpu {
         let total = storage_zeroed(ctx, "env.stats_total", std::mem::size_of::<EnvStats>() as u64)?;
 
         use Binding::{ReadOnly as R, ReadWrite as W, Uniform as U};
-        let act_kernel = Kernel::new(ctx, "env.act_one", &kernel_source("act"), "act_one", &[U, R, R, W, R])?;
-        let step_kernel =
-            Kernel::new(ctx, "env.step_one", &kernel_source("step"), "step_one", &[U, R, R, R, R, W, W, W, W])?;
-        let partial_kernel =
-            Kernel::new(ctx, "env.stats_partial", &kernel_source("stats_partial"), "stats_partial", &[U, R, W])?;
-        let total_kernel = Kernel::new(ctx, "env.stats_total", &kernel_source("stats_total"), "stats_total", &[U, R, W])?;
+        let build = |label: &'static str, entry: &str, kernel: Module, bindings: &[Binding]| {
+            Kernel::new(ctx, label, &kernel_source(label, kernel), entry, bindings)
+        };
+        let act_kernel = build("env.act_one", "act_one", shader::ENV_ACT, &[U, R, R, W, R])?;
+        let step_kernel = build("env.step_one", "step_one", shader::ENV_STEP, &[U, R, R, R, R, W, W, W, W])?;
+        let partial_kernel = build("env.stats_partial", "stats_partial", shader::ENV_STATS_PARTIAL, &[U, R, W])?;
+        let total_kernel = build("env.stats_total", "stats_total", shader::ENV_STATS_TOTAL, &[U, R, W])?;
         let act_group = act_kernel.bind(ctx, &[&act_uniform, &state, &q, &actions, &obs]);
         let step_group =
             step_kernel.bind(ctx, &[&step_uniform, &maps, &cells, &pairs, &actions, &state, &stats, &obs, &ring]);
@@ -215,11 +213,20 @@ impl EnvGpu {
 
 #[cfg(test)]
 mod tests {
+    use super::super::shader::{self, tests::validate};
+
+    /// The composed source of every env kernel parses and validates (naga, as wgpu does when it
+    /// builds the pipelines) and defines its entry point.
     #[test]
-    fn every_kernel_section_exists() {
-        for k in ["act", "step", "stats_partial", "stats_total"] {
-            let s = super::kernel_source(k);
-            assert!(s.contains("fn hash4") && s.contains("struct EnvState"), "{k}");
+    fn every_kernel_source_validates() {
+        for (kernel, entry) in [
+            (shader::ENV_ACT, "act_one"),
+            (shader::ENV_STEP, "step_one"),
+            (shader::ENV_STATS_PARTIAL, "stats_partial"),
+            (shader::ENV_STATS_TOTAL, "stats_total"),
+        ] {
+            let m = validate(kernel.name, &super::kernel_source(kernel.name, kernel));
+            assert!(m.entry_points.iter().any(|e| e.name == entry), "{}: no entry point {entry}", kernel.name);
         }
     }
 }

@@ -4,11 +4,9 @@
 //! Every kernel family owns a small host struct holding [`Kernel`]s built once (see the kernel
 //! registries of the `gpu` submodules); nothing here builds a pipeline per dispatch.
 
+use super::shader::WORKGROUP_SIZE;
 use super::{GpuContext, GpuError};
 use wgpu::util::DeviceExt;
-
-/// Workgroup size used by all kernels (`@workgroup_size(64)`).
-pub const WORKGROUP: u32 = 64;
 
 /// The kind of one binding, in binding-index order.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -30,8 +28,9 @@ pub struct Kernel {
 }
 
 impl Kernel {
-    /// Compile `entry` of `wgsl` with group 0 laid out as `bindings`. Shader or layout
-    /// validation errors come back as [`GpuError::Shader`], not as a panic.
+    /// Compile `entry` of `wgsl` (a source from [`super::shader::compose`]) with group 0 laid
+    /// out as `bindings`. Shader or layout validation errors come back as [`GpuError::Shader`],
+    /// not as a panic.
     pub fn new(
         ctx: &GpuContext,
         label: &'static str,
@@ -94,9 +93,9 @@ impl Kernel {
         ctx.device.create_bind_group(&wgpu::BindGroupDescriptor { label: Some(self.label), layout: &self.layout, entries: &entries })
     }
 
-    /// Record a dispatch covering `invocations` invocations of `@workgroup_size(64)`. Above
-    /// 65535 workgroups the grid is split over y; the shader linearises with
-    /// `gid.x + gid.y * (num_workgroups.x * 64)` and bounds-checks.
+    /// Record a dispatch covering `invocations` invocations of `@workgroup_size(WG)`. Above
+    /// 65535 workgroups the grid is split over y; the shader linearises with `linear_id`
+    /// (common.wgsl: `gid.x + gid.y * num_workgroups.x * WG`) and bounds-checks.
     pub fn dispatch(&self, pass: &mut wgpu::ComputePass<'_>, group: &wgpu::BindGroup, invocations: u32) {
         let (x, y) = dispatch_grid(invocations);
         pass.set_pipeline(&self.pipeline);
@@ -105,9 +104,10 @@ impl Kernel {
     }
 }
 
-/// Workgroup grid (x, y) for `invocations` invocations of 64, with x <= 65535.
+/// Workgroup grid (x, y) for `invocations` invocations in workgroups of [`WORKGROUP_SIZE`],
+/// with x <= 65535.
 pub fn dispatch_grid(invocations: u32) -> (u32, u32) {
-    let groups = invocations.div_ceil(WORKGROUP).max(1);
+    let groups = invocations.div_ceil(WORKGROUP_SIZE).max(1);
     if groups <= 65535 {
         (groups, 1)
     } else {

@@ -1,11 +1,12 @@
-//! The GPU path: device selection ([`device`]), pipelines and buffers ([`kernel`]), and one
-//! module per kernel family.
+//! The GPU path: device selection ([`device`]), pipelines and buffers ([`kernel`]), the WGSL
+//! source of every kernel ([`shader`]), and one module per kernel family.
 
 pub mod device;
 pub mod env;
 pub mod kernel;
 pub mod nn;
 pub mod replay;
+pub mod shader;
 pub mod smoke;
 
 pub use device::{open, resolve, AdapterSummary, DeviceKind, GpuContext, Selected};
@@ -18,8 +19,6 @@ pub enum GpuError {
     NoAdapter { wanted: &'static str, found: Vec<String> },
     #[error("device `cpu` is the native backend, not a wgpu adapter")]
     NotAGpuDevice,
-    #[error("unknown device `{0}` (expected auto, gpu, software or cpu)")]
-    BadDeviceName(String),
     #[error("could not open a device on adapter {adapter}: {msg}")]
     RequestDevice { adapter: String, msg: String },
     #[error("{what} needs {bytes} bytes but the adapter's {limit_name} is {limit}")]

@@ -1,4 +1,4 @@
-//! Host side of `shaders/replay.wgsl`: the replay-ring windows on the device, the twin of
+//! Host side of `shaders/replay*.wgsl`: the replay-ring windows on the device, the twin of
 //! [`crate::agent::replay::Ring`] (same functions, same shapes), plus two small kernels of the
 //! training loop. Pipelines and bind groups are built once in [`ReplayGpu::new`]:
 //!
@@ -16,13 +16,12 @@
 use super::env::EnvGpu;
 use super::kernel::{read_back, storage_zeroed, uniform_from, Binding, Kernel};
 use super::nn::GpuUpdater;
+use super::shader::{self, compose, Const, Module};
 use super::{GpuContext, GpuError};
 use crate::agent::replay::Ring;
 use crate::env::{EnvState, Transition, OBS_DIM};
 use bytemuck::{Pod, Zeroable};
 use std::mem::{offset_of, size_of};
-
-const WGSL: &str = include_str!("../../shaders/replay.wgsl");
 
 /// `struct Replay` of replay.wgsl.
 #[repr(C)]
@@ -38,42 +37,30 @@ pub struct ReplayParams {
     pub pad: [u32; 2],
 }
 
-/// The layout constants of replay.wgsl, taken from the Rust structs (word offsets).
-pub fn header() -> String {
+/// The layout constants of the replay kernels, taken from the Rust structs (word offsets).
+pub fn consts() -> Vec<Const> {
     let w = |bytes: usize| bytes / 4;
-    let consts = [
-        ("D", OBS_DIM),
-        ("TW", w(size_of::<Transition>())),
-        ("T_OBS", w(offset_of!(Transition, obs))),
-        ("T_NEXT", w(offset_of!(Transition, next_obs))),
-        ("T_ACTION", w(offset_of!(Transition, action))),
-        ("T_REWARD", w(offset_of!(Transition, reward))),
-        ("T_GAMMA", w(offset_of!(Transition, gamma))),
-        ("T_TERMINAL", w(offset_of!(Transition, terminal))),
-        ("T_STEP", w(offset_of!(Transition, step))),
-        ("SW", w(size_of::<EnvState>())),
-        ("S_STEP", w(offset_of!(EnvState, step))),
-        ("S_ITER", w(offset_of!(EnvState, iteration))),
-    ];
-    consts.iter().map(|(n, v)| format!("const {n}: u32 = {v}u;\n")).collect()
+    vec![
+        Const::u32("D", OBS_DIM),
+        Const::u32("TW", w(size_of::<Transition>())),
+        Const::u32("T_OBS", w(offset_of!(Transition, obs))),
+        Const::u32("T_NEXT", w(offset_of!(Transition, next_obs))),
+        Const::u32("T_ACTION", w(offset_of!(Transition, action))),
+        Const::u32("T_REWARD", w(offset_of!(Transition, reward))),
+        Const::u32("T_GAMMA", w(offset_of!(Transition, gamma))),
+        Const::u32("T_TERMINAL", w(offset_of!(Transition, terminal))),
+        Const::u32("T_STEP", w(offset_of!(Transition, step))),
+        Const::u32("SW", w(size_of::<EnvState>())),
+        Const::u32("S_STEP", w(offset_of!(EnvState, step))),
+        Const::u32("S_ITER", w(offset_of!(EnvState, iteration))),
+    ]
 }
 
-/// The source of one kernel: the header, the common part, the ring helpers when `ring`, and the
-/// section `// ---- kernel <name> ----`.
-fn kernel_source(name: &str, ring: bool) -> String {
-    let marker = "// ---- ";
-    let mut parts = WGSL.split(marker);
-    let common = parts.next().unwrap_or_default();
-    let sections: Vec<&str> = parts.collect();
-    let find = |head: &str| {
-        sections
-            .iter()
-            .find(|p| p.starts_with(head))
-            .unwrap_or_else(|| panic!("replay.wgsl has no section `{head}`"))
-            .to_string()
-    };
-    let helpers = if ring { format!("{marker}{}", find("ring helpers ----")) } else { String::new() };
-    format!("{}\n{common}\n{helpers}\n{marker}{}", header(), find(&format!("kernel {name} ----")))
+/// The source of one replay kernel: replay.wgsl (the struct), then `kernels` (the ring helpers
+/// for the kernels that read the ring, and the kernel's bindings and entry point).
+pub(crate) fn kernel_source(label: &str, kernel: &[Module]) -> String {
+    let modules: Vec<Module> = std::iter::once(shader::REPLAY).chain(kernel.iter().copied()).collect();
+    compose(label, &modules, &consts())
 }
 
 /// The replay kernels of one trainer, bound to its env and updater buffers.
@@ -88,7 +75,9 @@ pub struct ReplayGpu {
     /// Loss accumulator [sum, compensation, 0, 0].
     pub loss_acc: wgpu::Buffer,
     polyak_uniform: wgpu::Buffer,
-    _keep: [wgpu::Buffer; 2],
+    // uniforms only the bind groups below read, kept with them
+    _act_uniform: wgpu::Buffer,
+    _gather_uniform: wgpu::Buffer,
     act_window: Kernel,
     gather: Kernel,
     loss_add: Kernel,
@@ -134,10 +123,14 @@ impl ReplayGpu {
         let loss_acc = storage_zeroed(ctx, "replay loss accumulator", 16)?;
 
         use Binding::{ReadOnly as R, ReadWrite as W, Uniform as U};
-        let act_window = Kernel::new(ctx, "replay.act_window", &kernel_source("act_window", true), "act_window", &[U, R, R, R, W])?;
-        let gather = Kernel::new(ctx, "replay.gather", &kernel_source("gather", true), "gather", &[U, R, R, W, W, W, W])?;
-        let loss_add = Kernel::new(ctx, "replay.loss_add", &kernel_source("loss_add", false), "loss_add", &[R, W])?;
-        let polyak = Kernel::new(ctx, "replay.polyak", &kernel_source("polyak", false), "polyak", &[U, R, W])?;
+        let build = |label: &'static str, entry: &str, modules: &[Module], bindings: &[Binding]| {
+            Kernel::new(ctx, label, &kernel_source(label, modules), entry, bindings)
+        };
+        let ring_helpers = shader::REPLAY_RING;
+        let act_window = build("replay.act_window", "act_window", &[ring_helpers, shader::REPLAY_ACT_WINDOW], &[U, R, R, R, W])?;
+        let gather = build("replay.gather", "gather", &[ring_helpers, shader::REPLAY_GATHER], &[U, R, R, W, W, W, W])?;
+        let loss_add = build("replay.loss_add", "loss_add", &[shader::REPLAY_LOSS_ADD], &[R, W])?;
+        let polyak = build("replay.polyak", "polyak", &[shader::REPLAY_POLYAK], &[U, R, W])?;
         let act_group = act_window.bind(ctx, &[&act_uniform, &env.state, &env.obs, &env.ring, &windows]);
         let [s, s2, actions, rgd] = learner.batch_buffers();
         let gather_group = gather.bind(ctx, &[&gather_uniform, &slots, &env.ring, s, s2, actions, rgd]);
@@ -153,7 +146,8 @@ impl ReplayGpu {
             slots,
             loss_acc,
             polyak_uniform,
-            _keep: [act_uniform, gather_uniform],
+            _act_uniform: act_uniform,
+            _gather_uniform: gather_uniform,
             act_window,
             gather,
             loss_add,
@@ -199,9 +193,7 @@ impl ReplayGpu {
 
     /// Record adding the last update's mean loss to the accumulator.
     pub fn encode_loss_add(&self, pass: &mut wgpu::ComputePass<'_>) {
-        pass.set_pipeline(&self.loss_add.pipeline);
-        pass.set_bind_group(0, &self.loss_group, &[]);
-        pass.dispatch_workgroups(1, 1, 1);
+        self.loss_add.dispatch(pass, &self.loss_group, 1);
     }
 
     /// Record target <- target + tau (main - target) on the storage copy of the target.
@@ -248,12 +240,23 @@ pub fn submit_pass(ctx: &GpuContext, label: &str, f: impl FnOnce(&mut wgpu::Comp
 
 #[cfg(test)]
 mod tests {
+    use super::super::shader::{self, tests::validate};
+
+    /// The composed source of every replay kernel parses and validates (naga, as wgpu does when
+    /// it builds the pipelines) and defines its entry point.
     #[test]
-    fn every_kernel_section_exists() {
-        for (k, ring) in [("act_window", true), ("gather", true), ("loss_add", false), ("polyak", false)] {
-            let s = super::kernel_source(k, ring);
-            assert!(s.contains(&format!("fn {k}(")) && s.contains("const TW: u32 = 28u;"), "{k}");
-            assert_eq!(s.contains("fn back("), ring, "{k}");
+    fn every_kernel_source_validates() {
+        let ring = shader::REPLAY_RING;
+        for (modules, entry) in [
+            (vec![ring, shader::REPLAY_ACT_WINDOW], "act_window"),
+            (vec![ring, shader::REPLAY_GATHER], "gather"),
+            (vec![shader::REPLAY_LOSS_ADD], "loss_add"),
+            (vec![shader::REPLAY_POLYAK], "polyak"),
+        ] {
+            let s = super::kernel_source(entry, &modules);
+            assert!(s.contains("const TW: u32 = 28u;"), "{entry}");
+            let m = validate(entry, &s);
+            assert!(m.entry_points.iter().any(|e| e.name == entry), "no entry point {entry}");
         }
     }
 }

@@ -2,9 +2,8 @@
 //! device tests use it.
 
 use super::kernel::{read_back, storage_from, storage_zeroed, Binding, Kernel};
+use super::shader::{self, compose};
 use super::{GpuContext, GpuError};
-
-const WGSL: &str = include_str!("../../shaders/smoke.wgsl");
 
 /// Host side of `shaders/smoke.wgsl`.
 pub struct Smoke {
@@ -13,7 +12,7 @@ pub struct Smoke {
 
 impl Smoke {
     pub fn new(ctx: &GpuContext) -> Result<Self, GpuError> {
-        Ok(Smoke { kernel: Kernel::new(ctx, "smoke", WGSL, "main", &[Binding::ReadOnly, Binding::ReadWrite])? })
+        Ok(Smoke { kernel: Kernel::new(ctx, "smoke", &compose("smoke", &[shader::SMOKE], &[]), "main", &[Binding::ReadOnly, Binding::ReadWrite])? })
     }
 
     /// y = 2x + 1 on the device. `x`: [N].

@@ -1,0 +1,107 @@
+// One step of every environment (src/env/cpu.rs `step_one`). Composed after env.wgsl.
+@group(0) @binding(0) var<uniform> p: StepParams;
+@group(0) @binding(1) var<storage, read> maps: array<MapInfo>;
+@group(0) @binding(2) var<storage, read> cells: array<Cell>;
+@group(0) @binding(3) var<storage, read> pairs: array<PairRec>;
+@group(0) @binding(4) var<storage, read> actions: array<u32>;
+@group(0) @binding(5) var<storage, read_write> state: array<EnvState>;
+@group(0) @binding(6) var<storage, read_write> stats: array<EnvStats>;
+@group(0) @binding(7) var<storage, read_write> obs: array<f32>;
+@group(0) @binding(8) var<storage, read_write> ring: array<Transition>;
+
+fn cell_at(m: MapInfo, x: u32, y: u32) -> Cell {
+    return cells[m.cell_base + y * p.stride + x];
+}
+
+fn reset_env(e: u32, iteration: u32, map: u32) -> EnvState {
+    let m = maps[map];
+    let h = hash4(p.seed, iteration, e, PURPOSE_START_GOAL);
+    let pr = pairs[m.pair_base + h % m.pair_count];
+    return EnvState(pr.sx, pr.sy, pr.gx, pr.gy, map, 0u, iteration, 0u, 0u, pr.opt_cardinal, pr.opt_diagonal, 0.0);
+}
+
+fn write_obs(e: u32, o: Obs) {
+    let base = e * OBS_DIM;
+    for (var a = 0u; a < 8u; a++) {
+        obs[base + a] = ray_value(o.rays, a);
+    }
+    obs[base + 8u] = o.dx;
+    obs[base + 9u] = o.dy;
+    obs[base + 10u] = o.dist;
+}
+
+@compute @workgroup_size(WG)
+fn step_one(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let e = linear_id(gid, nwg);
+    if (e >= p.n) { return; }
+    var s = state[e];
+    var st = stats[e];
+    let a = actions[e] % 8u;
+    let m = maps[s.map];
+    let cell = cell_at(m, s.x, s.y);
+    let o_t = observe(cell, s.x, s.y, s.gx, s.gy, m);
+    let legal = ((cell.rays >> (4u * a)) & 15u) != 0u;
+    // branch-free: a collision "moves" by (0, 0), so the target cell is the current one
+    let dx = select(0, action_dx(a), legal);
+    let dy = select(0, action_dy(a), legal);
+    let nx = u32(i32(s.x) + dx);
+    let ny = u32(i32(s.y) + dy);
+    let next = cell_at(m, nx, ny);
+    let diag = a >= 4u;
+    let reached = legal && nx == s.gx && ny == s.gy;
+    let pen = select(p.pen_cardinal, p.pen_diagonal, diag);
+    let reward = select(p.r_obstacle, select(next.reward, p.r_goal, reached) + pen, legal);
+    let gamma_free = select(p.gamma_otherwise, p.gamma_critical, next.area == AREA_CRITICAL);
+    let gamma = select(p.gamma_obstacle, select(gamma_free, p.gamma_goal, reached), legal);
+    let terminal = select(p.collision_end != 0u, reached, legal);
+    s.diagonal += u32(legal && diag);
+    s.cardinal += u32(legal && !diag);
+    st.collisions += u32(!legal);
+    let t1 = s.step + 1u;
+    let truncated = !terminal && t1 >= m.step_limit;
+    s.x = nx;
+    s.y = ny;
+    s.ret = s.ret + reward;
+    let o_next = observe(next, nx, ny, s.gx, s.gy, m);
+
+    let slot = (s.iteration % p.ring_rows) * p.n + e;
+    for (var i = 0u; i < 8u; i++) {
+        ring[slot].obs[i] = ray_value(o_t.rays, i);
+        ring[slot].next_obs[i] = ray_value(o_next.rays, i);
+    }
+    ring[slot].obs[8] = o_t.dx;
+    ring[slot].obs[9] = o_t.dy;
+    ring[slot].obs[10] = o_t.dist;
+    ring[slot].next_obs[8] = o_next.dx;
+    ring[slot].next_obs[9] = o_next.dy;
+    ring[slot].next_obs[10] = o_next.dist;
+    ring[slot].action = a;
+    ring[slot].reward = reward;
+    ring[slot].gamma = gamma;
+    ring[slot].terminal = u32(terminal);
+    ring[slot].truncated = u32(truncated);
+    ring[slot].step = s.step;
+
+    let k1 = s.iteration + 1u;
+    var o_now = o_next;
+    if (terminal || truncated) {
+        st.episodes += 1u;
+        st.length_sum += t1;
+        st.return_sum = st.return_sum + s.ret;
+        st.truncations += u32(truncated);
+        if (reached) {
+            st.successes += 1u;
+            let same = s.cardinal == s.opt_cardinal && s.diagonal == s.opt_diagonal;
+            let ratio = path_cost(s.cardinal, s.diagonal) / path_cost(s.opt_cardinal, s.opt_diagonal);
+            st.ratio_sum = st.ratio_sum + select(ratio, 1.0, same);
+        }
+        s = reset_env(e, k1, s.map);
+        o_now = observe(cell_at(m, s.x, s.y), s.x, s.y, s.gx, s.gy, m);
+    } else {
+        s.step = t1;
+        s.iteration = k1;
+    }
+    write_obs(e, o_now);
+    state[e] = s;
+    stats[e] = st;
+}

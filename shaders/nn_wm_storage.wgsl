@@ -1,0 +1,3 @@
+// The main net's weights [P] in a read-only storage buffer (larger nets); WM(i) is weight i.
+@group(0) @binding(0) var<storage, read> wm: array<f32>;
+fn WM(i: u32) -> f32 { return wm[i]; }

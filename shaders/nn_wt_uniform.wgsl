@@ -1,0 +1,4 @@
+// The target net's weights [P] in a uniform buffer (the net fits max_uniform_buffer_binding_size;
+// about 4x faster than storage on lavapipe), packed in vec4s; WT(i) is weight i.
+@group(0) @binding(1) var<uniform> wt: array<vec4<f32>, PV4>;
+fn WT(i: u32) -> f32 { return wt[i >> 2u][i & 3u]; }

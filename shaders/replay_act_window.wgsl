@@ -1,0 +1,28 @@
+// Acting windows [envs, window, D] (Ring::act_window): one invocation per window row.
+// Row j of env e holds, with i = window - 1 - j and t = the env's step-in-episode and k its
+// iteration: the current observation for i = 0, o_t of slot (k - i) for 1 <= i <= t, else 0.
+@group(0) @binding(0) var<uniform> rp: Replay;
+@group(0) @binding(1) var<storage, read> state: array<u32>;
+@group(0) @binding(2) var<storage, read> obs: array<f32>;
+@group(0) @binding(3) var<storage, read> ring: array<u32>;
+@group(0) @binding(4) var<storage, read_write> windows: array<f32>;
+
+@compute @workgroup_size(WG)
+fn act_window(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let idx = linear_id(gid, nwg);
+    if (idx >= rp.envs * rp.window) { return; }
+    let e = idx / rp.window;
+    let j = idx % rp.window;
+    let i = rp.window - 1u - j;
+    let t = state[e * SW + S_STEP];
+    let k = state[e * SW + S_ITER];
+    let dst = idx * D;
+    if (i == 0u) {
+        for (var c = 0u; c < D; c++) { windows[dst + c] = obs[e * D + c]; }
+    } else if (i <= t) {
+        let o = obs_at(((k - i) % rp.rows) * rp.envs + e, T_OBS);
+        for (var c = 0u; c < D; c++) { windows[dst + c] = bitcast<f32>(ring[o + c]); }
+    } else {
+        for (var c = 0u; c < D; c++) { windows[dst + c] = 0.0; }
+    }
+}
