@@ -123,7 +123,7 @@ pub fn check_size(ctx: &GpuContext, what: &str, bytes: u64, storage: bool) -> Re
     if bytes > max_buffer {
         return Err(GpuError::BufferTooLarge { what: what.to_string(), bytes, limit: max_buffer, limit_name: "max_buffer_size" });
     }
-    let max_binding = ctx.limits.max_storage_buffer_binding_size as u64;
+    let max_binding = ctx.limits.max_storage_buffer_binding_size;
     if storage && bytes > max_binding {
         return Err(GpuError::BufferTooLarge {
             what: what.to_string(),
@@ -158,7 +158,7 @@ pub fn storage_zeroed(ctx: &GpuContext, label: &str, bytes: u64) -> Result<wgpu:
 /// A uniform buffer initialised from `data` (checked against max_uniform_buffer_binding_size).
 pub fn uniform_from<T: bytemuck::Pod>(ctx: &GpuContext, label: &str, data: &[T]) -> Result<wgpu::Buffer, GpuError> {
     let bytes: &[u8] = bytemuck::cast_slice(data);
-    let limit = ctx.limits.max_uniform_buffer_binding_size as u64;
+    let limit = ctx.limits.max_uniform_buffer_binding_size;
     if bytes.len() as u64 > limit {
         return Err(GpuError::BufferTooLarge {
             what: label.to_string(),

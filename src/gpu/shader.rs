@@ -2,11 +2,12 @@
 //! generates (the workgroup size [`WORKGROUP_SIZE`] as `WG` first, then the kernel family's
 //! own), `shaders/common.wgsl`, then the family's files of `shaders/` in the order given.
 //!
-//! A file is one [`Module`]. Structs used by several files are declared once (the network
-//! kernels' `Chunk` and `Update` in nn_common.wgsl, every kernel's `linear_id` in common.wgsl);
-//! each struct that mirrors a `#[repr(C)]` host struct is checked against it by size in the
-//! tests below. The eval forward files (gru.wgsl, mlp.wgsl) are templates, instantiated once per
-//! weight buffer with [`Module::instance`].
+//! A file is one [`Module`]; a kernel family's shared part is a file of its own (env.wgsl,
+//! replay.wgsl, nn_common.wgsl) and each kernel's bindings and entry point another. Every struct
+//! and helper is declared once: the network kernels' `Chunk` and `Update` in nn_common.wgsl,
+//! every kernel's `linear_id` in common.wgsl. Each WGSL struct that mirrors a `#[repr(C)]` host
+//! struct is checked against it by size in the tests below. The eval forward files (gru.wgsl,
+//! mlp.wgsl) are templates, instantiated once per weight buffer with [`Module::instance`].
 
 /// Invocations per workgroup of every kernel: `const WG` in the WGSL, `@workgroup_size(WG)`,
 /// and the dispatch grid of [`super::kernel::dispatch_grid`].
