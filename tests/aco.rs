@@ -99,15 +99,14 @@ fn bad_parameters_and_queries_are_errors() {
 
 #[test]
 fn maps_too_large_for_aco_are_refused_before_allocating() {
-    // 4096 x 4096 (16.7M cells): 20 ants x 60 iterations x 4 x 16.7M moves is over the work limit
+    // 4096 x 4096 (the largest map): the pheromone table alone would be 1 GiB
     let big = Grid::new(4096, 4096);
     let e = plan(&big, Pos::new(0, 0), Pos::new(4095, 4095), &AcoParams::default(), 0).unwrap_err().to_string();
-    assert!(e.contains("80530636800 moves") && e.contains("use A*"), "{e}");
-    // 8192 x 8192: the pheromone table alone would be 4 GiB
-    let huge = Grid::new(8192, 8192);
-    let few = AcoParams { ants: 1, iterations: 1, max_moves: Some(10), ..Default::default() };
-    let e = plan(&huge, Pos::new(0, 0), Pos::new(1, 1), &few, 0).unwrap_err().to_string();
-    assert!(e.contains("8192x8192") && e.contains("4096 MiB of pheromone"), "{e}");
+    assert!(e.contains("4096x4096") && e.contains("1024 MiB of pheromone") && e.contains("use A*"), "{e}");
+    // 2048 x 2048: the table fits, but 20 ants x 60 iterations x 4 x 4.2M moves is over the work limit
+    let wide = Grid::new(2048, 2048);
+    let e = plan(&wide, Pos::new(0, 0), Pos::new(2047, 2047), &AcoParams::default(), 0).unwrap_err().to_string();
+    assert!(e.contains("20132659200 moves") && e.contains("use A*"), "{e}");
     // a 512 x 512 map fits the table; 20 ants x 60 iterations x 4 x 262144 moves is 1.26e9: allowed,
     // and 100x the iterations is over the work limit
     let mid = Grid::new(512, 512);

@@ -342,7 +342,8 @@ mod tests {
         check(&|c| c.lr = -1e-3, "lr = -0.001");
         check(&|c| c.epsilon_start = 1.5, "epsilon_start = 1.5");
         check(&|c| c.window = 0, "window = 0");
-        check(&|c| c.batch = 10_000_000, "larger than the replay ring");
+        check(&|c| c.batch = 10_000_000, "batch = 10000000 is outside 1..=65536");
+        check(&|c| { c.batch = 60_000; c.envs = 2; c.replay_steps = 100 }, "larger than the replay ring");
         check(&|c| c.envs = 0, "envs = 0");
         check(&|c| c.dropout = 1.0, "dropout = 1");
         check(&|c| c.replay_steps = 3, "replay_steps = 3");

@@ -76,7 +76,7 @@ pub const TASK_FILE: &str = "task.json";
 impl TaskRecord {
     /// Write task.json and the map copies into `dir` (each file atomically; task.json last).
     pub fn write(dir: &Path, source: &str, maps: &[(String, Grid, PairTable)]) -> Result<(), AgentError> {
-        std::fs::create_dir_all(dir.join("task")).map_err(|e| AgentError::Io { file: dir.join("task").display().to_string(), source: e })?;
+        std::fs::create_dir_all(dir.join("task")).map_err(|e| AgentError::Io { file: dir.join("task").display().to_string(), error: e })?;
         let mut records = Vec::new();
         for (i, (name, grid, table)) in maps.iter().enumerate() {
             let file = format!("task/map-{i}.map");
@@ -107,7 +107,7 @@ impl TaskRecord {
                     dir.display()
                 )))
             }
-            Err(e) => return Err(AgentError::Io { file, source: e }),
+            Err(e) => return Err(AgentError::Io { file, error: e }),
         };
         let record: TaskRecord = serde_json::from_str(&text).map_err(|e| AgentError::BadInput(format!("{file}: not a task record: {e}")))?;
         let mut maps = Vec::new();

@@ -72,7 +72,12 @@ pub fn exit_code(e: &anyhow::Error) -> i32 {
             || c.downcast_ref::<gridnav::plan::PlanError>().is_some()
             || c.downcast_ref::<input::BadInput>().is_some()
             || c.downcast_ref::<gridnav::agent::ConfigError>().is_some()
-            || matches!(c.downcast_ref::<AgentError>(), Some(AgentError::BadInput(_) | AgentError::Config(_) | AgentError::Map(_)))
+            || c.downcast_ref::<gridnav::agent::checkpoint::CheckpointError>().is_some_and(|e| e.is_bad_input())
+            || match c.downcast_ref::<AgentError>() {
+                Some(AgentError::BadInput(_) | AgentError::Config(_) | AgentError::Map(_)) => true,
+                Some(AgentError::Checkpoint(e)) => e.is_bad_input(),
+                _ => false,
+            }
     });
     if input {
         2

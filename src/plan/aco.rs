@@ -98,7 +98,7 @@ pub struct AcoResult {
 }
 
 /// Largest pheromone table (8 f64 per cell) ACO allocates.
-pub const MAX_PHEROMONE_BYTES: u64 = 1 << 30;
+pub const MAX_PHEROMONE_BYTES: u64 = 512 << 20;
 /// Largest worst-case work of one ACO run: ants x iterations x moves per ant.
 pub const MAX_ACO_MOVES: u64 = 10_000_000_000;
 

@@ -42,9 +42,9 @@ pub struct CompareArgs {
     /// Training iterations per learner run (default: 20000, or 1500 with --quick).
     #[arg(long)]
     pub iterations: Option<u64>,
-    /// Device for the learners.
-    #[arg(long, value_enum, env = "GRIDNAV_DEVICE", default_value = "auto")]
-    pub device: DeviceKind,
+    /// Device for the learners (a comma-separated list takes the first that opens).
+    #[arg(long, value_enum, value_delimiter = ',', env = "GRIDNAV_DEVICE", default_value = "auto")]
+    pub device: Vec<DeviceKind>,
     /// Output folder.
     #[arg(long)]
     pub out: PathBuf,
@@ -74,7 +74,7 @@ pub fn run(args: CompareArgs) -> Result<()> {
         preset: args.preset,
         seeds,
         base: TrainConfig { preset: args.preset, iterations, ..Default::default() },
-        device: resolve_device(args.device, 2 * seeds as usize * paths.len())?,
+        device: resolve_device(&args.device, 2 * seeds as usize * paths.len())?,
         json: args.json,
     };
     let mut md = format!(
@@ -108,10 +108,14 @@ pub fn run(args: CompareArgs) -> Result<()> {
 
 /// Resolve `--device` once for all `runs` learner runs and say the choice once on stderr
 /// (`auto` says it in `gpu::resolve`); the runs then open the resolved kind, which prints nothing.
-fn resolve_device(device: DeviceKind, runs: usize) -> Result<DeviceKind> {
-    let selected = gpu::resolve(device)?;
-    let kind = selected.kind();
-    if device != DeviceKind::Auto {
+fn resolve_device(devices: &[DeviceKind], runs: usize) -> Result<DeviceKind> {
+    let selected = super::input::resolve_device(devices)?;
+    let kind = match &selected {
+        gpu::Selected::Cpu => DeviceKind::Cpu,
+        gpu::Selected::Wgpu(ctx) if ctx.summary().hardware => DeviceKind::Gpu,
+        gpu::Selected::Wgpu(_) => DeviceKind::Software,
+    };
+    if devices != [DeviceKind::Auto] {
         let what = match &selected {
             gpu::Selected::Cpu => "the native CPU backend".to_string(),
             gpu::Selected::Wgpu(ctx) => ctx.describe(),
