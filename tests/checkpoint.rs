@@ -174,7 +174,8 @@ fn a_non_finite_net_is_never_written() {
     // both files are as they were, and no temp file is left behind
     assert!(std::fs::read(run.path("checkpoint.safetensors")).unwrap() == net_before);
     assert!(std::fs::read(run.path("resume.safetensors")).unwrap() == resume_before);
-    assert_eq!(std::fs::read_dir(&run.dir).unwrap().count(), 2);
+    let files: Vec<_> = std::fs::read_dir(&run.dir).unwrap().map(|e| e.unwrap().file_name()).filter(|n| n != ".lock").collect();
+    assert_eq!(files.len(), 2, "{files:?}");
 }
 
 #[test]
