@@ -58,8 +58,7 @@ fn act_window_and_gather_kernels_equal_the_ring_functions() {
     let cfg = TrainConfig { envs: 320, replay_steps: 12, batch: 1024, safe_exploration: false, seed: 3, ..TrainConfig::default() };
     let env_cfg = cfg.env_config();
     let bank = MapBank::new(&[(&grid, &table)], &env_cfg).unwrap();
-    let spec = cfg.net_spec();
-    let mut b = GpuBackend::new(software(), &bank, &env_cfg, &spec, cfg.update_config(), cfg.seed, cfg.batch, cfg.reward_scale).unwrap();
+    let mut b = GpuBackend::new(software(), &bank, &cfg).unwrap();
     let ring: Ring = b.ring();
     assert_eq!((ring.envs, ring.rows, ring.window), (320, 12, 8));
     let steps = 41u64;
@@ -298,7 +297,7 @@ fn lockstep(name: &str, cfg: &TrainConfig) -> Lockstep {
     let env_cfg = cfg.env_config();
     let bank = MapBank::new(&[(grid, table)], &env_cfg).unwrap();
     let spec = cfg.net_spec();
-    let mut g = GpuBackend::new(software(), &bank, &env_cfg, &spec, cfg.update_config(), cfg.seed, cfg.batch, cfg.reward_scale).unwrap();
+    let mut g = GpuBackend::new(software(), &bank, &cfg).unwrap();
     let mut c = CpuBackend::new(EnvCpu::new(bank, &env_cfg).unwrap(), CpuUpdater::new(&spec, cfg.update_config(), cfg.seed), cfg.reward_scale);
     let ring = g.ring();
     let mut rng = rand::rngs::StdRng::seed_from_u64(cfg.seed);

@@ -178,15 +178,6 @@ pub fn make_backend(device: crate::gpu::Selected, cfg: &super::TrainConfig, task
             let learner = CpuUpdater::new(&spec, cfg.update_config(), cfg.seed);
             Ok(Box::new(CpuBackend::new(env, learner, cfg.reward_scale)))
         }
-        crate::gpu::Selected::Wgpu(ctx) => Ok(Box::new(super::GpuBackend::new(
-            *ctx,
-            &bank,
-            &env_cfg,
-            &spec,
-            cfg.update_config(),
-            cfg.seed,
-            cfg.batch,
-            cfg.reward_scale,
-        )?)),
+        crate::gpu::Selected::Wgpu(ctx) => Ok(Box::new(super::GpuBackend::new(*ctx, &bank, cfg)?)),
     }
 }

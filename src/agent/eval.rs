@@ -57,6 +57,34 @@ pub struct EvalResult {
     pub trace: Vec<TraceStep>,
 }
 
+/// One evaluation query: a map, a start and a goal, under a reward preset, a collision rule and
+/// an episode step limit (0 = 4 (W + H), as the env).
+#[derive(Clone, Copy, Debug)]
+pub struct Query<'a> {
+    pub grid: &'a Grid,
+    pub start: Pos,
+    pub goal: Pos,
+    pub preset: Preset,
+    pub collision: Collision,
+    pub step_limit: u32,
+}
+
+impl<'a> Query<'a> {
+    /// The query from `start` to `goal` on `grid` under a run's config.
+    pub fn new(grid: &'a Grid, start: Pos, goal: Pos, cfg: &super::TrainConfig) -> Self {
+        Query { grid, start, goal, preset: cfg.preset, collision: cfg.collision, step_limit: cfg.step_limit }
+    }
+
+    /// The step limit the env applies on this map.
+    pub fn effective_limit(&self) -> u32 {
+        if self.step_limit > 0 {
+            self.step_limit
+        } else {
+            4 * (self.grid.width() + self.grid.height()) as u32
+        }
+    }
+}
+
 /// The reference numbers of one (map, start, goal, reward): A* length and V*(start).
 #[derive(Clone, Debug)]
 pub struct Reference {
@@ -73,7 +101,9 @@ pub struct Reference {
 }
 
 impl Reference {
-    pub fn new(grid: &Grid, start: Pos, goal: Pos, preset: Preset, collision: Collision, step_limit: u32) -> Result<Self, AgentError> {
+    /// A* and value iteration for `q` (the reward optimum's rollout runs to the step limit).
+    pub fn new(q: &Query) -> Result<Self, AgentError> {
+        let (grid, start, goal, preset, collision, step_limit) = (q.grid, q.start, q.goal, q.preset, q.collision, q.effective_limit());
         let astar = AStar::new().search(grid, start, goal, false);
         let (Some(len), Some(path)) = (astar.length, astar.path) else {
             return Err(AgentError::Invalid(format!("goal {goal} is unreachable from start {start}")));
@@ -93,21 +123,11 @@ impl Reference {
     }
 }
 
-/// Greedy rollout of `params` from `start` to `goal` on `grid` under `preset` with the env's
-/// step function (at most the step limit, 0 = 4 (W + H)); `trace` records every step.
-#[allow(clippy::too_many_arguments)]
-pub fn greedy_rollout(
-    spec: &NetSpec,
-    params: &[f32],
-    grid: &Grid,
-    start: Pos,
-    goal: Pos,
-    preset: Preset,
-    collision: Collision,
-    step_limit: u32,
-    reference: &Reference,
-    trace: bool,
-) -> Result<EvalResult, AgentError> {
+/// Greedy rollout of the net `spec` with `params` on the query `q` with the env's step function
+/// (at most the step limit), scored against `reference` (of the same query); `trace` records
+/// every step.
+pub fn greedy_rollout(spec: &NetSpec, params: &[f32], q: &Query, reference: &Reference, trace: bool) -> Result<EvalResult, AgentError> {
+    let (grid, start, goal, preset, collision, step_limit) = (q.grid, q.start, q.goal, q.preset, q.collision, q.step_limit);
     let table = PairTable::fixed(grid, start, goal)?;
     let mut cfg = EnvConfig::new(1, preset);
     cfg.collision = collision;

@@ -21,14 +21,15 @@
 
 use super::backend::{Backend, LearnerState, LogCounters};
 use super::replay::Ring;
+use super::config::TrainConfig;
 use super::AgentError;
-use crate::env::{EnvConfig, MapBank};
+use crate::env::MapBank;
 use crate::gpu::env::EnvGpu;
 use crate::gpu::kernel::{read_back, uniform_from};
 use crate::gpu::nn::{ChunkParams, GpuUpdater};
 use crate::gpu::replay::ReplayGpu;
 use crate::gpu::{GpuContext, GpuError};
-use crate::nn::{NetSpec, UpdateConfig};
+use crate::nn::NetSpec;
 
 /// The training loop's device operations on a wgpu device.
 pub struct GpuBackend {
@@ -49,20 +50,12 @@ pub struct GpuBackend {
 }
 
 impl GpuBackend {
-    /// Envs over `bank` with `env_cfg` (N = env_cfg.n, ring capacity env_cfg.capacity), a learner
-    /// for `spec` initialised as the CPU backend's (`spec.init(seed)`, target = main) with
-    /// batches of `batch`, rewards multiplied by `reward_scale` in the TD target.
-    #[allow(clippy::too_many_arguments)]
-    pub fn new(
-        ctx: GpuContext,
-        bank: &MapBank,
-        env_cfg: &EnvConfig,
-        spec: &NetSpec,
-        update: UpdateConfig,
-        seed: u64,
-        batch: usize,
-        reward_scale: f32,
-    ) -> Result<Self, AgentError> {
+    /// Envs over `bank` with `cfg.env_config()` (N = envs, ring of replay_steps x envs), a
+    /// learner for `cfg.net_spec()` initialised as the CPU backend's (`spec.init(seed)`, target =
+    /// main) with batches of `cfg.batch`, rewards multiplied by `cfg.reward_scale` in the TD target.
+    pub fn new(ctx: GpuContext, bank: &MapBank, cfg: &TrainConfig) -> Result<Self, AgentError> {
+        let (env_cfg, spec) = (&cfg.env_config(), &cfg.net_spec());
+        let (update, seed, batch, reward_scale) = (cfg.update_config(), cfg.seed, cfg.batch, cfg.reward_scale);
         let env = EnvGpu::new(&ctx, bank, env_cfg)?;
         let learner = GpuUpdater::new(&ctx, spec, update, batch, &spec.init(seed))?;
         let replay = ReplayGpu::new(&ctx, &env, &learner, reward_scale)?;

@@ -5,7 +5,7 @@
 use super::backend::{Backend, LearnerState};
 use super::checkpoint::{self, CheckpointError, Tensor};
 use super::config::TrainConfig;
-use super::eval::{greedy_rollout, EvalResult, Reference};
+use super::eval::{greedy_rollout, EvalResult, Query, Reference};
 use super::replay::Ring;
 use super::AgentError;
 pub use super::task::TrainTask;
@@ -344,7 +344,8 @@ pub fn train(
     cfg.validate()?;
     let spec = cfg.net_spec();
     let (map_name, grid, _) = &task.maps[task.eval_map];
-    let reference = Reference::new(grid, task.eval_start, task.eval_goal, cfg.preset, cfg.collision, effective_limit(cfg, grid))?;
+    let query = Query::new(grid, task.eval_start, task.eval_goal, cfg);
+    let reference = Reference::new(&query)?;
     let ring = Ring { envs: cfg.envs, rows: cfg.replay_steps, window: cfg.window };
     let (device, adapter) = backend.device();
 
@@ -388,7 +389,7 @@ pub fn train(
     let mut result: Option<(EvalResult, u64)> = None;
     if let (Some(rd), true) = (run, first_it > 0 && cfg.keep_best) {
         if let Some((params, at)) = rd.read_net(&spec)? {
-            let g = greedy_rollout(&spec, &params, grid, task.eval_start, task.eval_goal, cfg.preset, cfg.collision, cfg.step_limit, &reference, false)?;
+            let g = greedy_rollout(&spec, &params, &query, &reference, false)?;
             result = Some((g, at));
         }
     }
@@ -428,7 +429,7 @@ pub fn train(
                 };
                 return Err(AgentError::Diverged { iteration: it, what, kept });
             }
-            let greedy = greedy_rollout(&spec, &learner.main, grid, task.eval_start, task.eval_goal, cfg.preset, cfg.collision, cfg.step_limit, &reference, false)?;
+            let greedy = greedy_rollout(&spec, &learner.main, &query, &reference, false)?;
             episodes_total += counters.episodes.episodes as u64;
             let wall_s = wall_before + t0.elapsed().as_secs_f64();
             let row = MetricsRow {
@@ -528,11 +529,7 @@ pub fn train(
 
 /// The step limit the env uses on this map.
 pub fn effective_limit(cfg: &TrainConfig, grid: &Grid) -> u32 {
-    if cfg.step_limit > 0 {
-        cfg.step_limit
-    } else {
-        4 * (grid.width() + grid.height()) as u32
-    }
+    Query { grid, start: crate::map::Pos::new(0, 0), goal: crate::map::Pos::new(0, 0), preset: cfg.preset, collision: cfg.collision, step_limit: cfg.step_limit }.effective_limit()
 }
 
 /// Why a learner is unhealthy: NaN/Inf in the loss or in its state.

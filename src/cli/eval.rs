@@ -5,8 +5,7 @@ use super::input::{bad, model_name, pairs_from_scen, paper_name, DEFAULT_MAP_NAM
 use anyhow::{bail, Result};
 use clap::Args;
 use gridnav::agent::checkpoint::{self, Tensor};
-use gridnav::agent::eval::{greedy_rollout, EvalResult, Reference};
-use gridnav::agent::train::effective_limit;
+use gridnav::agent::eval::{greedy_rollout, EvalResult, Query, Reference};
 use gridnav::agent::{TaskRecord, TrainConfig};
 use gridnav::map::pairs::PairTable;
 use gridnav::map::{self, Grid, Pos};
@@ -176,12 +175,12 @@ pub fn run(args: EvalArgs) -> Result<()> {
         (None, None) => bail!(bad(format!("--checkpoint needs --map (a map to evaluate on, e.g. {DEFAULT_MAP_NAME})"))),
     };
 
-    let limit = effective_limit(&cfg, &grid);
     let mut results = Vec::new();
     for (i, (start, goal)) in queries.iter().enumerate() {
-        let reference = Reference::new(&grid, *start, *goal, cfg.preset, cfg.collision, limit)?;
+        let query = Query::new(&grid, *start, *goal, &cfg);
+        let reference = Reference::new(&query)?;
         let want_trace = i == 0 && args.trace.is_some();
-        let r = greedy_rollout(&spec, &params, &grid, *start, *goal, cfg.preset, cfg.collision, cfg.step_limit, &reference, want_trace)?;
+        let r = greedy_rollout(&spec, &params, &query, &reference, want_trace)?;
         if i == 0 {
             if let Some(t) = &args.trace {
                 let text: String = r.trace.iter().map(|s| serde_json::to_string(s).expect("trace serialises") + "\n").collect();

@@ -4,8 +4,8 @@
 use super::input::{bad, glob_maps, pairs_from_scen, resolve_device, DEFAULT_MAP, DEFAULT_MAP_NAME, DEFAULT_SCEN};
 use anyhow::{bail, Result};
 use clap::{parser::ValueSource, ArgMatches, Args};
-use gridnav::agent::eval::Reference;
-use gridnav::agent::train::{effective_limit, RunDir};
+use gridnav::agent::eval::{Query, Reference};
+use gridnav::agent::train::RunDir;
 use gridnav::agent::{self, Backend, TaskRecord, TrainConfig, TrainTask};
 use gridnav::gpu::{self, DeviceKind};
 use gridnav::map::pairs::PairTable;
@@ -293,7 +293,7 @@ fn print_summary(s: &agent::Summary, dir: &Path) {
 fn write_pictures(run: &RunDir, grid: &Grid, s: &agent::Summary, cfg: &TrainConfig) -> Result<()> {
     let start = Pos::new(s.start[0], s.start[1]);
     let goal = Pos::new(s.goal[0], s.goal[1]);
-    let reference = Reference::new(grid, start, goal, cfg.preset, cfg.collision, effective_limit(cfg, grid))?;
+    let reference = Reference::new(&Query::new(grid, start, goal, cfg))?;
     let mut paths = vec![
         StyledPath { cells: reference.astar_path.clone(), color: render::ORANGE, style: Style::Dashed },
         StyledPath { cells: reference.optimum_path.clone(), color: render::TEAL, style: Style::Dashed },

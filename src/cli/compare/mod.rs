@@ -13,7 +13,7 @@ use super::input::{bad, glob_maps};
 use super::train::{finish_task, make_backend};
 use anyhow::{anyhow, Result};
 use clap::Args;
-use gridnav::agent::eval::Reference;
+use gridnav::agent::eval::{Query, Reference};
 use gridnav::agent::{self, TrainConfig};
 use gridnav::gpu::{self, DeviceKind};
 use gridnav::map::pairs::PairTable;
@@ -55,7 +55,6 @@ pub struct CompareArgs {
 
 /// What every map's runs share.
 struct Setup {
-    preset: Preset,
     seeds: u64,
     /// The learners' config (seed and model are set per run).
     base: TrainConfig,
@@ -71,7 +70,6 @@ pub fn run(args: CompareArgs) -> Result<()> {
     std::fs::create_dir_all(&args.out).map_err(|e| anyhow!("{}: {e}", args.out.display()))?;
     let t_all = Instant::now();
     let setup = Setup {
-        preset: args.preset,
         seeds,
         base: TrainConfig { preset: args.preset, iterations, ..Default::default() },
         device: resolve_device(&args.device, 2 * seeds as usize * paths.len())?,
@@ -139,8 +137,7 @@ fn compare_map(path: &Path, setup: &Setup) -> Result<MapResults> {
     // value iteration, solved once here for the config's collision rule: the reward optimum
     // is both the reference row and the yardstick of the learners' regret
     let t = Instant::now();
-    let limit = agent::train::effective_limit(&setup.base, &grid);
-    let reference = Reference::new(&grid, start, goal, setup.preset, setup.base.collision, limit)?;
+    let reference = Reference::new(&Query::new(&grid, start, goal, &setup.base))?;
     let vi_time = t.elapsed().as_secs_f64();
     let mut res = MapResults::new(name, grid, start, goal, reference);
     record_value_iteration(&mut res, vi_time);
