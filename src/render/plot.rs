@@ -1,21 +1,25 @@
-//! Off-screen line plots (training curves, method comparisons) as `RgbImage`s: white
-//! background, framed axes with 1-2-5 ticks and light grid lines, title, axis labels,
-//! anti-aliased solid or dashed series, optional shaded bands (mean +- std over seeds) and a
-//! legend placed in the least covered corner. Non-finite points break a line into pieces.
+//! Line plots (training curves, method comparisons) drawn with `plotters` into `RgbImage`s:
+//! white background, framed axes with plotters' 1-2-5 ticks and grid lines at the ticks, title,
+//! axis labels, solid or dashed series, optional shaded bands (mean +- std over seeds) and a
+//! legend in a strip under the axes, wrapped into rows, so it is never clipped and never hides
+//! data. Non-finite points break a line into pieces; a lone point is a dot.
 
-use super::font::{self, draw_text, draw_text_up, text_height, text_width};
-use super::{Color, Style};
+use super::legend::{self, Entry, BAND_ALPHA};
+use super::{draw_into, rgb, stroke, text, text_width, Area, Color, Drawn, Style, INK};
 use image::{Rgb, RgbImage};
+use plotters::coord::ranged1d::Ranged;
+use plotters::coord::types::RangedCoordf64;
+use plotters::prelude::{ChartBuilder, PathElement, Polygon};
+use plotters::style::text_anchor::{HPos, Pos, VPos};
+use plotters::style::Color as _;
 
 const WHITE: Color = [255, 255, 255];
-const INK: Color = [30, 30, 30];
 const FRAME: Color = [60, 60, 60];
 const GRID: Color = [232, 232, 232];
-const LEGEND_EDGE: Color = [200, 200, 200];
-/// Opacity of a series' band.
-const BAND_ALPHA: f32 = 0.22;
 /// Fraction of the data span added on each side of the axis ranges.
 const MARGIN: f64 = 0.05;
+/// Most ticks on an axis.
+const MAX_TICKS: usize = 10;
 
 /// One curve of a [`LinePlot`].
 #[derive(Clone, Debug)]
@@ -59,77 +63,35 @@ pub struct LinePlot {
     pub series: Vec<Series>,
 }
 
-/// Where a plot's data area lies in the image and what it shows; `draw` uses exactly this.
+/// Where a drawn plot's data area lies in its image and what it shows.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Axes {
-    /// Data area in pixels: columns `left..right`, rows `top..bottom` (exclusive ends); the
+    /// Data area in pixels, ends included: columns `left..=right`, rows `top..=bottom`; the
     /// frame lies just outside it.
-    pub left: u32,
-    pub top: u32,
-    pub right: u32,
-    pub bottom: u32,
+    pub left: i32,
+    pub top: i32,
+    pub right: i32,
+    pub bottom: i32,
     /// Data values at the left/right and bottom/top edges of the data area.
     pub x_range: (f64, f64),
     pub y_range: (f64, f64),
     pub x_ticks: Vec<f64>,
     pub y_ticks: Vec<f64>,
-    /// Integer font scale of tick labels, axis labels and legend.
-    pub font_scale: u32,
+    /// Font size of tick labels, axis labels and legend, in pixels.
+    pub font_px: f64,
 }
 
 impl Axes {
-    /// Continuous pixel coordinates of data point (x, y): `x_range.0` maps to `left`,
-    /// `x_range.1` to `right`, `y_range.0` to `bottom`, `y_range.1` to `top`; the point lies in
-    /// pixel (floor(px), floor(py)).
+    /// Continuous pixel coordinates of data point (x, y), as plotters maps it: `x_range.0`
+    /// goes to column `left`, `x_range.1` to `right`, `y_range.0` to row `bottom`, `y_range.1`
+    /// to `top`; plotters draws the point in pixel (floor(px), floor(py)).
     pub fn to_px(&self, x: f64, y: f64) -> (f64, f64) {
         let (x0, x1) = self.x_range;
         let (y0, y1) = self.y_range;
         let px = self.left as f64 + (x - x0) / (x1 - x0) * (self.right - self.left) as f64;
-        let py = self.bottom as f64 - (y - y0) / (y1 - y0) * (self.bottom - self.top) as f64;
+        let py = self.bottom as f64 + (y - y0) / (y1 - y0) * (self.top - self.bottom) as f64;
         (px, py)
     }
-
-    fn width(&self) -> u32 {
-        self.right - self.left
-    }
-
-    fn height(&self) -> u32 {
-        self.bottom - self.top
-    }
-}
-
-/// Tick step for a span: the smallest value of the form {1, 2, 5} x 10^k with
-/// `span / step <= max_intervals` (at least 1 interval). Returns NaN for a non-finite or
-/// non-positive span.
-pub fn nice_step(span: f64, max_intervals: usize) -> f64 {
-    if !(span.is_finite() && span > 0.0) {
-        return f64::NAN;
-    }
-    let raw = span / max_intervals.max(1) as f64;
-    let k = raw.log10().floor() as i32;
-    for e in [k - 1, k, k + 1] {
-        for m in [1.0, 2.0, 5.0] {
-            let step = m * 10f64.powi(e);
-            if step >= raw * (1.0 - 1e-9) {
-                return step;
-            }
-        }
-    }
-    10f64.powi(k + 2)
-}
-
-/// Tick values for the range `lo..=hi`: all multiples of [`nice_step`]`(hi - lo,
-/// max_intervals)` inside the range (within a relative 1e-9). E.g. `0..7.3` with 5 intervals
-/// gives 0, 2, 4, 6 and with 10 intervals gives 0, 1, ..., 7. Empty for a bad range.
-pub fn nice_ticks(lo: f64, hi: f64, max_intervals: usize) -> Vec<f64> {
-    let step = nice_step(hi - lo, max_intervals);
-    if !step.is_finite() {
-        return Vec::new();
-    }
-    let eps = 1e-9;
-    let first = (lo / step - eps).ceil() as i64;
-    let last = (hi / step + eps).floor() as i64;
-    (first..=last).map(|k| if k == 0 { 0.0 } else { k as f64 * step }).collect()
 }
 
 /// Tick labels with as many decimals as the step needs; scientific notation (e.g. `1.5e6`)
@@ -168,10 +130,10 @@ fn sci(v: f64) -> String {
     format!("{mant}e{exp}")
 }
 
-/// Integer font scale for an image of this size: 1 up to about 360 px on the short side, then
-/// one more per 240 px.
-pub fn font_scale(width: u32, height: u32) -> u32 {
-    ((width.min(height) as f64 / 240.0).round() as u32).max(1)
+
+/// Font size in pixels for a plot of this size: 1/25 of the short side, 9 px at least.
+pub fn font_px(width: u32, height: u32) -> f64 {
+    (width.min(height) as f64 / 25.0).round().max(9.0)
 }
 
 #[derive(Clone, Copy)]
@@ -212,28 +174,36 @@ impl Extent {
     }
 }
 
-/// Densest ticks (at most 8 intervals) whose spacing on `length_px` pixels leaves at least
-/// `min_gap` pixels between neighbours of size `size(label)`.
-fn fit_ticks(range: (f64, f64), length_px: u32, min_gap: f64, size: impl Fn(&str) -> f64) -> Vec<f64> {
-    let mut best = Vec::new();
-    for n in (1..=8).rev() {
-        let ticks = nice_ticks(range.0, range.1, n);
-        if ticks.is_empty() {
-            continue;
-        }
-        let labels = format_ticks(&ticks);
-        let biggest = labels.iter().map(|l| size(l)).fold(0.0, f64::max);
-        let step_px = if ticks.len() > 1 {
-            (ticks[1] - ticks[0]) / (range.1 - range.0) * length_px as f64
-        } else {
-            f64::INFINITY
+/// Plotters' ticks for `range` when asked for at most `n`.
+fn ticks_for(range: (f64, f64), n: usize) -> Vec<f64> {
+    RangedCoordf64::from(range.0..range.1).key_points(n)
+}
+
+/// The largest tick count (at most [`MAX_TICKS`]) whose ticks, spread over `length_px`
+/// pixels, leave at least `min_gap` pixels between neighbouring labels of size `size(label)`;
+/// with its ticks. One tick when none fits.
+fn fit_ticks(range: (f64, f64), length_px: u32, min_gap: f64, size: impl Fn(&str) -> f64) -> (usize, Vec<f64>) {
+    for n in (2..=MAX_TICKS).rev() {
+        let ticks = ticks_for(range, n);
+        let biggest = format_ticks(&ticks).iter().map(|l| size(l)).fold(0.0, f64::max);
+        let step_px = match ticks.as_slice() {
+            [a, b, ..] => (b - a) / (range.1 - range.0) * length_px as f64,
+            _ => f64::INFINITY,
         };
-        best = ticks;
         if step_px >= biggest + min_gap {
-            break;
+            return (n, ticks);
         }
     }
-    best
+    (1, ticks_for(range, 1))
+}
+
+/// The label of tick value `v`: its entry in `labels` (made by [`format_ticks`] from `ticks`).
+fn label_of(ticks: &[f64], labels: &[String], v: f64) -> String {
+    let tol = 1e-9 * ticks.iter().fold(1e-300f64, |m, t| m.max(t.abs()));
+    match ticks.iter().position(|t| (t - v).abs() <= tol) {
+        Some(i) => labels[i].clone(),
+        None => format_ticks(&[v]).remove(0),
+    }
 }
 
 impl LinePlot {
@@ -267,149 +237,149 @@ impl LinePlot {
         (xs.padded(), ys.padded())
     }
 
-    /// The layout `draw(width, height)` uses: margins sized for the title, labels and tick
-    /// labels; ticks as dense as the labels allow without overlapping.
-    pub fn axes(&self, width: u32, height: u32) -> Axes {
-        let s = font_scale(width, height);
-        let th = text_height(s);
-        let pad = 4 * s;
-        let tick = 3 * s;
-        let (x_range, y_range) = self.data_ranges();
-        let top = if self.title.is_empty() { 3 * pad } else { title_scale(s) * font::GLYPH_H + 4 * pad };
-        let mut bottom_margin = tick + pad + th + font::DESCENT * s + pad;
-        if !self.x_label.is_empty() {
-            bottom_margin += th + font::DESCENT * s + pad;
-        }
-        let bottom = height.saturating_sub(bottom_margin).max(top + 1);
-        let plot_h = bottom - top;
-        let y_ticks = fit_ticks(y_range, plot_h, 2.0 * th as f64, |_| th as f64);
-        let y_label_w = format_ticks(&y_ticks).iter().map(|l| text_width(l, s)).max().unwrap_or(0);
-        let mut left = pad + y_label_w + tick + s;
-        if !self.y_label.is_empty() {
-            left += th + font::DESCENT * s + 2 * pad;
-        }
-        let left = left.min(width.saturating_sub(2));
-        let right_margin = 4 * pad;
-        let right = width.saturating_sub(right_margin).max(left + 1);
-        let gap = 2.0 * (font::ADVANCE * s) as f64;
-        let x_ticks = fit_ticks(x_range, right - left, gap, |l| text_width(l, s) as f64);
-        // room for half of the last label to the right of the frame
-        let last_half = format_ticks(&x_ticks).last().map_or(0, |l| text_width(l, s) / 2);
-        let right = width.saturating_sub(right_margin.max(last_half + pad)).max(left + 1);
-        Axes { left, top, right, bottom, x_range, y_range, x_ticks, y_ticks, font_scale: s }
+    /// Render the plot to a `width` x `height` image (at least 1 x 1; one too small for axes
+    /// stays white).
+    pub fn draw(&self, width: u32, height: u32) -> RgbImage {
+        self.draw_with_axes(width, height).0
     }
 
-    /// Render the plot to a `width` x `height` image.
-    pub fn draw(&self, width: u32, height: u32) -> RgbImage {
-        let (width, height) = (width.max(1), height.max(1));
-        let mut img = RgbImage::from_pixel(width, height, Rgb(WHITE));
-        let ax = self.axes(width, height);
-        let s = ax.font_scale;
-        let th = text_height(s) as i32;
-        let tick = 3 * s as i32;
-        let pad = 4 * s as i32;
-        let lw = (1.0 + 0.5 * s as f32).max(2.0);
+    /// [`LinePlot::draw`] and where the data area went (`None`: too small to draw).
+    pub fn draw_with_axes(&self, width: u32, height: u32) -> (RgbImage, Option<Axes>) {
+        let mut img = RgbImage::from_pixel(width.max(1), height.max(1), Rgb(WHITE));
+        let axes = draw_into(&mut img, |area| self.draw_on(area));
+        (img, axes)
+    }
 
-        // grid lines
-        let mut occupancy = vec![0u32; (ax.width() * ax.height()) as usize];
-        for &t in &ax.x_ticks {
-            let x = ax.to_px(t, 0.0).0.floor() as i64;
-            fill(&mut img, x, ax.top as i64, 1, ax.height() as i64, GRID);
-        }
-        for &t in &ax.y_ticks {
-            let y = ax.to_px(0.0, t).1.floor() as i64;
-            fill(&mut img, ax.left as i64, y.min(ax.bottom as i64 - 1), ax.width() as i64, 1, GRID);
-        }
-        // bands under all lines
-        for sr in &self.series {
-            if let Some(band) = &sr.band {
-                draw_band(&mut img, &ax, band, sr.color, &mut occupancy);
-            }
-        }
-        for sr in &self.series {
-            draw_series(&mut img, &ax, sr, lw, &mut occupancy);
-        }
-        // frame and ticks
-        let (l, t, r, b) = (ax.left as i64, ax.top as i64, ax.right as i64, ax.bottom as i64);
-        fill(&mut img, l - 1, t - 1, r - l + 2, 1, FRAME);
-        fill(&mut img, l - 1, b, r - l + 2, 1, FRAME);
-        fill(&mut img, l - 1, t - 1, 1, b - t + 2, FRAME);
-        fill(&mut img, r, t - 1, 1, b - t + 2, FRAME);
-        for (&v, label) in ax.x_ticks.iter().zip(format_ticks(&ax.x_ticks)) {
-            let x = ax.to_px(v, 0.0).0.floor() as i32;
-            fill(&mut img, x as i64, b + 1, 1, tick as i64, FRAME);
-            let w = text_width(&label, s) as i32 - s as i32;
-            draw_text(&mut img, x - w / 2, b as i32 + 1 + tick + pad / 2, &label, INK, s);
-        }
-        for (&v, label) in ax.y_ticks.iter().zip(format_ticks(&ax.y_ticks)) {
-            let y = ax.to_px(0.0, v).1.floor().min(b as f64 - 1.0) as i32;
-            fill(&mut img, l - 1 - tick as i64, y as i64, tick as i64, 1, FRAME);
-            let w = text_width(&label, s) as i32 - s as i32;
-            draw_text(&mut img, l as i32 - 1 - tick - s as i32 - w - s as i32, y - th / 2, &label, INK, s);
-        }
-        // title, axis labels
-        if !self.title.is_empty() {
-            let mut ts = title_scale(s);
-            while ts > 1 && text_width(&self.title, ts) > width {
-                ts -= 1;
-            }
-            let w = text_width(&self.title, ts) as i32 - ts as i32;
-            let x = ((l + r) as i32 / 2 - w / 2).max(0);
-            let y = (t as i32 - 1 - (ts * font::GLYPH_H) as i32) / 2;
-            draw_text(&mut img, x, y, &self.title, INK, ts);
-            if ts >= 2 {
-                draw_text(&mut img, x + 1, y, &self.title, INK, ts); // bold
-            }
-        }
-        if !self.x_label.is_empty() {
-            let w = text_width(&self.x_label, s) as i32 - s as i32;
-            let y = b as i32 + 1 + tick + pad / 2 + th + font::DESCENT as i32 * s as i32 + pad;
-            draw_text(&mut img, ((l + r) as i32 / 2 - w / 2).max(0), y, &self.x_label, INK, s);
-        }
-        if !self.y_label.is_empty() {
-            let len = text_width(&self.y_label, s) as i32;
-            let y = ((t + b) as i32 / 2 - len / 2).max(0);
-            draw_text_up(&mut img, pad, y, &self.y_label, INK, s);
-        }
-        // legend in the least covered place
-        let items: Vec<LegendItem> = self
+    /// Draw the plot on `area`; the layout: title, axes with tick labels and axis labels,
+    /// then the legend strip, with tick counts as dense as the labels allow without touching.
+    fn draw_on(&self, area: &Area) -> Drawn<Option<Axes>> {
+        let (w, h) = area.dim_in_pixel();
+        let f = font_px(w, h);
+        let pad = (0.6 * f).round() as u32;
+        let tick = (0.3 * f).round().max(2.0) as u32;
+        let line_width = (f / 8.0).round().max(2.0) as u32;
+        let entries: Vec<Entry> = self
             .series
             .iter()
-            .filter(|sr| !sr.name.is_empty())
-            .map(|sr| LegendItem { name: &sr.name, color: sr.color, style: sr.style, band: sr.band.is_some() })
+            .filter(|s| !s.name.is_empty())
+            .map(|s| Entry { name: &s.name, color: s.color, style: s.style, band: s.band.is_some() })
             .collect();
-        if !items.is_empty() {
-            let (lw_box, lh_box) = legend_size(&items, s);
-            let (m, aw, ah) = (2 * s as i64 + 2, ax.width() as i64, ax.height() as i64);
-            let (bw, bh) = (lw_box as i64, lh_box as i64);
-            let xs = [aw - bw - m, m, (aw - bw) / 2];
-            let ys = [m, ah - bh - m, (ah - bh) / 2];
-            // matplotlib's "best" order: upper right, upper left, lower left, lower right, ...
-            let candidates = [(0, 0), (1, 0), (1, 1), (0, 1), (0, 2), (1, 2), (2, 1), (2, 0)];
-            let mut best = (u64::MAX, 0i64, 0i64);
-            for &(cx, cy) in &candidates {
-                let (x0, y0) = (xs[cx].max(0), ys[cy].max(0));
-                let mut score = 0u64;
-                for y in y0..(y0 + bh).min(ah) {
-                    for x in x0..(x0 + bw).min(aw) {
-                        score += occupancy[(y * aw + x) as usize] as u64;
-                    }
-                }
-                if score < best.0 {
-                    best = (score, x0, y0);
+        // legend font: the plot's, smaller only where a single entry would not fit the width
+        let room = w.saturating_sub(2 * pad);
+        let mut legend_px = f;
+        let mut lay = legend::layout(&entries, room, legend_px);
+        while lay.width > room && legend_px > 7.0 {
+            legend_px -= 1.0;
+            lay = legend::layout(&entries, room, legend_px);
+        }
+        let legend_h = if entries.is_empty() { 0 } else { lay.height + pad / 2 };
+        let mut title_px = (1.3 * f).round();
+        while title_px > 7.0 && text_width(&self.title, title_px) + 2 * pad > w {
+            title_px -= 1.0;
+        }
+        let title_h = if self.title.is_empty() { pad } else { (1.2 * title_px) as u32 + pad };
+        // x area: tick, gap of a tick, labels (plotters anchors them at the top), then the axis
+        // label (anchored at the bottom of the area)
+        let line_h = (1.1 * f).ceil() as u32;
+        let x_area = 2 * tick + if self.x_label.is_empty() { 0.9 * f } else { 2.0 * f }.ceil() as u32;
+        let plot_h = h as i64 - (title_h + x_area + legend_h + pad / 2) as i64;
+        if plot_h < 8 || w < 40 {
+            return Ok(None);
+        }
+        let (x_range, y_range) = self.data_ranges();
+        let (ny, y_ticks) = fit_ticks(y_range, plot_h as u32, f, |_| f);
+        let y_labels = format_ticks(&y_ticks);
+        let y_label_w = y_labels.iter().map(|l| text_width(l, f)).max().unwrap_or(0);
+        let y_area = 2 * tick + y_label_w + if self.y_label.is_empty() { 0 } else { pad / 2 + line_h };
+        let plot_w = w as i64 - (pad + y_area + 2 * pad) as i64;
+        if plot_w < 8 {
+            return Ok(None);
+        }
+        let (nx, x_ticks) = fit_ticks(x_range, plot_w as u32, 1.5 * f, |l| text_width(l, f) as f64);
+        let x_labels = format_ticks(&x_ticks);
+        // room for half of the last label to the right of the frame
+        let last_half = x_labels.last().map_or(0, |l| text_width(l, f) / 2);
+        let right_margin = (2 * pad).max(last_half + pad / 2);
+
+        let label_style = text(f, INK);
+        if !self.title.is_empty() {
+            let style = text(title_px, INK).pos(Pos::new(HPos::Center, VPos::Top));
+            // plotters' text rises about 0.13 of its size above a top anchor
+            area.draw_text(&self.title, &style, (w as i32 / 2, (pad / 2) as i32 + (0.15 * title_px) as i32))?;
+        }
+        let body = area.margin(title_h, legend_h + pad / 2, 0, 0);
+        let mut chart = ChartBuilder::on(&body)
+            .margin_left(pad)
+            .margin_right(right_margin)
+            .x_label_area_size(x_area)
+            .y_label_area_size(y_area)
+            .build_cartesian_2d(x_range.0..x_range.1, y_range.0..y_range.1)?;
+        let x_fmt = |v: &f64| label_of(&x_ticks, &x_labels, *v);
+        let y_fmt = |v: &f64| label_of(&y_ticks, &y_labels, *v);
+        let mut mesh = chart.configure_mesh();
+        mesh.x_labels(nx)
+            .y_labels(ny)
+            .max_light_lines(0)
+            .x_label_formatter(&x_fmt)
+            .y_label_formatter(&y_fmt)
+            .label_style(label_style.clone())
+            .axis_desc_style(label_style)
+            .bold_line_style(rgb(GRID))
+            .axis_style(rgb(FRAME))
+            .set_all_tick_mark_size(tick);
+        if !self.x_label.is_empty() {
+            mesh.x_desc(&self.x_label);
+        }
+        if !self.y_label.is_empty() {
+            mesh.y_desc(&self.y_label);
+        }
+        mesh.draw()?;
+
+        let (base_x, base_y) = area.get_base_pixel();
+        let (xs, ys) = chart.plotting_area().get_pixel_range();
+        let axes = Axes {
+            left: xs.start - base_x,
+            right: xs.end - 1 - base_x,
+            top: ys.start - base_y,
+            bottom: ys.end - 1 - base_y,
+            x_range,
+            y_range,
+            x_ticks,
+            y_ticks,
+            font_px: f,
+        };
+        let finite = |x: f64, y: f64| x.is_finite() && y.is_finite();
+        // bands under all lines: one polygon (lo forward, hi back) per run of finite entries
+        for s in &self.series {
+            for run in s.band.iter().flat_map(|b| b.split(|&(x, lo, hi)| !(finite(x, lo) && hi.is_finite()))) {
+                if run.len() >= 2 {
+                    let outline: Vec<(f64, f64)> = run.iter().map(|&(x, lo, _)| (x, lo)).chain(run.iter().rev().map(|&(x, _, hi)| (x, hi))).collect();
+                    chart.draw_series(std::iter::once(Polygon::new(outline, rgb(s.color).mix(BAND_ALPHA).filled())))?;
                 }
             }
-            draw_legend_box(&mut img, l + best.1, t + best.2, &items, s, lw, 0.85);
         }
-        img
-    }
-}
-
-fn title_scale(s: u32) -> u32 {
-    if s == 1 {
-        2
-    } else {
-        s + 1
+        let to_px = |&(x, y): &(f64, f64)| {
+            let (px, py) = chart.backend_coord(&(x, y));
+            (px - base_x, py - base_y)
+        };
+        let (dash, gap) = (0.75 * f, 0.45 * f);
+        for s in &self.series {
+            for run in s.points.split(|&(x, y)| !finite(x, y)) {
+                let pts: Vec<(i32, i32)> = run.iter().map(to_px).collect();
+                let style = if pts.len() == 1 { Style::Solid } else { s.style };
+                stroke(area, &pts, s.color, line_width, style, dash, gap)?;
+            }
+        }
+        // frame around the data area (plotters draws only the left and bottom axes)
+        let (l, t, r, b) = (axes.left - 1, axes.top - 1, axes.right + 1, axes.bottom + 1);
+        area.draw(&PathElement::new(vec![(l, t), (r, t), (r, b), (l, b), (l, t)], rgb(FRAME)))?;
+        if !entries.is_empty() {
+            let x0 = (axes.left + axes.right) / 2 - lay.width as i32 / 2;
+            let x0 = x0.clamp(pad as i32, (w - pad - lay.width).max(pad) as i32);
+            let y0 = h as i32 - (lay.height + pad / 2) as i32;
+            legend::draw(area, &entries, &lay, (x0, y0), legend_px, line_width)?;
+        }
+        Ok(Some(axes))
     }
 }
 
@@ -417,228 +387,21 @@ fn title_scale(s: u32) -> u32 {
 pub fn grid_of(plots: &[LinePlot], cols: usize, cell_w: u32, cell_h: u32) -> RgbImage {
     let cols = cols.max(1);
     let rows = plots.len().div_ceil(cols).max(1);
-    let mut img = RgbImage::from_pixel(cols as u32 * cell_w, rows as u32 * cell_h, Rgb(WHITE));
-    for (i, p) in plots.iter().enumerate() {
-        let tile = p.draw(cell_w, cell_h);
-        let (ox, oy) = ((i % cols) as u32 * cell_w, (i / cols) as u32 * cell_h);
-        for (x, y, px) in tile.enumerate_pixels() {
-            img.put_pixel(ox + x, oy + y, *px);
+    let mut img = RgbImage::from_pixel((cols as u32 * cell_w).max(1), (rows as u32 * cell_h).max(1), Rgb(WHITE));
+    draw_into(&mut img, |root| {
+        for (i, p) in plots.iter().enumerate() {
+            let (x, y) = ((i % cols) as u32 * cell_w, (i / cols) as u32 * cell_h);
+            p.draw_on(&root.clone().shrink((x, y), (cell_w, cell_h)))?;
         }
-    }
+        Ok(())
+    });
     img
-}
-
-fn fill(img: &mut RgbImage, x: i64, y: i64, w: i64, h: i64, c: Color) {
-    let (iw, ih) = (img.width() as i64, img.height() as i64);
-    for py in y.max(0)..(y + h).min(ih) {
-        for px in x.max(0)..(x + w).min(iw) {
-            img.put_pixel(px as u32, py as u32, Rgb(c));
-        }
-    }
-}
-
-fn blend(img: &mut RgbImage, x: u32, y: u32, c: Color, a: f32) {
-    let p = img.get_pixel_mut(x, y);
-    for (v, &ck) in p.0.iter_mut().zip(&c) {
-        *v = (*v as f32 * (1.0 - a) + ck as f32 * a).round() as u8;
-    }
-}
-
-/// Shaded band: for each pixel column of the data area, the interpolated lo..hi span of the
-/// band segment covering the column's centre.
-fn draw_band(img: &mut RgbImage, ax: &Axes, band: &[(f64, f64, f64)], c: Color, occ: &mut [u32]) {
-    let px: Vec<(f64, f64, f64)> = band
-        .iter()
-        .map(|&(x, lo, hi)| {
-            let (bx, ylo) = ax.to_px(x, lo);
-            let (_, yhi) = ax.to_px(x, hi);
-            (bx, ylo.max(yhi), ylo.min(yhi))
-        })
-        .collect();
-    let good = |p: &(f64, f64, f64)| p.0.is_finite() && p.1.is_finite() && p.2.is_finite();
-    for w in px.windows(2) {
-        if !good(&w[0]) || !good(&w[1]) {
-            continue;
-        }
-        let (a, b) = if w[0].0 <= w[1].0 { (w[0], w[1]) } else { (w[1], w[0]) };
-        let c0 = (a.0 - 0.5).ceil().max(ax.left as f64) as i64;
-        let c1 = (b.0 - 0.5).ceil().min(ax.right as f64) as i64; // columns with centre in [a, b)
-        for col in c0..c1 {
-            let xc = col as f64 + 0.5;
-            let t = if b.0 > a.0 { (xc - a.0) / (b.0 - a.0) } else { 0.0 };
-            let bot = a.1 + t * (b.1 - a.1);
-            let top = a.2 + t * (b.2 - a.2);
-            let r0 = (top - 0.5).ceil().max(ax.top as f64) as i64;
-            let r1 = (bot - 0.5).ceil().min(ax.bottom as f64) as i64;
-            for row in r0..r1.max(r0) {
-                blend(img, col as u32, row as u32, c, BAND_ALPHA);
-                occ[((row as u32 - ax.top) * ax.width() + col as u32 - ax.left) as usize] += 1;
-            }
-        }
-    }
-}
-
-/// Anti-aliased polyline of width `lw`, broken at non-finite points; a lone finite point is
-/// drawn as a dot. Coverage is the max over segments, so joints are not blended twice.
-fn draw_series(img: &mut RgbImage, ax: &Axes, sr: &Series, lw: f32, occ: &mut [u32]) {
-    let (aw, ah) = (ax.width() as usize, ax.height() as usize);
-    let mut cov = vec![0f32; aw * ah];
-    let s = ax.font_scale as f64;
-    let (dash, gap) = (6.0 * s, 3.5 * s);
-    let pts: Vec<Option<(f64, f64)>> = sr
-        .points
-        .iter()
-        .map(|&(x, y)| if x.is_finite() && y.is_finite() { Some(ax.to_px(x, y)) } else { None })
-        .collect();
-    let mut arc = 0.0;
-    let half = lw as f64 / 2.0;
-    let splat = |cov: &mut [f32], a: (f64, f64), b: (f64, f64), arc0: f64, dashed: bool, r: f64| {
-        let (dx, dy) = (b.0 - a.0, b.1 - a.1);
-        let len2 = dx * dx + dy * dy;
-        let len = len2.sqrt();
-        let reach = r + 1.0;
-        let x0 = (a.0.min(b.0) - reach).floor().max(ax.left as f64) as i64;
-        let x1 = (a.0.max(b.0) + reach).ceil().min(ax.right as f64 - 1.0) as i64;
-        let y0 = (a.1.min(b.1) - reach).floor().max(ax.top as f64) as i64;
-        let y1 = (a.1.max(b.1) + reach).ceil().min(ax.bottom as f64 - 1.0) as i64;
-        for y in y0..=y1 {
-            for x in x0..=x1 {
-                let (cx, cy) = (x as f64 + 0.5, y as f64 + 0.5);
-                let t = if len2 > 0.0 { (((cx - a.0) * dx + (cy - a.1) * dy) / len2).clamp(0.0, 1.0) } else { 0.0 };
-                if dashed && (arc0 + t * len) % (dash + gap) > dash {
-                    continue;
-                }
-                let d = ((cx - a.0 - t * dx).powi(2) + (cy - a.1 - t * dy).powi(2)).sqrt();
-                let c = (r + 0.5 - d).clamp(0.0, 1.0) as f32;
-                let i = (y as usize - ax.top as usize) * aw + (x as usize - ax.left as usize);
-                if c > cov[i] {
-                    cov[i] = c;
-                }
-            }
-        }
-    };
-    let dashed = sr.style == Style::Dashed;
-    for i in 0..pts.len() {
-        match (pts[i], pts.get(i + 1).copied().flatten()) {
-            (Some(a), Some(b)) => {
-                splat(&mut cov, a, b, arc, dashed, half);
-                arc += ((b.0 - a.0).powi(2) + (b.1 - a.1).powi(2)).sqrt();
-            }
-            (Some(a), None) => {
-                let lone = i == 0 || pts[i - 1].is_none();
-                if lone {
-                    splat(&mut cov, a, a, 0.0, false, 2.0 * half + 0.5);
-                }
-                arc = 0.0;
-            }
-            (None, _) => arc = 0.0,
-        }
-    }
-    for (i, &c) in cov.iter().enumerate() {
-        if c > 0.0 {
-            let (x, y) = ((i % aw) as u32 + ax.left, (i / aw) as u32 + ax.top);
-            blend(img, x, y, sr.color, c);
-            occ[i] += 8;
-        }
-    }
-}
-
-/// One legend row.
-pub(crate) struct LegendItem<'a> {
-    pub name: &'a str,
-    pub color: Color,
-    pub style: Style,
-    /// Whether to draw a band patch behind the line sample.
-    pub band: bool,
-}
-
-/// Gap between a legend's line sample and its text, in font pixels.
-const LEGEND_GAP: i64 = 4;
-
-/// Length of a legend's line sample at font scale `s`.
-pub(crate) fn legend_sample_len(s: u32) -> u32 {
-    18 * s + 4
-}
-
-fn legend_row_h(s: u32) -> u32 {
-    text_height(s) + font::DESCENT * s + 3 * s
-}
-
-/// Width and height of a legend box at font scale `s`.
-pub(crate) fn legend_size(items: &[LegendItem], s: u32) -> (u32, u32) {
-    let pad = 4 * s;
-    let text = items.iter().map(|i| text_width(i.name, s)).max().unwrap_or(0);
-    (pad + legend_sample_len(s) + LEGEND_GAP as u32 * s + text + pad - s, 2 * pad - 2 * s + items.len() as u32 * legend_row_h(s))
-}
-
-/// Legend box with its top-left corner at (x, y): background white at `bg_alpha`, grey edge,
-/// one row per item: line sample (`lw` thick, dashed like the series) and name.
-pub(crate) fn draw_legend_box(img: &mut RgbImage, x: i64, y: i64, items: &[LegendItem], s: u32, lw: f32, bg_alpha: f32) {
-    let (w, h) = legend_size(items, s);
-    let (w, h) = (w as i64, h as i64);
-    let (iw, ih) = (img.width() as i64, img.height() as i64);
-    for py in y.max(0)..(y + h).min(ih) {
-        for px in x.max(0)..(x + w).min(iw) {
-            blend(img, px as u32, py as u32, WHITE, bg_alpha);
-        }
-    }
-    fill(img, x, y, w, 1, LEGEND_EDGE);
-    fill(img, x, y + h - 1, w, 1, LEGEND_EDGE);
-    fill(img, x, y, 1, h, LEGEND_EDGE);
-    fill(img, x + w - 1, y, 1, h, LEGEND_EDGE);
-    let pad = 4 * s as i64;
-    let th = text_height(s) as i64;
-    let sample = legend_sample_len(s) as i64;
-    let thick = (lw.round() as i64).max(1);
-    let (dash, gap) = (6 * s as i64, 3 * s as i64 + 1);
-    for (k, it) in items.iter().enumerate() {
-        let ty = y + pad - s as i64 + k as i64 * legend_row_h(s) as i64 + s as i64;
-        let mid = ty + th / 2;
-        let sx = x + pad;
-        if it.band {
-            for py in (mid - th / 2).max(0)..(mid + th / 2 + 1).min(ih) {
-                for px in sx.max(0)..(sx + sample).min(iw) {
-                    blend(img, px as u32, py as u32, it.color, BAND_ALPHA);
-                }
-            }
-        }
-        let mut px = 0;
-        while px < sample {
-            let run = if it.style == Style::Dashed { dash.min(sample - px) } else { sample };
-            fill(img, sx + px, mid - thick / 2, run, thick, it.color);
-            px += run + gap;
-        }
-        draw_text(img, (sx + sample + LEGEND_GAP * s as i64) as i32, ty as i32, it.name, INK, s);
-    }
 }
 
 #[cfg(test)]
 mod tests {
-    use super::super::{BLUE, ORANGE, PURPLE, TEAL};
+    use super::super::{render_with_legend, save_png, StyledPath, BLUE, MAGENTA, ORANGE, PURPLE, TEAL, YELLOW};
     use super::*;
-
-    fn curves() -> Vec<LinePlot> {
-        let eps: Vec<f64> = (0..300).map(|i| i as f64).collect();
-        let len = |k: f64, e: f64| 40.0 + 60.0 * (-e / k).exp() + 3.0 * (e * 0.37).sin();
-        let mean = |k: f64| eps.iter().map(|&e| (e, len(k, e))).collect::<Vec<_>>();
-        let band = |k: f64| eps.iter().map(|&e| (e, len(k, e) - 6.0, len(k, e) + 6.0)).collect::<Vec<_>>();
-        let mut gaps = mean(90.0);
-        gaps[150].1 = f64::NAN;
-        gaps[151].1 = f64::INFINITY;
-        vec![
-            LinePlot::new("Path length per episode", "episode", "path length (cells)")
-                .with_series(Series::new("GRU-DDQN", BLUE, mean(40.0)).with_band(band(40.0)))
-                .with_series(Series::new("DDQN", ORANGE, gaps).dashed().with_band(band(90.0)))
-                .with_series(Series::new("A* optimum", [40, 40, 40], vec![(0.0, 40.0), (299.0, 40.0)]).dashed()),
-            LinePlot::new("Return per episode", "episode", "return")
-                .with_series(Series::new("GRU-DDQN", BLUE, eps.iter().map(|&e| (e, -50.0 + 0.3 * e)).collect())),
-            LinePlot::new("Loss", "update", "Huber loss")
-                .with_series(Series::new("loss", PURPLE, eps.iter().map(|&e| (e * 100.0, 0.002 * (-e / 50.0).exp())).collect())),
-            LinePlot::new("Mean Q", "update", "mean Q")
-                .with_series(Series::new("constant", TEAL, vec![(0.0, 3.0), (1.0e6, 3.0)]))
-                .with_series(Series::new("single point", ORANGE, vec![(5.0e5, 2.9)])),
-        ]
-    }
 
     fn near(img: &RgbImage, p: (f64, f64), r: i64, c: Color) -> bool {
         let (cx, cy) = (p.0.floor() as i64, p.1.floor() as i64);
@@ -649,66 +412,76 @@ mod tests {
         })
     }
 
-    fn count(img: &RgbImage, x0: u32, y0: u32, x1: u32, y1: u32, c: Color) -> usize {
-        (y0..y1).flat_map(|y| (x0..x1).map(move |x| (x, y))).filter(|&(x, y)| img.get_pixel(x, y).0 == c).count()
+    fn count_where(img: &RgbImage, x0: i32, y0: i32, x1: i32, y1: i32, f: impl Fn(Color) -> bool) -> usize {
+        (y0..y1).flat_map(|y| (x0..x1).map(move |x| (x, y))).filter(|&(x, y)| f(img.get_pixel(x as u32, y as u32).0)).count()
+    }
+
+    fn count(img: &RgbImage, x0: i32, y0: i32, x1: i32, y1: i32, c: Color) -> usize {
+        count_where(img, x0, y0, x1, y1, |p| p == c)
+    }
+
+    /// Text pixels: the ink colour where a glyph covers a pixel fully, lighter at its edges.
+    fn ink(img: &RgbImage, x0: i32, y0: i32, x1: i32, y1: i32) -> usize {
+        count_where(img, x0, y0, x1, y1, super::super::tests::is_ink)
     }
 
     #[test]
-    fn ticks_follow_the_1_2_5_rule() {
-        let close = |a: Vec<f64>, b: &[f64]| a.len() == b.len() && a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-9);
-        assert!(close(nice_ticks(0.0, 7.3, 5), &[0.0, 2.0, 4.0, 6.0]));
-        assert!(close(nice_ticks(0.0, 7.3, 10), &[0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0]));
-        assert!(close(nice_ticks(-1.0, 1.0, 5), &[-1.0, -0.5, 0.0, 0.5, 1.0]));
-        assert!(close(nice_ticks(0.013, 0.0871, 4), &[0.02, 0.04, 0.06, 0.08]));
-        assert!(close(nice_ticks(-365.0, 7665.0, 5), &[0.0, 2000.0, 4000.0, 6000.0]));
-        assert_eq!(nice_step(7.3, 5), 2.0);
-        assert_eq!(nice_step(100.0, 4), 50.0);
-        assert!(nice_step(0.0, 5).is_nan() && nice_step(f64::NAN, 5).is_nan());
-        assert!(nice_ticks(1.0, f64::INFINITY, 5).is_empty());
+    fn tick_labels_carry_the_decimals_the_step_needs() {
         assert_eq!(format_ticks(&[-1.0, -0.5, 0.0, 0.5]), ["-1.0", "-0.5", "0.0", "0.5"]);
         assert_eq!(format_ticks(&[0.0, 50.0, 100.0]), ["0", "50", "100"]);
         assert_eq!(format_ticks(&[0.0, 0.02 * 3.0, 0.12]), ["0.00", "0.06", "0.12"]);
         assert_eq!(format_ticks(&[0.0, 2e6, 4e6]), ["0", "2e6", "4e6"]);
         assert_eq!(format_ticks(&[1e-4, 1.5e-4]), ["1e-4", "1.5e-4"]);
         assert_eq!(format_ticks(&[-1e-17, 1.0]), ["0", "1"]);
+        // plotters' ticks: multiples of 1, 2 or 5 times a power of ten inside the range
+        assert_eq!(ticks_for((0.0, 7.3), 5), [0.0, 2.0, 4.0, 6.0]);
+        assert_eq!(ticks_for((-365.0, 7665.0), 6), [0.0, 2000.0, 4000.0, 6000.0]);
+        let labels = format_ticks(&ticks_for((0.013, 0.0871), 4));
+        assert_eq!(labels, ["0.02", "0.04", "0.06", "0.08"]);
+        assert_eq!(label_of(&[0.0, 0.5], &labels[..2], 0.5), "0.04");
+        assert_eq!(label_of(&[0.0, 0.5], &labels[..2], 7.0), "7");
     }
 
     #[test]
     fn series_lands_on_the_axis_mapping() {
         let p = LinePlot::new("t", "x", "y").with_series(Series::new("", BLUE, vec![(0.0, 0.0), (10.0, 10.0)]));
-        let img = p.draw(480, 480);
-        let ax = p.axes(480, 480);
-        assert_eq!(ax.font_scale, 2);
+        let (img, ax) = p.draw_with_axes(480, 480);
+        let ax = ax.unwrap();
+        assert_eq!(ax.font_px, 19.0);
         assert_eq!((ax.x_range, ax.y_range), ((-0.5, 10.5), (-0.5, 10.5)));
-        let (px0, py0) = ax.to_px(0.0, 0.0);
-        let w = (ax.right - ax.left) as f64;
-        assert!((px0 - (ax.left as f64 + w / 22.0)).abs() < 1e-9);
-        assert!((py0 - (ax.bottom as f64 - (ax.bottom - ax.top) as f64 / 22.0)).abs() < 1e-9);
-        assert!(close_ticks(&ax.x_ticks, &[0.0, 2.0, 4.0, 6.0, 8.0, 10.0]) || ax.x_ticks.len() >= 6, "{:?}", ax.x_ticks);
+        assert_eq!(ax.x_ticks, [0.0, 2.0, 4.0, 6.0, 8.0, 10.0]);
+        // the data area fills most of the image
+        assert!(ax.left > 20 && ax.left < 100 && ax.right > 440 && ax.right < 479, "{ax:?}");
+        assert!(ax.top > 20 && ax.top < 60 && ax.bottom > 380 && ax.bottom < 460, "{ax:?}");
         for t in [0.0, 1.0, 2.5, 5.0, 7.5, 9.0, 10.0] {
             assert!(near(&img, ax.to_px(t, t), 1, BLUE), "no line at {t}");
         }
         for (x, y) in [(8.0, 2.0), (2.0, 8.0), (5.0, 3.0)] {
             assert!(!near(&img, ax.to_px(x, y), 4, BLUE), "line at {x},{y}");
         }
-        // frame just outside the data area
-        assert_eq!(img.get_pixel(ax.left - 1, (ax.top + ax.bottom) / 2).0, FRAME);
-        assert_eq!(img.get_pixel((ax.left + ax.right) / 2, ax.bottom).0, FRAME);
-        // tick labels: ink below the frame and left of it, inside the image
-        assert!(count(&img, ax.left, ax.bottom + 1, ax.right, 480, INK) > 50);
-        assert!(count(&img, 0, ax.top, ax.left - 1, ax.bottom, INK) > 50);
-    }
-
-    fn close_ticks(a: &[f64], b: &[f64]) -> bool {
-        a.len() == b.len() && a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-9)
+        // frame just outside the data area, all four sides
+        let (mx, my) = (((ax.left + ax.right) / 2) as u32, ((ax.top + ax.bottom) / 2) as u32);
+        assert_eq!(img.get_pixel(ax.left as u32 - 1, my).0, FRAME);
+        assert_eq!(img.get_pixel(ax.right as u32 + 1, my).0, FRAME);
+        assert_eq!(img.get_pixel(mx, ax.top as u32 - 1).0, FRAME);
+        assert_eq!(img.get_pixel(mx, ax.bottom as u32 + 1).0, FRAME);
+        // a grid line at every x tick inside the data area
+        for &t in &ax.x_ticks[1..] {
+            let x = ax.to_px(t, 0.0).0.floor() as u32;
+            assert_eq!(img.get_pixel(x, ax.top as u32 + 3).0, GRID, "tick {t}");
+        }
+        // tick labels: ink below the frame and left of it, inside the image; title above
+        assert!(ink(&img, ax.left, ax.bottom + 2, ax.right, 480) > 50);
+        assert!(ink(&img, 0, ax.top, ax.left - 1, ax.bottom) > 50);
+        assert!(ink(&img, 0, 0, 480, ax.top - 1) > 10);
     }
 
     #[test]
     fn non_finite_points_leave_gaps() {
         let pts = vec![(0.0, 0.0), (1.0, 1.0), (2.0, f64::NAN), (3.0, 3.0), (f64::INFINITY, 3.5), (4.0, 4.0), (5.0, 5.0)];
         let p = LinePlot::new("", "", "").with_series(Series::new("", ORANGE, pts));
-        let img = p.draw(400, 400);
-        let ax = p.axes(400, 400);
+        let (img, ax) = p.draw_with_axes(400, 400);
+        let ax = ax.unwrap();
         assert_eq!(ax.x_range, (-0.25, 5.25));
         assert!(near(&img, ax.to_px(0.5, 0.5), 1, ORANGE));
         assert!(near(&img, ax.to_px(4.5, 4.5), 1, ORANGE));
@@ -719,27 +492,28 @@ mod tests {
         let all_nan = Series::new("nan", BLUE, vec![(f64::NAN, 1.0), (2.0, f64::NEG_INFINITY)]);
         let empty = Series::new("empty", TEAL, vec![]).with_band(vec![(f64::NAN, 0.0, 1.0)]);
         let p = LinePlot::new("all bad", "x", "y").with_series(all_nan).with_series(empty);
-        assert_eq!(p.axes(300, 200).x_range, (0.0, 1.0));
+        assert_eq!(p.draw_with_axes(300, 200).1.unwrap().x_range, (0.0, 1.0));
         for (w, h) in [(300, 200), (40, 30), (1, 1), (0, 0)] {
             let img = p.draw(w, h);
             assert_eq!(img.dimensions(), (w.max(1), h.max(1)));
         }
+        assert!(p.draw_with_axes(40, 30).1.is_none(), "too small for axes");
         assert_eq!(LinePlot::default().draw(50, 50).dimensions(), (50, 50));
     }
 
     #[test]
     fn constant_and_single_point_series() {
         let p = LinePlot::new("", "", "").with_series(Series::new("", TEAL, (0..=10).map(|i| (i as f64, 5.0)).collect()));
-        let ax = p.axes(400, 300);
+        let (img, ax) = p.draw_with_axes(400, 300);
+        let ax = ax.unwrap();
         assert_eq!(ax.y_range, (4.5, 5.5));
-        assert!(!ax.y_ticks.is_empty() && ax.y_ticks.iter().all(|t| t.is_finite() && (4.5..=5.5).contains(t)));
-        let img = p.draw(400, 300);
+        assert!(ax.y_ticks.len() >= 2 && ax.y_ticks.iter().all(|t| (4.5..=5.5).contains(t)), "{:?}", ax.y_ticks);
         assert!(near(&img, ax.to_px(5.0, 5.0), 1, TEAL));
         let p = LinePlot::new("", "", "").with_series(Series::new("", PURPLE, vec![(3.0, 0.0)]));
-        let ax = p.axes(400, 300);
+        let (img, ax) = p.draw_with_axes(400, 300);
+        let ax = ax.unwrap();
         assert_eq!(ax.y_range, (-0.5, 0.5));
         assert!((ax.x_range.0 - 2.7).abs() < 1e-12 && (ax.x_range.1 - 3.3).abs() < 1e-12);
-        let img = p.draw(400, 300);
         let (cx, cy) = ax.to_px(3.0, 0.0);
         assert_eq!(img.get_pixel(cx as u32, cy as u32).0, PURPLE);
     }
@@ -749,37 +523,45 @@ mod tests {
         let p = LinePlot::new("", "", "").with_series(
             Series::new("", BLUE, vec![(0.0, 5.0), (10.0, 5.0)]).with_band(vec![(0.0, 0.0, 10.0), (10.0, 2.0, 8.0)]),
         );
-        let (img, ax) = (p.draw(400, 300), p.axes(400, 300));
+        let (img, ax) = p.draw_with_axes(400, 300);
+        let ax = ax.unwrap();
         let at = |x: f64, y: f64| {
             let (px, py) = ax.to_px(x, y);
             img.get_pixel(px as u32, py as u32).0
         };
-        let shade = [0, 1, 2].map(|k| (255.0 * (1.0 - BAND_ALPHA) + BLUE[k] as f32 * BAND_ALPHA).round() as u8);
-        assert_eq!(at(1.1, 8.7), shade); // inside: hi at x=1.1 is 9.78
-        assert_eq!(at(9.1, 3.1), shade);
+        // BAND_ALPHA of the colour over white, to within plotters' integer rounding
+        let shade = |c: [u8; 3]| (0..3).all(|k| (c[k] as f64 - (255.0 * (1.0 - BAND_ALPHA) + BLUE[k] as f64 * BAND_ALPHA)).abs() <= 1.0);
+        assert!(shade(at(1.1, 8.7)), "{:?}", at(1.1, 8.7)); // inside: hi at x=1.1 is 9.78
+        assert!(shade(at(9.1, 3.1)));
+        assert!(shade(at(5.0, 2.0)));
         assert_eq!(at(9.1, 8.6), WHITE); // above hi(9.1) = 8.18
+        assert_eq!(at(5.0, 0.8), WHITE); // below lo(5) = 1
         assert!(near(&img, ax.to_px(5.1, 5.0), 1, BLUE));
     }
 
     #[test]
-    fn legend_lists_every_series_and_avoids_data() {
-        // data in the lower half only: legend goes upper right
-        let p = LinePlot::new("", "", "")
-            .with_series(Series::new("A*", BLUE, vec![(0.0, 0.0), (10.0, 1.0)]))
-            .with_series(Series::new("DDQN", ORANGE, vec![(0.0, 1.0), (10.0, 0.0)]).dashed())
-            .with_series(Series::new("", TEAL, vec![(0.0, 10.0), (0.0, 0.0), (10.0, 0.0)]));
-        let (img, ax) = (p.draw(400, 300), p.axes(400, 300));
-        let (mx, my) = ((ax.left + ax.right) / 2, ax.top + (ax.bottom - ax.top) / 3);
-        assert!(count(&img, mx, ax.top, ax.right - 20, my, BLUE) >= 10);
-        assert!(count(&img, mx, ax.top, ax.right - 20, my, ORANGE) >= 10);
-        assert!(count(&img, mx, ax.top, ax.right - 20, my, INK) >= 20); // names
-        assert!(count(&img, mx, ax.top, ax.right - 20, my, LEGEND_EDGE) >= 40);
-        assert_eq!(count(&img, ax.left, ax.top, mx, my, LEGEND_EDGE), 0);
-        // a diagonal up to the upper right corner: legend moves to the upper left
-        let p = LinePlot::new("", "", "").with_series(Series::new("rising", PURPLE, vec![(0.0, 0.0), (10.0, 10.0)]));
-        let (img, ax) = (p.draw(400, 300), p.axes(400, 300));
-        assert!(count(&img, ax.left, ax.top, mx, my, LEGEND_EDGE) >= 40);
-        assert_eq!(count(&img, mx, ax.top, ax.right, my, LEGEND_EDGE), 0);
+    fn legend_sits_below_the_axes_and_lists_every_named_series() {
+        let long = "training episodes (mean, undiscounted)";
+        let p = LinePlot::new("Return", "episodes", "return")
+            .with_series(Series::new(long, PURPLE, vec![(0.0, 10.0), (10.0, 0.0)]))
+            .with_series(Series::new("greedy (discounted)", BLUE, vec![(0.0, 0.0), (10.0, 1.0)]))
+            .with_series(Series::new("value-iteration optimum", TEAL, vec![(0.0, 10.0), (10.0, 10.0)]).dashed())
+            .with_series(Series::new("", ORANGE, vec![(0.0, 5.0), (10.0, 5.0)]));
+        for (w, h) in [(560, 400), (320, 240), (1200, 800)] {
+            let (img, ax) = p.draw_with_axes(w, h);
+            let ax = ax.unwrap();
+            // the strip under the x-axis label holds a sample of each named series
+            let strip_top = ax.bottom + 2 * ax.font_px as i32;
+            let in_strip = |c: Color| count(&img, 0, strip_top, w as i32, h as i32, c);
+            assert!(in_strip(PURPLE) > 10 && in_strip(BLUE) > 10 && in_strip(TEAL) > 10, "{w}x{h}");
+            assert_eq!(in_strip(ORANGE), 0, "unnamed series listed at {w}x{h}");
+            assert!(ink(&img, 0, strip_top, w as i32, h as i32) > 100);
+            // nothing touches the image edges: no text clipped
+            let edge = (0..w).flat_map(|x| [(x, 0), (x, h - 1)]).chain((0..h).flat_map(|y| [(0, y), (w - 1, y)]));
+            assert!(edge.into_iter().all(|(x, y)| img.get_pixel(x, y).0 == WHITE), "{w}x{h}");
+            // the legend covers no data: no ink inside the data area
+            assert_eq!(ink(&img, ax.left, ax.top, ax.right + 1, ax.bottom + 1), 0);
+        }
     }
 
     #[test]
@@ -787,16 +569,38 @@ mod tests {
         for (lo, hi) in [(0.0, 7.3), (0.0, 30000.0), (-123456.0, 987654.0), (0.001, 0.0123), (1e6, 3e7), (-2.5, -2.4)] {
             for w in [160, 240, 400, 640, 1200] {
                 let p = LinePlot::new("", "", "").with_series(Series::new("", BLUE, vec![(lo, 0.0), (hi, 1.0)]));
-                let ax = p.axes(w, 300);
+                let ax = p.draw_with_axes(w, 300).1.unwrap();
                 let labels = format_ticks(&ax.x_ticks);
                 assert!(!labels.is_empty());
                 for k in 1..ax.x_ticks.len() {
                     let d = ax.to_px(ax.x_ticks[k], 0.0).0 - ax.to_px(ax.x_ticks[k - 1], 0.0).0;
-                    let need = (text_width(&labels[k], ax.font_scale) + text_width(&labels[k - 1], ax.font_scale)) as f64 / 2.0;
-                    assert!(d >= need || ax.x_ticks.len() <= 2, "{lo}..{hi} at {w}: {labels:?}");
+                    let need = (text_width(&labels[k], ax.font_px) + text_width(&labels[k - 1], ax.font_px)) as f64 / 2.0;
+                    assert!(d >= need + ax.font_px, "{lo}..{hi} at {w}: {labels:?}");
                 }
             }
         }
+    }
+
+    fn curves() -> Vec<LinePlot> {
+        let eps: Vec<f64> = (0..300).map(|i| i as f64 * 100.0).collect();
+        let len = |e: f64| 40.0 + 60.0 * (-e / 4000.0).exp() + 3.0 * (e * 0.0037).sin();
+        let pts = |f: &dyn Fn(f64) -> f64| eps.iter().map(|&e| (e, f(e))).collect::<Vec<_>>();
+        let span = |v: f64| vec![(0.0, v), (29900.0, v)];
+        vec![
+            LinePlot::new("Path length per episode", "episodes", "path length (steps / cells)")
+                .with_series(Series::new("training episodes (mean steps)", PURPLE, pts(&|e| len(e) + 8.0)))
+                .with_series(Series::new("greedy path length", BLUE, pts(&len)))
+                .with_series(Series::new("A* optimum", ORANGE, span(38.0)).dashed()),
+            LinePlot::new("Return", "episodes", "return")
+                .with_series(Series::new("training episodes (mean, undiscounted)", PURPLE, pts(&|e| -150.0 + 0.004 * e)))
+                .with_series(Series::new("greedy (discounted)", BLUE, pts(&|e| -100.0 + 0.003 * e)))
+                .with_series(Series::new("value-iteration optimum", TEAL, span(-8.0)).dashed()),
+            LinePlot::new("Loss", "episodes", "TD loss (scaled rewards)")
+                .with_series(Series::new("mean loss", MAGENTA, pts(&|e| 0.002 * (-e / 5000.0).exp()))),
+            LinePlot::new("Mean Q", "episodes", "mean max Q (reward units)")
+                .with_series(Series::new("mean max_a Q", BLUE, pts(&|e| -20.0 + 12.0 * (1.0 - (-e / 8000.0).exp()))))
+                .with_series(Series::new("V*(start)", TEAL, span(-8.0)).dashed()),
+        ]
     }
 
     #[test]
@@ -808,50 +612,49 @@ mod tests {
         assert!(right.enumerate_pixels().all(|(x, y, p)| img.get_pixel(200 + x, y) == p));
         let img = grid_of(&plots, 3, 100, 80);
         assert_eq!(img.dimensions(), (300, 160));
-        assert_eq!(img.get_pixel(250, 120).0, WHITE); // empty sixth cell
+        assert!(count(&img, 200, 80, 300, 160, WHITE) == 100 * 80, "empty sixth cell");
         assert_eq!(grid_of(&[], 0, 10, 10).dimensions(), (10, 10));
     }
 
-    /// `GRIDNAV_PLOT_DEMO_DIR=/tmp cargo test --release --lib render::plot::tests::demo`
-    /// writes the demo figures there.
+    /// Sample figures: `GRIDNAV_PLOT_DEMO_DIR=/tmp/render-samples cargo test --release --lib
+    /// render::plot::tests::samples` writes a map with three paths and a legend, a 2x2 grid
+    /// of training curves and a band plot there.
     #[test]
-    fn demo() {
-        let plots = curves();
-        let single = plots[0].draw(640, 480);
-        let grid = grid_of(&plots, 2, 560, 400);
+    fn samples() {
+        use crate::map::{Grid, Pos};
+        let grid = grid_of(&curves(), 2, 560, 400);
         assert_eq!(grid.dimensions(), (1120, 800));
+        let mut g = Grid::new(20, 20);
+        for (x, y) in [(3, 2), (4, 2), (9, 3), (9, 4), (9, 5), (9, 6), (9, 7), (9, 8), (14, 12), (15, 12), (5, 14), (5, 15), (16, 5), (2, 9), (12, 17)] {
+            g.set_blocked(Pos::new(x, y), true);
+        }
+        let diag: Vec<Pos> = (0..20).map(|i| Pos::new(i, i)).collect();
+        // a learner's path that dithers (turns back twice) before it heads off
+        let dither = [(0, 0), (1, 1), (2, 1), (3, 1), (4, 0), (4, 1), (5, 1), (6, 0), (5, 1), (6, 1)].map(|(x, y)| Pos::new(x, y));
+        let around: Vec<Pos> = dither.into_iter().chain((7..=10).map(|x| Pos::new(x, 1))).chain((2..20).map(|y| Pos::new(10 + (y - 1).min(9), y))).collect();
+        let low: Vec<Pos> = (0..20).map(|y| Pos::new(0, y)).chain((1..20).map(|x| Pos::new(x, 19))).collect();
+        let paths = [
+            ("GRU-DDQN (greedy)", StyledPath { cells: around, color: BLUE, style: Style::Solid }),
+            ("A* shortest", StyledPath { cells: diag, color: ORANGE, style: Style::Dashed }),
+            ("reward optimum (clearance)", StyledPath { cells: low, color: TEAL, style: Style::Dashed }),
+        ];
+        let map = render_with_legend(&g, Some(Pos::new(0, 0)), Some(Pos::new(19, 19)), &paths, 24);
+        assert_eq!(map.width(), 480);
+        let steps: Vec<f64> = (1..=20).map(|i| i as f64 * 10000.0).collect();
+        let curve = |k: f64| steps.iter().map(|&s| (s, 15.2 + 6.0 * (-s / k).exp())).collect::<Vec<_>>();
+        let band = |k: f64| steps.iter().map(|&s| (s, 14.8 + 5.0 * (-s / k).exp(), 15.8 + 8.0 * (-s / k).exp())).collect::<Vec<_>>();
+        let bands = LinePlot::new("paper-10x10-20", "environment steps", "greedy path length")
+            .with_series(Series::new("DDQN", YELLOW, curve(60000.0)).with_band(band(60000.0)).dashed())
+            .with_series(Series::new("GRU-DDQN", BLUE, curve(30000.0)).with_band(band(30000.0)))
+            .with_series(Series::new("A* optimum", ORANGE, vec![(10000.0, 15.2), (200000.0, 15.2)]).dashed())
+            .draw(640, 420);
         if let Ok(dir) = std::env::var("GRIDNAV_PLOT_DEMO_DIR") {
             let dir = std::path::Path::new(&dir);
-            super::super::save_png(&single, &dir.join("gridnav_plot.png")).unwrap();
-            super::super::save_png(&grid, &dir.join("gridnav_curves.png")).unwrap();
-            super::super::save_png(&plots[0].draw(320, 240), &dir.join("gridnav_plot_small.png")).unwrap();
-            use crate::map::{Grid, Pos};
-            use super::super::{render, draw_legend, StyledPath};
-            let mut g = Grid::new(20, 14);
-            for y in 3..11 {
-                g.set_blocked(Pos::new(9, y), true);
-            }
-            let a: Vec<Pos> = (1..=8).map(|x| Pos::new(x, 12 - x)).chain((9..=18).map(|x| Pos::new(x, 2))).collect();
-            let d: Vec<Pos> = (1..=18).map(|x| Pos::new(x, 11 + (x == 9) as u32)).collect();
-            let paths = [
-                StyledPath { cells: a, color: BLUE, style: Style::Solid },
-                StyledPath { cells: d, color: ORANGE, style: Style::Dashed },
-            ];
-            let mut map = render(&g, Some(Pos::new(1, 11)), Some(Pos::new(18, 2)), &paths, 24);
-            let entries = [("A*".to_string(), BLUE, Style::Solid), ("GRU-DDQN".to_string(), ORANGE, Style::Dashed)];
-            draw_legend(&mut map, &entries);
-            super::super::save_png(&map, &dir.join("gridnav_map_legend.png")).unwrap();
-            let mut sheet = RgbImage::from_pixel(680, 140, Rgb(WHITE));
-            let lines = [
-                "0123456789 ABCDEFGHIJKLMNOPQRSTUVWXYZ",
-                "abcdefghijklmnopqrstuvwxyz",
-                ".,-+_:/()%=*#<>[]'\" !?;|&~\u{b1} @",
-                "Mean Q: 3.14 (+-0.5), loss=1e-4 [ep 250/300] GRU_DDQN",
-            ];
-            for (i, l) in lines.iter().enumerate() {
-                font::draw_text(&mut sheet, 8, 8 + 32 * i as i32, l, INK, 2);
-            }
-            super::super::save_png(&sheet, &dir.join("gridnav_font.png")).unwrap();
+            std::fs::create_dir_all(dir).unwrap();
+            save_png(&map, &dir.join("map-legend.png")).unwrap();
+            save_png(&grid, &dir.join("curves.png")).unwrap();
+            save_png(&bands, &dir.join("band.png")).unwrap();
+            save_png(&curves()[1].draw(320, 240), &dir.join("curve-small.png")).unwrap();
         }
     }
 }
