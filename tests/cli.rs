@@ -40,7 +40,9 @@ fn plan_on_a_shipped_map_from_the_readme() {
     assert_eq!(code, 0, "{err}");
     assert!(out.contains("length 32.1421"), "{out}");
     let img = image::open(&png).unwrap();
-    assert_eq!((img.width(), img.height()), (20 * 24, 20 * 24));
+    // the map at 24 px per cell, and a legend strip below it
+    assert_eq!(img.width(), 20 * 24);
+    assert!(img.height() > 20 * 24 && img.height() < 20 * 24 + 100, "{}", img.height());
 
     let (code, out, _) = gridnav(&["plan", "--map", MAP, "--start", "0,0", "--goal", "19,19", "--json"]);
     assert_eq!(code, 0);

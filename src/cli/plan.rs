@@ -179,7 +179,10 @@ pub fn run(args: PlanArgs) -> Result<()> {
             println!();
         }
         match (path, length) {
-            (Some(cells), _) => styled.push(StyledPath { cells, color: render::PALETTE[i % render::PALETTE.len()], style: Style::Solid }),
+            (Some(cells), _) => {
+                let label = format!("{name} {start} -> {goal}");
+                styled.push((label, StyledPath { cells, color: render::PALETTE[i % render::PALETTE.len()], style: Style::Solid }))
+            }
             (None, _) => {}
         }
         // an unreachable goal is bad input; a reward optimum that avoids the goal is a result
@@ -197,7 +200,7 @@ pub fn run(args: PlanArgs) -> Result<()> {
     }
     if let Some(png) = &args.png {
         let (start, goal) = if queries.len() == 1 { (Some(queries[0].0), Some(queries[0].1)) } else { (None, None) };
-        let img = render::render(&grid, start, goal, &styled, args.scale);
+        let img = render::render_with_legend(&grid, start, goal, &styled, args.scale);
         render::save_png(&img, png).with_context(|| format!("writing {}", png.display()))?;
         if !args.json {
             println!("wrote {}", png.display());
