@@ -3,8 +3,8 @@
 //! Layout follows DESIGN.md section 1: `map` (grids, MovingAI files, area types,
 //! reward and discount fields), `plan` (exact A*, Dijkstra), `gpu` (device selection,
 //! kernel registry), `render` (path PNGs).
-pub mod env;
 pub mod agent;
+pub mod env;
 pub mod gpu;
 pub mod hash;
 pub mod map;

@@ -35,7 +35,12 @@ fn main() {
 /// clap's message up to its usage block, on one line: "error: the following required arguments
 /// were not provided: --map <MAP>".
 fn clap_one_line(text: &str) -> String {
-    let body: Vec<&str> = text.lines().take_while(|l| !l.starts_with("Usage:")).map(str::trim).filter(|l| !l.is_empty() && !l.starts_with("For more information")).collect();
+    let body: Vec<&str> = text
+        .lines()
+        .take_while(|l| !l.starts_with("Usage:"))
+        .map(str::trim)
+        .filter(|l| !l.is_empty() && !l.starts_with("For more information"))
+        .collect();
     if body.is_empty() {
         "error: bad arguments (see --help)".into()
     } else {

@@ -92,7 +92,12 @@ fn a_random_net_round_trips_bit_exact_in_the_pytorch_layout() {
     let back = run.read_resume(&spec).unwrap();
     assert_eq!((back.iteration, back.updates, back.episodes, back.wall_s), (40, 7, 3, 1.5));
     assert_eq!(back.learner.opt_steps, 1234);
-    for (what, got, want) in [("main", &back.learner.main, &state.main), ("target", &back.learner.target, &state.target), ("m", &back.learner.adam_m, &state.adam_m), ("v", &back.learner.adam_v, &state.adam_v)] {
+    for (what, got, want) in [
+        ("main", &back.learner.main, &state.main),
+        ("target", &back.learner.target, &state.target),
+        ("m", &back.learner.adam_m, &state.adam_m),
+        ("v", &back.learner.adam_v, &state.adam_v),
+    ] {
         assert_eq!(bits(got), bits(want), "{what}");
     }
 
@@ -159,14 +164,18 @@ fn a_non_finite_net_is_never_written() {
     let good = random_state(&spec, 8);
     run.write_net(&spec, &good.main, &meta(20)).unwrap();
     run.write_resume(&spec, &good, &meta(20)).unwrap();
-    let (net_before, resume_before) = (std::fs::read(run.path("checkpoint.safetensors")).unwrap(), std::fs::read(run.path("resume.safetensors")).unwrap());
+    let (net_before, resume_before) =
+        (std::fs::read(run.path("checkpoint.safetensors")).unwrap(), std::fs::read(run.path("resume.safetensors")).unwrap());
 
     let fc2 = spec.tensors().into_iter().find(|t| t.name == "fc2.weight").unwrap();
     let mut bad = good.clone();
     bad.main[fc2.offset + 5] = f32::NAN;
     let e = checkpoint_error(run.write_net(&spec, &bad.main, &meta(40)).unwrap_err());
     assert!(matches!(&e, CheckpointError::NotWritten { key, index: 5, .. } if key == "fc2.weight"), "{e:?}");
-    assert_eq!(e.to_string(), format!("{}: not written: tensor `fc2.weight` holds NaN at index 5", run.path("checkpoint.safetensors").display()));
+    assert_eq!(
+        e.to_string(),
+        format!("{}: not written: tensor `fc2.weight` holds NaN at index 5", run.path("checkpoint.safetensors").display())
+    );
     let mut bad = good.clone();
     bad.adam_m[fc2.offset] = f32::INFINITY;
     let e = checkpoint_error(run.write_resume(&spec, &bad, &meta(40)).unwrap_err());
@@ -211,13 +220,17 @@ fn read_resume_before_the_first_log_says_there_is_no_checkpoint_yet() {
     let spec = TrainConfig::default().net_spec();
     let e = checkpoint_error(run.read_resume(&spec).err().unwrap());
     assert!(e.is_bad_input());
-    let want = format!("{}: the run has no checkpoint yet (resume.safetensors is written at the first log): nothing to resume", dir.display());
+    let want =
+        format!("{}: the run has no checkpoint yet (resume.safetensors is written at the first log): nothing to resume", dir.display());
     assert_eq!(format!("{:#}", anyhow::Error::from(e)), want);
     // with the run's config.toml beside it, the message names the first log's iteration
     let cfg = TrainConfig { log_every: 250, iterations: 1000, ..TrainConfig::default() };
     std::fs::write(dir.join("config.toml"), cfg.to_toml()).unwrap();
     let e = checkpoint_error(run.read_resume(&spec).err().unwrap());
-    let want = format!("{}: the run has no checkpoint yet (resume.safetensors is written at the first log, iteration 250): nothing to resume", dir.display());
+    let want = format!(
+        "{}: the run has no checkpoint yet (resume.safetensors is written at the first log, iteration 250): nothing to resume",
+        dir.display()
+    );
     assert_eq!(e.to_string(), want);
 }
 

@@ -57,7 +57,8 @@ fn plan_on_a_shipped_map_from_the_readme() {
     // render the JSON path back, dashed
     let pj = write(&dir, "p.json", out.as_bytes());
     let png2 = dir.join("r.png").display().to_string();
-    let (code, _, err) = gridnav(&["render", "--map", MAP, "--path", &pj, "--style", "dashed", "--scen", SCEN, "--row", "0", "-o", &png2, "--scale", "10"]);
+    let (code, _, err) =
+        gridnav(&["render", "--map", MAP, "--path", &pj, "--style", "dashed", "--scen", SCEN, "--row", "0", "-o", &png2, "--scale", "10"]);
     assert_eq!(code, 0, "{err}");
     assert_eq!(image::open(&png2).unwrap().width(), 200);
 }
@@ -106,8 +107,16 @@ fn bad_maps_get_one_clear_line_and_exit_2() {
         ("empty.map", b"".to_vec(), "empty.map:1:1: empty file"),
         ("type.map", b"type hex\nheight 1\nwidth 1\nmap\n.\n".to_vec(), "type.map:1:6: map type `hex` is not supported"),
         ("nohdr.map", b"....\n....\n".to_vec(), "nohdr.map:1:1: expected header `type`"),
-        ("rows.map", b"type octile\nheight 3\nwidth 2\nmap\n..\n..\n".to_vec(), "rows.map:7:1: the map has 2 rows but the header says height 3"),
-        ("cols.map", b"type octile\nheight 2\nwidth 3\nmap\n...\n..\n".to_vec(), "cols.map:6:3: row has 2 cells but the header says width 3"),
+        (
+            "rows.map",
+            b"type octile\nheight 3\nwidth 2\nmap\n..\n..\n".to_vec(),
+            "rows.map:7:1: the map has 2 rows but the header says height 3",
+        ),
+        (
+            "cols.map",
+            b"type octile\nheight 2\nwidth 3\nmap\n...\n..\n".to_vec(),
+            "cols.map:6:3: row has 2 cells but the header says width 3",
+        ),
         ("char.map", b"type octile\nheight 2\nwidth 2\nmap\n..\n.#\n".to_vec(), "char.map:6:2: unknown map character '#'"),
         ("bin.map", vec![0x7f, 0x45, 0x4c, 0x46, 0x02, 0x01, 0x00, 0x00, 0xff], "bin.map:1:7: binary data"),
         ("latin1.map", b"type octile\nheight 1\nwidth 2\nmap\n.\xe9\n".to_vec(), "latin1.map:5:2: not UTF-8"),
@@ -157,13 +166,23 @@ fn info_lists_the_software_adapter() {
         assert_eq!(v["auto"], "cpu");
         assert_eq!(v["device_resolved"], "cpu");
         // asking for a GPU where there is none is a clear error, not a panic
-        let out = Command::new(env!("CARGO_BIN_EXE_gridnav")).args(["info"]).env("GRIDNAV_DEVICE", "gpu").env("XDG_RUNTIME_DIR", "/tmp").output().unwrap();
+        let out = Command::new(env!("CARGO_BIN_EXE_gridnav"))
+            .args(["info"])
+            .env("GRIDNAV_DEVICE", "gpu")
+            .env("XDG_RUNTIME_DIR", "/tmp")
+            .output()
+            .unwrap();
         let err = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(1));
         assert!(err.contains("no gpu adapter found") && !err.contains("panicked"), "{err}");
     }
     // GRIDNAV_DEVICE picks the device; the software adapter runs the smoke kernel
-    let out = Command::new(env!("CARGO_BIN_EXE_gridnav")).args(["info", "--json"]).env("GRIDNAV_DEVICE", "software").env("XDG_RUNTIME_DIR", "/tmp").output().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_gridnav"))
+        .args(["info", "--json"])
+        .env("GRIDNAV_DEVICE", "software")
+        .env("XDG_RUNTIME_DIR", "/tmp")
+        .output()
+        .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["device_resolved"], "software");

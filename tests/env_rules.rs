@@ -46,7 +46,10 @@ fn run(grid: &Grid, start: Pos, goal: Pos, cfg: &EnvConfig, actions: &[u32]) -> 
     assert_eq!(g.read_state(&ctx).unwrap()[0], cpu.state[0]);
     let gs = g.stats(&ctx).unwrap();
     let stats = cpu.stats();
-    assert_eq!((gs.episodes, gs.successes, gs.collisions, gs.truncations), (stats.episodes, stats.successes, stats.collisions, stats.truncations));
+    assert_eq!(
+        (gs.episodes, gs.successes, gs.collisions, gs.truncations),
+        (stats.episodes, stats.successes, stats.collisions, stats.truncations)
+    );
     assert!((gs.total.ratio_sum - stats.total.ratio_sum).abs() < 1e-6);
     Run { ring, state: cpu.state[0], stats }
 }
@@ -81,7 +84,9 @@ fn diagonal_between_two_blocked_cells_is_a_collision() {
 fn the_border_is_a_collision_in_every_direction() {
     let g = Grid::new(3, 3);
     let c = cfg(Preset::Clearance);
-    for (start, a) in [((1, 0), "N"), ((1, 2), "S"), ((0, 1), "W"), ((2, 1), "E"), ((0, 0), "NW"), ((2, 0), "NE"), ((0, 2), "SW"), ((2, 2), "SE")] {
+    for (start, a) in
+        [((1, 0), "N"), ((1, 2), "S"), ((0, 1), "W"), ((2, 1), "E"), ((0, 0), "NW"), ((2, 0), "NE"), ((0, 2), "SW"), ((2, 2), "SE")]
+    {
         let start = Pos::new(start.0, start.1);
         let goal = if start == Pos::new(1, 1) { Pos::new(0, 0) } else { Pos::new(1, 1) };
         let r = run(&g, start, goal, &c, &[act(a)]);

@@ -34,11 +34,8 @@ fn astar_matches_every_movingai_scenario_row() {
     let Some(dir) = shared_movingai() else { return };
     let mut astar = AStar::new();
     let (mut rows, mut files) = (0, 0);
-    let mut scens: Vec<PathBuf> = std::fs::read_dir(&dir)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "scen"))
-        .collect();
+    let mut scens: Vec<PathBuf> =
+        std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().path()).filter(|p| p.extension().is_some_and(|e| e == "scen")).collect();
     scens.sort();
     for scen in scens {
         let map_path = PathBuf::from(scen.to_string_lossy().trim_end_matches(".scen").to_string());

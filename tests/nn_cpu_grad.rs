@@ -67,7 +67,8 @@ fn results_do_not_depend_on_the_thread_count() {
     let batch = Batch::random(&spec, 300, 5);
     let w = spec.init(1);
     type Pass = fn(&NetSpec, &[f32], &[f32], &[u32], &[f32], LossKind, Option<Dropout>) -> (f32, Vec<f32>);
-    let passes: [(&str, Pass); 3] = [("fast", fast::loss_and_grad), ("reference", reference::loss_and_grad::<f32>), ("cpu", cpu::loss_and_grad)];
+    let passes: [(&str, Pass); 3] =
+        [("fast", fast::loss_and_grad), ("reference", reference::loss_and_grad::<f32>), ("cpu", cpu::loss_and_grad)];
     for (name, pass) in passes {
         let run = |threads: usize| {
             let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();

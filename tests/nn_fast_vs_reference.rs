@@ -54,7 +54,12 @@ fn fast_forward_of_two_nets_matches_the_reference() {
 /// Loss and every gradient entry of the fast train pass against the reference's.
 #[test]
 fn fast_gradient_matches_the_reference() {
-    let specs = [NetSpec::paper(), NetSpec::paper().with_dropout(0.2), NetSpec::gru(11, 8, 2, 32).with_dropout(0.1), NetSpec::mlp(11, 8).with_dropout(0.1)];
+    let specs = [
+        NetSpec::paper(),
+        NetSpec::paper().with_dropout(0.2),
+        NetSpec::gru(11, 8, 2, 32).with_dropout(0.1),
+        NetSpec::mlp(11, 8).with_dropout(0.1),
+    ];
     for spec in specs {
         assert!(fast::lane_gradients_fit(&spec), "{}: the CPU backend would not run the fast path", name(&spec, 0));
         for (b, kind) in [(77usize, LossKind::Huber), (300, LossKind::Mse), (300, LossKind::Huber)] {
@@ -100,6 +105,10 @@ fn cpu_backend_picks_fast_or_reference_by_size() {
         }
         // and eval Q is the fast forward whatever the size
         let q = cpu::forward(&spec, &w, &batch.s, None);
-        assert!(q.iter().zip(&fast::forward(&spec, &w, &batch.s)).all(|(a, b)| a.to_bits() == b.to_bits()), "{}: eval Q is not the fast forward", name(&spec, 100));
+        assert!(
+            q.iter().zip(&fast::forward(&spec, &w, &batch.s)).all(|(a, b)| a.to_bits() == b.to_bits()),
+            "{}: eval Q is not the fast forward",
+            name(&spec, 100)
+        );
     }
 }

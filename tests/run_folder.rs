@@ -13,7 +13,8 @@ use std::path::Path;
 const MAP: &str = "maps/paper-10x10-20.map";
 const SCEN: &str = "maps/paper-10x10-20.map.scen";
 /// A short run on the 10x10 map (its A* optimum is 15.2426).
-const SHORT: [&str; 12] = ["--device", "cpu", "--iterations", "200", "--log-every", "100", "--envs", "8", "--batch", "16", "--stop-after-optimal", "0"];
+const SHORT: [&str; 12] =
+    ["--device", "cpu", "--iterations", "200", "--log-every", "100", "--envs", "8", "--batch", "16", "--stop-after-optimal", "0"];
 
 fn train_short(out: &str, extra: &[&str]) -> (i32, String, String) {
     let mut a = vec!["train", "--map", MAP, "--scen", SCEN, "--out", out, "--json"];
@@ -40,7 +41,8 @@ fn resume_continues_the_recorded_task_and_refuses_a_conflicting_map() {
     assert!((s["optimal_length"].as_f64().unwrap() - 15.24264069).abs() < 1e-6, "{s}");
     assert_eq!(s["iterations"], 300);
     // a flag that would change the task is an error, and the run is untouched
-    let (code, _, err) = gridnav(&["train", "--device", "cpu", "--resume", &out, "--map", "maps/paper-20x20-20.map", "--iterations", "400"]);
+    let (code, _, err) =
+        gridnav(&["train", "--device", "cpu", "--resume", &out, "--map", "maps/paper-20x20-20.map", "--iterations", "400"]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("--map cannot change it") && err.lines().count() == 1, "{err}");
     assert_eq!(summary(&out)["iterations"], 300);
@@ -154,10 +156,7 @@ fn eval_uses_the_run_folder_and_defines_its_figures() {
     assert_eq!(code, 0, "{err}");
     assert!(stdout.contains("20 queries") && stdout.contains("return regret"), "{stdout}");
     assert!(!stdout.contains("NaN"), "{stdout}");
-    for (args, needle) in [
-        (vec!["--episodes", "0"], "0 is not in 1.."),
-        (vec!["--episodes", "3", "--scen", SCEN], "cannot be used with"),
-    ] {
+    for (args, needle) in [(vec!["--episodes", "0"], "0 is not in 1.."), (vec!["--episodes", "3", "--scen", SCEN], "cannot be used with")] {
         let mut a = vec!["eval", "--run", &out, "--map", MAP];
         a.extend(args);
         let (code, _, err) = gridnav(&a);
@@ -199,7 +198,9 @@ fn config_files_use_the_cli_spelling_and_name_the_key() {
     assert_eq!(code, 0, "{err}");
     assert!(stdout.contains("\"preset\":\"paper-2d\""), "{stdout}");
     assert!(std::fs::read_to_string(dir.join("run/config.toml")).unwrap().contains("preset = \"paper-2d\""));
-    for (text, needle) in [("preset = \"paper2d\"\n", "(key `preset`)"), ("seed = 18446744073709551615\n", "seed = 18446744073709551615 is outside")] {
+    for (text, needle) in
+        [("preset = \"paper2d\"\n", "(key `preset`)"), ("seed = 18446744073709551615\n", "seed = 18446744073709551615 is outside")]
+    {
         let f = write("bad.toml", text);
         let (code, _, err) = gridnav(&["train", "--device", "cpu", "--config", &f, "--out", &out]);
         assert_eq!(code, 2, "{text}: {err}");
@@ -211,10 +212,21 @@ fn config_files_use_the_cli_spelling_and_name_the_key() {
 fn scenarios_are_checked_against_the_map() {
     let dir = fresh_dir("scen");
     // a scenario for the 20x20 map given with the 10x10 map
-    let (code, _, err) = gridnav(&["train", "--device", "cpu", "--map", MAP, "--scen", "maps/paper-20x20-20.map.scen", "--out", &dir.join("a").display().to_string()]);
+    let (code, _, err) = gridnav(&[
+        "train",
+        "--device",
+        "cpu",
+        "--map",
+        MAP,
+        "--scen",
+        "maps/paper-20x20-20.map.scen",
+        "--out",
+        &dir.join("a").display().to_string(),
+    ]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("is for a 20x20 map but the map is 10x10"), "{err}");
-    let (code, _, err) = gridnav(&["eval", "--checkpoint", "/nonexistent.safetensors", "--map", MAP, "--scen", "maps/paper-20x20-20.map.scen"]);
+    let (code, _, err) =
+        gridnav(&["eval", "--checkpoint", "/nonexistent.safetensors", "--map", MAP, "--scen", "maps/paper-20x20-20.map.scen"]);
     assert_eq!(code, 2, "{err}");
     // a row whose optimal length disagrees with A*: a warning, the run goes on
     let scen = std::fs::read_to_string(SCEN).unwrap().replace("15.24264069", "14.00000000");

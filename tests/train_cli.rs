@@ -20,11 +20,45 @@ const SCEN: &str = "maps/paper-10x10-20.map.scen";
 #[test]
 fn train_smoke_writes_the_run_folder_and_resume_continues() {
     let out = tmp("smoke");
-    let args = ["train", "--device", "cpu", "--map", MAP, "--scen", SCEN, "--iterations", "300", "--log-every", "100", "--envs", "16", "--batch", "32", "--out", &out, "--json"];
+    let args = [
+        "train",
+        "--device",
+        "cpu",
+        "--map",
+        MAP,
+        "--scen",
+        SCEN,
+        "--iterations",
+        "300",
+        "--log-every",
+        "100",
+        "--envs",
+        "16",
+        "--batch",
+        "32",
+        "--out",
+        &out,
+        "--json",
+    ];
     let (code, stdout, err) = gridnav(&args);
     assert_eq!(code, 0, "{err}");
     let s: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
-    for key in ["success_rate", "mean_length", "optimal_length", "length_ratio", "return", "optimal_return", "return_regret", "wall_s", "env_steps", "updates", "device", "adapter", "model", "preset"] {
+    for key in [
+        "success_rate",
+        "mean_length",
+        "optimal_length",
+        "length_ratio",
+        "return",
+        "optimal_return",
+        "return_regret",
+        "wall_s",
+        "env_steps",
+        "updates",
+        "device",
+        "adapter",
+        "model",
+        "preset",
+    ] {
         assert!(s.get(key).is_some(), "summary lacks {key}: {s}");
     }
     assert_eq!(s["env_steps"], 300 * 16);
@@ -93,8 +127,31 @@ fn divergence_stops_with_a_clear_message_and_keeps_the_last_checkpoint() {
     // an absurd learning rate with SGD blows the parameters up to Inf/NaN; learning starts
     // after the first log, so a healthy checkpoint exists before it diverges
     let (code, _, err) = gridnav(&[
-        "train", "--device", "cpu", "--map", MAP, "--scen", SCEN, "--iterations", "2000", "--log-every", "20", "--learning-starts", "30",
-        "--envs", "8", "--batch", "16", "--optimizer", "sgd", "--lr", "1e30", "--clip", "0", "--out", &out,
+        "train",
+        "--device",
+        "cpu",
+        "--map",
+        MAP,
+        "--scen",
+        SCEN,
+        "--iterations",
+        "2000",
+        "--log-every",
+        "20",
+        "--learning-starts",
+        "30",
+        "--envs",
+        "8",
+        "--batch",
+        "16",
+        "--optimizer",
+        "sgd",
+        "--lr",
+        "1e30",
+        "--clip",
+        "0",
+        "--out",
+        &out,
     ]);
     assert_eq!(code, 1, "{err}");
     assert!(err.contains("training diverged at iteration") && err.contains("the last good checkpoint (iteration 20) is kept"), "{err}");

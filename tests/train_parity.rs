@@ -191,7 +191,12 @@ fn compare(name: &str, cfg: &TrainConfig) {
             rc.episodes,
             if cfg.epsilon_end < 1.0 { "; with epsilon < 1 an argmax near-tie in the acting forward can do this legitimately" } else { "" }
         );
-        assert_close(&format!("{name}: episode statistics at {}", rg.iteration), &[rg.success_rate, rg.mean_length, rg.mean_return], &[rc.success_rate, rc.mean_length, rc.mean_return], 1e-5);
+        assert_close(
+            &format!("{name}: episode statistics at {}", rg.iteration),
+            &[rg.success_rate, rg.mean_length, rg.mean_return],
+            &[rc.success_rate, rc.mean_length, rc.mean_return],
+            1e-5,
+        );
         assert_close(&format!("{name}: loss, mean Q at {}", rg.iteration), &[rg.loss, rg.mean_q], &[rc.loss, rc.mean_q], 1e-4);
     }
     let (gs, cs) = (&g.state, &c.state);
@@ -246,7 +251,12 @@ fn resuming_from_a_cpu_state_continues_alike_on_both_backends() {
     b.load_learner_state(&first.state).unwrap();
     let back = b.learner_state().unwrap();
     assert_eq!(back.opt_steps, first.state.opt_steps);
-    for (what, g, w) in [("main", &back.main, &first.state.main), ("target", &back.target, &first.state.target), ("m", &back.adam_m, &first.state.adam_m), ("v", &back.adam_v, &first.state.adam_v)] {
+    for (what, g, w) in [
+        ("main", &back.main, &first.state.main),
+        ("target", &back.target, &first.state.target),
+        ("m", &back.adam_m, &first.state.adam_m),
+        ("v", &back.adam_v, &first.state.adam_v),
+    ] {
         assert_eq!(bits(g), bits(w), "{what} after load");
     }
     drop(b);
@@ -287,6 +297,7 @@ const NEAR_TIE: f32 = 1e-4;
 /// - learning: after each update the GPU's TD targets are read back and compared with the CPU's;
 ///   a sample whose target differs beyond rounding must have a near-tie in Q_main(s') (else the
 ///   test fails); the GPU learner then takes the CPU's state (main, target, Adam) and goes on.
+///
 /// At the end everything is compared with the 1e-4 tolerance; the flips are printed.
 fn lockstep(name: &str, cfg: &TrainConfig) -> Lockstep {
     use gridnav::agent::CpuBackend;
@@ -297,8 +308,9 @@ fn lockstep(name: &str, cfg: &TrainConfig) -> Lockstep {
     let env_cfg = cfg.env_config();
     let bank = MapBank::new(&[(grid, table)], &env_cfg).unwrap();
     let spec = cfg.net_spec();
-    let mut g = GpuBackend::new(software(), &bank, &cfg).unwrap();
-    let mut c = CpuBackend::new(EnvCpu::new(bank, &env_cfg).unwrap(), CpuUpdater::new(&spec, cfg.update_config(), cfg.seed), cfg.reward_scale);
+    let mut g = GpuBackend::new(software(), &bank, cfg).unwrap();
+    let mut c =
+        CpuBackend::new(EnvCpu::new(bank, &env_cfg).unwrap(), CpuUpdater::new(&spec, cfg.update_config(), cfg.seed), cfg.reward_scale);
     let ring = g.ring();
     let mut rng = rand::rngs::StdRng::seed_from_u64(cfg.seed);
     let mut out = Lockstep::default();
@@ -313,7 +325,12 @@ fn lockstep(name: &str, cfg: &TrainConfig) -> Lockstep {
             if ga != c.env.actions {
                 for e in (0..ga.len()).filter(|&e| ga[e] != c.env.actions[e]) {
                     let m = margin(&c.env.q[e * a..(e + 1) * a]);
-                    assert!(m < NEAR_TIE, "{name}: iteration {it}, env {e}: gpu action {} cpu action {} with a clear Q margin {m:.2e}", ga[e], c.env.actions[e]);
+                    assert!(
+                        m < NEAR_TIE,
+                        "{name}: iteration {it}, env {e}: gpu action {} cpu action {} with a clear Q margin {m:.2e}",
+                        ga[e],
+                        c.env.actions[e]
+                    );
                     out.act_flips.push((it, e, m));
                 }
                 g.env.write_actions(&g.ctx, &c.env.actions).unwrap();
@@ -340,7 +357,10 @@ fn lockstep(name: &str, cfg: &TrainConfig) -> Lockstep {
                 for (i, (gv, cv)) in gy.iter().zip(&y).enumerate() {
                     if (gv - cv).abs() > 1e-5 * scale {
                         let m = margin(&q2[i * a..(i + 1) * a]);
-                        assert!(m < NEAR_TIE, "{name}: update {updates}, sample {i}: TD target gpu {gv} cpu {cv} with a clear argmax margin {m:.2e}");
+                        assert!(
+                            m < NEAR_TIE,
+                            "{name}: update {updates}, sample {i}: TD target gpu {gv} cpu {cv} with a clear argmax margin {m:.2e}"
+                        );
                         out.td_flips.push((updates, i, m));
                         flipped = true;
                     }

@@ -143,7 +143,13 @@ impl Backend for CpuBackend {
 
     fn learner_state(&mut self) -> Result<LearnerState, AgentError> {
         let l = &self.learner;
-        Ok(LearnerState { main: l.main.clone(), target: l.target.clone(), adam_m: l.opt.m.clone(), adam_v: l.opt.v.clone(), opt_steps: l.opt.t })
+        Ok(LearnerState {
+            main: l.main.clone(),
+            target: l.target.clone(),
+            adam_m: l.opt.m.clone(),
+            adam_v: l.opt.v.clone(),
+            opt_steps: l.opt.t,
+        })
     }
 
     fn load_learner_state(&mut self, s: &LearnerState) -> Result<(), AgentError> {
@@ -165,7 +171,11 @@ impl Backend for CpuBackend {
 /// The backend of a run: the native CPU backend, or the GPU-resident one on a wgpu device
 /// ([`crate::agent::GpuBackend`]), both built from the same config and task, with the same
 /// initial parameters (`spec.init(seed)`), so the two reproduce each other.
-pub fn make_backend(device: crate::gpu::Selected, cfg: &super::TrainConfig, task: &super::TrainTask) -> Result<Box<dyn Backend>, AgentError> {
+pub fn make_backend(
+    device: crate::gpu::Selected,
+    cfg: &super::TrainConfig,
+    task: &super::TrainTask,
+) -> Result<Box<dyn Backend>, AgentError> {
     let gpu = matches!(device, crate::gpu::Selected::Wgpu(_));
     super::memory::MemoryEstimate::new(cfg, task, gpu).check(&device, cfg)?;
     let env_cfg = cfg.env_config();

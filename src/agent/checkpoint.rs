@@ -141,7 +141,10 @@ pub fn flat(spec: &crate::nn::NetSpec, tensors: &[Tensor], prefix: &str, file: &
     for t in spec.tensors() {
         let key = format!("{prefix}{}", t.name);
         let Some(found) = tensors.iter().find(|x| x.name == key) else {
-            return Err(CheckpointError::Mismatch { file: file.into(), msg: format!("tensor `{key}` is missing (is this checkpoint for another network?)") });
+            return Err(CheckpointError::Mismatch {
+                file: file.into(),
+                msg: format!("tensor `{key}` is missing (is this checkpoint for another network?)"),
+            });
         };
         if found.shape != t.shape {
             return Err(CheckpointError::Mismatch {

@@ -213,10 +213,18 @@ impl TrainConfig {
         }
         let capacity = self.replay_steps as u64 * self.envs as u64;
         if capacity > u32::MAX as u64 {
-            return bad(format!("replay_steps x envs = {} x {} = {capacity} transitions: the replay ring holds at most {}", self.replay_steps, self.envs, u32::MAX));
+            return bad(format!(
+                "replay_steps x envs = {} x {} = {capacity} transitions: the replay ring holds at most {}",
+                self.replay_steps,
+                self.envs,
+                u32::MAX
+            ));
         }
         if self.batch as u64 > capacity {
-            return bad(format!("batch = {} is larger than the replay ring ({} steps x {} envs = {capacity})", self.batch, self.replay_steps, self.envs));
+            return bad(format!(
+                "batch = {} is larger than the replay ring ({} steps x {} envs = {capacity})",
+                self.batch, self.replay_steps, self.envs
+            ));
         }
         if self.train_every == 0 || self.log_every == 0 {
             return bad(format!("train_every = {} and log_every = {} must be positive", self.train_every, self.log_every));
@@ -343,7 +351,14 @@ mod tests {
         check(&|c| c.epsilon_start = 1.5, "epsilon_start = 1.5");
         check(&|c| c.window = 0, "window = 0");
         check(&|c| c.batch = 10_000_000, "batch = 10000000 is outside 1..=65536");
-        check(&|c| { c.batch = 60_000; c.envs = 2; c.replay_steps = 100 }, "larger than the replay ring");
+        check(
+            &|c| {
+                c.batch = 60_000;
+                c.envs = 2;
+                c.replay_steps = 100
+            },
+            "larger than the replay ring",
+        );
         check(&|c| c.envs = 0, "envs = 0");
         check(&|c| c.dropout = 1.0, "dropout = 1");
         check(&|c| c.replay_steps = 3, "replay_steps = 3");

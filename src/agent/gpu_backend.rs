@@ -20,8 +20,8 @@
 //! [`CpuBackend`]: super::backend::CpuBackend
 
 use super::backend::{Backend, LearnerState, LogCounters};
-use super::replay::Ring;
 use super::config::TrainConfig;
+use super::replay::Ring;
 use super::AgentError;
 use crate::env::MapBank;
 use crate::gpu::env::EnvGpu;
@@ -63,7 +63,19 @@ impl GpuBackend {
         let chunk = uniform_from(&ctx, "act forward chunk", &[ChunkParams { count: n, offset: 0, accumulate: 0, stride: n }])?;
         let (w, wu) = learner.main_buffers();
         let forward_group = learner.kernels.forward.bind(&ctx, &[wu.unwrap_or(w), &chunk, &replay.windows, &env.q]);
-        Ok(GpuBackend { ctx, env, learner, replay, reward_scale, forward_group, _forward_chunk: chunk, pending: None, pending_act: false, tau: None, updates: 0 })
+        Ok(GpuBackend {
+            ctx,
+            env,
+            learner,
+            replay,
+            reward_scale,
+            forward_group,
+            _forward_chunk: chunk,
+            pending: None,
+            pending_act: false,
+            tau: None,
+            updates: 0,
+        })
     }
 
     pub fn spec(&self) -> &NetSpec {

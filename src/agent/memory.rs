@@ -41,7 +41,11 @@ impl MemoryEstimate {
         let update = 3 * b * per_sample * f + records;
         let acting = envs * (2 * n * OBS_DIM as u64 + 8) * f;
         let bank = task.maps.iter().map(|(_, g, t)| g.len() as u64 * 3 * f + t.pairs.len() as u64 * 6 * f).sum();
-        let largest = if records > ring { (records, "the per-sample gradient records (batch x parameters)") } else { (ring, "the replay ring (replay_steps x envs transitions)") };
+        let largest = if records > ring {
+            (records, "the per-sample gradient records (batch x parameters)")
+        } else {
+            (ring, "the replay ring (replay_steps x envs transitions)")
+        };
         MemoryEstimate { ring, nets: 5 * p * f, update, acting, bank, largest }
     }
 

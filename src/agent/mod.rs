@@ -13,8 +13,8 @@ pub mod task;
 pub mod train;
 
 pub use backend::{make_backend, Backend, CpuBackend, LearnerState, LogCounters};
-pub use gpu_backend::GpuBackend;
 pub use config::{ConfigError, TrainConfig};
+pub use gpu_backend::GpuBackend;
 pub use task::{TaskRecord, TrainTask};
 pub use train::{train, MetricsRow, RunDir, Summary};
 

@@ -8,6 +8,7 @@
 //! - learning from slot k with step-in-episode t: s[n-1-i] = o_t of slot (k - i) for i <= t;
 //!   s'[n-1] = the true o_{t+1} of slot k and s'[n-1-i] = o_t of slot (k - i + 1) for
 //!   1 <= i <= t + 1.
+//!
 //! A step k can be drawn once k - (n - 1) is still in the ring: K - rows + n - 1 <= k <= K - 1
 //! after K steps. The GPU gather kernel implements the same functions.
 

@@ -13,7 +13,7 @@ use std::path::Path;
 /// What to train on: one or more maps with their start/goal tables, and the query the greedy
 /// evaluation scores (map index, start, goal).
 pub struct TrainTask {
-    pub maps: Vec<(String, Grid, PairTable)>,
+    pub maps: TaskMaps,
     pub eval_map: usize,
     pub eval_start: Pos,
     pub eval_goal: Pos,
@@ -24,7 +24,7 @@ impl TrainTask {
     /// evaluated on the first pair of the first map; with exploring starts, a map whose table has
     /// one goal trains from every cell that reaches it (weighted toward the goal, see
     /// [`PairTable::all_starts`]).
-    pub fn new(mut maps: Vec<(String, Grid, PairTable)>, cfg: &TrainConfig) -> Result<TrainTask, AgentError> {
+    pub fn new(mut maps: TaskMaps, cfg: &TrainConfig) -> Result<TrainTask, AgentError> {
         let first = maps
             .first()
             .and_then(|m| m.2.pairs.first().copied())
@@ -70,6 +70,9 @@ pub struct PairRecord {
     pub optimal: f32,
 }
 
+/// The maps of a task, each with its name and its start/goal pairs.
+pub type TaskMaps = Vec<(String, Grid, PairTable)>;
+
 /// The file name of the task record in a run folder.
 pub const TASK_FILE: &str = "task.json";
 
@@ -96,7 +99,7 @@ impl TaskRecord {
 
     /// Read the task of the run in `dir`: its source and maps with their pairs, checked
     /// (a map copy that is missing, changed size, or blocks a recorded pair is an error).
-    pub fn read(dir: &Path) -> Result<(String, Vec<(String, Grid, PairTable)>), AgentError> {
+    pub fn read(dir: &Path) -> Result<(String, TaskMaps), AgentError> {
         let path = dir.join(TASK_FILE);
         let file = path.display().to_string();
         let text = match std::fs::read_to_string(&path) {
@@ -109,7 +112,8 @@ impl TaskRecord {
             }
             Err(e) => return Err(AgentError::Io { file, error: e }),
         };
-        let record: TaskRecord = serde_json::from_str(&text).map_err(|e| AgentError::BadInput(format!("{file}: not a task record: {e}")))?;
+        let record: TaskRecord =
+            serde_json::from_str(&text).map_err(|e| AgentError::BadInput(format!("{file}: not a task record: {e}")))?;
         let mut maps = Vec::new();
         for m in &record.maps {
             let grid = map::read_map(&dir.join(&m.file))?;

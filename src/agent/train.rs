@@ -7,8 +7,8 @@ use super::checkpoint::{self, CheckpointError, Tensor};
 use super::config::TrainConfig;
 use super::eval::{greedy_rollout, EvalResult, Query, Reference};
 use super::replay::Ring;
-use super::AgentError;
 pub use super::task::TrainTask;
+use super::AgentError;
 use crate::map::Grid;
 use rand::SeedableRng;
 use serde::Serialize;
@@ -265,7 +265,11 @@ impl RunDir {
         let (rp, np) = (self.path("resume.safetensors"), self.path("checkpoint.safetensors"));
         match (resume, net) {
             (Some(at), Some(r)) => {
-                format!("; the last good checkpoint (iteration {at}) is kept in {}, the result net (iteration {r}) in {}", rp.display(), np.display())
+                format!(
+                    "; the last good checkpoint (iteration {at}) is kept in {}, the result net (iteration {r}) in {}",
+                    rp.display(),
+                    np.display()
+                )
             }
             (Some(at), None) => format!("; the last good checkpoint (iteration {at}) is kept in {}", rp.display()),
             (None, Some(r)) => format!("; there is no good resume file, the result net (iteration {r}) is kept in {}", np.display()),
@@ -322,9 +326,24 @@ fn parse_csv_row(line: &str) -> Option<MetricsRow> {
 fn csv_row(r: &MetricsRow) -> String {
     format!(
         "{},{},{},{:.3},{:.0},{:.4},{},{},{:.4},{:.3},{:.4},{:.5},{:.6},{:.4},{},{:.4},{:.4},{:.5}\n",
-        r.iteration, r.env_steps, r.updates, r.wall_s, r.env_steps_per_s, r.epsilon, r.episodes, r.episodes_total, r.success_rate,
-        r.mean_length, r.mean_return, r.mean_optimality_ratio, r.loss, r.mean_q, r.greedy_success as u8, r.greedy_length,
-        r.greedy_return, r.greedy_return_regret
+        r.iteration,
+        r.env_steps,
+        r.updates,
+        r.wall_s,
+        r.env_steps_per_s,
+        r.epsilon,
+        r.episodes,
+        r.episodes_total,
+        r.success_rate,
+        r.mean_length,
+        r.mean_return,
+        r.mean_optimality_ratio,
+        r.loss,
+        r.mean_q,
+        r.greedy_success as u8,
+        r.greedy_length,
+        r.greedy_return,
+        r.greedy_return_regret
     )
 }
 
@@ -529,7 +548,15 @@ pub fn train(
 
 /// The step limit the env uses on this map.
 pub fn effective_limit(cfg: &TrainConfig, grid: &Grid) -> u32 {
-    Query { grid, start: crate::map::Pos::new(0, 0), goal: crate::map::Pos::new(0, 0), preset: cfg.preset, collision: cfg.collision, step_limit: cfg.step_limit }.effective_limit()
+    Query {
+        grid,
+        start: crate::map::Pos::new(0, 0),
+        goal: crate::map::Pos::new(0, 0),
+        preset: cfg.preset,
+        collision: cfg.collision,
+        step_limit: cfg.step_limit,
+    }
+    .effective_limit()
 }
 
 /// Why a learner is unhealthy: NaN/Inf in the loss or in its state.
@@ -542,6 +569,7 @@ fn unhealthy(loss: f64, updates: u64, s: &LearnerState) -> Option<String> {
 
 /// The first NaN/Inf in a learner state (main and target nets, Adam moments), named.
 fn non_finite(s: &LearnerState) -> Option<String> {
-    let parts = [("parameter", &s.main), ("target-net parameter", &s.target), ("Adam first moment", &s.adam_m), ("Adam second moment", &s.adam_v)];
+    let parts =
+        [("parameter", &s.main), ("target-net parameter", &s.target), ("Adam first moment", &s.adam_m), ("Adam second moment", &s.adam_v)];
     parts.into_iter().find_map(|(what, v)| v.iter().position(|x| !x.is_finite()).map(|i| format!("{what} {i} is {}", v[i])))
 }

@@ -70,13 +70,18 @@ fn print_records(records: &[serde_json::Value], json: bool) -> Result<()> {
     let cell = |v: &serde_json::Value| match v {
         serde_json::Value::Number(n) if n.is_f64() => {
             let f = n.as_f64().unwrap();
-            if f.abs() >= 100.0 { format!("{f:.0}") } else { format!("{f:.3}") }
+            if f.abs() >= 100.0 {
+                format!("{f:.0}")
+            } else {
+                format!("{f:.3}")
+            }
         }
         serde_json::Value::String(s) => s.clone(),
         other => other.to_string(),
     };
     let rows: Vec<Vec<String>> = records.iter().map(|r| keys.iter().map(|k| cell(&r[k.as_str()])).collect()).collect();
-    let widths: Vec<usize> = keys.iter().enumerate().map(|(i, k)| rows.iter().map(|r| r[i].len()).max().unwrap_or(0).max(k.len())).collect();
+    let widths: Vec<usize> =
+        keys.iter().enumerate().map(|(i, k)| rows.iter().map(|r| r[i].len()).max().unwrap_or(0).max(k.len())).collect();
     let line = |cells: Vec<String>| cells.iter().zip(&widths).map(|(c, w)| format!("{c:>w$}")).collect::<Vec<_>>().join("  ");
     println!("{}", line(keys.iter().map(|k| k.to_string()).collect()));
     for r in rows {

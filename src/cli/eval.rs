@@ -80,7 +80,9 @@ pub struct EvalReport {
 impl EvalReport {
     fn new(results: &[EvalResult], cfg: &TrainConfig, map: &str, ckpt: &Path) -> EvalReport {
         let succ: Vec<&EvalResult> = results.iter().filter(|r| r.success).collect();
-        let mean_over = |v: &[&EvalResult], f: &dyn Fn(&EvalResult) -> f64| (!v.is_empty()).then(|| v.iter().map(|r| f(r)).sum::<f64>() / v.len() as f64);
+        let mean_over = |v: &[&EvalResult], f: &dyn Fn(&EvalResult) -> f64| {
+            (!v.is_empty()).then(|| v.iter().map(|r| f(r)).sum::<f64>() / v.len() as f64)
+        };
         let all: Vec<&EvalResult> = results.iter().collect();
         EvalReport {
             queries: results.len(),
@@ -100,7 +102,14 @@ impl EvalReport {
     }
 
     fn print(&self) {
-        println!("{} quer{} on {}: {} reached the goal (success rate {:.3})", self.queries, if self.queries == 1 { "y" } else { "ies" }, self.map, self.successes, self.success_rate);
+        println!(
+            "{} quer{} on {}: {} reached the goal (success rate {:.3})",
+            self.queries,
+            if self.queries == 1 { "y" } else { "ies" },
+            self.map,
+            self.successes,
+            self.success_rate
+        );
         match (self.mean_length, self.mean_astar_length, self.length_ratio) {
             (Some(l), Some(a), Some(r)) => println!(
                 "over the {} successful: mean length {l:.3} vs mean A* length {a:.3}; length ratio {r:.3} (mean of each path's length / its A* length)",
@@ -153,7 +162,10 @@ pub fn run(args: EvalArgs) -> Result<()> {
     let cfg = TrainConfig { model: spec.model, window: spec.window, layers: spec.layers, hidden: spec.hidden, ..cfg };
     let params = checkpoint::flat(&spec, &tensors, "", &file)?;
     if let Some(i) = params.iter().position(|v| !v.is_finite()) {
-        bail!(bad(format!("{file}: parameter {i} is {}: the net is not usable (it diverged before this checkpoint was written)", params[i])));
+        bail!(bad(format!(
+            "{file}: parameter {i} is {}: the net is not usable (it diverged before this checkpoint was written)",
+            params[i]
+        )));
     }
 
     // the map and the queries: --map with --scen or random --episodes, else the run's own
@@ -162,7 +174,11 @@ pub fn run(args: EvalArgs) -> Result<()> {
             let grid = map::read_map(path)?;
             let queries = match &args.scen {
                 Some(s) => pairs_from_scen(&grid, s, args.row)?.pairs.iter().map(|p| (p.start, p.goal)).collect(),
-                None => PairTable::random(&grid, args.episodes.unwrap_or(1) as usize, 1, cfg.seed)?.pairs.iter().map(|p| (p.start, p.goal)).collect(),
+                None => PairTable::random(&grid, args.episodes.unwrap_or(1) as usize, 1, cfg.seed)?
+                    .pairs
+                    .iter()
+                    .map(|p| (p.start, p.goal))
+                    .collect(),
             };
             (path.display().to_string(), grid, queries)
         }
@@ -191,7 +207,10 @@ pub fn run(args: EvalArgs) -> Result<()> {
                     StyledPath { cells: reference.astar_path.clone(), color: render::ORANGE, style: Style::Dashed },
                     StyledPath { cells: r.path.clone(), color: render::BLUE, style: Style::Solid },
                 ];
-                let legend = vec![("A* shortest".to_string(), render::ORANGE, Style::Dashed), (format!("{} (greedy)", paper_name(cfg.model)), render::BLUE, Style::Solid)];
+                let legend = vec![
+                    ("A* shortest".to_string(), render::ORANGE, Style::Dashed),
+                    (format!("{} (greedy)", paper_name(cfg.model)), render::BLUE, Style::Solid),
+                ];
                 let img = render::with_legend_below(&render::render(&grid, Some(*start), Some(*goal), &paths, 24), &legend);
                 render::save_png(&img, png)?;
             }
@@ -222,7 +241,9 @@ fn spec_from_checkpoint(tensors: &[Tensor], meta: &BTreeMap<String, String>, fil
     let window_meta = meta.get("window").and_then(|w| w.parse::<usize>().ok());
     match model {
         Model::Mlp => {
-            let input = shape("fc1.weight").and_then(|s| s.get(1).copied()).ok_or_else(|| bad(format!("{file}: no fc1.weight: not a gridnav net")))?;
+            let input = shape("fc1.weight")
+                .and_then(|s| s.get(1).copied())
+                .ok_or_else(|| bad(format!("{file}: no fc1.weight: not a gridnav net")))?;
             if input % obs != 0 {
                 bail!(bad(format!("{file}: fc1.weight takes {input} inputs, not a multiple of the {obs} observation features")));
             }
@@ -230,7 +251,9 @@ fn spec_from_checkpoint(tensors: &[Tensor], meta: &BTreeMap<String, String>, fil
         }
         Model::Gru => {
             let layers = (0..).take_while(|l| shape(&format!("gru.weight_ih_l{l}")).is_some()).count();
-            let hidden = shape("gru.weight_hh_l0").and_then(|s| s.get(1).copied()).ok_or_else(|| bad(format!("{file}: no gru.weight_hh_l0: not a gridnav GRU net")))?;
+            let hidden = shape("gru.weight_hh_l0")
+                .and_then(|s| s.get(1).copied())
+                .ok_or_else(|| bad(format!("{file}: no gru.weight_hh_l0: not a gridnav GRU net")))?;
             let Some(window) = window_meta else {
                 bail!(bad(format!("{file}: the checkpoint does not record its observation window; evaluate it with --run (its run folder) or put its config.toml beside it")));
             };

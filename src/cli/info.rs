@@ -50,10 +50,7 @@ fn info(json: bool, device: DeviceKind) -> Result<()> {
     let auto = gpu::device::auto_choice(&adapters);
     // the adapter whose limits we report: the hardware GPU `auto` would use, else the
     // software adapter `--device software` would open
-    let chosen = adapters
-        .iter()
-        .find(|a| gpu::AdapterSummary::from_info(&a.get_info()).hardware)
-        .or_else(|| adapters.first());
+    let chosen = adapters.iter().find(|a| gpu::AdapterSummary::from_info(&a.get_info()).hardware).or_else(|| adapters.first());
     let limits = chosen.map(|a| a.limits());
     let features = chosen.map(|a| a.features());
     if json {

@@ -164,7 +164,9 @@ pub fn run(args: PlanArgs) -> Result<()> {
             println!("{obj}");
         } else {
             match length {
-                Some(len) => print!("{name} {start} -> {goal}: length {len:.4}, {} steps, {expanded} expanded, {micros:.1} us", steps.unwrap()),
+                Some(len) => {
+                    print!("{name} {start} -> {goal}: length {len:.4}, {} steps, {expanded} expanded, {micros:.1} us", steps.unwrap())
+                }
                 None => print!("{name} {start} -> {goal}: no path to the goal, {expanded} expanded, {micros:.1} us"),
             }
             if args.algo == Algo::ValueIteration {
@@ -178,12 +180,9 @@ pub fn run(args: PlanArgs) -> Result<()> {
             }
             println!();
         }
-        match (path, length) {
-            (Some(cells), _) => {
-                let label = format!("{name} {start} -> {goal}");
-                styled.push((label, StyledPath { cells, color: render::PALETTE[i % render::PALETTE.len()], style: Style::Solid }))
-            }
-            (None, _) => {}
+        if let Some(cells) = path {
+            let label = format!("{name} {start} -> {goal}");
+            styled.push((label, StyledPath { cells, color: render::PALETTE[i % render::PALETTE.len()], style: Style::Solid }));
         }
         // an unreachable goal is bad input; a reward optimum that avoids the goal is a result
         if length.is_none() && args.algo != Algo::ValueIteration {
@@ -192,9 +191,8 @@ pub fn run(args: PlanArgs) -> Result<()> {
                 unreachable = unreachable.or(Some(anyhow!(plan::PlanError::Unreachable { start, goal })));
             } else {
                 // the planner failed on a solvable query: not bad input, exit 1
-                unreachable = unreachable.or(Some(anyhow!(
-                    "{name} found no path from {start} to {goal} (one exists); try more --iterations or --ants"
-                )));
+                unreachable = unreachable
+                    .or(Some(anyhow!("{name} found no path from {start} to {goal} (one exists); try more --iterations or --ants")));
             }
         }
     }

@@ -82,7 +82,12 @@ pub fn run(args: RenderArgs) -> Result<()> {
     // without a scenario, mark the ends of the first path
     let start = start.or_else(|| paths.first().and_then(|p| p.cells.first().copied()));
     let goal = goal.or_else(|| paths.first().and_then(|p| p.cells.last().copied()));
-    let labelled: Vec<(String, StyledPath)> = args.paths.iter().zip(paths).map(|(f, p)| (f.file_stem().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(), p)).collect();
+    let labelled: Vec<(String, StyledPath)> = args
+        .paths
+        .iter()
+        .zip(paths)
+        .map(|(f, p)| (f.file_stem().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(), p))
+        .collect();
     let img = render::render_with_legend(&grid, start, goal, &labelled, args.scale);
     render::save_png(&img, &args.out).with_context(|| format!("writing {}", args.out.display()))?;
     println!("wrote {} ({}x{} px)", args.out.display(), img.width(), img.height());

@@ -5,6 +5,7 @@ use super::input::{bad, glob_maps, pairs_from_scen, resolve_device, DEFAULT_MAP,
 use anyhow::{bail, Result};
 use clap::{parser::ValueSource, ArgMatches, Args};
 use gridnav::agent::eval::{Query, Reference};
+use gridnav::agent::task::TaskMaps;
 use gridnav::agent::train::RunDir;
 use gridnav::agent::{self, Backend, TaskRecord, TrainConfig, TrainTask};
 use gridnav::gpu::{self, DeviceKind};
@@ -78,7 +79,7 @@ fn resolve_config(args: &TrainArgs, matches: &ArgMatches) -> Result<TrainConfig>
 
 /// The task the flags ask for, before exploring starts: (its description, the maps with the
 /// pairs they were given).
-fn task_from_flags(args: &TrainArgs, cfg: &TrainConfig) -> Result<(String, Vec<(String, Grid, PairTable)>)> {
+fn task_from_flags(args: &TrainArgs, cfg: &TrainConfig) -> Result<(String, TaskMaps)> {
     let mut maps = Vec::new();
     let source;
     if let Some(pattern) = &args.maps {
@@ -242,7 +243,12 @@ pub fn run(args: TrainArgs, matches: &ArgMatches) -> Result<()> {
         format!("{:?}", cfg.model).to_lowercase(),
         run.dir.display()
     );
-    let mut progress = Progress { total: cfg.iterations, tty: std::io::stderr().is_terminal(), started: std::time::Instant::now(), first: resume.as_ref().map_or(0, |r| r.iteration) };
+    let mut progress = Progress {
+        total: cfg.iterations,
+        tty: std::io::stderr().is_terminal(),
+        started: std::time::Instant::now(),
+        first: resume.as_ref().map_or(0, |r| r.iteration),
+    };
     let result = agent::train(&cfg, &task, backend.as_mut(), Some(&run), resume, &mut |row| progress.show(row));
     if progress.tty {
         eprintln!();
@@ -264,7 +270,11 @@ fn print_summary(s: &agent::Summary, dir: &Path) {
     } else {
         format!("does not reach the goal (A* length {:.3})", s.optimal_length)
     };
-    let which = if s.result_iteration == s.iterations { String::new() } else { format!(" (best greedy return, the net of iteration {})", s.result_iteration) };
+    let which = if s.result_iteration == s.iterations {
+        String::new()
+    } else {
+        format!(" (best greedy return, the net of iteration {})", s.result_iteration)
+    };
     println!("greedy policy{which} {greedy}");
     println!(
         "return {:.3} vs value-iteration optimum {:.3} (regret {:.4}){}",
@@ -330,7 +340,11 @@ pub fn curves(s: &agent::Summary) -> image::RgbImage {
         .with_series(Series::new("training episodes (mean, undiscounted)", render::PURPLE, pts(&|r| r.mean_return)))
         .with_series(Series::new("greedy (discounted)", render::BLUE, pts(&|r| r.greedy_return)))
         .with_series(Series::new("value-iteration optimum", render::TEAL, span(s.optimal_return)).dashed());
-    let loss = LinePlot::new("Loss", "episodes", "TD loss (scaled rewards)").with_series(Series::new("mean loss", render::MAGENTA, pts(&|r| r.loss)));
+    let loss = LinePlot::new("Loss", "episodes", "TD loss (scaled rewards)").with_series(Series::new(
+        "mean loss",
+        render::MAGENTA,
+        pts(&|r| r.loss),
+    ));
     let q = LinePlot::new("Mean Q", "episodes", "mean max Q (reward units)")
         .with_series(Series::new("mean max_a Q", render::BLUE, pts(&|r| r.mean_q)))
         .with_series(Series::new("V*(start)", render::TEAL, span(s.optimal_return)).dashed());

@@ -208,11 +208,11 @@ mod tests {
         assert_eq!(ray(&g, p, 1), 1); // S: (2,4), then border
         assert_eq!(ray(&g, p, 2), 2); // W
         assert_eq!(ray(&g, p, 3), 2); // E
-        // NE from (1,2) to (2,1) is blocked; NE from (1,3): (2,2) ok, then (3,1) passes (2,1): cut
+                                      // NE from (1,2) to (2,1) is blocked; NE from (1,3): (2,2) ok, then (3,1) passes (2,1): cut
         assert_eq!(ray(&g, Pos::new(1, 3), 5), 1);
         let open = Grid::new(20, 20);
         assert_eq!(ray(&open, Pos::new(0, 10), 3), RAY_RANGE); // capped
-        // packed rays agree with legality for every cell and action
+                                                               // packed rays agree with legality for every cell and action
         let cfg = EnvConfig::new(1, Preset::Clearance);
         let t = PairTable::fixed(&g, Pos::new(0, 0), Pos::new(4, 4)).unwrap();
         let bank = MapBank::new(&[(&g, &t)], &cfg).unwrap();

@@ -213,7 +213,7 @@ pub fn check_config(bank: &MapBank, cfg: &EnvConfig) -> Result<Vec<u32>, EnvErro
     if n == 0 || n > MAX_ENVS {
         return Err(EnvError::BadCount { n, max: MAX_ENVS });
     }
-    if cfg.capacity == 0 || cfg.capacity % n != 0 || cfg.capacity / n > u32::MAX as usize {
+    if cfg.capacity == 0 || !cfg.capacity.is_multiple_of(n) || cfg.capacity / n > u32::MAX as usize {
         return Err(EnvError::BadCapacity { capacity: cfg.capacity, n });
     }
     let maps = bank.num_maps() as u32;
@@ -235,8 +235,7 @@ pub fn check_config(bank: &MapBank, cfg: &EnvConfig) -> Result<Vec<u32>, EnvErro
 /// Initial states (every env begins an episode at iteration 0) and observations `[N, 11]`.
 pub fn initial_state(bank: &MapBank, cfg: &EnvConfig) -> Result<(Vec<EnvState>, Vec<f32>), EnvError> {
     let map_of = check_config(bank, cfg)?;
-    let state: Vec<EnvState> =
-        map_of.iter().enumerate().map(|(e, &m)| reset_env(bank, cfg.seed, e as u32, 0, m)).collect();
+    let state: Vec<EnvState> = map_of.iter().enumerate().map(|(e, &m)| reset_env(bank, cfg.seed, e as u32, 0, m)).collect();
     let mut obs = vec![0.0; cfg.n * OBS_DIM];
     for (s, o) in state.iter().zip(obs.chunks_mut(OBS_DIM)) {
         let m = &bank.maps[s.map as usize];
@@ -295,9 +294,12 @@ impl EnvCpu {
     pub fn act(&mut self) {
         let p = self.act_params;
         let (state, obs) = (&self.state, &self.obs);
-        self.actions.par_iter_mut().zip(self.q.par_chunks(NUM_ACTIONS)).enumerate().with_min_len(MIN_TASK).for_each(
-            |(e, (a, q))| *a = act_one(&p, e as u32, state[e].iteration, q, &obs[e * OBS_DIM..(e + 1) * OBS_DIM]),
-        );
+        self.actions
+            .par_iter_mut()
+            .zip(self.q.par_chunks(NUM_ACTIONS))
+            .enumerate()
+            .with_min_len(MIN_TASK)
+            .for_each(|(e, (a, q))| *a = act_one(&p, e as u32, state[e].iteration, q, &obs[e * OBS_DIM..(e + 1) * OBS_DIM]));
     }
 
     /// One step of every environment with `actions`.

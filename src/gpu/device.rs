@@ -57,10 +57,7 @@ impl AdapterSummary {
 }
 
 fn is_hardware(info: &wgpu::AdapterInfo) -> bool {
-    matches!(
-        info.device_type,
-        wgpu::DeviceType::DiscreteGpu | wgpu::DeviceType::IntegratedGpu | wgpu::DeviceType::VirtualGpu
-    )
+    matches!(info.device_type, wgpu::DeviceType::DiscreteGpu | wgpu::DeviceType::IntegratedGpu | wgpu::DeviceType::VirtualGpu)
 }
 
 fn is_software(info: &wgpu::AdapterInfo) -> bool {
@@ -105,11 +102,7 @@ impl GpuContext {
     pub fn from_adapter(adapter: wgpu::Adapter) -> Result<Self, GpuError> {
         let info = adapter.get_info();
         let limits = adapter.limits();
-        let desc = wgpu::DeviceDescriptor {
-            label: Some("gridnav"),
-            required_limits: limits.clone(),
-            ..Default::default()
-        };
+        let desc = wgpu::DeviceDescriptor { label: Some("gridnav"), required_limits: limits.clone(), ..Default::default() };
         let (device, queue) = pollster::block_on(adapter.request_device(&desc))
             .map_err(|e| GpuError::RequestDevice { adapter: info.name.clone(), msg: e.to_string() })?;
         Ok(GpuContext { adapter, device, queue, info, limits })
@@ -130,10 +123,16 @@ impl GpuContext {
 /// that also have the CPU backend use [`resolve`] instead). `Cpu` is not a wgpu device.
 pub fn open(kind: DeviceKind) -> Result<GpuContext, GpuError> {
     let adapters = enumerate_adapters();
-    let pick = |want_hw: bool| adapters.iter().position(|a| {
-        let i = a.get_info();
-        if want_hw { is_hardware(&i) } else { is_software(&i) }
-    });
+    let pick = |want_hw: bool| {
+        adapters.iter().position(|a| {
+            let i = a.get_info();
+            if want_hw {
+                is_hardware(&i)
+            } else {
+                is_software(&i)
+            }
+        })
+    };
     let idx = match kind {
         DeviceKind::Gpu => pick(true),
         DeviceKind::Software => pick(false),

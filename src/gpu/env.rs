@@ -24,11 +24,8 @@ pub const ITERATIONS_PER_SUBMIT: usize = 16;
 /// The source of one env kernel: the hash, env.wgsl (structs and helpers) and `kernel` (its
 /// bindings and entry point), with the constants the env shares with the CPU twin.
 pub(crate) fn kernel_source(label: &str, kernel: Module) -> String {
-    let consts = [
-        Const::u32("OBS_DIM", OBS_DIM),
-        Const::u32("STATS_CHUNK", STATS_CHUNK),
-        Const::u32("AREA_CRITICAL", AreaType::Critical as usize),
-    ];
+    let consts =
+        [Const::u32("OBS_DIM", OBS_DIM), Const::u32("STATS_CHUNK", STATS_CHUNK), Const::u32("AREA_CRITICAL", AreaType::Critical as usize)];
     compose(label, &[shader::HASH, shader::ENV, kernel], &consts)
 }
 
@@ -90,8 +87,7 @@ impl EnvGpu {
         let partial_kernel = build("env.stats_partial", "stats_partial", shader::ENV_STATS_PARTIAL, &[U, R, W])?;
         let total_kernel = build("env.stats_total", "stats_total", shader::ENV_STATS_TOTAL, &[U, R, W])?;
         let act_group = act_kernel.bind(ctx, &[&act_uniform, &state, &q, &actions, &obs]);
-        let step_group =
-            step_kernel.bind(ctx, &[&step_uniform, &maps, &cells, &pairs, &actions, &state, &stats, &obs, &ring]);
+        let step_group = step_kernel.bind(ctx, &[&step_uniform, &maps, &cells, &pairs, &actions, &state, &stats, &obs, &ring]);
         let partial_group = partial_kernel.bind(ctx, &[&step_uniform, &stats, &partials]);
         let total_group = total_kernel.bind(ctx, &[&step_uniform, &partials, &total]);
         Ok(EnvGpu {

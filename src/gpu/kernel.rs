@@ -31,19 +31,11 @@ impl Kernel {
     /// Compile `entry` of `wgsl` (a source from [`super::shader::compose`]) with group 0 laid
     /// out as `bindings`. Shader or layout validation errors come back as [`GpuError::Shader`],
     /// not as a panic.
-    pub fn new(
-        ctx: &GpuContext,
-        label: &'static str,
-        wgsl: &str,
-        entry: &str,
-        bindings: &[Binding],
-    ) -> Result<Kernel, GpuError> {
+    pub fn new(ctx: &GpuContext, label: &'static str, wgsl: &str, entry: &str, bindings: &[Binding]) -> Result<Kernel, GpuError> {
         let device = &ctx.device;
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some(label),
-            source: wgpu::ShaderSource::Wgsl(wgsl.into()),
-        });
+        let module =
+            device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some(label), source: wgpu::ShaderSource::Wgsl(wgsl.into()) });
         let entries: Vec<wgpu::BindGroupLayoutEntry> = bindings
             .iter()
             .enumerate()
@@ -85,11 +77,8 @@ impl Kernel {
     /// A bind group over `buffers`, one per binding in order (whole buffers).
     pub fn bind(&self, ctx: &GpuContext, buffers: &[&wgpu::Buffer]) -> wgpu::BindGroup {
         assert_eq!(buffers.len(), self.bindings.len(), "kernel {}: wrong number of buffers", self.label);
-        let entries: Vec<wgpu::BindGroupEntry> = buffers
-            .iter()
-            .enumerate()
-            .map(|(i, b)| wgpu::BindGroupEntry { binding: i as u32, resource: b.as_entire_binding() })
-            .collect();
+        let entries: Vec<wgpu::BindGroupEntry> =
+            buffers.iter().enumerate().map(|(i, b)| wgpu::BindGroupEntry { binding: i as u32, resource: b.as_entire_binding() }).collect();
         ctx.device.create_bind_group(&wgpu::BindGroupDescriptor { label: Some(self.label), layout: &self.layout, entries: &entries })
     }
 
@@ -136,9 +125,7 @@ pub fn check_size(ctx: &GpuContext, what: &str, bytes: u64, storage: bool) -> Re
 }
 
 /// Usage of a storage buffer that can also be filled, copied and read back.
-pub const STORAGE: wgpu::BufferUsages = wgpu::BufferUsages::STORAGE
-    .union(wgpu::BufferUsages::COPY_DST)
-    .union(wgpu::BufferUsages::COPY_SRC);
+pub const STORAGE: wgpu::BufferUsages = wgpu::BufferUsages::STORAGE.union(wgpu::BufferUsages::COPY_DST).union(wgpu::BufferUsages::COPY_SRC);
 
 /// A storage buffer initialised from `data` (at least 4 bytes, so empty inputs still bind).
 pub fn storage_from<T: bytemuck::Pod>(ctx: &GpuContext, label: &str, data: &[T]) -> Result<wgpu::Buffer, GpuError> {
@@ -197,12 +184,8 @@ pub fn read_back<T: bytemuck::Pod>(ctx: &GpuContext, buffer: &wgpu::Buffer, coun
     slice.map_async(wgpu::MapMode::Read, move |r| {
         let _ = tx.send(r);
     });
-    ctx.device
-        .poll(wgpu::PollType::Wait { submission_index: Some(idx), timeout: None })
-        .map_err(|e| GpuError::Device(e.to_string()))?;
-    rx.recv()
-        .map_err(|e| GpuError::Device(e.to_string()))?
-        .map_err(|e| GpuError::Device(e.to_string()))?;
+    ctx.device.poll(wgpu::PollType::Wait { submission_index: Some(idx), timeout: None }).map_err(|e| GpuError::Device(e.to_string()))?;
+    rx.recv().map_err(|e| GpuError::Device(e.to_string()))?.map_err(|e| GpuError::Device(e.to_string()))?;
     let data = slice.get_mapped_range().map_err(|e| GpuError::Device(e.to_string()))?;
     let out = bytemuck::cast_slice::<u8, T>(&data).to_vec();
     drop(data);

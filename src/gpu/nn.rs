@@ -413,15 +413,11 @@ impl GpuUpdater {
                 stride: chunk as u32,
             })
             .collect();
-        let chunk_params: Vec<wgpu::Buffer> =
-            chunks.iter().map(|c| uniform_rw(ctx, "nn chunk", c)).collect::<Result<_, _>>()?;
+        let chunk_params: Vec<wgpu::Buffer> = chunks.iter().map(|c| uniform_rw(ctx, "nn chunk", c)).collect::<Result<_, _>>()?;
         let wm_view = wu.as_ref().unwrap_or(&w);
         let wt_view = wtu.as_ref().unwrap_or(&wt);
         let g_td = kernels.td_target.bind(ctx, &[wm_view, wt_view, &batch_chunk, &s2, &rgd, &y]);
-        let g_train = chunk_params
-            .iter()
-            .map(|cb| kernels.train.bind(ctx, &[wm_view, cb, &up, &s, &actions, &y, &rec, &loss]))
-            .collect();
+        let g_train = chunk_params.iter().map(|cb| kernels.train.bind(ctx, &[wm_view, cb, &up, &s, &actions, &y, &rec, &loss])).collect();
         let g_reduce = chunk_params.iter().map(|cb| kernels.reduce.bind(ctx, &[cb, &descs, &rec, &grad])).collect();
         let g_norm = kernels.grad_norm.bind(ctx, &[&up, &stats, &grad, &loss, &w, &adam_m, &adam_v]);
         let g_step = kernels.step.bind(ctx, &[&up, &stats, &grad, &loss, &w, &adam_m, &adam_v]);
@@ -683,10 +679,13 @@ mod tests {
     /// accesses.
     #[test]
     fn every_kernel_source_validates() {
-        for spec in [NetSpec::paper(), NetSpec::paper().with_dropout(0.1), NetSpec::gru(5, 2, 1, 3), NetSpec::mlp(11, 8).with_dropout(0.2)] {
+        for spec in [NetSpec::paper(), NetSpec::paper().with_dropout(0.1), NetSpec::gru(5, 2, 1, 3), NetSpec::mlp(11, 8).with_dropout(0.2)]
+        {
             for access in [WeightAccess::Uniform, WeightAccess::Storage] {
                 let s = KernelSources::new(&spec, access);
-                for (name, src) in [("forward", &s.forward), ("td_target", &s.td_target), ("train", &s.train), ("reduce", &s.reduce), ("optim", &s.optim)] {
+                for (name, src) in
+                    [("forward", &s.forward), ("td_target", &s.td_target), ("train", &s.train), ("reduce", &s.reduce), ("optim", &s.optim)]
+                {
                     let label = format!("{:?} L{} H{} {access:?}: {name}", spec.model, spec.layers, spec.hidden);
                     shader::tests::validate(&label, src);
                 }
@@ -710,4 +709,3 @@ mod tests {
         }
     }
 }
-

@@ -101,7 +101,10 @@ impl ReplayGpu {
         }
         let ring = Ring { envs: n, rows: env.cfg.capacity / n, window: spec.window };
         if ring.rows < ring.window {
-            return Err(GpuError::Invalid(format!("the replay ring holds {} steps per env, fewer than the window {}", ring.rows, ring.window)));
+            return Err(GpuError::Invalid(format!(
+                "the replay ring holds {} steps per env, fewer than the window {}",
+                ring.rows, ring.window
+            )));
         }
         let batch = learner.batch;
         let p = spec.num_params();

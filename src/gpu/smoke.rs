@@ -12,7 +12,9 @@ pub struct Smoke {
 
 impl Smoke {
     pub fn new(ctx: &GpuContext) -> Result<Self, GpuError> {
-        Ok(Smoke { kernel: Kernel::new(ctx, "smoke", &compose("smoke", &[shader::SMOKE], &[]), "main", &[Binding::ReadOnly, Binding::ReadWrite])? })
+        Ok(Smoke {
+            kernel: Kernel::new(ctx, "smoke", &compose("smoke", &[shader::SMOKE], &[]), "main", &[Binding::ReadOnly, Binding::ReadWrite])?,
+        })
     }
 
     /// y = 2x + 1 on the device. `x`: [N].

@@ -123,9 +123,7 @@ impl TryFrom<String> for Preset {
 impl std::str::FromStr for Preset {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
-        Preset::from_name(s).ok_or_else(|| {
-            format!("unknown preset `{s}` (expected one of: clearance, shortest, paper-2d, paper-3d)")
-        })
+        Preset::from_name(s).ok_or_else(|| format!("unknown preset `{s}` (expected one of: clearance, shortest, paper-2d, paper-3d)"))
     }
 }
 

@@ -42,14 +42,11 @@ pub fn generate(size: usize, coverage: f64, seed: u64) -> Result<Generated, MapE
         }
         let grid = Grid::from_blocked(size, size, blocked);
         let nearest = |cx: f64, cy: f64| {
-            (0..cells)
-                .filter(|&i| !grid.blocked_mask()[i])
-                .map(|i| grid.pos(i))
-                .min_by(|a, b| {
-                    let da = (a.x as f64 - cx).powi(2) + (a.y as f64 - cy).powi(2);
-                    let db = (b.x as f64 - cx).powi(2) + (b.y as f64 - cy).powi(2);
-                    da.total_cmp(&db).then(a.cmp(b))
-                })
+            (0..cells).filter(|&i| !grid.blocked_mask()[i]).map(|i| grid.pos(i)).min_by(|a, b| {
+                let da = (a.x as f64 - cx).powi(2) + (a.y as f64 - cy).powi(2);
+                let db = (b.x as f64 - cx).powi(2) + (b.y as f64 - cy).powi(2);
+                da.total_cmp(&db).then(a.cmp(b))
+            })
         };
         let far = (size - 1) as f64;
         let (Some(start), Some(goal)) = (nearest(0.0, 0.0), nearest(far, far)) else { continue };

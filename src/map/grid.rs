@@ -26,31 +26,14 @@ pub const NUM_ACTIONS: usize = 8;
 
 /// The paper's action order A = [front, back, left, right, leftfront, rightfront, leftrear,
 /// rightrear] = [N, S, W, E, NW, NE, SW, SE], as (dx, dy) with N = y - 1.
-pub const ACTIONS: [(i32, i32); NUM_ACTIONS] = [
-    (0, -1),
-    (0, 1),
-    (-1, 0),
-    (1, 0),
-    (-1, -1),
-    (1, -1),
-    (-1, 1),
-    (1, 1),
-];
+pub const ACTIONS: [(i32, i32); NUM_ACTIONS] = [(0, -1), (0, 1), (-1, 0), (1, 0), (-1, -1), (1, -1), (-1, 1), (1, 1)];
 
 /// Short names of the actions, in [`ACTIONS`] order.
 pub const ACTION_NAMES: [&str; NUM_ACTIONS] = ["N", "S", "W", "E", "NW", "NE", "SW", "SE"];
 
 /// Path cost of each action: 1 cardinal, sqrt(2) diagonal.
-pub const ACTION_COST: [f32; NUM_ACTIONS] = [
-    1.0,
-    1.0,
-    1.0,
-    1.0,
-    std::f32::consts::SQRT_2,
-    std::f32::consts::SQRT_2,
-    std::f32::consts::SQRT_2,
-    std::f32::consts::SQRT_2,
-];
+pub const ACTION_COST: [f32; NUM_ACTIONS] =
+    [1.0, 1.0, 1.0, 1.0, std::f32::consts::SQRT_2, std::f32::consts::SQRT_2, std::f32::consts::SQRT_2, std::f32::consts::SQRT_2];
 
 /// Largest width or height accepted anywhere (maps, generator): 4096 cells.
 pub const MAX_SIDE: usize = 4096;

@@ -53,9 +53,7 @@ fn header_value<'a>(file: &str, lines: &[&'a str], idx: usize, key: &str) -> Res
 }
 
 fn dimension(file: &str, line: usize, key: &str, v: &str) -> Result<usize, MapError> {
-    let n: usize = v
-        .parse()
-        .map_err(|_| parse_err(file, line, key.len() + 2, format!("{key} `{v}` is not a positive integer")))?;
+    let n: usize = v.parse().map_err(|_| parse_err(file, line, key.len() + 2, format!("{key} `{v}` is not a positive integer")))?;
     if n == 0 {
         return Err(parse_err(file, line, key.len() + 2, format!("{key} is 0")));
     }
@@ -82,12 +80,8 @@ pub fn parse_map(file: &str, bytes: &[u8]) -> Result<Grid, MapError> {
         let raw = lines.get(idx).copied().unwrap_or("");
         let key = raw.split_whitespace().next().unwrap_or("");
         match key {
-            "height" if height.is_none() => {
-                height = Some(dimension(file, idx + 1, "height", header_value(file, &lines, idx, "height")?)?)
-            }
-            "width" if width.is_none() => {
-                width = Some(dimension(file, idx + 1, "width", header_value(file, &lines, idx, "width")?)?)
-            }
+            "height" if height.is_none() => height = Some(dimension(file, idx + 1, "height", header_value(file, &lines, idx, "height")?)?),
+            "width" if width.is_none() => width = Some(dimension(file, idx + 1, "width", header_value(file, &lines, idx, "width")?)?),
             _ => {
                 let want = if height.is_none() { "height" } else { "width" };
                 header_value(file, &lines, idx, want)?;
@@ -107,22 +101,12 @@ pub fn parse_map(file: &str, bytes: &[u8]) -> Result<Grid, MapError> {
     for r in 0..height {
         let line_no = 5 + r;
         let Some(row) = lines.get(4 + r) else {
-            return Err(parse_err(
-                file,
-                line_no,
-                1,
-                format!("the map has {r} rows but the header says height {height}"),
-            ));
+            return Err(parse_err(file, line_no, 1, format!("the map has {r} rows but the header says height {height}")));
         };
         let mut n = 0;
         for (c, ch) in row.chars().enumerate() {
             if c >= width {
-                return Err(parse_err(
-                    file,
-                    line_no,
-                    c + 1,
-                    format!("row is longer than the header's width {width}"),
-                ));
+                return Err(parse_err(file, line_no, c + 1, format!("row is longer than the header's width {width}")));
             }
             let b = match ch {
                 '.' | 'G' | 'S' => false,
@@ -140,12 +124,7 @@ pub fn parse_map(file: &str, bytes: &[u8]) -> Result<Grid, MapError> {
             n += 1;
         }
         if n < width {
-            return Err(parse_err(
-                file,
-                line_no,
-                n + 1,
-                format!("row has {n} cells but the header says width {width}"),
-            ));
+            return Err(parse_err(file, line_no, n + 1, format!("row has {n} cells but the header says width {width}")));
         }
     }
     Ok(Grid::from_blocked(width, height, blocked))
@@ -221,11 +200,8 @@ pub fn parse_scen(file: &str, bytes: &[u8]) -> Result<Vec<ScenRow>, MapError> {
         }
         let line_no = i + 1;
         // fields are tab separated; the map path never contains tabs. Fall back to whitespace.
-        let fields: Vec<&str> = if line.contains('\t') {
-            line.split('\t').map(str::trim).collect()
-        } else {
-            line.split_whitespace().collect()
-        };
+        let fields: Vec<&str> =
+            if line.contains('\t') { line.split('\t').map(str::trim).collect() } else { line.split_whitespace().collect() };
         if fields.len() != 9 {
             return Err(parse_err(file, line_no, 1, format!("expected 9 fields, found {}", fields.len())));
         }

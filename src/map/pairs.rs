@@ -70,10 +70,7 @@ impl PairTable {
             let starts: Vec<Pos> = free
                 .iter()
                 .copied()
-                .filter(|s| {
-                    dist[grid.index(*s)].is_finite()
-                        && s.x.abs_diff(goal.x).max(s.y.abs_diff(goal.y)) >= min_distance.max(1)
-                })
+                .filter(|s| dist[grid.index(*s)].is_finite() && s.x.abs_diff(goal.x).max(s.y.abs_diff(goal.y)) >= min_distance.max(1))
                 .collect();
             if starts.is_empty() {
                 continue;

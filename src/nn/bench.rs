@@ -209,7 +209,8 @@ pub fn run(devices: &[DeviceKind], quick: bool, mut progress: impl FnMut(&Value)
                     // per-stage times, unless one update takes seconds
                     if t.updates_per_s > 0.5 {
                         let stages = u.time_stages(ctx, 2)?;
-                        v["stage_ms"] = stages.iter().map(|(k, t)| (k.to_string(), json!(t * 1e3))).collect::<serde_json::Map<_, _>>().into();
+                        v["stage_ms"] =
+                            stages.iter().map(|(k, t)| (k.to_string(), json!(t * 1e3))).collect::<serde_json::Map<_, _>>().into();
                     }
                     v
                 }

@@ -26,7 +26,15 @@ pub fn forward2(spec: &NetSpec, a: &[f32], b: &[f32], x: &[f32]) -> (Vec<f32>, V
 /// Loss (mean over the batch) of Q(s, a) against the targets `y` and its gradient (length P):
 /// the fast path when its per-lane gradients fit in cache ([`fast::lane_gradients_fit`]), else
 /// the reference. `s` [B, n, D], `actions` `[B]`, `y` `[B]`.
-pub fn loss_and_grad(spec: &NetSpec, w: &[f32], s: &[f32], actions: &[u32], y: &[f32], kind: LossKind, drop: Option<Dropout>) -> (f32, Vec<f32>) {
+pub fn loss_and_grad(
+    spec: &NetSpec,
+    w: &[f32],
+    s: &[f32],
+    actions: &[u32],
+    y: &[f32],
+    kind: LossKind,
+    drop: Option<Dropout>,
+) -> (f32, Vec<f32>) {
     if fast::lane_gradients_fit(spec) {
         fast::loss_and_grad(spec, w, s, actions, y, kind, drop)
     } else {

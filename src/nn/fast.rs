@@ -47,10 +47,19 @@ pub fn forward2(spec: &NetSpec, a: &[f32], b: &[f32], x: &[f32]) -> (Vec<f32>, V
 /// to every parameter (length P), as [`super::reference::loss_and_grad`]. `s` [B, n, D],
 /// `actions` `[B]`, `y` `[B]`; `drop` = Some for dropout (sample indices are positions in this
 /// batch).
-pub fn loss_and_grad(spec: &NetSpec, w: &[f32], s: &[f32], actions: &[u32], y: &[f32], kind: LossKind, drop: Option<Dropout>) -> (f32, Vec<f32>) {
+pub fn loss_and_grad(
+    spec: &NetSpec,
+    w: &[f32],
+    s: &[f32],
+    actions: &[u32],
+    y: &[f32],
+    kind: LossKind,
+    drop: Option<Dropout>,
+) -> (f32, Vec<f32>) {
     let b = actions.len();
     let net = Net::new(spec, w);
-    let chunks: Vec<(f32, Vec<f32>)> = (0..b.div_ceil(CHUNK)).into_par_iter().map(|c| grad_chunk(&net, s, actions, y, kind, drop, c)).collect();
+    let chunks: Vec<(f32, Vec<f32>)> =
+        (0..b.div_ceil(CHUNK)).into_par_iter().map(|c| grad_chunk(&net, s, actions, y, kind, drop, c)).collect();
     let mut grad = vec![0.0f32; spec.num_params()];
     let mut loss = 0.0f32;
     for (l, g) in chunks {
@@ -88,7 +97,15 @@ fn forward_lanes(net: &Net<'_, f32>, second: Option<&Net<'_, f32>>, x: &[f32]) -
 
 /// Loss terms and gradient of chunk `c`: groups of LANES samples in order, each lane
 /// accumulating its own gradient, the lanes added in lane order at the end.
-fn grad_chunk(net: &Net<'_, f32>, s: &[f32], actions: &[u32], y: &[f32], kind: LossKind, drop: Option<Dropout>, c: usize) -> (f32, Vec<f32>) {
+fn grad_chunk(
+    net: &Net<'_, f32>,
+    s: &[f32],
+    actions: &[u32],
+    y: &[f32],
+    kind: LossKind,
+    drop: Option<Dropout>,
+    c: usize,
+) -> (f32, Vec<f32>) {
     let wl = net.spec.window_len();
     let b = actions.len();
     let mut ts = TrainScratch::new(net);

@@ -104,14 +104,7 @@ impl CpuUpdater {
     /// Main net from `spec.init(seed)`, target = main.
     pub fn new(spec: &NetSpec, cfg: UpdateConfig, seed: u64) -> Self {
         let main = spec.init(seed);
-        CpuUpdater {
-            spec: spec.clone(),
-            cfg,
-            target: main.clone(),
-            opt: Optimizer::new(cfg.optim, main.len()),
-            main,
-            updates: 0,
-        }
+        CpuUpdater { spec: spec.clone(), cfg, target: main.clone(), opt: Optimizer::new(cfg.optim, main.len()), main, updates: 0 }
     }
 
     /// The dropout of the next update's train forward (None when p = 0).

@@ -226,7 +226,5 @@ fn deposit(tau: &mut [f64], grid: &Grid, walk: &[Pos], acts: &[usize], amount: f
 }
 
 fn actions_of(grid: &Grid, walk: &[Pos]) -> Vec<usize> {
-    walk.windows(2)
-        .map(|w| (0..NUM_ACTIONS).find(|&a| grid.apply(w[0], a, false) == Move::To(w[1])).expect("walk is legal"))
-        .collect()
+    walk.windows(2).map(|w| (0..NUM_ACTIONS).find(|&a| grid.apply(w[0], a, false) == Move::To(w[1])).expect("walk is legal")).collect()
 }

@@ -16,9 +16,7 @@ pub fn octile(a: Pos, b: Pos) -> f64 {
 
 /// Length of a path: the sum of its move costs.
 pub fn path_length(path: &[Pos]) -> f64 {
-    path.windows(2)
-        .map(|w| if w[0].x != w[1].x && w[0].y != w[1].y { SQRT2 } else { 1.0 })
-        .sum()
+    path.windows(2).map(|w| if w[0].x != w[1].x && w[0].y != w[1].y { SQRT2 } else { 1.0 }).sum()
 }
 
 /// The result of one search.

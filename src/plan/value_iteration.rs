@@ -83,7 +83,7 @@ pub struct Rollout {
 pub fn solve(model: &Model) -> ValueTable {
     let grid = model.grid;
     let dist = super::distance_field(grid, model.goal, false);
-    let mut order: Vec<usize> = (0..grid.len()).filter(|&i| grid.blocked_mask()[i] == false && grid.pos(i) != model.goal).collect();
+    let mut order: Vec<usize> = (0..grid.len()).filter(|&i| !grid.blocked_mask()[i] && grid.pos(i) != model.goal).collect();
     order.sort_by(|&a, &b| dist[a].total_cmp(&dist[b]).then(a.cmp(&b)));
     let mut v = vec![0.0f64; grid.len()];
     let mut sweeps = 0;
@@ -135,7 +135,8 @@ impl ValueTable {
     /// Follow the greedy policy from `start` for at most `max_steps` steps, stopping at a
     /// terminal transition or when a cell repeats (a deterministic policy then loops forever).
     pub fn rollout(&self, model: &Model, start: Pos, max_steps: usize) -> Rollout {
-        let mut r = Rollout { path: vec![start], actions: vec![], ret: 0.0, reached_goal: start == model.goal, collided: false, length: 0.0 };
+        let mut r =
+            Rollout { path: vec![start], actions: vec![], ret: 0.0, reached_goal: start == model.goal, collided: false, length: 0.0 };
         if r.reached_goal {
             return r;
         }

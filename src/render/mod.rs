@@ -269,13 +269,16 @@ pub fn with_legend_below(img: &RgbImage, entries: &[(String, Color, Style)]) -> 
 
 /// [`render`] with a legend strip below the map naming each path (see [`with_legend_below`]);
 /// paths with an empty name are drawn but left out of the legend.
-pub fn render_with_legend<S: AsRef<str>>(grid: &Grid, start: Option<Pos>, goal: Option<Pos>, paths: &[(S, StyledPath)], scale: u32) -> RgbImage {
+pub fn render_with_legend<S: AsRef<str>>(
+    grid: &Grid,
+    start: Option<Pos>,
+    goal: Option<Pos>,
+    paths: &[(S, StyledPath)],
+    scale: u32,
+) -> RgbImage {
     let styled: Vec<StyledPath> = paths.iter().map(|(_, p)| p.clone()).collect();
-    let entries: Vec<(String, Color, Style)> = paths
-        .iter()
-        .filter(|(name, _)| !name.as_ref().is_empty())
-        .map(|(name, p)| (name.as_ref().to_string(), p.color, p.style))
-        .collect();
+    let entries: Vec<(String, Color, Style)> =
+        paths.iter().filter(|(name, _)| !name.as_ref().is_empty()).map(|(name, p)| (name.as_ref().to_string(), p.color, p.style)).collect();
     with_legend_below(&render(grid, start, goal, &styled, scale), &entries)
 }
 
@@ -339,7 +342,8 @@ mod tests {
     fn dashes_run_along_the_line_over_corners() {
         let line = [(0.0, 0.0), (10.0, 0.0), (10.0, 10.0)];
         let d = pieces(&line, Style::Dashed, 4.0, 2.0);
-        let want: [&[(f64, f64)]; 4] = [&[(0.0, 0.0), (4.0, 0.0)], &[(6.0, 0.0), (10.0, 0.0)], &[(10.0, 2.0), (10.0, 6.0)], &[(10.0, 8.0), (10.0, 10.0)]];
+        let want: [&[(f64, f64)]; 4] =
+            [&[(0.0, 0.0), (4.0, 0.0)], &[(6.0, 0.0), (10.0, 0.0)], &[(10.0, 2.0), (10.0, 6.0)], &[(10.0, 8.0), (10.0, 10.0)]];
         assert_eq!(d.len(), want.len(), "{d:?}");
         for (got, want) in d.iter().zip(want) {
             assert_eq!(got.len(), want.len(), "{d:?}");
@@ -355,7 +359,16 @@ mod tests {
     fn a_path_that_turns_back_is_drawn_whole() {
         // (0,1) -> (3,1) -> (1,1) -> (1,0) -> (2,1): overlapping and reversing segments
         let g = Grid::new(4, 2);
-        let cells = vec![Pos::new(0, 1), Pos::new(1, 1), Pos::new(2, 1), Pos::new(3, 1), Pos::new(2, 1), Pos::new(1, 1), Pos::new(1, 0), Pos::new(2, 1)];
+        let cells = vec![
+            Pos::new(0, 1),
+            Pos::new(1, 1),
+            Pos::new(2, 1),
+            Pos::new(3, 1),
+            Pos::new(2, 1),
+            Pos::new(1, 1),
+            Pos::new(1, 0),
+            Pos::new(2, 1),
+        ];
         let img = render(&g, None, None, &[StyledPath { cells, color: BLUE, style: Style::Solid }], 30);
         // every pixel of the centre line of row 1 between the first and last centre is blue
         assert!((15..=105).all(|x| img.get_pixel(x, 45).0 == BLUE));
@@ -383,7 +396,8 @@ mod tests {
         let b = StyledPath { cells: (0..12).map(|x| Pos::new(x, 6)).collect(), color: TEAL, style: Style::Dashed };
         let c = StyledPath { cells: (0..8).map(|y| Pos::new(2, y)).collect(), color: PURPLE, style: Style::Solid };
         let map = render(&g, Some(Pos::new(0, 1)), Some(Pos::new(11, 6)), &[a.clone(), b.clone(), c.clone()], 30);
-        let img = render_with_legend(&g, Some(Pos::new(0, 1)), Some(Pos::new(11, 6)), &[("A*", a), ("reward optimum (VI)", b), ("", c)], 30);
+        let img =
+            render_with_legend(&g, Some(Pos::new(0, 1)), Some(Pos::new(11, 6)), &[("A*", a), ("reward optimum (VI)", b), ("", c)], 30);
         let (w, h) = img.dimensions();
         assert_eq!(w, 360);
         assert!(h > 240 + 20, "strip below the map: {h}");

@@ -130,7 +130,6 @@ fn sci(v: f64) -> String {
     format!("{mant}e{exp}")
 }
 
-
 /// Font size in pixels for a plot of this size: 1/25 of the short side, 9 px at least.
 pub fn font_px(width: u32, height: u32) -> f64 {
     (width.min(height) as f64 / 25.0).round().max(9.0)
@@ -353,7 +352,8 @@ impl LinePlot {
         for s in &self.series {
             for run in s.band.iter().flat_map(|b| b.split(|&(x, lo, hi)| !(finite(x, lo) && hi.is_finite()))) {
                 if run.len() >= 2 {
-                    let outline: Vec<(f64, f64)> = run.iter().map(|&(x, lo, _)| (x, lo)).chain(run.iter().rev().map(|&(x, _, hi)| (x, hi))).collect();
+                    let outline: Vec<(f64, f64)> =
+                        run.iter().map(|&(x, lo, _)| (x, lo)).chain(run.iter().rev().map(|&(x, _, hi)| (x, hi))).collect();
                     chart.draw_series(std::iter::once(Polygon::new(outline, rgb(s.color).mix(BAND_ALPHA).filled())))?;
                 }
             }
@@ -406,9 +406,8 @@ mod tests {
     fn near(img: &RgbImage, p: (f64, f64), r: i64, c: Color) -> bool {
         let (cx, cy) = (p.0.floor() as i64, p.1.floor() as i64);
         (cy - r..=cy + r).any(|y| {
-            (cx - r..=cx + r).any(|x| {
-                x >= 0 && y >= 0 && x < img.width() as i64 && y < img.height() as i64 && img.get_pixel(x as u32, y as u32).0 == c
-            })
+            (cx - r..=cx + r)
+                .any(|x| x >= 0 && y >= 0 && x < img.width() as i64 && y < img.height() as i64 && img.get_pixel(x as u32, y as u32).0 == c)
         })
     }
 
@@ -488,7 +487,7 @@ mod tests {
         assert!(!near(&img, ax.to_px(2.0, 2.0), 5, ORANGE)); // (1,1)-(3,3) not joined
         assert!(!near(&img, ax.to_px(3.5, 3.5), 3, ORANGE)); // (3,3)-(4,4) not joined
         assert!(near(&img, ax.to_px(3.0, 3.0), 1, ORANGE)); // lone point drawn as a dot
-        // degenerate inputs do not panic
+                                                            // degenerate inputs do not panic
         let all_nan = Series::new("nan", BLUE, vec![(f64::NAN, 1.0), (2.0, f64::NEG_INFINITY)]);
         let empty = Series::new("empty", TEAL, vec![]).with_band(vec![(f64::NAN, 0.0, 1.0)]);
         let p = LinePlot::new("all bad", "x", "y").with_series(all_nan).with_series(empty);
@@ -520,9 +519,8 @@ mod tests {
 
     #[test]
     fn band_is_shaded_between_lo_and_hi() {
-        let p = LinePlot::new("", "", "").with_series(
-            Series::new("", BLUE, vec![(0.0, 5.0), (10.0, 5.0)]).with_band(vec![(0.0, 0.0, 10.0), (10.0, 2.0, 8.0)]),
-        );
+        let p = LinePlot::new("", "", "")
+            .with_series(Series::new("", BLUE, vec![(0.0, 5.0), (10.0, 5.0)]).with_band(vec![(0.0, 0.0, 10.0), (10.0, 2.0, 8.0)]));
         let (img, ax) = p.draw_with_axes(400, 300);
         let ax = ax.unwrap();
         let at = |x: f64, y: f64| {
@@ -595,8 +593,11 @@ mod tests {
                 .with_series(Series::new("training episodes (mean, undiscounted)", PURPLE, pts(&|e| -150.0 + 0.004 * e)))
                 .with_series(Series::new("greedy (discounted)", BLUE, pts(&|e| -100.0 + 0.003 * e)))
                 .with_series(Series::new("value-iteration optimum", TEAL, span(-8.0)).dashed()),
-            LinePlot::new("Loss", "episodes", "TD loss (scaled rewards)")
-                .with_series(Series::new("mean loss", MAGENTA, pts(&|e| 0.002 * (-e / 5000.0).exp()))),
+            LinePlot::new("Loss", "episodes", "TD loss (scaled rewards)").with_series(Series::new(
+                "mean loss",
+                MAGENTA,
+                pts(&|e| 0.002 * (-e / 5000.0).exp()),
+            )),
             LinePlot::new("Mean Q", "episodes", "mean max Q (reward units)")
                 .with_series(Series::new("mean max_a Q", BLUE, pts(&|e| -20.0 + 12.0 * (1.0 - (-e / 8000.0).exp()))))
                 .with_series(Series::new("V*(start)", TEAL, span(-8.0)).dashed()),
@@ -625,13 +626,30 @@ mod tests {
         let grid = grid_of(&curves(), 2, 560, 400);
         assert_eq!(grid.dimensions(), (1120, 800));
         let mut g = Grid::new(20, 20);
-        for (x, y) in [(3, 2), (4, 2), (9, 3), (9, 4), (9, 5), (9, 6), (9, 7), (9, 8), (14, 12), (15, 12), (5, 14), (5, 15), (16, 5), (2, 9), (12, 17)] {
+        for (x, y) in [
+            (3, 2),
+            (4, 2),
+            (9, 3),
+            (9, 4),
+            (9, 5),
+            (9, 6),
+            (9, 7),
+            (9, 8),
+            (14, 12),
+            (15, 12),
+            (5, 14),
+            (5, 15),
+            (16, 5),
+            (2, 9),
+            (12, 17),
+        ] {
             g.set_blocked(Pos::new(x, y), true);
         }
         let diag: Vec<Pos> = (0..20).map(|i| Pos::new(i, i)).collect();
         // a learner's path that dithers (turns back twice) before it heads off
         let dither = [(0, 0), (1, 1), (2, 1), (3, 1), (4, 0), (4, 1), (5, 1), (6, 0), (5, 1), (6, 1)].map(|(x, y)| Pos::new(x, y));
-        let around: Vec<Pos> = dither.into_iter().chain((7..=10).map(|x| Pos::new(x, 1))).chain((2..20).map(|y| Pos::new(10 + (y - 1).min(9), y))).collect();
+        let around: Vec<Pos> =
+            dither.into_iter().chain((7..=10).map(|x| Pos::new(x, 1))).chain((2..20).map(|y| Pos::new(10 + (y - 1).min(9), y))).collect();
         let low: Vec<Pos> = (0..20).map(|y| Pos::new(0, y)).chain((1..20).map(|x| Pos::new(x, 19))).collect();
         let paths = [
             ("GRU-DDQN (greedy)", StyledPath { cells: around, color: BLUE, style: Style::Solid }),

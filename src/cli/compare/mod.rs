@@ -75,10 +75,8 @@ pub fn run(args: CompareArgs) -> Result<()> {
         device: resolve_device(&args.device, 2 * seeds as usize * paths.len())?,
         json: args.json,
     };
-    let mut md = format!(
-        "# gridnav compare: preset `{}`, {seeds} seed(s), {iterations} training iterations per learner run\n\n",
-        args.preset
-    );
+    let mut md =
+        format!("# gridnav compare: preset `{}`, {seeds} seed(s), {iterations} training iterations per learner run\n\n", args.preset);
     let mut all_rows: Vec<Vec<ResultRow>> = Vec::new();
     for path in &paths {
         let res = compare_map(path, &setup)?;

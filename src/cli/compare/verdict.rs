@@ -17,7 +17,11 @@ fn pct(other: Option<f64>, gru: Option<f64>) -> Option<f64> {
 /// "+1.2%", "-0.4%", and "0.0%" for what rounds to zero (no signed zero).
 fn signed(x: f64) -> String {
     let s = num(Some(x), 1);
-    if s == "0.0" || s.starts_with('-') { format!("{s}%") } else { format!("+{s}%") }
+    if s == "0.0" || s.starts_with('-') {
+        format!("{s}%")
+    } else {
+        format!("+{s}%")
+    }
 }
 
 fn list(v: &[f64]) -> String {
