@@ -253,3 +253,22 @@ fn errors_are_one_line_and_name_what_is_missing() {
     assert_eq!(code, 2, "{err}");
     assert_eq!(err.matches("No such file").count(), 1, "doubled message: {err}");
 }
+
+#[test]
+fn resume_without_a_usable_checkpoint_is_bad_input() {
+    let out = fresh_dir("resume-early").display().to_string();
+    assert_eq!(train_short(&out, &[]).0, 0);
+    let resume = Path::new(&out).join("resume.safetensors");
+    let bytes = std::fs::read(&resume).unwrap();
+    // killed before the first log: the folder has its config and task, no checkpoint yet
+    std::fs::remove_file(&resume).unwrap();
+    let (code, _, err) = gridnav(&["train", "--device", "cpu", "--resume", &out]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("the run has no checkpoint yet") && err.lines().count() == 1, "{err}");
+    assert!(!err.contains("os error"), "{err}");
+    // a truncated resume file
+    std::fs::write(&resume, &bytes[..bytes.len() / 2]).unwrap();
+    let (code, _, err) = gridnav(&["train", "--device", "cpu", "--resume", &out]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("resume.safetensors") && err.contains("truncated") && err.lines().count() == 1, "{err}");
+}

@@ -7,26 +7,6 @@ use crate::map::Preset;
 use crate::nn::{LossKind, Model, OptimKind};
 use serde::{Deserialize, Serialize};
 
-/// One of a fixed set of names, or an error listing them.
-fn choice<T: Copy>(s: &str, what: &str, options: &[(&str, T)]) -> Result<T, String> {
-    options.iter().find(|(n, _)| *n == s).map(|(_, v)| *v).ok_or_else(|| {
-        let names: Vec<&str> = options.iter().map(|(n, _)| *n).collect();
-        format!("unknown {what} `{s}` (expected {})", names.join(" or "))
-    })
-}
-fn parse_model(s: &str) -> Result<Model, String> {
-    choice(s, "model", &[("gru", Model::Gru), ("mlp", Model::Mlp)])
-}
-fn parse_collision(s: &str) -> Result<Collision, String> {
-    choice(s, "collision rule", &[("end", Collision::End), ("stay", Collision::Stay)])
-}
-fn parse_loss(s: &str) -> Result<LossKind, String> {
-    choice(s, "loss", &[("mse", LossKind::Mse), ("huber", LossKind::Huber)])
-}
-fn parse_optim(s: &str) -> Result<OptimKind, String> {
-    choice(s, "optimizer", &[("adam", OptimKind::Adam), ("sgd", OptimKind::Sgd)])
-}
-
 /// How a GRU-DDQN (or DDQN) agent is trained. Defaults: the paper's network with the
 /// `clearance` preset, tuned to converge on the shipped 20x20 map in well under a minute on
 /// two CPU cores.
@@ -37,7 +17,7 @@ pub struct TrainConfig {
     #[arg(long, default_value = "clearance")]
     pub preset: Preset,
     /// Q-network: gru (GRU-DDQN, the paper) or mlp (the DDQN baseline).
-    #[arg(long, default_value = "gru", value_parser = parse_model)]
+    #[arg(long, default_value = "gru", value_enum)]
     pub model: Model,
     /// Observation window length n (steps fed to the GRU).
     #[arg(long, default_value_t = 8)]
@@ -76,7 +56,7 @@ pub struct TrainConfig {
     #[arg(long, default_value_t = 100)]
     pub learning_starts: u64,
     /// Optimiser: adam or sgd.
-    #[arg(long, default_value = "adam", value_parser = parse_optim)]
+    #[arg(long, default_value = "adam", value_enum)]
     pub optimizer: OptimKind,
     /// Learning rate (Adam's 1e-3 default learns the paper's small GRU too slowly here).
     #[arg(long, default_value_t = 3e-3)]
@@ -89,7 +69,7 @@ pub struct TrainConfig {
     #[arg(long, default_value_t = 10.0)]
     pub clip: f32,
     /// Regression loss: mse (the paper) or huber.
-    #[arg(long, default_value = "huber", value_parser = parse_loss)]
+    #[arg(long, default_value = "huber", value_enum)]
     pub loss: LossKind,
     /// Rewards are multiplied by this in the TD target, so Q-values stay near 1 (the greedy
     /// policy does not depend on it; logged Q-values are divided back).
@@ -111,7 +91,7 @@ pub struct TrainConfig {
     #[arg(long, default_value_t = 0.8)]
     pub epsilon_decay: f32,
     /// What a collision does: end (the episode, the paper) or stay (the robot stays).
-    #[arg(long, default_value = "end", value_parser = parse_collision)]
+    #[arg(long, default_value = "end", value_enum)]
     pub collision: Collision,
     /// Episode step limit (0 = 4 * (W + H) of the map); reaching it truncates, not terminates.
     #[arg(long, default_value_t = 0)]

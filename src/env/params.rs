@@ -17,7 +17,7 @@ pub const MAX_ENVS: usize = 65536;
 pub const STATS_CHUNK: usize = 256;
 
 /// What a collision (obstacle cell, border, cut corner) does.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum Collision {
     /// The episode ends (terminal transition). The paper's rule and the default.
