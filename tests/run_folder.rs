@@ -272,3 +272,21 @@ fn resume_without_a_usable_checkpoint_is_bad_input() {
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("resume.safetensors") && err.contains("truncated") && err.lines().count() == 1, "{err}");
 }
+
+#[test]
+fn eval_on_the_software_adapter_scores_like_the_cpu_reference() {
+    let out = fresh_dir("eval-device").display().to_string();
+    assert_eq!(train_short(&out, &[]).0, 0);
+    let run = |device: &str| {
+        let (code, stdout, err) = gridnav(&["eval", "--run", &out, "--map", MAP, "--episodes", "40", "--device", device, "--json"]);
+        assert_eq!(code, 0, "{device}: {err}");
+        serde_json::from_str::<serde_json::Value>(stdout.trim()).unwrap()
+    };
+    let (cpu, gpu) = (run("cpu"), run("software"));
+    assert_eq!(cpu["queries"], 40);
+    for key in ["successes", "mean_length", "length_ratio"] {
+        assert_eq!(cpu[key], gpu[key], "{key}: cpu {cpu} vs software {gpu}");
+    }
+    let (a, b) = (cpu["return_regret"].as_f64().unwrap(), gpu["return_regret"].as_f64().unwrap());
+    assert!((a - b).abs() <= 1e-9 * a.abs().max(1.0), "return regret cpu {a} vs software {b}");
+}

@@ -125,63 +125,137 @@ impl Reference {
 
 /// Greedy rollout of the net `spec` with `params` on the query `q` with the env's step function
 /// (at most the step limit), scored against `reference` (of the same query); `trace` records
-/// every step.
+/// every step. The forward runs on the CPU (see [`greedy_rollouts`] for another device).
 pub fn greedy_rollout(spec: &NetSpec, params: &[f32], q: &Query, reference: &Reference, trace: bool) -> Result<EvalResult, AgentError> {
-    let (grid, start, goal, preset, collision, step_limit) = (q.grid, q.start, q.goal, q.preset, q.collision, q.step_limit);
-    let table = PairTable::fixed(grid, start, goal)?;
-    let mut cfg = EnvConfig::new(1, preset);
-    cfg.collision = collision;
-    cfg.step_limit = (step_limit > 0).then_some(step_limit);
-    cfg.capacity = spec.window.max(1);
-    let bank = MapBank::new(&[(grid, &table)], &cfg)?;
-    let limit = bank.maps[0].step_limit;
-    let mut env = EnvCpu::new(bank, &cfg)?;
-    env.set_epsilon(0.0);
-    let ring = Ring { envs: 1, rows: cfg.capacity, window: spec.window };
-    let mut window = vec![0.0; spec.window * OBS_DIM];
-    let mut r = EvalResult {
-        success: false,
-        collided: false,
-        path: vec![start],
-        steps: 0,
-        length: 0.0,
-        optimal_length: reference.optimal_length,
-        length_ratio: f64::NAN,
-        ret: 0.0,
-        optimal_return: reference.optimal_return,
-        return_regret: f64::NAN,
-        optimum_reaches_goal: reference.optimum_reaches_goal,
-        trace: Vec::new(),
-    };
-    // the value-iteration model, for Q* in the trace only
-    let vi_model = trace.then(|| Model::new(grid, goal, preset.params(), collision == Collision::End));
-    let mut discount = 1.0f64;
-    for _ in 0..limit {
-        let s = env.state[0];
-        ring.act_window(&env.ring, s.iteration as u64, 0, s.step, &env.obs[..OBS_DIM], &mut window);
-        let q = cpu::forward(spec, params, &window, None);
-        env.q.copy_from_slice(&q);
-        env.act();
-        let action = env.actions[0];
+    let mut forward = |windows: &[f32]| Ok(cpu::forward(spec, params, windows, None));
+    let mut out = greedy_rollouts(spec, &mut forward, &[(*q, reference)], trace)?;
+    Ok(out.remove(0))
+}
+
+/// Greedy rollouts of several queries in lockstep: at every step the windows of all rollouts
+/// still running go through one call of `forward` (windows `[B, n, D]` -> Q `[B, A]`, on
+/// whatever device it runs), so a GPU evaluates them as one batch. `trace` records the first
+/// query's steps. Each result is scored against its query's reference.
+pub fn greedy_rollouts(
+    spec: &NetSpec,
+    forward: &mut dyn FnMut(&[f32]) -> Result<Vec<f32>, AgentError>,
+    queries: &[(Query, &Reference)],
+    trace: bool,
+) -> Result<Vec<EvalResult>, AgentError> {
+    let mut rollouts =
+        queries.iter().enumerate().map(|(i, (q, r))| Rollout::new(spec, q, r, trace && i == 0)).collect::<Result<Vec<_>, _>>()?;
+    let (wlen, actions) = (spec.window * OBS_DIM, spec.actions);
+    let mut windows = Vec::new();
+    loop {
+        let running: Vec<usize> = (0..rollouts.len()).filter(|&i| !rollouts[i].done).collect();
+        if running.is_empty() {
+            break;
+        }
+        windows.clear();
+        for &i in &running {
+            windows.extend_from_slice(rollouts[i].window());
+        }
+        let q = forward(&windows)?;
+        if q.len() != running.len() * actions {
+            return Err(AgentError::Invalid(format!("the forward returned {} Q-values for {} windows", q.len(), running.len())));
+        }
+        for (k, &i) in running.iter().enumerate() {
+            debug_assert_eq!(rollouts[i].window.len(), wlen);
+            rollouts[i].apply(&q[k * actions..(k + 1) * actions]);
+        }
+    }
+    Ok(rollouts.into_iter().map(Rollout::finish).collect())
+}
+
+/// One greedy rollout in progress: a single environment on the CPU stepping one query; the
+/// caller supplies the Q-values of its current window.
+struct Rollout<'a> {
+    grid: &'a Grid,
+    reference: &'a Reference,
+    env: EnvCpu,
+    ring: Ring,
+    /// The current observation window `[n, D]`.
+    window: Vec<f32>,
+    /// The value-iteration model, for Q* in the trace only.
+    vi_model: Option<Model<'a>>,
+    discount: f64,
+    steps_left: u32,
+    done: bool,
+    r: EvalResult,
+}
+
+impl<'a> Rollout<'a> {
+    fn new(spec: &NetSpec, q: &Query<'a>, reference: &'a Reference, trace: bool) -> Result<Self, AgentError> {
+        let table = PairTable::fixed(q.grid, q.start, q.goal)?;
+        let mut cfg = EnvConfig::new(1, q.preset);
+        cfg.collision = q.collision;
+        cfg.step_limit = (q.step_limit > 0).then_some(q.step_limit);
+        cfg.capacity = spec.window.max(1);
+        let bank = MapBank::new(&[(q.grid, &table)], &cfg)?;
+        let steps_left = bank.maps[0].step_limit;
+        let mut env = EnvCpu::new(bank, &cfg)?;
+        env.set_epsilon(0.0);
+        let r = EvalResult {
+            success: false,
+            collided: false,
+            path: vec![q.start],
+            steps: 0,
+            length: 0.0,
+            optimal_length: reference.optimal_length,
+            length_ratio: f64::NAN,
+            ret: 0.0,
+            optimal_return: reference.optimal_return,
+            return_regret: f64::NAN,
+            optimum_reaches_goal: reference.optimum_reaches_goal,
+            trace: Vec::new(),
+        };
+        Ok(Rollout {
+            grid: q.grid,
+            reference,
+            env,
+            ring: Ring { envs: 1, rows: cfg.capacity, window: spec.window },
+            window: vec![0.0; spec.window * OBS_DIM],
+            vi_model: trace.then(|| Model::new(q.grid, q.goal, q.preset.params(), q.collision == Collision::End)),
+            discount: 1.0,
+            steps_left,
+            done: steps_left == 0,
+            r,
+        })
+    }
+
+    /// The observation window the next action is chosen from.
+    fn window(&mut self) -> &[f32] {
+        let s = self.env.state[0];
+        self.ring.act_window(&self.env.ring, s.iteration as u64, 0, s.step, &self.env.obs[..OBS_DIM], &mut self.window);
+        &self.window
+    }
+
+    /// Act greedily on `q` (the net's Q for [`Rollout::window`]), step, and score the step.
+    fn apply(&mut self, q: &[f32]) {
+        let s = self.env.state[0];
+        self.env.q.copy_from_slice(q);
+        self.env.act();
+        let action = self.env.actions[0];
         let k = s.iteration as u64;
-        env.step();
-        let tr = env.ring[ring.slot(k, 0)];
-        if let Some(vi_model) = &vi_model {
+        self.env.step();
+        let tr = self.env.ring[self.ring.slot(k, 0)];
+        let r = &mut self.r;
+        if let Some(vi_model) = &self.vi_model {
             r.trace.push(TraceStep {
                 x: s.x,
                 y: s.y,
-                window: window.chunks(OBS_DIM).map(|c| c.to_vec()).collect(),
-                q: q.clone(),
-                q_star: (0..q.len()).map(|a| value_iteration::q_value(vi_model, &reference.v_star, Pos::new(s.x, s.y), a)).collect(),
+                window: self.window.chunks(OBS_DIM).map(|c| c.to_vec()).collect(),
+                q: q.to_vec(),
+                q_star: (0..q.len()).map(|a| value_iteration::q_value(vi_model, &self.reference.v_star, Pos::new(s.x, s.y), a)).collect(),
                 action,
                 reward: tr.reward,
                 gamma: tr.gamma,
             });
         }
         r.steps += 1;
-        r.ret += discount * tr.reward as f64;
-        discount *= tr.gamma as f64;
-        let hit = match grid.apply(Pos::new(s.x, s.y), action as usize, false) {
+        r.ret += self.discount * tr.reward as f64;
+        self.discount *= tr.gamma as f64;
+        let hit = match self.grid.apply(Pos::new(s.x, s.y), action as usize, false) {
             Move::Collision => true,
             Move::To(next) => {
                 r.length += if action >= 4 { std::f64::consts::SQRT_2 } else { 1.0 };
@@ -190,17 +264,19 @@ pub fn greedy_rollout(spec: &NetSpec, params: &[f32], q: &Query, reference: &Ref
             }
         };
         r.collided |= hit;
+        self.steps_left -= 1;
         if tr.terminal != 0 {
             r.success = !hit;
-            break;
         }
-        if tr.truncated != 0 {
-            break;
+        self.done = tr.terminal != 0 || tr.truncated != 0 || self.steps_left == 0;
+    }
+
+    fn finish(mut self) -> EvalResult {
+        let r = &mut self.r;
+        if r.success {
+            r.length_ratio = r.length / r.optimal_length.max(1e-12);
         }
+        r.return_regret = (r.optimal_return - r.ret) / r.optimal_return.abs().max(1.0);
+        self.r
     }
-    if r.success {
-        r.length_ratio = r.length / r.optimal_length.max(1e-12);
-    }
-    r.return_regret = (r.optimal_return - r.ret) / r.optimal_return.abs().max(1.0);
-    Ok(r)
 }

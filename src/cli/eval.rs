@@ -1,14 +1,16 @@
 //! `gridnav eval`: greedy rollouts of a trained net on the CPU reference, scored against A*
 //! and the reward optimum. Every figure it prints is defined once, in [`EvalReport`].
 
-use super::input::{bad, model_name, pairs_from_scen, paper_name, DEFAULT_MAP_NAME};
+use super::input::{bad, model_name, pairs_from_scen, paper_name, resolve_device, DEFAULT_MAP_NAME};
 use anyhow::{bail, Result};
 use clap::Args;
 use gridnav::agent::checkpoint::{self, Tensor};
-use gridnav::agent::eval::{greedy_rollout, EvalResult, Query, Reference};
+use gridnav::agent::eval::{greedy_rollouts, EvalResult, Query, Reference};
 use gridnav::agent::{TaskRecord, TrainConfig};
+use gridnav::gpu::{self, nn::GpuUpdater, DeviceKind};
 use gridnav::map::pairs::PairTable;
 use gridnav::map::{self, Grid, Pos};
+use gridnav::nn::UpdateConfig;
 use gridnav::nn::{Model, NetSpec};
 use gridnav::render::{self, Style, StyledPath};
 use serde::Serialize;
@@ -43,6 +45,10 @@ pub struct EvalArgs {
     /// Write one JSON object per step of the first query: x, y, window, q, q_star, action, reward, gamma.
     #[arg(long)]
     pub trace: Option<PathBuf>,
+    /// Device of the net's forward (all queries step in lockstep, one batch per step): cpu (the
+    /// reference, default), gpu, software or auto; a comma-separated list takes the first that opens.
+    #[arg(long, value_enum, value_delimiter = ',', default_value = "cpu")]
+    pub device: Vec<DeviceKind>,
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
@@ -191,31 +197,35 @@ pub fn run(args: EvalArgs) -> Result<()> {
         (None, None) => bail!(bad(format!("--checkpoint needs --map (a map to evaluate on, e.g. {DEFAULT_MAP_NAME})"))),
     };
 
-    let mut results = Vec::new();
-    for (i, (start, goal)) in queries.iter().enumerate() {
-        let query = Query::new(&grid, *start, *goal, &cfg);
-        let reference = Reference::new(&query)?;
-        let want_trace = i == 0 && args.trace.is_some();
-        let r = greedy_rollout(&spec, &params, &query, &reference, want_trace)?;
-        if i == 0 {
-            if let Some(t) = &args.trace {
-                let text: String = r.trace.iter().map(|s| serde_json::to_string(s).expect("trace serialises") + "\n").collect();
-                map::movingai::write_atomic(t, text.as_bytes())?;
-            }
-            if let Some(png) = &args.png {
-                let paths = vec![
-                    StyledPath { cells: reference.astar_path.clone(), color: render::ORANGE, style: Style::Dashed },
-                    StyledPath { cells: r.path.clone(), color: render::BLUE, style: Style::Solid },
-                ];
-                let legend = vec![
-                    ("A* shortest".to_string(), render::ORANGE, Style::Dashed),
-                    (format!("{} (greedy)", paper_name(cfg.model)), render::BLUE, Style::Solid),
-                ];
-                let img = render::with_legend_below(&render::render(&grid, Some(*start), Some(*goal), &paths, 24), &legend);
-                render::save_png(&img, png)?;
-            }
+    let qs: Vec<Query> = queries.iter().map(|(start, goal)| Query::new(&grid, *start, *goal, &cfg)).collect();
+    let references = qs.iter().map(Reference::new).collect::<Result<Vec<_>, _>>()?;
+    let pairs: Vec<(Query, &Reference)> = qs.iter().copied().zip(references.iter()).collect();
+    let results = match resolve_device(&args.device)? {
+        gpu::Selected::Cpu => {
+            let mut forward = |w: &[f32]| Ok(gridnav::nn::cpu::forward(&spec, &params, w, None));
+            greedy_rollouts(&spec, &mut forward, &pairs, args.trace.is_some())?
         }
-        results.push(r);
+        gpu::Selected::Wgpu(ctx) => {
+            let net = GpuUpdater::new(&ctx, &spec, UpdateConfig::default(), 1, &params)?;
+            let mut forward = |w: &[f32]| Ok(net.forward(&ctx, w)?);
+            greedy_rollouts(&spec, &mut forward, &pairs, args.trace.is_some())?
+        }
+    };
+    let (first, reference) = (&results[0], &references[0]);
+    if let Some(t) = &args.trace {
+        let text: String = first.trace.iter().map(|s| serde_json::to_string(s).expect("trace serialises") + "\n").collect();
+        map::movingai::write_atomic(t, text.as_bytes())?;
+    }
+    if let Some(png) = &args.png {
+        let (start, goal) = queries[0];
+        let paths = vec![
+            ("A* shortest".to_string(), StyledPath { cells: reference.astar_path.clone(), color: render::ORANGE, style: Style::Dashed }),
+            (
+                format!("{} (greedy)", paper_name(cfg.model)),
+                StyledPath { cells: first.path.clone(), color: render::BLUE, style: Style::Solid },
+            ),
+        ];
+        render::save_png(&render::render_with_legend(&grid, Some(start), Some(goal), &paths, 24), png)?;
     }
     let report = EvalReport::new(&results, &cfg, &map_name, &ckpt);
     if args.json {
