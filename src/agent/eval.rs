@@ -132,13 +132,16 @@ pub fn greedy_rollout(spec: &NetSpec, params: &[f32], q: &Query, reference: &Ref
     Ok(out.remove(0))
 }
 
+/// A net's eval-mode forward on some device: windows `[B, n, D]` -> Q `[B, A]`.
+pub type Forward<'f> = dyn FnMut(&[f32]) -> Result<Vec<f32>, AgentError> + 'f;
+
 /// Greedy rollouts of several queries in lockstep: at every step the windows of all rollouts
 /// still running go through one call of `forward` (windows `[B, n, D]` -> Q `[B, A]`, on
 /// whatever device it runs), so a GPU evaluates them as one batch. `trace` records the first
 /// query's steps. Each result is scored against its query's reference.
 pub fn greedy_rollouts(
     spec: &NetSpec,
-    forward: &mut dyn FnMut(&[f32]) -> Result<Vec<f32>, AgentError>,
+    forward: &mut Forward,
     queries: &[(Query, &Reference)],
     trace: bool,
 ) -> Result<Vec<EvalResult>, AgentError> {
