@@ -227,7 +227,12 @@ pub fn run(args: TrainArgs, matches: &ArgMatches) -> Result<()> {
     };
     let task = finish_task(maps.clone(), &cfg)?;
     // the backend (and its memory check) before a new run folder is created
-    let mut backend = agent::backend::make_backend(resolve_device(&args.device)?, &cfg, &task)?;
+    let device = resolve_device(&args.device)?;
+    let memory = agent::memory::MemoryEstimate::new(&cfg, &task, matches!(device, gpu::Selected::Wgpu(_)));
+    if memory.total() >= 1 << 30 {
+        eprintln!("memory: this run needs about {}", memory.describe());
+    }
+    let mut backend = agent::backend::make_backend(device, &cfg, &task)?;
     let run = match run {
         Some(run) => run,
         None => {
