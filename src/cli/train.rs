@@ -1,7 +1,7 @@
 //! `gridnav train`: argument handling, the run folder, progress and the summary. The loop
 //! itself is [`gridnav::agent::train`].
 
-use super::input::{bad, glob_maps, pairs_from_scen, resolve_device, DEFAULT_MAP, DEFAULT_MAP_NAME, DEFAULT_SCEN};
+use super::input::{bad, glob_maps, model_name, pairs_from_scen, resolve_device, DEFAULT_MAP, DEFAULT_MAP_NAME, DEFAULT_SCEN};
 use anyhow::{bail, Result};
 use clap::{parser::ValueSource, ArgMatches, Args};
 use gridnav::agent::eval::{Query, Reference};
@@ -135,7 +135,7 @@ fn open_new_run(args: &TrainArgs, cfg: &TrainConfig) -> Result<RunDir> {
         }
         return Ok(run);
     }
-    let base = format!("runs/{}-{}-seed{}", cfg.preset, format!("{:?}", cfg.model).to_lowercase(), cfg.seed);
+    let base = format!("runs/{}-{}-seed{}", cfg.preset, model_name(cfg.model), cfg.seed);
     for k in 1.. {
         let dir = if k == 1 { PathBuf::from(&base) } else { PathBuf::from(format!("{base}-{k}")) };
         if dir.exists() && std::fs::read_dir(&dir).map(|mut d| d.next().is_some()).unwrap_or(true) {
@@ -245,7 +245,7 @@ pub fn run(args: TrainArgs, matches: &ArgMatches) -> Result<()> {
     eprintln!(
         "{} {} on {source}: run folder {}",
         if resume.is_some() { "resuming" } else { "training" },
-        format!("{:?}", cfg.model).to_lowercase(),
+        model_name(cfg.model),
         run.dir.display()
     );
     let mut progress = Progress {
