@@ -229,6 +229,7 @@ pub fn run(args: TrainArgs, matches: &ArgMatches) -> Result<()> {
     // the backend (and its memory check) before a new run folder is created
     let device = resolve_device(&args.device)?;
     let memory = agent::memory::MemoryEstimate::new(&cfg, &task, matches!(device, gpu::Selected::Wgpu(_)));
+    memory.check(&device, &cfg)?;
     if memory.total() >= 1 << 30 {
         eprintln!("memory: this run needs about {}", memory.describe());
     }
