@@ -4,7 +4,7 @@
 //! term shows as an error of order 1), so the bound is 1e-4 relative to max(|fd|, 0.1 max|fd|)
 //! per tensor (common::assert_close). Also: results do not depend on the thread count.
 mod common;
-use gridnav::nn::{cpu, fast, reference, shared::Dropout, Batch, LossKind, NetSpec};
+use gridnav::nn::{batched, cpu, reference, shared::Dropout, Batch, LossKind, NetSpec};
 
 fn check(spec: &NetSpec, kind: LossKind, dropout: Option<Dropout>) {
     let b = 5;
@@ -58,8 +58,8 @@ fn mlp_matches_finite_differences() {
     check(&spec, LossKind::Mse, Some(Dropout { p: 0.2, seed: 1, iteration: 0 }));
 }
 
-/// The fast path, the reference (both in f32) and the CPU backend's choice between them give
-/// bit-identical losses and gradients on 1 and 3 threads (B = 300: several chunks).
+/// The batch-major path, the reference (both in f32) and the CPU backend's passes give
+/// bit-identical losses and gradients on 1, 2 and 3 threads (B = 300: several chunks).
 #[test]
 fn results_do_not_depend_on_the_thread_count() {
     let spec = NetSpec::paper().with_dropout(0.1);
@@ -68,17 +68,19 @@ fn results_do_not_depend_on_the_thread_count() {
     let w = spec.init(1);
     type Pass = fn(&NetSpec, &[f32], &[f32], &[u32], &[f32], LossKind, Option<Dropout>) -> (f32, Vec<f32>);
     let passes: [(&str, Pass); 3] =
-        [("fast", fast::loss_and_grad), ("reference", reference::loss_and_grad::<f32>), ("cpu", cpu::loss_and_grad)];
+        [("batched", batched::loss_and_grad), ("reference", reference::loss_and_grad::<f32>), ("cpu", cpu::loss_and_grad)];
     for (name, pass) in passes {
         let run = |threads: usize| {
             let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
             pool.install(|| pass(&spec, &w, &batch.s, &batch.a, &batch.r, LossKind::Mse, drop))
         };
         let (l1, g1) = run(1);
-        let (l3, g3) = run(3);
-        assert_eq!(l1.to_bits(), l3.to_bits(), "{name}: loss {l1} on 1 thread, {l3} on 3");
-        for (i, (a, b)) in g1.iter().zip(&g3).enumerate() {
-            assert_eq!(a.to_bits(), b.to_bits(), "{name}: gradient {i}: {a} on 1 thread, {b} on 3");
+        for threads in [2, 3] {
+            let (l, g) = run(threads);
+            assert_eq!(l1.to_bits(), l.to_bits(), "{name}: loss {l1} on 1 thread, {l} on {threads}");
+            for (i, (a, b)) in g1.iter().zip(&g).enumerate() {
+                assert_eq!(a.to_bits(), b.to_bits(), "{name}: gradient {i}: {a} on 1 thread, {b} on {threads}");
+            }
         }
     }
 }

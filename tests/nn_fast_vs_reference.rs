@@ -1,19 +1,22 @@
-//! The CPU backend's fast lane-wise path (nn::fast) against the per-sample reference
-//! (nn::reference), both in f32, on the same random inputs: batch sizes that leave partial lane
-//! groups and several chunks (B up to 300), the paper net, a wider GRU (H = 32, L = 2), a tiny
-//! odd-sized one and the mlp, with and without dropout, MSE and Huber.
+//! The CPU backend's fast path, the batch-major passes (nn::batched), against the per-sample
+//! reference (nn::reference) on the same random inputs, on nets that cover its layouts: several
+//! chunks and a partial last chunk (B = 300 splits into chunks of 128 or 64), one-step windows
+//! (no recurrent product), one layer, H = 64, the mlp; with and without dropout, MSE and Huber.
 //!
 //! Tolerances (common::assert_close, relative to max(|want|, 0.1 max|want|)): eval Q 1e-5 and
-//! loss 1e-5, gradients 1e-4, the bounds the lane-wise code was checked with when it was added.
-//! The forward sums run in the same order and only e^x differs (by a few ulp), which the GRU
-//! carries through its n steps: Q agrees within 3e-6 here. A gradient entry is a sum of B
-//! per-sample terms, each through BPTT, taken in another order (per lane, then over lanes),
-//! which in f32 leaves up to 2e-5 here. The fast path has no optimiser of its own (the CPU backend's Adam and SGD are
-//! nn::optim, shared with nothing else), so there is no optimiser step to compare here.
+//! loss 1e-5, gradients 1e-4, the bounds the lane-wise path this one replaced was held to. The
+//! reference runs in f64 here (the same generic code; its own rounding is ~1e-15), so each bound
+//! holds the f32 batched path against the exact value of the same equations. (Against the f32
+//! reference the difference would be the sum of both paths' f32 rounding: at H = 64 with 3x
+//! weights the f32 reference alone is 1.3e-5 off the f64 value of Q, the batched path 6e-6.)
+//! The batched path sums its matrix products in another order than the reference (with fused
+//! multiply-adds where the CPU has them) and takes e^x from a polynomial; measured worst here:
+//! Q 6.2e-6, loss 6.3e-7, gradients 4.6e-6. It has no optimiser of its own (the CPU backend's
+//! Adam and SGD are nn::optim), so there is no optimiser step to compare.
 mod common;
 use common::assert_close;
 use gridnav::nn::shared::Dropout;
-use gridnav::nn::{cpu, fast, reference, Batch, LossKind, NetSpec};
+use gridnav::nn::{batched, cpu, reference, Batch, LossKind, NetSpec};
 
 fn name(spec: &NetSpec, b: usize) -> String {
     format!("{:?} n{} L{} H{} p{} B{b}", spec.model, spec.window, spec.layers, spec.hidden, spec.dropout)
@@ -23,92 +26,133 @@ fn dropout_of(spec: &NetSpec, seed: u32) -> Option<Dropout> {
     (spec.dropout > 0.0).then_some(Dropout { p: spec.dropout, seed, iteration: 2 })
 }
 
-/// Eval-mode Q of the fast forward against the reference forward, weights 3x the default init
-/// (so that gates saturate a little).
+fn f64s(v: &[f32]) -> Vec<f64> {
+    v.iter().map(|x| *x as f64).collect()
+}
+
+fn batched_specs() -> Vec<NetSpec> {
+    vec![
+        NetSpec::paper(),
+        NetSpec::gru(11, 8, 2, 32),
+        NetSpec::gru(4, 1, 2, 3),
+        NetSpec::gru(11, 4, 1, 32),
+        NetSpec::gru(11, 3, 3, 64),
+        NetSpec::mlp(11, 8),
+    ]
+}
+
+/// Eval-mode Q of the batched forward (one net and two nets) against the reference forward,
+/// weights 3x the default init (so that gates saturate a little).
 #[test]
-fn fast_forward_matches_the_reference() {
-    for spec in [NetSpec::paper(), NetSpec::gru(11, 8, 2, 32), NetSpec::gru(4, 1, 2, 3), NetSpec::mlp(11, 8)] {
+fn batched_forward_matches_the_reference() {
+    for spec in batched_specs() {
         for b in [1usize, 13, 300] {
-            let batch = Batch::random(&spec, b, 21);
+            let batch = Batch::random(&spec, b, 23);
             let w: Vec<f32> = spec.init(2).iter().map(|x| x * 3.0).collect();
-            let want = reference::forward(&spec, &w, &batch.s, None);
-            assert_close(&format!("{}: Q", name(&spec, b)), &fast::forward(&spec, &w, &batch.s), &want, 1e-5);
+            let want = reference::forward(&spec, &f64s(&w), &f64s(&batch.s), None);
+            assert_close(&format!("{}: batched Q", name(&spec, b)), &batched::forward(&spec, &w, &batch.s, None), &want, 1e-5);
+            let w2 = spec.init(4);
+            let (qa, qb) = batched::forward2(&spec, &w, &w2, &batch.s);
+            assert_close(&format!("{}: batched Q of net 1 of 2", name(&spec, b)), &qa, &want, 1e-5);
+            let want2 = reference::forward(&spec, &f64s(&w2), &f64s(&batch.s), None);
+            assert_close(&format!("{}: batched Q of net 2 of 2", name(&spec, b)), &qb, &want2, 1e-5);
         }
     }
 }
 
-/// The two-net forward of the TD target (main and target on the same windows) against the
-/// reference forward of each net.
+/// Loss and every gradient entry of the batched train pass against the reference's, with and
+/// without dropout, MSE and Huber.
 #[test]
-fn fast_forward_of_two_nets_matches_the_reference() {
-    for spec in [NetSpec::paper(), NetSpec::gru(11, 8, 2, 32), NetSpec::mlp(11, 8)] {
-        let b = 300;
-        let batch = Batch::random(&spec, b, 22);
-        let (main, target) = (spec.init(3), spec.init(4));
-        let (qm, qt) = fast::forward2(&spec, &main, &target, &batch.s2);
-        assert_close(&format!("{}: Q main", name(&spec, b)), &qm, &reference::forward(&spec, &main, &batch.s2, None), 1e-5);
-        assert_close(&format!("{}: Q target", name(&spec, b)), &qt, &reference::forward(&spec, &target, &batch.s2, None), 1e-5);
-    }
-}
-
-/// Loss and every gradient entry of the fast train pass against the reference's.
-#[test]
-fn fast_gradient_matches_the_reference() {
-    let specs = [
-        NetSpec::paper(),
-        NetSpec::paper().with_dropout(0.2),
-        NetSpec::gru(11, 8, 2, 32).with_dropout(0.1),
-        NetSpec::mlp(11, 8).with_dropout(0.1),
-    ];
-    for spec in specs {
-        assert!(fast::lane_gradients_fit(&spec), "{}: the CPU backend would not run the fast path", name(&spec, 0));
-        for (b, kind) in [(77usize, LossKind::Huber), (300, LossKind::Mse), (300, LossKind::Huber)] {
-            let batch = Batch::random(&spec, b, 31);
-            let w = spec.init(6);
-            // targets spread around Q, so that Huber sees both of its branches
-            let y: Vec<f32> = batch.r.iter().map(|r| 3.0 * r).collect();
-            let drop = dropout_of(&spec, 5);
-            let (lf, gf) = fast::loss_and_grad(&spec, &w, &batch.s, &batch.a, &y, kind, drop);
-            let (lr, gr) = reference::loss_and_grad(&spec, &w, &batch.s, &batch.a, &y, kind, drop);
-            let what = format!("{} {kind:?}", name(&spec, b));
-            assert_close(&format!("{what}: loss"), &[lf], &[lr], 1e-5);
-            for t in spec.tensors() {
-                let r = t.offset..t.offset + t.len();
-                assert!(gr[r.clone()].iter().any(|g| *g != 0.0), "{what} {}: zero reference gradient", t.name);
-                assert_close(&format!("{what}: gradient {}", t.name), &gf[r.clone()], &gr[r], 1e-4);
+fn batched_gradient_matches_the_reference() {
+    for base in batched_specs() {
+        for p in [0.0, 0.2] {
+            let spec = base.clone().with_dropout(p);
+            for (b, kind) in [(1usize, LossKind::Mse), (77, LossKind::Huber), (300, LossKind::Mse)] {
+                let batch = Batch::random(&spec, b, 33);
+                let w = spec.init(6);
+                let y: Vec<f32> = batch.r.iter().map(|r| 3.0 * r).collect();
+                let drop = dropout_of(&spec, 5);
+                let (lf, gf) = batched::loss_and_grad(&spec, &w, &batch.s, &batch.a, &y, kind, drop);
+                let (lr, gr) = reference::loss_and_grad(&spec, &f64s(&w), &f64s(&batch.s), &batch.a, &f64s(&y), kind, drop);
+                let what = format!("{} {kind:?} batched", name(&spec, b));
+                assert_close(&format!("{what}: loss"), &[lf], &[lr], 1e-5);
+                for t in spec.tensors() {
+                    let r = t.offset..t.offset + t.len();
+                    // (with a window of 1, h_prev is always 0 and W_hh gets no gradient)
+                    if b > 1 && !(spec.window == 1 && t.name.starts_with("gru.weight_hh")) {
+                        assert!(gr[r.clone()].iter().any(|g| *g != 0.0), "{what} {}: zero reference gradient", t.name);
+                    }
+                    assert_close(&format!("{what}: gradient {}", t.name), &gf[r.clone()], &gr[r], 1e-4);
+                }
             }
         }
     }
 }
 
-/// The CPU backend runs the fast train pass where the per-lane gradients fit in cache and the
-/// reference elsewhere: its results are bit-identical to the one it picked.
+/// The batched passes give bit-identical Q, loss and gradient on 1, 2 and 3 threads (B = 3000:
+/// 24 or 47 chunks in 16 groups, so groups of one and of several chunks; B = 200: two chunks).
 #[test]
-fn cpu_backend_picks_fast_or_reference_by_size() {
-    let small = NetSpec::paper();
-    let large = NetSpec::gru(11, 2, 2, 48);
-    assert!(fast::lane_gradients_fit(&small));
-    assert!(!fast::lane_gradients_fit(&large), "{} params: pick a larger net", large.num_params());
-    for (spec, fast_path) in [(small, true), (large, false)] {
-        let batch = Batch::random(&spec, 100, 41);
-        let w = spec.init(8);
-        let got = cpu::loss_and_grad(&spec, &w, &batch.s, &batch.a, &batch.r, LossKind::Mse, None);
-        let want = if fast_path {
-            fast::loss_and_grad(&spec, &w, &batch.s, &batch.a, &batch.r, LossKind::Mse, None)
-        } else {
-            reference::loss_and_grad(&spec, &w, &batch.s, &batch.a, &batch.r, LossKind::Mse, None)
-        };
-        let which = if fast_path { "fast" } else { "reference" };
-        assert_eq!(got.0.to_bits(), want.0.to_bits(), "{}: loss {} vs {which} {}", name(&spec, 100), got.0, want.0);
-        for (i, (a, b)) in got.1.iter().zip(&want.1).enumerate() {
-            assert_eq!(a.to_bits(), b.to_bits(), "{}: gradient {i}: {a} vs {which} {b}", name(&spec, 100));
+fn batched_results_do_not_depend_on_the_thread_count() {
+    for spec in [NetSpec::paper().with_dropout(0.1), NetSpec::gru(11, 4, 2, 64), NetSpec::mlp(11, 8).with_dropout(0.1)] {
+        for b in [200usize, 3000] {
+            let drop = dropout_of(&spec, 4);
+            let batch = Batch::random(&spec, b, 5);
+            let w = spec.init(1);
+            let run = |threads: usize| {
+                let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+                pool.install(|| {
+                    let (l, g) = batched::loss_and_grad(&spec, &w, &batch.s, &batch.a, &batch.r, LossKind::Mse, drop);
+                    (l, g, batched::forward(&spec, &w, &batch.s, None))
+                })
+            };
+            let (l1, g1, q1) = run(1);
+            for threads in [2, 3] {
+                let (l, g, q) = run(threads);
+                let what = format!("{} on {threads} threads", name(&spec, b));
+                assert_eq!(l1.to_bits(), l.to_bits(), "{what}: loss {l} against {l1} on 1 thread");
+                for (i, (a, b)) in g1.iter().zip(&g).enumerate() {
+                    assert_eq!(a.to_bits(), b.to_bits(), "{what}: gradient {i}: {b} against {a} on 1 thread");
+                }
+                for (i, (a, b)) in q1.iter().zip(&q).enumerate() {
+                    assert_eq!(a.to_bits(), b.to_bits(), "{what}: Q {i}: {b} against {a} on 1 thread");
+                }
+            }
         }
-        // and eval Q is the fast forward whatever the size
-        let q = cpu::forward(&spec, &w, &batch.s, None);
-        assert!(
-            q.iter().zip(&fast::forward(&spec, &w, &batch.s)).all(|(a, b)| a.to_bits() == b.to_bits()),
-            "{}: eval Q is not the fast forward",
+    }
+}
+
+/// The train-mode forward (dropout on) of the batched path against the reference's.
+#[test]
+fn batched_train_forward_matches_the_reference() {
+    for spec in [NetSpec::paper().with_dropout(0.2), NetSpec::gru(11, 4, 2, 64).with_dropout(0.1), NetSpec::mlp(11, 8).with_dropout(0.3)] {
+        let b = 300;
+        let batch = Batch::random(&spec, b, 24);
+        let w = spec.init(5);
+        let drop = dropout_of(&spec, 7);
+        let want = reference::forward(&spec, &f64s(&w), &f64s(&batch.s), drop);
+        assert_close(&format!("{}: batched train Q", name(&spec, b)), &batched::forward(&spec, &w, &batch.s, drop), &want, 1e-5);
+    }
+}
+
+/// The CPU backend's passes are the batched ones, bit for bit.
+#[test]
+fn cpu_backend_runs_the_batched_passes() {
+    for spec in [NetSpec::paper(), NetSpec::gru(11, 2, 2, 48)] {
+        let batch = Batch::random(&spec, 100, 41);
+        let (w, w2) = (spec.init(8), spec.init(9));
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        let got = cpu::loss_and_grad(&spec, &w, &batch.s, &batch.a, &batch.r, LossKind::Mse, None);
+        let want = batched::loss_and_grad(&spec, &w, &batch.s, &batch.a, &batch.r, LossKind::Mse, None);
+        assert_eq!(got.0.to_bits(), want.0.to_bits(), "{}: loss", name(&spec, 100));
+        assert_eq!(bits(&got.1), bits(&want.1), "{}: gradient", name(&spec, 100));
+        assert_eq!(
+            bits(&cpu::forward(&spec, &w, &batch.s, None)),
+            bits(&batched::forward(&spec, &w, &batch.s, None)),
+            "{}: Q",
             name(&spec, 100)
         );
+        let (qa, qb) = cpu::forward2(&spec, &w, &w2, &batch.s);
+        let (ra, rb) = batched::forward2(&spec, &w, &w2, &batch.s);
+        assert_eq!((bits(&qa), bits(&qb)), (bits(&ra), bits(&rb)), "{}: Q of two nets", name(&spec, 100));
     }
 }

@@ -1,7 +1,7 @@
 //! `gridnav bench nn`: the speed of one double-DQN update (forward main(s) in train mode,
 //! main(s') and target(s'), TD target, backward, clipping, Adam step) on random replay data
 //! already on the device, for the paper network (D = 11, n = 8, L = 3, H = 8) and for H = 64,
-//! at B = 256, 4096 and 16384, on each requested device.
+//! on each requested device: B = 256 and 4096 by default, B = 16384 too with [`Sweep::Full`].
 
 use super::{Batch, CpuUpdater, NetSpec, UpdateConfig};
 use crate::gpu::{self, kernel, nn::GpuUpdater, DeviceKind, GpuError};
@@ -17,20 +17,32 @@ pub struct Case {
     pub batch: usize,
 }
 
-/// The cases: paper net and H = 64 at B = 256, 4096, 16384 (`quick`: B = 256 and 4096 for the
-/// paper net, B = 256 for H = 64).
-pub fn cases(quick: bool) -> Vec<Case> {
-    let paper = NetSpec::paper();
-    let h64 = NetSpec::gru(11, 8, 3, 64);
+/// How much to measure.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Sweep {
+    /// Paper net at B = 256 and 4096, H = 64 at B = 256; 3 repeats of 0.3 s.
+    Quick,
+    /// Both nets at B = 256 and 4096; 3 repeats of 0.3 s (a few minutes at most on a 2-core
+    /// machine with the software adapter).
+    Default,
+    /// Both nets at B = 256, 4096 and 16384; 5 repeats of 0.5 s.
+    Full,
+}
+
+/// The cases of `sweep`.
+pub fn cases(sweep: Sweep) -> Vec<Case> {
+    let nets = [("paper", NetSpec::paper()), ("h64", NetSpec::gru(11, 8, 3, 64))];
     let mut v = Vec::new();
-    for b in [256, 4096, 16384] {
-        if !quick || b <= 4096 {
-            v.push(Case { name: "paper", spec: paper.clone(), batch: b });
-        }
-    }
-    for b in [256, 4096, 16384] {
-        if !quick || b <= 256 {
-            v.push(Case { name: "h64", spec: h64.clone(), batch: b });
+    for (name, spec) in nets {
+        for b in [256, 4096, 16384] {
+            let keep = match sweep {
+                Sweep::Quick => b == 256 || (b == 4096 && name == "paper"),
+                Sweep::Default => b <= 4096,
+                Sweep::Full => true,
+            };
+            if keep {
+                v.push(Case { name, spec: spec.clone(), batch: b });
+            }
         }
     }
     v
@@ -162,8 +174,9 @@ fn record(case: &Case, device: &str, adapter: &str, t: &Timing, dispatches: Opti
 /// per measurement: "what", "net", "device", "adapter", "model", "D", "n", "L", "H", "params",
 /// "B", "updates_per_s", "samples_per_s" (medians over repeats), "dispatches_per_update" (null
 /// on the cpu), "repeats", "rejected_busy_repeats", "foreign_load", "threads", and for wgpu
-/// devices "stage_ms" (time of each kernel stage alone). `quick` runs fewer cases, shorter.
-pub fn run(devices: &[DeviceKind], quick: bool, mut progress: impl FnMut(&Value)) -> Result<Vec<Value>, GpuError> {
+/// devices "stage_ms" (time of each kernel stage alone). `progress` gets each record as soon as
+/// its case is done.
+pub fn run(devices: &[DeviceKind], sweep: Sweep, mut progress: impl FnMut(&Value)) -> Result<Vec<Value>, GpuError> {
     let mut list: Vec<DeviceKind> = Vec::new();
     for d in devices {
         let expand = if *d == DeviceKind::Auto { available_devices() } else { vec![*d] };
@@ -173,7 +186,7 @@ pub fn run(devices: &[DeviceKind], quick: bool, mut progress: impl FnMut(&Value)
             }
         }
     }
-    let (min_s, repeats) = if quick { (0.3, 3) } else { (0.5, 5) };
+    let (min_s, repeats) = if sweep == Sweep::Full { (0.5, 5) } else { (0.3, 3) };
     let cfg = UpdateConfig::default();
     let mut out = Vec::new();
     for dev in list {
@@ -181,7 +194,7 @@ pub fn run(devices: &[DeviceKind], quick: bool, mut progress: impl FnMut(&Value)
             DeviceKind::Cpu => None,
             other => Some(gpu::open(other)?),
         };
-        for case in cases(quick) {
+        for case in cases(sweep) {
             let batches = [Batch::random(&case.spec, case.batch, 1), Batch::random(&case.spec, case.batch, 2)];
             let v = match &ctx {
                 None => {

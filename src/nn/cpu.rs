@@ -1,31 +1,29 @@
-//! The native CPU backend's network passes, in f32: the fast lane-wise path ([`super::fast`])
-//! wherever it applies, else the per-sample reference ([`super::reference`]), which computes
-//! the same functions (tests/nn_fast_vs_reference.rs checks that they agree).
+//! The native CPU backend's network passes, in f32: the batch-major passes of
+//! [`super::batched`] (matrix products over chunks of samples), which compute the functions of
+//! the per-sample reference [`super::reference`] (tests/nn_fast_vs_reference.rs checks that they
+//! agree). They replaced the lane-wise passes (8 samples per vector, one matrix-vector product
+//! per sample and step), which were slower at every net and batch size measured
+//! (docs/BENCHMARKS_NN.md).
 
+use super::batched;
 use super::shared::LossKind;
 use super::spec::NetSpec;
-use super::{fast, reference};
 
 pub use super::shared::{argmax, Dropout};
 
-/// Q-values `[B, A]` of a batch of windows `x` [B, n, D]: eval mode (`drop` = None) on the fast
-/// path, train mode (`drop` = Some; sample indices are positions in this batch) on the
-/// reference.
+/// Q-values `[B, A]` of a batch of windows `x` [B, n, D]: eval mode (`drop` = None) or train
+/// mode (`drop` = Some; sample indices are positions in this batch).
 pub fn forward(spec: &NetSpec, w: &[f32], x: &[f32], drop: Option<Dropout>) -> Vec<f32> {
-    match drop {
-        None => fast::forward(spec, w, x),
-        Some(_) => reference::forward(spec, w, x, drop),
-    }
+    batched::forward(spec, w, x, drop)
 }
 
 /// Eval-mode Q `[B, A]` of two nets (e.g. main and target) on the same windows `x` [B, n, D].
 pub fn forward2(spec: &NetSpec, a: &[f32], b: &[f32], x: &[f32]) -> (Vec<f32>, Vec<f32>) {
-    fast::forward2(spec, a, b, x)
+    batched::forward2(spec, a, b, x)
 }
 
-/// Loss (mean over the batch) of Q(s, a) against the targets `y` and its gradient (length P):
-/// the fast path when its per-lane gradients fit in cache ([`fast::lane_gradients_fit`]), else
-/// the reference. `s` [B, n, D], `actions` `[B]`, `y` `[B]`.
+/// Loss (mean over the batch) of Q(s, a) against the targets `y` and its gradient (length P).
+/// `s` [B, n, D], `actions` `[B]`, `y` `[B]`.
 pub fn loss_and_grad(
     spec: &NetSpec,
     w: &[f32],
@@ -35,9 +33,5 @@ pub fn loss_and_grad(
     kind: LossKind,
     drop: Option<Dropout>,
 ) -> (f32, Vec<f32>) {
-    if fast::lane_gradients_fit(spec) {
-        fast::loss_and_grad(spec, w, s, actions, y, kind, drop)
-    } else {
-        reference::loss_and_grad(spec, w, s, actions, y, kind, drop)
-    }
+    batched::loss_and_grad(spec, w, s, actions, y, kind, drop)
 }

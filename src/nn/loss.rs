@@ -6,8 +6,8 @@
 //! ```
 //!
 //! [`td_target`] runs on the CPU backend's passes ([`cpu`]); the loss kind and the loss of one
-//! sample ([`loss_term`]) live in [`super::shared`], next to what the reference and the fast
-//! path share, and are re-exported here.
+//! sample ([`loss_term`]) live in [`super::shared`], next to what the reference and the
+//! batch-major path share, and are re-exported here.
 
 use super::cpu;
 use super::spec::NetSpec;

@@ -1,15 +1,16 @@
 //! The Q-network (DESIGN section 4): its spec and flat parameter layout ([`spec`]); the plain
 //! per-sample forward and backward ([`reference`], generic over f32/f64, pinned against torch
-//! and checked against finite differences); the same passes lane-wise in f32 ([`fast`], checked
-//! against the reference); what those two share ([`shared`]: float trait, transposed weights,
-//! dropout masks, per-sample loss); the CPU backend's choice between them ([`cpu`]); the
+//! and checked against finite differences); the same passes batch-major in f32, as matrix
+//! products over chunks of samples ([`batched`], checked against the reference); what those two
+//! share ([`shared`]: float trait, transposed weights, dropout masks, per-sample loss); the CPU
+//! backend's passes ([`cpu`]); the
 //! double-DQN target ([`loss`]); optimisers and clipping ([`optim`]); one full update on the
 //! CPU ([`CpuUpdater`]; the GPU one is [`crate::gpu::nn::GpuUpdater`]) and the benchmark
 //! (`bench`).
 
+pub mod batched;
 pub mod bench;
 pub mod cpu;
-pub mod fast;
 pub mod loss;
 pub mod optim;
 pub mod reference;

@@ -1,10 +1,9 @@
 //! The reference network: forward and backward (BPTT) of one sample at a time, plain and
 //! generic over [`Real`], so that the finite-difference tests run the very same code in f64
-//! and the torch-pinned test pins it in f64 and f32. The batched versions run fixed chunks of
-//! samples in parallel with a fixed-order reduction. The CPU backend runs the fast lane-wise
-//! form of the same equations ([`super::fast`], checked against this code by
-//! tests/nn_fast_vs_reference.rs) except for nets whose per-lane gradients do not fit in cache,
-//! for which it runs this code in f32 (see [`super::cpu`]).
+//! and the torch-pinned test pins it in f64 and f32. The batch versions below run fixed chunks
+//! of samples in parallel with a fixed-order reduction. The CPU backend runs the batch-major
+//! form of the same equations ([`super::batched`], checked against this code by
+//! tests/nn_fast_vs_reference.rs), not this code.
 //!
 //! GRU equations exactly as `torch.nn.GRU` (gate rows in the order reset, update, new):
 //!

@@ -1,5 +1,5 @@
-//! What the reference network code ([`super::reference`]) and the fast path
-//! ([`super::fast`]) both use, so that neither imports the other: the float trait, the weights
+//! What the reference network code ([`super::reference`]) and the batch-major path
+//! ([`super::batched`]) both use, so that neither imports the other: the float trait, the weights
 //! with their matrices transposed once, dropout masks, the loss kind and the loss of one sample,
 //! argmax. Plain data and pure functions, no network passes.
 
@@ -58,6 +58,29 @@ impl Real for f64 {
     fn tanh(self) -> Self {
         f64::tanh(self)
     }
+}
+
+/// e^x without a libm call, so that loops over it vectorise: x = n ln2 + r with Cody-Waite
+/// constants, Cephes' degree-6 polynomial for e^r, 2^n built in the exponent bits. x is clamped
+/// to [-87, 88] (e^x is then 1.6e-38 .. 1.7e38); within a few ulp of libm's expf. Used by the
+/// batch-major path ([`super::batched`]), not by the reference.
+#[inline(always)]
+pub fn exp_approx(x: f32) -> f32 {
+    let magic = 12582912.0f32; // 1.5 * 2^23: adding it rounds to an integer kept in the low bits
+    let xc = x.clamp(-87.0, 88.0);
+    let t = xc * std::f32::consts::LOG2_E + magic;
+    let n = t - magic;
+    let r = xc - n * 0.693_359_4 - n * -2.121_944_4e-4;
+    let mut p = 1.987_569_1e-4f32;
+    p = p * r + 1.398_199_9e-3;
+    p = p * r + 8.333_452e-3;
+    p = p * r + 4.166_579_6e-2;
+    p = p * r + 1.666_666_5e-1;
+    p = p * r + 0.5;
+    let e = p * r * r + r + 1.0;
+    // n as an integer is bits(t) - bits(magic) (|n| < 2^22)
+    let ni = t.to_bits().wrapping_sub(magic.to_bits());
+    e * f32::from_bits(ni.wrapping_add(127) << 23)
 }
 
 /// A network ready to run: the flat parameters and every weight matrix transposed once (so
