@@ -1,12 +1,23 @@
-//! The CPU backend's env step, which is also the reference of `shaders/env.wgsl`: the same
-//! per-environment functions ([`act_one`], [`step_one`], [`reset_env`], [`observe`]) the kernels
-//! implement, run in parallel over environments with rayon.
+//! The CPU backend's env step, and the reference of `shaders/env.wgsl`: the per-environment
+//! functions the kernels implement ([`act_one`], [`step_one`], [`reset_env`], [`observe`]),
+//! plain and readable. [`EnvCpu`] runs the same rules in parallel over environments with rayon,
+//! through a faster form of those functions (`act_env`, `step_env`) that gives the same bits
+//! (tested below against the plain ones) and does less per environment:
+//!
+//! - o_t is copied from the env's current observation (which the previous step computed)
+//!   instead of being observed again;
+//! - the 8 ray floats of every bank cell are decoded once, into a per-cell table;
+//! - the first two of the hash's four rounds depend only on (env, purpose) and are computed
+//!   once per env ([`crate::hash::hash4`] = pcg(seed ^ pcg(k ^ pre)), pre = pcg(e ^ pcg(purpose)));
+//! - the argmax is branch-free;
+//! - [`EnvCpu::run`] acts and steps every env in one pass over the buffers;
+//! - the loops are compiled for AVX2 as well and pick it at run time.
 
 use super::bank::{path_cost, Cell, MapBank, MapInfo};
 use super::params::{ActParams, EnvConfig, StepParams, MAX_ENVS, OBS_DIM, RAY_RANGE};
 use super::stats::{self, EnvStats, EpisodeSummary};
 use super::EnvError;
-use crate::hash::{hash4, purpose, unit_f32};
+use crate::hash::{hash4, pcg, purpose, unit_f32};
 use crate::map::{AreaType, ACTIONS, NUM_ACTIONS};
 use rayon::prelude::*;
 
@@ -207,6 +218,166 @@ pub fn step_one(
     obs.copy_from_slice(&o_now);
 }
 
+/// What [`EnvCpu`] precomputes for its step.
+struct Tables {
+    /// The 8 ray floats (count / R) of every bank cell, in action order.
+    rays: Vec<[f32; NUM_ACTIONS]>,
+    /// Per env: pcg(e ^ pcg(purpose)) for EPSILON, RANDOM_ACTION and START_GOAL.
+    pre: Vec<[u32; 3]>,
+}
+
+impl Tables {
+    fn new(bank: &MapBank, n: usize) -> Self {
+        let rays =
+            bank.cells.iter().map(|c| std::array::from_fn(|a| ((c.rays >> (4 * a)) & 15) as f32 * (1.0 / RAY_RANGE as f32))).collect();
+        let pre = (0..n as u32).map(|e| [purpose::EPSILON, purpose::RANDOM_ACTION, purpose::START_GOAL].map(|p| pcg(e ^ pcg(p)))).collect();
+        Tables { rays, pre }
+    }
+}
+
+/// [`hash4`] from its precomputed inner rounds `pre` (see [`Tables::pre`]).
+#[inline(always)]
+fn hash_pre(seed: u32, iteration: u32, pre: u32) -> u32 {
+    pcg(seed ^ pcg(iteration ^ pre))
+}
+
+/// [`observe`] from the cell's ray floats.
+#[inline(always)]
+fn observe_fast(rays: &[f32; NUM_ACTIONS], x: u32, y: u32, gx: u32, gy: u32, m: &MapInfo) -> [f32; OBS_DIM] {
+    let mut o = [0.0f32; OBS_DIM];
+    o[..NUM_ACTIONS].copy_from_slice(rays);
+    let dx = (gx as i32 - x as i32) as f32;
+    let dy = (gy as i32 - y as i32) as f32;
+    o[8] = dx / m.width as f32;
+    o[9] = dy / m.height as f32;
+    o[10] = (dx * dx + dy * dy).sqrt() / m.diagonal;
+    o
+}
+
+/// [`act_one`] of env `e` with its precomputed hash rounds `pre`.
+#[inline(always)]
+fn act_env(p: &ActParams, pre: &[u32; 3], iteration: u32, q: &[f32], obs: &[f32]) -> u32 {
+    let u = unit_f32(hash_pre(p.seed, iteration, pre[0]));
+    if u < p.epsilon {
+        let h = hash_pre(p.seed, iteration, pre[1]);
+        let rays = &obs[..NUM_ACTIONS];
+        let free = rays.iter().filter(|r| **r > 0.0).count() as u32;
+        if p.safe == 0 || free == 0 {
+            return h % NUM_ACTIONS as u32;
+        }
+        let mut pick = h % free;
+        for (a, r) in rays.iter().enumerate() {
+            if *r > 0.0 {
+                if pick == 0 {
+                    return a as u32;
+                }
+                pick -= 1;
+            }
+        }
+    }
+    // the first maximum, without branches
+    let q = &q[..NUM_ACTIONS];
+    let (mut best, mut best_q) = (0u32, q[0]);
+    for (a, &v) in q.iter().enumerate().skip(1) {
+        let better = v > best_q;
+        best = if better { a as u32 } else { best };
+        best_q = if better { v } else { best_q };
+    }
+    best
+}
+
+/// [`step_one`] of env `e` whose current observation `obs` holds (as [`EnvCpu`] keeps it), with
+/// the precomputed tables.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn step_env(
+    bank: &MapBank,
+    tables: &Tables,
+    p: &StepParams,
+    e: usize,
+    s: &mut EnvState,
+    st: &mut EnvStats,
+    action: u32,
+    obs: &mut [f32],
+    tr: &mut Transition,
+) {
+    let a = (action % NUM_ACTIONS as u32) as usize;
+    let m = &bank.maps[s.map as usize];
+    let at = (m.cell_base + s.y * bank.stride + s.x) as usize;
+    let legal = (bank.cells[at].rays >> (4 * a)) & 15 != 0;
+    let (dx, dy) = if legal { ACTIONS[a] } else { (0, 0) };
+    let nx = (s.x as i32 + dx) as u32;
+    let ny = (s.y as i32 + dy) as u32;
+    let next_at = (m.cell_base + ny * bank.stride + nx) as usize;
+    let next = &bank.cells[next_at];
+    let diag = a >= 4;
+    let reached = legal && nx == s.gx && ny == s.gy;
+    let pen = if diag { p.pen_diagonal } else { p.pen_cardinal };
+    let reward = if legal { (if reached { p.r_goal } else { next.reward }) + pen } else { p.r_obstacle };
+    let gamma_free = if next.area == AreaType::Critical as u32 { p.gamma_critical } else { p.gamma_otherwise };
+    let gamma = if !legal {
+        p.gamma_obstacle
+    } else if reached {
+        p.gamma_goal
+    } else {
+        gamma_free
+    };
+    let terminal = if legal { reached } else { p.collision_end != 0 };
+    s.diagonal += (legal && diag) as u32;
+    s.cardinal += (legal && !diag) as u32;
+    st.collisions += !legal as u32;
+    let t1 = s.step + 1;
+    let truncated = !terminal && t1 >= m.step_limit;
+    s.x = nx;
+    s.y = ny;
+    s.ret += reward;
+    let o_next = observe_fast(&tables.rays[next_at], nx, ny, s.gx, s.gy, m);
+    tr.obs.copy_from_slice(&obs[..OBS_DIM]);
+    tr.next_obs = o_next;
+    tr.action = a as u32;
+    tr.reward = reward;
+    tr.gamma = gamma;
+    tr.terminal = terminal as u32;
+    tr.truncated = truncated as u32;
+    tr.step = s.step;
+    let k1 = s.iteration.wrapping_add(1);
+    if terminal || truncated {
+        st.episodes += 1;
+        st.length_sum += t1;
+        st.return_sum += s.ret;
+        st.truncations += truncated as u32;
+        if reached {
+            st.successes += 1;
+            let same = s.cardinal == s.opt_cardinal && s.diagonal == s.opt_diagonal;
+            let ratio = path_cost(s.cardinal, s.diagonal) / path_cost(s.opt_cardinal, s.opt_diagonal);
+            st.ratio_sum += if same { 1.0 } else { ratio };
+        }
+        // reset_env with the precomputed hash rounds
+        let h = hash_pre(p.seed, k1, tables.pre[e][2]);
+        let pr = bank.pairs[(m.pair_base + h % m.pair_count) as usize];
+        *s = EnvState {
+            x: pr.sx,
+            y: pr.sy,
+            gx: pr.gx,
+            gy: pr.gy,
+            map: s.map,
+            step: 0,
+            iteration: k1,
+            cardinal: 0,
+            diagonal: 0,
+            opt_cardinal: pr.opt_cardinal,
+            opt_diagonal: pr.opt_diagonal,
+            ret: 0.0,
+        };
+        let start = (m.cell_base + s.y * bank.stride + s.x) as usize;
+        obs.copy_from_slice(&observe_fast(&tables.rays[start], s.x, s.y, s.gx, s.gy, m));
+    } else {
+        s.step = t1;
+        s.iteration = k1;
+        obs.copy_from_slice(&o_next);
+    }
+}
+
 /// Check `cfg` against `bank` and return each environment's map index.
 pub fn check_config(bank: &MapBank, cfg: &EnvConfig) -> Result<Vec<u32>, EnvError> {
     let n = cfg.n;
@@ -245,7 +416,9 @@ pub fn initial_state(bank: &MapBank, cfg: &EnvConfig) -> Result<(Vec<EnvState>, 
 }
 
 /// N environments on the CPU. Buffers (row-major, as on the GPU): `state [N]`, `stats [N]`,
-/// `obs [N, 11]`, `q [N, 8]`, `actions [N]`, `ring [capacity]`.
+/// `obs [N, 11]`, `q [N, 8]`, `actions [N]`, `ring [capacity]`. `obs` holds the observation of
+/// every env's current state (the step reads o_t from it) and `bank` the maps the step tables
+/// were built from: change either only through [`EnvCpu::new`] and the step.
 pub struct EnvCpu {
     pub cfg: EnvConfig,
     pub bank: MapBank,
@@ -257,10 +430,50 @@ pub struct EnvCpu {
     pub q: Vec<f32>,
     pub actions: Vec<u32>,
     pub ring: Vec<Transition>,
+    tables: Tables,
 }
 
 /// Environments per rayon task.
 const MIN_TASK: usize = 512;
+
+/// One task's share of the env buffers: envs `e0 .. e0 + state.len()`.
+struct Block<'a> {
+    e0: usize,
+    state: &'a mut [EnvState],
+    stats: &'a mut [EnvStats],
+    obs: &'a mut [f32],
+    actions: &'a mut [u32],
+    q: &'a [f32],
+    ring: &'a mut [Transition],
+}
+
+/// Act (with `act` = Some) and step every env of block `b`, in env order.
+fn run_block(bank: &MapBank, tables: &Tables, p: &StepParams, act: Option<&ActParams>, b: Block<'_>) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        #[target_feature(enable = "avx2,fma")]
+        fn avx2(bank: &MapBank, tables: &Tables, p: &StepParams, act: Option<&ActParams>, b: Block<'_>) {
+            run_block_impl(bank, tables, p, act, b)
+        }
+        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+            // SAFETY: the CPU has AVX2 and FMA (checked just above).
+            return unsafe { avx2(bank, tables, p, act, b) };
+        }
+    }
+    run_block_impl(bank, tables, p, act, b)
+}
+
+#[inline(always)]
+fn run_block_impl(bank: &MapBank, tables: &Tables, p: &StepParams, act: Option<&ActParams>, b: Block<'_>) {
+    for (i, s) in b.state.iter_mut().enumerate() {
+        let e = b.e0 + i;
+        let obs = &mut b.obs[i * OBS_DIM..(i + 1) * OBS_DIM];
+        if let Some(ap) = act {
+            b.actions[i] = act_env(ap, &tables.pre[e], s.iteration, &b.q[i * NUM_ACTIONS..(i + 1) * NUM_ACTIONS], obs);
+        }
+        step_env(bank, tables, p, e, s, &mut b.stats[i], b.actions[i], obs, &mut b.ring[i]);
+    }
+}
 
 impl EnvCpu {
     pub fn new(bank: MapBank, cfg: &EnvConfig) -> Result<EnvCpu, EnvError> {
@@ -271,6 +484,7 @@ impl EnvCpu {
             cfg: cfg.clone(),
             params,
             act_params: ActParams { n: n as u32, seed: cfg.seed, epsilon: 1.0, safe: cfg.safe_exploration as u32 },
+            tables: Tables::new(&bank, n),
             bank,
             state,
             stats: vec![EnvStats::default(); n],
@@ -290,44 +504,56 @@ impl EnvCpu {
         self.act_params.epsilon = epsilon;
     }
 
-    /// Epsilon-greedy actions from `q` into `actions`.
+    /// Epsilon-greedy actions from `q` into `actions` ([`act_one`] of every env).
     pub fn act(&mut self) {
         let p = self.act_params;
-        let (state, obs) = (&self.state, &self.obs);
-        self.actions
-            .par_iter_mut()
-            .zip(self.q.par_chunks(NUM_ACTIONS))
-            .enumerate()
-            .with_min_len(MIN_TASK)
-            .for_each(|(e, (a, q))| *a = act_one(&p, e as u32, state[e].iteration, q, &obs[e * OBS_DIM..(e + 1) * OBS_DIM]));
+        let (state, obs, tables) = (&self.state, &self.obs, &self.tables);
+        self.actions.par_chunks_mut(MIN_TASK).zip(self.q.par_chunks(MIN_TASK * NUM_ACTIONS)).enumerate().for_each(|(c, (a, q))| {
+            for (i, a) in a.iter_mut().enumerate() {
+                let e = c * MIN_TASK + i;
+                *a = act_env(
+                    &p,
+                    &tables.pre[e],
+                    state[e].iteration,
+                    &q[i * NUM_ACTIONS..(i + 1) * NUM_ACTIONS],
+                    &obs[e * OBS_DIM..(e + 1) * OBS_DIM],
+                );
+            }
+        });
     }
 
-    /// One step of every environment with `actions`.
+    /// One step of every environment with `actions` ([`step_one`] of every env).
     pub fn step(&mut self) {
+        self.pass(false);
+    }
+
+    /// `steps` iterations: epsilon-greedy from `q` then a step when `act` (both in one pass over
+    /// the envs), else steps with the current `actions`.
+    pub fn run(&mut self, steps: usize, act: bool) {
+        for _ in 0..steps {
+            self.pass(act);
+        }
+    }
+
+    /// One iteration of every env in blocks of [`MIN_TASK`] in parallel: act first with `act`,
+    /// then step.
+    fn pass(&mut self, act: bool) {
         let n = self.cfg.n;
         let row = (self.state[0].iteration % self.params.ring_rows) as usize;
         let ring = &mut self.ring[row * n..(row + 1) * n];
-        let (bank, p) = (&self.bank, &self.params);
+        let (bank, tables, p, ap) = (&self.bank, &self.tables, &self.params, self.act_params);
+        let ap = act.then_some(&ap);
         self.state
-            .par_iter_mut()
-            .zip(self.stats.par_iter_mut())
-            .zip(self.obs.par_chunks_mut(OBS_DIM))
-            .zip(ring.par_iter_mut())
-            .zip(self.actions.par_iter())
+            .par_chunks_mut(MIN_TASK)
+            .zip(self.stats.par_chunks_mut(MIN_TASK))
+            .zip(self.obs.par_chunks_mut(MIN_TASK * OBS_DIM))
+            .zip(self.actions.par_chunks_mut(MIN_TASK))
+            .zip(self.q.par_chunks(MIN_TASK * NUM_ACTIONS))
+            .zip(ring.par_chunks_mut(MIN_TASK))
             .enumerate()
-            .with_min_len(MIN_TASK)
-            .for_each(|(e, ((((s, st), o), tr), &a))| step_one(bank, p, e as u32, s, st, a, o, tr));
-    }
-
-    /// `steps` iterations: epsilon-greedy from `q` then a step when `act`, else steps with the
-    /// current `actions`.
-    pub fn run(&mut self, steps: usize, act: bool) {
-        for _ in 0..steps {
-            if act {
-                self.act();
-            }
-            self.step();
-        }
+            .for_each(|(c, (((((state, stats), obs), actions), q), ring))| {
+                run_block(bank, tables, p, ap, Block { e0: c * MIN_TASK, state, stats, obs, actions, q, ring })
+            });
     }
 
     /// The fixed-order reduction of the statistics since the last clear.
@@ -355,5 +581,98 @@ mod tests {
         assert_eq!(size_of::<PairRec>(), 24);
         assert_eq!(std::mem::offset_of!(Transition, action), 22 * 4);
         assert_eq!(std::mem::offset_of!(Transition, step), 27 * 4);
+    }
+
+    /// The plain per-env functions, stepped one env at a time: what [`EnvCpu`] must reproduce.
+    struct Plain {
+        state: Vec<EnvState>,
+        stats: Vec<EnvStats>,
+        obs: Vec<f32>,
+        actions: Vec<u32>,
+        ring: Vec<Transition>,
+    }
+
+    impl Plain {
+        fn iterate(&mut self, env: &EnvCpu, act: bool) {
+            let n = env.n();
+            let row = (self.state[0].iteration % env.params.ring_rows) as usize;
+            for e in 0..n {
+                let o = &mut self.obs[e * OBS_DIM..(e + 1) * OBS_DIM];
+                if act {
+                    self.actions[e] = act_one(&env.act_params, e as u32, self.state[e].iteration, &env.q[e * 8..(e + 1) * 8], o);
+                }
+                let tr = &mut self.ring[row * n + e];
+                step_one(&env.bank, &env.params, e as u32, &mut self.state[e], &mut self.stats[e], self.actions[e], o, tr);
+            }
+        }
+    }
+
+    fn bits(v: &[f32]) -> Vec<u32> {
+        v.iter().map(|x| x.to_bits()).collect()
+    }
+
+    /// EnvCpu (tables, precomputed hash rounds, o_t from obs, one pass for act and step, in
+    /// parallel) gives the bits of act_one / step_one run env by env: 3 maps of different
+    /// sizes, N = 777 (a partial last block), both collision rules, safe and plain exploration,
+    /// epsilon-greedy over random Q and host-set actions above 7, 600 iterations (many
+    /// episodes end and reset).
+    #[test]
+    fn env_cpu_steps_as_the_plain_functions() {
+        use crate::env::bench::random_grid;
+        use crate::map::pairs::PairTable;
+        use rand::{RngExt, SeedableRng};
+        let grids: Vec<_> = [(20, 20, 0.2, 1u64), (13, 9, 0.25, 2), (32, 16, 0.15, 3)]
+            .iter()
+            .map(|&(w, h, c, seed)| {
+                let g = random_grid(w, h, c, seed);
+                let t = PairTable::random(&g, 64, 3, seed).unwrap();
+                (g, t)
+            })
+            .collect();
+        let refs: Vec<_> = grids.iter().map(|(g, t)| (g, t)).collect();
+        for (collision, safe) in [(super::super::Collision::End, true), (super::super::Collision::Stay, false)] {
+            let mut cfg = EnvConfig::new(777, crate::map::Preset::Clearance);
+            cfg.collision = collision;
+            cfg.safe_exploration = safe;
+            cfg.capacity = 777 * 4;
+            cfg.seed = 99;
+            let bank = MapBank::new(&refs, &cfg).unwrap();
+            let mut env = EnvCpu::new(bank, &cfg).unwrap();
+            let mut plain = Plain {
+                state: env.state.clone(),
+                stats: env.stats.clone(),
+                obs: env.obs.clone(),
+                actions: env.actions.clone(),
+                ring: env.ring.clone(),
+            };
+            let mut rng = rand::rngs::StdRng::seed_from_u64(5);
+            env.set_epsilon(0.3);
+            for it in 0..600 {
+                let act = it % 5 != 4;
+                if act {
+                    env.q = (0..777 * 8).map(|_| rng.random_range(-1.0..1.0)).collect();
+                } else {
+                    env.actions = (0..777).map(|_| rng.random_range(0..20)).collect();
+                    plain.actions = env.actions.clone();
+                }
+                plain.iterate(&env, act);
+                if it % 3 == 0 {
+                    env.run(1, act);
+                } else {
+                    // the separate passes the backends call
+                    if act {
+                        env.act();
+                    }
+                    env.step();
+                }
+                let what = format!("{collision:?} safe {safe} iteration {it}");
+                assert_eq!(env.state, plain.state, "{what}: states");
+                assert_eq!(env.actions, plain.actions, "{what}: actions");
+                assert_eq!(bits(&env.obs), bits(&plain.obs), "{what}: observations");
+                assert!(env.stats == plain.stats, "{what}: statistics");
+                assert!(env.ring.iter().zip(&plain.ring).all(|(a, b)| bytemuck::bytes_of(a) == bytemuck::bytes_of(b)), "{what}: ring");
+            }
+            assert!(env.stats.iter().map(|s| s.episodes).sum::<u32>() > 1000, "too few episodes ended");
+        }
     }
 }
