@@ -103,7 +103,7 @@ impl Backend for CpuBackend {
     }
 
     fn learn(&mut self, slots: &[u32]) -> Result<(), AgentError> {
-        let batch: Batch = self.ring.gather(&self.env.ring, slots, self.reward_scale);
+        let batch = gather(&self.ring, &self.env.ring, slots, self.reward_scale);
         let stats = self.learner.update(&batch);
         self.loss_sum += stats.loss as f64;
         self.updates += 1;
@@ -168,6 +168,25 @@ impl Backend for CpuBackend {
     }
 }
 
+/// [`Ring::gather`] with the windows copied in parallel over the samples (the same batch).
+fn gather(ring: &Ring, slots_ring: &[crate::env::Transition], slots: &[u32], reward_scale: f32) -> Batch {
+    let wl = ring.window * OBS_DIM;
+    let b = slots.len();
+    let (mut s, mut s2) = (vec![0.0; b * wl], vec![0.0; b * wl]);
+    s.par_chunks_mut(wl).zip(s2.par_chunks_mut(wl)).zip(slots.par_iter()).with_min_len(64).for_each(|((w, w2), &slot)| {
+        ring.sample_windows(slots_ring, slot as usize, w, w2);
+    });
+    let tr = |i: usize| &slots_ring[slots[i] as usize];
+    Batch {
+        s,
+        a: (0..b).map(|i| tr(i).action).collect(),
+        r: (0..b).map(|i| tr(i).reward * reward_scale).collect(),
+        gamma: (0..b).map(|i| tr(i).gamma).collect(),
+        done: (0..b).map(|i| tr(i).terminal as f32).collect(),
+        s2,
+    }
+}
+
 /// The backend of a run: the native CPU backend, or the GPU-resident one on a wgpu device
 /// ([`crate::agent::GpuBackend`]), both built from the same config and task, with the same
 /// initial parameters (`spec.init(seed)`), so the two reproduce each other.
@@ -189,5 +208,24 @@ pub fn make_backend(
             Ok(Box::new(CpuBackend::new(env, learner, cfg.reward_scale)))
         }
         crate::gpu::Selected::Wgpu(ctx) => Ok(Box::new(super::GpuBackend::new(*ctx, &bank, cfg)?)),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The parallel gather of the CPU backend gives the batch of `Ring::gather`.
+    #[test]
+    fn parallel_gather_equals_the_ring_gather() {
+        let (bank, mut cfg, q) = crate::env::bench::setup(64).unwrap();
+        cfg.capacity = 64 * 20;
+        let mut env = EnvCpu::new(bank, &cfg).unwrap();
+        env.q.copy_from_slice(&q);
+        env.set_epsilon(0.5);
+        env.run(30, true);
+        let ring = Ring { envs: 64, rows: 20, window: 8 };
+        let slots: Vec<u32> = (0..300u32).map(|i| (i * 7919) % (64 * 20)).collect();
+        assert_eq!(gather(&ring, &env.ring, &slots, 0.01), ring.gather(&env.ring, &slots, 0.01));
     }
 }
