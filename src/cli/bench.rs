@@ -3,11 +3,14 @@
 use anyhow::Result;
 use clap::Subcommand;
 use gridnav::gpu::DeviceKind;
+use gridnav::nn::bench::Sweep;
 use gridnav::plan;
+use std::io::Write;
 
 #[derive(Subcommand)]
 pub enum BenchWhat {
-    /// One double-DQN update (paper net and H = 64; B = 256, 4096, 16384) on every device.
+    /// One double-DQN update (paper net and H = 64; B = 256 and 4096, with --full also 16384) on
+    /// every device; each case prints as it finishes.
     Nn {
         /// Print one JSON object per measurement.
         #[arg(long)]
@@ -15,9 +18,12 @@ pub enum BenchWhat {
         /// Devices to run on (repeat or comma-separate); `auto` = every device present.
         #[arg(long, value_enum, value_delimiter = ',', default_value = "auto")]
         device: Vec<DeviceKind>,
-        /// Fewer cases, shorter timing.
-        #[arg(long)]
+        /// Fewer cases (H = 64 at B = 256 only).
+        #[arg(long, conflicts_with = "full")]
         quick: bool,
+        /// Every case (B = 16384 too) with longer timing: can take a long time on the software adapter.
+        #[arg(long)]
+        full: bool,
     },
     /// A* searches/s on 20x20 and 100x100 random maps with 20% obstacles (single thread).
     Astar {
@@ -47,7 +53,14 @@ pub fn run(what: BenchWhat) -> Result<()> {
     match what {
         BenchWhat::Astar { json, quick } => print_records(&plan::bench::run(quick), json),
         BenchWhat::Env { json, device, quick } => bench_env(&device, quick, json),
-        BenchWhat::Nn { json, device, quick } => bench_nn(json, &device, quick),
+        BenchWhat::Nn { json, device, quick, full } => {
+            let sweep = match (quick, full) {
+                (true, _) => Sweep::Quick,
+                (_, true) => Sweep::Full,
+                _ => Sweep::Default,
+            };
+            bench_nn(json, &device, sweep)
+        }
     }
 }
 
@@ -90,14 +103,14 @@ fn print_records(records: &[serde_json::Value], json: bool) -> Result<()> {
     Ok(())
 }
 
-fn bench_nn(json: bool, devices: &[DeviceKind], quick: bool) -> Result<()> {
+fn bench_nn(json: bool, devices: &[DeviceKind], sweep: Sweep) -> Result<()> {
     if !json {
         println!(
             "{:<6} {:<9} {:<34} {:>5} {:>3} {:>3} {:>6} {:>10} {:>12} {:>10}",
             "net", "device", "adapter", "H", "L", "n", "B", "updates/s", "samples/s", "dispatches"
         );
     }
-    gridnav::nn::bench::run(devices, quick, |v| {
+    gridnav::nn::bench::run(devices, sweep, |v| {
         if json {
             println!("{v}");
         } else {
@@ -117,6 +130,8 @@ fn bench_nn(json: bool, devices: &[DeviceKind], quick: bool) -> Result<()> {
                 u("dispatches_per_update")
             );
         }
+        // each case as it finishes, even when stdout is a pipe
+        let _ = std::io::stdout().flush();
     })?;
     Ok(())
 }
