@@ -10,6 +10,7 @@ mod input;
 mod maps;
 mod plan;
 mod render;
+mod sweep;
 mod train;
 
 use anyhow::Result;
@@ -44,6 +45,12 @@ pub enum Command {
     Eval(eval::EvalArgs),
     /// A*, ACO, DDQN and GRU-DDQN on every map with K seeds: tables and figures.
     Compare(compare::CompareArgs),
+    /// Sweeps: many training runs from one sweep file (seeds x config values x maps x models),
+    /// on this machine's cores or as a Slurm job array, merged into one table.
+    Sweep {
+        #[command(subcommand)]
+        what: sweep::SweepCommand,
+    },
     /// Benchmarks (speed is measured here, never in tests; each prints a table, or one JSON object per measurement with --json).
     Bench {
         #[command(subcommand)]
@@ -61,6 +68,7 @@ pub fn run(cli: Cli, matches: &clap::ArgMatches) -> Result<()> {
         Command::Plan(args) => plan::run(args),
         Command::Maps { what } => maps::run(what),
         Command::Render(args) => render::run(args),
+        Command::Sweep { what } => sweep::run(what),
         Command::Bench { what } => bench::run(what),
     }
 }

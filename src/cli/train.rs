@@ -7,8 +7,8 @@ use clap::{parser::ValueSource, ArgMatches, Args};
 use gridnav::agent::eval::{Query, Reference};
 use gridnav::agent::task::TaskMaps;
 use gridnav::agent::train::RunDir;
-use gridnav::agent::{self, Backend, TaskRecord, TrainConfig, TrainTask};
-use gridnav::gpu::{self, DeviceKind};
+use gridnav::agent::{self, TaskRecord, TrainConfig, TrainTask};
+use gridnav::gpu::DeviceKind;
 use gridnav::map::pairs::PairTable;
 use gridnav::map::{self, Grid, Pos};
 use gridnav::render::{self, Style, StyledPath};
@@ -147,11 +147,6 @@ fn open_new_run(args: &TrainArgs, cfg: &TrainConfig) -> Result<RunDir> {
         }
     }
     unreachable!("an unbounded search finds a free folder name")
-}
-
-/// Build the backend the device asks for.
-pub fn make_backend(device: DeviceKind, cfg: &TrainConfig, task: &TrainTask) -> Result<Box<dyn Backend>> {
-    Ok(agent::backend::make_backend(gpu::resolve(device)?, cfg, task)?)
 }
 
 /// A one-line progress display: redrawn in place on a terminal, plain lines otherwise; elapsed

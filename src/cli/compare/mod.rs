@@ -2,22 +2,26 @@
 //! value-iteration optimum of the preset's reward as the reference row; writes results.md,
 //! results.csv, paths-<map>.png and convergence-<map>.png (the paper's Tables 1-4, Figs. 6-9).
 //!
-//! Per map: [`run_planners`] (value iteration, A*, ACO), [`run_learners`] (DDQN, GRU-DDQN),
-//! then the table ([`results`]) and the figures ([`figures`]); the [`verdict`] at the end.
+//! The learner runs are a sweep (DIR/sweep.toml: maps x {mlp, gru} x seeds, `compare = true`),
+//! planned into DIR, run here `--jobs` at a time or as a Slurm job array (`--slurm`), and
+//! collected by [`write_sweep_results`]: per map the planners ([`run_planners`]: value
+//! iteration, A*, ACO), the learners' runs, the table ([`results`]) and the figures
+//! ([`figures`]); the [`verdict`] at the end.
 
 mod figures;
-mod results;
+pub mod results;
 mod verdict;
 
-use super::input::{bad, glob_maps};
-use super::train::{finish_task, make_backend};
-use anyhow::{anyhow, Result};
+use super::input::glob_maps;
+use super::sweep::collect::{self, Finished, Options};
+use super::sweep::spec::{compare_query, Sweep, Task};
+use super::sweep::SlurmArgs;
+use anyhow::{anyhow, bail, Result};
 use clap::Args;
-use gridnav::agent::eval::{Query, Reference};
-use gridnav::agent::{self, TrainConfig};
+use gridnav::agent::checkpoint;
+use gridnav::agent::eval::{greedy_rollout, Query, Reference};
 use gridnav::gpu::{self, DeviceKind};
-use gridnav::map::pairs::PairTable;
-use gridnav::map::{self, Preset};
+use gridnav::map::{self, Pos};
 use gridnav::plan::aco::{self, AcoParams};
 use gridnav::plan::AStar;
 use results::{num, Algo, MapResults, ResultRow};
@@ -28,7 +32,7 @@ use std::time::Instant;
 pub struct CompareArgs {
     /// Reward preset the learners train on and the regret is measured against.
     #[arg(long, default_value = "clearance")]
-    pub preset: Preset,
+    pub preset: gridnav::map::Preset,
     /// Maps (glob in the file name; default: the shipped paper maps maps/paper-*.map). Each
     /// needs its `<map>.scen`; row 0 is the query.
     #[arg(long, default_value = "maps/paper-*.map")]
@@ -45,61 +49,62 @@ pub struct CompareArgs {
     /// Device for the learners (a comma-separated list takes the first that opens).
     #[arg(long, value_enum, value_delimiter = ',', env = "GRIDNAV_DEVICE", default_value = "auto")]
     pub device: Vec<DeviceKind>,
-    /// Output folder.
+    /// Output folder: the sweep folder of the learner runs and the tables. Runs finished there
+    /// by an earlier compare of the same settings are kept, not trained again.
     #[arg(long)]
     pub out: PathBuf,
     /// Print one JSON object per (map, algorithm).
     #[arg(long)]
     pub json: bool,
-}
-
-/// What every map's runs share.
-struct Setup {
-    seeds: u64,
-    /// The learners' config (seed and model are set per run).
-    base: TrainConfig,
-    /// The device every learner run uses: `auto` already resolved to gpu, software or cpu.
-    device: DeviceKind,
-    json: bool,
+    /// Learner runs at the same time on this machine (each with cores / jobs threads).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=1024))]
+    pub jobs: u32,
+    /// Threads per learner run (default: the cores divided by --jobs, at least 1).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=1024))]
+    pub threads: Option<u32>,
+    /// Do not train here: write DIR/sweep.sbatch, a Slurm job array of the learner runs (with
+    /// the Slurm flags below), print or --submit it; `gridnav sweep collect DIR` writes the tables.
+    #[arg(long)]
+    pub slurm: bool,
+    #[command(flatten)]
+    pub slurm_args: SlurmArgs,
 }
 
 pub fn run(args: CompareArgs) -> Result<()> {
+    let t_all = Instant::now();
     let paths = glob_maps(&args.maps)?;
     let seeds = if args.quick { 1 } else { args.seeds.max(1) };
     let iterations = args.iterations.unwrap_or(if args.quick { 1500 } else { 20000 });
+    if !args.slurm && args.slurm_args != SlurmArgs::default() {
+        bail!(super::input::bad("the Slurm flags (--partition, --time, --cpus-per-task, ...) need --slurm"));
+    }
     std::fs::create_dir_all(&args.out).map_err(|e| anyhow!("{}: {e}", args.out.display()))?;
-    let t_all = Instant::now();
-    let setup = Setup {
-        seeds,
-        base: TrainConfig { preset: args.preset, iterations, ..Default::default() },
-        device: resolve_device(&args.device, 2 * seeds as usize * paths.len())?,
-        json: args.json,
+    // on Slurm the compute nodes open their own device; here it is resolved once for all runs
+    let device = if args.slurm {
+        args.device.iter().map(|d| d.name()).collect::<Vec<_>>().join(",")
+    } else {
+        resolve_device(&args.device, 2 * seeds as usize * paths.len())?.name().to_string()
     };
-    let mut md =
-        format!("# gridnav compare: preset `{}`, {seeds} seed(s), {iterations} training iterations per learner run\n\n", args.preset);
-    let mut all_rows: Vec<Vec<ResultRow>> = Vec::new();
-    for path in &paths {
-        let res = compare_map(path, &setup)?;
-        let rows = res.rows(args.preset.name());
-        md.push_str(&map_section(&res, &rows));
-        if args.json {
-            for r in &rows {
-                println!("{}", r.json());
-            }
-        }
-        figures::write_map_figures(&args.out, &res)?;
-        all_rows.push(rows);
+    let mut maps = Vec::new();
+    for p in &paths {
+        let abs = std::path::absolute(p).map_err(|e| anyhow!("{}: {e}", p.display()))?;
+        maps.push(toml::Value::String(abs.display().to_string()));
     }
-    md.push_str(&verdict::verdict(&all_rows, args.preset));
-    md.push_str(&format!("\nTotal wall time {:.1} s.\n", t_all.elapsed().as_secs_f64()));
-    let csv = results::csv(&all_rows.concat());
-    map::movingai::write_atomic(&args.out.join("results.md"), md.as_bytes())?;
-    map::movingai::write_atomic(&args.out.join("results.csv"), csv.as_bytes())?;
-    if !args.json {
-        println!("{md}");
-        println!("wrote {}/results.md, results.csv, paths-*.png, convergence-*.png", args.out.display());
+    let sweep_file = format!(
+        "# written by `gridnav compare`: its learner runs as a sweep\ncompare = true\ndevice = \"{device}\"\nrow = 0\n\n[config]\npreset = \"{}\"\niterations = {iterations}\n\n[axes]\nmaps = {}\nmodel = [\"mlp\", \"gru\"]\nseeds = {seeds}\n",
+        args.preset,
+        toml::Value::Array(maps)
+    );
+    let sweep_path = args.out.join("sweep.toml");
+    map::movingai::write_atomic(&sweep_path, sweep_file.as_bytes())?;
+    let sweep = Sweep::from_file(&sweep_path)?;
+    let tasks = super::sweep::plan(&sweep, &args.out)?;
+    if args.slurm {
+        return super::sweep::slurm_submit(&args.out, &args.slurm_args);
     }
-    Ok(())
+    let threads = args.threads.map_or_else(|| super::sweep::threads_per_task(args.jobs as usize), |t| t as usize);
+    super::sweep::run_tasks(&args.out, &tasks, None, args.jobs as usize, threads)?;
+    collect::collect(&args.out, &Options { allow_missing: false, json: args.json, total_wall_s: Some(t_all.elapsed().as_secs_f64()) })
 }
 
 /// Resolve `--device` once for all `runs` learner runs and say the choice once on stderr
@@ -121,27 +126,86 @@ fn resolve_device(devices: &[DeviceKind], runs: usize) -> Result<DeviceKind> {
     Ok(kind)
 }
 
-/// Every algorithm on one map: its query is row 0 of `<map>.scen`.
-fn compare_map(path: &Path, setup: &Setup) -> Result<MapResults> {
-    let name = path.file_stem().unwrap().to_string_lossy().to_string();
-    let grid = map::read_map(path)?;
-    let scen = PathBuf::from(format!("{}.scen", path.display()));
-    if !scen.exists() {
-        return Err(bad(format!("{}: needs {} for its start and goal", path.display(), scen.display())));
+/// The comparison's results.md, results.csv and figures from the finished learner runs of its
+/// sweep in `dir`: per map (in task order) the reference and planner rows, computed here, and
+/// the learners' rows from their runs (seeds in task order).
+pub fn write_sweep_results(dir: &Path, tasks: &[Task], runs: &[Finished], opts: &Options) -> Result<()> {
+    let first = tasks.first().ok_or_else(|| anyhow!("{}: the sweep has no task", dir.display()))?;
+    let (preset, iterations) = (first.config.preset, first.config.iterations);
+    let mut seeds: Vec<u64> = Vec::new();
+    let mut maps: Vec<&Task> = Vec::new();
+    for t in tasks {
+        if !seeds.contains(&t.config.seed) {
+            seeds.push(t.config.seed);
+        }
+        if !maps.iter().any(|m| m.map_name == t.map_name) {
+            maps.push(t);
+        }
     }
-    let row = map::read_scen(&scen)?.into_iter().next().ok_or_else(|| bad(format!("{}: no rows", scen.display())))?;
-    let (start, goal) = (row.start, row.goal);
-    gridnav::plan::check_query(&grid, start, goal)?;
-    // value iteration, solved once here for the config's collision rule: the reward optimum
-    // is both the reference row and the yardstick of the learners' regret
-    let t = Instant::now();
-    let reference = Reference::new(&Query::new(&grid, start, goal, &setup.base))?;
-    let vi_time = t.elapsed().as_secs_f64();
-    let mut res = MapResults::new(name, grid, start, goal, reference);
-    record_value_iteration(&mut res, vi_time);
-    run_planners(&mut res, setup.seeds)?;
-    run_learners(&mut res, path, setup)?;
-    Ok(res)
+    let mut md =
+        format!("# gridnav compare: preset `{preset}`, {} seed(s), {iterations} training iterations per learner run\n\n", seeds.len());
+    let mut all_rows: Vec<Vec<ResultRow>> = Vec::new();
+    for t in maps {
+        let path = PathBuf::from(t.map.as_deref().ok_or_else(|| anyhow!("task {}: a compare sweep names its maps", t.index))?);
+        let (grid, start, goal) = compare_query(&path, t.row)?;
+        // value iteration, solved once here for the config's collision rule: the reward optimum
+        // is both the reference row and the yardstick of the learners' regret
+        let time = Instant::now();
+        let reference = Reference::new(&Query::new(&grid, start, goal, &t.config))?;
+        let vi_time = time.elapsed().as_secs_f64();
+        let mut res = MapResults::new(t.map_name.clone(), grid, start, goal, reference);
+        record_value_iteration(&mut res, vi_time);
+        run_planners(&mut res, &seeds)?;
+        for algo in [Algo::Ddqn, Algo::GruDdqn] {
+            let mine: Vec<&Finished> =
+                runs.iter().filter(|r| r.task.map_name == t.map_name && Algo::of_model(r.task.config.model) == algo).collect();
+            let mut s = collect::samples(&mine);
+            if let Some(r) = mine.first() {
+                s.path = greedy_path(&r.task.run_dir(dir), &r.task.config, &res)?;
+            }
+            *res.get_mut(algo) = s;
+        }
+        let rows = res.rows(preset.name());
+        md.push_str(&map_section(&res, &rows));
+        if opts.json {
+            for r in &rows {
+                println!("{}", r.json());
+            }
+        }
+        figures::write_map_figures(dir, &res)?;
+        all_rows.push(rows);
+    }
+    md.push_str(&verdict::verdict(&all_rows, preset));
+    match opts.total_wall_s {
+        Some(t) => md.push_str(&format!("\nTotal wall time {t:.1} s.\n")),
+        None => md.push_str(&format!(
+            "\nTraining wall time summed over the {} learner run(s): {:.1} s.\n",
+            runs.len(),
+            runs.iter().map(|r| r.summary.wall_s).sum::<f64>()
+        )),
+    }
+    let csv = results::csv(&all_rows.concat());
+    map::movingai::write_atomic(&dir.join("results.md"), md.as_bytes())?;
+    map::movingai::write_atomic(&dir.join("results.csv"), csv.as_bytes())?;
+    if !opts.json {
+        println!("{md}");
+        println!("wrote {}/results.md, results.csv, paths-*.png, convergence-*.png", dir.display());
+    }
+    Ok(())
+}
+
+/// The greedy path of the run's result net (checkpoint.safetensors), rolled out on the map's
+/// query as the run itself scored it.
+fn greedy_path(run: &Path, cfg: &gridnav::agent::TrainConfig, res: &MapResults) -> Result<Option<Vec<Pos>>> {
+    let p = run.join("checkpoint.safetensors");
+    if !p.exists() {
+        return Ok(None);
+    }
+    let spec = cfg.net_spec();
+    let (tensors, _) = checkpoint::read(&p)?;
+    let params = checkpoint::flat(&spec, &tensors, "", &p.display().to_string())?;
+    let q = Query::new(&res.grid, res.start, res.goal, cfg);
+    Ok(Some(greedy_rollout(&spec, &params, &q, &res.reference, false)?.path))
 }
 
 /// The reference row: the value-iteration optimum's rollout, regret 0 by definition.
@@ -159,7 +223,7 @@ fn record_value_iteration(res: &mut MapResults, time_s: f64) {
 }
 
 /// A* (once: it is deterministic) and ACO (one run per seed).
-fn run_planners(res: &mut MapResults, seeds: u64) -> Result<()> {
+fn run_planners(res: &mut MapResults, seeds: &[u64]) -> Result<()> {
     let (grid, start, goal, optimal) = (res.grid.clone(), res.start, res.goal, res.reference.optimal_length);
     let t = Instant::now();
     let a = AStar::new().search(&grid, start, goal, false);
@@ -170,7 +234,7 @@ fn run_planners(res: &mut MapResults, seeds: u64) -> Result<()> {
     s.success.push(a.length.is_some() as u8 as f64);
     s.path = a.path;
 
-    for seed in 0..seeds {
+    for (i, &seed) in seeds.iter().enumerate() {
         let t = Instant::now();
         let r = aco::plan(&grid, start, goal, &AcoParams::default(), seed)?;
         let s = res.get_mut(Algo::Aco);
@@ -178,46 +242,8 @@ fn run_planners(res: &mut MapResults, seeds: u64) -> Result<()> {
         s.length.push(r.length.unwrap_or(f64::NAN));
         s.ratio.push(r.length.map_or(f64::NAN, |l| l / optimal));
         s.success.push(r.length.is_some() as u8 as f64);
-        if seed == 0 {
+        if i == 0 {
             s.path = r.path;
-        }
-    }
-    Ok(())
-}
-
-/// DDQN and GRU-DDQN, one training run per seed on the map's single query.
-fn run_learners(res: &mut MapResults, path: &Path, setup: &Setup) -> Result<()> {
-    for algo in [Algo::Ddqn, Algo::GruDdqn] {
-        let model = algo.model().expect("a learner has a net");
-        for seed in 0..setup.seeds {
-            let cfg = TrainConfig { model, seed, ..setup.base.clone() };
-            let table = PairTable::fixed(&res.grid, res.start, res.goal)?;
-            let task = finish_task(vec![(path.display().to_string(), res.grid.clone(), table)], &cfg)?;
-            let mut backend = make_backend(setup.device, &cfg, &task)?;
-            let sum = agent::train(&cfg, &task, backend.as_mut(), None, None, &mut |_| {})?;
-            let s = res.get_mut(algo);
-            s.length.push(sum.mean_length);
-            s.ratio.push(sum.length_ratio);
-            s.regret.push(sum.return_regret);
-            s.time_s.push(sum.wall_s);
-            s.to_optimal_s.push(sum.time_to_optimal_s.unwrap_or(f64::NAN));
-            s.episodes_to_optimal.push(sum.episodes_to_optimal.map_or(f64::NAN, |e| e as f64));
-            s.success.push(sum.success_rate);
-            s.curves.push(sum.history.iter().map(|h| (h.env_steps as f64, h.greedy_length)).collect());
-            if seed == 0 {
-                s.path = sum.greedy.as_ref().map(|g| g.path.clone());
-            }
-            if !setup.json {
-                eprintln!(
-                    "{}: {} seed {seed}: success {}, length {}, regret {}, {:.1} s",
-                    res.name,
-                    algo.name(),
-                    sum.success_rate,
-                    num(Some(sum.mean_length), 3),
-                    num(Some(sum.return_regret), 4),
-                    sum.wall_s
-                );
-            }
         }
     }
     Ok(())

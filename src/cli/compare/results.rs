@@ -57,12 +57,11 @@ impl Algo {
         }
     }
 
-    /// The net of a learner; `None` for the planners.
-    pub fn model(self) -> Option<Model> {
-        match self {
-            Algo::Ddqn => Some(Model::Mlp),
-            Algo::GruDdqn => Some(Model::Gru),
-            _ => None,
+    /// The learner that trains `model`.
+    pub fn of_model(model: Model) -> Algo {
+        match model {
+            Model::Mlp => Algo::Ddqn,
+            Model::Gru => Algo::GruDdqn,
         }
     }
 }
@@ -199,19 +198,37 @@ impl ResultRow {
     pub fn json(&self) -> String {
         serde_json::to_string(self).expect("a ResultRow serialises")
     }
+
+    /// One --json line with `extra` keys after the row's (a sweep's axis values).
+    pub fn json_with(&self, extra: &[(String, serde_json::Value)]) -> String {
+        let mut m = self.fields();
+        m.extend(extra.iter().cloned());
+        serde_json::to_string(&m).expect("a map serialises")
+    }
 }
 
 /// results.csv: a header of the [`ResultRow`] field names, one line per row, an empty field
 /// where a value is missing.
 pub fn csv(rows: &[ResultRow]) -> String {
+    csv_with(rows, &[])
+}
+
+/// Extra columns of a table: a header and one cell per row (a sweep's axis values).
+pub type Extra = (String, Vec<String>);
+
+/// [`csv`] with `extra` columns after the [`ResultRow`] ones.
+pub fn csv_with(rows: &[ResultRow], extra: &[Extra]) -> String {
     let mut out = String::new();
     for (i, row) in rows.iter().enumerate() {
         let fields = row.fields();
         if i == 0 {
-            out.push_str(&fields.keys().map(|k| k.as_str()).collect::<Vec<_>>().join(","));
+            let mut header: Vec<&str> = fields.keys().map(|k| k.as_str()).collect();
+            header.extend(extra.iter().map(|e| e.0.as_str()));
+            out.push_str(&header.join(","));
             out.push('\n');
         }
-        let values: Vec<String> = fields.values().map(csv_field).collect();
+        let mut values: Vec<String> = fields.values().map(csv_field).collect();
+        values.extend(extra.iter().map(|e| csv_field(&serde_json::Value::String(e.1[i].clone()))));
         out.push_str(&values.join(","));
         out.push('\n');
     }
@@ -274,11 +291,22 @@ const COLUMNS: [Column; 9] = [
 
 /// One map's results.md table.
 pub fn markdown_table(rows: &[ResultRow]) -> String {
+    markdown_table_with(rows, &[])
+}
+
+/// [`markdown_table`] with `extra` columns after the algorithm (a sweep's axis values).
+pub fn markdown_table_with(rows: &[ResultRow], extra: &[Extra]) -> String {
     let line = |cells: Vec<String>| format!("| {} |\n", cells.join(" | "));
-    let mut out = line(COLUMNS.iter().map(|c| c.0.to_string()).collect());
-    out.push_str(&format!("|{}\n", "---|".repeat(COLUMNS.len())));
-    for r in rows {
-        out.push_str(&line(COLUMNS.iter().map(|c| (c.1)(r)).collect()));
+    let mut header: Vec<String> = vec![COLUMNS[0].0.to_string()];
+    header.extend(extra.iter().map(|e| e.0.clone()));
+    header.extend(COLUMNS[1..].iter().map(|c| c.0.to_string()));
+    let mut out = line(header);
+    out.push_str(&format!("|{}\n", "---|".repeat(COLUMNS.len() + extra.len())));
+    for (i, r) in rows.iter().enumerate() {
+        let mut cells = vec![(COLUMNS[0].1)(r)];
+        cells.extend(extra.iter().map(|e| e.1[i].clone()));
+        cells.extend(COLUMNS[1..].iter().map(|c| (c.1)(r)));
+        out.push_str(&line(cells));
     }
     out
 }
@@ -329,5 +357,21 @@ mod tests {
         assert!(json["return_regret_mean"].is_null());
         let md = markdown_table(&[row]);
         assert_eq!(md.lines().nth(2).unwrap(), "| aco | 2 | 10.000 | - | - | 1.0000 ± 0.7071 | - | - | 0.50 |");
+    }
+
+    #[test]
+    fn extra_columns_follow_the_algorithm_in_markdown_and_end_the_csv() {
+        let s = Samples { length: vec![10.0], time_s: vec![0.5], success: vec![1.0], ..Default::default() };
+        let rows = [ResultRow::new("m", Algo::Ddqn, "clearance", &s), ResultRow::new("m", Algo::GruDdqn, "clearance", &s)];
+        let extra = [("lr".to_string(), vec!["0.001".to_string(), "0.003".to_string()])];
+        let md = markdown_table_with(&rows, &extra);
+        let lines: Vec<&str> = md.lines().collect();
+        assert!(lines[0].starts_with("| algorithm | lr | runs | path length |"), "{md}");
+        assert_eq!(lines[1], format!("|{}", "---|".repeat(10)));
+        assert!(lines[3].starts_with("| gru-ddqn | 0.003 | 1 | 10.000 |"), "{md}");
+        let csv = csv_with(&rows, &extra);
+        let lines: Vec<&str> = csv.lines().collect();
+        assert!(lines[0].ends_with(",success_rate,lr"), "{csv}");
+        assert!(lines[1].starts_with("m,ddqn,clearance,1,10,") && lines[1].ends_with(",1,0.001"), "{csv}");
     }
 }
