@@ -1,5 +1,6 @@
 //! `gridnav compare --quick` as the CI smoke test of the comparison: every shipped paper map,
-//! every algorithm, the tables, the JSON lines and the figures.
+//! every algorithm, the tables, the JSON lines and the figures; its learner runs are a sweep run
+//! two at a time, and a second compare into the same folder reuses them.
 
 mod common;
 
@@ -13,8 +14,9 @@ fn compare_quick_writes_tables_and_figures() {
     let o = out.display().to_string();
     // `auto` (a hardware GPU if there is one, else the CPU backend) is resolved once for the
     // 12 learner runs
-    let (code, stdout, err) = common::gridnav(&["compare", "--quick", "--device", "auto", "--out", &o, "--json"]);
+    let (code, stdout, err) = common::gridnav(&["compare", "--quick", "--device", "auto", "--out", &o, "--json", "--jobs", "2"]);
     assert_eq!(code, 0, "{err}");
+    assert!(err.contains("12 task(s) to run, 0 finished; 2 at a time"), "{err}");
     let device_lines: Vec<&str> = err.lines().filter(|l| l.starts_with("device ")).collect();
     assert_eq!(device_lines.len(), 1, "one device line on stderr, got: {err}");
     assert!(device_lines[0].starts_with("device auto: "), "{err}");
@@ -96,6 +98,22 @@ fn compare_quick_writes_tables_and_figures() {
                 let near = |p: &image::Rgb<u8>| p.0.iter().zip(teal).all(|(a, b)| a.abs_diff(b) <= 30);
                 let n = (0..rows).flat_map(|y| (0..img.width()).map(move |x| (x, y))).filter(|&(x, y)| near(img.get_pixel(x, y))).count();
                 assert!(n > 20, "{f}: only {n} teal pixels on the map");
+            }
+        }
+    }
+
+    // the same comparison again: every learner run is finished, so none is trained again, and
+    // the table is the same up to the planners' times
+    let (code, stdout2, err) = common::gridnav(&["compare", "--quick", "--device", "auto", "--out", &o, "--json"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(err.contains("0 task(s) to run, 12 finished"), "{err}");
+    let rows2: Vec<serde_json::Value> = stdout2.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(rows2.len(), rows.len());
+    for (a, b) in rows.iter().zip(&rows2) {
+        for (key, v) in a.as_object().unwrap() {
+            let planner_time = key.starts_with("time_s") && !matches!(a["algo"].as_str(), Some("ddqn" | "gru-ddqn"));
+            if !planner_time {
+                assert_eq!(&b[key], v, "{key} of {a}");
             }
         }
     }

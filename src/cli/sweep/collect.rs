@@ -260,8 +260,10 @@ fn write_axis_figures(dir: &Path, meta: &SweepMeta, runs: &[Finished]) -> Result
             }
             plots.push(plot);
         }
+        // wide enough for a long category list in the axis label (about 7.5 px a character)
+        let width = 900.max((7.5 * x_label.chars().count() as f64) as u32 + 120);
         let name = format!("axis-{}.png", axis.name);
-        render::save_png(&grid_of(&plots, 1, 900, 380), &dir.join(&name))?;
+        render::save_png(&grid_of(&plots, 1, width, 380), &dir.join(&name))?;
         written.push(name);
     }
     Ok(written)
