@@ -60,9 +60,9 @@ fn two_jobs_give_the_table_of_one_and_finished_runs_are_skipped() {
     assert!(err.contains(&format!("4 task(s) to run, 0 finished; 2 at a time with {threads} thread(s) each")), "{err}");
     assert!(err.contains("sweep: 4/4 done (0 skipped as finished), 0 running, 0 failed, 0 waiting"), "{err}");
     // every task process ran with its share of the cores
-    for i in 0..4 {
+    for (i, name) in names.iter().enumerate() {
         let log = std::fs::read_to_string(a.join(format!("logs/task-{i}.log"))).unwrap();
-        assert!(log.contains(&format!("task {i} ({}) on {threads} thread(s): train", names[i])), "{log}");
+        assert!(log.contains(&format!("task {i} ({name}) on {threads} thread(s): train")), "{log}");
     }
     let (out, _) = ok(&["sweep", "collect", &a_s]);
     assert!(out.contains("| ddqn | 2 |") && out.contains("| gru-ddqn | 2 |"), "{out}");

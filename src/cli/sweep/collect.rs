@@ -126,9 +126,12 @@ pub fn collect(dir: &Path, opts: &Options) -> Result<()> {
     Ok(())
 }
 
+/// A setting's axis values (every axis but the seed), as [`Task::group_key`] gives them.
+type Setting = Vec<(String, String)>;
+
 /// The runs grouped by setting (every axis but the seed), groups in order of first appearance.
 pub fn groups<'r, 'a>(runs: &'r [Finished<'a>]) -> Vec<Vec<&'r Finished<'a>>> {
-    let mut out: Vec<(Vec<(String, String)>, Vec<&Finished>)> = Vec::new();
+    let mut out: Vec<(Setting, Vec<&Finished>)> = Vec::new();
     for r in runs {
         let key = r.task.group_key();
         match out.iter_mut().find(|(k, _)| *k == key) {
@@ -219,6 +222,9 @@ fn axis_positions(name: &str, values: &[serde_json::Value]) -> (Vec<f64>, String
     }
 }
 
+/// A measure of a run drawn in the axis figures: its title and how a summary gives it.
+type Metric = (&'static str, fn(&RunSummary) -> f64);
+
 /// axis-<name>.png for every axis with two or more values but model and seed; the file names.
 fn write_axis_figures(dir: &Path, meta: &SweepMeta, runs: &[Finished]) -> Result<Vec<String>> {
     let mut written = Vec::new();
@@ -230,7 +236,7 @@ fn write_axis_figures(dir: &Path, meta: &SweepMeta, runs: &[Finished]) -> Result
     }
     for axis in meta.axes.iter().filter(|a| a.values.len() >= 2 && a.name != "model" && a.name != "seed") {
         let (xs, x_label) = axis_positions(&axis.name, &axis.values);
-        let metrics: [(&str, fn(&RunSummary) -> f64); 2] = [
+        let metrics: [Metric; 2] = [
             ("length ratio (greedy / A*)", |s| s.length_ratio.unwrap_or(f64::NAN)),
             ("return regret", |s| s.return_regret.unwrap_or(f64::NAN)),
         ];
