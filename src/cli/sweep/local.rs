@@ -110,12 +110,18 @@ pub fn run_tasks(dir: &Path, tasks: &[Task], only: Option<&str>, jobs: usize, th
         None => (0..tasks.len()).collect(),
     };
     let mut pending = Vec::new();
-    let mut skipped = 0;
+    let (mut skipped, mut elsewhere) = (0, Vec::new());
     for &i in &chosen {
-        match state::decide(&tasks[i], dir)? {
-            state::Action::Skip => skipped += 1,
-            state::Action::Train { .. } => pending.push(i),
+        match state::decide(&tasks[i], dir) {
+            Ok(state::Action::Skip) => skipped += 1,
+            Ok(state::Action::Train { .. }) => pending.push(i),
+            // another process (a Slurm task, another sweep run) trains it now
+            Err(_) if state::run_state(&tasks[i].run_dir(dir))? == state::RunState::Running => elsewhere.push(i),
+            Err(e) => return Err(e),
         }
+    }
+    if !elsewhere.is_empty() {
+        eprintln!("sweep: task(s) {} are running in another process; not started here", format_indices(&elsewhere));
     }
     pending.reverse(); // popped from the back: task order
     let exe = std::env::current_exe().map_err(|e| anyhow!("the gridnav executable: {e}"))?;
@@ -124,7 +130,7 @@ pub fn run_tasks(dir: &Path, tasks: &[Task], only: Option<&str>, jobs: usize, th
     let mut p = Progress {
         tty: std::io::stderr().is_terminal(),
         started: Instant::now(),
-        total: chosen.len(),
+        total: chosen.len() - elsewhere.len(),
         skipped,
         done: 0,
         failed: Vec::new(),
