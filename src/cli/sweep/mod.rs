@@ -54,18 +54,21 @@ pub enum SweepCommand {
     },
     /// Run one task (what `sweep run` and the Slurm array start): skipped if its run is finished.
     Task {
+        /// The sweep folder.
         dir: PathBuf,
         /// The task's index (0-based, its line in tasks.jsonl).
         index: usize,
     },
     /// Write DIR/sweep.sbatch, a Slurm job array of the tasks, and print (or run) the sbatch command.
     Slurm {
+        /// The sweep folder (of `sweep plan`).
         dir: PathBuf,
         #[command(flatten)]
         args: SlurmArgs,
     },
     /// Merge the finished runs into results.csv, results.md and a figure per axis.
     Collect {
+        /// The sweep folder.
         dir: PathBuf,
         /// Write the tables from the finished runs even when some runs are missing.
         #[arg(long)]
