@@ -240,6 +240,9 @@ impl Sweep {
             if maps.is_empty() {
                 return Err(err("compare = true needs axes.maps".into()));
             }
+            if let Some((other, _)) = axes.iter().find(|(n, _)| n != "model" && n != "seed") {
+                return Err(err(format!("compare = true: axis `{other}`: a comparison's axes are maps, model and seeds only")));
+            }
             for m in &maps {
                 compare_query(m, file.row)?;
             }
@@ -440,6 +443,8 @@ mod tests {
         assert!(e("[config]\nbatchsize = 3\n").contains("unknown config field `batchsize`"));
         assert!(e("device = \"tpu\"\n").contains("device `tpu`"));
         assert!(e("compare = true\n").contains("compare = true needs axes.maps"));
+        assert!(e("compare = true\n[axes]\nmaps = \"maps/paper-10x10-10.map\"\nlr = [0.001, 0.002]\n")
+            .contains("axis `lr`: a comparison's axes are"));
         assert!(e("frobnicate = 1\n").contains("unknown field `frobnicate`"));
     }
 }
