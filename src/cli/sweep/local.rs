@@ -109,12 +109,12 @@ pub fn run_tasks(dir: &Path, tasks: &[Task], only: Option<&str>, jobs: usize, th
         Some(list) => parse_indices(list, tasks.len())?,
         None => (0..tasks.len()).collect(),
     };
-    let mut pending = Vec::new();
+    let mut to_run = Vec::new();
     let (mut skipped, mut elsewhere) = (0, Vec::new());
     for &i in &chosen {
         match state::decide(&tasks[i], dir) {
             Ok(state::Action::Skip) => skipped += 1,
-            Ok(state::Action::Train { .. }) => pending.push(i),
+            Ok(state::Action::Train { .. }) => to_run.push(i),
             // another process (a Slurm task, another sweep run) trains it now
             Err(_) if state::run_state(&tasks[i].run_dir(dir))? == state::RunState::Running => elsewhere.push(i),
             Err(e) => return Err(e),
@@ -123,7 +123,8 @@ pub fn run_tasks(dir: &Path, tasks: &[Task], only: Option<&str>, jobs: usize, th
     if !elsewhere.is_empty() {
         eprintln!("sweep: task(s) {} are running in another process; not started here", format_indices(&elsewhere));
     }
-    pending.reverse(); // popped from the back: task order
+    let mut pending = longest_first(tasks, to_run);
+    pending.reverse(); // popped from the back
     let exe = std::env::current_exe().map_err(|e| anyhow!("the gridnav executable: {e}"))?;
     let logs = dir.join("logs");
     std::fs::create_dir_all(&logs).map_err(|e| anyhow!("{}: {e}", logs.display()))?;
@@ -199,6 +200,21 @@ pub fn run_tasks(dir: &Path, tasks: &[Task], only: Option<&str>, jobs: usize, th
     Ok(())
 }
 
+/// A task's expected training time, up to a common factor (only the order matters): its
+/// iterations, times 2 for the GRU (whose runs take several times as long as the MLP's at the
+/// default sizes).
+fn expected_cost(t: &Task) -> f64 {
+    t.config.iterations as f64 * if t.config.model == gridnav::nn::Model::Gru { 2.0 } else { 1.0 }
+}
+
+/// The order to start `pending` in: the longest expected runs first, so that the last runs to
+/// finish are short ones and no core idles long while one long run finishes alone; equal
+/// estimates keep task order.
+fn longest_first(tasks: &[Task], mut pending: Vec<usize>) -> Vec<usize> {
+    pending.sort_by(|&a, &b| expected_cost(&tasks[b]).total_cmp(&expected_cost(&tasks[a])));
+    pending
+}
+
 fn log_path(logs: &Path, i: usize) -> PathBuf {
     logs.join(format!("task-{i}.log"))
 }
@@ -248,6 +264,30 @@ mod tests {
         assert_eq!(threads_per_task(2, 2), 1);
         assert_eq!(threads_per_task(2, 4), 1);
         assert_eq!(threads_per_task(16, 3), 5);
+    }
+
+    #[test]
+    fn long_runs_start_first() {
+        let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+        let sweep =
+            super::super::spec::Sweep::parse_text("[axes]\nmodel = [\"mlp\", \"gru\"]\niterations = [1000, 3000]\nseeds = 2\n", &root)
+                .unwrap();
+        let tasks = sweep.expand().unwrap();
+        let names: Vec<&str> = longest_first(&tasks, (0..tasks.len()).collect()).into_iter().map(|i| tasks[i].name.as_str()).collect();
+        // GRU x 3000 (cost 6000), MLP x 3000 (3000), GRU x 1000 (2000), MLP x 1000 (1000)
+        assert_eq!(
+            names,
+            [
+                "paper-20x20-20-gru-iterations=3000-seed0",
+                "paper-20x20-20-gru-iterations=3000-seed1",
+                "paper-20x20-20-mlp-iterations=3000-seed0",
+                "paper-20x20-20-mlp-iterations=3000-seed1",
+                "paper-20x20-20-gru-iterations=1000-seed0",
+                "paper-20x20-20-gru-iterations=1000-seed1",
+                "paper-20x20-20-mlp-iterations=1000-seed0",
+                "paper-20x20-20-mlp-iterations=1000-seed1",
+            ]
+        );
     }
 
     #[test]
