@@ -234,11 +234,19 @@ pub fn run_task(dir: &Path, index: usize) -> Result<()> {
     if overwrite {
         argv.push("--overwrite".into());
     }
-    eprintln!("task {index} ({}) on {} thread(s): {}", task.name, rayon::current_num_threads(), argv[1..].join(" "));
     use clap::{CommandFactory, FromArgMatches};
     let matches = super::Cli::command().try_get_matches_from(&argv).map_err(|e| bad(format!("task {index}: {e}")))?;
     let cli = super::Cli::from_arg_matches(&matches).map_err(|e| bad(format!("task {index}: {e}")))?;
-    super::run(cli, &matches)
+    // the run on a worker of its own pool (RAYON_NUM_THREADS threads, as the global pool would
+    // have): the CPU backend's parallel loops then start on a pool thread instead of being
+    // handed over from the main thread for every loop, and with one thread they run in place
+    let pool = rayon::ThreadPoolBuilder::new()
+        .stack_size(8 << 20)
+        .thread_name(|i| format!("gridnav-task-{i}"))
+        .build()
+        .map_err(|e| anyhow!("task {index}: the thread pool: {e}"))?;
+    eprintln!("task {index} ({}) on {} thread(s): {}", task.name, pool.current_num_threads(), argv[1..].join(" "));
+    pool.install(|| super::run(cli, &matches))
 }
 
 /// The index list `3,7,10-12` as indices, each below `n`.
