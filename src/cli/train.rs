@@ -8,7 +8,7 @@ use gridnav::agent::eval::{Query, Reference};
 use gridnav::agent::task::TaskMaps;
 use gridnav::agent::train::RunDir;
 use gridnav::agent::{self, TaskRecord, TrainConfig, TrainTask};
-use gridnav::gpu::DeviceKind;
+use gridnav::gpu::{self, DeviceKind};
 use gridnav::map::pairs::PairTable;
 use gridnav::map::{self, Grid, Pos};
 use gridnav::render::{self, Style, StyledPath};
