@@ -1,6 +1,6 @@
-// Dense layers of the Q-network head on the per-sample record `rec` (train mode), forward and
+// Dense layers of the Q-network head on the per-sample tape `rec` (train mode), forward and
 // backward side by side. W is [nout, nin] row-major at `w`, bias at `b`; `rb` is the sample's
-// index in the chunk and the other offsets are record fields (rec[ri(rb, field)]).
+// index in the tile and the other offsets are tape fields (rec[ri(rb, field)]).
 
 // rec[yout + i] = b[i] + sum_j W[i, j] rec[xin + j]   (the pre-activation)
 fn dense_fwd(rb: u32, w: u32, b: u32, nin: u32, nout: u32, xin: u32, yout: u32) {

@@ -1,4 +1,6 @@
-// One step of every environment (src/env/cpu.rs `step_one`). Composed after env.wgsl.
+// One step of every environment (src/env/cpu.rs `step_one`). Composed after env.wgsl. The
+// replay ring [capacity] Transition may be split over several bindings (8, 9, ...): the host
+// generates their declarations and `fn ring_store(slot: u32, t: Transition)` (src/gpu/split.rs).
 @group(0) @binding(0) var<uniform> p: StepParams;
 @group(0) @binding(1) var<storage, read> maps: array<MapInfo>;
 @group(0) @binding(2) var<storage, read> cells: array<Cell>;
@@ -7,7 +9,6 @@
 @group(0) @binding(5) var<storage, read_write> state: array<EnvState>;
 @group(0) @binding(6) var<storage, read_write> stats: array<EnvStats>;
 @group(0) @binding(7) var<storage, read_write> obs: array<f32>;
-@group(0) @binding(8) var<storage, read_write> ring: array<Transition>;
 
 fn cell_at(m: MapInfo, x: u32, y: u32) -> Cell {
     return cells[m.cell_base + y * p.stride + x];
@@ -65,22 +66,24 @@ fn step_one(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
     let o_next = observe(next, nx, ny, s.gx, s.gy, m);
 
     let slot = (s.iteration % p.ring_rows) * p.n + e;
+    var tr: Transition;
     for (var i = 0u; i < 8u; i++) {
-        ring[slot].obs[i] = ray_value(o_t.rays, i);
-        ring[slot].next_obs[i] = ray_value(o_next.rays, i);
+        tr.obs[i] = ray_value(o_t.rays, i);
+        tr.next_obs[i] = ray_value(o_next.rays, i);
     }
-    ring[slot].obs[8] = o_t.dx;
-    ring[slot].obs[9] = o_t.dy;
-    ring[slot].obs[10] = o_t.dist;
-    ring[slot].next_obs[8] = o_next.dx;
-    ring[slot].next_obs[9] = o_next.dy;
-    ring[slot].next_obs[10] = o_next.dist;
-    ring[slot].action = a;
-    ring[slot].reward = reward;
-    ring[slot].gamma = gamma;
-    ring[slot].terminal = u32(terminal);
-    ring[slot].truncated = u32(truncated);
-    ring[slot].step = s.step;
+    tr.obs[8] = o_t.dx;
+    tr.obs[9] = o_t.dy;
+    tr.obs[10] = o_t.dist;
+    tr.next_obs[8] = o_next.dx;
+    tr.next_obs[9] = o_next.dy;
+    tr.next_obs[10] = o_next.dist;
+    tr.action = a;
+    tr.reward = reward;
+    tr.gamma = gamma;
+    tr.terminal = u32(terminal);
+    tr.truncated = u32(truncated);
+    tr.step = s.step;
+    ring_store(slot, tr);
 
     let k1 = s.iteration + 1u;
     var o_now = o_next;

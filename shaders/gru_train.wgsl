@@ -1,7 +1,7 @@
 // The gru model in train mode, one invocation per sample: the forward records what backward
-// needs in the sample's record (field k at rec[ri(bl, k)], layout in nn_common.wgsl), the backward (BPTT
-// over the window) turns the recorded gates into deltas in place. The gradient itself is
-// summed over the batch by reduce.wgsl. Dropout: on the inputs of layers l >= 1 and after ReLU.
+// needs in the sample's tape (field k at rec[ri(bl, k)], layout in nn_common.wgsl), the backward
+// (BPTT over the window) turns the recorded gates into deltas in place. The gradient itself is
+// summed from the tapes by grad_partial.wgsl. Dropout: on the inputs of layers l >= 1 and after ReLU.
 
 // Forward of local sample bl (global index bg): Q ends up in record fields DQ ...
 fn train_forward(bl: u32, bg: u32) {

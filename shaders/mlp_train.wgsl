@@ -1,4 +1,4 @@
-// The mlp model in train mode on the per-sample record (see gru_train.wgsl): record
+// The mlp model in train mode on the per-sample tape (see gru_train.wgsl): tape
 // [x (D) | pre1 (F) | a1 (F) | pre2 (F) | a2 (F) | q (A)], pre-activations overwritten by deltas.
 fn train_forward(bl: u32, bg: u32) {
     let rb = bl;

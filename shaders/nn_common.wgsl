@@ -1,10 +1,11 @@
 // Shared structs and helpers of the network kernels, composed after hash.wgsl. The host
-// generates the constants of one network spec (D, N, L, H, F, A, P, PV4, SITES, P_DROP,
-// INV_KEEP, REC, the dense offsets DWk/DBk and the record offsets INk/DLk; src/gpu/nn.rs, `consts`).
+// generates the constants of one network spec (D, N, L, H, F, A, P, PV4, NT, SITES, P_DROP,
+// INV_KEEP, REC, the dense offsets DWk/DBk and the tape offsets INk/DLk; src/gpu/nn.rs, `consts`).
 
-// gpu::nn::ChunkParams: which samples one dispatch covers (record field k of local sample b is
-// at rec[k * stride + b]; accumulate: 0 for the first chunk of an update, 1 after).
-struct Chunk { count: u32, offset: u32, accumulate: u32, stride: u32 }
+// gpu::nn::TileParams: the samples of one dispatch (count) and, for the train and gradient
+// kernels, the wave of `rows` tiles starting at tile `first` (accumulate: 0 in the first wave
+// of an update, 1 after).
+struct Tiles { count: u32, rows: u32, first: u32, accumulate: u32 }
 
 // gpu::nn::UpdateParams: the settings of one update.
 struct Update {
@@ -46,7 +47,7 @@ fn off_whh(l: u32) -> u32 { return layer_base(l) + 3u * H * in_size(l); }
 fn off_bih(l: u32) -> u32 { return off_whh(l) + 3u * H * H; }
 fn off_bhh(l: u32) -> u32 { return off_bih(l) + 3u * H; }
 
-// ---- per-sample record of a training forward (gpu::nn::record_layout) ----
+// ---- per-sample tape of a training forward (gpu::nn::RecordLayout) ----
 // For layer l and step t, a block of in_size(l) + 5H floats: [x | h_prev | r z nn hn], where
 // backward overwrites r z nn hn with the deltas d_r d_z d_n d_hn.
 fn block_size(l: u32) -> u32 { return in_size(l) + 5u * H; }

@@ -1,13 +1,13 @@
 // Eval forward of the main net: Q [count, A] for windows win [count, N, D].
 // Binding 0 (the weights, WM) is declared by nn_wm_uniform.wgsl or nn_wm_storage.wgsl.
-@group(0) @binding(1) var<uniform> chunk: Chunk;
+@group(0) @binding(1) var<uniform> tb: Tiles;
 @group(0) @binding(2) var<storage, read> win: array<f32>;
 @group(0) @binding(3) var<storage, read_write> q_out: array<f32>;
 
 @compute @workgroup_size(WG)
 fn forward(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let i = linear_id(gid, nwg);
-    if (i >= chunk.count) { return; }
+    if (i >= tb.count) { return; }
     let q = qnet_WM(i);
     for (var k = 0u; k < A; k++) { q_out[i * A + k] = q[k]; }
 }

@@ -4,8 +4,8 @@
 @group(0) @binding(0) var<uniform> rp: Replay;
 @group(0) @binding(1) var<storage, read> state: array<u32>;
 @group(0) @binding(2) var<storage, read> obs: array<f32>;
-@group(0) @binding(3) var<storage, read> ring: array<u32>;
-@group(0) @binding(4) var<storage, read_write> windows: array<f32>;
+@group(0) @binding(3) var<storage, read_write> windows: array<f32>;
+// the ring's parts: bindings 4, ... (generated)
 
 @compute @workgroup_size(WG)
 fn act_window(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
@@ -20,8 +20,8 @@ fn act_window(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgr
     if (i == 0u) {
         for (var c = 0u; c < D; c++) { windows[dst + c] = obs[e * D + c]; }
     } else if (i <= t) {
-        let o = obs_at(((k - i) % rp.rows) * rp.envs + e, T_OBS);
-        for (var c = 0u; c < D; c++) { windows[dst + c] = bitcast<f32>(ring[o + c]); }
+        let src = ((k - i) % rp.rows) * rp.envs + e;
+        for (var c = 0u; c < D; c++) { windows[dst + c] = bitcast<f32>(ring_word(src, T_OBS + c)); }
     } else {
         for (var c = 0u; c < D; c++) { windows[dst + c] = 0.0; }
     }

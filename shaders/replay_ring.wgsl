@@ -1,9 +1,8 @@
 // Ring helpers of the kernels that read the ring (replay_act_window, replay_gather.wgsl: they
-// declare `rp` and `ring`).
-// The first word of o_t (field T_OBS) or of the true o_{t+1} (field T_NEXT) of ring slot `slot`.
-fn obs_at(slot: u32, field: u32) -> u32 {
-    return slot * TW + field;
-}
+// declare `rp`). The ring itself, read as raw u32 words, may be split over several bindings:
+// the host generates their declarations and `fn ring_word(slot: u32, w: u32) -> u32`, word w
+// of ring slot `slot` (src/gpu/replay.rs, src/gpu/split.rs). Fields of o_t start at word T_OBS,
+// those of the true o_{t+1} at T_NEXT.
 
 // The slot i steps earlier of the same env as `slot`, wrapping (Ring::sample_windows).
 fn back(slot: u32, i: u32) -> u32 {

@@ -1,7 +1,9 @@
 //! GPU (software adapter) vs CPU reference: same seed, 3 maps, N = 1000 environments, more than
 //! 1000 steps with random actions (hash), epsilon-greedy from random Q and host-given actions.
 //! The ring holds 16 steps per env and is compared in full every 16 steps, so every transition
-//! of every env is checked; states, observations, actions and statistics are compared too.
+//! of every env is checked; states, observations, actions and statistics are compared too. One
+//! case splits the ring over 4 bindings (part boundaries in the middle of a ring row), as a
+//! ring larger than one storage binding is.
 
 use gridnav::env::bench::random_grid;
 use gridnav::env::{Collision, EnvConfig, EnvCpu, EnvState, MapBank, Transition};
@@ -66,7 +68,7 @@ fn compare_all(step: usize, ctx: &GpuContext, g: &EnvGpu, c: &EnvCpu) {
     assert_eq!(g.read_actions(ctx).unwrap(), c.actions, "step {step}: actions");
 }
 
-fn setup(collision: Collision, preset: Preset, step_limit: Option<u32>) -> (GpuContext, EnvGpu, EnvCpu) {
+fn setup(collision: Collision, preset: Preset, step_limit: Option<u32>, ring_part_bytes: Option<u64>) -> (GpuContext, EnvGpu, EnvCpu) {
     let ctx = gpu::open(DeviceKind::Software).expect("software adapter (run scripts/setup.sh)");
     let maps = maps();
     let refs: Vec<(&Grid, &PairTable)> = maps.iter().map(|(g, t)| (g, t)).collect();
@@ -76,7 +78,7 @@ fn setup(collision: Collision, preset: Preset, step_limit: Option<u32>) -> (GpuC
     cfg.collision = collision;
     cfg.step_limit = step_limit;
     let bank = MapBank::new(&refs, &cfg).unwrap();
-    let gpu_env = EnvGpu::new(&ctx, &bank, &cfg).unwrap();
+    let gpu_env = EnvGpu::with_ring_parts(&ctx, &bank, &cfg, ring_part_bytes).unwrap();
     let cpu_env = EnvCpu::new(bank, &cfg).unwrap();
     (ctx, gpu_env, cpu_env)
 }
@@ -96,7 +98,8 @@ fn compare_stats(ctx: &GpuContext, g: &EnvGpu, c: &EnvCpu) {
 
 #[test]
 fn gpu_env_matches_cpu_reference_collision_end() {
-    let (ctx, mut g, mut c) = setup(Collision::End, Preset::Paper2d, None);
+    let (ctx, mut g, mut c) = setup(Collision::End, Preset::Paper2d, None, None);
+    assert_eq!(g.ring.parts.len(), 1);
     compare_all(0, &ctx, &g, &c);
     let mut step = 0;
     // random actions: epsilon 1
@@ -132,8 +135,10 @@ fn gpu_env_matches_cpu_reference_collision_end() {
 }
 
 #[test]
-fn gpu_env_matches_cpu_reference_collision_stay_with_step_cost_and_given_actions() {
-    let (ctx, g, mut c) = setup(Collision::Stay, Preset::Shortest, Some(24));
+fn gpu_env_matches_cpu_reference_collision_stay_with_step_cost_given_actions_and_a_split_ring() {
+    // 16000 transitions of 112 bytes in parts of 4464: 4 parts
+    let (ctx, g, mut c) = setup(Collision::Stay, Preset::Shortest, Some(24), Some(500_000));
+    assert_eq!((g.ring.parts.len(), g.ring.layout.part_len), (4, 4464));
     let mut rng = rand::rngs::StdRng::seed_from_u64(5);
     let mut step = 0;
     for _ in 0..8 {

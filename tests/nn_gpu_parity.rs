@@ -1,20 +1,24 @@
 //! The network kernels on the software adapter against the CPU backend, with the same random
 //! inputs (B >= 300, more than one workgroup): eval forward (rel. err <= 1e-5), TD targets
 //! (1e-5), gradient of one update (1e-4), mean loss and gradient norm (1e-4), parameters after
-//! 3 Adam updates (1e-4). Cases cover H in {8, 32}, L in {1, 3}, n in {1, 8}, both models,
+//! 3 Adam updates (1e-4). Cases cover H in {8, 32, 64}, L in {1, 3}, n in {1, 8}, both models,
 //! MSE and Huber, SGD and Adam, dropout, clipping, weights in storage (too large for a uniform
-//! binding) and a batch split into chunks.
+//! binding), an update in several waves of tiles of samples, and H = 64 at B = 4096
+//! (a net whose per-sample gradient records, B x P floats, would need 1.1 GB).
 mod common;
 use common::assert_close;
 use gridnav::gpu::{self, nn::GpuUpdater, nn::WeightAccess, DeviceKind};
 use gridnav::nn::{cpu, loss, Batch, CpuUpdater, LossKind, NetSpec, OptimKind, UpdateConfig};
 
-fn case(spec: NetSpec, cfg: UpdateConfig, b: usize, max_chunk: usize, access: WeightAccess) {
+fn case(spec: NetSpec, cfg: UpdateConfig, b: usize, max_rows: Option<usize>, access: WeightAccess) {
     let ctx = gpu::open(DeviceKind::Software).expect("software adapter (run scripts/setup.sh)");
     let name = format!("{:?} D{} n{} L{} H{} p{}", spec.model, spec.obs, spec.window, spec.layers, spec.hidden, spec.dropout);
     let mut c = CpuUpdater::new(&spec, cfg, 17);
-    let mut g = GpuUpdater::with_max_chunk(&ctx, &spec, cfg, b, &c.main, max_chunk).unwrap();
+    let mut g = GpuUpdater::with_max_rows(&ctx, &spec, cfg, b, &c.main, max_rows).unwrap();
     assert_eq!(g.kernels.access, access, "{name}");
+    if let Some(r) = max_rows {
+        assert!(g.plan.rows <= r && g.plan.waves > 1, "{name}: {:?}", g.plan);
+    }
     let batch = Batch::random(&spec, b, 5);
     // a target net that differs from the main net
     c.target = spec.init(99);
@@ -48,18 +52,19 @@ fn adam(loss: LossKind) -> UpdateConfig {
 
 #[test]
 fn paper_net_h8_l3_n8_with_dropout() {
-    case(NetSpec::paper().with_dropout(0.1), adam(LossKind::Mse), 300, usize::MAX, WeightAccess::Uniform);
+    case(NetSpec::paper().with_dropout(0.1), adam(LossKind::Mse), 300, None, WeightAccess::Uniform);
 }
 
 #[test]
 fn gru_h32_l1_n8_huber() {
-    case(NetSpec::gru(11, 8, 1, 32), adam(LossKind::Huber), 320, usize::MAX, WeightAccess::Uniform);
+    case(NetSpec::gru(11, 8, 1, 32), adam(LossKind::Huber), 320, None, WeightAccess::Uniform);
 }
 
-/// 19624 parameters: too large for a 64 KiB uniform binding, so the weights are read from storage.
+/// 19624 parameters: too large for a 64 KiB uniform binding, so the weights are read from
+/// storage; 5 tiles in 3 waves of at most 2.
 #[test]
-fn gru_h32_l3_n1_weights_in_storage_chunked() {
-    case(NetSpec::gru(11, 1, 3, 32), adam(LossKind::Mse), 300, 128, WeightAccess::Storage);
+fn gru_h32_l3_n1_weights_in_storage_in_waves() {
+    case(NetSpec::gru(11, 1, 3, 32), adam(LossKind::Mse), 300, Some(2), WeightAccess::Storage);
 }
 
 #[test]
@@ -67,14 +72,14 @@ fn gru_h8_l1_n1_sgd() {
     let mut cfg = adam(LossKind::Mse);
     cfg.optim.kind = OptimKind::Sgd;
     cfg.optim.lr = 0.05;
-    case(NetSpec::gru(11, 1, 1, 8), cfg, 310, usize::MAX, WeightAccess::Uniform);
+    case(NetSpec::gru(11, 1, 1, 8), cfg, 310, None, WeightAccess::Uniform);
 }
 
 #[test]
 fn mlp_n8_with_dropout_and_clipping() {
     let mut cfg = adam(LossKind::Mse);
     cfg.optim.clip = 0.5; // small enough to clip
-    case(NetSpec::mlp(11, 8).with_dropout(0.2), cfg, 300, usize::MAX, WeightAccess::Uniform);
+    case(NetSpec::mlp(11, 8).with_dropout(0.2), cfg, 300, None, WeightAccess::Uniform);
 }
 
 #[test]
@@ -84,7 +89,7 @@ fn same_inputs_give_bit_identical_updates() {
     let cfg = adam(LossKind::Mse);
     let batch = Batch::random(&spec, 300, 8);
     let run = || {
-        let mut g = GpuUpdater::with_max_chunk(&ctx, &spec, cfg, 300, &spec.init(4), 128).unwrap();
+        let mut g = GpuUpdater::with_max_rows(&ctx, &spec, cfg, 300, &spec.init(4), Some(2)).unwrap();
         g.upload_batch(&ctx, &batch).unwrap();
         g.update(&ctx);
         g.update(&ctx);

@@ -31,7 +31,7 @@
 mod common;
 
 use common::assert_close;
-use gridnav::agent::gpu_backend::GpuBackend;
+use gridnav::agent::gpu_backend::{GpuBackend, Layout};
 use gridnav::agent::replay::Ring;
 use gridnav::agent::train::ResumePoint;
 use gridnav::agent::{self, make_backend, Backend, LearnerState, TrainConfig, TrainTask};
@@ -50,7 +50,8 @@ fn shipped_map() -> Grid {
 }
 
 /// (a) N = 320 envs, window 8, a ring of 12 steps per env stepped 41 times (it wraps 3 times),
-/// collisions end episodes (no safe exploration), so episodes start all over the ring.
+/// collisions end episodes (no safe exploration), so episodes start all over the ring. The ring
+/// is split over 5 bindings of 892 slots, as a ring larger than one storage binding is.
 #[test]
 fn act_window_and_gather_kernels_equal_the_ring_functions() {
     let grid = shipped_map();
@@ -58,9 +59,11 @@ fn act_window_and_gather_kernels_equal_the_ring_functions() {
     let cfg = TrainConfig { envs: 320, replay_steps: 12, batch: 1024, safe_exploration: false, seed: 3, ..TrainConfig::default() };
     let env_cfg = cfg.env_config();
     let bank = MapBank::new(&[(&grid, &table)], &env_cfg).unwrap();
-    let mut b = GpuBackend::new(software(), &bank, &cfg).unwrap();
+    let layout = Layout { ring_part_bytes: Some(100_000), ..Layout::default() };
+    let mut b = GpuBackend::with_layout(software(), &bank, &cfg, &layout).unwrap();
     let ring: Ring = b.ring();
     assert_eq!((ring.envs, ring.rows, ring.window), (320, 12, 8));
+    assert_eq!((b.env.ring.parts.len(), b.env.ring.layout.part_len), (5, 892));
     let steps = 41u64;
     for _ in 0..steps {
         b.act(1.0).unwrap();
@@ -104,11 +107,12 @@ fn act_window_and_gather_kernels_equal_the_ring_functions() {
     assert!(slots.iter().any(|&s| (s as usize) < ring.envs * (ring.window - 1)), "no window wraps around row 0");
     b.replay.run_gather(&b.ctx, &slots).unwrap();
     let want = ring.gather(&tr, &slots, cfg.reward_scale);
-    let [s, s2, a, rgd] = b.learner.batch_buffers();
+    let [win, a, rgd] = b.learner.batch_buffers();
     let ctx = &b.ctx;
     let n = cfg.batch;
-    assert_eq!(bits(&read_back::<f32>(ctx, s, n * wl).unwrap()), bits(&want.s), "s differs");
-    assert_eq!(bits(&read_back::<f32>(ctx, s2, n * wl).unwrap()), bits(&want.s2), "s' differs");
+    let windows = read_back::<f32>(ctx, win, 2 * n * wl).unwrap();
+    assert_eq!(bits(&windows[..n * wl]), bits(&want.s), "s differs");
+    assert_eq!(bits(&windows[n * wl..]), bits(&want.s2), "s' differs");
     assert_eq!(read_back::<u32>(ctx, a, n).unwrap(), want.a, "actions differ");
     let rgd: Vec<[f32; 4]> = read_back(ctx, rgd, n).unwrap();
     for (i, v) in rgd.iter().enumerate() {

@@ -60,8 +60,13 @@ pub struct TrainConfig {
     /// Iterations of the loop (each steps all N environments once).
     #[arg(long, default_value_t = 15000)]
     pub iterations: u64,
-    /// Steps of each environment kept in the replay ring (capacity = replay_steps * N).
-    #[arg(long, default_value_t = 2000)]
+    /// Replay ring capacity in transitions, shared by the N environments: each keeps its last
+    /// replay_size / N steps (ignored when replay_steps > 0).
+    #[arg(long, default_value_t = 64000)]
+    pub replay_size: usize,
+    /// Steps of each environment kept in the replay ring (0 = replay_size / N; capacity =
+    /// replay_steps * N).
+    #[arg(long, default_value_t = 0)]
     pub replay_steps: usize,
     /// Minibatch size B of one update.
     #[arg(long, default_value_t = 128)]
@@ -175,11 +180,12 @@ impl TrainConfig {
     pub fn validate(&self) -> Result<(), ConfigError> {
         let bad = |m: String| Err(ConfigError(m));
         // upper bounds: sizes beyond these are typos, not experiments (memory is checked separately)
-        let sizes: [(&str, u64, u64, u64); 8] = [
+        let sizes: [(&str, u64, u64, u64); 9] = [
             ("window", self.window as u64, 1, MAX_WINDOW),
             ("hidden", self.hidden as u64, 0, MAX_HIDDEN),
             ("layers", self.layers as u64, 0, MAX_LAYERS),
-            ("replay_steps", self.replay_steps as u64, 1, MAX_REPLAY_STEPS),
+            ("replay_steps", self.replay_steps as u64, 0, MAX_REPLAY_STEPS),
+            ("replay_size", self.replay_size as u64, 1, u32::MAX as u64),
             ("batch", self.batch as u64, 1, MAX_BATCH),
             ("updates", self.updates as u64, 1, MAX_UPDATES),
             ("step_limit", self.step_limit as u64, 0, MAX_STEP_LIMIT),
@@ -205,17 +211,27 @@ impl TrainConfig {
         if self.iterations == 0 || self.iterations > u32::MAX as u64 / 2 {
             return bad(format!("iterations = {} is outside 1..={}", self.iterations, u32::MAX / 2));
         }
-        if self.replay_steps < self.window + 1 {
+        if self.replay_steps > 0 && self.replay_steps < self.window + 1 {
             return bad(format!("replay_steps = {} must be at least window + 1 = {}", self.replay_steps, self.window + 1));
+        }
+        if self.replay_steps == 0 && self.ring_rows() < self.window + 1 {
+            return bad(format!(
+                "replay_size = {} transitions gives {} steps per env for {} envs, fewer than window + 1 = {}: raise replay_size to at least {}",
+                self.replay_size,
+                self.ring_rows(),
+                self.envs,
+                self.window + 1,
+                (self.window + 1) * self.envs
+            ));
         }
         if self.batch == 0 {
             return bad("batch = 0: a minibatch needs at least 1 sample".into());
         }
-        let capacity = self.replay_steps as u64 * self.envs as u64;
+        let capacity = self.ring_rows() as u64 * self.envs as u64;
         if capacity > u32::MAX as u64 {
             return bad(format!(
                 "replay_steps x envs = {} x {} = {capacity} transitions: the replay ring holds at most {}",
-                self.replay_steps,
+                self.ring_rows(),
                 self.envs,
                 u32::MAX
             ));
@@ -223,7 +239,9 @@ impl TrainConfig {
         if self.batch as u64 > capacity {
             return bad(format!(
                 "batch = {} is larger than the replay ring ({} steps x {} envs = {capacity})",
-                self.batch, self.replay_steps, self.envs
+                self.batch,
+                self.ring_rows(),
+                self.envs
             ));
         }
         if self.train_every == 0 || self.log_every == 0 {
@@ -272,6 +290,16 @@ impl TrainConfig {
         self.lr * (1.0 + f * (self.lr_end - 1.0))
     }
 
+    /// Steps of each environment the replay ring keeps: replay_steps, or replay_size / envs
+    /// (rounded down) when replay_steps is 0.
+    pub fn ring_rows(&self) -> usize {
+        if self.replay_steps > 0 {
+            self.replay_steps
+        } else {
+            self.replay_size / self.envs.max(1)
+        }
+    }
+
     /// The network this config trains.
     pub fn net_spec(&self) -> crate::nn::NetSpec {
         let spec = match self.model {
@@ -284,7 +312,7 @@ impl TrainConfig {
     /// The environment configuration of this run (seeds derived from `seed`).
     pub fn env_config(&self) -> crate::env::EnvConfig {
         let mut e = crate::env::EnvConfig::new(self.envs, self.preset);
-        e.capacity = self.replay_steps * self.envs;
+        e.capacity = self.ring_rows() * self.envs;
         e.seed = (self.seed as u32) ^ 0x9e37_79b9;
         e.collision = self.collision;
         e.step_limit = (self.step_limit > 0).then_some(self.step_limit);
@@ -366,5 +394,17 @@ mod tests {
         check(&|c| c.layers = 1000, "layers = 1000 is outside 0..=16");
         check(&|c| c.replay_steps = 1_000_000_000, "replay_steps = 1000000000 is outside");
         check(&|c| c.seed = u64::MAX, "seed = 18446744073709551615 is outside");
+        check(&|c| c.envs = 10_000, "replay_size = 64000 transitions gives 6 steps per env for 10000 envs");
+    }
+
+    #[test]
+    fn the_ring_is_sized_in_transitions_unless_steps_per_env_are_given() {
+        let c = TrainConfig::default();
+        assert_eq!((c.ring_rows(), c.env_config().capacity), (2000, 64000));
+        let many = TrainConfig { envs: 4096, ..TrainConfig::default() };
+        many.validate().unwrap();
+        assert_eq!((many.ring_rows(), many.env_config().capacity), (15, 15 * 4096));
+        let steps = TrainConfig { envs: 4096, replay_steps: 100, ..TrainConfig::default() };
+        assert_eq!(steps.env_config().capacity, 409_600);
     }
 }

@@ -26,10 +26,20 @@ use super::AgentError;
 use crate::env::MapBank;
 use crate::gpu::env::EnvGpu;
 use crate::gpu::kernel::{read_back, uniform_from};
-use crate::gpu::nn::{ChunkParams, GpuUpdater};
+use crate::gpu::nn::{GpuUpdater, TileParams};
 use crate::gpu::replay::ReplayGpu;
 use crate::gpu::{GpuContext, GpuError};
 use crate::nn::NetSpec;
+
+/// Buffer layouts smaller than the adapter's limits would give, so that tests exercise the
+/// split ring and workgroups that take several tiles on small runs.
+#[derive(Clone, Debug, Default)]
+pub struct Layout {
+    /// Most bytes per part of the replay ring (None: one storage binding's worth).
+    pub ring_part_bytes: Option<u64>,
+    /// Most workgroups of the train kernel (None: as many as the budgets allow).
+    pub max_rows: Option<usize>,
+}
 
 /// The training loop's device operations on a wgpu device.
 pub struct GpuBackend {
@@ -39,9 +49,9 @@ pub struct GpuBackend {
     pub replay: ReplayGpu,
     /// Reward multiplier of the TD target (Q-values are in reward units times this).
     pub reward_scale: f32,
-    /// Eval forward of the main net: [weights, chunk (count N), windows, env q].
+    /// Eval forward of the main net: [weights, samples (N), windows, env q].
     forward_group: wgpu::BindGroup,
-    _forward_chunk: wgpu::Buffer,
+    _forward_samples: wgpu::Buffer,
     pending: Option<wgpu::CommandEncoder>,
     /// Whether the pending commands include an env act (which reads the epsilon uniform).
     pending_act: bool,
@@ -50,19 +60,23 @@ pub struct GpuBackend {
 }
 
 impl GpuBackend {
-    /// Envs over `bank` with `cfg.env_config()` (N = envs, ring of replay_steps x envs), a
-    /// learner for `cfg.net_spec()` initialised as the CPU backend's (`spec.init(seed)`, target =
-    /// main) with batches of `cfg.batch`, rewards multiplied by `cfg.reward_scale` in the TD target.
+    /// Envs over `bank` with `cfg.env_config()` (N = envs, a ring of `cfg.ring_rows()` x envs
+    /// transitions), a learner for `cfg.net_spec()` initialised as the CPU backend's
+    /// (`spec.init(seed)`, target = main) with batches of `cfg.batch`, rewards multiplied by
+    /// `cfg.reward_scale` in the TD target.
     pub fn new(ctx: GpuContext, bank: &MapBank, cfg: &TrainConfig) -> Result<Self, AgentError> {
+        Self::with_layout(ctx, bank, cfg, &Layout::default())
+    }
+
+    /// [`GpuBackend::new`] with buffer layouts forced smaller than the adapter allows (tests).
+    pub fn with_layout(ctx: GpuContext, bank: &MapBank, cfg: &TrainConfig, layout: &Layout) -> Result<Self, AgentError> {
         let (env_cfg, spec) = (&cfg.env_config(), &cfg.net_spec());
         let (update, seed, batch, reward_scale) = (cfg.update_config(), cfg.seed, cfg.batch, cfg.reward_scale);
-        let env = EnvGpu::new(&ctx, bank, env_cfg)?;
-        let learner = GpuUpdater::new(&ctx, spec, update, batch, &spec.init(seed))?;
+        let env = EnvGpu::with_ring_parts(&ctx, bank, env_cfg, layout.ring_part_bytes)?;
+        let learner = GpuUpdater::with_max_rows(&ctx, spec, update, batch, &spec.init(seed), layout.max_rows)?;
         let replay = ReplayGpu::new(&ctx, &env, &learner, reward_scale)?;
-        let n = env.n as u32;
-        let chunk = uniform_from(&ctx, "act forward chunk", &[ChunkParams { count: n, offset: 0, accumulate: 0, stride: n }])?;
-        let (w, wu) = learner.main_buffers();
-        let forward_group = learner.kernels.forward.bind(&ctx, &[wu.unwrap_or(w), &chunk, &replay.windows, &env.q]);
+        let samples = uniform_from(&ctx, "act forward samples", &[TileParams::samples(env.n)])?;
+        let forward_group = learner.kernels.forward.bind(&ctx, &[learner.main_view(), &samples, &replay.windows, &env.q]);
         Ok(GpuBackend {
             ctx,
             env,
@@ -70,7 +84,7 @@ impl GpuBackend {
             replay,
             reward_scale,
             forward_group,
-            _forward_chunk: chunk,
+            _forward_samples: samples,
             pending: None,
             pending_act: false,
             tau: None,

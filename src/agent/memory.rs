@@ -7,24 +7,25 @@ use super::task::TrainTask;
 use super::AgentError;
 use crate::env::cpu::TRANSITION_WORDS;
 use crate::env::OBS_DIM;
+use crate::gpu::nn::UpdatePlan;
 use crate::gpu::Selected;
 
 /// Bytes per part of a run (upper estimates of the big allocations; small ones are ignored).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct MemoryEstimate {
-    /// The replay ring: `replay_steps * envs` transitions of `TRANSITION_WORDS` words.
+    /// The replay ring: `ring_rows() * envs` transitions of `TRANSITION_WORDS` words (on a
+    /// wgpu device split over as many storage bindings as it needs).
     pub ring: u64,
     /// Main and target nets, gradient and the two Adam moments: 5 x P floats.
     pub nets: u64,
-    /// One update's activations (train forward of the batch on both nets, BPTT tape) and, on a
-    /// wgpu device, the per-sample gradient records (B x P floats).
+    /// One update's activations: on the cpu the train forward of the batch on both nets and the
+    /// BPTT tape; on a wgpu device the batch windows, the tapes of one tile per workgroup and
+    /// the workgroups' partial gradients ([`UpdatePlan`]: bounded whatever the batch).
     pub update: u64,
     /// The acting windows of the N environments and their Q-values.
     pub acting: u64,
     /// The map bank (cells and pair tables of every map).
     pub bank: u64,
-    /// The largest single buffer on a wgpu device and what it is.
-    pub largest: (u64, &'static str),
 }
 
 impl MemoryEstimate {
@@ -34,19 +35,22 @@ impl MemoryEstimate {
         let spec = cfg.net_spec();
         let p = spec.num_params() as u64;
         let (b, n, envs) = (cfg.batch as u64, cfg.window as u64, cfg.envs as u64);
-        let ring = cfg.replay_steps as u64 * envs * TRANSITION_WORDS as u64 * f;
-        // per sample and time step: the input, and per GRU layer h, r, z, n and two pre-activations
-        let per_sample = n * (OBS_DIM as u64 + 6 * (spec.layers * spec.hidden) as u64) + 4 * spec.fc as u64;
-        let records = if gpu { b * p * f } else { 0 };
-        let update = 3 * b * per_sample * f + records;
+        let ring = cfg.ring_rows() as u64 * envs * TRANSITION_WORDS as u64 * f;
+        let update = if gpu {
+            // the plan on an adapter with WebGPU's default limits (128 MiB storage bindings);
+            // a plan that cannot be made is refused by `check`
+            match UpdatePlan::new(&spec, cfg.batch, &wgpu::Limits::default(), None) {
+                Ok(plan) => plan.buffer_bytes(&spec, cfg.batch) - 7 * p * f,
+                Err(_) => 0,
+            }
+        } else {
+            // per sample and time step: the input, and per GRU layer h, r, z, n and two pre-activations
+            let per_sample = n * (OBS_DIM as u64 + 6 * (spec.layers * spec.hidden) as u64) + 4 * spec.fc as u64;
+            3 * b * per_sample * f
+        };
         let acting = envs * (2 * n * OBS_DIM as u64 + 8) * f;
         let bank = task.maps.iter().map(|(_, g, t)| g.len() as u64 * 3 * f + t.pairs.len() as u64 * 6 * f).sum();
-        let largest = if records > ring {
-            (records, "the per-sample gradient records (batch x parameters)")
-        } else {
-            (ring, "the replay ring (replay_steps x envs transitions)")
-        };
-        MemoryEstimate { ring, nets: 5 * p * f, update, acting, bank, largest }
+        MemoryEstimate { ring, nets: 5 * p * f, update, acting, bank }
     }
 
     pub fn total(&self) -> u64 {
@@ -67,9 +71,13 @@ impl MemoryEstimate {
     }
 
     /// Refuse a run that cannot fit: on the cpu, more than the machine's available memory; on a
-    /// wgpu device, a buffer larger than the adapter's storage binding or buffer limit.
+    /// wgpu device, a replay ring needing more storage bindings than a kernel may have, or an
+    /// update whose buffers cannot be laid out within the adapter's binding limit.
     pub fn check(&self, device: &Selected, cfg: &TrainConfig) -> Result<(), AgentError> {
-        let hint = format!("lower --replay-steps ({}), --envs ({}), --batch ({}) or the net size", cfg.replay_steps, cfg.envs, cfg.batch);
+        let hint = format!(
+            "lower --replay-size ({}) or --replay-steps ({}), --envs ({}), --batch ({}) or the net size",
+            cfg.replay_size, cfg.replay_steps, cfg.envs, cfg.batch
+        );
         match device {
             Selected::Cpu => {
                 if let Some(avail) = available_memory() {
@@ -83,16 +91,23 @@ impl MemoryEstimate {
                 }
             }
             Selected::Wgpu(ctx) => {
-                let limit = ctx.limits.max_storage_buffer_binding_size.min(ctx.limits.max_buffer_size);
-                if self.largest.0 > limit {
+                let limits = &ctx.limits;
+                let part = crate::gpu::split::part_len(limits, TRANSITION_WORDS * 4, None) as u64 * TRANSITION_WORDS as u64 * 4;
+                let parts = self.ring.div_ceil(part);
+                let allowed = limits.max_storage_buffers_per_shader_stage.saturating_sub(crate::gpu::env::STEP_STORAGE_BINDINGS) as u64;
+                if parts > allowed {
                     return Err(AgentError::BadInput(format!(
-                        "{} needs {} but the adapter {} binds at most {} per buffer (run total about {}): {hint}",
-                        self.largest.1,
-                        bytes(self.largest.0),
+                        "the replay ring ({} transitions) needs {} in {parts} storage bindings of at most {}, but the adapter {} gives a kernel {allowed} for it (run total about {}): {hint}",
+                        cfg.ring_rows() * cfg.envs,
+                        bytes(self.ring),
+                        bytes(part),
                         ctx.info.name,
-                        bytes(limit),
                         bytes(self.total())
                     )));
+                }
+                let spec = cfg.net_spec();
+                if let Err(e) = UpdatePlan::new(&spec, cfg.batch, limits, None) {
+                    return Err(AgentError::BadInput(format!("the update does not fit the adapter {}: {e}: {hint}", ctx.info.name)));
                 }
             }
         }
@@ -141,8 +156,22 @@ mod tests {
         let e = MemoryEstimate::new(&cfg, &task(), false);
         assert_eq!(e.ring, 64 * 1000 * TRANSITION_WORDS as u64 * 4);
         assert_eq!(e.nets, 5 * cfg.net_spec().num_params() as u64 * 4);
-        assert_eq!(e.largest.0, e.ring);
         assert!(e.total() > e.ring + e.nets);
+        let sized = TrainConfig { envs: 4096, ..Default::default() };
+        assert_eq!(MemoryEstimate::new(&sized, &task(), false).ring, 15 * 4096 * TRANSITION_WORDS as u64 * 4);
+    }
+
+    /// On a wgpu device the update's memory is the plan's (tapes of one tile per workgroup and
+    /// the partial gradients), not batch x parameters: H = 64 at B = 4096 needs well under 256 MiB.
+    #[test]
+    fn gpu_update_memory_follows_the_plan() {
+        let cfg = TrainConfig { hidden: 64, batch: 4096, ..Default::default() };
+        let e = MemoryEstimate::new(&cfg, &task(), true);
+        let spec = cfg.net_spec();
+        let plan = UpdatePlan::new(&spec, 4096, &wgpu::Limits::default(), None).unwrap();
+        assert_eq!(e.update, plan.tape_bytes + plan.partial_bytes + 2 * 4096 * spec.window_len() as u64 * 4 + 4096 * 28);
+        assert!(e.update + e.nets < 256 << 20, "{}", e.describe());
+        assert!(e.update < 4096 * spec.num_params() as u64 * 4 / 8, "{}", e.describe());
     }
 
     #[test]

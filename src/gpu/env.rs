@@ -6,11 +6,13 @@
 //! - `maps [M]` MapInfo, `cells [M * stride * max_height]` Cell, `pairs [P]` PairRec (the map bank)
 //! - `q [N, 8]` f32 (input of `act`), `actions [N]` u32
 //! - `state [N]` EnvState, `stats [N]` EnvStats, `obs [N, 11]` f32 (the current observations)
-//! - `ring [capacity]` Transition (the replay ring)
+//! - `ring [capacity]` Transition (the replay ring), split over several bindings when it is
+//!   larger than one ([`SplitArray`]; the step kernel writes it through `ring_store`)
 //! - `partials [ceil(N / 256)]`, `total [1]` EnvStats (the statistics reduction)
 
-use super::kernel::{self, read_back, storage_from, storage_zeroed, uniform_from, Binding, Kernel};
-use super::shader::{self, compose, Const, Module};
+use super::kernel::{read_back, storage_from, storage_zeroed, uniform_from, Binding, Kernel};
+use super::shader::{self, compose_with, Const, Generated, Module, WORKGROUP_SIZE};
+use super::split::{SplitArray, SplitLayout};
 use super::{GpuContext, GpuError};
 use crate::env::cpu::initial_state;
 use crate::env::params::STATS_CHUNK;
@@ -21,12 +23,32 @@ use crate::map::{AreaType, NUM_ACTIONS};
 /// Iterations recorded per submit by [`EnvGpu::run`] (several dispatches per submit: wgpu30.md).
 pub const ITERATIONS_PER_SUBMIT: usize = 16;
 
+/// Storage bindings of the step kernel besides the ring's parts (maps, cells, pairs, actions,
+/// state, stats, obs); the ring's parts follow them from binding 8.
+pub const STEP_STORAGE_BINDINGS: u32 = 7;
+
 /// The source of one env kernel: the hash, env.wgsl (structs and helpers) and `kernel` (its
-/// bindings and entry point), with the constants the env shares with the CPU twin.
-pub(crate) fn kernel_source(label: &str, kernel: Module) -> String {
-    let consts =
-        [Const::u32("OBS_DIM", OBS_DIM), Const::u32("STATS_CHUNK", STATS_CHUNK), Const::u32("AREA_CRITICAL", AreaType::Critical as usize)];
-    compose(label, &[shader::HASH, shader::ENV, kernel], &consts)
+/// bindings and entry point), with the constants the env shares with the CPU twin, and the
+/// ring's declarations and `ring_store` for the step kernel (`ring`).
+pub(crate) fn kernel_source(label: &str, kernel: Module, ring: Option<&SplitLayout>) -> String {
+    let mut consts = vec![
+        Const::u32("OBS_DIM", OBS_DIM),
+        Const::u32("STATS_CHUNK", STATS_CHUNK),
+        Const::u32("AREA_CRITICAL", AreaType::Critical as usize),
+    ];
+    let mut generated = Vec::new();
+    if let Some(r) = ring {
+        consts.push(r.part_const("ring"));
+        generated.push(ring_store(r));
+    }
+    compose_with(label, WORKGROUP_SIZE, &[shader::HASH, shader::ENV, kernel], &consts, &generated)
+}
+
+/// The ring's bindings (from 8, read_write) and `fn ring_store(slot: u32, t: Transition)`.
+fn ring_store(r: &SplitLayout) -> Generated {
+    let decls = r.declarations("ring", "Transition", Binding::ReadWrite, 1 + STEP_STORAGE_BINDINGS);
+    let store = r.accessor("ring", "fn ring_store(slot: u32, t: Transition)", "slot", "{part}[{i}] = t;");
+    SplitArray::generated("replay ring parts", &[decls, store])
 }
 
 /// N environments on a wgpu device.
@@ -40,7 +62,8 @@ pub struct EnvGpu {
     pub state: wgpu::Buffer,
     pub stats: wgpu::Buffer,
     pub obs: wgpu::Buffer,
-    pub ring: wgpu::Buffer,
+    /// The replay ring [capacity] Transition, in one or more parts.
+    pub ring: SplitArray,
     pub partials: wgpu::Buffer,
     total: wgpu::Buffer,
     act_kernel: Kernel,
@@ -57,10 +80,14 @@ impl EnvGpu {
     /// Upload `bank`, build the pipelines and the initial state (the same as the CPU's). Errors:
     /// a bad config (N = 0, N above 65536, capacity), buffers above the adapter's limits.
     pub fn new(ctx: &GpuContext, bank: &MapBank, cfg: &EnvConfig) -> Result<EnvGpu, EnvError> {
+        Self::with_ring_parts(ctx, bank, cfg, None)
+    }
+
+    /// [`EnvGpu::new`] with ring parts of at most `max_part_bytes` (None: one storage binding's
+    /// worth); tests use it to split a small ring.
+    pub fn with_ring_parts(ctx: &GpuContext, bank: &MapBank, cfg: &EnvConfig, max_part_bytes: Option<u64>) -> Result<EnvGpu, EnvError> {
         let (state0, obs0) = initial_state(bank, cfg)?;
         let n = cfg.n;
-        let ring_bytes = cfg.capacity as u64 * std::mem::size_of::<Transition>() as u64;
-        kernel::check_size(ctx, "env replay ring", ring_bytes, true)?;
         let step_params = StepParams::new(cfg, bank.stride, bank.num_maps() as u32);
         let act_params = ActParams { n: n as u32, seed: cfg.seed, epsilon: 1.0, safe: cfg.safe_exploration as u32 };
         let step_uniform = uniform_from(ctx, "env.step_params", &[step_params])?;
@@ -73,21 +100,31 @@ impl EnvGpu {
         let state = storage_from(ctx, "env.state", &state0)?;
         let stats = storage_zeroed(ctx, "env.stats", (n * std::mem::size_of::<EnvStats>()) as u64)?;
         let obs = storage_from(ctx, "env.obs", &obs0)?;
-        let ring = storage_zeroed(ctx, "env replay ring", ring_bytes)?;
+        let ring = SplitArray::zeroed(
+            ctx,
+            "env replay ring",
+            cfg.capacity,
+            std::mem::size_of::<Transition>(),
+            max_part_bytes,
+            STEP_STORAGE_BINDINGS,
+        )?;
         let chunks = n.div_ceil(STATS_CHUNK);
         let partials = storage_zeroed(ctx, "env.stats_partials", (chunks * std::mem::size_of::<EnvStats>()) as u64)?;
         let total = storage_zeroed(ctx, "env.stats_total", std::mem::size_of::<EnvStats>() as u64)?;
 
         use Binding::{ReadOnly as R, ReadWrite as W, Uniform as U};
-        let build = |label: &'static str, entry: &str, kernel: Module, bindings: &[Binding]| {
-            Kernel::new(ctx, label, &kernel_source(label, kernel), entry, bindings)
+        let build = |label: &'static str, entry: &str, kernel: Module, bindings: &[Binding], ring: Option<&SplitLayout>| {
+            Kernel::new(ctx, label, &kernel_source(label, kernel, ring), entry, bindings)
         };
-        let act_kernel = build("env.act_one", "act_one", shader::ENV_ACT, &[U, R, R, W, R])?;
-        let step_kernel = build("env.step_one", "step_one", shader::ENV_STEP, &[U, R, R, R, R, W, W, W, W])?;
-        let partial_kernel = build("env.stats_partial", "stats_partial", shader::ENV_STATS_PARTIAL, &[U, R, W])?;
-        let total_kernel = build("env.stats_total", "stats_total", shader::ENV_STATS_TOTAL, &[U, R, W])?;
+        let act_kernel = build("env.act_one", "act_one", shader::ENV_ACT, &[U, R, R, W, R], None)?;
+        let step_bindings: Vec<Binding> = [U, R, R, R, R, W, W, W].into_iter().chain(ring.bindings(W)).collect();
+        let step_kernel = build("env.step_one", "step_one", shader::ENV_STEP, &step_bindings, Some(&ring.layout))?;
+        let partial_kernel = build("env.stats_partial", "stats_partial", shader::ENV_STATS_PARTIAL, &[U, R, W], None)?;
+        let total_kernel = build("env.stats_total", "stats_total", shader::ENV_STATS_TOTAL, &[U, R, W], None)?;
         let act_group = act_kernel.bind(ctx, &[&act_uniform, &state, &q, &actions, &obs]);
-        let step_group = step_kernel.bind(ctx, &[&step_uniform, &maps, &cells, &pairs, &actions, &state, &stats, &obs, &ring]);
+        let step_buffers: Vec<&wgpu::Buffer> =
+            [&step_uniform, &maps, &cells, &pairs, &actions, &state, &stats, &obs].into_iter().chain(&ring.parts).collect();
+        let step_group = step_kernel.bind(ctx, &step_buffers);
         let partial_group = partial_kernel.bind(ctx, &[&step_uniform, &stats, &partials]);
         let total_group = total_kernel.bind(ctx, &[&step_uniform, &partials, &total]);
         Ok(EnvGpu {
@@ -203,25 +240,29 @@ impl EnvGpu {
         read_back(ctx, &self.actions, self.n)
     }
     pub fn read_ring(&self, ctx: &GpuContext) -> Result<Vec<Transition>, GpuError> {
-        read_back(ctx, &self.ring, self.cfg.capacity)
+        self.ring.read_all(ctx)
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::super::shader::{self, tests::validate};
+    use super::super::split::SplitLayout;
 
     /// The composed source of every env kernel parses and validates (naga, as wgpu does when it
-    /// builds the pipelines) and defines its entry point.
+    /// builds the pipelines) and defines its entry point; the step kernel with the ring in one
+    /// part and in three.
     #[test]
     fn every_kernel_source_validates() {
-        for (kernel, entry) in [
-            (shader::ENV_ACT, "act_one"),
-            (shader::ENV_STEP, "step_one"),
-            (shader::ENV_STATS_PARTIAL, "stats_partial"),
-            (shader::ENV_STATS_TOTAL, "stats_total"),
+        let (one, three) = (SplitLayout::new(64, 64), SplitLayout::new(64, 30));
+        for (kernel, entry, ring) in [
+            (shader::ENV_ACT, "act_one", None),
+            (shader::ENV_STEP, "step_one", Some(&one)),
+            (shader::ENV_STEP, "step_one", Some(&three)),
+            (shader::ENV_STATS_PARTIAL, "stats_partial", None),
+            (shader::ENV_STATS_TOTAL, "stats_total", None),
         ] {
-            let m = validate(kernel.name, &super::kernel_source(kernel.name, kernel));
+            let m = validate(kernel.name, &super::kernel_source(kernel.name, kernel, ring));
             assert!(m.entry_points.iter().any(|e| e.name == entry), "{}: no entry point {entry}", kernel.name);
         }
     }

@@ -25,6 +25,8 @@ pub struct Kernel {
     pub pipeline: wgpu::ComputePipeline,
     pub layout: wgpu::BindGroupLayout,
     pub bindings: Vec<Binding>,
+    /// Invocations per workgroup (`const WG` of its source).
+    pub workgroup_size: u32,
 }
 
 impl Kernel {
@@ -32,6 +34,19 @@ impl Kernel {
     /// out as `bindings`. Shader or layout validation errors come back as [`GpuError::Shader`],
     /// not as a panic.
     pub fn new(ctx: &GpuContext, label: &'static str, wgsl: &str, entry: &str, bindings: &[Binding]) -> Result<Kernel, GpuError> {
+        Self::sized(ctx, label, wgsl, entry, bindings, WORKGROUP_SIZE)
+    }
+
+    /// [`Kernel::new`] for a source composed with workgroup size `workgroup_size`
+    /// ([`super::shader::compose_with`]).
+    pub fn sized(
+        ctx: &GpuContext,
+        label: &'static str,
+        wgsl: &str,
+        entry: &str,
+        bindings: &[Binding],
+        workgroup_size: u32,
+    ) -> Result<Kernel, GpuError> {
         let device = &ctx.device;
         let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
         let module =
@@ -71,7 +86,7 @@ impl Kernel {
         if let Some(err) = pollster::block_on(scope.pop()) {
             return Err(GpuError::Shader { kernel: label, msg: err.to_string() });
         }
-        Ok(Kernel { label, pipeline, layout, bindings: bindings.to_vec() })
+        Ok(Kernel { label, pipeline, layout, bindings: bindings.to_vec(), workgroup_size })
     }
 
     /// A bind group over `buffers`, one per binding in order (whole buffers).
@@ -86,17 +101,30 @@ impl Kernel {
     /// 65535 workgroups the grid is split over y; the shader linearises with `linear_id`
     /// (common.wgsl: `gid.x + gid.y * num_workgroups.x * WG`) and bounds-checks.
     pub fn dispatch(&self, pass: &mut wgpu::ComputePass<'_>, group: &wgpu::BindGroup, invocations: u32) {
-        let (x, y) = dispatch_grid(invocations);
+        let (x, y) = grid(invocations, self.workgroup_size);
         pass.set_pipeline(&self.pipeline);
         pass.set_bind_group(0, group, &[]);
         pass.dispatch_workgroups(x, y, 1);
+    }
+
+    /// Record a dispatch of exactly `groups` workgroups (at most 65535; kernels that index by
+    /// `workgroup_id`).
+    pub fn dispatch_workgroups(&self, pass: &mut wgpu::ComputePass<'_>, group: &wgpu::BindGroup, groups: u32) {
+        assert!((1..=65535).contains(&groups), "kernel {}: {groups} workgroups", self.label);
+        pass.set_pipeline(&self.pipeline);
+        pass.set_bind_group(0, group, &[]);
+        pass.dispatch_workgroups(groups, 1, 1);
     }
 }
 
 /// Workgroup grid (x, y) for `invocations` invocations in workgroups of [`WORKGROUP_SIZE`],
 /// with x <= 65535.
 pub fn dispatch_grid(invocations: u32) -> (u32, u32) {
-    let groups = invocations.div_ceil(WORKGROUP_SIZE).max(1);
+    grid(invocations, WORKGROUP_SIZE)
+}
+
+fn grid(invocations: u32, wg: u32) -> (u32, u32) {
+    let groups = invocations.div_ceil(wg).max(1);
     if groups <= 65535 {
         (groups, 1)
     } else {

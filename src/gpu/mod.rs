@@ -8,6 +8,7 @@ pub mod nn;
 pub mod replay;
 pub mod shader;
 pub mod smoke;
+pub mod split;
 
 pub use device::{open, resolve, AdapterSummary, DeviceKind, GpuContext, Selected};
 pub use kernel::{Binding, Kernel};

@@ -1,31 +1,44 @@
-//! The network kernels (DESIGN sections 4-6): eval forward, double-DQN TD target, train forward
-//! with loss and backward (BPTT), gradient reduction, gradient norm and clipping, optimiser step, and
-//! the host side that owns their pipelines ([`NetKernels`], the registry, built once per network
-//! spec) and the buffers of one learner ([`GpuUpdater`]).
+//! The network kernels (DESIGN sections 4-6): eval forward, and one double-DQN update as
+//! 2 x waves + 3 dispatches in one pass: per wave of tiles `train` (TD target, train forward,
+//! loss, BPTT backward, fused; one workgroup per tile of samples) then `grad_partial` (each
+//! tile's gradient from its tapes), then `grad_sum` (the fixed-order tree over the tiles'
+//! gradients), `grad_norm` (global norm, clip factor, mean loss) and `step` (SGD or Adam), then
+//! a buffer copy of the new weights into the uniform copy. The host side owns their pipelines
+//! ([`NetKernels`], the registry, built once per network spec) and the buffers of one learner
+//! ([`GpuUpdater`]).
 //!
-//! Kernel shape (shared/notes/wgpu30.md): one invocation per sample, time-major (all GRU layers
-//! inside one loop over the window), the state in small private arrays, weights in a uniform
-//! buffer when they fit its 64 KiB binding (about 4x faster than storage on lavapipe), else in a
-//! read-only storage buffer. The spec's sizes are compiled into each shader as constants
+//! Shape (shared/notes/wgpu30.md): a workgroup of WG invocations owns a tile of WG samples x all
+//! units; each invocation runs one sample time-major (all GRU layers inside one loop over the
+//! window), weights read by every invocation at the same address (a broadcast), from a uniform
+//! buffer when they fit its 64 KiB binding (about 4x faster than storage on lavapipe), else
+//! from a read-only storage buffer. The spec's sizes are compiled into each shader as constants
 //! ([`consts`]), so each spec gets its own pipelines; [`KernelSources`] composes them.
 //!
-//! One update = 3 + 2 * chunks dispatches in one compute pass and one submit:
-//! `td_target` (B invocations), then per chunk of samples `train` (forward main(s) in train mode,
-//! loss, dL/dQ, backward into a per-sample record) and `reduce` (one invocation per parameter,
-//! fixed-order sum over the chunk, added to the previous chunks' sum), then `grad_norm` (one
-//! workgroup) and `step` (one invocation per parameter), then a buffer copy of the new weights
-//! into the uniform copy. No float atomics: same inputs and adapter give the same bits.
-//! The batch is split into chunks only when the per-sample records of the whole batch would
-//! not fit one storage binding (64 MiB at most).
+//! Gradient without per-sample records of the parameters: each sample's forward keeps its tape
+//! (inputs, gates, then deltas; [`RecordLayout`], a few floats per unit and step) in its tile's
+//! slot of the tape buffer; `grad_partial` then sums each tile's gradient, workgroups of
+//! consecutive parameters of one tile, one invocation per parameter, into the tile's row of the
+//! partial buffer. A batch with more tiles than the budgets give rows is done in waves that
+//! reuse the slots and add to the rows, so the memory is rows x (tape of one tile + P) floats
+//! ([`UpdatePlan`]), whatever the batch. `grad_sum` adds the rows in a fixed pairwise tree: no
+//! float atomics, and the same inputs on the same adapter give the same bits. (The gradient sum
+//! is a kernel of its own, not a second phase of `train` behind a workgroup barrier: on lavapipe,
+//! Mesa 22.3, a barrier in a kernel with the train kernel's private arrays corrupted them for
+//! n = 8, H = 32.)
 
 use super::kernel::{self, Binding, Kernel};
-use super::shader::{self, compose, Const, Module, WORKGROUP_SIZE};
+use super::shader::{self, compose_with, Const, Module, WORKGROUP_SIZE};
 use super::{GpuContext, GpuError};
 use crate::nn::{optim, spec::Model, Batch, NetSpec, OptimKind, UpdateConfig, UpdateStats};
 use bytemuck::{Pod, Zeroable};
 
-/// Largest per-chunk record buffer (bytes) before the batch is split into chunks.
-pub const MAX_RECORD_BYTES: u64 = 64 << 20;
+/// Samples per tile (= invocations per workgroup of the train kernel) when the adapter allows it
+/// and one tile's tape fits; halved until both hold (the fallback ends at 1).
+pub const PREFERRED_TILE: usize = 64;
+/// Most bytes of the tape buffer (all workgroups' tile tapes), and of the partial-gradient
+/// buffer; both also stay within one storage binding.
+pub const TAPE_BUDGET: u64 = 128 << 20;
+pub const PARTIAL_BUDGET: u64 = 64 << 20;
 
 /// Where the kernels read the weights from.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -36,7 +49,7 @@ pub enum WeightAccess {
     Storage,
 }
 
-/// Per-sample record of a training forward (offsets in floats). GRU: for layer l and step t a
+/// Per-sample tape of a training forward (offsets in floats). GRU: for layer l and step t a
 /// block [x (in_l) | h_prev (H) | r z nn hn (4H)] (the gates become deltas in backward), then
 /// the head; mlp: the head only. Head: for dense layer k, its input at `dense_in[k]` and its
 /// pre-activation (later dL/dpre) at `dense_pre[k]`; the last one holds Q, then dL/dQ.
@@ -73,7 +86,7 @@ impl RecordLayout {
     }
 }
 
-/// How `reduce.wgsl` sums one tensor's gradient from the records (see the shader).
+/// How `grad_partial.wgsl` sums one tensor's gradient from the tapes (see the shader).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Pod, Zeroable)]
 pub struct GradDesc {
@@ -142,16 +155,103 @@ pub fn grad_descs(spec: &NetSpec) -> Vec<GradDesc> {
     out
 }
 
-/// `struct Chunk` of the shaders: which samples one dispatch covers.
+/// `struct Tiles` of the shaders: the samples of one dispatch and the wave of tiles of the
+/// train and gradient kernels.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Pod, Zeroable)]
-pub struct ChunkParams {
+pub struct TileParams {
+    /// Samples (B for the train kernel, windows for the eval forward).
     pub count: u32,
-    pub offset: u32,
-    /// 0 for the first chunk of an update (reduce writes), 1 after (reduce adds).
+    /// Tiles of this wave (= rows of partial gradients it adds to).
+    pub rows: u32,
+    /// The wave's first tile.
+    pub first: u32,
+    /// 0 in the first wave of an update (the rows are written), 1 after (added to).
     pub accumulate: u32,
-    /// Samples per chunk as allocated: record field k of sample b is at k * stride + b.
-    pub stride: u32,
+}
+
+impl TileParams {
+    /// `count` samples of an eval forward.
+    pub fn samples(count: usize) -> TileParams {
+        TileParams { count: count as u32, rows: 0, first: 0, accumulate: 0 }
+    }
+}
+
+/// How one update's work and memory are laid out, from the spec, the batch and the adapter's
+/// limits ([`UpdatePlan::new`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct UpdatePlan {
+    /// Samples per tile = invocations per workgroup of the train kernel.
+    pub tile: usize,
+    /// Tiles per wave = rows of partial gradients.
+    pub rows: usize,
+    /// Waves of one update (each tile of the batch in one).
+    pub waves: usize,
+    /// Floats of one sample's tape.
+    pub tape_len: usize,
+    /// Bytes of the tape buffer (rows x tile x tape_len floats).
+    pub tape_bytes: u64,
+    /// Bytes of the partial gradients (rows x P floats).
+    pub partial_bytes: u64,
+}
+
+impl UpdatePlan {
+    /// The plan for batches of `batch` on an adapter with `limits` (at most `max_rows` rows:
+    /// tests use it to make an update take several waves). Errors: one sample's tape, or one row
+    /// of P floats, does not fit the budget or a storage binding.
+    pub fn new(spec: &NetSpec, batch: usize, limits: &wgpu::Limits, max_rows: Option<usize>) -> Result<UpdatePlan, GpuError> {
+        let tape_len = RecordLayout::new(spec).len;
+        let p = spec.num_params();
+        let binding = limits.max_storage_buffer_binding_size.min(limits.max_buffer_size);
+        let tape_budget = TAPE_BUDGET.min(binding);
+        let partial_budget = PARTIAL_BUDGET.min(binding);
+        let row_tape = |tile: usize| (tile * tape_len * 4) as u64;
+        let max_invocations = limits.max_compute_invocations_per_workgroup.min(limits.max_compute_workgroup_size_x) as usize;
+        let mut tile = PREFERRED_TILE.min(max_invocations.max(1));
+        while tile > 1 && row_tape(tile) > tape_budget {
+            tile /= 2;
+        }
+        if row_tape(tile) > tape_budget {
+            return Err(GpuError::BufferTooLarge {
+                what: "the training tape of one sample".into(),
+                bytes: row_tape(tile),
+                limit: tape_budget,
+                limit_name: "max_storage_buffer_binding_size",
+            });
+        }
+        if (p * 4) as u64 > partial_budget {
+            return Err(GpuError::BufferTooLarge {
+                what: "one row of partial gradients".into(),
+                bytes: (p * 4) as u64,
+                limit: partial_budget,
+                limit_name: "max_storage_buffer_binding_size",
+            });
+        }
+        let tiles = batch.div_ceil(tile).max(1);
+        let fit = ((tape_budget / row_tape(tile)) as usize).min((partial_budget / (p as u64 * 4)) as usize).min(65535);
+        let cap = fit.min(max_rows.unwrap_or(usize::MAX)).max(1);
+        let waves = tiles.div_ceil(cap.min(tiles));
+        let rows = tiles.div_ceil(waves);
+        Ok(UpdatePlan { tile, rows, waves, tape_len, tape_bytes: row_tape(tile) * rows as u64, partial_bytes: (rows * p * 4) as u64 })
+    }
+
+    /// The [`TileParams`] of wave `w` of batches of `batch`.
+    pub fn wave(&self, batch: usize, w: usize) -> TileParams {
+        let tiles = batch.div_ceil(self.tile);
+        let first = w * self.rows;
+        TileParams { count: batch as u32, rows: self.rows.min(tiles - first) as u32, first: first as u32, accumulate: (w > 0) as u32 }
+    }
+
+    /// Bytes of every buffer a [`GpuUpdater`] allocates for batches of `batch` (weights, target,
+    /// their uniform copies, Adam moments, gradient, batch inputs, targets, losses, tape,
+    /// partial gradients).
+    pub fn buffer_bytes(&self, spec: &NetSpec, batch: usize) -> u64 {
+        let p = spec.num_params() as u64 * 4;
+        let b = batch as u64;
+        let windows = 2 * b * spec.window_len() as u64 * 4;
+        let per_sample = b * (4 + 16 + 4 + 4);
+        7 * p + windows + per_sample + self.tape_bytes + self.partial_bytes
+    }
 }
 
 /// `struct Update` of the shaders: the settings of one update (written before each submit).
@@ -212,18 +312,17 @@ pub fn consts(spec: &NetSpec) -> Vec<Const> {
 }
 
 /// The composed WGSL of every network kernel of one spec and weight access (`optim` holds
-/// both `grad_norm` and `step`).
+/// both `grad_norm` and `step`); the train kernel's workgroups hold `tile` samples.
 pub struct KernelSources {
     pub forward: String,
-    pub td_target: String,
     pub train: String,
-    pub reduce: String,
+    pub grad_partial: String,
+    pub grad_sum: String,
     pub optim: String,
 }
 
 impl KernelSources {
-    pub fn new(spec: &NetSpec, access: WeightAccess) -> Self {
-        let consts = consts(spec);
+    pub fn new(spec: &NetSpec, access: WeightAccess, tile: usize) -> Self {
         let (wm, wt) = match access {
             WeightAccess::Uniform => (shader::NN_WM_UNIFORM, shader::NN_WT_UNIFORM),
             WeightAccess::Storage => (shader::NN_WM_STORAGE, shader::NN_WT_STORAGE),
@@ -232,16 +331,19 @@ impl KernelSources {
             Model::Gru => (shader::GRU, shader::GRU_TRAIN),
             Model::Mlp => (shader::MLP, shader::MLP_TRAIN),
         };
-        let nn = |label: &str, modules: &[Module]| {
+        let mut consts = consts(spec);
+        consts.push(Const::u32("TILE", tile));
+        let nn = |label: &str, wg: usize, modules: &[Module]| {
             let all: Vec<Module> = [shader::HASH, shader::NN_COMMON].iter().chain(modules).copied().collect();
-            compose(label, &all, &consts)
+            compose_with(label, wg as u32, &all, &consts, &[])
         };
+        let wg = WORKGROUP_SIZE as usize;
         KernelSources {
-            forward: nn("nn forward", &[wm, eval.instance("WM"), shader::NN_FORWARD]),
-            td_target: nn("nn td_target", &[wm, wt, eval.instance("WM"), eval.instance("WT"), shader::TD_TARGET]),
-            train: nn("nn train", &[wm, shader::DENSE, train, shader::TRAIN]),
-            reduce: nn("nn reduce", &[shader::REDUCE]),
-            optim: nn("nn optim", &[shader::OPTIM]),
+            forward: nn("nn forward", wg, &[wm, eval.instance("WM"), shader::NN_FORWARD]),
+            train: nn("nn train", tile, &[wm, wt, eval.instance("WM"), eval.instance("WT"), shader::DENSE, train, shader::TRAIN]),
+            grad_partial: nn("nn grad_partial", wg, &[shader::GRAD_PARTIAL]),
+            grad_sum: nn("nn grad_sum", wg, &[shader::GRAD_SUM]),
+            optim: nn("nn optim", wg, &[shader::OPTIM]),
         }
     }
 }
@@ -250,16 +352,18 @@ impl KernelSources {
 pub struct NetKernels {
     pub spec: NetSpec,
     pub access: WeightAccess,
+    /// Samples per workgroup of `train`.
+    pub tile: usize,
     pub forward: Kernel,
-    pub td_target: Kernel,
     pub train: Kernel,
-    pub reduce: Kernel,
+    pub grad_partial: Kernel,
+    pub grad_sum: Kernel,
     pub grad_norm: Kernel,
     pub step: Kernel,
 }
 
 impl NetKernels {
-    pub fn new(ctx: &GpuContext, spec: &NetSpec) -> Result<Self, GpuError> {
+    pub fn new(ctx: &GpuContext, spec: &NetSpec, tile: usize) -> Result<Self, GpuError> {
         spec.validate().map_err(|e| GpuError::Invalid(e.to_string()))?;
         let p = spec.num_params();
         let access = if (p.div_ceil(4) * 16) as u64 <= ctx.limits.max_uniform_buffer_binding_size {
@@ -271,16 +375,16 @@ impl NetKernels {
             WeightAccess::Uniform => Binding::Uniform,
             WeightAccess::Storage => Binding::ReadOnly,
         };
-        let src = KernelSources::new(spec, access);
+        let src = KernelSources::new(spec, access, tile);
         use Binding::{ReadOnly as R, ReadWrite as RW, Uniform as U};
         let forward = Kernel::new(ctx, "nn forward", &src.forward, "forward", &[w, U, R, RW])?;
-        let td_target = Kernel::new(ctx, "nn td_target", &src.td_target, "td_target", &[w, w, U, R, R, RW])?;
-        let train = Kernel::new(ctx, "nn train", &src.train, "train", &[w, U, U, R, R, R, RW, RW])?;
-        let reduce = Kernel::new(ctx, "nn reduce", &src.reduce, "reduce", &[U, R, R, RW])?;
+        let train = Kernel::sized(ctx, "nn train", &src.train, "train", &[w, w, U, U, R, R, R, RW, RW, RW], tile as u32)?;
+        let grad_partial = Kernel::new(ctx, "nn grad_partial", &src.grad_partial, "grad_partial", &[U, U, R, RW])?;
+        let grad_sum = Kernel::new(ctx, "nn grad_sum", &src.grad_sum, "grad_sum", &[U, R, RW])?;
         let optim_layout = [U, RW, R, R, RW, RW, RW];
         let grad_norm = Kernel::new(ctx, "nn grad_norm", &src.optim, "grad_norm", &optim_layout)?;
         let step = Kernel::new(ctx, "nn step", &src.optim, "step", &optim_layout)?;
-        Ok(NetKernels { spec: spec.clone(), access, forward, td_target, train, reduce, grad_norm, step })
+        Ok(NetKernels { spec: spec.clone(), access, tile, forward, train, grad_partial, grad_sum, grad_norm, step })
     }
 }
 
@@ -301,13 +405,13 @@ fn weight_view(ctx: &GpuContext, access: WeightAccess, label: &str, w: &[f32]) -
 }
 
 /// One double-DQN learner on a wgpu device: main and target weights, Adam state, the batch
-/// buffers for a fixed batch size, and cached bind groups.
+/// buffers for a fixed batch size, the tape and partial gradients of [`UpdatePlan`], and
+/// cached bind groups.
 pub struct GpuUpdater {
     pub kernels: NetKernels,
     pub cfg: UpdateConfig,
     pub batch: usize,
-    /// Samples per chunk of the train/reduce dispatches.
-    pub chunk: usize,
+    pub plan: UpdatePlan,
     /// Updates done so far.
     pub updates: u32,
     w: wgpu::Buffer,
@@ -318,73 +422,61 @@ pub struct GpuUpdater {
     /// Adam's first and second moments [P] (zeros for SGD).
     adam_m: wgpu::Buffer,
     adam_v: wgpu::Buffer,
-    s: wgpu::Buffer,
-    s2: wgpu::Buffer,
+    /// s [B, n, D] then s2 [B, n, D].
+    win: wgpu::Buffer,
     actions: wgpu::Buffer,
     rgd: wgpu::Buffer,
     y: wgpu::Buffer,
     loss: wgpu::Buffer,
     stats: wgpu::Buffer,
     up: wgpu::Buffer,
-    chunks: Vec<ChunkParams>,
-    g_td: wgpu::BindGroup,
+    /// Per wave: the train and grad_partial bind groups.
     g_train: Vec<wgpu::BindGroup>,
-    g_reduce: Vec<wgpu::BindGroup>,
+    g_partial: Vec<wgpu::BindGroup>,
+    g_sum: wgpu::BindGroup,
     g_norm: wgpu::BindGroup,
     g_step: wgpu::BindGroup,
     // buffers only the bind groups above read, kept with them
-    /// The per-sample records of one chunk [REC, chunk] (field-major).
-    _records: wgpu::Buffer,
-    /// One [`GradDesc`] per tensor.
+    /// The tapes of one wave [rows, REC, tile].
+    _tape: wgpu::Buffer,
+    /// Each row's gradient [rows, P].
+    _partials: wgpu::Buffer,
+    /// One [`GradDesc`] per tensor (uniform).
     _grad_descs: wgpu::Buffer,
-    /// The [`ChunkParams`] of the whole batch (td_target).
-    _batch_chunk: wgpu::Buffer,
-    /// The [`ChunkParams`] of each chunk (train, reduce).
-    _chunk_params: Vec<wgpu::Buffer>,
+    /// The [`TileParams`] of each wave.
+    _waves: Vec<wgpu::Buffer>,
 }
 
 impl GpuUpdater {
     /// A learner for batches of `batch` samples, main = target = `main` (length P).
     pub fn new(ctx: &GpuContext, spec: &NetSpec, cfg: UpdateConfig, batch: usize, main: &[f32]) -> Result<Self, GpuError> {
-        Self::with_max_chunk(ctx, spec, cfg, batch, main, usize::MAX)
+        Self::with_max_rows(ctx, spec, cfg, batch, main, None)
     }
 
-    /// As [`GpuUpdater::new`] with at most `max_chunk` samples per train/reduce dispatch
-    /// (rounded down to a multiple of 64; tests use it to exercise chunking).
-    pub fn with_max_chunk(
+    /// As [`GpuUpdater::new`] with at most `max_rows` tiles per wave (tests use it so that an
+    /// update takes several waves).
+    pub fn with_max_rows(
         ctx: &GpuContext,
         spec: &NetSpec,
         cfg: UpdateConfig,
         batch: usize,
         main: &[f32],
-        max_chunk: usize,
+        max_rows: Option<usize>,
     ) -> Result<Self, GpuError> {
         spec.validate().map_err(|e| GpuError::Invalid(e.to_string()))?;
         let p = spec.num_params();
-        // sizes first: compiling the kernels of a net that cannot run would only waste time
-        kernel::check_size(ctx, "nn weights", p as u64 * 4, true)?;
-        kernel::check_size(ctx, "nn windows", (batch * spec.window_len()) as u64 * 4, true)?;
         if main.len() != p {
             return Err(GpuError::Invalid(format!("{} parameters given, the spec has {p}", main.len())));
         }
         if batch == 0 {
             return Err(GpuError::Invalid("batch size 0".into()));
         }
-        let rl = RecordLayout::new(spec);
-        let rec_bytes = rl.len as u64 * 4;
-        let budget = MAX_RECORD_BYTES.min(ctx.limits.max_storage_buffer_binding_size);
-        let fit = (budget / rec_bytes) as usize / 64 * 64;
-        if fit == 0 {
-            return Err(GpuError::BufferTooLarge {
-                what: "records of 64 samples".into(),
-                bytes: 64 * rec_bytes,
-                limit: budget,
-                limit_name: "max_storage_buffer_binding_size",
-            });
-        }
-        let chunk = batch.min(fit).min((max_chunk / 64 * 64).max(64));
-        let kernels = NetKernels::new(ctx, spec)?;
+        // sizes first: compiling the kernels of a net that cannot run would only waste time
+        kernel::check_size(ctx, "nn weights", p as u64 * 4, true)?;
         let wl = spec.window_len();
+        kernel::check_size(ctx, "nn windows (s and s')", (2 * batch * wl) as u64 * 4, true)?;
+        let plan = UpdatePlan::new(spec, batch, &ctx.limits, max_rows)?;
+        let kernels = NetKernels::new(ctx, spec, plan.tile)?;
         let f4 = 4u64;
         let w = kernel::storage_from(ctx, "nn w", main)?;
         let wt = kernel::storage_from(ctx, "nn w target", main)?;
@@ -393,39 +485,31 @@ impl GpuUpdater {
         let adam_m = kernel::storage_zeroed(ctx, "nn adam m", p as u64 * f4)?;
         let adam_v = kernel::storage_zeroed(ctx, "nn adam v", p as u64 * f4)?;
         let grad = kernel::storage_zeroed(ctx, "nn grad", p as u64 * f4)?;
-        let s = kernel::storage_zeroed(ctx, "nn s", (batch * wl) as u64 * f4)?;
-        let s2 = kernel::storage_zeroed(ctx, "nn s2", (batch * wl) as u64 * f4)?;
+        let win = kernel::storage_zeroed(ctx, "nn windows (s and s')", (2 * batch * wl) as u64 * f4)?;
         let actions = kernel::storage_zeroed(ctx, "nn actions", batch as u64 * f4)?;
         let rgd = kernel::storage_zeroed(ctx, "nn r gamma done", batch as u64 * 16)?;
         let y = kernel::storage_zeroed(ctx, "nn y", batch as u64 * f4)?;
         let loss = kernel::storage_zeroed(ctx, "nn loss", batch as u64 * f4)?;
-        let rec = kernel::storage_zeroed(ctx, "nn records", chunk as u64 * rec_bytes)?;
+        let tape = kernel::storage_zeroed(ctx, "nn training tape", plan.tape_bytes)?;
+        let partials = kernel::storage_zeroed(ctx, "nn partial gradients", plan.partial_bytes)?;
         let stats = kernel::storage_zeroed(ctx, "nn stats", 16)?;
-        let descs = kernel::storage_from(ctx, "nn grad descriptors", &grad_descs(spec))?;
+        let descs = kernel::uniform_from(ctx, "nn grad descriptors", &grad_descs(spec))?;
         let up = uniform_rw(ctx, "nn update params", &UpdateParams::zeroed())?;
-        let all = ChunkParams { count: batch as u32, offset: 0, accumulate: 0, stride: batch as u32 };
-        let batch_chunk = uniform_rw(ctx, "nn batch chunk", &all)?;
-        let chunks: Vec<ChunkParams> = (0..batch.div_ceil(chunk))
-            .map(|c| ChunkParams {
-                count: (chunk.min(batch - c * chunk)) as u32,
-                offset: (c * chunk) as u32,
-                accumulate: (c > 0) as u32,
-                stride: chunk as u32,
-            })
-            .collect();
-        let chunk_params: Vec<wgpu::Buffer> = chunks.iter().map(|c| uniform_rw(ctx, "nn chunk", c)).collect::<Result<_, _>>()?;
+        let waves: Vec<wgpu::Buffer> =
+            (0..plan.waves).map(|w| uniform_rw(ctx, "nn wave", &plan.wave(batch, w))).collect::<Result<_, _>>()?;
         let wm_view = wu.as_ref().unwrap_or(&w);
         let wt_view = wtu.as_ref().unwrap_or(&wt);
-        let g_td = kernels.td_target.bind(ctx, &[wm_view, wt_view, &batch_chunk, &s2, &rgd, &y]);
-        let g_train = chunk_params.iter().map(|cb| kernels.train.bind(ctx, &[wm_view, cb, &up, &s, &actions, &y, &rec, &loss])).collect();
-        let g_reduce = chunk_params.iter().map(|cb| kernels.reduce.bind(ctx, &[cb, &descs, &rec, &grad])).collect();
+        let g_train =
+            waves.iter().map(|tb| kernels.train.bind(ctx, &[wm_view, wt_view, tb, &up, &win, &actions, &rgd, &y, &loss, &tape])).collect();
+        let g_partial = waves.iter().map(|tb| kernels.grad_partial.bind(ctx, &[tb, &descs, &tape, &partials])).collect();
+        let g_sum = kernels.grad_sum.bind(ctx, &[&waves[0], &partials, &grad]);
         let g_norm = kernels.grad_norm.bind(ctx, &[&up, &stats, &grad, &loss, &w, &adam_m, &adam_v]);
         let g_step = kernels.step.bind(ctx, &[&up, &stats, &grad, &loss, &w, &adam_m, &adam_v]);
         Ok(GpuUpdater {
             kernels,
             cfg,
             batch,
-            chunk,
+            plan,
             updates: 0,
             w,
             wt,
@@ -434,24 +518,22 @@ impl GpuUpdater {
             grad,
             adam_m,
             adam_v,
-            s,
-            s2,
+            win,
             actions,
             rgd,
             y,
             loss,
             stats,
             up,
-            chunks,
-            g_td,
             g_train,
-            g_reduce,
+            g_partial,
+            g_sum,
             g_norm,
             g_step,
-            _records: rec,
+            _tape: tape,
+            _partials: partials,
             _grad_descs: descs,
-            _batch_chunk: batch_chunk,
-            _chunk_params: chunk_params,
+            _waves: waves,
         })
     }
 
@@ -461,7 +543,7 @@ impl GpuUpdater {
 
     /// Dispatches recorded by one [`GpuUpdater::update`].
     pub fn dispatches_per_update(&self) -> usize {
-        3 + 2 * self.chunks.len()
+        2 * self.plan.waves + 3
     }
 
     /// Upload a batch of exactly `self.batch` transitions.
@@ -474,8 +556,8 @@ impl GpuUpdater {
             return Err(GpuError::Invalid(format!("action {a} out of range")));
         }
         let rgd: Vec<[f32; 4]> = (0..b.len()).map(|i| [b.r[i], b.gamma[i], b.done[i], 0.0]).collect();
-        ctx.queue.write_buffer(&self.s, 0, bytemuck::cast_slice(&b.s));
-        ctx.queue.write_buffer(&self.s2, 0, bytemuck::cast_slice(&b.s2));
+        ctx.queue.write_buffer(&self.win, 0, bytemuck::cast_slice(&b.s));
+        ctx.queue.write_buffer(&self.win, (self.batch * wl * 4) as u64, bytemuck::cast_slice(&b.s2));
         ctx.queue.write_buffer(&self.actions, 0, bytemuck::cast_slice(&b.a));
         ctx.queue.write_buffer(&self.rgd, 0, bytemuck::cast_slice(&rgd));
         Ok(())
@@ -501,24 +583,43 @@ impl GpuUpdater {
         }
     }
 
+    /// Record the stages of one update, those of `stages` (0 = train, 1 = grad_partial, 2 =
+    /// grad_sum, 3 = grad_norm and step); train and grad_partial alternate wave by wave.
+    fn encode(&self, pass: &mut wgpu::ComputePass<'_>, stages: &[usize]) {
+        let k = &self.kernels;
+        let p = self.spec().num_params() as u32;
+        let param_blocks = p.div_ceil(k.grad_partial.workgroup_size).min(65535);
+        for w in 0..self.plan.waves {
+            let tiles = self.plan.wave(self.batch, w).rows;
+            if stages.contains(&0) {
+                k.train.dispatch_workgroups(pass, &self.g_train[w], tiles);
+            }
+            if stages.contains(&1) {
+                pass.set_pipeline(&k.grad_partial.pipeline);
+                pass.set_bind_group(0, &self.g_partial[w], &[]);
+                pass.dispatch_workgroups(param_blocks, tiles, 1);
+            }
+        }
+        if stages.contains(&2) {
+            k.grad_sum.dispatch(pass, &self.g_sum, p);
+        }
+        if stages.contains(&3) {
+            k.grad_norm.dispatch(pass, &self.g_norm, WORKGROUP_SIZE);
+            k.step.dispatch(pass, &self.g_step, p);
+        }
+    }
+
     /// One update on the uploaded batch: recorded in one pass and submitted; nothing waits.
     pub fn update(&mut self, ctx: &GpuContext) {
         ctx.queue.write_buffer(&self.up, 0, bytemuck::bytes_of(&self.update_params()));
-        let k = &self.kernels;
-        let p = self.spec().num_params() as u32;
+        let p = self.spec().num_params() as u64;
         let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("nn update") });
         {
             let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("nn update"), timestamp_writes: None });
-            k.td_target.dispatch(&mut pass, &self.g_td, self.batch as u32);
-            for (c, ch) in self.chunks.iter().enumerate() {
-                k.train.dispatch(&mut pass, &self.g_train[c], ch.count);
-                k.reduce.dispatch(&mut pass, &self.g_reduce[c], p);
-            }
-            k.grad_norm.dispatch(&mut pass, &self.g_norm, WORKGROUP_SIZE);
-            k.step.dispatch(&mut pass, &self.g_step, p);
+            self.encode(&mut pass, &[0, 1, 2, 3]);
         }
         if let Some(wu) = &self.wu {
-            enc.copy_buffer_to_buffer(&self.w, 0, wu, 0, p as u64 * 4);
+            enc.copy_buffer_to_buffer(&self.w, 0, wu, 0, p * 4);
         }
         ctx.queue.submit([enc.finish()]);
         self.updates += 1;
@@ -556,37 +657,21 @@ impl GpuUpdater {
         Ok(())
     }
 
-    /// Seconds per update spent in each stage (td_target, train, reduce, norm + step), each
-    /// stage submitted alone `reps` times on the uploaded batch and waited for. For the
-    /// benchmark; it changes the gradient and optimiser state buffers.
+    /// Seconds per update spent in each stage (train = TD target, forward, loss and backward;
+    /// grad_partial = each tile's gradient; grad_sum; norm_step = gradient norm, clipping and the
+    /// optimiser step), each stage submitted alone `reps` times on the uploaded batch and waited
+    /// for. For the benchmark; it changes the gradient and optimiser state buffers.
     pub fn time_stages(&self, ctx: &GpuContext, reps: usize) -> Result<Vec<(&'static str, f64)>, GpuError> {
-        let k = &self.kernels;
-        let p = self.spec().num_params() as u32;
+        ctx.queue.write_buffer(&self.up, 0, bytemuck::bytes_of(&self.update_params()));
         let mut out = Vec::new();
-        for (stage, name) in ["td_target", "train", "reduce", "norm_step"].into_iter().enumerate() {
+        for (stage, name) in ["train", "grad_partial", "grad_sum", "norm_step"].into_iter().enumerate() {
             kernel::wait_idle(ctx)?;
             let t0 = std::time::Instant::now();
             for _ in 0..reps {
                 let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(name) });
                 {
                     let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(name), timestamp_writes: None });
-                    match stage {
-                        0 => k.td_target.dispatch(&mut pass, &self.g_td, self.batch as u32),
-                        1 => {
-                            for (c, ch) in self.chunks.iter().enumerate() {
-                                k.train.dispatch(&mut pass, &self.g_train[c], ch.count);
-                            }
-                        }
-                        2 => {
-                            for g in &self.g_reduce {
-                                k.reduce.dispatch(&mut pass, g, p);
-                            }
-                        }
-                        _ => {
-                            k.grad_norm.dispatch(&mut pass, &self.g_norm, WORKGROUP_SIZE);
-                            k.step.dispatch(&mut pass, &self.g_step, p);
-                        }
-                    }
+                    self.encode(&mut pass, &[stage]);
                 }
                 ctx.queue.submit([enc.finish()]);
             }
@@ -629,9 +714,8 @@ impl GpuUpdater {
         let b = windows.len() / spec.window_len();
         let x = kernel::storage_from(ctx, "nn forward windows", windows)?;
         let q = kernel::storage_zeroed(ctx, "nn forward q", (b * spec.actions) as u64 * 4)?;
-        let cb = uniform_rw(ctx, "nn forward chunk", &ChunkParams { count: b as u32, offset: 0, accumulate: 0, stride: b as u32 })?;
-        let wm_view = self.wu.as_ref().unwrap_or(&self.w);
-        let g = self.kernels.forward.bind(ctx, &[wm_view, &cb, &x, &q]);
+        let cb = uniform_rw(ctx, "nn forward samples", &TileParams::samples(b))?;
+        let g = self.kernels.forward.bind(ctx, &[self.main_view(), &cb, &x, &q]);
         let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("nn forward") });
         {
             let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("nn forward"), timestamp_writes: None });
@@ -641,11 +725,17 @@ impl GpuUpdater {
         kernel::read_back(ctx, &q, b * spec.actions)
     }
 
+    /// The main net's weights as the kernels read them (the uniform copy or the storage buffer).
+    pub fn main_view(&self) -> &wgpu::Buffer {
+        self.wu.as_ref().unwrap_or(&self.w)
+    }
+
     // ---- buffers for a trainer that builds batches on the device (agent::gpu_backend) ----
 
-    /// The batch inputs: s, s2 [B, n, D] f32, actions [B] u32, rgd [B] ([r, gamma, done, 0]).
-    pub fn batch_buffers(&self) -> [&wgpu::Buffer; 4] {
-        [&self.s, &self.s2, &self.actions, &self.rgd]
+    /// The batch inputs: windows (s [B, n, D] then s2 [B, n, D]) f32, actions [B] u32, rgd [B]
+    /// ([r, gamma, done, 0]).
+    pub fn batch_buffers(&self) -> [&wgpu::Buffer; 3] {
+        [&self.win, &self.actions, &self.rgd]
     }
 
     /// The main net's weights [P]: the storage buffer, and the uniform copy the kernels read
@@ -676,16 +766,21 @@ mod tests {
 
     /// The composed source of every network kernel parses and validates (naga, as wgpu does
     /// when it builds the pipelines), for both models, with and without dropout, both weight
-    /// accesses.
+    /// accesses, two tile sizes.
     #[test]
     fn every_kernel_source_validates() {
         for spec in [NetSpec::paper(), NetSpec::paper().with_dropout(0.1), NetSpec::gru(5, 2, 1, 3), NetSpec::mlp(11, 8).with_dropout(0.2)]
         {
-            for access in [WeightAccess::Uniform, WeightAccess::Storage] {
-                let s = KernelSources::new(&spec, access);
-                for (name, src) in
-                    [("forward", &s.forward), ("td_target", &s.td_target), ("train", &s.train), ("reduce", &s.reduce), ("optim", &s.optim)]
-                {
+            for (access, tile) in [(WeightAccess::Uniform, 64), (WeightAccess::Storage, 16)] {
+                let s = KernelSources::new(&spec, access, tile);
+                assert!(s.train.contains(&format!("const WG: u32 = {tile}u;")));
+                for (name, src) in [
+                    ("forward", &s.forward),
+                    ("train", &s.train),
+                    ("grad_partial", &s.grad_partial),
+                    ("grad_sum", &s.grad_sum),
+                    ("optim", &s.optim),
+                ] {
                     let label = format!("{:?} L{} H{} {access:?}: {name}", spec.model, spec.layers, spec.hidden);
                     shader::tests::validate(&label, src);
                 }
@@ -707,5 +802,34 @@ mod tests {
             let rl = RecordLayout::new(&spec);
             assert_eq!(rl.len, rl.dense_pre.last().unwrap() + spec.actions);
         }
+    }
+
+    /// The plan keeps every row's tape and gradient within the budgets, gives every tile a row,
+    /// and shrinks the tile for a tape too large for the binding.
+    #[test]
+    fn update_plans_fit_the_budgets_and_cover_the_batch() {
+        let limits = wgpu::Limits { max_storage_buffer_binding_size: 128 << 20, ..wgpu::Limits::default() };
+        let h64 = NetSpec::gru(11, 8, 3, 64);
+        for (spec, batch) in [(NetSpec::paper(), 300), (NetSpec::paper(), 4096), (h64.clone(), 4096), (h64.clone(), 65536)] {
+            let plan = UpdatePlan::new(&spec, batch, &limits, None).unwrap();
+            let tiles = batch.div_ceil(plan.tile);
+            assert!(plan.rows * plan.waves >= tiles && plan.rows * (plan.waves - 1) < tiles, "{plan:?}");
+            let covered: u32 = (0..plan.waves).map(|w| plan.wave(batch, w).rows).sum();
+            assert_eq!(covered as usize, tiles);
+            assert!(plan.tape_bytes <= TAPE_BUDGET && plan.partial_bytes <= PARTIAL_BUDGET, "{plan:?}");
+            assert_eq!(plan.tape_bytes, (plan.rows * plan.tile * RecordLayout::new(&spec).len * 4) as u64);
+        }
+        // H = 64, B = 4096: the tapes of 64 samples are 2.3 MB, so 64 tiles take two waves
+        let plan = UpdatePlan::new(&h64, 4096, &limits, None).unwrap();
+        assert_eq!((plan.tile, plan.rows, plan.waves), (64, 32, 2));
+        assert!(plan.buffer_bytes(&h64, 4096) <= 256 << 20, "{}", plan.buffer_bytes(&h64, 4096));
+        // forced to 3 rows
+        let plan = UpdatePlan::new(&NetSpec::paper(), 300, &limits, Some(3)).unwrap();
+        assert_eq!((plan.rows, plan.waves), (3, 2));
+        assert_eq!(plan.wave(300, 1), TileParams { count: 300, rows: 2, first: 3, accumulate: 1 });
+        // a small binding: the tile shrinks until one tile's tape fits
+        let tiny = wgpu::Limits { max_storage_buffer_binding_size: 1 << 20, ..wgpu::Limits::default() };
+        let plan = UpdatePlan::new(&h64, 4096, &tiny, None).unwrap();
+        assert!(plan.tile < 64 && plan.tape_bytes <= 1 << 20, "{plan:?}");
     }
 }

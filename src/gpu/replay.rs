@@ -6,17 +6,21 @@
 //!   (step-in-episode, iteration), the current observations and the ring, as
 //!   [`Ring::act_window`]; the eval forward reads them.
 //! - `gather` (B * n invocations): for the B ring slots uploaded with [`ReplayGpu::write_slots`]
-//!   (B * 4 bytes per update), s, s' `[B, n, 11]`, actions `[B]` and `[r * reward_scale, gamma,
+//!   (B * 4 bytes per update), s then s' `[B, n, 11]` (one buffer), actions `[B]` and `[r * reward_scale, gamma,
 //!   terminal, 0]` `[B]` written straight into the updater's batch buffers, as
 //!   [`Ring::sample_windows`] and [`Ring::gather`].
 //! - `loss_add` (1 invocation): adds the last update's mean loss to a device accumulator (Kahan
 //!   sum, no float atomics, nothing read back per update).
 //! - `polyak` (P invocations): target <- target + tau (main - target).
+//!
+//! The ring may be split over several bindings ([`SplitArray`]): the two kernels that read it
+//! get its declarations and `ring_word(slot, w)` generated for its number of parts.
 
 use super::env::EnvGpu;
 use super::kernel::{read_back, storage_zeroed, uniform_from, Binding, Kernel};
 use super::nn::GpuUpdater;
-use super::shader::{self, compose, Const, Module};
+use super::shader::{self, compose_with, Const, Generated, Module, WORKGROUP_SIZE};
+use super::split::{SplitArray, SplitLayout};
 use super::{GpuContext, GpuError};
 use crate::agent::replay::Ring;
 use crate::env::{EnvState, Transition, OBS_DIM};
@@ -57,10 +61,19 @@ pub fn consts() -> Vec<Const> {
 }
 
 /// The source of one replay kernel: replay.wgsl (the struct), then `kernels` (the ring helpers
-/// for the kernels that read the ring, and the kernel's bindings and entry point).
-pub(crate) fn kernel_source(label: &str, kernel: &[Module]) -> String {
+/// for the kernels that read the ring, and the kernel's bindings and entry point); for a kernel
+/// that reads the ring, its parts (bindings from `ring.1`, read-only) and `ring_word`.
+pub(crate) fn kernel_source(label: &str, kernel: &[Module], ring: Option<(&SplitLayout, u32)>) -> String {
     let modules: Vec<Module> = std::iter::once(shader::REPLAY).chain(kernel.iter().copied()).collect();
-    compose(label, &modules, &consts())
+    let mut consts = consts();
+    let mut generated: Vec<Generated> = Vec::new();
+    if let Some((r, first)) = ring {
+        consts.push(r.part_const("ring"));
+        let decls = r.declarations("ring", "u32", Binding::ReadOnly, first);
+        let word = r.accessor("ring", "fn ring_word(slot: u32, w: u32) -> u32", "slot", "return {part}[{i} * TW + w];");
+        generated.push(SplitArray::generated("replay ring parts", &[decls, word]));
+    }
+    compose_with(label, WORKGROUP_SIZE, &modules, &consts, &generated)
 }
 
 /// The replay kernels of one trainer, bound to its env and updater buffers.
@@ -126,17 +139,33 @@ impl ReplayGpu {
         let loss_acc = storage_zeroed(ctx, "replay loss accumulator", 16)?;
 
         use Binding::{ReadOnly as R, ReadWrite as W, Uniform as U};
-        let build = |label: &'static str, entry: &str, modules: &[Module], bindings: &[Binding]| {
-            Kernel::new(ctx, label, &kernel_source(label, modules), entry, bindings)
+        let build = |label: &'static str, entry: &str, modules: &[Module], bindings: &[Binding], ring: Option<(&SplitLayout, u32)>| {
+            Kernel::new(ctx, label, &kernel_source(label, modules, ring), entry, bindings)
         };
         let ring_helpers = shader::REPLAY_RING;
-        let act_window = build("replay.act_window", "act_window", &[ring_helpers, shader::REPLAY_ACT_WINDOW], &[U, R, R, R, W])?;
-        let gather = build("replay.gather", "gather", &[ring_helpers, shader::REPLAY_GATHER], &[U, R, R, W, W, W, W])?;
-        let loss_add = build("replay.loss_add", "loss_add", &[shader::REPLAY_LOSS_ADD], &[R, W])?;
-        let polyak = build("replay.polyak", "polyak", &[shader::REPLAY_POLYAK], &[U, R, W])?;
-        let act_group = act_window.bind(ctx, &[&act_uniform, &env.state, &env.obs, &env.ring, &windows]);
-        let [s, s2, actions, rgd] = learner.batch_buffers();
-        let gather_group = gather.bind(ctx, &[&gather_uniform, &slots, &env.ring, s, s2, actions, rgd]);
+        let parts = &env.ring;
+        let with_ring = |fixed: &[Binding]| -> Vec<Binding> { fixed.iter().copied().chain(parts.bindings(R)).collect() };
+        let act_window = build(
+            "replay.act_window",
+            "act_window",
+            &[ring_helpers, shader::REPLAY_ACT_WINDOW],
+            &with_ring(&[U, R, R, W]),
+            Some((&parts.layout, 4)),
+        )?;
+        let gather = build(
+            "replay.gather",
+            "gather",
+            &[ring_helpers, shader::REPLAY_GATHER],
+            &with_ring(&[U, R, W, W, W]),
+            Some((&parts.layout, 5)),
+        )?;
+        let loss_add = build("replay.loss_add", "loss_add", &[shader::REPLAY_LOSS_ADD], &[R, W], None)?;
+        let polyak = build("replay.polyak", "polyak", &[shader::REPLAY_POLYAK], &[U, R, W], None)?;
+        let act_buffers: Vec<&wgpu::Buffer> = [&act_uniform, &env.state, &env.obs, &windows].into_iter().chain(&parts.parts).collect();
+        let act_group = act_window.bind(ctx, &act_buffers);
+        let [win, actions, rgd] = learner.batch_buffers();
+        let gather_buffers: Vec<&wgpu::Buffer> = [&gather_uniform, &slots, win, actions, rgd].into_iter().chain(&parts.parts).collect();
+        let gather_group = gather.bind(ctx, &gather_buffers);
         let loss_group = loss_add.bind(ctx, &[learner.stats_buffer(), &loss_acc]);
         let (w, _) = learner.main_buffers();
         let (wt, _) = learner.target_buffers();
@@ -244,19 +273,24 @@ pub fn submit_pass(ctx: &GpuContext, label: &str, f: impl FnOnce(&mut wgpu::Comp
 #[cfg(test)]
 mod tests {
     use super::super::shader::{self, tests::validate};
+    use super::super::split::SplitLayout;
 
     /// The composed source of every replay kernel parses and validates (naga, as wgpu does when
-    /// it builds the pipelines) and defines its entry point.
+    /// it builds the pipelines) and defines its entry point; the ring readers with the ring in
+    /// one part and in three.
     #[test]
     fn every_kernel_source_validates() {
         let ring = shader::REPLAY_RING;
-        for (modules, entry) in [
-            (vec![ring, shader::REPLAY_ACT_WINDOW], "act_window"),
-            (vec![ring, shader::REPLAY_GATHER], "gather"),
-            (vec![shader::REPLAY_LOSS_ADD], "loss_add"),
-            (vec![shader::REPLAY_POLYAK], "polyak"),
+        let (one, three) = (SplitLayout::new(64, 64), SplitLayout::new(64, 30));
+        for (modules, entry, parts) in [
+            (vec![ring, shader::REPLAY_ACT_WINDOW], "act_window", Some((&one, 4))),
+            (vec![ring, shader::REPLAY_ACT_WINDOW], "act_window", Some((&three, 4))),
+            (vec![ring, shader::REPLAY_GATHER], "gather", Some((&one, 5))),
+            (vec![ring, shader::REPLAY_GATHER], "gather", Some((&three, 5))),
+            (vec![shader::REPLAY_LOSS_ADD], "loss_add", None),
+            (vec![shader::REPLAY_POLYAK], "polyak", None),
         ] {
-            let s = super::kernel_source(entry, &modules);
+            let s = super::kernel_source(entry, &modules, parts);
             assert!(s.contains("const TW: u32 = 28u;"), "{entry}");
             let m = validate(entry, &s);
             assert!(m.entry_points.iter().any(|e| e.name == entry), "no entry point {entry}");

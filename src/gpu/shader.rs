@@ -1,6 +1,8 @@
 //! The WGSL source of every kernel, composed in one way ([`compose`]): the constants the host
 //! generates (the workgroup size [`WORKGROUP_SIZE`] as `WG` first, then the kernel family's
-//! own), `shaders/common.wgsl`, then the family's files of `shaders/` in the order given.
+//! own), `shaders/common.wgsl`, then the family's files of `shaders/` in the order given, then
+//! any [`Generated`] WGSL (the declarations of a buffer split over several bindings, written by
+//! the host because their number depends on the adapter's limits; [`compose_with`]).
 //!
 //! A file is one [`Module`]; a kernel family's shared part is a file of its own (env.wgsl,
 //! replay.wgsl, nn_common.wgsl) and each kernel's bindings and entry point another. Every struct
@@ -9,8 +11,10 @@
 //! struct is checked against it by size in the tests below. The eval forward files (gru.wgsl,
 //! mlp.wgsl) are templates, instantiated once per weight buffer with [`Module::instance`].
 
-/// Invocations per workgroup of every kernel: `const WG` in the WGSL, `@workgroup_size(WG)`,
-/// and the dispatch grid of [`super::kernel::dispatch_grid`].
+/// Invocations per workgroup of every kernel unless its family picks another size from the
+/// adapter's limits ([`compose_with`]): `const WG` in the WGSL, `@workgroup_size(WG)`, and the
+/// dispatch grid of [`super::kernel::dispatch_grid`]. 64 fits every adapter (WebGPU guarantees
+/// 256 invocations per workgroup).
 pub const WORKGROUP_SIZE: u32 = 64;
 
 /// The placeholder of a template file, replaced by the weight accessor of the instance.
@@ -79,9 +83,9 @@ pub const GRU_TRAIN: Module = wgsl!("gru_train");
 pub const MLP_TRAIN: Module = wgsl!("mlp_train");
 pub const DENSE: Module = wgsl!("dense");
 pub const NN_FORWARD: Module = wgsl!("nn_forward");
-pub const TD_TARGET: Module = wgsl!("td_target");
 pub const TRAIN: Module = wgsl!("train");
-pub const REDUCE: Module = wgsl!("reduce");
+pub const GRAD_PARTIAL: Module = wgsl!("grad_partial");
+pub const GRAD_SUM: Module = wgsl!("grad_sum");
 pub const OPTIM: Module = wgsl!("optim");
 
 /// Every file of `shaders/`.
@@ -111,9 +115,9 @@ pub const ALL: &[Module] = &[
     MLP_TRAIN,
     DENSE,
     NN_FORWARD,
-    TD_TARGET,
     TRAIN,
-    REDUCE,
+    GRAD_PARTIAL,
+    GRAD_SUM,
     OPTIM,
 ];
 
@@ -153,11 +157,24 @@ impl Const {
     }
 }
 
+/// WGSL written by the host for one kernel, composed after the files (WGSL declarations may be
+/// used before they appear). `name` says what it is in the composed source.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Generated {
+    pub name: &'static str,
+    pub text: String,
+}
+
 /// The WGSL source of kernel `label`: `const WG` and `consts`, common.wgsl, then `modules` in
 /// order, each under a comment line naming its file.
 pub fn compose(label: &str, modules: &[Module], consts: &[Const]) -> String {
+    compose_with(label, WORKGROUP_SIZE, modules, consts, &[])
+}
+
+/// [`compose`] with workgroup size `wg` (`const WG`) and `generated` WGSL after the files.
+pub fn compose_with(label: &str, wg: u32, modules: &[Module], consts: &[Const], generated: &[Generated]) -> String {
     let mut s = format!("// kernel {label}, composed by gpu::shader::compose\n");
-    s.push_str(&Const::u32("WG", WORKGROUP_SIZE as usize).declaration());
+    s.push_str(&Const::u32("WG", wg as usize).declaration());
     for c in consts {
         s.push_str(&c.declaration());
     }
@@ -167,6 +184,10 @@ pub fn compose(label: &str, modules: &[Module], consts: &[Const]) -> String {
             None => s.push_str(&format!("\n// ---- {}.wgsl ----\n", m.name)),
         }
         s.push_str(&m.source());
+    }
+    for g in generated {
+        s.push_str(&format!("\n// ---- generated: {} ----\n", g.name));
+        s.push_str(&g.text);
     }
     s
 }
@@ -253,10 +274,11 @@ pub(crate) mod tests {
     #[test]
     fn host_structs_match_their_wgsl_structs() {
         use crate::env::{ActParams, Cell, EnvState, EnvStats, MapInfo, PairRec, StepParams, Transition};
-        use crate::gpu::nn::{ChunkParams, GradDesc, UpdateParams};
+        use crate::gpu::nn::{GradDesc, TileParams, UpdateParams};
         use crate::gpu::replay::ReplayParams;
         use std::mem::size_of;
-        let env = validate("env", &crate::gpu::env::kernel_source("env.step_one", ENV_STEP));
+        let ring = crate::gpu::split::SplitLayout::new(8, 8);
+        let env = validate("env", &crate::gpu::env::kernel_source("env.step_one", ENV_STEP, Some(&ring)));
         for (name, host) in [
             ("StepParams", size_of::<StepParams>()),
             ("ActParams", size_of::<ActParams>()),
@@ -269,12 +291,12 @@ pub(crate) mod tests {
         ] {
             assert_eq!(struct_size(&env, name), host, "{name}");
         }
-        let replay = validate("replay", &crate::gpu::replay::kernel_source("replay.polyak", &[REPLAY_POLYAK]));
+        let replay = validate("replay", &crate::gpu::replay::kernel_source("replay.polyak", &[REPLAY_POLYAK], None));
         assert_eq!(struct_size(&replay, "Replay"), size_of::<ReplayParams>(), "Replay");
-        let src = crate::gpu::nn::KernelSources::new(&crate::nn::NetSpec::paper(), crate::gpu::nn::WeightAccess::Uniform);
-        let reduce = validate("reduce", &src.reduce);
-        assert_eq!(struct_size(&reduce, "Chunk"), size_of::<ChunkParams>(), "Chunk");
-        assert_eq!(struct_size(&reduce, "Desc"), size_of::<GradDesc>(), "Desc");
-        assert_eq!(struct_size(&reduce, "Update"), size_of::<UpdateParams>(), "Update");
+        let src = crate::gpu::nn::KernelSources::new(&crate::nn::NetSpec::paper(), crate::gpu::nn::WeightAccess::Uniform, 64);
+        let partial = validate("grad_partial", &src.grad_partial);
+        assert_eq!(struct_size(&partial, "Tiles"), size_of::<TileParams>(), "Tiles");
+        assert_eq!(struct_size(&partial, "Desc"), size_of::<GradDesc>(), "Desc");
+        assert_eq!(struct_size(&partial, "Update"), size_of::<UpdateParams>(), "Update");
     }
 }
