@@ -1,7 +1,7 @@
 // The gradient of the whole batch: the partial rows [rows][P] of grad_partial.wgsl summed per
 // parameter in a fixed pairwise tree (row pairs, then pairs of pairs, ...; a stack of partial
 // sums where level k holds the sum of 2^k consecutive rows). One invocation per parameter.
-@group(0) @binding(0) var<uniform> tb: Tiles;
+@group(0) @binding(0) var<uniform> ps: Pass;
 @group(0) @binding(1) var<storage, read> partial: array<f32>;
 @group(0) @binding(2) var<storage, read_write> grad: array<f32>;
 
@@ -12,7 +12,7 @@ fn grad_sum(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
     // rows < 2^16: at most 16 levels
     var stack: array<f32, 17>;
     var depth = 0u;
-    for (var r = 0u; r < tb.rows; r++) {
+    for (var r = 0u; r < ps.rows; r++) {
         var v = partial[r * P + p];
         // rows 0 ..= r: merge the completed pairs
         var c = r + 1u;

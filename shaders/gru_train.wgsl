@@ -1,126 +1,171 @@
-// The gru model in train mode, one invocation per sample: the forward records what backward
-// needs in the sample's tape (field k at rec[ri(bl, k)], layout in nn_common.wgsl), the backward
-// (BPTT over the window) turns the recorded gates into deltas in place. The gradient itself is
-// summed from the tapes by grad_partial.wgsl. Dropout: on the inputs of layers l >= 1 and after ReLU.
+// The gru model in train mode, one invocation per sample, on its tape (field k at
+// rec[ri(bl, k)], layout in nn_common.wgsl). The forward records what the backward needs; the
+// state between steps lives in the tape itself (step t's new state is the h_prev of step t + 1
+// and, with dropout applied, the x of layer l + 1), so the steps can be split over several
+// dispatches (see gru.wgsl). The backward (BPTT over the window) turns the recorded gates into
+// deltas in place, carrying dL/dh and dL/dx in the tape's carry fields. The gradient itself is
+// summed from the tapes by grad_partial.wgsl. Dropout: on the inputs of layers l >= 1 and
+// after the ReLU.
 
-// Forward of local sample bl (global index bg): Q ends up in record fields DQ ...
-fn train_forward(bl: u32, bg: u32) {
-    let rb = bl;
-    var h: array<f32, LH>;
-    var x: array<f32, XMAX>; // this layer's input (also recorded)
-    var hp: array<f32, H>;   // this layer's previous state (also recorded)
-    let xb = bg * N * D;
-    for (var t = 0u; t < N; t++) {
+// Forward steps t0 .. t1 - 1 of local sample bl (global index bg).
+fn train_steps(bl: u32, bg: u32, t0: u32, t1: u32) {
+    for (var t = t0; t < t1; t++) {
         for (var l = 0u; l < L; l++) {
             let blk = block(l, t);
             let inp = in_size(l);
+            let hp = blk + inp;
+            let g = hp + H;
             if (l == 0u) {
-                for (var j = 0u; j < D; j++) { x[j] = win[xb + t * D + j]; }
-            } else {
-                for (var j = 0u; j < H; j++) {
-                    let m = drop_mask(up.seed, up.iteration, bg, ((l - 1u) * N + t) * H + j);
-                    x[j] = h[(l - 1u) * H + j] * m;
-                }
+                for (var j = 0u; j < D; j++) { rec[ri(bl, blk + j)] = win[(bg * N + t) * D + j]; }
             }
-            for (var j = 0u; j < inp; j++) { rec[ri(rb, blk + j)] = x[j]; }
-            for (var j = 0u; j < H; j++) {
-                hp[j] = h[l * H + j];
-                rec[ri(rb, blk + inp + j)] = hp[j];
+            if (t == 0u) {
+                for (var j = 0u; j < H; j++) { rec[ri(bl, hp + j)] = 0.0; }
             }
             let wih = off_wih(l);
             let whh = off_whh(l);
             let bih = off_bih(l);
             let bhh = off_bhh(l);
-            let g = blk + inp + H;
             for (var u = 0u; u < H; u++) {
-                var xr = 0.0; var xz = 0.0; var xn = 0.0;
-                for (var j = 0u; j < inp; j++) {
-                    let xj = x[j];
-                    xr += WM(wih + u * inp + j) * xj;
-                    xz += WM(wih + (H + u) * inp + j) * xj;
-                    xn += WM(wih + (2u * H + u) * inp + j) * xj;
+                let ri_ = wih + u * inp;
+                let zi = ri_ + H * inp;
+                let ni = zi + H * inp;
+                var ax = vec3<f32>(0.0);
+                var j = 0u;
+                for (; j + 4u <= inp; j += 4u) {
+                    let x0 = rec[ri(bl, blk + j)];
+                    let x1 = rec[ri(bl, blk + j + 1u)];
+                    let x2 = rec[ri(bl, blk + j + 2u)];
+                    let x3 = rec[ri(bl, blk + j + 3u)];
+                    ax += vec3<f32>(WM(ri_ + j), WM(zi + j), WM(ni + j)) * x0
+                        + vec3<f32>(WM(ri_ + j + 1u), WM(zi + j + 1u), WM(ni + j + 1u)) * x1
+                        + vec3<f32>(WM(ri_ + j + 2u), WM(zi + j + 2u), WM(ni + j + 2u)) * x2
+                        + vec3<f32>(WM(ri_ + j + 3u), WM(zi + j + 3u), WM(ni + j + 3u)) * x3;
                 }
-                var hr = 0.0; var hz = 0.0; var hh = 0.0;
-                for (var j = 0u; j < H; j++) {
-                    let hj = hp[j];
-                    hr += WM(whh + u * H + j) * hj;
-                    hz += WM(whh + (H + u) * H + j) * hj;
-                    hh += WM(whh + (2u * H + u) * H + j) * hj;
+                for (; j < inp; j++) {
+                    ax += vec3<f32>(WM(ri_ + j), WM(zi + j), WM(ni + j)) * rec[ri(bl, blk + j)];
                 }
-                let r = sigmoid(WM(bih + u) + xr + WM(bhh + u) + hr);
-                let z = sigmoid(WM(bih + H + u) + xz + WM(bhh + H + u) + hz);
-                let hnv = WM(bhh + 2u * H + u) + hh;
-                let nn = tanh_f(WM(bih + 2u * H + u) + xn + r * hnv);
-                rec[ri(rb, g + u)] = r;
-                rec[ri(rb, g + H + u)] = z;
-                rec[ri(rb, g + 2u * H + u)] = nn;
-                rec[ri(rb, g + 3u * H + u)] = hnv;
-                h[l * H + u] = (1.0 - z) * nn + z * hp[u];
+                let rh = whh + u * H;
+                let zh = rh + H * H;
+                let nh = zh + H * H;
+                var ah = vec3<f32>(0.0);
+                j = 0u;
+                for (; j + 4u <= H; j += 4u) {
+                    let h0 = rec[ri(bl, hp + j)];
+                    let h1 = rec[ri(bl, hp + j + 1u)];
+                    let h2 = rec[ri(bl, hp + j + 2u)];
+                    let h3 = rec[ri(bl, hp + j + 3u)];
+                    ah += vec3<f32>(WM(rh + j), WM(zh + j), WM(nh + j)) * h0
+                        + vec3<f32>(WM(rh + j + 1u), WM(zh + j + 1u), WM(nh + j + 1u)) * h1
+                        + vec3<f32>(WM(rh + j + 2u), WM(zh + j + 2u), WM(nh + j + 2u)) * h2
+                        + vec3<f32>(WM(rh + j + 3u), WM(zh + j + 3u), WM(nh + j + 3u)) * h3;
+                }
+                for (; j < H; j++) {
+                    ah += vec3<f32>(WM(rh + j), WM(zh + j), WM(nh + j)) * rec[ri(bl, hp + j)];
+                }
+                let r = sigmoid(WM(bih + u) + ax.x + WM(bhh + u) + ah.x);
+                let z = sigmoid(WM(bih + H + u) + ax.y + WM(bhh + H + u) + ah.y);
+                let hnv = WM(bhh + 2u * H + u) + ah.z;
+                let nn = tanh_f(WM(bih + 2u * H + u) + ax.z + r * hnv);
+                rec[ri(bl, g + u)] = r;
+                rec[ri(bl, g + H + u)] = z;
+                rec[ri(bl, g + 2u * H + u)] = nn;
+                rec[ri(bl, g + 3u * H + u)] = hnv;
+                let hn = (1.0 - z) * nn + z * rec[ri(bl, hp + u)];
+                if (t + 1u < N) { rec[ri(bl, block(l, t + 1u) + inp + u)] = hn; }
+                if (l + 1u < L) {
+                    let m = drop_mask(up.seed, up.iteration, bg, (l * N + t) * H + u);
+                    rec[ri(bl, block(l + 1u, t) + u)] = hn * m;
+                } else if (t + 1u == N) {
+                    rec[ri(bl, IN0 + u)] = hn;
+                }
             }
         }
     }
-    for (var j = 0u; j < H; j++) { rec[ri(rb, IN0 + j)] = h[(L - 1u) * H + j]; }
-    dense_fwd(rb, DW0, DB0, H, F, IN0, DL0);
-    relu_drop(rb, DL0, IN1, F, bg, (L - 1u) * N * H);
-    dense_fwd(rb, DW1, DB1, F, A, IN1, DL1);
 }
 
-// Backward of local sample bl, given dL/dQ in record fields DQ ...
-fn train_backward(bl: u32, bg: u32) {
-    let rb = bl;
-    var dh: array<f32, LH>;   // dL/dh(l): from step t + 1, then the total at step t
-    var dx: array<f32, H>;    // dL/d(input of layer l + 1) at step t
-    var dhp: array<f32, H>;
-    var dg: array<f32, H4>;   // this step's deltas d_r d_z d_n d_hn (also recorded)
-    dense_relu_back(rb, DW1, F, A, DL1, IN1, DL0);
+// The head after the last step: Q ends up in tape fields DQ ...
+fn train_head(bl: u32, bg: u32) {
+    dense_fwd(bl, DW0, DB0, H, F, IN0, DL0);
+    relu_drop(bl, DL0, IN1, F, bg, (L - 1u) * N * H);
+    dense_fwd(bl, DW1, DB1, F, A, IN1, DL1);
+}
+
+// Backward of the head given dL/dQ in tape fields DQ ...: the head's deltas, then the carry
+// for the backward steps (dL/dh of the last layer, zeros for the others and for dL/dx).
+fn head_backward(bl: u32, bg: u32) {
+    dense_relu_back(bl, DW1, F, A, DL1, IN1, DL0);
+    for (var k = 0u; k < LH + H; k++) { rec[ri(bl, CARRY + k)] = 0.0; }
+    let dh = CARRY + (L - 1u) * H;
     for (var j = 0u; j < H; j++) {
         var acc = 0.0;
-        for (var i = 0u; i < F; i++) { acc += WM(DW0 + i * H + j) * rec[ri(rb, DL0 + i)]; }
-        dh[(L - 1u) * H + j] = acc;
+        for (var i = 0u; i < F; i++) { acc += WM(DW0 + i * H + j) * rec[ri(bl, DL0 + i)]; }
+        rec[ri(bl, dh + j)] = acc;
     }
-    for (var tt = 0u; tt < N; tt++) {
-        let t = N - 1u - tt;
+}
+
+// Backward steps t1 - 1 down to t0 of local sample bl.
+fn backward_steps(bl: u32, bg: u32, t0: u32, t1: u32) {
+    let dx = CARRY + LH;
+    for (var tt = t0; tt < t1; tt++) {
+        let t = t0 + t1 - 1u - tt;
         for (var ll = 0u; ll < L; ll++) {
             let l = L - 1u - ll;
             let blk = block(l, t);
             let inp = in_size(l);
-            let g = blk + inp + H;
+            let hp = blk + inp;
+            let g = hp + H;
+            let dh = CARRY + l * H;
             if (l + 1u < L) {
                 for (var j = 0u; j < H; j++) {
-                    dh[l * H + j] += dx[j] * drop_mask(up.seed, up.iteration, bg, (l * N + t) * H + j);
+                    let m = drop_mask(up.seed, up.iteration, bg, (l * N + t) * H + j);
+                    rec[ri(bl, dh + j)] = rec[ri(bl, dh + j)] + rec[ri(bl, dx + j)] * m;
                 }
             }
             for (var u = 0u; u < H; u++) {
-                let r = rec[ri(rb, g + u)];
-                let z = rec[ri(rb, g + H + u)];
-                let nn = rec[ri(rb, g + 2u * H + u)];
-                let hn = rec[ri(rb, g + 3u * H + u)];
-                let d = dh[l * H + u];
+                let r = rec[ri(bl, g + u)];
+                let z = rec[ri(bl, g + H + u)];
+                let nn = rec[ri(bl, g + 2u * H + u)];
+                let hn = rec[ri(bl, g + 3u * H + u)];
+                let d = rec[ri(bl, dh + u)];
                 let dnn = d * (1.0 - z);
-                let dz = d * (rec[ri(rb, blk + inp + u)] - nn);
-                dhp[u] = d * z;
+                let dz = d * (rec[ri(bl, hp + u)] - nn);
                 let dan = dnn * (1.0 - nn * nn);
                 let dr = dan * hn;
-                dg[u] = dr * r * (1.0 - r);
-                dg[H + u] = dz * z * (1.0 - z);
-                dg[2u * H + u] = dan;
-                dg[3u * H + u] = dan * r;
+                rec[ri(bl, g + u)] = dr * r * (1.0 - r);
+                rec[ri(bl, g + H + u)] = dz * z * (1.0 - z);
+                rec[ri(bl, g + 2u * H + u)] = dan;
+                rec[ri(bl, g + 3u * H + u)] = dan * r;
+                // dL/dh_prev through the state path; the gates' part is added below
+                rec[ri(bl, dh + u)] = d * z;
             }
-            for (var k = 0u; k < 4u * H; k++) { rec[ri(rb, g + k)] = dg[k]; }
+            // dL/dh_prev += W_hh^T (d_r, d_z, d_hn); d_hn sits H further on than the gate index
             let whh = off_whh(l);
             for (var j = 0u; j < H; j++) {
                 var acc = 0.0;
-                for (var k = 0u; k < 3u * H; k++) {
-                    acc += WM(whh + k * H + j) * dg[k + select(0u, H, k >= 2u * H)];
+                var k = 0u;
+                for (; k + 4u <= 3u * H; k += 4u) {
+                    acc += WM(whh + k * H + j) * rec[ri(bl, g + k + select(0u, H, k >= 2u * H))]
+                        + WM(whh + (k + 1u) * H + j) * rec[ri(bl, g + k + 1u + select(0u, H, k + 1u >= 2u * H))]
+                        + WM(whh + (k + 2u) * H + j) * rec[ri(bl, g + k + 2u + select(0u, H, k + 2u >= 2u * H))]
+                        + WM(whh + (k + 3u) * H + j) * rec[ri(bl, g + k + 3u + select(0u, H, k + 3u >= 2u * H))];
                 }
-                dh[l * H + j] = dhp[j] + acc;
+                for (; k < 3u * H; k++) {
+                    acc += WM(whh + k * H + j) * rec[ri(bl, g + k + select(0u, H, k >= 2u * H))];
+                }
+                rec[ri(bl, dh + j)] = rec[ri(bl, dh + j)] + acc;
             }
+            // dL/dx = W_ih^T (d_r, d_z, d_n), for the layer below
             if (l > 0u) {
                 let wih = off_wih(l);
                 for (var j = 0u; j < H; j++) {
                     var acc = 0.0;
-                    for (var k = 0u; k < 3u * H; k++) { acc += WM(wih + k * H + j) * dg[k]; }
-                    dx[j] = acc;
+                    var k = 0u;
+                    for (; k + 4u <= 3u * H; k += 4u) {
+                        acc += WM(wih + k * H + j) * rec[ri(bl, g + k)] + WM(wih + (k + 1u) * H + j) * rec[ri(bl, g + k + 1u)]
+                            + WM(wih + (k + 2u) * H + j) * rec[ri(bl, g + k + 2u)] + WM(wih + (k + 3u) * H + j) * rec[ri(bl, g + k + 3u)];
+                    }
+                    for (; k < 3u * H; k++) { acc += WM(wih + k * H + j) * rec[ri(bl, g + k)]; }
+                    rec[ri(bl, dx + j)] = acc;
                 }
             }
         }

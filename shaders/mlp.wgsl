@@ -1,6 +1,9 @@
-// The mlp model's eval forward on the newest observation of the window (template: see gru.wgsl).
-fn qnet_WGT(i: u32) -> array<f32, A> {
-    let xb = i * N * D + (N - 1u) * D;
+// The mlp model's eval forward on the newest observation of the window (template: see
+// gru.wgsl): no recurrent state, so the steps are empty and the head does everything.
+fn eval_steps_WGT(i: u32, xi: u32, t0: u32, t1: u32) {}
+
+fn eval_head_WGT(i: u32, xi: u32) -> array<f32, A> {
+    let xb = (xi * N + N - 1u) * D;
     var a: array<f32, F>;
     for (var k = 0u; k < F; k++) {
         var acc = 0.0;

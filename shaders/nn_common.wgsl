@@ -1,11 +1,14 @@
 // Shared structs and helpers of the network kernels, composed after hash.wgsl. The host
-// generates the constants of one network spec (D, N, L, H, F, A, P, PV4, NT, SITES, P_DROP,
-// INV_KEEP, REC, the dense offsets DWk/DBk and the tape offsets INk/DLk; src/gpu/nn.rs, `consts`).
+// generates the constants of one network spec (D, N, L, H, LH, F, A, P, PV4, NT, SITES, P_DROP,
+// INV_KEEP, TILE, REC, CARRY, the dense offsets DWk/DBk and the tape offsets INk/DLk;
+// src/gpu/nn.rs, `consts`).
 
-// gpu::nn::TileParams: the samples of one dispatch (count) and, for the train and gradient
-// kernels, the wave of `rows` tiles starting at tile `first` (accumulate: 0 in the first wave
-// of an update, 1 after).
-struct Tiles { count: u32, rows: u32, first: u32, accumulate: u32 }
+// gpu::nn::PassParams: one dispatch's samples and time steps. count: the samples (B, or the
+// windows of an eval forward); rows, first: the wave of `rows` tiles of TILE samples starting
+// at tile `first` (train kernels); accumulate: 0 in the first wave of an update, 1 after;
+// t0, t1: the window steps this dispatch runs (the recurrent state in between lives in
+// storage: the tape, or the eval state buffer); slots: samples the eval state buffer holds.
+struct Pass { count: u32, rows: u32, first: u32, accumulate: u32, t0: u32, t1: u32, slots: u32, _pad: u32 }
 
 // gpu::nn::UpdateParams: the settings of one update.
 struct Update {
@@ -49,7 +52,9 @@ fn off_bhh(l: u32) -> u32 { return off_bih(l) + 3u * H; }
 
 // ---- per-sample tape of a training forward (gpu::nn::RecordLayout) ----
 // For layer l and step t, a block of in_size(l) + 5H floats: [x | h_prev | r z nn hn], where
-// backward overwrites r z nn hn with the deltas d_r d_z d_n d_hn.
+// backward overwrites r z nn hn with the deltas d_r d_z d_n d_hn; then the head's fields; then
+// the backward's carry: dL/dh of every layer [LH] at CARRY, dL/dx of the layer above [H] at
+// CARRY + LH.
 fn block_size(l: u32) -> u32 { return in_size(l) + 5u * H; }
 fn block(l: u32, t: u32) -> u32 {
     var base = 0u;

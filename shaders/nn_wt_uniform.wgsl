@@ -2,3 +2,5 @@
 // about 4x faster than storage on lavapipe), packed in vec4s; WT(i) is weight i.
 @group(0) @binding(1) var<uniform> wt: array<vec4<f32>, PV4>;
 fn WT(i: u32) -> f32 { return wt[i >> 2u][i & 3u]; }
+// which slice of an eval state buffer holds this net's recurrent state (gru.wgsl)
+const NET_WT: u32 = 1u;

@@ -1,50 +1,41 @@
-// One double-DQN update's per-sample work (src/gpu/nn.rs), one invocation per sample and one
-// workgroup per tile of WG samples: the TD target on s' (both nets in eval mode;
-// nn::loss::td_target: a* = argmax_a Q_main(s', a), first maximum; y = r + gamma (1 - done)
-// Q_target(s', a*)), the train forward of the main net on s recording the sample's tape, the loss
-// term and dL/dQ (nn::cpu::loss_term: MSE or Huber, mean over the whole batch), then the backward
-// (BPTT) turning the tape's gates into deltas. A dispatch covers one wave of tb.rows tiles
-// starting at tile tb.first; workgroup w keeps its tapes in slot w of the tape buffer, from
-// which grad_partial.wgsl sums the tile's gradient.
-// Bindings 0 (WM) and 1 (WT) are declared by nn_wm_*.wgsl and nn_wt_*.wgsl.
-@group(0) @binding(2) var<uniform> tb: Tiles;
-@group(0) @binding(3) var<uniform> up: Update;
-// s [B, N, D] then s2 [B, N, D]: window i of s2 is window B + i
-@group(0) @binding(4) var<storage, read> win: array<f32>;
-@group(0) @binding(5) var<storage, read> actions: array<u32>;
-// (r, gamma, done, 0) per sample
-@group(0) @binding(6) var<storage, read> rgd: array<vec4<f32>>;
-@group(0) @binding(7) var<storage, read_write> y: array<f32>;
-@group(0) @binding(8) var<storage, read_write> loss: array<f32>;
-// the tapes of one wave [rows][REC][WG]
-@group(0) @binding(9) var<storage, read_write> rec: array<f32>;
+// One double-DQN update's per-sample training passes over one wave of tiles (src/gpu/nn.rs):
+// one invocation per sample of the wave (sample ps.first * TILE + i, in tile i / TILE of the
+// tape), steps ps.t0 .. ps.t1 - 1 in this dispatch.
+//  - `train`: the train forward of the main net on s, recording the tape; after the last step
+//    the head, the loss term and dL/dQ (nn::cpu::loss_term: MSE or Huber, mean over the whole
+//    batch, against the TD targets y of td_target.wgsl), and the head's backward;
+//  - `backward`: the backward (BPTT) steps ps.t1 - 1 down to ps.t0.
+// grad_partial.wgsl then sums each tile's gradient from its tapes. Binding 0 (WM) is declared
+// by nn_wm_*.wgsl.
+@group(0) @binding(1) var<uniform> ps: Pass;
+@group(0) @binding(2) var<uniform> up: Update;
+@group(0) @binding(3) var<storage, read> win: array<f32>;
+@group(0) @binding(4) var<storage, read> actions: array<u32>;
+@group(0) @binding(5) var<storage, read> y: array<f32>;
+@group(0) @binding(6) var<storage, read_write> loss: array<f32>;
+// the tapes of one wave [rows][REC][TILE]
+@group(0) @binding(7) var<storage, read_write> rec: array<f32>;
 
 var<private> tape_base: u32;
 
 // Tape field k of the tile's local sample b: field-major, so that neighbouring invocations
 // (samples) touch neighbouring addresses.
 fn ri(b: u32, k: u32) -> u32 {
-    return tape_base + k * WG + b;
+    return tape_base + k * TILE + b;
 }
 
 @compute @workgroup_size(WG)
-fn train(@builtin(local_invocation_index) bl: u32, @builtin(workgroup_id) wid: vec3<u32>) {
-    let bg = (tb.first + wid.x) * WG + bl;
-    if (bg >= tb.count) { return; }
-    tape_base = wid.x * REC * WG;
-    let qm = qnet_WM(tb.count + bg);
-    var best = 0u;
-    var bestq = qm[0];
-    for (var k = 1u; k < A; k++) {
-        if (qm[k] > bestq) { best = k; bestq = qm[k]; }
-    }
-    let qt = qnet_WT(tb.count + bg);
-    let t = rgd[bg];
-    let yv = t.x + t.y * (1.0 - t.z) * qt[best];
-    y[bg] = yv;
-    train_forward(bl, bg);
+fn train(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = linear_id(gid, nwg);
+    let bg = ps.first * TILE + i;
+    if (i >= ps.rows * TILE || bg >= ps.count) { return; }
+    tape_base = (i / TILE) * REC * TILE;
+    let bl = i % TILE;
+    train_steps(bl, bg, ps.t0, ps.t1);
+    if (ps.t1 < N) { return; }
+    train_head(bl, bg);
     let a = actions[bg];
-    let d = rec[ri(bl, DQ + a)] - yv;
+    let d = rec[ri(bl, DQ + a)] - y[bg];
     let inv_b = 1.0 / f32(up.batch);
     var l = d * d;
     var g = 2.0 * d * inv_b;
@@ -59,5 +50,14 @@ fn train(@builtin(local_invocation_index) bl: u32, @builtin(workgroup_id) wid: v
     }
     loss[bg] = l;
     for (var k = 0u; k < A; k++) { rec[ri(bl, DQ + k)] = select(0.0, g, k == a); }
-    train_backward(bl, bg);
+    head_backward(bl, bg);
+}
+
+@compute @workgroup_size(WG)
+fn backward(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = linear_id(gid, nwg);
+    let bg = ps.first * TILE + i;
+    if (i >= ps.rows * TILE || bg >= ps.count) { return; }
+    tape_base = (i / TILE) * REC * TILE;
+    backward_steps(i % TILE, bg, ps.t0, ps.t1);
 }

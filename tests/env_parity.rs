@@ -12,6 +12,15 @@ use gridnav::map::pairs::PairTable;
 use gridnav::map::{Grid, Preset};
 use rand::{RngExt, SeedableRng};
 
+/// The adapter the GPU tests run on: the software one, or the hardware GPU when
+/// `GRIDNAV_TEST_ADAPTER=gpu` (scripts/gpu-check.sh on a machine with one).
+fn test_adapter() -> DeviceKind {
+    match std::env::var("GRIDNAV_TEST_ADAPTER").as_deref() {
+        Ok("gpu") => DeviceKind::Gpu,
+        _ => DeviceKind::Software,
+    }
+}
+
 const ROWS: usize = 16;
 
 fn close(what: &str, i: usize, a: f32, b: f32) {
@@ -69,7 +78,7 @@ fn compare_all(step: usize, ctx: &GpuContext, g: &EnvGpu, c: &EnvCpu) {
 }
 
 fn setup(collision: Collision, preset: Preset, step_limit: Option<u32>, ring_part_bytes: Option<u64>) -> (GpuContext, EnvGpu, EnvCpu) {
-    let ctx = gpu::open(DeviceKind::Software).expect("software adapter (run scripts/setup.sh)");
+    let ctx = gpu::open(test_adapter()).expect("software adapter (run scripts/setup.sh)");
     let maps = maps();
     let refs: Vec<(&Grid, &PairTable)> = maps.iter().map(|(g, t)| (g, t)).collect();
     let mut cfg = EnvConfig::new(1000, preset);
@@ -161,7 +170,7 @@ fn gpu_env_matches_cpu_reference_collision_stay_with_step_cost_given_actions_and
 
 #[test]
 fn the_largest_n_steps_in_one_dispatch() {
-    let ctx = gpu::open(DeviceKind::Software).unwrap();
+    let ctx = gpu::open(test_adapter()).unwrap();
     let maps = maps();
     let refs: Vec<(&Grid, &PairTable)> = maps.iter().map(|(g, t)| (g, t)).collect();
     let mut cfg = EnvConfig::new(gridnav::env::MAX_ENVS, Preset::Clearance);

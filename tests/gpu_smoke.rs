@@ -1,10 +1,21 @@
-//! A kernel runs on the software adapter (the path CI exercises), across a split dispatch.
+//! A kernel runs on the software adapter (the path CI exercises; the GPU with
+//! GRIDNAV_TEST_ADAPTER=gpu), across a split dispatch.
 use gridnav::gpu::{self, smoke::Smoke, DeviceKind};
+
+/// The adapter the GPU tests run on: the software one, or the hardware GPU when
+/// `GRIDNAV_TEST_ADAPTER=gpu` (scripts/gpu-check.sh on a machine with one).
+fn test_adapter() -> DeviceKind {
+    match std::env::var("GRIDNAV_TEST_ADAPTER").as_deref() {
+        Ok("gpu") => DeviceKind::Gpu,
+        _ => DeviceKind::Software,
+    }
+}
 
 #[test]
 fn smoke_kernel_runs_on_the_software_adapter() {
-    let ctx = gpu::open(DeviceKind::Software).expect("software adapter (run scripts/setup.sh)");
-    assert_eq!(ctx.info.device_type, wgpu::DeviceType::Cpu, "{}", ctx.describe());
+    let ctx = gpu::open(test_adapter()).expect("software adapter (run scripts/setup.sh)");
+    let software = ctx.info.device_type == wgpu::DeviceType::Cpu;
+    assert_eq!(software, test_adapter() == DeviceKind::Software, "{}", ctx.describe());
     let smoke = Smoke::new(&ctx).unwrap();
     // more than 65535 workgroups of 64: exercises the split over y
     let n = 65535 * 64 + 1000;
@@ -17,14 +28,14 @@ fn smoke_kernel_runs_on_the_software_adapter() {
 
 #[test]
 fn bad_wgsl_is_an_error_not_a_panic() {
-    let ctx = gpu::open(DeviceKind::Software).unwrap();
+    let ctx = gpu::open(test_adapter()).unwrap();
     let err = gpu::Kernel::new(&ctx, "broken", "fn main( {", "main", &[]).err().expect("must fail");
     assert!(err.to_string().contains("kernel broken"), "{err}");
 }
 
 #[test]
 fn oversized_buffer_is_a_clear_error() {
-    let ctx = gpu::open(DeviceKind::Software).unwrap();
+    let ctx = gpu::open(test_adapter()).unwrap();
     let err = gpu::kernel::storage_zeroed(&ctx, "huge", ctx.limits.max_buffer_size + 4).unwrap_err();
     assert!(err.to_string().contains("max_buffer_size"), "{err}");
 }

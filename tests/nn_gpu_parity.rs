@@ -7,11 +7,26 @@
 //! (a net whose per-sample gradient records, B x P floats, would need 1.1 GB).
 mod common;
 use common::assert_close;
-use gridnav::gpu::{self, nn::GpuUpdater, nn::WeightAccess, DeviceKind};
+use gridnav::gpu::{self, nn::GpuUpdater, nn::UpdatePlan, nn::WeightAccess, DeviceKind};
 use gridnav::nn::{cpu, loss, Batch, CpuUpdater, LossKind, NetSpec, OptimKind, UpdateConfig};
 
+/// The adapter the GPU tests run on: the software one, or the hardware GPU when
+/// `GRIDNAV_TEST_ADAPTER=gpu` (scripts/gpu-check.sh on a machine with one).
+fn test_adapter() -> DeviceKind {
+    match std::env::var("GRIDNAV_TEST_ADAPTER").as_deref() {
+        Ok("gpu") => DeviceKind::Gpu,
+        _ => DeviceKind::Software,
+    }
+}
+
 fn case(spec: NetSpec, cfg: UpdateConfig, b: usize, max_rows: Option<usize>, access: WeightAccess) {
-    let ctx = gpu::open(DeviceKind::Software).expect("software adapter (run scripts/setup.sh)");
+    case_with(spec, cfg, b, max_rows, access, 2);
+}
+
+/// [`case`] with `more` updates after the first before the parameters are compared; returns
+/// the updater's plan.
+fn case_with(spec: NetSpec, cfg: UpdateConfig, b: usize, max_rows: Option<usize>, access: WeightAccess, more: u64) -> UpdatePlan {
+    let ctx = gpu::open(test_adapter()).expect("software adapter (run scripts/setup.sh)");
     let name = format!("{:?} D{} n{} L{} H{} p{}", spec.model, spec.obs, spec.window, spec.layers, spec.hidden, spec.dropout);
     let mut c = CpuUpdater::new(&spec, cfg, 17);
     let mut g = GpuUpdater::with_max_rows(&ctx, &spec, cfg, b, &c.main, max_rows).unwrap();
@@ -37,13 +52,14 @@ fn case(spec: NetSpec, cfg: UpdateConfig, b: usize, max_rows: Option<usize>, acc
     let sg = g.stats(&ctx).unwrap();
     eprintln!("{name}: loss {loss_cpu}, grad norm {} (clip {})", st.grad_norm, cfg.optim.clip);
     assert_close(&format!("{name}: loss, grad norm"), &[sg.loss, sg.grad_norm], &[loss_cpu, st.grad_norm], 1e-4);
-    for k in 0..2 {
+    for k in 0..more {
         let bk = Batch::random(&spec, b, 100 + k);
         g.upload_batch(&ctx, &bk).unwrap();
         g.update(&ctx);
         c.update(&bk);
     }
-    assert_close(&format!("{name}: parameters after 3 updates"), &g.params(&ctx).unwrap(), &c.main, 1e-4);
+    assert_close(&format!("{name}: parameters after {} updates", more + 1), &g.params(&ctx).unwrap(), &c.main, 1e-4);
+    g.plan
 }
 
 fn adam(loss: LossKind) -> UpdateConfig {
@@ -82,9 +98,22 @@ fn mlp_n8_with_dropout_and_clipping() {
     case(NetSpec::mlp(11, 8).with_dropout(0.2), cfg, 300, None, WeightAccess::Uniform);
 }
 
+/// H = 64 at B = 4096 (69,384 parameters): per-sample gradient records would take B x P floats
+/// = 1.1 GB; the tapes of one wave of tiles and the rows of partial gradients fit the software
+/// adapter's 128 MiB bindings (two waves there) and all the updater's buffers stay within 256 MiB.
+#[test]
+fn gru_h64_b4096_fits_in_256_mib() {
+    let spec = NetSpec::gru(11, 8, 3, 64);
+    let plan = case_with(spec.clone(), adam(LossKind::Huber), 4096, None, WeightAccess::Storage, 1);
+    let bytes = plan.buffer_bytes(&spec, 4096);
+    eprintln!("H64 B4096: {plan:?}, {} MiB of buffers", bytes >> 20);
+    assert!(bytes <= 256 << 20, "{bytes} bytes");
+    assert!((4096 * spec.num_params() * 4) as u64 > 4 * bytes);
+}
+
 #[test]
 fn same_inputs_give_bit_identical_updates() {
-    let ctx = gpu::open(DeviceKind::Software).unwrap();
+    let ctx = gpu::open(test_adapter()).unwrap();
     let spec = NetSpec::paper().with_dropout(0.1);
     let cfg = adam(LossKind::Mse);
     let batch = Batch::random(&spec, 300, 8);
@@ -101,7 +130,7 @@ fn same_inputs_give_bit_identical_updates() {
 
 #[test]
 fn a_net_too_large_for_a_storage_binding_is_a_clear_error() {
-    let ctx = gpu::open(DeviceKind::Software).unwrap();
+    let ctx = gpu::open(test_adapter()).unwrap();
     let spec = NetSpec::gru(11, 2, 3, 1600);
     let bytes = spec.num_params() as u64 * 4;
     assert!(bytes > ctx.limits.max_storage_buffer_binding_size as u64, "pick a larger net for this adapter");

@@ -41,8 +41,17 @@ use gridnav::map::pairs::PairTable;
 use gridnav::map::{self, Grid};
 use rand::SeedableRng;
 
+/// The adapter the GPU tests run on: the software one, or the hardware GPU when
+/// `GRIDNAV_TEST_ADAPTER=gpu` (scripts/gpu-check.sh on a machine with one).
+fn test_adapter() -> DeviceKind {
+    match std::env::var("GRIDNAV_TEST_ADAPTER").as_deref() {
+        Ok("gpu") => DeviceKind::Gpu,
+        _ => DeviceKind::Software,
+    }
+}
+
 fn software() -> GpuContext {
-    gpu::open(DeviceKind::Software).expect("software adapter (run scripts/setup.sh)")
+    gpu::open(test_adapter()).expect("software adapter (run scripts/setup.sh)")
 }
 
 fn shipped_map() -> Grid {
@@ -183,7 +192,7 @@ fn compare(name: &str, cfg: &TrainConfig) {
     let t1 = std::time::Instant::now();
     let c = run(Selected::Cpu, cfg);
     eprintln!("{name}: software {:.2} s, cpu {:.2} s", (t1 - t0).as_secs_f64(), t1.elapsed().as_secs_f64());
-    assert_eq!(g.device.0, "software");
+    assert_eq!(g.device.0, if test_adapter() == DeviceKind::Gpu { "gpu" } else { "software" });
     assert_eq!(g.history.len(), c.history.len());
     for (rg, rc) in g.history.iter().zip(&c.history) {
         assert_eq!(

@@ -25,8 +25,8 @@ use super::replay::Ring;
 use super::AgentError;
 use crate::env::MapBank;
 use crate::gpu::env::EnvGpu;
-use crate::gpu::kernel::{read_back, uniform_from};
-use crate::gpu::nn::{GpuUpdater, TileParams};
+use crate::gpu::kernel::read_back;
+use crate::gpu::nn::{EvalForward, GpuUpdater};
 use crate::gpu::replay::ReplayGpu;
 use crate::gpu::{GpuContext, GpuError};
 use crate::nn::NetSpec;
@@ -49,9 +49,8 @@ pub struct GpuBackend {
     pub replay: ReplayGpu,
     /// Reward multiplier of the TD target (Q-values are in reward units times this).
     pub reward_scale: f32,
-    /// Eval forward of the main net: [weights, samples (N), windows, env q].
-    forward_group: wgpu::BindGroup,
-    _forward_samples: wgpu::Buffer,
+    /// Eval forward of the main net from the acting windows into the env's Q [N, 8].
+    act_forward: EvalForward,
     pending: Option<wgpu::CommandEncoder>,
     /// Whether the pending commands include an env act (which reads the epsilon uniform).
     pending_act: bool,
@@ -75,21 +74,8 @@ impl GpuBackend {
         let env = EnvGpu::with_ring_parts(&ctx, bank, env_cfg, layout.ring_part_bytes)?;
         let learner = GpuUpdater::with_max_rows(&ctx, spec, update, batch, &spec.init(seed), layout.max_rows)?;
         let replay = ReplayGpu::new(&ctx, &env, &learner, reward_scale)?;
-        let samples = uniform_from(&ctx, "act forward samples", &[TileParams::samples(env.n)])?;
-        let forward_group = learner.kernels.forward.bind(&ctx, &[learner.main_view(), &samples, &replay.windows, &env.q]);
-        Ok(GpuBackend {
-            ctx,
-            env,
-            learner,
-            replay,
-            reward_scale,
-            forward_group,
-            _forward_samples: samples,
-            pending: None,
-            pending_act: false,
-            tau: None,
-            updates: 0,
-        })
+        let act_forward = learner.eval_forward(&ctx, &replay.windows, &env.q, env.n)?;
+        Ok(GpuBackend { ctx, env, learner, replay, reward_scale, act_forward, pending: None, pending_act: false, tau: None, updates: 0 })
     }
 
     pub fn spec(&self) -> &NetSpec {
@@ -140,7 +126,7 @@ impl Backend for GpuBackend {
         self.env.set_epsilon(&self.ctx, epsilon);
         self.record("act", |b, pass| {
             b.replay.encode_act_window(pass);
-            b.learner.kernels.forward.dispatch(pass, &b.forward_group, b.env.n as u32);
+            b.act_forward.encode(&b.learner.kernels, pass);
             b.env.encode_act(pass);
         });
         self.pending_act = true;

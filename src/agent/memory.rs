@@ -39,7 +39,7 @@ impl MemoryEstimate {
         let update = if gpu {
             // the plan on an adapter with WebGPU's default limits (128 MiB storage bindings);
             // a plan that cannot be made is refused by `check`
-            match UpdatePlan::new(&spec, cfg.batch, &wgpu::Limits::default(), None) {
+            match UpdatePlan::new(&spec, cfg.batch, &wgpu::Limits::default(), None, None) {
                 Ok(plan) => plan.buffer_bytes(&spec, cfg.batch) - 7 * p * f,
                 Err(_) => 0,
             }
@@ -106,7 +106,7 @@ impl MemoryEstimate {
                     )));
                 }
                 let spec = cfg.net_spec();
-                if let Err(e) = UpdatePlan::new(&spec, cfg.batch, limits, None) {
+                if let Err(e) = UpdatePlan::new(&spec, cfg.batch, limits, crate::gpu::nn::loop_budget(ctx), None) {
                     return Err(AgentError::BadInput(format!("the update does not fit the adapter {}: {e}: {hint}", ctx.info.name)));
                 }
             }
@@ -168,8 +168,8 @@ mod tests {
         let cfg = TrainConfig { hidden: 64, batch: 4096, ..Default::default() };
         let e = MemoryEstimate::new(&cfg, &task(), true);
         let spec = cfg.net_spec();
-        let plan = UpdatePlan::new(&spec, 4096, &wgpu::Limits::default(), None).unwrap();
-        assert_eq!(e.update, plan.tape_bytes + plan.partial_bytes + 2 * 4096 * spec.window_len() as u64 * 4 + 4096 * 28);
+        let plan = UpdatePlan::new(&spec, 4096, &wgpu::Limits::default(), None, None).unwrap();
+        assert_eq!(e.update, plan.state_bytes + plan.tape_bytes + plan.partial_bytes + 2 * 4096 * spec.window_len() as u64 * 4 + 4096 * 28);
         assert!(e.update + e.nets < 256 << 20, "{}", e.describe());
         assert!(e.update < 4096 * spec.num_params() as u64 * 4 / 8, "{}", e.describe());
     }

@@ -94,18 +94,28 @@ pub struct GpuContext {
     pub info: wgpu::AdapterInfo,
     /// The limits the device was created with (the adapter's own).
     pub limits: wgpu::Limits,
+    /// The optional features the device was created with: [`wgpu::Features::SUBGROUP`] where
+    /// the adapter has it, nothing else.
+    pub features: wgpu::Features,
 }
 
 impl GpuContext {
-    /// Open a device on `adapter`, asking for all of the adapter's limits and no optional
-    /// features.
+    /// Open a device on `adapter`, asking for all of the adapter's limits and, of the optional
+    /// features, subgroup operations where the adapter has them (kernels check
+    /// [`GpuContext::features`] and fall back without).
     pub fn from_adapter(adapter: wgpu::Adapter) -> Result<Self, GpuError> {
         let info = adapter.get_info();
         let limits = adapter.limits();
-        let desc = wgpu::DeviceDescriptor { label: Some("gridnav"), required_limits: limits.clone(), ..Default::default() };
+        let features = adapter.features() & wgpu::Features::SUBGROUP;
+        let desc = wgpu::DeviceDescriptor {
+            label: Some("gridnav"),
+            required_limits: limits.clone(),
+            required_features: features,
+            ..Default::default()
+        };
         let (device, queue) = pollster::block_on(adapter.request_device(&desc))
             .map_err(|e| GpuError::RequestDevice { adapter: info.name.clone(), msg: e.to_string() })?;
-        Ok(GpuContext { adapter, device, queue, info, limits })
+        Ok(GpuContext { adapter, device, queue, info, limits, features })
     }
 
     /// A short description: "llvmpipe (LLVM 15.0.6, 256 bits) (vulkan, Cpu)".

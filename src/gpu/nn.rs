@@ -1,30 +1,36 @@
-//! The network kernels (DESIGN sections 4-6): eval forward, and one double-DQN update as
-//! 2 x waves + 3 dispatches in one pass: per wave of tiles `train` (TD target, train forward,
-//! loss, BPTT backward, fused; one workgroup per tile of samples) then `grad_partial` (each
-//! tile's gradient from its tapes), then `grad_sum` (the fixed-order tree over the tiles'
-//! gradients), `grad_norm` (global norm, clip factor, mean loss) and `step` (SGD or Adam), then
-//! a buffer copy of the new weights into the uniform copy. The host side owns their pipelines
-//! ([`NetKernels`], the registry, built once per network spec) and the buffers of one learner
-//! ([`GpuUpdater`]).
+//! The network kernels (DESIGN sections 4-6): the eval forward, and one double-DQN update in one
+//! compute pass: per wave of tiles of samples `td_target` (both nets' eval forwards on s', the
+//! TD target), `train` (the train forward of the main net on s recording each sample's tape,
+//! then the loss, dL/dQ and the head's backward), `backward` (BPTT) and `grad_partial` (each
+//! tile's gradient from its tapes); then `grad_sum` (the fixed-order tree over the tiles'
+//! gradients), `grad_norm` (global norm, clip factor, mean loss) and `step` (SGD or Adam), then a
+//! buffer copy of the new weights into the uniform copy. The host side owns their pipelines
+//! ([`NetKernels`], the registry, built once per network spec) and the buffers and bind groups
+//! of one learner ([`GpuUpdater`]), all made once.
 //!
-//! Shape (shared/notes/wgpu30.md): a workgroup of WG invocations owns a tile of WG samples x all
-//! units; each invocation runs one sample time-major (all GRU layers inside one loop over the
-//! window), weights read by every invocation at the same address (a broadcast), from a uniform
-//! buffer when they fit its 64 KiB binding (about 4x faster than storage on lavapipe), else
-//! from a read-only storage buffer. The spec's sizes are compiled into each shader as constants
-//! ([`consts`]), so each spec gets its own pipelines; [`KernelSources`] composes them.
+//! Shape (shared/notes/wgpu30.md): one invocation per sample, time-major (all GRU layers inside
+//! each step of the window), weights read by every invocation at the same address (a
+//! broadcast), from a uniform buffer when they fit its 64 KiB binding (about 4x faster than
+//! storage on lavapipe), else from a read-only storage buffer. The spec's sizes are compiled
+//! into each shader as constants ([`consts`]), so each spec gets its own pipelines;
+//! [`KernelSources`] composes them.
 //!
-//! Gradient without per-sample records of the parameters: each sample's forward keeps its tape
-//! (inputs, gates, then deltas; [`RecordLayout`], a few floats per unit and step) in its tile's
-//! slot of the tape buffer; `grad_partial` then sums each tile's gradient, workgroups of
-//! consecutive parameters of one tile, one invocation per parameter, into the tile's row of the
-//! partial buffer. A batch with more tiles than the budgets give rows is done in waves that
-//! reuse the slots and add to the rows, so the memory is rows x (tape of one tile + P) floats
-//! ([`UpdatePlan`]), whatever the batch. `grad_sum` adds the rows in a fixed pairwise tree: no
-//! float atomics, and the same inputs on the same adapter give the same bits. (The gradient sum
-//! is a kernel of its own, not a second phase of `train` behind a workgroup barrier: on lavapipe,
-//! Mesa 22.3, a barrier in a kernel with the train kernel's private arrays corrupted them for
-//! n = 8, H = 32.)
+//! Gradient without per-sample records of the parameters: each sample's tape holds a few floats
+//! per unit and step ([`RecordLayout`]: inputs, gates, then deltas); `grad_partial` sums each
+//! tile's gradient from its tapes, workgroups of consecutive parameters of one tile, one
+//! invocation per parameter, into the tile's row of the partial buffer. A batch with more tiles
+//! than the budgets give rows is done in waves that reuse the tapes and add to the rows, so the
+//! memory is rows x (tapes of one tile + P) floats ([`UpdatePlan`]), whatever the batch.
+//! `grad_sum` adds the rows in a fixed pairwise tree: no float atomics, and the same inputs on
+//! the same adapter give the same bits.
+//!
+//! Steps across dispatches: the recurrent state between window steps lives in storage (the
+//! tape; the eval state buffer of the eval forwards), never in private arrays, so a pass can be
+//! split into dispatches of a few steps each. lavapipe (Mesa 22.3) ends the loops of an
+//! invocation once they have run 65535 iterations in all, silently: a wide net's window (H = 64,
+//! n = 8: about 200k) would come out wrong. On adapters of the CPU type each pass is therefore
+//! split so that one dispatch stays within [`CPU_LOOP_BUDGET`] ([`LoopCosts`]); on hardware
+//! GPUs each pass is one dispatch.
 
 use super::kernel::{self, Binding, Kernel};
 use super::shader::{self, compose_with, Const, Module, WORKGROUP_SIZE};
@@ -32,13 +38,24 @@ use super::{GpuContext, GpuError};
 use crate::nn::{optim, spec::Model, Batch, NetSpec, OptimKind, UpdateConfig, UpdateStats};
 use bytemuck::{Pod, Zeroable};
 
-/// Samples per tile (= invocations per workgroup of the train kernel) when the adapter allows it
-/// and one tile's tape fits; halved until both hold (the fallback ends at 1).
+/// Samples per tile (the tape's unit: tile t's samples share slot t of the tape buffer and one
+/// row of partial gradients); halved while one tile's tapes do not fit the budget, down to
+/// [`MIN_TILE`] (the gradient kernel reads the tapes 4 samples at a time).
 pub const PREFERRED_TILE: usize = 64;
-/// Most bytes of the tape buffer (all workgroups' tile tapes), and of the partial-gradient
-/// buffer; both also stay within one storage binding.
+pub const MIN_TILE: usize = 4;
+/// Most bytes of the tape buffer (one wave of tiles), and of the partial-gradient buffer; both
+/// also stay within one storage binding.
 pub const TAPE_BUDGET: u64 = 128 << 20;
 pub const PARTIAL_BUDGET: u64 = 64 << 20;
+/// Loop iterations one invocation may run per dispatch on an adapter of the CPU type (lavapipe
+/// stops an invocation's loops after 65535 in all); [`LoopCosts`] estimates them from above.
+pub const CPU_LOOP_BUDGET: u64 = 40_000;
+
+/// The loop budget of dispatches on `ctx`'s adapter: [`CPU_LOOP_BUDGET`] on a software
+/// adapter, none on a hardware GPU.
+pub fn loop_budget(ctx: &GpuContext) -> Option<u64> {
+    (ctx.info.device_type == wgpu::DeviceType::Cpu).then_some(CPU_LOOP_BUDGET)
+}
 
 /// Where the kernels read the weights from.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -51,8 +68,9 @@ pub enum WeightAccess {
 
 /// Per-sample tape of a training forward (offsets in floats). GRU: for layer l and step t a
 /// block [x (in_l) | h_prev (H) | r z nn hn (4H)] (the gates become deltas in backward), then
-/// the head; mlp: the head only. Head: for dense layer k, its input at `dense_in[k]` and its
-/// pre-activation (later dL/dpre) at `dense_pre[k]`; the last one holds Q, then dL/dQ.
+/// the head, then the backward's carry; mlp: the head only. Head: for dense layer k, its input
+/// at `dense_in[k]` and its pre-activation (later dL/dpre) at `dense_pre[k]`; the last one
+/// holds Q, then dL/dQ.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct RecordLayout {
     /// Floats per sample.
@@ -62,6 +80,8 @@ pub struct RecordLayout {
     pub block: Vec<usize>,
     pub dense_in: Vec<usize>,
     pub dense_pre: Vec<usize>,
+    /// The backward's carry (gru): dL/dh of every layer [L * H], then dL/dx [H].
+    pub carry: usize,
 }
 
 impl RecordLayout {
@@ -82,7 +102,11 @@ impl RecordLayout {
             dense_pre.push(off + input);
             off += input + out;
         }
-        RecordLayout { len: off, layer, block, dense_in, dense_pre }
+        let carry = off;
+        if spec.model == Model::Gru {
+            off += (spec.layers + 1) * spec.hidden;
+        }
+        RecordLayout { len: off, layer, block, dense_in, dense_pre, carry }
     }
 }
 
@@ -155,12 +179,11 @@ pub fn grad_descs(spec: &NetSpec) -> Vec<GradDesc> {
     out
 }
 
-/// `struct Tiles` of the shaders: the samples of one dispatch and the wave of tiles of the
-/// train and gradient kernels.
+/// `struct Pass` of the shaders: one dispatch's samples and window steps.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Pod, Zeroable)]
-pub struct TileParams {
-    /// Samples (B for the train kernel, windows for the eval forward).
+pub struct PassParams {
+    /// Samples (B for the update's kernels, windows for the eval forward).
     pub count: u32,
     /// Tiles of this wave (= rows of partial gradients it adds to).
     pub rows: u32,
@@ -168,20 +191,112 @@ pub struct TileParams {
     pub first: u32,
     /// 0 in the first wave of an update (the rows are written), 1 after (added to).
     pub accumulate: u32,
+    /// The window steps t0 .. t1 - 1 of this dispatch.
+    pub t0: u32,
+    pub t1: u32,
+    /// Samples the eval state buffer holds.
+    pub slots: u32,
+    pub pad: u32,
 }
 
-impl TileParams {
-    /// `count` samples of an eval forward.
-    pub fn samples(count: usize) -> TileParams {
-        TileParams { count: count as u32, rows: 0, first: 0, accumulate: 0 }
+/// Loop iterations one invocation of each network kernel runs (upper estimates, counting every
+/// iteration of every loop as the WGSL is written): per window step and for the head.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct LoopCosts {
+    /// One step of one net's eval forward (all layers).
+    pub eval_step: u64,
+    /// One net's eval head (and the state zeroing before step 0).
+    pub eval_head: u64,
+    /// One step of the train forward.
+    pub train_step: u64,
+    /// The train head, loss and the head's backward.
+    pub train_head: u64,
+    /// One backward step.
+    pub backward_step: u64,
+}
+
+impl LoopCosts {
+    pub fn new(spec: &NetSpec) -> LoopCosts {
+        // a dot product of `len` 4 at a time, its tail, and the loops' exits
+        let dot = |len: usize| (len / 4 + len % 4 + 2) as u64;
+        let (f, a, d) = (spec.fc as u64, spec.actions as u64, spec.obs as u64);
+        let margin = |c: u64| c + c / 4 + 16;
+        match spec.model {
+            Model::Gru => {
+                let (h, l) = (spec.hidden, spec.layers);
+                let hh = h as u64;
+                let layer = |k: usize| hh * (dot(spec.gru_input(k)) + dot(h) + 2) + 2;
+                let eval_step: u64 = (0..l).map(layer).sum::<u64>() + 2;
+                let train_step = eval_step + d + 2 + l as u64 * (hh + 4);
+                let bwd = |k: usize| 3 * hh + 6 + hh * (dot(3 * h) + 1) + if k > 0 { hh * (dot(3 * h) + 1) } else { 0 };
+                LoopCosts {
+                    eval_step: margin(eval_step),
+                    eval_head: margin(f * (dot(h) + a + 2) + 2 * a + (l as u64 + 1) * hh),
+                    train_step: margin(train_step),
+                    train_head: margin(f * (hh + 2) + f + a * (f + 2) + 2 * a + f * (a + 2) + (l as u64 + 1) * hh + hh * (f + 2)),
+                    backward_step: margin((0..l).map(bwd).sum::<u64>() + 2),
+                }
+            }
+            Model::Mlp => {
+                let head = f * (d + 2) + f * (f + a + 2) + 2 * a;
+                LoopCosts {
+                    eval_step: 0,
+                    eval_head: margin(head),
+                    train_step: 0,
+                    train_head: margin(d + 2 * head + 2 * (f * (f + 2) + f) + a),
+                    backward_step: 0,
+                }
+            }
+        }
     }
+}
+
+/// The window steps of each dispatch of a pass over `n` steps of `step` loop iterations each,
+/// `last` more in the dispatch that ends the window (the head): every step in one dispatch
+/// without a budget, else as many steps per dispatch as `budget` allows. Errors: one step and
+/// the head alone are over the budget.
+pub fn segments(n: usize, step: u64, last: u64, budget: Option<u64>, what: &str) -> Result<Vec<(u32, u32)>, GpuError> {
+    let Some(budget) = budget else { return Ok(vec![(0, n as u32)]) };
+    let over = || {
+        GpuError::Invalid(format!(
+            "{what}: one window step takes about {step} loop iterations per invocation (the head {last}), more than the {budget} a \
+             software adapter runs per dispatch (lavapipe stops an invocation's loops after 65535): use a smaller net or a GPU"
+        ))
+    };
+    if n == 0 || step == 0 {
+        return if last <= budget { Ok(vec![(0, n as u32)]) } else { Err(over()) };
+    }
+    let mut out = Vec::new();
+    let mut t0 = 0;
+    while t0 < n {
+        let mut t1 = t0;
+        while t1 < n {
+            let cost = step * (t1 + 1 - t0) as u64 + if t1 + 1 == n { last } else { 0 };
+            if cost > budget {
+                break;
+            }
+            t1 += 1;
+        }
+        if t1 == t0 {
+            return Err(over());
+        }
+        out.push((t0 as u32, t1 as u32));
+        t0 = t1;
+    }
+    Ok(out)
+}
+
+/// The eval forward's dispatches (window steps) for `spec` under `budget`.
+pub fn eval_segments(spec: &NetSpec, budget: Option<u64>) -> Result<Vec<(u32, u32)>, GpuError> {
+    let c = LoopCosts::new(spec);
+    segments(spec.window, c.eval_step, c.eval_head, budget, "the eval forward")
 }
 
 /// How one update's work and memory are laid out, from the spec, the batch and the adapter's
 /// limits ([`UpdatePlan::new`]).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Debug, PartialEq, Eq)]
 pub struct UpdatePlan {
-    /// Samples per tile = invocations per workgroup of the train kernel.
+    /// Samples per tile.
     pub tile: usize,
     /// Tiles per wave = rows of partial gradients.
     pub rows: usize,
@@ -193,27 +308,45 @@ pub struct UpdatePlan {
     pub tape_bytes: u64,
     /// Bytes of the partial gradients (rows x P floats).
     pub partial_bytes: u64,
+    /// Bytes of the TD target's eval state (2 nets x 2 halves x L x H per sample of a wave).
+    pub state_bytes: u64,
+    /// The window steps of each dispatch of `td_target`, `train` and `backward` (the last in
+    /// descending order of steps: the first dispatch takes the window's end).
+    pub td: Vec<(u32, u32)>,
+    pub train: Vec<(u32, u32)>,
+    pub backward: Vec<(u32, u32)>,
 }
 
 impl UpdatePlan {
-    /// The plan for batches of `batch` on an adapter with `limits` (at most `max_rows` rows:
-    /// tests use it to make an update take several waves). Errors: one sample's tape, or one row
-    /// of P floats, does not fit the budget or a storage binding.
-    pub fn new(spec: &NetSpec, batch: usize, limits: &wgpu::Limits, max_rows: Option<usize>) -> Result<UpdatePlan, GpuError> {
+    /// The plan for batches of `batch` on an adapter with `limits` and loop budget `budget`
+    /// ([`loop_budget`]), with at most `max_rows` rows (tests use it to make an update take
+    /// several waves). Errors: one sample's tape, or one row of P floats, does not fit the budget
+    /// or a storage binding; one window step is over the loop budget.
+    pub fn new(
+        spec: &NetSpec,
+        batch: usize,
+        limits: &wgpu::Limits,
+        budget: Option<u64>,
+        max_rows: Option<usize>,
+    ) -> Result<UpdatePlan, GpuError> {
         let tape_len = RecordLayout::new(spec).len;
         let p = spec.num_params();
         let binding = limits.max_storage_buffer_binding_size.min(limits.max_buffer_size);
         let tape_budget = TAPE_BUDGET.min(binding);
         let partial_budget = PARTIAL_BUDGET.min(binding);
         let row_tape = |tile: usize| (tile * tape_len * 4) as u64;
-        let max_invocations = limits.max_compute_invocations_per_workgroup.min(limits.max_compute_workgroup_size_x) as usize;
-        let mut tile = PREFERRED_TILE.min(max_invocations.max(1));
-        while tile > 1 && row_tape(tile) > tape_budget {
+        let lh = match spec.model {
+            Model::Gru => spec.layers * spec.hidden,
+            Model::Mlp => 1,
+        };
+        let row_state = |tile: usize| (tile * 4 * lh * 4) as u64;
+        let mut tile = PREFERRED_TILE;
+        while tile > MIN_TILE && (row_tape(tile) > tape_budget || row_state(tile) > binding) {
             tile /= 2;
         }
-        if row_tape(tile) > tape_budget {
+        if row_tape(tile) > tape_budget || row_state(tile) > binding {
             return Err(GpuError::BufferTooLarge {
-                what: "the training tape of one sample".into(),
+                what: format!("the training tapes of a tile of {tile} samples"),
                 bytes: row_tape(tile),
                 limit: tape_budget,
                 limit_name: "max_storage_buffer_binding_size",
@@ -228,29 +361,69 @@ impl UpdatePlan {
             });
         }
         let tiles = batch.div_ceil(tile).max(1);
-        let fit = ((tape_budget / row_tape(tile)) as usize).min((partial_budget / (p as u64 * 4)) as usize).min(65535);
+        let fit = ((tape_budget / row_tape(tile)) as usize)
+            .min((partial_budget / (p as u64 * 4)) as usize)
+            .min((binding / row_state(tile)) as usize)
+            .min(65535);
         let cap = fit.min(max_rows.unwrap_or(usize::MAX)).max(1);
         let waves = tiles.div_ceil(cap.min(tiles));
         let rows = tiles.div_ceil(waves);
-        Ok(UpdatePlan { tile, rows, waves, tape_len, tape_bytes: row_tape(tile) * rows as u64, partial_bytes: (rows * p * 4) as u64 })
+        let c = LoopCosts::new(spec);
+        let n = spec.window;
+        let td = segments(n, 2 * c.eval_step, 2 * c.eval_head, budget, "the TD target")?;
+        let train = segments(n, c.train_step, c.train_head, budget, "the train forward")?;
+        let backward = match spec.model {
+            // segments of the steps counted from the window's end
+            Model::Gru => segments(n, c.backward_step, 0, budget, "the backward")?
+                .into_iter()
+                .map(|(r0, r1)| (n as u32 - r1, n as u32 - r0))
+                .collect(),
+            Model::Mlp => Vec::new(),
+        };
+        Ok(UpdatePlan {
+            tile,
+            rows,
+            waves,
+            tape_len,
+            tape_bytes: row_tape(tile) * rows as u64,
+            partial_bytes: (rows * p * 4) as u64,
+            state_bytes: row_state(tile) * rows as u64,
+            td,
+            train,
+            backward,
+        })
     }
 
-    /// The [`TileParams`] of wave `w` of batches of `batch`.
-    pub fn wave(&self, batch: usize, w: usize) -> TileParams {
+    /// The [`PassParams`] of wave `w` of batches of `batch`, for the window steps `steps`.
+    pub fn pass(&self, batch: usize, w: usize, steps: (u32, u32)) -> PassParams {
         let tiles = batch.div_ceil(self.tile);
         let first = w * self.rows;
-        TileParams { count: batch as u32, rows: self.rows.min(tiles - first) as u32, first: first as u32, accumulate: (w > 0) as u32 }
+        PassParams {
+            count: batch as u32,
+            rows: self.rows.min(tiles - first) as u32,
+            first: first as u32,
+            accumulate: (w > 0) as u32,
+            t0: steps.0,
+            t1: steps.1,
+            slots: (self.rows * self.tile) as u32,
+            pad: 0,
+        }
+    }
+
+    /// Dispatches of one update.
+    pub fn dispatches(&self) -> usize {
+        self.waves * (self.td.len() + self.train.len() + self.backward.len() + 1) + 3
     }
 
     /// Bytes of every buffer a [`GpuUpdater`] allocates for batches of `batch` (weights, target,
-    /// their uniform copies, Adam moments, gradient, batch inputs, targets, losses, tape,
-    /// partial gradients).
+    /// their uniform copies, Adam moments, gradient, batch inputs, targets, losses, TD state,
+    /// tape, partial gradients).
     pub fn buffer_bytes(&self, spec: &NetSpec, batch: usize) -> u64 {
         let p = spec.num_params() as u64 * 4;
         let b = batch as u64;
         let windows = 2 * b * spec.window_len() as u64 * 4;
         let per_sample = b * (4 + 16 + 4 + 4);
-        7 * p + windows + per_sample + self.tape_bytes + self.partial_bytes
+        7 * p + windows + per_sample + self.state_bytes + self.tape_bytes + self.partial_bytes
     }
 }
 
@@ -299,6 +472,7 @@ pub fn consts(spec: &NetSpec) -> Vec<Const> {
         Const::u32("SITES", spec.dropout_sites()),
         Const::u32("REC", rl.len),
         Const::u32("DQ", *rl.dense_pre.last().unwrap()),
+        Const::u32("CARRY", rl.carry),
     ];
     for (k, d) in spec.dense_offsets().iter().enumerate() {
         c.push(Const::u32(format!("DW{k}"), d.w));
@@ -311,10 +485,12 @@ pub fn consts(spec: &NetSpec) -> Vec<Const> {
     c
 }
 
-/// The composed WGSL of every network kernel of one spec and weight access (`optim` holds
-/// both `grad_norm` and `step`); the train kernel's workgroups hold `tile` samples.
+/// The composed WGSL of every network kernel of one spec and weight access (`train` holds the
+/// entries `train` and `backward`, `optim` both `grad_norm` and `step`), tapes in tiles of
+/// `tile` samples.
 pub struct KernelSources {
     pub forward: String,
+    pub td_target: String,
     pub train: String,
     pub grad_partial: String,
     pub grad_sum: String,
@@ -323,6 +499,8 @@ pub struct KernelSources {
 
 impl KernelSources {
     pub fn new(spec: &NetSpec, access: WeightAccess, tile: usize) -> Self {
+        let mut consts = consts(spec);
+        consts.push(Const::u32("TILE", tile));
         let (wm, wt) = match access {
             WeightAccess::Uniform => (shader::NN_WM_UNIFORM, shader::NN_WT_UNIFORM),
             WeightAccess::Storage => (shader::NN_WM_STORAGE, shader::NN_WT_STORAGE),
@@ -331,19 +509,18 @@ impl KernelSources {
             Model::Gru => (shader::GRU, shader::GRU_TRAIN),
             Model::Mlp => (shader::MLP, shader::MLP_TRAIN),
         };
-        let mut consts = consts(spec);
-        consts.push(Const::u32("TILE", tile));
-        let nn = |label: &str, wg: usize, modules: &[Module]| {
+        let nn = |label: &str, modules: &[Module]| {
             let all: Vec<Module> = [shader::HASH, shader::NN_COMMON].iter().chain(modules).copied().collect();
-            compose_with(label, wg as u32, &all, &consts, &[])
+            compose_with(label, WORKGROUP_SIZE, &all, &consts, &[])
         };
-        let wg = WORKGROUP_SIZE as usize;
+        let state = shader::NN_STATE;
         KernelSources {
-            forward: nn("nn forward", wg, &[wm, eval.instance("WM"), shader::NN_FORWARD]),
-            train: nn("nn train", tile, &[wm, wt, eval.instance("WM"), eval.instance("WT"), shader::DENSE, train, shader::TRAIN]),
-            grad_partial: nn("nn grad_partial", wg, &[shader::GRAD_PARTIAL]),
-            grad_sum: nn("nn grad_sum", wg, &[shader::GRAD_SUM]),
-            optim: nn("nn optim", wg, &[shader::OPTIM]),
+            forward: nn("nn forward", &[wm, state, eval.instance("WM"), shader::NN_FORWARD]),
+            td_target: nn("nn td_target", &[wm, wt, state, eval.instance("WM"), eval.instance("WT"), shader::TD_TARGET]),
+            train: nn("nn train", &[wm, shader::DENSE, train, shader::TRAIN]),
+            grad_partial: nn("nn grad_partial", &[shader::GRAD_PARTIAL]),
+            grad_sum: nn("nn grad_sum", &[shader::GRAD_SUM]),
+            optim: nn("nn optim", &[shader::OPTIM]),
         }
     }
 }
@@ -352,10 +529,12 @@ impl KernelSources {
 pub struct NetKernels {
     pub spec: NetSpec,
     pub access: WeightAccess,
-    /// Samples per workgroup of `train`.
+    /// Samples per tile of the tapes.
     pub tile: usize,
     pub forward: Kernel,
+    pub td_target: Kernel,
     pub train: Kernel,
+    pub backward: Kernel,
     pub grad_partial: Kernel,
     pub grad_sum: Kernel,
     pub grad_norm: Kernel,
@@ -377,14 +556,17 @@ impl NetKernels {
         };
         let src = KernelSources::new(spec, access, tile);
         use Binding::{ReadOnly as R, ReadWrite as RW, Uniform as U};
-        let forward = Kernel::new(ctx, "nn forward", &src.forward, "forward", &[w, U, R, RW])?;
-        let train = Kernel::sized(ctx, "nn train", &src.train, "train", &[w, w, U, U, R, R, R, RW, RW, RW], tile as u32)?;
+        let forward = Kernel::new(ctx, "nn forward", &src.forward, "forward", &[w, U, R, RW, RW])?;
+        let td_target = Kernel::new(ctx, "nn td_target", &src.td_target, "td_target", &[w, w, U, R, R, RW, RW])?;
+        let train_layout = [w, U, U, R, R, R, RW, RW];
+        let train = Kernel::new(ctx, "nn train", &src.train, "train", &train_layout)?;
+        let backward = Kernel::new(ctx, "nn backward", &src.train, "backward", &train_layout)?;
         let grad_partial = Kernel::new(ctx, "nn grad_partial", &src.grad_partial, "grad_partial", &[U, U, R, RW])?;
         let grad_sum = Kernel::new(ctx, "nn grad_sum", &src.grad_sum, "grad_sum", &[U, R, RW])?;
         let optim_layout = [U, RW, R, R, RW, RW, RW];
         let grad_norm = Kernel::new(ctx, "nn grad_norm", &src.optim, "grad_norm", &optim_layout)?;
         let step = Kernel::new(ctx, "nn step", &src.optim, "step", &optim_layout)?;
-        Ok(NetKernels { spec: spec.clone(), access, tile, forward, train, grad_partial, grad_sum, grad_norm, step })
+        Ok(NetKernels { spec: spec.clone(), access, tile, forward, td_target, train, backward, grad_partial, grad_sum, grad_norm, step })
     }
 }
 
@@ -404,14 +586,50 @@ fn weight_view(ctx: &GpuContext, access: WeightAccess, label: &str, w: &[f32]) -
     }
 }
 
+/// The stages of an update, as [`GpuUpdater::time_stages`] names them.
+pub const STAGES: [&str; 6] = ["td_target", "train", "backward", "grad_partial", "grad_sum", "norm_step"];
+
+/// One recorded dispatch of an update: its stage (index into [`STAGES`]), bind group and size.
+struct Dispatch {
+    stage: usize,
+    group: wgpu::BindGroup,
+    /// Invocations, or for `grad_partial` the workgroups across (parameter blocks) and down (tiles).
+    size: (u32, u32),
+}
+
+/// An eval forward of the main net over `count` windows, bound once: the window steps of each
+/// dispatch, their uniforms and bind groups, the eval state buffer.
+pub struct EvalForward {
+    pub count: usize,
+    groups: Vec<wgpu::BindGroup>,
+    _passes: Vec<wgpu::Buffer>,
+    _state: wgpu::Buffer,
+}
+
+impl EvalForward {
+    /// Record the forward's dispatches.
+    pub fn encode(&self, kernels: &NetKernels, pass: &mut wgpu::ComputePass<'_>) {
+        for g in &self.groups {
+            kernels.forward.dispatch(pass, g, self.count as u32);
+        }
+    }
+
+    /// Dispatches of one forward.
+    pub fn dispatches(&self) -> usize {
+        self.groups.len()
+    }
+}
+
 /// One double-DQN learner on a wgpu device: main and target weights, Adam state, the batch
-/// buffers for a fixed batch size, the tape and partial gradients of [`UpdatePlan`], and
-/// cached bind groups.
+/// buffers for a fixed batch size, the tapes, TD state and partial gradients of
+/// [`UpdatePlan`], and every dispatch of an update with its bind group, made once.
 pub struct GpuUpdater {
     pub kernels: NetKernels,
     pub cfg: UpdateConfig,
     pub batch: usize,
     pub plan: UpdatePlan,
+    /// The adapter's loop budget ([`loop_budget`]).
+    pub budget: Option<u64>,
     /// Updates done so far.
     pub updates: u32,
     w: wgpu::Buffer,
@@ -430,21 +648,12 @@ pub struct GpuUpdater {
     loss: wgpu::Buffer,
     stats: wgpu::Buffer,
     up: wgpu::Buffer,
-    /// Per wave: the train and grad_partial bind groups.
-    g_train: Vec<wgpu::BindGroup>,
-    g_partial: Vec<wgpu::BindGroup>,
-    g_sum: wgpu::BindGroup,
+    /// Every dispatch of an update in order.
+    dispatches: Vec<Dispatch>,
     g_norm: wgpu::BindGroup,
     g_step: wgpu::BindGroup,
     // buffers only the bind groups above read, kept with them
-    /// The tapes of one wave [rows, REC, tile].
-    _tape: wgpu::Buffer,
-    /// Each row's gradient [rows, P].
-    _partials: wgpu::Buffer,
-    /// One [`GradDesc`] per tensor (uniform).
-    _grad_descs: wgpu::Buffer,
-    /// The [`TileParams`] of each wave.
-    _waves: Vec<wgpu::Buffer>,
+    _held: Vec<wgpu::Buffer>,
 }
 
 impl GpuUpdater {
@@ -475,7 +684,9 @@ impl GpuUpdater {
         kernel::check_size(ctx, "nn weights", p as u64 * 4, true)?;
         let wl = spec.window_len();
         kernel::check_size(ctx, "nn windows (s and s')", (2 * batch * wl) as u64 * 4, true)?;
-        let plan = UpdatePlan::new(spec, batch, &ctx.limits, max_rows)?;
+        let budget = loop_budget(ctx);
+        let plan = UpdatePlan::new(spec, batch, &ctx.limits, budget, max_rows)?;
+        eval_segments(spec, budget)?;
         let kernels = NetKernels::new(ctx, spec, plan.tile)?;
         let f4 = 4u64;
         let w = kernel::storage_from(ctx, "nn w", main)?;
@@ -490,19 +701,47 @@ impl GpuUpdater {
         let rgd = kernel::storage_zeroed(ctx, "nn r gamma done", batch as u64 * 16)?;
         let y = kernel::storage_zeroed(ctx, "nn y", batch as u64 * f4)?;
         let loss = kernel::storage_zeroed(ctx, "nn loss", batch as u64 * f4)?;
+        let state = kernel::storage_zeroed(ctx, "nn td state", plan.state_bytes)?;
         let tape = kernel::storage_zeroed(ctx, "nn training tape", plan.tape_bytes)?;
         let partials = kernel::storage_zeroed(ctx, "nn partial gradients", plan.partial_bytes)?;
         let stats = kernel::storage_zeroed(ctx, "nn stats", 16)?;
         let descs = kernel::uniform_from(ctx, "nn grad descriptors", &grad_descs(spec))?;
         let up = uniform_rw(ctx, "nn update params", &UpdateParams::zeroed())?;
-        let waves: Vec<wgpu::Buffer> =
-            (0..plan.waves).map(|w| uniform_rw(ctx, "nn wave", &plan.wave(batch, w))).collect::<Result<_, _>>()?;
         let wm_view = wu.as_ref().unwrap_or(&w);
         let wt_view = wtu.as_ref().unwrap_or(&wt);
-        let g_train =
-            waves.iter().map(|tb| kernels.train.bind(ctx, &[wm_view, wt_view, tb, &up, &win, &actions, &rgd, &y, &loss, &tape])).collect();
-        let g_partial = waves.iter().map(|tb| kernels.grad_partial.bind(ctx, &[tb, &descs, &tape, &partials])).collect();
-        let g_sum = kernels.grad_sum.bind(ctx, &[&waves[0], &partials, &grad]);
+        let k = &kernels;
+        let mut dispatches = Vec::new();
+        let mut held = Vec::new();
+        let param_blocks = (p as u32).div_ceil(k.grad_partial.workgroup_size).min(65535);
+        for wave in 0..plan.waves {
+            let mut add = |stage: usize, steps: (u32, u32)| -> Result<(), GpuError> {
+                let pp = plan.pass(batch, wave, steps);
+                let ub = uniform_rw(ctx, STAGES[stage], &pp)?;
+                let invocations = pp.rows * plan.tile as u32;
+                let (group, size) = match stage {
+                    0 => (k.td_target.bind(ctx, &[wm_view, wt_view, &ub, &win, &rgd, &state, &y]), (invocations, 1)),
+                    1 => (k.train.bind(ctx, &[wm_view, &ub, &up, &win, &actions, &y, &loss, &tape]), (invocations, 1)),
+                    2 => (k.backward.bind(ctx, &[wm_view, &ub, &up, &win, &actions, &y, &loss, &tape]), (invocations, 1)),
+                    _ => (k.grad_partial.bind(ctx, &[&ub, &descs, &tape, &partials]), (param_blocks, pp.rows)),
+                };
+                dispatches.push(Dispatch { stage, group, size });
+                held.push(ub);
+                Ok(())
+            };
+            for &s in &plan.td {
+                add(0, s)?;
+            }
+            for &s in &plan.train {
+                add(1, s)?;
+            }
+            for &s in &plan.backward {
+                add(2, s)?;
+            }
+            add(3, (0, 0))?;
+        }
+        let rows = uniform_rw(ctx, "nn rows", &plan.pass(batch, 0, (0, 0)))?;
+        dispatches.push(Dispatch { stage: 4, group: k.grad_sum.bind(ctx, &[&rows, &partials, &grad]), size: (p as u32, 1) });
+        held.extend([rows, descs, state, tape, partials]);
         let g_norm = kernels.grad_norm.bind(ctx, &[&up, &stats, &grad, &loss, &w, &adam_m, &adam_v]);
         let g_step = kernels.step.bind(ctx, &[&up, &stats, &grad, &loss, &w, &adam_m, &adam_v]);
         Ok(GpuUpdater {
@@ -510,6 +749,7 @@ impl GpuUpdater {
             cfg,
             batch,
             plan,
+            budget,
             updates: 0,
             w,
             wt,
@@ -525,15 +765,10 @@ impl GpuUpdater {
             loss,
             stats,
             up,
-            g_train,
-            g_partial,
-            g_sum,
+            dispatches,
             g_norm,
             g_step,
-            _tape: tape,
-            _partials: partials,
-            _grad_descs: descs,
-            _waves: waves,
+            _held: held,
         })
     }
 
@@ -543,7 +778,7 @@ impl GpuUpdater {
 
     /// Dispatches recorded by one [`GpuUpdater::update`].
     pub fn dispatches_per_update(&self) -> usize {
-        2 * self.plan.waves + 3
+        self.plan.dispatches()
     }
 
     /// Upload a batch of exactly `self.batch` transitions.
@@ -583,29 +818,25 @@ impl GpuUpdater {
         }
     }
 
-    /// Record the stages of one update, those of `stages` (0 = train, 1 = grad_partial, 2 =
-    /// grad_sum, 3 = grad_norm and step); train and grad_partial alternate wave by wave.
-    fn encode(&self, pass: &mut wgpu::ComputePass<'_>, stages: &[usize]) {
+    /// Record the dispatches of one update whose stage passes `keep`, in order.
+    fn encode(&self, pass: &mut wgpu::ComputePass<'_>, keep: impl Fn(usize) -> bool) {
         let k = &self.kernels;
-        let p = self.spec().num_params() as u32;
-        let param_blocks = p.div_ceil(k.grad_partial.workgroup_size).min(65535);
-        for w in 0..self.plan.waves {
-            let tiles = self.plan.wave(self.batch, w).rows;
-            if stages.contains(&0) {
-                k.train.dispatch_workgroups(pass, &self.g_train[w], tiles);
-            }
-            if stages.contains(&1) {
-                pass.set_pipeline(&k.grad_partial.pipeline);
-                pass.set_bind_group(0, &self.g_partial[w], &[]);
-                pass.dispatch_workgroups(param_blocks, tiles, 1);
+        for d in self.dispatches.iter().filter(|d| keep(d.stage)) {
+            match d.stage {
+                0 => k.td_target.dispatch(pass, &d.group, d.size.0),
+                1 => k.train.dispatch(pass, &d.group, d.size.0),
+                2 => k.backward.dispatch(pass, &d.group, d.size.0),
+                3 => {
+                    pass.set_pipeline(&k.grad_partial.pipeline);
+                    pass.set_bind_group(0, &d.group, &[]);
+                    pass.dispatch_workgroups(d.size.0, d.size.1, 1);
+                }
+                _ => k.grad_sum.dispatch(pass, &d.group, d.size.0),
             }
         }
-        if stages.contains(&2) {
-            k.grad_sum.dispatch(pass, &self.g_sum, p);
-        }
-        if stages.contains(&3) {
+        if keep(5) {
             k.grad_norm.dispatch(pass, &self.g_norm, WORKGROUP_SIZE);
-            k.step.dispatch(pass, &self.g_step, p);
+            k.step.dispatch(pass, &self.g_step, self.spec().num_params() as u32);
         }
     }
 
@@ -616,7 +847,7 @@ impl GpuUpdater {
         let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("nn update") });
         {
             let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("nn update"), timestamp_writes: None });
-            self.encode(&mut pass, &[0, 1, 2, 3]);
+            self.encode(&mut pass, |_| true);
         }
         if let Some(wu) = &self.wu {
             enc.copy_buffer_to_buffer(&self.w, 0, wu, 0, p * 4);
@@ -657,21 +888,26 @@ impl GpuUpdater {
         Ok(())
     }
 
-    /// Seconds per update spent in each stage (train = TD target, forward, loss and backward;
-    /// grad_partial = each tile's gradient; grad_sum; norm_step = gradient norm, clipping and the
-    /// optimiser step), each stage submitted alone `reps` times on the uploaded batch and waited
-    /// for. For the benchmark; it changes the gradient and optimiser state buffers.
+    /// Seconds per update spent in each stage of [`STAGES`] (td_target = both nets' eval
+    /// forwards on s' and the TD target; train = train forward, loss and the head's backward;
+    /// backward = BPTT; grad_partial = each tile's gradient; grad_sum; norm_step = gradient norm,
+    /// clipping and the optimiser step), each stage's dispatches submitted alone `reps` times on
+    /// the uploaded batch and waited for. For the benchmark; it changes the gradient and
+    /// optimiser state buffers.
     pub fn time_stages(&self, ctx: &GpuContext, reps: usize) -> Result<Vec<(&'static str, f64)>, GpuError> {
         ctx.queue.write_buffer(&self.up, 0, bytemuck::bytes_of(&self.update_params()));
         let mut out = Vec::new();
-        for (stage, name) in ["train", "grad_partial", "grad_sum", "norm_step"].into_iter().enumerate() {
+        for (stage, name) in STAGES.into_iter().enumerate() {
+            if stage == 2 && self.plan.backward.is_empty() {
+                continue;
+            }
             kernel::wait_idle(ctx)?;
             let t0 = std::time::Instant::now();
             for _ in 0..reps {
                 let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(name) });
                 {
                     let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(name), timestamp_writes: None });
-                    self.encode(&mut pass, &[stage]);
+                    self.encode(&mut pass, |s| s == stage);
                 }
                 ctx.queue.submit([enc.finish()]);
             }
@@ -707,6 +943,26 @@ impl GpuUpdater {
         Ok(UpdateStats { loss: s[2], grad_norm: s[0] })
     }
 
+    /// The eval forward of the main net from `windows` [count, n, D] into `q` [count, A], bound
+    /// once (the acting forward of a trainer).
+    pub fn eval_forward(&self, ctx: &GpuContext, windows: &wgpu::Buffer, q: &wgpu::Buffer, count: usize) -> Result<EvalForward, GpuError> {
+        let spec = self.spec();
+        let lh = match spec.model {
+            Model::Gru => spec.layers * spec.hidden,
+            Model::Mlp => 1,
+        };
+        let state = kernel::storage_zeroed(ctx, "nn eval state", (count * 2 * lh * 4) as u64)?;
+        let mut passes = Vec::new();
+        let mut groups = Vec::new();
+        for (t0, t1) in eval_segments(spec, self.budget)? {
+            let pp = PassParams { count: count as u32, rows: 0, first: 0, accumulate: 0, t0, t1, slots: count as u32, pad: 0 };
+            let ub = uniform_rw(ctx, "nn eval pass", &pp)?;
+            groups.push(self.kernels.forward.bind(ctx, &[self.main_view(), &ub, windows, &state, q]));
+            passes.push(ub);
+        }
+        Ok(EvalForward { count, groups, _passes: passes, _state: state })
+    }
+
     /// Eval-mode Q `[B, A]` of the main net for windows [B, n, D]. A convenience for tests and
     /// evaluation: it allocates its own buffers and waits for the result.
     pub fn forward(&self, ctx: &GpuContext, windows: &[f32]) -> Result<Vec<f32>, GpuError> {
@@ -714,12 +970,11 @@ impl GpuUpdater {
         let b = windows.len() / spec.window_len();
         let x = kernel::storage_from(ctx, "nn forward windows", windows)?;
         let q = kernel::storage_zeroed(ctx, "nn forward q", (b * spec.actions) as u64 * 4)?;
-        let cb = uniform_rw(ctx, "nn forward samples", &TileParams::samples(b))?;
-        let g = self.kernels.forward.bind(ctx, &[self.main_view(), &cb, &x, &q]);
+        let f = self.eval_forward(ctx, &x, &q, b)?;
         let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("nn forward") });
         {
             let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("nn forward"), timestamp_writes: None });
-            self.kernels.forward.dispatch(&mut pass, &g, b as u32);
+            f.encode(&self.kernels, &mut pass);
         }
         ctx.queue.submit([enc.finish()]);
         kernel::read_back(ctx, &q, b * spec.actions)
@@ -773,9 +1028,10 @@ mod tests {
         {
             for (access, tile) in [(WeightAccess::Uniform, 64), (WeightAccess::Storage, 16)] {
                 let s = KernelSources::new(&spec, access, tile);
-                assert!(s.train.contains(&format!("const WG: u32 = {tile}u;")));
+                assert!(s.train.contains(&format!("const TILE: u32 = {tile}u;")));
                 for (name, src) in [
                     ("forward", &s.forward),
+                    ("td_target", &s.td_target),
                     ("train", &s.train),
                     ("grad_partial", &s.grad_partial),
                     ("grad_sum", &s.grad_sum),
@@ -800,8 +1056,42 @@ mod tests {
                 assert_eq!((d.rows as usize, d.cols as usize), (t.shape[0], cols), "{}", t.name);
             }
             let rl = RecordLayout::new(&spec);
-            assert_eq!(rl.len, rl.dense_pre.last().unwrap() + spec.actions);
+            assert_eq!(rl.carry, rl.dense_pre.last().unwrap() + spec.actions);
+            let carry = if spec.model == Model::Gru { (spec.layers + 1) * spec.hidden } else { 0 };
+            assert_eq!(rl.len, rl.carry + carry);
         }
+    }
+
+    /// Without a loop budget every pass is one dispatch; with the software adapter's, the paper
+    /// net still is, while H = 64 splits its window (n = 8) into dispatches that each stay within
+    /// the budget, the backward's in descending order of steps.
+    #[test]
+    fn passes_are_split_to_fit_the_loop_budget() {
+        let limits = wgpu::Limits::default();
+        let paper = UpdatePlan::new(&NetSpec::paper(), 256, &limits, Some(CPU_LOOP_BUDGET), None).unwrap();
+        assert_eq!((paper.td.clone(), paper.train.clone(), paper.backward.clone()), (vec![(0, 8)], vec![(0, 8)], vec![(0, 8)]));
+        let h64 = NetSpec::gru(11, 8, 3, 64);
+        let free = UpdatePlan::new(&h64, 256, &limits, None, None).unwrap();
+        assert_eq!((free.td.len(), free.train.len(), free.backward.len()), (1, 1, 1));
+        let cpu = UpdatePlan::new(&h64, 256, &limits, Some(CPU_LOOP_BUDGET), None).unwrap();
+        assert!(cpu.td.len() > 1 && cpu.train.len() > 1 && cpu.backward.len() > 1, "{cpu:?}");
+        let c = LoopCosts::new(&h64);
+        for (list, step, head) in [(&cpu.td, 2 * c.eval_step, 2 * c.eval_head), (&cpu.train, c.train_step, c.train_head)] {
+            assert_eq!((list[0].0, list.last().unwrap().1), (0, 8));
+            for w in list.windows(2) {
+                assert_eq!(w[0].1, w[1].0);
+            }
+            for &(t0, t1) in list.iter() {
+                let cost = step * (t1 - t0) as u64 + if t1 == 8 { head } else { 0 };
+                assert!(cost <= CPU_LOOP_BUDGET, "{t0}..{t1}: {cost}");
+            }
+        }
+        assert_eq!((cpu.backward[0].1, cpu.backward.last().unwrap().0), (8, 0));
+        assert!(cpu.backward.windows(2).all(|w| w[0].0 == w[1].1));
+        // a step over the budget is an error that says why
+        let wide = NetSpec::gru(11, 8, 3, 512);
+        let e = UpdatePlan::new(&wide, 64, &limits, Some(CPU_LOOP_BUDGET), None).unwrap_err().to_string();
+        assert!(e.contains("65535") && e.contains("loop iterations"), "{e}");
     }
 
     /// The plan keeps every row's tape and gradient within the budgets, gives every tile a row,
@@ -811,25 +1101,26 @@ mod tests {
         let limits = wgpu::Limits { max_storage_buffer_binding_size: 128 << 20, ..wgpu::Limits::default() };
         let h64 = NetSpec::gru(11, 8, 3, 64);
         for (spec, batch) in [(NetSpec::paper(), 300), (NetSpec::paper(), 4096), (h64.clone(), 4096), (h64.clone(), 65536)] {
-            let plan = UpdatePlan::new(&spec, batch, &limits, None).unwrap();
+            let plan = UpdatePlan::new(&spec, batch, &limits, None, None).unwrap();
             let tiles = batch.div_ceil(plan.tile);
             assert!(plan.rows * plan.waves >= tiles && plan.rows * (plan.waves - 1) < tiles, "{plan:?}");
-            let covered: u32 = (0..plan.waves).map(|w| plan.wave(batch, w).rows).sum();
+            let covered: u32 = (0..plan.waves).map(|w| plan.pass(batch, w, (0, 0)).rows).sum();
             assert_eq!(covered as usize, tiles);
             assert!(plan.tape_bytes <= TAPE_BUDGET && plan.partial_bytes <= PARTIAL_BUDGET, "{plan:?}");
             assert_eq!(plan.tape_bytes, (plan.rows * plan.tile * RecordLayout::new(&spec).len * 4) as u64);
         }
         // H = 64, B = 4096: the tapes of 64 samples are 2.3 MB, so 64 tiles take two waves
-        let plan = UpdatePlan::new(&h64, 4096, &limits, None).unwrap();
+        let plan = UpdatePlan::new(&h64, 4096, &limits, None, None).unwrap();
         assert_eq!((plan.tile, plan.rows, plan.waves), (64, 32, 2));
         assert!(plan.buffer_bytes(&h64, 4096) <= 256 << 20, "{}", plan.buffer_bytes(&h64, 4096));
         // forced to 3 rows
-        let plan = UpdatePlan::new(&NetSpec::paper(), 300, &limits, Some(3)).unwrap();
+        let plan = UpdatePlan::new(&NetSpec::paper(), 300, &limits, None, Some(3)).unwrap();
         assert_eq!((plan.rows, plan.waves), (3, 2));
-        assert_eq!(plan.wave(300, 1), TileParams { count: 300, rows: 2, first: 3, accumulate: 1 });
+        let want = PassParams { count: 300, rows: 2, first: 3, accumulate: 1, t0: 2, t1: 5, slots: 192, pad: 0 };
+        assert_eq!(plan.pass(300, 1, (2, 5)), want);
         // a small binding: the tile shrinks until one tile's tape fits
         let tiny = wgpu::Limits { max_storage_buffer_binding_size: 1 << 20, ..wgpu::Limits::default() };
-        let plan = UpdatePlan::new(&h64, 4096, &tiny, None).unwrap();
+        let plan = UpdatePlan::new(&h64, 4096, &tiny, None, None).unwrap();
         assert!(plan.tile < 64 && plan.tape_bytes <= 1 << 20, "{plan:?}");
     }
 }

@@ -82,7 +82,9 @@ pub const MLP: Module = wgsl!("mlp");
 pub const GRU_TRAIN: Module = wgsl!("gru_train");
 pub const MLP_TRAIN: Module = wgsl!("mlp_train");
 pub const DENSE: Module = wgsl!("dense");
+pub const NN_STATE: Module = wgsl!("nn_state");
 pub const NN_FORWARD: Module = wgsl!("nn_forward");
+pub const TD_TARGET: Module = wgsl!("td_target");
 pub const TRAIN: Module = wgsl!("train");
 pub const GRAD_PARTIAL: Module = wgsl!("grad_partial");
 pub const GRAD_SUM: Module = wgsl!("grad_sum");
@@ -114,7 +116,9 @@ pub const ALL: &[Module] = &[
     GRU_TRAIN,
     MLP_TRAIN,
     DENSE,
+    NN_STATE,
     NN_FORWARD,
+    TD_TARGET,
     TRAIN,
     GRAD_PARTIAL,
     GRAD_SUM,
@@ -253,9 +257,9 @@ pub(crate) mod tests {
         let p = s.find("const P_DROP: f32 = 0.1;").unwrap();
         let common = s.find("fn linear_id(").unwrap();
         let hash = s.find("fn hash4(").unwrap();
-        let gru = s.find("fn qnet_WT(").unwrap();
+        let gru = s.find("fn eval_head_WT(").unwrap();
         assert!(wg < d && d < p && p < common && common < hash && hash < gru, "{s}");
-        assert!(!s.contains("WGT") && s.contains("WT(wih + u * inp + j)"));
+        assert!(!s.contains("WGT") && s.contains("WT(ri + j)") && s.contains("NET_WT"));
     }
 
     #[test]
@@ -274,7 +278,7 @@ pub(crate) mod tests {
     #[test]
     fn host_structs_match_their_wgsl_structs() {
         use crate::env::{ActParams, Cell, EnvState, EnvStats, MapInfo, PairRec, StepParams, Transition};
-        use crate::gpu::nn::{GradDesc, TileParams, UpdateParams};
+        use crate::gpu::nn::{GradDesc, PassParams, UpdateParams};
         use crate::gpu::replay::ReplayParams;
         use std::mem::size_of;
         let ring = crate::gpu::split::SplitLayout::new(8, 8);
@@ -295,7 +299,7 @@ pub(crate) mod tests {
         assert_eq!(struct_size(&replay, "Replay"), size_of::<ReplayParams>(), "Replay");
         let src = crate::gpu::nn::KernelSources::new(&crate::nn::NetSpec::paper(), crate::gpu::nn::WeightAccess::Uniform, 64);
         let partial = validate("grad_partial", &src.grad_partial);
-        assert_eq!(struct_size(&partial, "Tiles"), size_of::<TileParams>(), "Tiles");
+        assert_eq!(struct_size(&partial, "Pass"), size_of::<PassParams>(), "Pass");
         assert_eq!(struct_size(&partial, "Desc"), size_of::<GradDesc>(), "Desc");
         assert_eq!(struct_size(&partial, "Update"), size_of::<UpdateParams>(), "Update");
     }

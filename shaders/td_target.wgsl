@@ -1,0 +1,32 @@
+// Double-DQN TD target (nn::loss::td_target) of one wave of tiles, both nets in eval mode:
+//   a* = argmax_a Q_main(s', a) (first maximum);  y = r + gamma * (1 - done) * Q_target(s', a*)
+// One invocation per sample of the wave (sample ps.first * TILE + i, state slot i), steps
+// ps.t0 .. ps.t1 - 1 in this dispatch; the last one writes y. Bindings 0 (WM) and 1 (WT) are
+// declared by nn_wm_*.wgsl and nn_wt_*.wgsl. rgd[i] = (r, gamma, done, 0).
+@group(0) @binding(2) var<uniform> ps: Pass;
+// s [B, N, D] then s2 [B, N, D]: window i of s2 is window B + i
+@group(0) @binding(3) var<storage, read> win: array<f32>;
+@group(0) @binding(4) var<storage, read> rgd: array<vec4<f32>>;
+@group(0) @binding(5) var<storage, read_write> st: array<f32>;
+@group(0) @binding(6) var<storage, read_write> y: array<f32>;
+
+@compute @workgroup_size(WG)
+fn td_target(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = linear_id(gid, nwg);
+    let bg = ps.first * TILE + i;
+    if (i >= ps.rows * TILE || bg >= ps.count) { return; }
+    let xi = ps.count + bg;
+    eval_steps_WM(i, xi, ps.t0, ps.t1);
+    eval_steps_WT(i, xi, ps.t0, ps.t1);
+    if (ps.t1 == N) {
+        let qm = eval_head_WM(i, xi);
+        var best = 0u;
+        var bestq = qm[0];
+        for (var k = 1u; k < A; k++) {
+            if (qm[k] > bestq) { best = k; bestq = qm[k]; }
+        }
+        let qt = eval_head_WT(i, xi);
+        let t = rgd[bg];
+        y[bg] = t.x + t.y * (1.0 - t.z) * qt[best];
+    }
+}
