@@ -4,7 +4,8 @@
 // ps.t0 .. ps.t1 - 1 in this dispatch; the last one writes y. Bindings 0 (WM) and 1 (WT) are
 // declared by nn_wm_*.wgsl and nn_wt_*.wgsl. rgd[i] = (r, gamma, done, 0).
 @group(0) @binding(2) var<uniform> ps: Pass;
-// s [B, N, D] then s2 [B, N, D]: window i of s2 is window B + i
+// s2 [B, N, D] (a buffer of its own: reading it as the second half of one buffer with s, at an
+// offset from a uniform, ran 5x slower on lavapipe)
 @group(0) @binding(3) var<storage, read> win: array<f32>;
 @group(0) @binding(4) var<storage, read> rgd: array<vec4<f32>>;
 @group(0) @binding(5) var<storage, read_write> st: array<f32>;
@@ -15,7 +16,7 @@ fn td_target(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgro
     let i = linear_id(gid, nwg);
     let bg = ps.first * TILE + i;
     if (i >= ps.rows * TILE || bg >= ps.count) { return; }
-    let xi = ps.count + bg;
+    let xi = bg;
     eval_steps_WM(i, xi, ps.t0, ps.t1);
     eval_steps_WT(i, xi, ps.t0, ps.t1);
     if (ps.t1 == N) {

@@ -116,12 +116,11 @@ fn act_window_and_gather_kernels_equal_the_ring_functions() {
     assert!(slots.iter().any(|&s| (s as usize) < ring.envs * (ring.window - 1)), "no window wraps around row 0");
     b.replay.run_gather(&b.ctx, &slots).unwrap();
     let want = ring.gather(&tr, &slots, cfg.reward_scale);
-    let [win, a, rgd] = b.learner.batch_buffers();
+    let [s, s2, a, rgd] = b.learner.batch_buffers();
     let ctx = &b.ctx;
     let n = cfg.batch;
-    let windows = read_back::<f32>(ctx, win, 2 * n * wl).unwrap();
-    assert_eq!(bits(&windows[..n * wl]), bits(&want.s), "s differs");
-    assert_eq!(bits(&windows[n * wl..]), bits(&want.s2), "s' differs");
+    assert_eq!(bits(&read_back::<f32>(ctx, s, n * wl).unwrap()), bits(&want.s), "s differs");
+    assert_eq!(bits(&read_back::<f32>(ctx, s2, n * wl).unwrap()), bits(&want.s2), "s' differs");
     assert_eq!(read_back::<u32>(ctx, a, n).unwrap(), want.a, "actions differ");
     let rgd: Vec<[f32; 4]> = read_back(ctx, rgd, n).unwrap();
     for (i, v) in rgd.iter().enumerate() {

@@ -640,8 +640,9 @@ pub struct GpuUpdater {
     /// Adam's first and second moments [P] (zeros for SGD).
     adam_m: wgpu::Buffer,
     adam_v: wgpu::Buffer,
-    /// s [B, n, D] then s2 [B, n, D].
-    win: wgpu::Buffer,
+    /// s, s2 [B, n, D].
+    s: wgpu::Buffer,
+    s2: wgpu::Buffer,
     actions: wgpu::Buffer,
     rgd: wgpu::Buffer,
     y: wgpu::Buffer,
@@ -683,7 +684,7 @@ impl GpuUpdater {
         // sizes first: compiling the kernels of a net that cannot run would only waste time
         kernel::check_size(ctx, "nn weights", p as u64 * 4, true)?;
         let wl = spec.window_len();
-        kernel::check_size(ctx, "nn windows (s and s')", (2 * batch * wl) as u64 * 4, true)?;
+        kernel::check_size(ctx, "nn windows", (batch * wl) as u64 * 4, true)?;
         let budget = loop_budget(ctx);
         let plan = UpdatePlan::new(spec, batch, &ctx.limits, budget, max_rows)?;
         eval_segments(spec, budget)?;
@@ -696,7 +697,8 @@ impl GpuUpdater {
         let adam_m = kernel::storage_zeroed(ctx, "nn adam m", p as u64 * f4)?;
         let adam_v = kernel::storage_zeroed(ctx, "nn adam v", p as u64 * f4)?;
         let grad = kernel::storage_zeroed(ctx, "nn grad", p as u64 * f4)?;
-        let win = kernel::storage_zeroed(ctx, "nn windows (s and s')", (2 * batch * wl) as u64 * f4)?;
+        let s = kernel::storage_zeroed(ctx, "nn windows s", (batch * wl) as u64 * f4)?;
+        let s2 = kernel::storage_zeroed(ctx, "nn windows s'", (batch * wl) as u64 * f4)?;
         let actions = kernel::storage_zeroed(ctx, "nn actions", batch as u64 * f4)?;
         let rgd = kernel::storage_zeroed(ctx, "nn r gamma done", batch as u64 * 16)?;
         let y = kernel::storage_zeroed(ctx, "nn y", batch as u64 * f4)?;
@@ -719,9 +721,9 @@ impl GpuUpdater {
                 let ub = uniform_rw(ctx, STAGES[stage], &pp)?;
                 let invocations = pp.rows * plan.tile as u32;
                 let (group, size) = match stage {
-                    0 => (k.td_target.bind(ctx, &[wm_view, wt_view, &ub, &win, &rgd, &state, &y]), (invocations, 1)),
-                    1 => (k.train.bind(ctx, &[wm_view, &ub, &up, &win, &actions, &y, &loss, &tape]), (invocations, 1)),
-                    2 => (k.backward.bind(ctx, &[wm_view, &ub, &up, &win, &actions, &y, &loss, &tape]), (invocations, 1)),
+                    0 => (k.td_target.bind(ctx, &[wm_view, wt_view, &ub, &s2, &rgd, &state, &y]), (invocations, 1)),
+                    1 => (k.train.bind(ctx, &[wm_view, &ub, &up, &s, &actions, &y, &loss, &tape]), (invocations, 1)),
+                    2 => (k.backward.bind(ctx, &[wm_view, &ub, &up, &s, &actions, &y, &loss, &tape]), (invocations, 1)),
                     _ => (k.grad_partial.bind(ctx, &[&ub, &descs, &tape, &partials]), (param_blocks, pp.rows)),
                 };
                 dispatches.push(Dispatch { stage, group, size });
@@ -758,7 +760,8 @@ impl GpuUpdater {
             grad,
             adam_m,
             adam_v,
-            win,
+            s,
+            s2,
             actions,
             rgd,
             y,
@@ -791,8 +794,8 @@ impl GpuUpdater {
             return Err(GpuError::Invalid(format!("action {a} out of range")));
         }
         let rgd: Vec<[f32; 4]> = (0..b.len()).map(|i| [b.r[i], b.gamma[i], b.done[i], 0.0]).collect();
-        ctx.queue.write_buffer(&self.win, 0, bytemuck::cast_slice(&b.s));
-        ctx.queue.write_buffer(&self.win, (self.batch * wl * 4) as u64, bytemuck::cast_slice(&b.s2));
+        ctx.queue.write_buffer(&self.s, 0, bytemuck::cast_slice(&b.s));
+        ctx.queue.write_buffer(&self.s2, 0, bytemuck::cast_slice(&b.s2));
         ctx.queue.write_buffer(&self.actions, 0, bytemuck::cast_slice(&b.a));
         ctx.queue.write_buffer(&self.rgd, 0, bytemuck::cast_slice(&rgd));
         Ok(())
@@ -951,7 +954,7 @@ impl GpuUpdater {
             Model::Gru => spec.layers * spec.hidden,
             Model::Mlp => 1,
         };
-        let state = kernel::storage_zeroed(ctx, "nn eval state", (count * 2 * lh * 4) as u64)?;
+        let state = kernel::storage_zeroed(ctx, "nn eval state", (count.div_ceil(self.plan.tile) * self.plan.tile * 4 * lh * 4) as u64)?;
         let mut passes = Vec::new();
         let mut groups = Vec::new();
         for (t0, t1) in eval_segments(spec, self.budget)? {
@@ -987,10 +990,9 @@ impl GpuUpdater {
 
     // ---- buffers for a trainer that builds batches on the device (agent::gpu_backend) ----
 
-    /// The batch inputs: windows (s [B, n, D] then s2 [B, n, D]) f32, actions [B] u32, rgd [B]
-    /// ([r, gamma, done, 0]).
-    pub fn batch_buffers(&self) -> [&wgpu::Buffer; 3] {
-        [&self.win, &self.actions, &self.rgd]
+    /// The batch inputs: s, s2 [B, n, D] f32, actions [B] u32, rgd [B] ([r, gamma, done, 0]).
+    pub fn batch_buffers(&self) -> [&wgpu::Buffer; 4] {
+        [&self.s, &self.s2, &self.actions, &self.rgd]
     }
 
     /// The main net's weights [P]: the storage buffer, and the uniform copy the kernels read

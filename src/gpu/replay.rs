@@ -6,7 +6,7 @@
 //!   (step-in-episode, iteration), the current observations and the ring, as
 //!   [`Ring::act_window`]; the eval forward reads them.
 //! - `gather` (B * n invocations): for the B ring slots uploaded with [`ReplayGpu::write_slots`]
-//!   (B * 4 bytes per update), s then s' `[B, n, 11]` (one buffer), actions `[B]` and `[r * reward_scale, gamma,
+//!   (B * 4 bytes per update), s, s' `[B, n, 11]`, actions `[B]` and `[r * reward_scale, gamma,
 //!   terminal, 0]` `[B]` written straight into the updater's batch buffers, as
 //!   [`Ring::sample_windows`] and [`Ring::gather`].
 //! - `loss_add` (1 invocation): adds the last update's mean loss to a device accumulator (Kahan
@@ -156,15 +156,15 @@ impl ReplayGpu {
             "replay.gather",
             "gather",
             &[ring_helpers, shader::REPLAY_GATHER],
-            &with_ring(&[U, R, W, W, W]),
-            Some((&parts.layout, 5)),
+            &with_ring(&[U, R, W, W, W, W]),
+            Some((&parts.layout, 6)),
         )?;
         let loss_add = build("replay.loss_add", "loss_add", &[shader::REPLAY_LOSS_ADD], &[R, W], None)?;
         let polyak = build("replay.polyak", "polyak", &[shader::REPLAY_POLYAK], &[U, R, W], None)?;
         let act_buffers: Vec<&wgpu::Buffer> = [&act_uniform, &env.state, &env.obs, &windows].into_iter().chain(&parts.parts).collect();
         let act_group = act_window.bind(ctx, &act_buffers);
-        let [win, actions, rgd] = learner.batch_buffers();
-        let gather_buffers: Vec<&wgpu::Buffer> = [&gather_uniform, &slots, win, actions, rgd].into_iter().chain(&parts.parts).collect();
+        let [s, s2, actions, rgd] = learner.batch_buffers();
+        let gather_buffers: Vec<&wgpu::Buffer> = [&gather_uniform, &slots, s, s2, actions, rgd].into_iter().chain(&parts.parts).collect();
         let gather_group = gather.bind(ctx, &gather_buffers);
         let loss_group = loss_add.bind(ctx, &[learner.stats_buffer(), &loss_acc]);
         let (w, _) = learner.main_buffers();
@@ -285,8 +285,8 @@ mod tests {
         for (modules, entry, parts) in [
             (vec![ring, shader::REPLAY_ACT_WINDOW], "act_window", Some((&one, 4))),
             (vec![ring, shader::REPLAY_ACT_WINDOW], "act_window", Some((&three, 4))),
-            (vec![ring, shader::REPLAY_GATHER], "gather", Some((&one, 5))),
-            (vec![ring, shader::REPLAY_GATHER], "gather", Some((&three, 5))),
+            (vec![ring, shader::REPLAY_GATHER], "gather", Some((&one, 6))),
+            (vec![ring, shader::REPLAY_GATHER], "gather", Some((&three, 6))),
             (vec![shader::REPLAY_LOSS_ADD], "loss_add", None),
             (vec![shader::REPLAY_POLYAK], "polyak", None),
         ] {
