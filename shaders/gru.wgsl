@@ -1,10 +1,11 @@
 // The gru model's eval forward (no dropout), one invocation per sample, time-major: steps
 // t0 .. t1 - 1 of the window, all layers inside each step. The recurrent state lives in the
-// kernel's eval state buffer (hs / hs_set, declared by the kernel file), in two halves by the
-// parity of the step (step t writes half t & 1 and reads the other), so a forward can be split
-// over several dispatches: lavapipe ends every loop of an invocation after 65535 iterations in
-// all, and a long window of a wide net takes more (src/gpu/nn.rs, `UpdatePlan`). The dot
-// products go 4 weights at a time for the same reason.
+// kernel's eval state buffer (hs / hs_set, nn_state.wgsl), in two halves by the parity of the
+// step (step t writes half t & 1 and reads the other), so a forward can be split over several
+// dispatches: lavapipe ends every loop of an invocation after 65535 iterations in all, and a
+// long window of a wide net takes more (src/gpu/nn.rs, `UpdatePlan`). The dot products take 8
+// weights at a time (w8, nn_fetch_*.wgsl), the rest one by one; every invocation runs every
+// loop (no early return: the subgroup fetch needs all lanes).
 // A template (gpu::shader::Module::instance): composed once per weight buffer with every `WGT`
 // replaced by the accessor (WM = main net, WT = target net), so this defines eval_steps_WM /
 // eval_head_WM and eval_steps_WT / eval_head_WT. Input: window xi at win[xi * N * D], [N, D].
@@ -30,22 +31,22 @@ fn eval_steps_WGT(i: u32, xi: u32, t0: u32, t1: u32) {
             let whh = off_whh(l);
             let bih = off_bih(l);
             let bhh = off_bhh(l);
+            let hb = l * H;
             for (var u = 0u; u < H; u++) {
-                // (r, z, n) rows of W_ih x and of W_hh h
+                // the (r, z, n) rows of W_ih x and of W_hh h
                 let ri = wih + u * inp;
                 let zi = ri + H * inp;
                 let ni = zi + H * inp;
                 var ax = vec3<f32>(0.0);
                 var j = 0u;
-                for (; j + 4u <= inp; j += 4u) {
-                    let x0 = eval_x_WGT(i, xi, l, t, p, j);
-                    let x1 = eval_x_WGT(i, xi, l, t, p, j + 1u);
-                    let x2 = eval_x_WGT(i, xi, l, t, p, j + 2u);
-                    let x3 = eval_x_WGT(i, xi, l, t, p, j + 3u);
-                    ax += vec3<f32>(WGT(ri + j), WGT(zi + j), WGT(ni + j)) * x0
-                        + vec3<f32>(WGT(ri + j + 1u), WGT(zi + j + 1u), WGT(ni + j + 1u)) * x1
-                        + vec3<f32>(WGT(ri + j + 2u), WGT(zi + j + 2u), WGT(ni + j + 2u)) * x2
-                        + vec3<f32>(WGT(ri + j + 3u), WGT(zi + j + 3u), WGT(ni + j + 3u)) * x3;
+                for (; j + 8u <= inp; j += 8u) {
+                    let x = array<f32, 8>(
+                        eval_x_WGT(i, xi, l, t, p, j), eval_x_WGT(i, xi, l, t, p, j + 1u),
+                        eval_x_WGT(i, xi, l, t, p, j + 2u), eval_x_WGT(i, xi, l, t, p, j + 3u),
+                        eval_x_WGT(i, xi, l, t, p, j + 4u), eval_x_WGT(i, xi, l, t, p, j + 5u),
+                        eval_x_WGT(i, xi, l, t, p, j + 6u), eval_x_WGT(i, xi, l, t, p, j + 7u),
+                    );
+                    ax += vec3<f32>(dot8(w8_WGT(ri + j, 1u), x), dot8(w8_WGT(zi + j, 1u), x), dot8(w8_WGT(ni + j, 1u), x));
                 }
                 for (; j < inp; j++) {
                     ax += vec3<f32>(WGT(ri + j), WGT(zi + j), WGT(ni + j)) * eval_x_WGT(i, xi, l, t, p, j);
@@ -53,18 +54,15 @@ fn eval_steps_WGT(i: u32, xi: u32, t0: u32, t1: u32) {
                 let rh = whh + u * H;
                 let zh = rh + H * H;
                 let nh = zh + H * H;
-                let hb = l * H;
                 var ah = vec3<f32>(0.0);
                 j = 0u;
-                for (; j + 4u <= H; j += 4u) {
-                    let h0 = hs(NET_WGT, i, q, hb + j);
-                    let h1 = hs(NET_WGT, i, q, hb + j + 1u);
-                    let h2 = hs(NET_WGT, i, q, hb + j + 2u);
-                    let h3 = hs(NET_WGT, i, q, hb + j + 3u);
-                    ah += vec3<f32>(WGT(rh + j), WGT(zh + j), WGT(nh + j)) * h0
-                        + vec3<f32>(WGT(rh + j + 1u), WGT(zh + j + 1u), WGT(nh + j + 1u)) * h1
-                        + vec3<f32>(WGT(rh + j + 2u), WGT(zh + j + 2u), WGT(nh + j + 2u)) * h2
-                        + vec3<f32>(WGT(rh + j + 3u), WGT(zh + j + 3u), WGT(nh + j + 3u)) * h3;
+                for (; j + 8u <= H; j += 8u) {
+                    let h = array<f32, 8>(
+                        hs(NET_WGT, i, q, hb + j), hs(NET_WGT, i, q, hb + j + 1u), hs(NET_WGT, i, q, hb + j + 2u),
+                        hs(NET_WGT, i, q, hb + j + 3u), hs(NET_WGT, i, q, hb + j + 4u), hs(NET_WGT, i, q, hb + j + 5u),
+                        hs(NET_WGT, i, q, hb + j + 6u), hs(NET_WGT, i, q, hb + j + 7u),
+                    );
+                    ah += vec3<f32>(dot8(w8_WGT(rh + j, 1u), h), dot8(w8_WGT(zh + j, 1u), h), dot8(w8_WGT(nh + j, 1u), h));
                 }
                 for (; j < H; j++) {
                     ah += vec3<f32>(WGT(rh + j), WGT(zh + j), WGT(nh + j)) * hs(NET_WGT, i, q, hb + j);
@@ -87,9 +85,12 @@ fn eval_head_WGT(i: u32, xi: u32) -> array<f32, A> {
         let row = DW0 + k * H;
         var acc = 0.0;
         var j = 0u;
-        for (; j + 4u <= H; j += 4u) {
-            acc += WGT(row + j) * hs(NET_WGT, i, p, hb + j) + WGT(row + j + 1u) * hs(NET_WGT, i, p, hb + j + 1u)
-                + WGT(row + j + 2u) * hs(NET_WGT, i, p, hb + j + 2u) + WGT(row + j + 3u) * hs(NET_WGT, i, p, hb + j + 3u);
+        for (; j + 8u <= H; j += 8u) {
+            let h = array<f32, 8>(
+                hs(NET_WGT, i, p, hb + j), hs(NET_WGT, i, p, hb + j + 1u), hs(NET_WGT, i, p, hb + j + 2u), hs(NET_WGT, i, p, hb + j + 3u),
+                hs(NET_WGT, i, p, hb + j + 4u), hs(NET_WGT, i, p, hb + j + 5u), hs(NET_WGT, i, p, hb + j + 6u), hs(NET_WGT, i, p, hb + j + 7u),
+            );
+            acc += dot8(w8_WGT(row + j, 1u), h);
         }
         for (; j < H; j++) { acc += WGT(row + j) * hs(NET_WGT, i, p, hb + j); }
         let a = max(WGT(DB0 + k) + acc, 0.0);

@@ -7,7 +7,8 @@
 // summed from the tapes by grad_partial.wgsl. Dropout: on the inputs of layers l >= 1 and
 // after the ReLU.
 
-// Forward steps t0 .. t1 - 1 of local sample bl (global index bg).
+// Forward steps t0 .. t1 - 1 of local sample bl (global index bg). The dot products take 8
+// weights at a time (w8_WM, nn_fetch_*.wgsl).
 fn train_steps(bl: u32, bg: u32, t0: u32, t1: u32) {
     for (var t = t0; t < t1; t++) {
         for (var l = 0u; l < L; l++) {
@@ -31,15 +32,9 @@ fn train_steps(bl: u32, bg: u32, t0: u32, t1: u32) {
                 let ni = zi + H * inp;
                 var ax = vec3<f32>(0.0);
                 var j = 0u;
-                for (; j + 4u <= inp; j += 4u) {
-                    let x0 = rec[ri(bl, blk + j)];
-                    let x1 = rec[ri(bl, blk + j + 1u)];
-                    let x2 = rec[ri(bl, blk + j + 2u)];
-                    let x3 = rec[ri(bl, blk + j + 3u)];
-                    ax += vec3<f32>(WM(ri_ + j), WM(zi + j), WM(ni + j)) * x0
-                        + vec3<f32>(WM(ri_ + j + 1u), WM(zi + j + 1u), WM(ni + j + 1u)) * x1
-                        + vec3<f32>(WM(ri_ + j + 2u), WM(zi + j + 2u), WM(ni + j + 2u)) * x2
-                        + vec3<f32>(WM(ri_ + j + 3u), WM(zi + j + 3u), WM(ni + j + 3u)) * x3;
+                for (; j + 8u <= inp; j += 8u) {
+                    let x = tape8(bl, blk + j);
+                    ax += vec3<f32>(dot8(w8_WM(ri_ + j, 1u), x), dot8(w8_WM(zi + j, 1u), x), dot8(w8_WM(ni + j, 1u), x));
                 }
                 for (; j < inp; j++) {
                     ax += vec3<f32>(WM(ri_ + j), WM(zi + j), WM(ni + j)) * rec[ri(bl, blk + j)];
@@ -49,15 +44,9 @@ fn train_steps(bl: u32, bg: u32, t0: u32, t1: u32) {
                 let nh = zh + H * H;
                 var ah = vec3<f32>(0.0);
                 j = 0u;
-                for (; j + 4u <= H; j += 4u) {
-                    let h0 = rec[ri(bl, hp + j)];
-                    let h1 = rec[ri(bl, hp + j + 1u)];
-                    let h2 = rec[ri(bl, hp + j + 2u)];
-                    let h3 = rec[ri(bl, hp + j + 3u)];
-                    ah += vec3<f32>(WM(rh + j), WM(zh + j), WM(nh + j)) * h0
-                        + vec3<f32>(WM(rh + j + 1u), WM(zh + j + 1u), WM(nh + j + 1u)) * h1
-                        + vec3<f32>(WM(rh + j + 2u), WM(zh + j + 2u), WM(nh + j + 2u)) * h2
-                        + vec3<f32>(WM(rh + j + 3u), WM(zh + j + 3u), WM(nh + j + 3u)) * h3;
+                for (; j + 8u <= H; j += 8u) {
+                    let h = tape8(bl, hp + j);
+                    ah += vec3<f32>(dot8(w8_WM(rh + j, 1u), h), dot8(w8_WM(zh + j, 1u), h), dot8(w8_WM(nh + j, 1u), h));
                 }
                 for (; j < H; j++) {
                     ah += vec3<f32>(WM(rh + j), WM(zh + j), WM(nh + j)) * rec[ri(bl, hp + j)];
@@ -97,9 +86,7 @@ fn head_backward(bl: u32, bg: u32) {
     for (var k = 0u; k < LH + H; k++) { rec[ri(bl, CARRY + k)] = 0.0; }
     let dh = CARRY + (L - 1u) * H;
     for (var j = 0u; j < H; j++) {
-        var acc = 0.0;
-        for (var i = 0u; i < F; i++) { acc += WM(DW0 + i * H + j) * rec[ri(bl, DL0 + i)]; }
-        rec[ri(bl, dh + j)] = acc;
+        rec[ri(bl, dh + j)] = dense_col(bl, DW0 + j, H, F, DL0);
     }
 }
 
@@ -143,11 +130,14 @@ fn backward_steps(bl: u32, bg: u32, t0: u32, t1: u32) {
             for (var j = 0u; j < H; j++) {
                 var acc = 0.0;
                 var k = 0u;
-                for (; k + 4u <= 3u * H; k += 4u) {
-                    acc += WM(whh + k * H + j) * rec[ri(bl, g + k + select(0u, H, k >= 2u * H))]
-                        + WM(whh + (k + 1u) * H + j) * rec[ri(bl, g + k + 1u + select(0u, H, k + 1u >= 2u * H))]
-                        + WM(whh + (k + 2u) * H + j) * rec[ri(bl, g + k + 2u + select(0u, H, k + 2u >= 2u * H))]
-                        + WM(whh + (k + 3u) * H + j) * rec[ri(bl, g + k + 3u + select(0u, H, k + 3u >= 2u * H))];
+                for (; k + 8u <= 3u * H; k += 8u) {
+                    let d = array<f32, 8>(
+                        rec[ri(bl, g + k + select(0u, H, k >= 2u * H))], rec[ri(bl, g + k + 1u + select(0u, H, k + 1u >= 2u * H))],
+                        rec[ri(bl, g + k + 2u + select(0u, H, k + 2u >= 2u * H))], rec[ri(bl, g + k + 3u + select(0u, H, k + 3u >= 2u * H))],
+                        rec[ri(bl, g + k + 4u + select(0u, H, k + 4u >= 2u * H))], rec[ri(bl, g + k + 5u + select(0u, H, k + 5u >= 2u * H))],
+                        rec[ri(bl, g + k + 6u + select(0u, H, k + 6u >= 2u * H))], rec[ri(bl, g + k + 7u + select(0u, H, k + 7u >= 2u * H))],
+                    );
+                    acc += dot8(w8_WM(whh + k * H + j, H), d);
                 }
                 for (; k < 3u * H; k++) {
                     acc += WM(whh + k * H + j) * rec[ri(bl, g + k + select(0u, H, k >= 2u * H))];
@@ -160,9 +150,8 @@ fn backward_steps(bl: u32, bg: u32, t0: u32, t1: u32) {
                 for (var j = 0u; j < H; j++) {
                     var acc = 0.0;
                     var k = 0u;
-                    for (; k + 4u <= 3u * H; k += 4u) {
-                        acc += WM(wih + k * H + j) * rec[ri(bl, g + k)] + WM(wih + (k + 1u) * H + j) * rec[ri(bl, g + k + 1u)]
-                            + WM(wih + (k + 2u) * H + j) * rec[ri(bl, g + k + 2u)] + WM(wih + (k + 3u) * H + j) * rec[ri(bl, g + k + 3u)];
+                    for (; k + 8u <= 3u * H; k += 8u) {
+                        acc += dot8(w8_WM(wih + k * H + j, H), tape8(bl, g + k));
                     }
                     for (; k < 3u * H; k++) { acc += WM(wih + k * H + j) * rec[ri(bl, g + k)]; }
                     rec[ri(bl, dx + j)] = acc;

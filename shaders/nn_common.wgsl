@@ -17,6 +17,14 @@ struct Update {
     step_size: f32, bc2_sqrt: f32, clip: f32, optim: u32,
 }
 
+// The invocation's local index, for the weight fetch (nn_fetch_*.wgsl); every entry point sets it.
+var<private> fetch_lane: u32;
+
+// sum_c w[c] x[c], pairwise
+fn dot8(w: array<f32, 8>, x: array<f32, 8>) -> f32 {
+    return ((w[0] * x[0] + w[1] * x[1]) + (w[2] * x[2] + w[3] * x[3])) + ((w[4] * x[4] + w[5] * x[5]) + (w[6] * x[6] + w[7] * x[7]));
+}
+
 fn sigmoid(x: f32) -> f32 {
     return 1.0 / (1.0 + exp(-x));
 }

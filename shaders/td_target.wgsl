@@ -1,7 +1,8 @@
 // Double-DQN TD target (nn::loss::td_target) of one wave of tiles, both nets in eval mode:
 //   a* = argmax_a Q_main(s', a) (first maximum);  y = r + gamma * (1 - done) * Q_target(s', a*)
 // One invocation per sample of the wave (sample ps.first * TILE + i, state slot i), steps
-// ps.t0 .. ps.t1 - 1 in this dispatch; the last one writes y. Bindings 0 (WM) and 1 (WT) are
+// ps.t0 .. ps.t1 - 1 in this dispatch; the last one writes y. Invocations past the batch run on
+// its last sample (no early return, see gru.wgsl) and write no y. Bindings 0 (WM) and 1 (WT) are
 // declared by nn_wm_*.wgsl and nn_wt_*.wgsl. rgd[i] = (r, gamma, done, 0).
 @group(0) @binding(2) var<uniform> ps: Pass;
 // s2 [B, N, D] (a buffer of its own: reading it as the second half of one buffer with s, at an
@@ -12,11 +13,16 @@
 @group(0) @binding(6) var<storage, read_write> y: array<f32>;
 
 @compute @workgroup_size(WG)
-fn td_target(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+fn td_target(
+    @builtin(global_invocation_id) gid: vec3<u32>,
+    @builtin(num_workgroups) nwg: vec3<u32>,
+    @builtin(local_invocation_index) li: u32,
+) {
+    fetch_lane = li;
     let i = linear_id(gid, nwg);
     let bg = ps.first * TILE + i;
-    if (i >= ps.rows * TILE || bg >= ps.count) { return; }
-    let xi = bg;
+    let valid = i < ps.rows * TILE && bg < ps.count;
+    let xi = min(bg, ps.count - 1u);
     eval_steps_WM(i, xi, ps.t0, ps.t1);
     eval_steps_WT(i, xi, ps.t0, ps.t1);
     if (ps.t1 == N) {
@@ -27,7 +33,7 @@ fn td_target(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgro
             if (qm[k] > bestq) { best = k; bestq = qm[k]; }
         }
         let qt = eval_head_WT(i, xi);
-        let t = rgd[bg];
-        y[bg] = t.x + t.y * (1.0 - t.z) * qt[best];
+        let t = rgd[xi];
+        if (valid) { y[bg] = t.x + t.y * (1.0 - t.z) * qt[best]; }
     }
 }

@@ -1,6 +1,7 @@
 // One double-DQN update's per-sample training passes over one wave of tiles (src/gpu/nn.rs):
 // one invocation per sample of the wave (sample ps.first * TILE + i, in tile i / TILE of the
-// tape), steps ps.t0 .. ps.t1 - 1 in this dispatch.
+// tape), steps ps.t0 .. ps.t1 - 1 in this dispatch. Invocations past the batch run on its last
+// sample (no early return, see gru.wgsl) in tape slots of their own and write no loss.
 //  - `train`: the train forward of the main net on s, recording the tape; after the last step
 //    the head, the loss term and dL/dQ (nn::cpu::loss_term: MSE or Huber, mean over the whole
 //    batch, against the TD targets y of td_target.wgsl), and the head's backward;
@@ -25,10 +26,15 @@ fn ri(b: u32, k: u32) -> u32 {
 }
 
 @compute @workgroup_size(WG)
-fn train(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+fn train(
+    @builtin(global_invocation_id) gid: vec3<u32>,
+    @builtin(num_workgroups) nwg: vec3<u32>,
+    @builtin(local_invocation_index) li: u32,
+) {
+    fetch_lane = li;
     let i = linear_id(gid, nwg);
-    let bg = ps.first * TILE + i;
-    if (i >= ps.rows * TILE || bg >= ps.count) { return; }
+    let valid = i < ps.rows * TILE && ps.first * TILE + i < ps.count;
+    let bg = min(ps.first * TILE + i, ps.count - 1u);
     tape_base = (i / TILE) * REC * TILE;
     let bl = i % TILE;
     train_steps(bl, bg, ps.t0, ps.t1);
@@ -48,16 +54,20 @@ fn train(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups)
             g = select(-1.0, 1.0, d > 0.0) * inv_b;
         }
     }
-    loss[bg] = l;
+    if (valid) { loss[bg] = l; }
     for (var k = 0u; k < A; k++) { rec[ri(bl, DQ + k)] = select(0.0, g, k == a); }
     head_backward(bl, bg);
 }
 
 @compute @workgroup_size(WG)
-fn backward(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+fn backward(
+    @builtin(global_invocation_id) gid: vec3<u32>,
+    @builtin(num_workgroups) nwg: vec3<u32>,
+    @builtin(local_invocation_index) li: u32,
+) {
+    fetch_lane = li;
     let i = linear_id(gid, nwg);
-    let bg = ps.first * TILE + i;
-    if (i >= ps.rows * TILE || bg >= ps.count) { return; }
+    let bg = min(ps.first * TILE + i, ps.count - 1u);
     tape_base = (i / TILE) * REC * TILE;
     backward_steps(i % TILE, bg, ps.t0, ps.t1);
 }

@@ -3,11 +3,14 @@
 //! (1e-5), gradient of one update (1e-4), mean loss and gradient norm (1e-4), parameters after
 //! 3 Adam updates (1e-4). Cases cover H in {8, 32, 64}, L in {1, 3}, n in {1, 8}, both models,
 //! MSE and Huber, SGD and Adam, dropout, clipping, weights in storage (too large for a uniform
-//! binding), an update in several waves of tiles of samples, and H = 64 at B = 4096
-//! (a net whose per-sample gradient records, B x P floats, would need 1.1 GB).
+//! binding), an update in several waves of tiles of samples, both weight fetches (subgroup
+//! shuffles, as on this adapter, and the plain loads of a GPU), and H = 64 at B = 4096 (a net
+//! whose per-sample gradient records, B x P floats, would need 1.1 GB; its window runs in
+//! several dispatches here).
 mod common;
 use common::assert_close;
-use gridnav::gpu::{self, nn::GpuUpdater, nn::UpdatePlan, nn::WeightAccess, DeviceKind};
+use gridnav::gpu::nn::{GpuUpdater, UpdatePlan, UpdaterOptions, WeightAccess, WeightFetch};
+use gridnav::gpu::{self, DeviceKind};
 use gridnav::nn::{cpu, loss, Batch, CpuUpdater, LossKind, NetSpec, OptimKind, UpdateConfig};
 
 /// The adapter the GPU tests run on: the software one, or the hardware GPU when
@@ -20,17 +23,21 @@ fn test_adapter() -> DeviceKind {
 }
 
 fn case(spec: NetSpec, cfg: UpdateConfig, b: usize, max_rows: Option<usize>, access: WeightAccess) {
-    case_with(spec, cfg, b, max_rows, access, 2);
+    case_with(spec, cfg, b, UpdaterOptions { max_rows, fetch: None }, access, 2);
 }
 
 /// [`case`] with `more` updates after the first before the parameters are compared; returns
 /// the updater's plan.
-fn case_with(spec: NetSpec, cfg: UpdateConfig, b: usize, max_rows: Option<usize>, access: WeightAccess, more: u64) -> UpdatePlan {
+fn case_with(spec: NetSpec, cfg: UpdateConfig, b: usize, opts: UpdaterOptions, access: WeightAccess, more: u64) -> UpdatePlan {
+    let max_rows = opts.max_rows;
     let ctx = gpu::open(test_adapter()).expect("software adapter (run scripts/setup.sh)");
     let name = format!("{:?} D{} n{} L{} H{} p{}", spec.model, spec.obs, spec.window, spec.layers, spec.hidden, spec.dropout);
     let mut c = CpuUpdater::new(&spec, cfg, 17);
-    let mut g = GpuUpdater::with_max_rows(&ctx, &spec, cfg, b, &c.main, max_rows).unwrap();
+    let mut g = GpuUpdater::with_options(&ctx, &spec, cfg, b, &c.main, &opts).unwrap();
     assert_eq!(g.kernels.access, access, "{name}");
+    if let Some(f) = opts.fetch {
+        assert_eq!(g.kernels.fetch, f, "{name}");
+    }
     if let Some(r) = max_rows {
         assert!(g.plan.rows <= r && g.plan.waves > 1, "{name}: {:?}", g.plan);
     }
@@ -71,6 +78,14 @@ fn paper_net_h8_l3_n8_with_dropout() {
     case(NetSpec::paper().with_dropout(0.1), adam(LossKind::Mse), 300, None, WeightAccess::Uniform);
 }
 
+/// The plain weight fetch (what a GPU uses) on the adapter that otherwise shares weights by
+/// subgroup shuffles, with a batch that ends inside a subgroup of 8.
+#[test]
+fn paper_net_with_the_plain_weight_fetch() {
+    let opts = UpdaterOptions { max_rows: None, fetch: Some(WeightFetch::Plain) };
+    case_with(NetSpec::paper(), adam(LossKind::Huber), 301, opts, WeightAccess::Uniform, 2);
+}
+
 #[test]
 fn gru_h32_l1_n8_huber() {
     case(NetSpec::gru(11, 8, 1, 32), adam(LossKind::Huber), 320, None, WeightAccess::Uniform);
@@ -104,7 +119,7 @@ fn mlp_n8_with_dropout_and_clipping() {
 #[test]
 fn gru_h64_b4096_fits_in_256_mib() {
     let spec = NetSpec::gru(11, 8, 3, 64);
-    let plan = case_with(spec.clone(), adam(LossKind::Huber), 4096, None, WeightAccess::Storage, 1);
+    let plan = case_with(spec.clone(), adam(LossKind::Huber), 4096, UpdaterOptions::default(), WeightAccess::Storage, 1);
     let bytes = plan.buffer_bytes(&spec, 4096);
     eprintln!("H64 B4096: {plan:?}, {} MiB of buffers", bytes >> 20);
     assert!(bytes <= 256 << 20, "{bytes} bytes");

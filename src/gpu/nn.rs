@@ -39,10 +39,12 @@ use crate::nn::{optim, spec::Model, Batch, NetSpec, OptimKind, UpdateConfig, Upd
 use bytemuck::{Pod, Zeroable};
 
 /// Samples per tile (the tape's unit: tile t's samples share slot t of the tape buffer and one
-/// row of partial gradients); halved while one tile's tapes do not fit the budget, down to
-/// [`MIN_TILE`] (the gradient kernel reads the tapes 4 samples at a time).
+/// row of partial gradients, and one workgroup of the per-sample kernels); halved while one
+/// tile's tapes do not fit the budget or the adapter's workgroup limits, down to [`MIN_TILE`]
+/// (8 fits every adapter; the subgroup weight fetch shares weights among 8 invocations, the
+/// gradient kernel reads the tapes 4 samples at a time).
 pub const PREFERRED_TILE: usize = 64;
-pub const MIN_TILE: usize = 4;
+pub const MIN_TILE: usize = 8;
 /// Most bytes of the tape buffer (one wave of tiles), and of the partial-gradient buffer; both
 /// also stay within one storage binding.
 pub const TAPE_BUDGET: u64 = 128 << 20;
@@ -55,6 +57,30 @@ pub const CPU_LOOP_BUDGET: u64 = 40_000;
 /// adapter, none on a hardware GPU.
 pub fn loop_budget(ctx: &GpuContext) -> Option<u64> {
     (ctx.info.device_type == wgpu::DeviceType::Cpu).then_some(CPU_LOOP_BUDGET)
+}
+
+/// How the dot products fetch their weights (nn_fetch_*.wgsl).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum WeightFetch {
+    /// Each invocation loads every weight (a broadcast on a GPU).
+    Plain,
+    /// 8 invocations load 8 weights and share them by subgroup shuffles, in subgroups of this
+    /// many invocations (adapters of the CPU type, where a same-address load is a gather).
+    Shuffle(u32),
+}
+
+impl WeightFetch {
+    /// The fetch for `ctx`'s adapter: shuffles on a software adapter with subgroup operations of
+    /// one fixed size of at least 8, else plain loads.
+    pub fn for_adapter(ctx: &GpuContext) -> WeightFetch {
+        let (min, max) = (ctx.info.subgroup_min_size, ctx.info.subgroup_max_size);
+        let cpu = ctx.info.device_type == wgpu::DeviceType::Cpu;
+        if cpu && ctx.features.contains(wgpu::Features::SUBGROUP) && min == max && min >= 8 && min.is_power_of_two() {
+            WeightFetch::Shuffle(min)
+        } else {
+            WeightFetch::Plain
+        }
+    }
 }
 
 /// Where the kernels read the weights from.
@@ -217,8 +243,8 @@ pub struct LoopCosts {
 
 impl LoopCosts {
     pub fn new(spec: &NetSpec) -> LoopCosts {
-        // a dot product of `len` 4 at a time, its tail, and the loops' exits
-        let dot = |len: usize| (len / 4 + len % 4 + 2) as u64;
+        // a dot product of `len` 8 at a time, its tail, and the loops' exits
+        let dot = |len: usize| (len / 8 + len % 8 + 2) as u64;
         let (f, a, d) = (spec.fc as u64, spec.actions as u64, spec.obs as u64);
         let margin = |c: u64| c + c / 4 + 16;
         match spec.model {
@@ -233,17 +259,28 @@ impl LoopCosts {
                     eval_step: margin(eval_step),
                     eval_head: margin(f * (dot(h) + a + 2) + 2 * a + (l as u64 + 1) * hh),
                     train_step: margin(train_step),
-                    train_head: margin(f * (hh + 2) + f + a * (f + 2) + 2 * a + f * (a + 2) + (l as u64 + 1) * hh + hh * (f + 2)),
+                    train_head: margin(
+                        f * (dot(h) + 2)
+                            + f
+                            + a * (dot(spec.fc) + 2)
+                            + 2 * a
+                            + f * (dot(spec.actions) + 2)
+                            + (l as u64 + 1) * hh
+                            + hh * (dot(spec.fc) + 2),
+                    ),
                     backward_step: margin((0..l).map(bwd).sum::<u64>() + 2),
                 }
             }
             Model::Mlp => {
                 let head = f * (d + 2) + f * (f + a + 2) + 2 * a;
+                let dense = |o: u64, i: usize| o * (dot(i) + 2);
+                let train_fwd = d + dense(f, spec.obs) + dense(f, spec.fc) + dense(a, spec.fc) + 2 * f + a;
+                let train_bwd = dense(f, spec.actions) + dense(f, spec.fc) + 2 * f;
                 LoopCosts {
                     eval_step: 0,
                     eval_head: margin(head),
                     train_step: 0,
-                    train_head: margin(d + 2 * head + 2 * (f * (f + 2) + f) + a),
+                    train_head: margin(train_fwd + train_bwd),
                     backward_step: 0,
                 }
             }
@@ -340,8 +377,9 @@ impl UpdatePlan {
             Model::Mlp => 1,
         };
         let row_state = |tile: usize| (tile * 4 * lh * 4) as u64;
+        let max_wg = limits.max_compute_invocations_per_workgroup.min(limits.max_compute_workgroup_size_x) as usize;
         let mut tile = PREFERRED_TILE;
-        while tile > MIN_TILE && (row_tape(tile) > tape_budget || row_state(tile) > binding) {
+        while tile > MIN_TILE && (tile > max_wg || row_tape(tile) > tape_budget || row_state(tile) > binding) {
             tile /= 2;
         }
         if row_tape(tile) > tape_budget || row_state(tile) > binding {
@@ -487,8 +525,9 @@ pub fn consts(spec: &NetSpec) -> Vec<Const> {
 
 /// The composed WGSL of every network kernel of one spec and weight access (`train` holds the
 /// entries `train` and `backward`, `optim` both `grad_norm` and `step`), tapes in tiles of
-/// `tile` samples.
+/// `tile` samples, one workgroup each in the per-sample kernels (td_target, train, backward).
 pub struct KernelSources {
+    pub fetch: WeightFetch,
     pub forward: String,
     pub td_target: String,
     pub train: String,
@@ -498,9 +537,16 @@ pub struct KernelSources {
 }
 
 impl KernelSources {
-    pub fn new(spec: &NetSpec, access: WeightAccess, tile: usize) -> Self {
+    pub fn new(spec: &NetSpec, access: WeightAccess, tile: usize, fetch: WeightFetch) -> Self {
         let mut consts = consts(spec);
         consts.push(Const::u32("TILE", tile));
+        let f = match fetch {
+            WeightFetch::Plain => shader::NN_FETCH_PLAIN,
+            WeightFetch::Shuffle(sg) => {
+                consts.push(Const::u32("FETCH_SG", sg as usize));
+                shader::NN_FETCH_SHUFFLE
+            }
+        };
         let (wm, wt) = match access {
             WeightAccess::Uniform => (shader::NN_WM_UNIFORM, shader::NN_WT_UNIFORM),
             WeightAccess::Storage => (shader::NN_WM_STORAGE, shader::NN_WT_STORAGE),
@@ -509,15 +555,18 @@ impl KernelSources {
             Model::Gru => (shader::GRU, shader::GRU_TRAIN),
             Model::Mlp => (shader::MLP, shader::MLP_TRAIN),
         };
-        let nn = |label: &str, modules: &[Module]| {
+        let nn_wg = |label: &str, wg: usize, modules: &[Module]| {
             let all: Vec<Module> = [shader::HASH, shader::NN_COMMON].iter().chain(modules).copied().collect();
-            compose_with(label, WORKGROUP_SIZE, &all, &consts, &[])
+            compose_with(label, wg as u32, &all, &consts, &[])
         };
+        let nn = |label: &str, modules: &[Module]| nn_wg(label, WORKGROUP_SIZE as usize, modules);
         let state = shader::NN_STATE;
+        let (fm, ft) = (f.instance("WM"), f.instance("WT"));
         KernelSources {
-            forward: nn("nn forward", &[wm, state, eval.instance("WM"), shader::NN_FORWARD]),
-            td_target: nn("nn td_target", &[wm, wt, state, eval.instance("WM"), eval.instance("WT"), shader::TD_TARGET]),
-            train: nn("nn train", &[wm, shader::DENSE, train, shader::TRAIN]),
+            fetch,
+            forward: nn("nn forward", &[wm, fm, state, eval.instance("WM"), shader::NN_FORWARD]),
+            td_target: nn_wg("nn td_target", tile, &[wm, wt, fm, ft, state, eval.instance("WM"), eval.instance("WT"), shader::TD_TARGET]),
+            train: nn_wg("nn train", tile, &[wm, fm, shader::DENSE, train, shader::TRAIN]),
             grad_partial: nn("nn grad_partial", &[shader::GRAD_PARTIAL]),
             grad_sum: nn("nn grad_sum", &[shader::GRAD_SUM]),
             optim: nn("nn optim", &[shader::OPTIM]),
@@ -529,6 +578,7 @@ impl KernelSources {
 pub struct NetKernels {
     pub spec: NetSpec,
     pub access: WeightAccess,
+    pub fetch: WeightFetch,
     /// Samples per tile of the tapes.
     pub tile: usize,
     pub forward: Kernel,
@@ -542,7 +592,9 @@ pub struct NetKernels {
 }
 
 impl NetKernels {
-    pub fn new(ctx: &GpuContext, spec: &NetSpec, tile: usize) -> Result<Self, GpuError> {
+    /// The kernels for tiles of `tile` samples, fetching weights as `fetch` asks (None: as
+    /// [`WeightFetch::for_adapter`] says).
+    pub fn new(ctx: &GpuContext, spec: &NetSpec, tile: usize, fetch: Option<WeightFetch>) -> Result<Self, GpuError> {
         spec.validate().map_err(|e| GpuError::Invalid(e.to_string()))?;
         let p = spec.num_params();
         let access = if (p.div_ceil(4) * 16) as u64 <= ctx.limits.max_uniform_buffer_binding_size {
@@ -554,19 +606,38 @@ impl NetKernels {
             WeightAccess::Uniform => Binding::Uniform,
             WeightAccess::Storage => Binding::ReadOnly,
         };
-        let src = KernelSources::new(spec, access, tile);
+        let fetch = match fetch.unwrap_or_else(|| WeightFetch::for_adapter(ctx)) {
+            // the shuffles need whole subgroups of active invocations
+            WeightFetch::Shuffle(sg) if (sg as usize) > tile => WeightFetch::Plain,
+            f => f,
+        };
+        let src = KernelSources::new(spec, access, tile, fetch);
         use Binding::{ReadOnly as R, ReadWrite as RW, Uniform as U};
         let forward = Kernel::new(ctx, "nn forward", &src.forward, "forward", &[w, U, R, RW, RW])?;
-        let td_target = Kernel::new(ctx, "nn td_target", &src.td_target, "td_target", &[w, w, U, R, R, RW, RW])?;
+        let t = tile as u32;
+        let td_target = Kernel::sized(ctx, "nn td_target", &src.td_target, "td_target", &[w, w, U, R, R, RW, RW], t)?;
         let train_layout = [w, U, U, R, R, R, RW, RW];
-        let train = Kernel::new(ctx, "nn train", &src.train, "train", &train_layout)?;
-        let backward = Kernel::new(ctx, "nn backward", &src.train, "backward", &train_layout)?;
+        let train = Kernel::sized(ctx, "nn train", &src.train, "train", &train_layout, t)?;
+        let backward = Kernel::sized(ctx, "nn backward", &src.train, "backward", &train_layout, t)?;
         let grad_partial = Kernel::new(ctx, "nn grad_partial", &src.grad_partial, "grad_partial", &[U, U, R, RW])?;
         let grad_sum = Kernel::new(ctx, "nn grad_sum", &src.grad_sum, "grad_sum", &[U, R, RW])?;
         let optim_layout = [U, RW, R, R, RW, RW, RW];
         let grad_norm = Kernel::new(ctx, "nn grad_norm", &src.optim, "grad_norm", &optim_layout)?;
         let step = Kernel::new(ctx, "nn step", &src.optim, "step", &optim_layout)?;
-        Ok(NetKernels { spec: spec.clone(), access, tile, forward, td_target, train, backward, grad_partial, grad_sum, grad_norm, step })
+        Ok(NetKernels {
+            spec: spec.clone(),
+            access,
+            fetch,
+            tile,
+            forward,
+            td_target,
+            train,
+            backward,
+            grad_partial,
+            grad_sum,
+            grad_norm,
+            step,
+        })
     }
 }
 
@@ -618,6 +689,15 @@ impl EvalForward {
     pub fn dispatches(&self) -> usize {
         self.groups.len()
     }
+}
+
+/// Choices a [`GpuUpdater`] normally takes from the adapter, forced (tests).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct UpdaterOptions {
+    /// Most tiles per wave.
+    pub max_rows: Option<usize>,
+    /// The weight fetch (None: [`WeightFetch::for_adapter`]).
+    pub fetch: Option<WeightFetch>,
 }
 
 /// One double-DQN learner on a wgpu device: main and target weights, Adam state, the batch
@@ -673,6 +753,19 @@ impl GpuUpdater {
         main: &[f32],
         max_rows: Option<usize>,
     ) -> Result<Self, GpuError> {
+        Self::with_options(ctx, spec, cfg, batch, main, &UpdaterOptions { max_rows, fetch: None })
+    }
+
+    /// As [`GpuUpdater::new`] with the layout and weight fetch forced (tests).
+    pub fn with_options(
+        ctx: &GpuContext,
+        spec: &NetSpec,
+        cfg: UpdateConfig,
+        batch: usize,
+        main: &[f32],
+        opts: &UpdaterOptions,
+    ) -> Result<Self, GpuError> {
+        let max_rows = opts.max_rows;
         spec.validate().map_err(|e| GpuError::Invalid(e.to_string()))?;
         let p = spec.num_params();
         if main.len() != p {
@@ -688,7 +781,7 @@ impl GpuUpdater {
         let budget = loop_budget(ctx);
         let plan = UpdatePlan::new(spec, batch, &ctx.limits, budget, max_rows)?;
         eval_segments(spec, budget)?;
-        let kernels = NetKernels::new(ctx, spec, plan.tile)?;
+        let kernels = NetKernels::new(ctx, spec, plan.tile, opts.fetch)?;
         let f4 = 4u64;
         let w = kernel::storage_from(ctx, "nn w", main)?;
         let wt = kernel::storage_from(ctx, "nn w target", main)?;
@@ -954,7 +1047,9 @@ impl GpuUpdater {
             Model::Gru => spec.layers * spec.hidden,
             Model::Mlp => 1,
         };
-        let state = kernel::storage_zeroed(ctx, "nn eval state", (count.div_ceil(self.plan.tile) * self.plan.tile * 4 * lh * 4) as u64)?;
+        // whole workgroups of slots (the kernel never returns early)
+        let slots = count.div_ceil(WORKGROUP_SIZE as usize) * WORKGROUP_SIZE as usize;
+        let state = kernel::storage_zeroed(ctx, "nn eval state", (slots * 4 * lh * 4) as u64)?;
         let mut passes = Vec::new();
         let mut groups = Vec::new();
         for (t0, t1) in eval_segments(spec, self.budget)? {
@@ -1028,9 +1123,11 @@ mod tests {
     fn every_kernel_source_validates() {
         for spec in [NetSpec::paper(), NetSpec::paper().with_dropout(0.1), NetSpec::gru(5, 2, 1, 3), NetSpec::mlp(11, 8).with_dropout(0.2)]
         {
-            for (access, tile) in [(WeightAccess::Uniform, 64), (WeightAccess::Storage, 16)] {
-                let s = KernelSources::new(&spec, access, tile);
-                assert!(s.train.contains(&format!("const TILE: u32 = {tile}u;")));
+            for (access, tile, fetch) in
+                [(WeightAccess::Uniform, 64, WeightFetch::Shuffle(8)), (WeightAccess::Storage, 16, WeightFetch::Plain)]
+            {
+                let s = KernelSources::new(&spec, access, tile, fetch);
+                assert!(s.train.contains(&format!("const TILE: u32 = {tile}u;")) && s.train.contains(&format!("const WG: u32 = {tile}u;")));
                 for (name, src) in [
                     ("forward", &s.forward),
                     ("td_target", &s.td_target),
@@ -1039,8 +1136,8 @@ mod tests {
                     ("grad_sum", &s.grad_sum),
                     ("optim", &s.optim),
                 ] {
-                    let label = format!("{:?} L{} H{} {access:?}: {name}", spec.model, spec.layers, spec.hidden);
-                    shader::tests::validate(&label, src);
+                    let label = format!("{:?} L{} H{} {access:?} {fetch:?}: {name}", spec.model, spec.layers, spec.hidden);
+                    shader::tests::validate_with(&label, src, wgpu::naga::valid::Capabilities::SUBGROUP);
                 }
             }
         }

@@ -73,6 +73,8 @@ pub const REPLAY_LOSS_ADD: Module = wgsl!("replay_loss_add");
 pub const REPLAY_POLYAK: Module = wgsl!("replay_polyak");
 
 pub const NN_COMMON: Module = wgsl!("nn_common");
+pub const NN_FETCH_PLAIN: Module = wgsl!("nn_fetch_plain");
+pub const NN_FETCH_SHUFFLE: Module = wgsl!("nn_fetch_shuffle");
 pub const NN_WM_UNIFORM: Module = wgsl!("nn_wm_uniform");
 pub const NN_WM_STORAGE: Module = wgsl!("nn_wm_storage");
 pub const NN_WT_UNIFORM: Module = wgsl!("nn_wt_uniform");
@@ -107,6 +109,8 @@ pub const ALL: &[Module] = &[
     REPLAY_LOSS_ADD,
     REPLAY_POLYAK,
     NN_COMMON,
+    NN_FETCH_PLAIN,
+    NN_FETCH_SHUFFLE,
     NN_WM_UNIFORM,
     NN_WM_STORAGE,
     NN_WT_UNIFORM,
@@ -204,8 +208,13 @@ pub(crate) mod tests {
     /// Parse and validate `src` as naga does when wgpu builds a pipeline; panics with naga's
     /// message, which quotes the offending line.
     pub(crate) fn validate(label: &str, src: &str) -> naga::Module {
+        validate_with(label, src, naga::valid::Capabilities::default())
+    }
+
+    /// [`validate`] with the optional `capabilities` (subgroup operations) allowed.
+    pub(crate) fn validate_with(label: &str, src: &str, capabilities: naga::valid::Capabilities) -> naga::Module {
         let module = naga::front::wgsl::parse_str(src).unwrap_or_else(|e| panic!("{label}: {}", e.emit_to_string(src)));
-        let mut v = naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::default());
+        let mut v = naga::valid::Validator::new(naga::valid::ValidationFlags::all(), capabilities);
         if let Err(e) = v.validate(&module) {
             panic!("{label}: {}", e.emit_to_string(src));
         }
@@ -297,7 +306,12 @@ pub(crate) mod tests {
         }
         let replay = validate("replay", &crate::gpu::replay::kernel_source("replay.polyak", &[REPLAY_POLYAK], None));
         assert_eq!(struct_size(&replay, "Replay"), size_of::<ReplayParams>(), "Replay");
-        let src = crate::gpu::nn::KernelSources::new(&crate::nn::NetSpec::paper(), crate::gpu::nn::WeightAccess::Uniform, 64);
+        let src = crate::gpu::nn::KernelSources::new(
+            &crate::nn::NetSpec::paper(),
+            crate::gpu::nn::WeightAccess::Uniform,
+            64,
+            crate::gpu::nn::WeightFetch::Plain,
+        );
         let partial = validate("grad_partial", &src.grad_partial);
         assert_eq!(struct_size(&partial, "Pass"), size_of::<PassParams>(), "Pass");
         assert_eq!(struct_size(&partial, "Desc"), size_of::<GradDesc>(), "Desc");
