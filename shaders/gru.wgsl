@@ -32,39 +32,46 @@ fn eval_steps_WGT(i: u32, xi: u32, t0: u32, t1: u32) {
             let bih = off_bih(l);
             let bhh = off_bhh(l);
             let hb = l * H;
-            for (var u = 0u; u < H; u++) {
-                // the (r, z, n) rows of W_ih x and of W_hh h
+            // 8 units at a time: one read of each input and state value per block of 8
+            for (var u0 = 0u; u0 + 8u <= H; u0 += 8u) {
+                var ar = array<f32, 8>(); var az = array<f32, 8>(); var an = array<f32, 8>();
+                let ri = wih + u0 * inp;
+                for (var j = 0u; j < inp; j++) {
+                    let x = eval_x_WGT(i, xi, l, t, p, j);
+                    ar = axpy8(ar, w8_WGT(ri + j, inp), x);
+                    az = axpy8(az, w8_WGT(ri + H * inp + j, inp), x);
+                    an = axpy8(an, w8_WGT(ri + 2u * H * inp + j, inp), x);
+                }
+                var hr = array<f32, 8>(); var hz = array<f32, 8>(); var hh = array<f32, 8>();
+                let rh = whh + u0 * H;
+                for (var j = 0u; j < H; j++) {
+                    let h = hs(NET_WGT, i, q, hb + j);
+                    hr = axpy8(hr, w8_WGT(rh + j, H), h);
+                    hz = axpy8(hz, w8_WGT(rh + H * H + j, H), h);
+                    hh = axpy8(hh, w8_WGT(rh + 2u * H * H + j, H), h);
+                }
+                for (var c = 0u; c < 8u; c++) {
+                    let u = u0 + c;
+                    let r = sigmoid(WGT(bih + u) + ar[c] + WGT(bhh + u) + hr[c]);
+                    let z = sigmoid(WGT(bih + H + u) + az[c] + WGT(bhh + H + u) + hz[c]);
+                    let nn = tanh_f(WGT(bih + 2u * H + u) + an[c] + r * (WGT(bhh + 2u * H + u) + hh[c]));
+                    hs_set(NET_WGT, i, p, hb + u, (1.0 - z) * nn + z * hs(NET_WGT, i, q, hb + u));
+                }
+            }
+            // the units past the last block of 8, one at a time
+            for (var u = H / 8u * 8u; u < H; u++) {
                 let ri = wih + u * inp;
                 let zi = ri + H * inp;
                 let ni = zi + H * inp;
                 var ax = vec3<f32>(0.0);
-                var j = 0u;
-                for (; j + 8u <= inp; j += 8u) {
-                    let x = array<f32, 8>(
-                        eval_x_WGT(i, xi, l, t, p, j), eval_x_WGT(i, xi, l, t, p, j + 1u),
-                        eval_x_WGT(i, xi, l, t, p, j + 2u), eval_x_WGT(i, xi, l, t, p, j + 3u),
-                        eval_x_WGT(i, xi, l, t, p, j + 4u), eval_x_WGT(i, xi, l, t, p, j + 5u),
-                        eval_x_WGT(i, xi, l, t, p, j + 6u), eval_x_WGT(i, xi, l, t, p, j + 7u),
-                    );
-                    ax += vec3<f32>(dot8(w8_WGT(ri + j, 1u), x), dot8(w8_WGT(zi + j, 1u), x), dot8(w8_WGT(ni + j, 1u), x));
-                }
-                for (; j < inp; j++) {
+                for (var j = 0u; j < inp; j++) {
                     ax += vec3<f32>(WGT(ri + j), WGT(zi + j), WGT(ni + j)) * eval_x_WGT(i, xi, l, t, p, j);
                 }
                 let rh = whh + u * H;
                 let zh = rh + H * H;
                 let nh = zh + H * H;
                 var ah = vec3<f32>(0.0);
-                j = 0u;
-                for (; j + 8u <= H; j += 8u) {
-                    let h = array<f32, 8>(
-                        hs(NET_WGT, i, q, hb + j), hs(NET_WGT, i, q, hb + j + 1u), hs(NET_WGT, i, q, hb + j + 2u),
-                        hs(NET_WGT, i, q, hb + j + 3u), hs(NET_WGT, i, q, hb + j + 4u), hs(NET_WGT, i, q, hb + j + 5u),
-                        hs(NET_WGT, i, q, hb + j + 6u), hs(NET_WGT, i, q, hb + j + 7u),
-                    );
-                    ah += vec3<f32>(dot8(w8_WGT(rh + j, 1u), h), dot8(w8_WGT(zh + j, 1u), h), dot8(w8_WGT(nh + j, 1u), h));
-                }
-                for (; j < H; j++) {
+                for (var j = 0u; j < H; j++) {
                     ah += vec3<f32>(WGT(rh + j), WGT(zh + j), WGT(nh + j)) * hs(NET_WGT, i, q, hb + j);
                 }
                 let r = sigmoid(WGT(bih + u) + ax.x + WGT(bhh + u) + ah.x);

@@ -26,49 +26,72 @@ fn train_steps(bl: u32, bg: u32, t0: u32, t1: u32) {
             let whh = off_whh(l);
             let bih = off_bih(l);
             let bhh = off_bhh(l);
-            for (var u = 0u; u < H; u++) {
-                let ri_ = wih + u * inp;
-                let zi = ri_ + H * inp;
-                let ni = zi + H * inp;
-                var ax = vec3<f32>(0.0);
-                var j = 0u;
-                for (; j + 8u <= inp; j += 8u) {
-                    let x = tape8(bl, blk + j);
-                    ax += vec3<f32>(dot8(w8_WM(ri_ + j, 1u), x), dot8(w8_WM(zi + j, 1u), x), dot8(w8_WM(ni + j, 1u), x));
+            // 8 units at a time: one read of each input and state value per block of 8
+            for (var u0 = 0u; u0 + 8u <= H; u0 += 8u) {
+                var ar = array<f32, 8>(); var az = array<f32, 8>(); var an = array<f32, 8>();
+                let ri_ = wih + u0 * inp;
+                for (var j = 0u; j < inp; j++) {
+                    let x = rec[ri(bl, blk + j)];
+                    ar = axpy8(ar, w8_WM(ri_ + j, inp), x);
+                    az = axpy8(az, w8_WM(ri_ + H * inp + j, inp), x);
+                    an = axpy8(an, w8_WM(ri_ + 2u * H * inp + j, inp), x);
                 }
-                for (; j < inp; j++) {
-                    ax += vec3<f32>(WM(ri_ + j), WM(zi + j), WM(ni + j)) * rec[ri(bl, blk + j)];
+                var hr = array<f32, 8>(); var hz = array<f32, 8>(); var hh = array<f32, 8>();
+                let rh = whh + u0 * H;
+                for (var j = 0u; j < H; j++) {
+                    let h = rec[ri(bl, hp + j)];
+                    hr = axpy8(hr, w8_WM(rh + j, H), h);
+                    hz = axpy8(hz, w8_WM(rh + H * H + j, H), h);
+                    hh = axpy8(hh, w8_WM(rh + 2u * H * H + j, H), h);
                 }
-                let rh = whh + u * H;
-                let zh = rh + H * H;
-                let nh = zh + H * H;
-                var ah = vec3<f32>(0.0);
-                j = 0u;
-                for (; j + 8u <= H; j += 8u) {
-                    let h = tape8(bl, hp + j);
-                    ah += vec3<f32>(dot8(w8_WM(rh + j, 1u), h), dot8(w8_WM(zh + j, 1u), h), dot8(w8_WM(nh + j, 1u), h));
-                }
-                for (; j < H; j++) {
-                    ah += vec3<f32>(WM(rh + j), WM(zh + j), WM(nh + j)) * rec[ri(bl, hp + j)];
-                }
-                let r = sigmoid(WM(bih + u) + ax.x + WM(bhh + u) + ah.x);
-                let z = sigmoid(WM(bih + H + u) + ax.y + WM(bhh + H + u) + ah.y);
-                let hnv = WM(bhh + 2u * H + u) + ah.z;
-                let nn = tanh_f(WM(bih + 2u * H + u) + ax.z + r * hnv);
-                rec[ri(bl, g + u)] = r;
-                rec[ri(bl, g + H + u)] = z;
-                rec[ri(bl, g + 2u * H + u)] = nn;
-                rec[ri(bl, g + 3u * H + u)] = hnv;
-                let hn = (1.0 - z) * nn + z * rec[ri(bl, hp + u)];
-                if (t + 1u < N) { rec[ri(bl, block(l, t + 1u) + inp + u)] = hn; }
-                if (l + 1u < L) {
-                    let m = drop_mask(up.seed, up.iteration, bg, (l * N + t) * H + u);
-                    rec[ri(bl, block(l + 1u, t) + u)] = hn * m;
-                } else if (t + 1u == N) {
-                    rec[ri(bl, IN0 + u)] = hn;
+                for (var c = 0u; c < 8u; c++) {
+                    train_unit(bl, bg, l, t, u0 + c, vec3<f32>(ar[c], az[c], an[c]), vec3<f32>(hr[c], hz[c], hh[c]));
                 }
             }
+            // the units past the last block of 8, one at a time
+            for (var u = H / 8u * 8u; u < H; u++) {
+                let ri_ = wih + u * inp;
+                var ax = vec3<f32>(0.0);
+                for (var j = 0u; j < inp; j++) {
+                    ax += vec3<f32>(WM(ri_ + j), WM(ri_ + H * inp + j), WM(ri_ + 2u * H * inp + j)) * rec[ri(bl, blk + j)];
+                }
+                let rh = whh + u * H;
+                var ah = vec3<f32>(0.0);
+                for (var j = 0u; j < H; j++) {
+                    ah += vec3<f32>(WM(rh + j), WM(rh + H * H + j), WM(rh + 2u * H * H + j)) * rec[ri(bl, hp + j)];
+                }
+                train_unit(bl, bg, l, t, u, ax, ah);
+            }
         }
+    }
+}
+
+// Unit u of layer l at step t from its gates' input sums ax = (W_ih x)(r, z, n) and
+// ah = (W_hh h)(r, z, n): records r, z, n and the n gate's hidden part, and passes the new state
+// on: the h_prev of step t + 1, the x of layer l + 1 (with dropout), the head's input after the
+// last step.
+fn train_unit(bl: u32, bg: u32, l: u32, t: u32, u: u32, ax: vec3<f32>, ah: vec3<f32>) {
+    let inp = in_size(l);
+    let blk = block(l, t);
+    let hp = blk + inp;
+    let g = hp + H;
+    let bih = off_bih(l);
+    let bhh = off_bhh(l);
+    let r = sigmoid(WM(bih + u) + ax.x + WM(bhh + u) + ah.x);
+    let z = sigmoid(WM(bih + H + u) + ax.y + WM(bhh + H + u) + ah.y);
+    let hnv = WM(bhh + 2u * H + u) + ah.z;
+    let nn = tanh_f(WM(bih + 2u * H + u) + ax.z + r * hnv);
+    rec[ri(bl, g + u)] = r;
+    rec[ri(bl, g + H + u)] = z;
+    rec[ri(bl, g + 2u * H + u)] = nn;
+    rec[ri(bl, g + 3u * H + u)] = hnv;
+    let hn = (1.0 - z) * nn + z * rec[ri(bl, hp + u)];
+    if (t + 1u < N) { rec[ri(bl, block(l, t + 1u) + inp + u)] = hn; }
+    if (l + 1u < L) {
+        let m = drop_mask(up.seed, up.iteration, bg, (l * N + t) * H + u);
+        rec[ri(bl, block(l + 1u, t) + u)] = hn * m;
+    } else if (t + 1u == N) {
+        rec[ri(bl, IN0 + u)] = hn;
     }
 }
 
@@ -85,9 +108,12 @@ fn head_backward(bl: u32, bg: u32) {
     dense_relu_back(bl, DW1, F, A, DL1, IN1, DL0);
     for (var k = 0u; k < LH + H; k++) { rec[ri(bl, CARRY + k)] = 0.0; }
     let dh = CARRY + (L - 1u) * H;
-    for (var j = 0u; j < H; j++) {
-        rec[ri(bl, dh + j)] = dense_col(bl, DW0 + j, H, F, DL0);
+    var j = 0u;
+    for (; j + 8u <= H; j += 8u) {
+        let acc = mv8(bl, DW0, 1u, H, F, DL0, j);
+        for (var c = 0u; c < 8u; c++) { rec[ri(bl, dh + j + c)] = acc[c]; }
     }
+    for (; j < H; j++) { rec[ri(bl, dh + j)] = mv1(bl, DW0, 1u, H, F, DL0, j); }
 }
 
 // Backward steps t1 - 1 down to t0 of local sample bl.
@@ -125,21 +151,20 @@ fn backward_steps(bl: u32, bg: u32, t0: u32, t1: u32) {
                 // dL/dh_prev through the state path; the gates' part is added below
                 rec[ri(bl, dh + u)] = d * z;
             }
-            // dL/dh_prev += W_hh^T (d_r, d_z, d_hn); d_hn sits H further on than the gate index
+            // dL/dh_prev += W_hh^T (d_r, d_z, d_hn) (d_hn sits H further on than its gate row);
+            // 8 outputs at a time: one read of each delta per block
             let whh = off_whh(l);
-            for (var j = 0u; j < H; j++) {
-                var acc = 0.0;
-                var k = 0u;
-                for (; k + 8u <= 3u * H; k += 8u) {
-                    let d = array<f32, 8>(
-                        rec[ri(bl, g + k + select(0u, H, k >= 2u * H))], rec[ri(bl, g + k + 1u + select(0u, H, k + 1u >= 2u * H))],
-                        rec[ri(bl, g + k + 2u + select(0u, H, k + 2u >= 2u * H))], rec[ri(bl, g + k + 3u + select(0u, H, k + 3u >= 2u * H))],
-                        rec[ri(bl, g + k + 4u + select(0u, H, k + 4u >= 2u * H))], rec[ri(bl, g + k + 5u + select(0u, H, k + 5u >= 2u * H))],
-                        rec[ri(bl, g + k + 6u + select(0u, H, k + 6u >= 2u * H))], rec[ri(bl, g + k + 7u + select(0u, H, k + 7u >= 2u * H))],
-                    );
-                    acc += dot8(w8_WM(whh + k * H + j, H), d);
+            var j = 0u;
+            for (; j + 8u <= H; j += 8u) {
+                var acc = array<f32, 8>();
+                for (var k = 0u; k < 3u * H; k++) {
+                    acc = axpy8(acc, w8_WM(whh + k * H + j, 1u), rec[ri(bl, g + k + select(0u, H, k >= 2u * H))]);
                 }
-                for (; k < 3u * H; k++) {
+                for (var c = 0u; c < 8u; c++) { rec[ri(bl, dh + j + c)] = rec[ri(bl, dh + j + c)] + acc[c]; }
+            }
+            for (; j < H; j++) {
+                var acc = 0.0;
+                for (var k = 0u; k < 3u * H; k++) {
                     acc += WM(whh + k * H + j) * rec[ri(bl, g + k + select(0u, H, k >= 2u * H))];
                 }
                 rec[ri(bl, dh + j)] = rec[ri(bl, dh + j)] + acc;
@@ -147,15 +172,12 @@ fn backward_steps(bl: u32, bg: u32, t0: u32, t1: u32) {
             // dL/dx = W_ih^T (d_r, d_z, d_n), for the layer below
             if (l > 0u) {
                 let wih = off_wih(l);
-                for (var j = 0u; j < H; j++) {
-                    var acc = 0.0;
-                    var k = 0u;
-                    for (; k + 8u <= 3u * H; k += 8u) {
-                        acc += dot8(w8_WM(wih + k * H + j, H), tape8(bl, g + k));
-                    }
-                    for (; k < 3u * H; k++) { acc += WM(wih + k * H + j) * rec[ri(bl, g + k)]; }
-                    rec[ri(bl, dx + j)] = acc;
+                j = 0u;
+                for (; j + 8u <= H; j += 8u) {
+                    let acc = mv8(bl, wih, 1u, H, 3u * H, g, j);
+                    for (var c = 0u; c < 8u; c++) { rec[ri(bl, dx + j + c)] = acc[c]; }
                 }
+                for (; j < H; j++) { rec[ri(bl, dx + j)] = mv1(bl, wih, 1u, H, 3u * H, g, j); }
             }
         }
     }

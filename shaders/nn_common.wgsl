@@ -25,6 +25,14 @@ fn dot8(w: array<f32, 8>, x: array<f32, 8>) -> f32 {
     return ((w[0] * x[0] + w[1] * x[1]) + (w[2] * x[2] + w[3] * x[3])) + ((w[4] * x[4] + w[5] * x[5]) + (w[6] * x[6] + w[7] * x[7]));
 }
 
+// acc + w x, element-wise
+fn axpy8(acc: array<f32, 8>, w: array<f32, 8>, x: f32) -> array<f32, 8> {
+    return array<f32, 8>(
+        acc[0] + w[0] * x, acc[1] + w[1] * x, acc[2] + w[2] * x, acc[3] + w[3] * x,
+        acc[4] + w[4] * x, acc[5] + w[5] * x, acc[6] + w[6] * x, acc[7] + w[7] * x,
+    );
+}
+
 fn sigmoid(x: f32) -> f32 {
     return 1.0 / (1.0 + exp(-x));
 }

@@ -243,39 +243,34 @@ pub struct LoopCosts {
 
 impl LoopCosts {
     pub fn new(spec: &NetSpec) -> LoopCosts {
-        // a dot product of `len` 8 at a time, its tail, and the loops' exits
-        let dot = |len: usize| (len / 8 + len % 8 + 2) as u64;
         let (f, a, d) = (spec.fc as u64, spec.actions as u64, spec.obs as u64);
+        // a dot product of `len` 8 weights at a time, its tail, and the loops' exits
+        let dot = |len: u64| len / 8 + len % 8 + 2;
+        // `nout` outputs of sums over `n` inputs, 8 outputs at a time, then one by one
+        let mv = |nout: u64, n: u64| nout / 8 * (n + 10) + nout % 8 * (n + 2) + 2;
         let margin = |c: u64| c + c / 4 + 16;
         match spec.model {
             Model::Gru => {
-                let (h, l) = (spec.hidden, spec.layers);
-                let hh = h as u64;
-                let layer = |k: usize| hh * (dot(spec.gru_input(k)) + dot(h) + 2) + 2;
+                let (h, l) = (spec.hidden as u64, spec.layers);
+                let inp = |k: usize| spec.gru_input(k) as u64;
+                // blocks of 8 units over the inputs and the state, the last units one by one
+                let layer = |k: usize| h / 8 * (inp(k) + h + 12) + h % 8 * (inp(k) + h + 4) + 4;
                 let eval_step: u64 = (0..l).map(layer).sum::<u64>() + 2;
-                let train_step = eval_step + d + 2 + l as u64 * (hh + 4);
-                let bwd = |k: usize| 3 * hh + 6 + hh * (dot(3 * h) + 1) + if k > 0 { hh * (dot(3 * h) + 1) } else { 0 };
+                let train_step = eval_step + d + h + 2 * l as u64;
+                let bwd = |k: usize| 3 * h + 6 + mv(h, 3 * h) + if k > 0 { mv(h, 3 * h) } else { 0 };
+                let carry = (l as u64 + 1) * h;
                 LoopCosts {
                     eval_step: margin(eval_step),
-                    eval_head: margin(f * (dot(h) + a + 2) + 2 * a + (l as u64 + 1) * hh),
+                    eval_head: margin(f * (dot(h) + a + 2) + 2 * a + carry),
                     train_step: margin(train_step),
-                    train_head: margin(
-                        f * (dot(h) + 2)
-                            + f
-                            + a * (dot(spec.fc) + 2)
-                            + 2 * a
-                            + f * (dot(spec.actions) + 2)
-                            + (l as u64 + 1) * hh
-                            + hh * (dot(spec.fc) + 2),
-                    ),
+                    train_head: margin(mv(f, h) + f + mv(a, f) + 2 * a + mv(f, a) + carry + mv(h, f)),
                     backward_step: margin((0..l).map(bwd).sum::<u64>() + 2),
                 }
             }
             Model::Mlp => {
                 let head = f * (d + 2) + f * (f + a + 2) + 2 * a;
-                let dense = |o: u64, i: usize| o * (dot(i) + 2);
-                let train_fwd = d + dense(f, spec.obs) + dense(f, spec.fc) + dense(a, spec.fc) + 2 * f + a;
-                let train_bwd = dense(f, spec.actions) + dense(f, spec.fc) + 2 * f;
+                let train_fwd = d + mv(f, d) + mv(f, f) + mv(a, f) + 2 * f + a;
+                let train_bwd = mv(f, a) + mv(f, f) + 2 * f;
                 LoopCosts {
                     eval_step: 0,
                     eval_head: margin(head),
@@ -1162,19 +1157,19 @@ mod tests {
     }
 
     /// Without a loop budget every pass is one dispatch; with the software adapter's, the paper
-    /// net still is, while H = 64 splits its window (n = 8) into dispatches that each stay within
-    /// the budget, the backward's in descending order of steps.
+    /// net still is, while H = 96 splits its window (n = 8) into dispatches that each stay
+    /// within the budget, the backward's in descending order of steps.
     #[test]
     fn passes_are_split_to_fit_the_loop_budget() {
         let limits = wgpu::Limits::default();
         let paper = UpdatePlan::new(&NetSpec::paper(), 256, &limits, Some(CPU_LOOP_BUDGET), None).unwrap();
         assert_eq!((paper.td.clone(), paper.train.clone(), paper.backward.clone()), (vec![(0, 8)], vec![(0, 8)], vec![(0, 8)]));
-        let h64 = NetSpec::gru(11, 8, 3, 64);
-        let free = UpdatePlan::new(&h64, 256, &limits, None, None).unwrap();
+        let h96 = NetSpec::gru(11, 8, 3, 96);
+        let free = UpdatePlan::new(&h96, 256, &limits, None, None).unwrap();
         assert_eq!((free.td.len(), free.train.len(), free.backward.len()), (1, 1, 1));
-        let cpu = UpdatePlan::new(&h64, 256, &limits, Some(CPU_LOOP_BUDGET), None).unwrap();
+        let cpu = UpdatePlan::new(&h96, 256, &limits, Some(CPU_LOOP_BUDGET), None).unwrap();
         assert!(cpu.td.len() > 1 && cpu.train.len() > 1 && cpu.backward.len() > 1, "{cpu:?}");
-        let c = LoopCosts::new(&h64);
+        let c = LoopCosts::new(&h96);
         for (list, step, head) in [(&cpu.td, 2 * c.eval_step, 2 * c.eval_head), (&cpu.train, c.train_step, c.train_head)] {
             assert_eq!((list[0].0, list.last().unwrap().1), (0, 8));
             for w in list.windows(2) {
@@ -1188,7 +1183,7 @@ mod tests {
         assert_eq!((cpu.backward[0].1, cpu.backward.last().unwrap().0), (8, 0));
         assert!(cpu.backward.windows(2).all(|w| w[0].0 == w[1].1));
         // a step over the budget is an error that says why
-        let wide = NetSpec::gru(11, 8, 3, 512);
+        let wide = NetSpec::gru(11, 8, 3, 1024);
         let e = UpdatePlan::new(&wide, 64, &limits, Some(CPU_LOOP_BUDGET), None).unwrap_err().to_string();
         assert!(e.contains("65535") && e.contains("loop iterations"), "{e}");
     }
