@@ -1,7 +1,10 @@
-// The gradient of each tile of one wave (see train.wgsl) from its samples' tapes: workgroup
-// (x, y) takes WG consecutive parameters of tile ps.first + y (and every X-th block after, for a
-// grid of X workgroups across), one invocation per parameter, and adds the tile's sum to row y
-// of the partial gradients (written, not added, in the first wave: ps.accumulate = 0). Each tensor k has a descriptor desc[k] (gpu::nn::GradDesc):
+// The gradient of each tile of samples of one wave (see train.wgsl) from their tapes, added to
+// the tile's row y of the partial gradients (written, not added, in the first wave:
+// ps.accumulate = 0). Workgroup (x, y) takes WG consecutive blocks of tile ps.first + y (and every
+// X-th group of blocks after, for a grid of X workgroups across), one invocation per block of
+// 2 rows x 4 columns of one tensor (a bias: 2 rows), so that each tape value read serves 2 or 4
+// products. Each tensor k has a descriptor desc[k] (gpu::nn::GradDesc); its blocks are
+// tile0 .. tile0 + ceil(rows / 2) * tcols - 1 and
 //   partial[y, offset + i * cols + j] += sum_{r < per_sample} sum_{b < n}
 //       tape[b, d0 + r * dstep + i + (i >= gap_at ? gap : 0)] * (cols == 0 ? 1 : tape[b, x0 + r * xstep + j])
 // (per_sample: the window's steps for a GRU tensor, 1 for a dense one; n: the tile's samples),
@@ -10,7 +13,7 @@
 struct Desc {
     offset: u32, rows: u32, cols: u32, per_sample: u32,
     d0: u32, dstep: u32, gap_at: u32, gap: u32,
-    x0: u32, xstep: u32, pad0: u32, pad1: u32,
+    x0: u32, xstep: u32, tile0: u32, tcols: u32,
 }
 @group(0) @binding(0) var<uniform> ps: Pass;
 @group(0) @binding(1) var<uniform> desc: array<Desc, NT>;
@@ -26,46 +29,76 @@ fn grad_partial(
 ) {
     let first = (ps.first + wid.y) * TILE;
     let n = min(TILE, ps.count - first);
-    for (var p = wid.x * WG + li; p < P; p += nwg.x * WG) {
-        tile_grad(p, n, wid.y);
+    for (var q = wid.x * WG + li; q < BLOCKS; q += nwg.x * WG) {
+        block_grad(q, n, wid.y);
     }
 }
 
-// Parameter p of the tile in row y (n samples).
-fn tile_grad(p: u32, n: u32, y: u32) {
+fn hsum(v: vec4<f32>) -> f32 {
+    return (v.x + v.y) + (v.z + v.w);
+}
+
+// Block q of the tile in row y (n samples).
+fn block_grad(q: u32, n: u32, y: u32) {
     var k = 0u;
     for (var t = 1u; t < NT; t++) {
-        if (p >= desc[t].offset) { k = t; }
+        if (q >= desc[t].tile0) { k = t; }
     }
     let ds = desc[k];
-    let e = p - ds.offset;
-    let cols = max(ds.cols, 1u);
-    let i = e / cols;
-    let j = e % cols;
-    let di = ds.d0 + i + select(0u, ds.gap, i >= ds.gap_at);
-    let xj = ds.x0 + j;
+    let e = q - ds.tile0;
+    let i0 = (e / ds.tcols) * 2u;
+    let j0 = (e % ds.tcols) * 4u;
+    let bias = ds.cols == 0u;
+    // the two rows' delta fields (a row past the tensor reads some field of the tape, unused)
+    let di0 = ds.d0 + i0 + select(0u, ds.gap, i0 >= ds.gap_at);
+    let di1 = ds.d0 + i0 + 1u + select(0u, ds.gap, i0 + 1u >= ds.gap_at);
+    let xj = ds.x0 + j0;
     // vec4 index of tape field 0 of the row's tile; the last vec4 of a short tile is masked
-    let base = y * REC * (TILE / 4u);
+    let t4 = TILE / 4u;
+    let base = y * REC * t4;
     let n4 = n / 4u;
     let rest = n % 4u;
     let mask = vec4<f32>(vec4<u32>(0u, 1u, 2u, 3u) < vec4<u32>(rest));
-    var acc = vec4<f32>(0.0);
+    var a00 = vec4<f32>(0.0); var a01 = vec4<f32>(0.0); var a02 = vec4<f32>(0.0); var a03 = vec4<f32>(0.0);
+    var a10 = vec4<f32>(0.0); var a11 = vec4<f32>(0.0); var a12 = vec4<f32>(0.0); var a13 = vec4<f32>(0.0);
+    let one = vec4<f32>(1.0);
     for (var r = 0u; r < ds.per_sample; r++) {
-        let db = base + (di + r * ds.dstep) * (TILE / 4u);
-        if (ds.cols == 0u) {
-            for (var b = 0u; b < n4; b++) { acc += rec[db + b]; }
-            if (rest > 0u) { acc += rec[db + n4] * mask; }
-        } else {
-            let xb = base + (xj + r * ds.xstep) * (TILE / 4u);
-            for (var b = 0u; b < n4; b++) { acc += rec[db + b] * rec[xb + b]; }
-            if (rest > 0u) { acc += rec[db + n4] * rec[xb + n4] * mask; }
+        let d0b = base + (di0 + r * ds.dstep) * t4;
+        let d1b = base + (di1 + r * ds.dstep) * t4;
+        let xb = base + (xj + r * ds.xstep) * t4;
+        for (var b = 0u; b <= n4; b++) {
+            if (b == n4 && rest == 0u) { break; }
+            let m = select(one, mask, b == n4);
+            let d0 = rec[d0b + b] * m;
+            let d1 = rec[d1b + b] * m;
+            if (bias) {
+                a00 += d0;
+                a10 += d1;
+            } else {
+                let x0 = rec[xb + b];
+                let x1 = rec[xb + t4 + b];
+                let x2 = rec[xb + 2u * t4 + b];
+                let x3 = rec[xb + 3u * t4 + b];
+                a00 += d0 * x0; a01 += d0 * x1; a02 += d0 * x2; a03 += d0 * x3;
+                a10 += d1 * x0; a11 += d1 * x1; a12 += d1 * x2; a13 += d1 * x3;
+            }
         }
     }
-    let sum = (acc.x + acc.y) + (acc.z + acc.w);
-    let o = y * P + p;
-    if (ps.accumulate != 0u) {
-        partial[o] = partial[o] + sum;
-    } else {
-        partial[o] = sum;
+    let cols = max(ds.cols, 1u);
+    let sums = array<vec4<f32>, 2>(vec4<f32>(hsum(a00), hsum(a01), hsum(a02), hsum(a03)), vec4<f32>(hsum(a10), hsum(a11), hsum(a12), hsum(a13)));
+    for (var ii = 0u; ii < 2u; ii++) {
+        let i = i0 + ii;
+        if (i >= ds.rows) { break; }
+        for (var jj = 0u; jj < 4u; jj++) {
+            let j = j0 + jj;
+            if (j >= cols) { break; }
+            let o = y * P + ds.offset + i * cols + j;
+            let v = sums[ii][jj];
+            if (ps.accumulate != 0u) {
+                partial[o] = partial[o] + v;
+            } else {
+                partial[o] = v;
+            }
+        }
     }
 }

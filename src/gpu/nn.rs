@@ -151,7 +151,10 @@ pub struct GradDesc {
     pub gap: u32,
     pub x0: u32,
     pub xstep: u32,
-    pub pad: [u32; 2],
+    /// The tensor's first block of 2 rows x 4 columns in grad_partial's numbering, and its
+    /// blocks per row pair (1 for a bias).
+    pub tile0: u32,
+    pub tcols: u32,
 }
 
 /// One descriptor per tensor, in the order of [`NetSpec::tensors`].
@@ -177,7 +180,8 @@ pub fn grad_descs(spec: &NetSpec) -> Vec<GradDesc> {
                 gap,
                 x0: u(x0),
                 xstep: u(bs),
-                pad: [0; 2],
+                tile0: 0,
+                tcols: 0,
             };
             out.push(g(o.w_ih, inp, none, 0, base));
             out.push(g(o.w_hh, h, u(2 * h), u(h), base + inp));
@@ -197,12 +201,25 @@ pub fn grad_descs(spec: &NetSpec) -> Vec<GradDesc> {
             gap: 0,
             x0: u(rl.dense_in[k]),
             xstep: 0,
-            pad: [0; 2],
+            tile0: 0,
+            tcols: 0,
         };
         out.push(g(d.w, d.input));
         out.push(g(d.b, 0));
     }
+    // number the blocks of 2 rows x 4 columns tensor by tensor
+    let mut next = 0;
+    for d in &mut out {
+        d.tcols = d.cols.max(1).div_ceil(4);
+        d.tile0 = next;
+        next += d.rows.div_ceil(2) * d.tcols;
+    }
     out
+}
+
+/// Blocks of 2 rows x 4 columns of all tensors (the invocations of `grad_partial` per tile).
+pub fn grad_blocks(spec: &NetSpec) -> usize {
+    grad_descs(spec).iter().map(|d| (d.rows.div_ceil(2) * d.tcols) as usize).sum()
 }
 
 /// `struct Pass` of the shaders: one dispatch's samples and window steps.
@@ -506,6 +523,7 @@ pub fn consts(spec: &NetSpec) -> Vec<Const> {
         Const::u32("REC", rl.len),
         Const::u32("DQ", *rl.dense_pre.last().unwrap()),
         Const::u32("CARRY", rl.carry),
+        Const::u32("BLOCKS", grad_blocks(spec)),
     ];
     for (k, d) in spec.dense_offsets().iter().enumerate() {
         c.push(Const::u32(format!("DW{k}"), d.w));
@@ -802,7 +820,7 @@ impl GpuUpdater {
         let k = &kernels;
         let mut dispatches = Vec::new();
         let mut held = Vec::new();
-        let param_blocks = (p as u32).div_ceil(k.grad_partial.workgroup_size).min(65535);
+        let param_blocks = (grad_blocks(spec) as u32).div_ceil(k.grad_partial.workgroup_size).min(65535);
         for wave in 0..plan.waves {
             let mut add = |stage: usize, steps: (u32, u32)| -> Result<(), GpuError> {
                 let pp = plan.pass(batch, wave, steps);
