@@ -1,53 +1,105 @@
-// The gru model's eval forward (no dropout), one invocation per sample, time-major: all layers
-// inside one loop over the window, the hidden state in a small private array.
+// The gru model's eval forward (no dropout), one invocation per sample, time-major: steps
+// t0 .. t1 - 1 of the window, all layers inside each step. The recurrent state lives in the
+// kernel's eval state buffer (hs / hs_set, nn_state.wgsl), in two halves by the parity of the
+// step (step t writes half t & 1 and reads the other), so a forward can be split over several
+// dispatches: lavapipe ends every loop of an invocation after 65535 iterations in all, and a
+// long window of a wide net takes more (src/gpu/nn.rs, `UpdatePlan`). The dot products take 8
+// weights at a time (w8, nn_fetch_*.wgsl), the rest one by one; every invocation runs every
+// loop (no early return: the subgroup fetch needs all lanes).
 // A template (gpu::shader::Module::instance): composed once per weight buffer with every `WGT`
-// replaced by the accessor (WM = main net, WT = target net), so this defines qnet_WM / qnet_WT.
-// Input: window i at win[i * N * D], [N, D] row-major. Output: Q [A].
+// replaced by the accessor (WM = main net, WT = target net), so this defines eval_steps_WM /
+// eval_head_WM and eval_steps_WT / eval_head_WT. Input: window xi at win[xi * N * D], [N, D].
 
-fn qnet_WGT(i: u32) -> array<f32, A> {
-    var h: array<f32, LH>;   // hidden state of every layer, zero before the window
-    var hn: array<f32, H>;   // the new state of the current layer
-    var x: array<f32, XMAX>; // the current layer's input
-    let xb = i * N * D;
-    for (var t = 0u; t < N; t++) {
-        for (var j = 0u; j < D; j++) { x[j] = win[xb + t * D + j]; }
+// Input j of layer l at step t: the window for layer 0, else layer l - 1's new state.
+fn eval_x_WGT(i: u32, xi: u32, l: u32, t: u32, p: u32, j: u32) -> f32 {
+    if (l == 0u) { return win[(xi * N + t) * D + j]; }
+    return hs(NET_WGT, i, p, (l - 1u) * H + j);
+}
+
+// Steps t0 .. t1 - 1 of state slot i on window xi.
+fn eval_steps_WGT(i: u32, xi: u32, t0: u32, t1: u32) {
+    if (t0 == 0u) {
+        // the state before the window (read by step 0 from half 1)
+        for (var k = 0u; k < LH; k++) { hs_set(NET_WGT, i, 1u, k, 0.0); }
+    }
+    for (var t = t0; t < t1; t++) {
+        let p = t & 1u;
+        let q = 1u - p;
         for (var l = 0u; l < L; l++) {
             let inp = in_size(l);
             let wih = off_wih(l);
             let whh = off_whh(l);
             let bih = off_bih(l);
             let bhh = off_bhh(l);
-            for (var u = 0u; u < H; u++) {
-                var xr = 0.0; var xz = 0.0; var xn = 0.0;
+            let hb = l * H;
+            // 8 units at a time: one read of each input and state value per block of 8
+            for (var u0 = 0u; u0 + 8u <= H; u0 += 8u) {
+                var ar = array<f32, 8>(); var az = array<f32, 8>(); var an = array<f32, 8>();
+                let ri = wih + u0 * inp;
                 for (var j = 0u; j < inp; j++) {
-                    let xj = x[j];
-                    xr += WGT(wih + u * inp + j) * xj;
-                    xz += WGT(wih + (H + u) * inp + j) * xj;
-                    xn += WGT(wih + (2u * H + u) * inp + j) * xj;
+                    let x = eval_x_WGT(i, xi, l, t, p, j);
+                    ar = axpy8(ar, w8_WGT(ri + j, inp), x);
+                    az = axpy8(az, w8_WGT(ri + H * inp + j, inp), x);
+                    an = axpy8(an, w8_WGT(ri + 2u * H * inp + j, inp), x);
                 }
-                var hr = 0.0; var hz = 0.0; var hh = 0.0;
+                var hr = array<f32, 8>(); var hz = array<f32, 8>(); var hh = array<f32, 8>();
+                let rh = whh + u0 * H;
                 for (var j = 0u; j < H; j++) {
-                    let hj = h[l * H + j];
-                    hr += WGT(whh + u * H + j) * hj;
-                    hz += WGT(whh + (H + u) * H + j) * hj;
-                    hh += WGT(whh + (2u * H + u) * H + j) * hj;
+                    let h = hs(NET_WGT, i, q, hb + j);
+                    hr = axpy8(hr, w8_WGT(rh + j, H), h);
+                    hz = axpy8(hz, w8_WGT(rh + H * H + j, H), h);
+                    hh = axpy8(hh, w8_WGT(rh + 2u * H * H + j, H), h);
                 }
-                let r = sigmoid(WGT(bih + u) + xr + WGT(bhh + u) + hr);
-                let z = sigmoid(WGT(bih + H + u) + xz + WGT(bhh + H + u) + hz);
-                let nn = tanh_f(WGT(bih + 2u * H + u) + xn + r * (WGT(bhh + 2u * H + u) + hh));
-                hn[u] = (1.0 - z) * nn + z * h[l * H + u];
+                for (var c = 0u; c < 8u; c++) {
+                    let u = u0 + c;
+                    let r = sigmoid(WGT(bih + u) + ar[c] + WGT(bhh + u) + hr[c]);
+                    let z = sigmoid(WGT(bih + H + u) + az[c] + WGT(bhh + H + u) + hz[c]);
+                    let nn = tanh_f(WGT(bih + 2u * H + u) + an[c] + r * (WGT(bhh + 2u * H + u) + hh[c]));
+                    hs_set(NET_WGT, i, p, hb + u, (1.0 - z) * nn + z * hs(NET_WGT, i, q, hb + u));
+                }
             }
-            for (var u = 0u; u < H; u++) {
-                h[l * H + u] = hn[u];
-                x[u] = hn[u];
+            // the units past the last block of 8, one at a time
+            for (var u = H / 8u * 8u; u < H; u++) {
+                let ri = wih + u * inp;
+                let zi = ri + H * inp;
+                let ni = zi + H * inp;
+                var ax = vec3<f32>(0.0);
+                for (var j = 0u; j < inp; j++) {
+                    ax += vec3<f32>(WGT(ri + j), WGT(zi + j), WGT(ni + j)) * eval_x_WGT(i, xi, l, t, p, j);
+                }
+                let rh = whh + u * H;
+                let zh = rh + H * H;
+                let nh = zh + H * H;
+                var ah = vec3<f32>(0.0);
+                for (var j = 0u; j < H; j++) {
+                    ah += vec3<f32>(WGT(rh + j), WGT(zh + j), WGT(nh + j)) * hs(NET_WGT, i, q, hb + j);
+                }
+                let r = sigmoid(WGT(bih + u) + ax.x + WGT(bhh + u) + ah.x);
+                let z = sigmoid(WGT(bih + H + u) + ax.y + WGT(bhh + H + u) + ah.y);
+                let nn = tanh_f(WGT(bih + 2u * H + u) + ax.z + r * (WGT(bhh + 2u * H + u) + ah.z));
+                hs_set(NET_WGT, i, p, hb + u, (1.0 - z) * nn + z * hs(NET_WGT, i, q, hb + u));
             }
         }
     }
-    // head: fc1, ReLU, fc2, one fc1 unit at a time (no private array of the F activations)
+}
+
+// Q [A] from the last layer's state after the last step: fc1, ReLU, fc2, one fc1 unit at a time.
+fn eval_head_WGT(i: u32, xi: u32) -> array<f32, A> {
+    let p = (N - 1u) & 1u;
+    let hb = (L - 1u) * H;
     var q: array<f32, A>;
     for (var k = 0u; k < F; k++) {
+        let row = DW0 + k * H;
         var acc = 0.0;
-        for (var j = 0u; j < H; j++) { acc += WGT(DW0 + k * H + j) * x[j]; }
+        var j = 0u;
+        for (; j + 8u <= H; j += 8u) {
+            let h = array<f32, 8>(
+                hs(NET_WGT, i, p, hb + j), hs(NET_WGT, i, p, hb + j + 1u), hs(NET_WGT, i, p, hb + j + 2u), hs(NET_WGT, i, p, hb + j + 3u),
+                hs(NET_WGT, i, p, hb + j + 4u), hs(NET_WGT, i, p, hb + j + 5u), hs(NET_WGT, i, p, hb + j + 6u), hs(NET_WGT, i, p, hb + j + 7u),
+            );
+            acc += dot8(w8_WGT(row + j, 1u), h);
+        }
+        for (; j < H; j++) { acc += WGT(row + j) * hs(NET_WGT, i, p, hb + j); }
         let a = max(WGT(DB0 + k) + acc, 0.0);
         for (var m = 0u; m < A; m++) { q[m] += WGT(DW1 + m * F + k) * a; }
     }

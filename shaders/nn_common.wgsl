@@ -1,16 +1,36 @@
 // Shared structs and helpers of the network kernels, composed after hash.wgsl. The host
-// generates the constants of one network spec (D, N, L, H, F, A, P, PV4, SITES, P_DROP,
-// INV_KEEP, REC, the dense offsets DWk/DBk and the record offsets INk/DLk; src/gpu/nn.rs, `consts`).
+// generates the constants of one network spec (D, N, L, H, LH, F, A, P, PV4, NT, SITES, P_DROP,
+// INV_KEEP, TILE, REC, CARRY, the dense offsets DWk/DBk and the tape offsets INk/DLk;
+// src/gpu/nn.rs, `consts`).
 
-// gpu::nn::ChunkParams: which samples one dispatch covers (record field k of local sample b is
-// at rec[k * stride + b]; accumulate: 0 for the first chunk of an update, 1 after).
-struct Chunk { count: u32, offset: u32, accumulate: u32, stride: u32 }
+// gpu::nn::PassParams: one dispatch's samples and time steps. count: the samples (B, or the
+// windows of an eval forward); rows, first: the wave of `rows` tiles of TILE samples starting
+// at tile `first` (train kernels); accumulate: 0 in the first wave of an update, 1 after;
+// t0, t1: the window steps this dispatch runs (the recurrent state in between lives in
+// storage: the tape, or the eval state buffer); slots: samples the eval state buffer holds.
+struct Pass { count: u32, rows: u32, first: u32, accumulate: u32, t0: u32, t1: u32, slots: u32, _pad: u32 }
 
 // gpu::nn::UpdateParams: the settings of one update.
 struct Update {
     iteration: u32, seed: u32, loss_kind: u32, batch: u32,
     lr: f32, beta1: f32, beta2: f32, eps: f32,
     step_size: f32, bc2_sqrt: f32, clip: f32, optim: u32,
+}
+
+// The invocation's local index, for the weight fetch (nn_fetch_*.wgsl); every entry point sets it.
+var<private> fetch_lane: u32;
+
+// sum_c w[c] x[c], pairwise
+fn dot8(w: array<f32, 8>, x: array<f32, 8>) -> f32 {
+    return ((w[0] * x[0] + w[1] * x[1]) + (w[2] * x[2] + w[3] * x[3])) + ((w[4] * x[4] + w[5] * x[5]) + (w[6] * x[6] + w[7] * x[7]));
+}
+
+// acc + w x, element-wise
+fn axpy8(acc: array<f32, 8>, w: array<f32, 8>, x: f32) -> array<f32, 8> {
+    return array<f32, 8>(
+        acc[0] + w[0] * x, acc[1] + w[1] * x, acc[2] + w[2] * x, acc[3] + w[3] * x,
+        acc[4] + w[4] * x, acc[5] + w[5] * x, acc[6] + w[6] * x, acc[7] + w[7] * x,
+    );
 }
 
 fn sigmoid(x: f32) -> f32 {
@@ -46,9 +66,11 @@ fn off_whh(l: u32) -> u32 { return layer_base(l) + 3u * H * in_size(l); }
 fn off_bih(l: u32) -> u32 { return off_whh(l) + 3u * H * H; }
 fn off_bhh(l: u32) -> u32 { return off_bih(l) + 3u * H; }
 
-// ---- per-sample record of a training forward (gpu::nn::record_layout) ----
+// ---- per-sample tape of a training forward (gpu::nn::RecordLayout) ----
 // For layer l and step t, a block of in_size(l) + 5H floats: [x | h_prev | r z nn hn], where
-// backward overwrites r z nn hn with the deltas d_r d_z d_n d_hn.
+// backward overwrites r z nn hn with the deltas d_r d_z d_n d_hn; then the head's fields; then
+// the backward's carry: dL/dh of every layer [LH] at CARRY, dL/dx of the layer above [H] at
+// CARRY + LH.
 fn block_size(l: u32) -> u32 { return in_size(l) + 5u * H; }
 fn block(l: u32, t: u32) -> u32 {
     var base = 0u;

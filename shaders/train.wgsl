@@ -1,29 +1,47 @@
-// Train step of one chunk of samples: forward main(s) in train mode, the loss term and dL/dQ
-// (nn::cpu::loss_term: MSE or Huber, mean over the whole batch), then backward. One invocation
-// per sample; binding 0 (WM) is declared by nn_wm_*.wgsl.
-@group(0) @binding(1) var<uniform> chunk: Chunk;
+// One double-DQN update's per-sample training passes over one wave of tiles (src/gpu/nn.rs):
+// one invocation per sample of the wave (sample ps.first * TILE + i, in tile i / TILE of the
+// tape), steps ps.t0 .. ps.t1 - 1 in this dispatch. Invocations past the batch run on its last
+// sample (no early return, see gru.wgsl) in tape slots of their own and write no loss.
+//  - `train`: the train forward of the main net on s, recording the tape; after the last step
+//    the head, the loss term and dL/dQ (nn::cpu::loss_term: MSE or Huber, mean over the whole
+//    batch, against the TD targets y of td_target.wgsl), and the head's backward;
+//  - `backward`: the backward (BPTT) steps ps.t1 - 1 down to ps.t0.
+// grad_partial.wgsl then sums each tile's gradient from its tapes. Binding 0 (WM) is declared
+// by nn_wm_*.wgsl.
+@group(0) @binding(1) var<uniform> ps: Pass;
 @group(0) @binding(2) var<uniform> up: Update;
 @group(0) @binding(3) var<storage, read> win: array<f32>;
 @group(0) @binding(4) var<storage, read> actions: array<u32>;
 @group(0) @binding(5) var<storage, read> y: array<f32>;
-@group(0) @binding(6) var<storage, read_write> rec: array<f32>;
-@group(0) @binding(7) var<storage, read_write> loss: array<f32>;
+@group(0) @binding(6) var<storage, read_write> loss: array<f32>;
+// the tapes of one wave [rows][REC][TILE]
+@group(0) @binding(7) var<storage, read_write> rec: array<f32>;
 
-// Records are stored field-major: field k of local sample b at rec[k * stride + b], so that
-// neighbouring invocations (samples) touch neighbouring addresses.
+var<private> tape_base: u32;
+
+// Tape field k of the tile's local sample b: field-major, so that neighbouring invocations
+// (samples) touch neighbouring addresses.
 fn ri(b: u32, k: u32) -> u32 {
-    return k * chunk.stride + b;
+    return tape_base + k * TILE + b;
 }
 
 @compute @workgroup_size(WG)
-fn train(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
-    let bl = linear_id(gid, nwg);
-    if (bl >= chunk.count) { return; }
-    let bg = chunk.offset + bl;
-    train_forward(bl, bg);
-    let rb = bl;
+fn train(
+    @builtin(global_invocation_id) gid: vec3<u32>,
+    @builtin(num_workgroups) nwg: vec3<u32>,
+    @builtin(local_invocation_index) li: u32,
+) {
+    fetch_lane = li;
+    let i = linear_id(gid, nwg);
+    let valid = i < ps.rows * TILE && ps.first * TILE + i < ps.count;
+    let bg = min(ps.first * TILE + i, ps.count - 1u);
+    tape_base = (i / TILE) * REC * TILE;
+    let bl = i % TILE;
+    train_steps(bl, bg, ps.t0, ps.t1);
+    if (ps.t1 < N) { return; }
+    train_head(bl, bg);
     let a = actions[bg];
-    let d = rec[ri(rb, DQ + a)] - y[bg];
+    let d = rec[ri(bl, DQ + a)] - y[bg];
     let inv_b = 1.0 / f32(up.batch);
     var l = d * d;
     var g = 2.0 * d * inv_b;
@@ -36,7 +54,20 @@ fn train(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups)
             g = select(-1.0, 1.0, d > 0.0) * inv_b;
         }
     }
-    loss[bg] = l;
-    for (var k = 0u; k < A; k++) { rec[ri(rb, DQ + k)] = select(0.0, g, k == a); }
-    train_backward(bl, bg);
+    if (valid) { loss[bg] = l; }
+    for (var k = 0u; k < A; k++) { rec[ri(bl, DQ + k)] = select(0.0, g, k == a); }
+    head_backward(bl, bg);
+}
+
+@compute @workgroup_size(WG)
+fn backward(
+    @builtin(global_invocation_id) gid: vec3<u32>,
+    @builtin(num_workgroups) nwg: vec3<u32>,
+    @builtin(local_invocation_index) li: u32,
+) {
+    fetch_lane = li;
+    let i = linear_id(gid, nwg);
+    let bg = min(ps.first * TILE + i, ps.count - 1u);
+    tape_base = (i / TILE) * REC * TILE;
+    backward_steps(i % TILE, bg, ps.t0, ps.t1);
 }

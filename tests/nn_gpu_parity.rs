@@ -1,20 +1,46 @@
 //! The network kernels on the software adapter against the CPU backend, with the same random
 //! inputs (B >= 300, more than one workgroup): eval forward (rel. err <= 1e-5), TD targets
 //! (1e-5), gradient of one update (1e-4), mean loss and gradient norm (1e-4), parameters after
-//! 3 Adam updates (1e-4). Cases cover H in {8, 32}, L in {1, 3}, n in {1, 8}, both models,
+//! 3 Adam updates (1e-4). Cases cover H in {8, 32, 64}, L in {1, 3}, n in {1, 8}, both models,
 //! MSE and Huber, SGD and Adam, dropout, clipping, weights in storage (too large for a uniform
-//! binding) and a batch split into chunks.
+//! binding), an update in several waves of tiles of samples, both weight fetches (subgroup
+//! shuffles, as on this adapter, and the plain loads of a GPU), and H = 64 at B = 4096 (a net
+//! whose per-sample gradient records, B x P floats, would need 1.1 GB; its window runs in
+//! several dispatches here).
 mod common;
 use common::assert_close;
-use gridnav::gpu::{self, nn::GpuUpdater, nn::WeightAccess, DeviceKind};
+use gridnav::gpu::nn::{GpuUpdater, UpdatePlan, UpdaterOptions, WeightAccess, WeightFetch};
+use gridnav::gpu::{self, DeviceKind};
 use gridnav::nn::{cpu, loss, Batch, CpuUpdater, LossKind, NetSpec, OptimKind, UpdateConfig};
 
-fn case(spec: NetSpec, cfg: UpdateConfig, b: usize, max_chunk: usize, access: WeightAccess) {
-    let ctx = gpu::open(DeviceKind::Software).expect("software adapter (run scripts/setup.sh)");
+/// The adapter the GPU tests run on: the software one, or the hardware GPU when
+/// `GRIDNAV_TEST_ADAPTER=gpu` (scripts/gpu-check.sh on a machine with one).
+fn test_adapter() -> DeviceKind {
+    match std::env::var("GRIDNAV_TEST_ADAPTER").as_deref() {
+        Ok("gpu") => DeviceKind::Gpu,
+        _ => DeviceKind::Software,
+    }
+}
+
+fn case(spec: NetSpec, cfg: UpdateConfig, b: usize, max_rows: Option<usize>, access: WeightAccess) {
+    case_with(spec, cfg, b, UpdaterOptions { max_rows, fetch: None }, access, 2);
+}
+
+/// [`case`] with `more` updates after the first before the parameters are compared; returns
+/// the updater's plan.
+fn case_with(spec: NetSpec, cfg: UpdateConfig, b: usize, opts: UpdaterOptions, access: WeightAccess, more: u64) -> UpdatePlan {
+    let max_rows = opts.max_rows;
+    let ctx = gpu::open(test_adapter()).expect("software adapter (run scripts/setup.sh)");
     let name = format!("{:?} D{} n{} L{} H{} p{}", spec.model, spec.obs, spec.window, spec.layers, spec.hidden, spec.dropout);
     let mut c = CpuUpdater::new(&spec, cfg, 17);
-    let mut g = GpuUpdater::with_max_chunk(&ctx, &spec, cfg, b, &c.main, max_chunk).unwrap();
+    let mut g = GpuUpdater::with_options(&ctx, &spec, cfg, b, &c.main, &opts).unwrap();
     assert_eq!(g.kernels.access, access, "{name}");
+    if let Some(f) = opts.fetch {
+        assert_eq!(g.kernels.fetch, f, "{name}");
+    }
+    if let Some(r) = max_rows {
+        assert!(g.plan.rows <= r && g.plan.waves > 1, "{name}: {:?}", g.plan);
+    }
     let batch = Batch::random(&spec, b, 5);
     // a target net that differs from the main net
     c.target = spec.init(99);
@@ -33,13 +59,14 @@ fn case(spec: NetSpec, cfg: UpdateConfig, b: usize, max_chunk: usize, access: We
     let sg = g.stats(&ctx).unwrap();
     eprintln!("{name}: loss {loss_cpu}, grad norm {} (clip {})", st.grad_norm, cfg.optim.clip);
     assert_close(&format!("{name}: loss, grad norm"), &[sg.loss, sg.grad_norm], &[loss_cpu, st.grad_norm], 1e-4);
-    for k in 0..2 {
+    for k in 0..more {
         let bk = Batch::random(&spec, b, 100 + k);
         g.upload_batch(&ctx, &bk).unwrap();
         g.update(&ctx);
         c.update(&bk);
     }
-    assert_close(&format!("{name}: parameters after 3 updates"), &g.params(&ctx).unwrap(), &c.main, 1e-4);
+    assert_close(&format!("{name}: parameters after {} updates", more + 1), &g.params(&ctx).unwrap(), &c.main, 1e-4);
+    g.plan
 }
 
 fn adam(loss: LossKind) -> UpdateConfig {
@@ -48,18 +75,27 @@ fn adam(loss: LossKind) -> UpdateConfig {
 
 #[test]
 fn paper_net_h8_l3_n8_with_dropout() {
-    case(NetSpec::paper().with_dropout(0.1), adam(LossKind::Mse), 300, usize::MAX, WeightAccess::Uniform);
+    case(NetSpec::paper().with_dropout(0.1), adam(LossKind::Mse), 300, None, WeightAccess::Uniform);
+}
+
+/// The plain weight fetch (what a GPU uses) on the adapter that otherwise shares weights by
+/// subgroup shuffles, with a batch that ends inside a subgroup of 8.
+#[test]
+fn paper_net_with_the_plain_weight_fetch() {
+    let opts = UpdaterOptions { max_rows: None, fetch: Some(WeightFetch::Plain) };
+    case_with(NetSpec::paper(), adam(LossKind::Huber), 301, opts, WeightAccess::Uniform, 2);
 }
 
 #[test]
 fn gru_h32_l1_n8_huber() {
-    case(NetSpec::gru(11, 8, 1, 32), adam(LossKind::Huber), 320, usize::MAX, WeightAccess::Uniform);
+    case(NetSpec::gru(11, 8, 1, 32), adam(LossKind::Huber), 320, None, WeightAccess::Uniform);
 }
 
-/// 19624 parameters: too large for a 64 KiB uniform binding, so the weights are read from storage.
+/// 19624 parameters: too large for a 64 KiB uniform binding, so the weights are read from
+/// storage; 5 tiles in 3 waves of at most 2.
 #[test]
-fn gru_h32_l3_n1_weights_in_storage_chunked() {
-    case(NetSpec::gru(11, 1, 3, 32), adam(LossKind::Mse), 300, 128, WeightAccess::Storage);
+fn gru_h32_l3_n1_weights_in_storage_in_waves() {
+    case(NetSpec::gru(11, 1, 3, 32), adam(LossKind::Mse), 300, Some(2), WeightAccess::Storage);
 }
 
 #[test]
@@ -67,24 +103,37 @@ fn gru_h8_l1_n1_sgd() {
     let mut cfg = adam(LossKind::Mse);
     cfg.optim.kind = OptimKind::Sgd;
     cfg.optim.lr = 0.05;
-    case(NetSpec::gru(11, 1, 1, 8), cfg, 310, usize::MAX, WeightAccess::Uniform);
+    case(NetSpec::gru(11, 1, 1, 8), cfg, 310, None, WeightAccess::Uniform);
 }
 
 #[test]
 fn mlp_n8_with_dropout_and_clipping() {
     let mut cfg = adam(LossKind::Mse);
     cfg.optim.clip = 0.5; // small enough to clip
-    case(NetSpec::mlp(11, 8).with_dropout(0.2), cfg, 300, usize::MAX, WeightAccess::Uniform);
+    case(NetSpec::mlp(11, 8).with_dropout(0.2), cfg, 300, None, WeightAccess::Uniform);
+}
+
+/// H = 64 at B = 4096 (69,384 parameters): per-sample gradient records would take B x P floats
+/// = 1.1 GB; the tapes of one wave of tiles and the rows of partial gradients fit the software
+/// adapter's 128 MiB bindings (two waves there) and all the updater's buffers stay within 256 MiB.
+#[test]
+fn gru_h64_b4096_fits_in_256_mib() {
+    let spec = NetSpec::gru(11, 8, 3, 64);
+    let plan = case_with(spec.clone(), adam(LossKind::Huber), 4096, UpdaterOptions::default(), WeightAccess::Storage, 1);
+    let bytes = plan.buffer_bytes(&spec, 4096);
+    eprintln!("H64 B4096: {plan:?}, {} MiB of buffers", bytes >> 20);
+    assert!(bytes <= 256 << 20, "{bytes} bytes");
+    assert!((4096 * spec.num_params() * 4) as u64 > 4 * bytes);
 }
 
 #[test]
 fn same_inputs_give_bit_identical_updates() {
-    let ctx = gpu::open(DeviceKind::Software).unwrap();
+    let ctx = gpu::open(test_adapter()).unwrap();
     let spec = NetSpec::paper().with_dropout(0.1);
     let cfg = adam(LossKind::Mse);
     let batch = Batch::random(&spec, 300, 8);
     let run = || {
-        let mut g = GpuUpdater::with_max_chunk(&ctx, &spec, cfg, 300, &spec.init(4), 128).unwrap();
+        let mut g = GpuUpdater::with_max_rows(&ctx, &spec, cfg, 300, &spec.init(4), Some(2)).unwrap();
         g.upload_batch(&ctx, &batch).unwrap();
         g.update(&ctx);
         g.update(&ctx);
@@ -96,7 +145,7 @@ fn same_inputs_give_bit_identical_updates() {
 
 #[test]
 fn a_net_too_large_for_a_storage_binding_is_a_clear_error() {
-    let ctx = gpu::open(DeviceKind::Software).unwrap();
+    let ctx = gpu::open(test_adapter()).unwrap();
     let spec = NetSpec::gru(11, 2, 3, 1600);
     let bytes = spec.num_params() as u64 * 4;
     assert!(bytes > ctx.limits.max_storage_buffer_binding_size as u64, "pick a larger net for this adapter");

@@ -31,7 +31,7 @@
 mod common;
 
 use common::assert_close;
-use gridnav::agent::gpu_backend::GpuBackend;
+use gridnav::agent::gpu_backend::{GpuBackend, Layout};
 use gridnav::agent::replay::Ring;
 use gridnav::agent::train::ResumePoint;
 use gridnav::agent::{self, make_backend, Backend, LearnerState, TrainConfig, TrainTask};
@@ -41,8 +41,17 @@ use gridnav::map::pairs::PairTable;
 use gridnav::map::{self, Grid};
 use rand::SeedableRng;
 
+/// The adapter the GPU tests run on: the software one, or the hardware GPU when
+/// `GRIDNAV_TEST_ADAPTER=gpu` (scripts/gpu-check.sh on a machine with one).
+fn test_adapter() -> DeviceKind {
+    match std::env::var("GRIDNAV_TEST_ADAPTER").as_deref() {
+        Ok("gpu") => DeviceKind::Gpu,
+        _ => DeviceKind::Software,
+    }
+}
+
 fn software() -> GpuContext {
-    gpu::open(DeviceKind::Software).expect("software adapter (run scripts/setup.sh)")
+    gpu::open(test_adapter()).expect("software adapter (run scripts/setup.sh)")
 }
 
 fn shipped_map() -> Grid {
@@ -50,7 +59,8 @@ fn shipped_map() -> Grid {
 }
 
 /// (a) N = 320 envs, window 8, a ring of 12 steps per env stepped 41 times (it wraps 3 times),
-/// collisions end episodes (no safe exploration), so episodes start all over the ring.
+/// collisions end episodes (no safe exploration), so episodes start all over the ring. The ring
+/// is split over 5 bindings of 892 slots, as a ring larger than one storage binding is.
 #[test]
 fn act_window_and_gather_kernels_equal_the_ring_functions() {
     let grid = shipped_map();
@@ -58,9 +68,11 @@ fn act_window_and_gather_kernels_equal_the_ring_functions() {
     let cfg = TrainConfig { envs: 320, replay_steps: 12, batch: 1024, safe_exploration: false, seed: 3, ..TrainConfig::default() };
     let env_cfg = cfg.env_config();
     let bank = MapBank::new(&[(&grid, &table)], &env_cfg).unwrap();
-    let mut b = GpuBackend::new(software(), &bank, &cfg).unwrap();
+    let layout = Layout { ring_part_bytes: Some(100_000), ..Layout::default() };
+    let mut b = GpuBackend::with_layout(software(), &bank, &cfg, &layout).unwrap();
     let ring: Ring = b.ring();
     assert_eq!((ring.envs, ring.rows, ring.window), (320, 12, 8));
+    assert_eq!((b.env.ring.parts.len(), b.env.ring.layout.part_len), (5, 892));
     let steps = 41u64;
     for _ in 0..steps {
         b.act(1.0).unwrap();
@@ -179,7 +191,7 @@ fn compare(name: &str, cfg: &TrainConfig) {
     let t1 = std::time::Instant::now();
     let c = run(Selected::Cpu, cfg);
     eprintln!("{name}: software {:.2} s, cpu {:.2} s", (t1 - t0).as_secs_f64(), t1.elapsed().as_secs_f64());
-    assert_eq!(g.device.0, "software");
+    assert_eq!(g.device.0, if test_adapter() == DeviceKind::Gpu { "gpu" } else { "software" });
     assert_eq!(g.history.len(), c.history.len());
     for (rg, rc) in g.history.iter().zip(&c.history) {
         assert_eq!(

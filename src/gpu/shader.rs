@@ -1,6 +1,8 @@
 //! The WGSL source of every kernel, composed in one way ([`compose`]): the constants the host
 //! generates (the workgroup size [`WORKGROUP_SIZE`] as `WG` first, then the kernel family's
-//! own), `shaders/common.wgsl`, then the family's files of `shaders/` in the order given.
+//! own), `shaders/common.wgsl`, then the family's files of `shaders/` in the order given, then
+//! any [`Generated`] WGSL (the declarations of a buffer split over several bindings, written by
+//! the host because their number depends on the adapter's limits; [`compose_with`]).
 //!
 //! A file is one [`Module`]; a kernel family's shared part is a file of its own (env.wgsl,
 //! replay.wgsl, nn_common.wgsl) and each kernel's bindings and entry point another. Every struct
@@ -9,8 +11,10 @@
 //! struct is checked against it by size in the tests below. The eval forward files (gru.wgsl,
 //! mlp.wgsl) are templates, instantiated once per weight buffer with [`Module::instance`].
 
-/// Invocations per workgroup of every kernel: `const WG` in the WGSL, `@workgroup_size(WG)`,
-/// and the dispatch grid of [`super::kernel::dispatch_grid`].
+/// Invocations per workgroup of every kernel unless its family picks another size from the
+/// adapter's limits ([`compose_with`]): `const WG` in the WGSL, `@workgroup_size(WG)`, and the
+/// dispatch grid of [`super::kernel::dispatch_grid`]. 64 fits every adapter (WebGPU guarantees
+/// 256 invocations per workgroup).
 pub const WORKGROUP_SIZE: u32 = 64;
 
 /// The placeholder of a template file, replaced by the weight accessor of the instance.
@@ -69,6 +73,8 @@ pub const REPLAY_LOSS_ADD: Module = wgsl!("replay_loss_add");
 pub const REPLAY_POLYAK: Module = wgsl!("replay_polyak");
 
 pub const NN_COMMON: Module = wgsl!("nn_common");
+pub const NN_FETCH_PLAIN: Module = wgsl!("nn_fetch_plain");
+pub const NN_FETCH_SHUFFLE: Module = wgsl!("nn_fetch_shuffle");
 pub const NN_WM_UNIFORM: Module = wgsl!("nn_wm_uniform");
 pub const NN_WM_STORAGE: Module = wgsl!("nn_wm_storage");
 pub const NN_WT_UNIFORM: Module = wgsl!("nn_wt_uniform");
@@ -78,10 +84,12 @@ pub const MLP: Module = wgsl!("mlp");
 pub const GRU_TRAIN: Module = wgsl!("gru_train");
 pub const MLP_TRAIN: Module = wgsl!("mlp_train");
 pub const DENSE: Module = wgsl!("dense");
+pub const NN_STATE: Module = wgsl!("nn_state");
 pub const NN_FORWARD: Module = wgsl!("nn_forward");
 pub const TD_TARGET: Module = wgsl!("td_target");
 pub const TRAIN: Module = wgsl!("train");
-pub const REDUCE: Module = wgsl!("reduce");
+pub const GRAD_PARTIAL: Module = wgsl!("grad_partial");
+pub const GRAD_SUM: Module = wgsl!("grad_sum");
 pub const OPTIM: Module = wgsl!("optim");
 
 /// Every file of `shaders/`.
@@ -101,6 +109,8 @@ pub const ALL: &[Module] = &[
     REPLAY_LOSS_ADD,
     REPLAY_POLYAK,
     NN_COMMON,
+    NN_FETCH_PLAIN,
+    NN_FETCH_SHUFFLE,
     NN_WM_UNIFORM,
     NN_WM_STORAGE,
     NN_WT_UNIFORM,
@@ -110,10 +120,12 @@ pub const ALL: &[Module] = &[
     GRU_TRAIN,
     MLP_TRAIN,
     DENSE,
+    NN_STATE,
     NN_FORWARD,
     TD_TARGET,
     TRAIN,
-    REDUCE,
+    GRAD_PARTIAL,
+    GRAD_SUM,
     OPTIM,
 ];
 
@@ -153,11 +165,24 @@ impl Const {
     }
 }
 
+/// WGSL written by the host for one kernel, composed after the files (WGSL declarations may be
+/// used before they appear). `name` says what it is in the composed source.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Generated {
+    pub name: &'static str,
+    pub text: String,
+}
+
 /// The WGSL source of kernel `label`: `const WG` and `consts`, common.wgsl, then `modules` in
 /// order, each under a comment line naming its file.
 pub fn compose(label: &str, modules: &[Module], consts: &[Const]) -> String {
+    compose_with(label, WORKGROUP_SIZE, modules, consts, &[])
+}
+
+/// [`compose`] with workgroup size `wg` (`const WG`) and `generated` WGSL after the files.
+pub fn compose_with(label: &str, wg: u32, modules: &[Module], consts: &[Const], generated: &[Generated]) -> String {
     let mut s = format!("// kernel {label}, composed by gpu::shader::compose\n");
-    s.push_str(&Const::u32("WG", WORKGROUP_SIZE as usize).declaration());
+    s.push_str(&Const::u32("WG", wg as usize).declaration());
     for c in consts {
         s.push_str(&c.declaration());
     }
@@ -167,6 +192,10 @@ pub fn compose(label: &str, modules: &[Module], consts: &[Const]) -> String {
             None => s.push_str(&format!("\n// ---- {}.wgsl ----\n", m.name)),
         }
         s.push_str(&m.source());
+    }
+    for g in generated {
+        s.push_str(&format!("\n// ---- generated: {} ----\n", g.name));
+        s.push_str(&g.text);
     }
     s
 }
@@ -179,8 +208,13 @@ pub(crate) mod tests {
     /// Parse and validate `src` as naga does when wgpu builds a pipeline; panics with naga's
     /// message, which quotes the offending line.
     pub(crate) fn validate(label: &str, src: &str) -> naga::Module {
+        validate_with(label, src, naga::valid::Capabilities::default())
+    }
+
+    /// [`validate`] with the optional `capabilities` (subgroup operations) allowed.
+    pub(crate) fn validate_with(label: &str, src: &str, capabilities: naga::valid::Capabilities) -> naga::Module {
         let module = naga::front::wgsl::parse_str(src).unwrap_or_else(|e| panic!("{label}: {}", e.emit_to_string(src)));
-        let mut v = naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::default());
+        let mut v = naga::valid::Validator::new(naga::valid::ValidationFlags::all(), capabilities);
         if let Err(e) = v.validate(&module) {
             panic!("{label}: {}", e.emit_to_string(src));
         }
@@ -232,9 +266,9 @@ pub(crate) mod tests {
         let p = s.find("const P_DROP: f32 = 0.1;").unwrap();
         let common = s.find("fn linear_id(").unwrap();
         let hash = s.find("fn hash4(").unwrap();
-        let gru = s.find("fn qnet_WT(").unwrap();
+        let gru = s.find("fn eval_head_WT(").unwrap();
         assert!(wg < d && d < p && p < common && common < hash && hash < gru, "{s}");
-        assert!(!s.contains("WGT") && s.contains("WT(wih + u * inp + j)"));
+        assert!(!s.contains("WGT") && s.contains("WT(ri + j)") && s.contains("NET_WT"));
     }
 
     #[test]
@@ -253,10 +287,11 @@ pub(crate) mod tests {
     #[test]
     fn host_structs_match_their_wgsl_structs() {
         use crate::env::{ActParams, Cell, EnvState, EnvStats, MapInfo, PairRec, StepParams, Transition};
-        use crate::gpu::nn::{ChunkParams, GradDesc, UpdateParams};
+        use crate::gpu::nn::{GradDesc, PassParams, UpdateParams};
         use crate::gpu::replay::ReplayParams;
         use std::mem::size_of;
-        let env = validate("env", &crate::gpu::env::kernel_source("env.step_one", ENV_STEP));
+        let ring = crate::gpu::split::SplitLayout::new(8, 8);
+        let env = validate("env", &crate::gpu::env::kernel_source("env.step_one", ENV_STEP, Some(&ring)));
         for (name, host) in [
             ("StepParams", size_of::<StepParams>()),
             ("ActParams", size_of::<ActParams>()),
@@ -269,12 +304,17 @@ pub(crate) mod tests {
         ] {
             assert_eq!(struct_size(&env, name), host, "{name}");
         }
-        let replay = validate("replay", &crate::gpu::replay::kernel_source("replay.polyak", &[REPLAY_POLYAK]));
+        let replay = validate("replay", &crate::gpu::replay::kernel_source("replay.polyak", &[REPLAY_POLYAK], None));
         assert_eq!(struct_size(&replay, "Replay"), size_of::<ReplayParams>(), "Replay");
-        let src = crate::gpu::nn::KernelSources::new(&crate::nn::NetSpec::paper(), crate::gpu::nn::WeightAccess::Uniform);
-        let reduce = validate("reduce", &src.reduce);
-        assert_eq!(struct_size(&reduce, "Chunk"), size_of::<ChunkParams>(), "Chunk");
-        assert_eq!(struct_size(&reduce, "Desc"), size_of::<GradDesc>(), "Desc");
-        assert_eq!(struct_size(&reduce, "Update"), size_of::<UpdateParams>(), "Update");
+        let src = crate::gpu::nn::KernelSources::new(
+            &crate::nn::NetSpec::paper(),
+            crate::gpu::nn::WeightAccess::Uniform,
+            64,
+            crate::gpu::nn::WeightFetch::Plain,
+        );
+        let partial = validate("grad_partial", &src.grad_partial);
+        assert_eq!(struct_size(&partial, "Pass"), size_of::<PassParams>(), "Pass");
+        assert_eq!(struct_size(&partial, "Desc"), size_of::<GradDesc>(), "Desc");
+        assert_eq!(struct_size(&partial, "Update"), size_of::<UpdateParams>(), "Update");
     }
 }
