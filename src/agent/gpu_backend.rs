@@ -14,8 +14,7 @@
 //! iteration is one submit (act windows, eval forward, epsilon-greedy, env step); a learning
 //! iteration is two: that one with the gather added, then the update (the loss accumulation and
 //! the Polyak step ride with the next iteration's submit). Measured on lavapipe with the default
-//! config (N = 32, B = 128): act + step 0.4-0.8 ms, a learn 14.2 ms of which the update alone
-//! is 13.9 ms.
+//! config (N = 32, B = 128), on a busy machine: an update 8-10 ms (7 dispatches; docs/BENCHMARKS.md).
 //!
 //! [`CpuBackend`]: super::backend::CpuBackend
 

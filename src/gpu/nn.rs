@@ -8,12 +8,22 @@
 //! ([`NetKernels`], the registry, built once per network spec) and the buffers and bind groups
 //! of one learner ([`GpuUpdater`]), all made once.
 //!
-//! Shape (shared/notes/wgpu30.md): one invocation per sample, time-major (all GRU layers inside
-//! each step of the window), weights read by every invocation at the same address (a
-//! broadcast), from a uniform buffer when they fit its 64 KiB binding (about 4x faster than
-//! storage on lavapipe), else from a read-only storage buffer. The spec's sizes are compiled
-//! into each shader as constants ([`consts`]), so each spec gets its own pipelines;
-//! [`KernelSources`] composes them.
+//! Shape (shared/notes/wgpu30.md): a workgroup owns a tile of samples (64 where the limits
+//! allow, [`UpdatePlan`]); each invocation runs one sample time-major (all GRU layers inside each
+//! step of the window) and computes its units in blocks of 8, so that every input, state and
+//! delta value it reads serves 8 units (the matrix products of a layer step as a register tile
+//! of 1 sample x 8 units x 8 weights). The weights come from a uniform buffer when they fit its
+//! 64 KiB binding (about 4x faster than storage on lavapipe), else from a read-only storage
+//! buffer, 8 at a time ([`WeightFetch`]): each invocation loads them itself on a GPU (all
+//! invocations at the same address: a broadcast), while on a software adapter 8 invocations load
+//! 8 different weights and share them by subgroup shuffles (there a same-address load is a
+//! gather of all lanes). Weights are not staged in workgroup memory: on lavapipe that measured
+//! slower than storage, and on a GPU a broadcast from the uniform or L1 cache serves the same
+//! purpose. The spec's sizes are compiled into each shader as constants ([`consts`]), so each
+//! spec gets its own pipelines; [`KernelSources`] composes them.
+//!
+//! Gradient: `grad_partial` takes blocks of 2 rows x 4 columns of a tensor per invocation,
+//! reading the tapes 4 samples at a time.
 //!
 //! Gradient without per-sample records of the parameters: each sample's tape holds a few floats
 //! per unit and step ([`RecordLayout`]: inputs, gates, then deltas); `grad_partial` sums each

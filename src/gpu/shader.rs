@@ -6,10 +6,11 @@
 //!
 //! A file is one [`Module`]; a kernel family's shared part is a file of its own (env.wgsl,
 //! replay.wgsl, nn_common.wgsl) and each kernel's bindings and entry point another. Every struct
-//! and helper is declared once: the network kernels' `Chunk` and `Update` in nn_common.wgsl,
+//! and helper is declared once: the network kernels' `Pass` and `Update` in nn_common.wgsl,
 //! every kernel's `linear_id` in common.wgsl. Each WGSL struct that mirrors a `#[repr(C)]` host
 //! struct is checked against it by size in the tests below. The eval forward files (gru.wgsl,
-//! mlp.wgsl) are templates, instantiated once per weight buffer with [`Module::instance`].
+//! mlp.wgsl) and the weight fetches (nn_fetch_plain.wgsl, nn_fetch_shuffle.wgsl) are templates,
+//! instantiated once per weight buffer with [`Module::instance`].
 
 /// Invocations per workgroup of every kernel unless its family picks another size from the
 /// adapter's limits ([`compose_with`]): `const WG` in the WGSL, `@workgroup_size(WG)`, and the
