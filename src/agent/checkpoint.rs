@@ -113,7 +113,7 @@ pub fn write(path: &Path, tensors: &[Tensor], metadata: &BTreeMap<String, String
     crate::map::movingai::write_atomic(path, &to_bytes(tensors, metadata)).map_err(|e| CheckpointError::Io {
         file,
         error: match e {
-            crate::map::MapError::Io { source, .. } => source,
+            crate::map::MapError::Io { error, .. } => error,
             other => std::io::Error::other(other.to_string()),
         },
     })

@@ -77,11 +77,16 @@ impl<'a> Query<'a> {
 
     /// The step limit the env applies on this map.
     pub fn effective_limit(&self) -> u32 {
-        if self.step_limit > 0 {
-            self.step_limit
-        } else {
-            4 * (self.grid.width() + self.grid.height()) as u32
-        }
+        step_limit_on(self.step_limit, self.grid)
+    }
+}
+
+/// The episode step limit on `grid`: `step_limit`, or 4 (W + H) when it is 0 (as the env).
+pub fn step_limit_on(step_limit: u32, grid: &Grid) -> u32 {
+    if step_limit > 0 {
+        step_limit
+    } else {
+        4 * (grid.width() + grid.height()) as u32
     }
 }
 

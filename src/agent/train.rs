@@ -548,15 +548,7 @@ pub fn train(
 
 /// The step limit the env uses on this map.
 pub fn effective_limit(cfg: &TrainConfig, grid: &Grid) -> u32 {
-    Query {
-        grid,
-        start: crate::map::Pos::new(0, 0),
-        goal: crate::map::Pos::new(0, 0),
-        preset: cfg.preset,
-        collision: cfg.collision,
-        step_limit: cfg.step_limit,
-    }
-    .effective_limit()
+    super::eval::step_limit_on(cfg.step_limit, grid)
 }
 
 /// Why a learner is unhealthy: NaN/Inf in the loss or in its state.

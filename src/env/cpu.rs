@@ -138,6 +138,52 @@ pub fn act_one(p: &ActParams, e: u32, iteration: u32, q: &[f32], obs: &[f32]) ->
     best
 }
 
+/// What one move does under the reward rule (paper eqs. 9-10, DESIGN section 3): shared by
+/// [`step_one`] and the fast step, so the two cannot drift apart.
+struct Outcome {
+    diag: bool,
+    reached: bool,
+    reward: f32,
+    gamma: f32,
+    terminal: bool,
+}
+
+/// The outcome of action `a` (legal or a collision) landing on (`nx`, `ny`) = cell `next`, with
+/// the goal at (`gx`, `gy`).
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn outcome(p: &StepParams, a: usize, legal: bool, nx: u32, ny: u32, gx: u32, gy: u32, next: &Cell) -> Outcome {
+    let diag = a >= 4;
+    let reached = legal && nx == gx && ny == gy;
+    let pen = if diag { p.pen_diagonal } else { p.pen_cardinal };
+    let reward = if legal { (if reached { p.r_goal } else { next.reward }) + pen } else { p.r_obstacle };
+    let gamma_free = if next.area == AreaType::Critical as u32 { p.gamma_critical } else { p.gamma_otherwise };
+    let gamma = if !legal {
+        p.gamma_obstacle
+    } else if reached {
+        p.gamma_goal
+    } else {
+        gamma_free
+    };
+    let terminal = if legal { reached } else { p.collision_end != 0 };
+    Outcome { diag, reached, reward, gamma, terminal }
+}
+
+/// Add a finished episode (`t1` steps, truncated or terminal, reached the goal or not) to `st`.
+#[inline(always)]
+fn record_episode(st: &mut EnvStats, s: &EnvState, t1: u32, truncated: bool, reached: bool) {
+    st.episodes += 1;
+    st.length_sum += t1;
+    st.return_sum += s.ret;
+    st.truncations += truncated as u32;
+    if reached {
+        st.successes += 1;
+        let same = s.cardinal == s.opt_cardinal && s.diagonal == s.opt_diagonal;
+        let ratio = path_cost(s.cardinal, s.diagonal) / path_cost(s.opt_cardinal, s.opt_diagonal);
+        st.ratio_sum += if same { 1.0 } else { ratio };
+    }
+}
+
 /// One step of env `e` with `action`: updates its state `s` and statistics `st`, writes its
 /// current observation into `obs` (after an auto-reset: the new episode's first one) and the
 /// transition into `tr`, its ring slot for this step.
@@ -162,19 +208,7 @@ pub fn step_one(
     let nx = (s.x as i32 + dx) as u32;
     let ny = (s.y as i32 + dy) as u32;
     let next = bank.cell(s.map, nx, ny);
-    let diag = a >= 4;
-    let reached = legal && nx == s.gx && ny == s.gy;
-    let pen = if diag { p.pen_diagonal } else { p.pen_cardinal };
-    let reward = if legal { (if reached { p.r_goal } else { next.reward }) + pen } else { p.r_obstacle };
-    let gamma_free = if next.area == AreaType::Critical as u32 { p.gamma_critical } else { p.gamma_otherwise };
-    let gamma = if !legal {
-        p.gamma_obstacle
-    } else if reached {
-        p.gamma_goal
-    } else {
-        gamma_free
-    };
-    let terminal = if legal { reached } else { p.collision_end != 0 };
+    let Outcome { diag, reached, reward, gamma, terminal } = outcome(p, a, legal, nx, ny, s.gx, s.gy, next);
     s.diagonal += (legal && diag) as u32;
     s.cardinal += (legal && !diag) as u32;
     if !legal {
@@ -199,16 +233,7 @@ pub fn step_one(
     let k1 = s.iteration.wrapping_add(1);
     let mut o_now = o_next;
     if terminal || truncated {
-        st.episodes += 1;
-        st.length_sum += t1;
-        st.return_sum += s.ret;
-        st.truncations += truncated as u32;
-        if reached {
-            st.successes += 1;
-            let same = s.cardinal == s.opt_cardinal && s.diagonal == s.opt_diagonal;
-            let ratio = path_cost(s.cardinal, s.diagonal) / path_cost(s.opt_cardinal, s.opt_diagonal);
-            st.ratio_sum += if same { 1.0 } else { ratio };
-        }
+        record_episode(st, s, t1, truncated, reached);
         *s = reset_env(bank, p.seed, e, k1, s.map);
         o_now = observe(bank.cell(s.map, s.x, s.y), s.x, s.y, s.gx, s.gy, m);
     } else {
@@ -310,19 +335,7 @@ fn step_env(
     let ny = (s.y as i32 + dy) as u32;
     let next_at = (m.cell_base + ny * bank.stride + nx) as usize;
     let next = &bank.cells[next_at];
-    let diag = a >= 4;
-    let reached = legal && nx == s.gx && ny == s.gy;
-    let pen = if diag { p.pen_diagonal } else { p.pen_cardinal };
-    let reward = if legal { (if reached { p.r_goal } else { next.reward }) + pen } else { p.r_obstacle };
-    let gamma_free = if next.area == AreaType::Critical as u32 { p.gamma_critical } else { p.gamma_otherwise };
-    let gamma = if !legal {
-        p.gamma_obstacle
-    } else if reached {
-        p.gamma_goal
-    } else {
-        gamma_free
-    };
-    let terminal = if legal { reached } else { p.collision_end != 0 };
+    let Outcome { diag, reached, reward, gamma, terminal } = outcome(p, a, legal, nx, ny, s.gx, s.gy, next);
     s.diagonal += (legal && diag) as u32;
     s.cardinal += (legal && !diag) as u32;
     st.collisions += !legal as u32;
@@ -342,16 +355,7 @@ fn step_env(
     tr.step = s.step;
     let k1 = s.iteration.wrapping_add(1);
     if terminal || truncated {
-        st.episodes += 1;
-        st.length_sum += t1;
-        st.return_sum += s.ret;
-        st.truncations += truncated as u32;
-        if reached {
-            st.successes += 1;
-            let same = s.cardinal == s.opt_cardinal && s.diagonal == s.opt_diagonal;
-            let ratio = path_cost(s.cardinal, s.diagonal) / path_cost(s.opt_cardinal, s.opt_diagonal);
-            st.ratio_sum += if same { 1.0 } else { ratio };
-        }
+        record_episode(st, s, t1, truncated, reached);
         // reset_env with the precomputed hash rounds
         let h = hash_pre(p.seed, k1, tables.pre[e][2]);
         let pr = bank.pairs[(m.pair_base + h % m.pair_count) as usize];

@@ -17,12 +17,9 @@ pub use movingai::{read_map, read_scen, write_map, ScenRow};
 pub enum MapError {
     #[error("{file}:{line}:{col}: {msg}")]
     Parse { file: String, line: usize, col: usize, msg: String },
-    #[error("{file}: {source}")]
-    Io {
-        file: String,
-        #[source]
-        source: std::io::Error,
-    },
+    /// The OS error is part of the message, not a `source()`, so a printed chain says it once.
+    #[error("{file}: {error}")]
+    Io { file: String, error: std::io::Error },
     #[error("{0}")]
     Invalid(String),
 }

@@ -133,7 +133,7 @@ pub fn parse_map(file: &str, bytes: &[u8]) -> Result<Grid, MapError> {
 /// Read a `.map` file.
 pub fn read_map(path: &Path) -> Result<Grid, MapError> {
     let file = path.display().to_string();
-    let bytes = std::fs::read(path).map_err(|e| MapError::Io { file: file.clone(), source: e })?;
+    let bytes = std::fs::read(path).map_err(|e| MapError::Io { file: file.clone(), error: e })?;
     parse_map(&file, &bytes)
 }
 
@@ -158,7 +158,7 @@ pub fn write_map(path: &Path, grid: &Grid) -> Result<(), MapError> {
 /// reader never sees a half-written file.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), MapError> {
     let file = path.display().to_string();
-    let io = |e| MapError::Io { file: file.clone(), source: e };
+    let io = |e| MapError::Io { file: file.clone(), error: e };
     let mut tmp = path.as_os_str().to_owned();
     tmp.push(format!(".{}.tmp", std::process::id()));
     let tmp = std::path::PathBuf::from(tmp);
@@ -242,7 +242,7 @@ pub fn parse_scen(file: &str, bytes: &[u8]) -> Result<Vec<ScenRow>, MapError> {
 /// Read a `.scen` file.
 pub fn read_scen(path: &Path) -> Result<Vec<ScenRow>, MapError> {
     let file = path.display().to_string();
-    let bytes = std::fs::read(path).map_err(|e| MapError::Io { file: file.clone(), source: e })?;
+    let bytes = std::fs::read(path).map_err(|e| MapError::Io { file: file.clone(), error: e })?;
     parse_scen(&file, &bytes)
 }
 
