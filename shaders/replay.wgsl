@@ -4,7 +4,8 @@
 // the first two also get replay_ring.wgsl). The host generates the layout constants
 // (src/gpu/replay.rs, `consts`):
 //   D (obs floats), TW (words per Transition), T_OBS, T_NEXT, T_ACTION, T_REWARD, T_GAMMA,
-//   T_TERMINAL, T_STEP (word offsets in a Transition), SW (words per EnvState), S_STEP, S_ITER.
+//   T_TERMINAL, T_TRUNCATED, T_STEP (word offsets in a Transition), SW (words per EnvState),
+//   S_STEP, S_ITER.
 // The ring and the env state are read as raw u32 words (floats through bitcast), so the layout
 // follows the Rust structs without a second struct definition to keep in step.
 //
@@ -18,6 +19,8 @@ struct Replay {
     count: u32,
     reward_scale: f32,
     tau: f32,
-    _pad0: u32,
-    _pad1: u32,
+    // most transitions of one n-step target (the gather)
+    n_step: u32,
+    // 1.0 at run time (replay_gather.wgsl: keeps a multiply-add from fusing)
+    one: f32,
 }

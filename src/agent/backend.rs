@@ -2,7 +2,7 @@
 //! CPU backend ([`CpuBackend`]) and on a wgpu device ([`crate::agent::gpu_backend`]), with the
 //! same buffers and semantics, so a CPU run reproduces a GPU run from the same seed.
 
-use super::replay::Ring;
+use super::replay::{NStep, Ring};
 use super::AgentError;
 use crate::env::{EnvCpu, EpisodeSummary, OBS_DIM};
 use crate::nn::{cpu, Batch, CpuUpdater, NetSpec};
@@ -71,10 +71,11 @@ pub struct CpuBackend {
 }
 
 impl CpuBackend {
+    /// One-step targets; set `ring.n_step` for n-step ones ([`make_backend`] does).
     pub fn new(env: EnvCpu, learner: CpuUpdater, reward_scale: f32) -> Self {
         let n = env.n();
         let window = learner.spec.window;
-        let ring = Ring { envs: n, rows: env.cfg.capacity / n, window };
+        let ring = Ring { envs: n, rows: env.cfg.capacity / n, window, n_step: 1 };
         CpuBackend { windows: vec![0.0; n * window * OBS_DIM], env, learner, ring, reward_scale, loss_sum: 0.0, updates: 0 }
     }
 
@@ -168,21 +169,25 @@ impl Backend for CpuBackend {
     }
 }
 
-/// [`Ring::gather`] with the windows copied in parallel over the samples (the same batch).
+/// [`Ring::gather`] with the n-step targets and the windows computed in parallel over the
+/// samples (the same batch, bit for bit).
 fn gather(ring: &Ring, slots_ring: &[crate::env::Transition], slots: &[u32], reward_scale: f32) -> Batch {
     let wl = ring.window * OBS_DIM;
     let b = slots.len();
+    let targets: Vec<NStep> = slots.par_iter().with_min_len(64).map(|&slot| ring.n_step_target(slots_ring, slot as usize)).collect();
     let (mut s, mut s2) = (vec![0.0; b * wl], vec![0.0; b * wl]);
-    s.par_chunks_mut(wl).zip(s2.par_chunks_mut(wl)).zip(slots.par_iter()).with_min_len(64).for_each(|((w, w2), &slot)| {
-        ring.sample_windows(slots_ring, slot as usize, w, w2);
-    });
-    let tr = |i: usize| &slots_ring[slots[i] as usize];
+    s.par_chunks_mut(wl).zip(s2.par_chunks_mut(wl)).zip(slots.par_iter().zip(&targets)).with_min_len(64).for_each(
+        |((w, w2), (&slot, target))| {
+            ring.state_window(slots_ring, slot as usize, w);
+            ring.next_window(slots_ring, target.last, w2);
+        },
+    );
     Batch {
         s,
-        a: (0..b).map(|i| tr(i).action).collect(),
-        r: (0..b).map(|i| tr(i).reward * reward_scale).collect(),
-        gamma: (0..b).map(|i| tr(i).gamma).collect(),
-        done: (0..b).map(|i| tr(i).terminal as f32).collect(),
+        a: slots.iter().map(|&slot| slots_ring[slot as usize].action).collect(),
+        r: targets.iter().map(|t| t.ret * reward_scale).collect(),
+        gamma: targets.iter().map(|t| t.gamma).collect(),
+        done: targets.iter().map(|t| t.terminal as f32).collect(),
         s2,
     }
 }
@@ -205,7 +210,9 @@ pub fn make_backend(
         crate::gpu::Selected::Cpu => {
             let env = EnvCpu::new(bank, &env_cfg)?;
             let learner = CpuUpdater::new(&spec, cfg.update_config(), cfg.seed);
-            Ok(Box::new(CpuBackend::new(env, learner, cfg.reward_scale)))
+            let mut backend = CpuBackend::new(env, learner, cfg.reward_scale);
+            backend.ring.n_step = cfg.n_step;
+            Ok(Box::new(backend))
         }
         crate::gpu::Selected::Wgpu(ctx) => Ok(Box::new(super::GpuBackend::new(*ctx, &bank, cfg)?)),
     }
@@ -224,8 +231,10 @@ mod tests {
         env.q.copy_from_slice(&q);
         env.set_epsilon(0.5);
         env.run(30, true);
-        let ring = Ring { envs: 64, rows: 20, window: 8 };
         let slots: Vec<u32> = (0..300u32).map(|i| (i * 7919) % (64 * 20)).collect();
-        assert_eq!(gather(&ring, &env.ring, &slots, 0.01), ring.gather(&env.ring, &slots, 0.01));
+        for n_step in [1, 3, 8] {
+            let ring = Ring { envs: 64, rows: 20, window: 8, n_step };
+            assert_eq!(gather(&ring, &env.ring, &slots, 0.01), ring.gather(&env.ring, &slots, 0.01), "n_step = {n_step}");
+        }
     }
 }

@@ -80,6 +80,10 @@ pub struct TrainConfig {
     /// policy does not depend on it; logged Q-values are divided back).
     #[arg(long, default_value_t = 0.01)]
     pub reward_scale: f32,
+    /// n-step double-DQN targets: the discounted return of up to this many transitions, cut at
+    /// an episode end (truncation bootstraps), then the target net (1 = one-step, 1..=16).
+    #[arg(long, default_value_t = 1)]
+    pub n_step: usize,
     /// Hard target sync every this many updates (ignored when tau > 0).
     #[arg(long, default_value_t = 50)]
     pub target_sync: u64,
@@ -160,8 +164,9 @@ impl TrainConfig {
     pub fn validate(&self) -> Result<(), ConfigError> {
         let bad = |m: String| Err(ConfigError(m));
         // upper bounds: sizes beyond these are typos, not experiments (memory is checked separately)
-        let sizes: [(&str, u64, u64, u64); 9] = [
+        let sizes: [(&str, u64, u64, u64); 10] = [
             ("window", self.window as u64, 1, MAX_WINDOW),
+            ("n_step", self.n_step as u64, 1, crate::agent::replay::MAX_N_STEP as u64),
             ("hidden", self.hidden as u64, 0, MAX_HIDDEN),
             ("layers", self.layers as u64, 0, MAX_LAYERS),
             ("replay_steps", self.replay_steps as u64, 0, MAX_REPLAY_STEPS),
@@ -191,17 +196,17 @@ impl TrainConfig {
         if self.iterations == 0 || self.iterations > u32::MAX as u64 / 2 {
             return bad(format!("iterations = {} is outside 1..={}", self.iterations, u32::MAX / 2));
         }
-        if self.replay_steps > 0 && self.replay_steps < self.window + 1 {
-            return bad(format!("replay_steps = {} must be at least window + 1 = {}", self.replay_steps, self.window + 1));
+        let min_rows = self.window + self.n_step;
+        if self.replay_steps > 0 && self.replay_steps < min_rows {
+            return bad(format!("replay_steps = {} must be at least window + n_step = {min_rows}", self.replay_steps));
         }
-        if self.replay_steps == 0 && self.ring_rows() < self.window + 1 {
+        if self.replay_steps == 0 && self.ring_rows() < min_rows {
             return bad(format!(
-                "replay_size = {} transitions gives {} steps per env for {} envs, fewer than window + 1 = {}: raise replay_size to at least {}",
+                "replay_size = {} transitions gives {} steps per env for {} envs, fewer than window + n_step = {min_rows}: raise replay_size to at least {}",
                 self.replay_size,
                 self.ring_rows(),
                 self.envs,
-                self.window + 1,
-                (self.window + 1) * self.envs
+                min_rows * self.envs
             ));
         }
         if self.batch == 0 {
@@ -229,6 +234,9 @@ impl TrainConfig {
         }
         if self.learning_starts < self.window as u64 {
             return bad(format!("learning_starts = {} must be at least the window length {}", self.learning_starts, self.window));
+        }
+        if self.learning_starts < self.n_step as u64 {
+            return bad(format!("learning_starts = {} must be at least n_step = {}", self.learning_starts, self.n_step));
         }
         if !(self.lr.is_finite() && self.lr > 0.0) {
             return bad(format!("lr = {} must be a positive number", self.lr));
@@ -375,6 +383,21 @@ mod tests {
         check(&|c| c.replay_steps = 1_000_000_000, "replay_steps = 1000000000 is outside");
         check(&|c| c.seed = u64::MAX, "seed = 18446744073709551615 is outside");
         check(&|c| c.envs = 10_000, "replay_size = 64000 transitions gives 6 steps per env for 10000 envs");
+        check(&|c| c.n_step = 0, "n_step = 0 is outside 1..=16");
+        check(&|c| c.n_step = 17, "n_step = 17 is outside 1..=16");
+        check(
+            &|c| {
+                c.n_step = 4;
+                c.replay_steps = 11
+            },
+            "replay_steps = 11 must be at least window + n_step = 12",
+        );
+        check(
+            &|c| {
+                (c.window, c.n_step, c.learning_starts) = (2, 6, 5);
+            },
+            "learning_starts = 5 must be at least n_step = 6",
+        );
     }
 
     #[test]

@@ -221,7 +221,7 @@ impl<'a> Rollout<'a> {
             grid: q.grid,
             reference,
             env,
-            ring: Ring { envs: 1, rows: cfg.capacity, window: spec.window },
+            ring: Ring { envs: 1, rows: cfg.capacity, window: spec.window, n_step: 1 },
             window: vec![0.0; spec.window * OBS_DIM],
             vi_model: trace.then(|| Model::new(q.grid, q.goal, q.preset.params(), q.collision == Collision::End)),
             discount: 1.0,

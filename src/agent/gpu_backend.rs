@@ -61,7 +61,7 @@ impl GpuBackend {
     /// Envs over `bank` with `cfg.env_config()` (N = envs, a ring of `cfg.ring_rows()` x envs
     /// transitions), a learner for `cfg.net_spec()` initialised as the CPU backend's
     /// (`spec.init(seed)`, target = main) with batches of `cfg.batch`, rewards multiplied by
-    /// `cfg.reward_scale` in the TD target.
+    /// `cfg.reward_scale` in the TD target, n-step targets of at most `cfg.n_step` transitions.
     pub fn new(ctx: GpuContext, bank: &MapBank, cfg: &TrainConfig) -> Result<Self, AgentError> {
         Self::with_layout(ctx, bank, cfg, &Layout::default())
     }
@@ -72,7 +72,7 @@ impl GpuBackend {
         let (update, seed, batch, reward_scale) = (cfg.update_config(), cfg.seed, cfg.batch, cfg.reward_scale);
         let env = EnvGpu::with_ring_parts(&ctx, bank, env_cfg, layout.ring_part_bytes)?;
         let learner = GpuUpdater::with_max_rows(&ctx, spec, update, batch, &spec.init(seed), layout.max_rows)?;
-        let replay = ReplayGpu::new(&ctx, &env, &learner, reward_scale)?;
+        let replay = ReplayGpu::new(&ctx, &env, &learner, reward_scale, cfg.n_step)?;
         let act_forward = learner.eval_forward(&ctx, &replay.windows, &env.q, env.n)?;
         Ok(GpuBackend { ctx, env, learner, replay, reward_scale, act_forward, pending: None, pending_act: false, tau: None, updates: 0 })
     }

@@ -6,23 +6,59 @@
 //! - acting at iteration K: window[n-1] = the current observation, window[n-1-i] = o_t of slot
 //!   (K - i) for 1 <= i <= t (t = the env's step-in-episode), zero for i > t;
 //! - learning from slot k with step-in-episode t: s[n-1-i] = o_t of slot (k - i) for i <= t;
-//!   s'[n-1] = the true o_{t+1} of slot k and s'[n-1-i] = o_t of slot (k - i + 1) for
-//!   1 <= i <= t + 1.
+//!   s' is the window after the last transition the sample takes (below), slot a with
+//!   step-in-episode t_a: s'[n-1] = the true o_{t_a+1} of slot a and s'[n-1-i] = o_t of slot
+//!   (a - i + 1) for 1 <= i <= t_a + 1.
 //!
-//! A step k can be drawn once k - (n - 1) is still in the ring: K - rows + n - 1 <= k <= K - 1
-//! after K steps. The GPU gather kernel implements the same functions.
+//! n-step targets (`n_step` = m_max): a sample drawn at step k of env e takes the transitions
+//! k, k + 1, ..., k + m - 1 of that env, m <= m_max, stopping early after the first one that is
+//! terminal or truncated, or before one that does not continue the episode (its step-in-episode
+//! is not one more than the previous one's: an auto-reset). Its target fields are
+//! - r = R * reward_scale with R = r_k + g_k r_{k+1} + g_k g_{k+1} r_{k+2} + ..., summed in
+//!   this order: R = r_k, G = g_k, then for j = 1..m-1: R = R + G * r_{k+j}, G = G * g_{k+j}
+//!   (each multiply and each add rounded on its own; the GPU kernel's multiply-adds round the
+//!   same whether its compiler fuses them or not, shaders/replay_gather.wgsl);
+//! - gamma = G = g_k ... g_{k+m-1} (each g the target cell's area discount, paper eq. 10);
+//! - done = terminal of transition k + m - 1 (a truncation bootstraps: done = 0);
+//! - s' = the window after transition k + m - 1 (slot a above).
+//!
+//! With m_max = 1 these are the one-step fields r_k * reward_scale, g_k, terminal_k and s' after
+//! transition k. A step k can be drawn once k - (n - 1) is still in the ring and its m_max
+//! transitions are written: K - rows + n - 1 <= k <= K - m_max after K steps. The GPU gather
+//! kernel implements the same functions.
 
 use crate::env::{Transition, OBS_DIM};
 use crate::nn::Batch;
 use rand::RngExt;
 
-/// Geometry of a replay ring: N environments, `rows` steps per environment.
+/// Most transitions of one n-step target.
+pub const MAX_N_STEP: usize = 16;
+
+/// Geometry of a replay ring: N environments, `rows` steps per environment, and how far a
+/// learning sample reaches.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Ring {
     pub envs: usize,
     pub rows: usize,
     /// Window length n.
     pub window: usize,
+    /// Most transitions of one learning sample's n-step target (1 = one-step targets).
+    pub n_step: usize,
+}
+
+/// The n-step target of one sample, before the reward scale.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NStep {
+    /// Ring slot of the last transition taken (its true next observation ends s').
+    pub last: usize,
+    /// Transitions taken, 1..=n_step.
+    pub taken: usize,
+    /// Discounted return R (unscaled).
+    pub ret: f32,
+    /// Discount product G.
+    pub gamma: f32,
+    /// Terminal flag of the last transition taken.
+    pub terminal: u32,
 }
 
 impl Ring {
@@ -31,13 +67,22 @@ impl Ring {
         (k % self.rows as u64) as usize * self.envs + e
     }
 
+    /// The slot `i` steps earlier of the same env as `slot`, wrapping.
+    fn back(&self, slot: usize, i: usize) -> usize {
+        let cap = self.rows * self.envs;
+        (slot + cap - (i % self.rows) * self.envs) % cap
+    }
+
+    /// The slot `j` steps later of the same env as `slot`, wrapping.
+    fn ahead(&self, slot: usize, j: usize) -> usize {
+        (slot + (j % self.rows) * self.envs) % (self.rows * self.envs)
+    }
+
     /// The steps that may be drawn after `steps` iterations: `Some((lo, hi))` inclusive.
     pub fn valid_steps(&self, steps: u64) -> Option<(u64, u64)> {
-        if steps == 0 {
-            return None;
-        }
+        let hi = steps.checked_sub(self.n_step as u64)?;
         let lo = (steps + self.window as u64 - 1).saturating_sub(self.rows as u64);
-        (lo < steps).then_some((lo, steps - 1))
+        (lo <= hi).then_some((lo, hi))
     }
 
     /// Number of transitions that may be drawn after `steps` iterations.
@@ -46,7 +91,8 @@ impl Ring {
     }
 
     /// `b` uniformly drawn (step, env) pairs, as ring slots. Panics if nothing is valid (the
-    /// trainer starts learning only after `learning_starts` >= n steps).
+    /// trainer starts learning only after `learning_starts` >= max(n, n_step) steps, with
+    /// rows >= n + n_step).
     pub fn draw(&self, rng: &mut impl rand::Rng, steps: u64, b: usize) -> Vec<u32> {
         let (lo, hi) = self.valid_steps(steps).expect("no valid replay step yet");
         (0..b)
@@ -70,25 +116,57 @@ impl Ring {
         }
     }
 
-    /// Windows s and s' `[n, D]` of ring slot `slot` (the step it holds and its env follow from
-    /// the slot; earlier steps of the same env are `envs` slots apart, wrapping).
-    pub fn sample_windows(&self, ring: &[Transition], slot: usize, s: &mut [f32], s2: &mut [f32]) {
+    /// The n-step target of ring slot `slot` (module doc): the transitions it takes, walking
+    /// forward in its env, and their return, discount product and last terminal flag.
+    pub fn n_step_target(&self, ring: &[Transition], slot: usize) -> NStep {
+        let first = &ring[slot];
+        let mut out = NStep { last: slot, taken: 1, ret: first.reward, gamma: first.gamma, terminal: first.terminal };
+        for j in 1..self.n_step {
+            let (prev, next) = (&ring[out.last], &ring[self.ahead(slot, j)]);
+            if prev.terminal != 0 || prev.truncated != 0 || next.step != prev.step.wrapping_add(1) {
+                break;
+            }
+            out.ret += out.gamma * next.reward;
+            out.gamma *= next.gamma;
+            out.terminal = next.terminal;
+            out.last = self.ahead(slot, j);
+            out.taken = j + 1;
+        }
+        out
+    }
+
+    /// The window `[n, D]` before transition `slot`: its o_t and the episode's earlier ones.
+    pub fn state_window(&self, ring: &[Transition], slot: usize, s: &mut [f32]) {
         let n = self.window;
-        let cap = self.rows * self.envs;
-        let back = |i: usize| (slot + cap - (i % self.rows) * self.envs) % cap;
         let t = ring[slot].step as usize;
         s.fill(0.0);
-        s2.fill(0.0);
         for i in 0..n.min(t + 1) {
-            s[(n - 1 - i) * OBS_DIM..(n - i) * OBS_DIM].copy_from_slice(&ring[back(i)].obs);
-        }
-        s2[(n - 1) * OBS_DIM..].copy_from_slice(&ring[slot].next_obs);
-        for i in 1..n.min(t + 2) {
-            s2[(n - 1 - i) * OBS_DIM..(n - i) * OBS_DIM].copy_from_slice(&ring[back(i - 1)].obs);
+            s[(n - 1 - i) * OBS_DIM..(n - i) * OBS_DIM].copy_from_slice(&ring[self.back(slot, i)].obs);
         }
     }
 
-    /// The learning batch of `slots`, rewards multiplied by `reward_scale`.
+    /// The window `[n, D]` after transition `slot`: its true o_{t+1} and the episode's o_t
+    /// before it.
+    pub fn next_window(&self, ring: &[Transition], slot: usize, s2: &mut [f32]) {
+        let n = self.window;
+        let t = ring[slot].step as usize;
+        s2.fill(0.0);
+        s2[(n - 1) * OBS_DIM..].copy_from_slice(&ring[slot].next_obs);
+        for i in 1..n.min(t + 2) {
+            s2[(n - 1 - i) * OBS_DIM..(n - i) * OBS_DIM].copy_from_slice(&ring[self.back(slot, i - 1)].obs);
+        }
+    }
+
+    /// Windows s and s' `[n, D]` of the sample at ring slot `slot` (the step it holds and its
+    /// env follow from the slot; steps of the same env are `envs` slots apart, wrapping): s
+    /// before its transition, s' after the last transition of its n-step target.
+    pub fn sample_windows(&self, ring: &[Transition], slot: usize, s: &mut [f32], s2: &mut [f32]) {
+        self.state_window(ring, slot, s);
+        self.next_window(ring, self.n_step_target(ring, slot).last, s2);
+    }
+
+    /// The learning batch of `slots` [B]: s, s' [B, n, D], actions, n-step returns times
+    /// `reward_scale`, discount products and done flags [B] (module doc).
     pub fn gather(&self, ring: &[Transition], slots: &[u32], reward_scale: f32) -> Batch {
         let wl = self.window * OBS_DIM;
         let b = slots.len();
@@ -101,12 +179,14 @@ impl Ring {
             s2: vec![0.0; b * wl],
         };
         for (i, &slot) in slots.iter().enumerate() {
-            let tr = &ring[slot as usize];
-            self.sample_windows(ring, slot as usize, &mut batch.s[i * wl..(i + 1) * wl], &mut batch.s2[i * wl..(i + 1) * wl]);
-            batch.a.push(tr.action);
-            batch.r.push(tr.reward * reward_scale);
-            batch.gamma.push(tr.gamma);
-            batch.done.push(tr.terminal as f32);
+            let slot = slot as usize;
+            let target = self.n_step_target(ring, slot);
+            self.state_window(ring, slot, &mut batch.s[i * wl..(i + 1) * wl]);
+            self.next_window(ring, target.last, &mut batch.s2[i * wl..(i + 1) * wl]);
+            batch.a.push(ring[slot].action);
+            batch.r.push(target.ret * reward_scale);
+            batch.gamma.push(target.gamma);
+            batch.done.push(target.terminal as f32);
         }
         batch
     }
@@ -119,7 +199,7 @@ mod tests {
     /// A ring of 2 envs x 5 rows where o_t of step k, env e is filled with 10 k + e, next_obs
     /// with 10 k + e + 0.5; env 0's episode began at step 3, env 1's at step 0.
     fn ring_after(steps: u64) -> (Ring, Vec<Transition>) {
-        let r = Ring { envs: 2, rows: 5, window: 3 };
+        let r = Ring { envs: 2, rows: 5, window: 3, n_step: 1 };
         let mut ring = vec![Transition::default(); 10];
         for k in 0..steps {
             for e in 0..2 {
@@ -168,7 +248,7 @@ mod tests {
 
     #[test]
     fn draws_stay_in_the_valid_steps() {
-        let r = Ring { envs: 4, rows: 10, window: 8 };
+        let r = Ring { envs: 4, rows: 10, window: 8, n_step: 1 };
         assert_eq!(r.valid_steps(0), None);
         assert_eq!(r.valid_steps(3), Some((0, 2)));
         assert_eq!(r.valid_steps(100), Some((97, 99)));
@@ -177,6 +257,14 @@ mod tests {
         for slot in r.draw(&mut rng, 100, 1000) {
             let row = slot as usize / 4;
             assert!([7, 8, 9].contains(&row), "row {row}");
+        }
+        // n-step samples also need their n_step transitions written: hi = K - n_step
+        let r = Ring { n_step: 3, ..r };
+        assert_eq!((r.valid_steps(2), r.valid_steps(3)), (None, Some((0, 0))));
+        assert_eq!(r.valid_steps(100), Some((97, 97)));
+        assert_eq!(Ring { n_step: 4, ..r }.valid_steps(100), None);
+        for slot in r.draw(&mut rng, 100, 100) {
+            assert_eq!(slot as usize / 4, 7);
         }
     }
     use rand::SeedableRng;

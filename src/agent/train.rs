@@ -365,7 +365,7 @@ pub fn train(
     let (map_name, grid, _) = &task.maps[task.eval_map];
     let query = Query::new(grid, task.eval_start, task.eval_goal, cfg);
     let reference = Reference::new(&query)?;
-    let ring = Ring { envs: cfg.envs, rows: cfg.ring_rows(), window: cfg.window };
+    let ring = Ring { envs: cfg.envs, rows: cfg.ring_rows(), window: cfg.window, n_step: cfg.n_step };
     let (device, adapter) = backend.device();
 
     let (mut first_it, mut updates, mut episodes_total, mut wall_before) = (0u64, 0u64, 0u64, 0.0f64);

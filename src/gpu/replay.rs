@@ -6,9 +6,9 @@
 //!   (step-in-episode, iteration), the current observations and the ring, as
 //!   [`Ring::act_window`]; the eval forward reads them.
 //! - `gather` (B * n invocations): for the B ring slots uploaded with [`ReplayGpu::write_slots`]
-//!   (B * 4 bytes per update), s, s' `[B, n, 11]`, actions `[B]` and `[r * reward_scale, gamma,
-//!   terminal, 0]` `[B]` written straight into the updater's batch buffers, as
-//!   [`Ring::sample_windows`] and [`Ring::gather`].
+//!   (B * 4 bytes per update), s, s' `[B, n, 11]`, actions `[B]` and `[R * reward_scale, G,
+//!   done, 0]` `[B]` (the n-step target, [`Ring::n_step_target`]) written straight into the
+//!   updater's batch buffers, as [`Ring::sample_windows`] and [`Ring::gather`], bit for bit.
 //! - `loss_add` (1 invocation): adds the last update's mean loss to a device accumulator (Kahan
 //!   sum, no float atomics, nothing read back per update).
 //! - `polyak` (P invocations): target <- target + tau (main - target).
@@ -22,7 +22,7 @@ use super::nn::GpuUpdater;
 use super::shader::{self, compose_with, Const, Generated, Module, WORKGROUP_SIZE};
 use super::split::{SplitArray, SplitLayout};
 use super::{GpuContext, GpuError};
-use crate::agent::replay::Ring;
+use crate::agent::replay::{Ring, MAX_N_STEP};
 use crate::env::{EnvState, Transition, OBS_DIM};
 use bytemuck::{Pod, Zeroable};
 use std::mem::{offset_of, size_of};
@@ -38,7 +38,11 @@ pub struct ReplayParams {
     pub count: u32,
     pub reward_scale: f32,
     pub tau: f32,
-    pub pad: [u32; 2],
+    /// Most transitions of one n-step target (the gather).
+    pub n_step: u32,
+    /// 1.0, read at run time: the gather multiplies each discounted reward by it before the
+    /// add, so a compiler that fuses that multiply-add rounds as the CPU does (replay_gather.wgsl).
+    pub one: f32,
 }
 
 /// The layout constants of the replay kernels, taken from the Rust structs (word offsets).
@@ -53,6 +57,7 @@ pub fn consts() -> Vec<Const> {
         Const::u32("T_REWARD", w(offset_of!(Transition, reward))),
         Const::u32("T_GAMMA", w(offset_of!(Transition, gamma))),
         Const::u32("T_TERMINAL", w(offset_of!(Transition, terminal))),
+        Const::u32("T_TRUNCATED", w(offset_of!(Transition, truncated))),
         Const::u32("T_STEP", w(offset_of!(Transition, step))),
         Const::u32("SW", w(size_of::<EnvState>())),
         Const::u32("S_STEP", w(offset_of!(EnvState, step))),
@@ -105,18 +110,23 @@ pub struct ReplayGpu {
 
 impl ReplayGpu {
     /// Kernels over `env`'s state, observations and ring, writing `learner`'s batch buffers for
-    /// batches of `learner.batch` slots with rewards multiplied by `reward_scale`.
-    pub fn new(ctx: &GpuContext, env: &EnvGpu, learner: &GpuUpdater, reward_scale: f32) -> Result<Self, GpuError> {
+    /// batches of `learner.batch` slots with n-step targets of at most `n_step` transitions,
+    /// returns multiplied by `reward_scale`.
+    pub fn new(ctx: &GpuContext, env: &EnvGpu, learner: &GpuUpdater, reward_scale: f32, n_step: usize) -> Result<Self, GpuError> {
         let n = env.n;
         let spec = learner.spec();
         if spec.obs != OBS_DIM {
             return Err(GpuError::Invalid(format!("the net reads {} observation floats, the env writes {OBS_DIM}", spec.obs)));
         }
-        let ring = Ring { envs: n, rows: env.cfg.capacity / n, window: spec.window };
-        if ring.rows < ring.window {
+        if !(1..=MAX_N_STEP).contains(&n_step) {
+            return Err(GpuError::Invalid(format!("n_step = {n_step} is outside 1..={MAX_N_STEP}")));
+        }
+        let ring = Ring { envs: n, rows: env.cfg.capacity / n, window: spec.window, n_step };
+        if ring.rows + 1 < ring.window + n_step {
             return Err(GpuError::Invalid(format!(
-                "the replay ring holds {} steps per env, fewer than the window {}",
-                ring.rows, ring.window
+                "the replay ring holds {} steps per env, fewer than window + n_step - 1 = {}",
+                ring.rows,
+                ring.window + n_step - 1
             )));
         }
         let batch = learner.batch;
@@ -128,7 +138,8 @@ impl ReplayGpu {
             count: 0,
             reward_scale,
             tau: 0.0,
-            pad: [0; 2],
+            n_step: n_step as u32,
+            one: 1.0,
         };
         let params = ReplayParams { count: batch as u32, ..base };
         let act_uniform = uniform_from(ctx, "replay act params", &[base])?;
