@@ -2,12 +2,14 @@
 //! a start to a goal with the env's own step function, and score it twice (DESIGN section 3):
 //! `length_ratio` = path length / A* optimum and `return_regret` = (V*(start) - G) /
 //! max(|V*(start)|, 1), with G the discounted return of the rollout and V* from value iteration.
+//! [`Scores`] defines every figure over a set of rollouts once.
 
 use super::replay::Ring;
-use super::AgentError;
-use crate::env::{Collision, EnvConfig, EnvCpu, MapBank, OBS_DIM};
-use crate::map::pairs::PairTable;
-use crate::map::{Grid, Move, Pos, Preset};
+use super::{AgentError, TrainConfig};
+use crate::env::bank::MAX_BANK_CELLS;
+use crate::env::{Collision, EnvCpu, EnvState, MapBank, MapInfo, Transition, MAX_ENVS, OBS_DIM};
+use crate::map::pairs::{Pair, PairTable};
+use crate::map::{Grid, Move, Pos};
 use crate::nn::{cpu, NetSpec};
 use crate::plan::value_iteration::{self, Model};
 use crate::plan::AStar;
@@ -34,7 +36,14 @@ pub struct TraceStep {
 #[derive(Clone, Debug, Serialize)]
 pub struct EvalResult {
     pub success: bool,
+    /// At least one move of the rollout collided (with `collision = end` the collision ended it).
     pub collided: bool,
+    /// The rollout reached the step limit without reaching the goal.
+    pub timed_out: bool,
+    /// Timed out in a cycle: the net's whole input (its last `window` observations, each a
+    /// function of the cell and the goal) repeated an earlier one, so the greedy policy would
+    /// repeat the same moves forever. Implies `timed_out`.
+    pub looped: bool,
     /// Cells visited from the start (the goal last on success).
     pub path: Vec<Pos>,
     pub steps: u32,
@@ -57,27 +66,101 @@ pub struct EvalResult {
     pub trace: Vec<TraceStep>,
 }
 
-/// One evaluation query: a map, a start and a goal, under a reward preset, a collision rule and
-/// an episode step limit (0 = 4 (W + H), as the env).
+/// The scores of a set of greedy rollouts, each figure defined once (`gridnav eval` prints and
+/// writes these keys, for one map, a whole suite, each map and each scenario bucket).
+/// Averages and shares over an empty set are `None` (JSON null), never NaN.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Scores {
+    /// Number of queries.
+    pub queries: usize,
+    /// Queries whose greedy rollout reached the goal.
+    pub successes: usize,
+    /// successes / queries.
+    pub success_rate: Option<f64>,
+    /// Mean greedy path length over the successful queries.
+    pub mean_length: Option<f64>,
+    /// Mean A* length over the same successful queries.
+    pub mean_astar_length: Option<f64>,
+    /// Mean over the successful queries of (path length / that query's A* length).
+    pub length_ratio: Option<f64>,
+    /// Median of the same per-query ratios ([`percentile`]).
+    pub ratio_p50: Option<f64>,
+    /// 95th percentile of the same per-query ratios ([`percentile`]).
+    pub ratio_p95: Option<f64>,
+    /// Mean over all queries of the greedy rollout's discounted return G.
+    #[serde(rename = "return")]
+    pub ret: Option<f64>,
+    /// Mean over all queries of V*(start), the value-iteration optimum of the same reward.
+    pub optimal_return: Option<f64>,
+    /// Mean over all queries of (V*(start) - G) / max(|V*(start)|, 1) (0 = reward-optimal).
+    pub return_regret: Option<f64>,
+    /// Share of the queries whose rollout collided at least once (`collided`).
+    pub collision_share: Option<f64>,
+    /// Share of the queries that reached the step limit without the goal (`timed_out`).
+    pub timeout_share: Option<f64>,
+    /// Share of the queries that timed out in a cycle (`looped`; part of `timeout_share`).
+    pub loop_share: Option<f64>,
+}
+
+impl Scores {
+    /// The scores of `results`.
+    pub fn of<'r>(results: impl IntoIterator<Item = &'r EvalResult>) -> Scores {
+        let all: Vec<&EvalResult> = results.into_iter().collect();
+        let succ: Vec<&EvalResult> = all.iter().copied().filter(|r| r.success).collect();
+        let mean = |v: &[&EvalResult], f: &dyn Fn(&EvalResult) -> f64| {
+            (!v.is_empty()).then(|| v.iter().map(|r| f(r)).sum::<f64>() / v.len() as f64)
+        };
+        let share = |f: &dyn Fn(&EvalResult) -> bool| mean(&all, &|r| f(r) as u8 as f64);
+        let mut ratios: Vec<f64> = succ.iter().map(|r| r.length_ratio).collect();
+        ratios.sort_by(f64::total_cmp);
+        Scores {
+            queries: all.len(),
+            successes: succ.len(),
+            success_rate: share(&|r| r.success),
+            mean_length: mean(&succ, &|r| r.length),
+            mean_astar_length: mean(&succ, &|r| r.optimal_length),
+            length_ratio: mean(&succ, &|r| r.length_ratio),
+            ratio_p50: percentile(&ratios, 0.5),
+            ratio_p95: percentile(&ratios, 0.95),
+            ret: mean(&all, &|r| r.ret),
+            optimal_return: mean(&all, &|r| r.optimal_return),
+            return_regret: mean(&all, &|r| r.return_regret),
+            collision_share: share(&|r| r.collided),
+            timeout_share: share(&|r| r.timed_out),
+            loop_share: share(&|r| r.looped),
+        }
+    }
+}
+
+/// The `p`-quantile (0 ..= 1) of ascending `sorted` values, interpolated linearly between the
+/// two nearest order statistics at rank p (n - 1) (numpy's default); `None` when empty.
+pub fn percentile(sorted: &[f64], p: f64) -> Option<f64> {
+    let last = sorted.len().checked_sub(1)?;
+    let rank = p.clamp(0.0, 1.0) * last as f64;
+    let (lo, hi) = (rank.floor() as usize, rank.ceil() as usize);
+    Some(sorted[lo] + (sorted[hi] - sorted[lo]) * (rank - lo as f64))
+}
+
+/// One evaluation query: a map, a start and a goal under a run's config. The rollout's
+/// environment is the run's own ([`TrainConfig::env_config`]: reward preset, collision rule,
+/// step limit (0 = 4 (W + H), as the env), observation), with one environment per query.
 #[derive(Clone, Copy, Debug)]
 pub struct Query<'a> {
     pub grid: &'a Grid,
     pub start: Pos,
     pub goal: Pos,
-    pub preset: Preset,
-    pub collision: Collision,
-    pub step_limit: u32,
+    pub config: &'a TrainConfig,
 }
 
 impl<'a> Query<'a> {
     /// The query from `start` to `goal` on `grid` under a run's config.
-    pub fn new(grid: &'a Grid, start: Pos, goal: Pos, cfg: &super::TrainConfig) -> Self {
-        Query { grid, start, goal, preset: cfg.preset, collision: cfg.collision, step_limit: cfg.step_limit }
+    pub fn new(grid: &'a Grid, start: Pos, goal: Pos, cfg: &'a TrainConfig) -> Self {
+        Query { grid, start, goal, config: cfg }
     }
 
     /// The step limit the env applies on this map.
     pub fn effective_limit(&self) -> u32 {
-        step_limit_on(self.step_limit, self.grid)
+        step_limit_on(self.config.step_limit, self.grid)
     }
 }
 
@@ -108,12 +191,12 @@ pub struct Reference {
 impl Reference {
     /// A* and value iteration for `q` (the reward optimum's rollout runs to the step limit).
     pub fn new(q: &Query) -> Result<Self, AgentError> {
-        let (grid, start, goal, preset, collision, step_limit) = (q.grid, q.start, q.goal, q.preset, q.collision, q.effective_limit());
+        let (grid, start, goal, step_limit) = (q.grid, q.start, q.goal, q.effective_limit());
         let astar = AStar::new().search(grid, start, goal, false);
         let (Some(len), Some(path)) = (astar.length, astar.path) else {
             return Err(AgentError::Invalid(format!("goal {goal} is unreachable from start {start}")));
         };
-        let model = Model::new(grid, goal, preset.params(), collision == Collision::End);
+        let model = vi_model(q);
         let table = value_iteration::solve(&model);
         let opt = table.rollout(&model, start, step_limit as usize);
         Ok(Reference {
@@ -128,6 +211,11 @@ impl Reference {
     }
 }
 
+/// The value-iteration model of a query's reward.
+fn vi_model<'a>(q: &Query<'a>) -> Model<'a> {
+    Model::new(q.grid, q.goal, q.config.preset.params(), q.config.collision == Collision::End)
+}
+
 /// Greedy rollout of the net `spec` with `params` on the query `q` with the env's step function
 /// (at most the step limit), scored against `reference` (of the same query); `trace` records
 /// every step. The forward runs on the CPU (see [`greedy_rollouts`] for another device).
@@ -140,72 +228,171 @@ pub fn greedy_rollout(spec: &NetSpec, params: &[f32], q: &Query, reference: &Ref
 /// A net's eval-mode forward on some device: windows `[B, n, D]` -> Q `[B, A]`.
 pub type Forward<'f> = dyn FnMut(&[f32]) -> Result<Vec<f32>, AgentError> + 'f;
 
-/// Greedy rollouts of several queries in lockstep: at every step the windows of all rollouts
-/// still running go through one call of `forward` (windows `[B, n, D]` -> Q `[B, A]`, on
-/// whatever device it runs), so a GPU evaluates them as one batch. `trace` records the first
-/// query's steps. Each result is scored against its query's reference.
+/// Greedy rollouts of many queries, on any number of maps, in lockstep: every query is one
+/// environment of a batched CPU env (queries under one config share one [`EnvCpu`] whose bank
+/// holds all their maps), and at every step the windows of all rollouts still running go
+/// through one call of `forward` (windows `[B, n, D]` -> Q `[B, A]`, on whatever device it
+/// runs), so a GPU evaluates them as one batch. Each result equals that query's rollout alone.
+/// `trace` records the first query's steps. Each result is scored against its reference.
 pub fn greedy_rollouts(
     spec: &NetSpec,
     forward: &mut Forward,
     queries: &[(Query, &Reference)],
     trace: bool,
 ) -> Result<Vec<EvalResult>, AgentError> {
-    let mut rollouts =
-        queries.iter().enumerate().map(|(i, (q, r))| Rollout::new(spec, q, r, trace && i == 0)).collect::<Result<Vec<_>, _>>()?;
+    let mut groups = lockstep_groups(spec, queries)?;
+    let mut tracks: Vec<Track> = Vec::with_capacity(queries.len());
+    for g in &groups {
+        for (e, &i) in g.members.iter().enumerate() {
+            let (q, reference) = queries[i];
+            tracks.push(Track::new(&q, reference, g.env.bank.maps[e].step_limit, trace && i == 0));
+        }
+    }
     let (wlen, actions) = (spec.window * OBS_DIM, spec.actions);
-    let mut windows = Vec::new();
+    let mut windows: Vec<f32> = Vec::new();
+    let mut running: Vec<(usize, usize)> = Vec::new(); // (group, env) of each window
     loop {
-        let running: Vec<usize> = (0..rollouts.len()).filter(|&i| !rollouts[i].done).collect();
+        windows.clear();
+        running.clear();
+        for (gi, g) in groups.iter().enumerate() {
+            for (e, &i) in g.members.iter().enumerate() {
+                if !tracks[i].done {
+                    let at = windows.len();
+                    windows.resize(at + wlen, 0.0);
+                    g.window(e, &mut windows[at..]);
+                    running.push((gi, e));
+                }
+            }
+        }
         if running.is_empty() {
             break;
-        }
-        windows.clear();
-        for &i in &running {
-            windows.extend_from_slice(rollouts[i].window());
         }
         let q = forward(&windows)?;
         if q.len() != running.len() * actions {
             return Err(AgentError::Invalid(format!("the forward returned {} Q-values for {} windows", q.len(), running.len())));
         }
-        for (k, &i) in running.iter().enumerate() {
-            debug_assert_eq!(rollouts[i].window.len(), wlen);
-            rollouts[i].apply(&q[k * actions..(k + 1) * actions]);
+        // every env of a group with a running rollout steps (they share the iteration counter
+        // the ring is indexed by); finished ones replay their query and are not recorded
+        let mut before: Vec<EnvState> = Vec::with_capacity(running.len());
+        for (k, &(gi, e)) in running.iter().enumerate() {
+            let env = &mut groups[gi].env;
+            env.q[e * actions..(e + 1) * actions].copy_from_slice(&q[k * actions..(k + 1) * actions]);
+            before.push(env.state[e]);
+        }
+        let mut stepped = vec![false; groups.len()];
+        for &(gi, _) in &running {
+            if !stepped[gi] {
+                groups[gi].env.act();
+                groups[gi].env.step();
+                stepped[gi] = true;
+            }
+        }
+        for (k, &(gi, e)) in running.iter().enumerate() {
+            let g = &groups[gi];
+            let s = before[k];
+            let tr = &g.env.ring[g.ring.slot(s.iteration as u64, e)];
+            let window = &windows[k * wlen..(k + 1) * wlen];
+            tracks[g.members[e]].apply(&s, g.env.actions[e], tr, &q[k * actions..(k + 1) * actions], window);
         }
     }
-    Ok(rollouts.into_iter().map(Rollout::finish).collect())
+    // groups are consecutive runs of the queries, so track i is query i
+    Ok(tracks.into_iter().map(|t| t.finish(spec.window)).collect())
 }
 
-/// One greedy rollout in progress: a single environment on the CPU stepping one query; the
-/// caller supplies the Q-values of its current window.
-struct Rollout<'a> {
-    grid: &'a Grid,
-    reference: &'a Reference,
+/// Queries stepped as one [`EnvCpu`]: env e plays query `members[e]` in every episode (its map
+/// entry views its grid's cells with a table of that one pair, so every (re)start is that pair).
+struct Lockstep {
     env: EnvCpu,
     ring: Ring,
-    /// The current observation window `[n, D]`.
-    window: Vec<f32>,
+    members: Vec<usize>,
+}
+
+impl Lockstep {
+    /// The queries `members` of `queries` (all under one config) as one env.
+    fn new(spec: &NetSpec, queries: &[(Query, &Reference)], members: Vec<usize>) -> Result<Lockstep, AgentError> {
+        let config = queries[members[0]].0.config;
+        let mut grids: Vec<&Grid> = Vec::new();
+        let mut tables: Vec<PairTable> = Vec::new();
+        let mut which = Vec::with_capacity(members.len()); // (map, pair within its table)
+        for &i in &members {
+            let (q, reference) = &queries[i];
+            let m = grids.iter().position(|g| std::ptr::eq(*g, q.grid)).unwrap_or_else(|| {
+                grids.push(q.grid);
+                tables.push(PairTable { pairs: Vec::new() });
+                grids.len() - 1
+            });
+            which.push((m, tables[m].pairs.len() as u32));
+            tables[m].pairs.push(Pair { start: q.start, goal: q.goal, optimal: reference.optimal_length as f32 });
+        }
+        let n = members.len();
+        let mut cfg = config.env_config();
+        cfg.n = n;
+        cfg.capacity = n * spec.window.max(1);
+        cfg.map_of = Some((0..n as u32).collect());
+        let maps: Vec<(&Grid, &PairTable)> = grids.iter().copied().zip(tables.iter()).collect();
+        let mut bank = MapBank::new(&maps, &cfg)?;
+        bank.maps = which.iter().map(|&(m, j)| MapInfo { pair_base: bank.maps[m].pair_base + j, pair_count: 1, ..bank.maps[m] }).collect();
+        let mut env = EnvCpu::new(bank, &cfg)?;
+        env.set_epsilon(0.0);
+        Ok(Lockstep { env, ring: Ring { envs: n, rows: spec.window.max(1), window: spec.window }, members })
+    }
+
+    /// The observation window `[n, D]` env `e` acts on next, into `out`.
+    fn window(&self, e: usize, out: &mut [f32]) {
+        let s = self.env.state[e];
+        self.ring.act_window(&self.env.ring, s.iteration as u64, e, s.step, &self.env.obs[e * OBS_DIM..(e + 1) * OBS_DIM], out);
+    }
+}
+
+/// The queries split into lockstep groups: consecutive queries under the same config, at most
+/// [`MAX_ENVS`] per group and their distinct maps within one bank's [`MAX_BANK_CELLS`].
+fn lockstep_groups(spec: &NetSpec, queries: &[(Query, &Reference)]) -> Result<Vec<Lockstep>, AgentError> {
+    let mut groups = Vec::new();
+    let mut start = 0;
+    while start < queries.len() {
+        let config = queries[start].0.config;
+        let mut grids: Vec<&Grid> = Vec::new();
+        let (mut w, mut h) = (0, 0);
+        let mut end = start;
+        while end < queries.len() && end - start < MAX_ENVS && queries[end].0.config == config {
+            let g = queries[end].0.grid;
+            if !grids.iter().any(|x| std::ptr::eq(*x, g)) {
+                let (w2, h2) = (w.max(g.width()), h.max(g.height()));
+                if !grids.is_empty() && (grids.len() + 1) * w2 * h2 > MAX_BANK_CELLS {
+                    break;
+                }
+                grids.push(g);
+                (w, h) = (w2, h2);
+            }
+            end += 1;
+        }
+        groups.push(Lockstep::new(spec, queries, (start..end).collect())?);
+        start = end;
+    }
+    Ok(groups)
+}
+
+/// One greedy rollout in progress: what is recorded of one env's steps until its episode ends.
+struct Track<'a> {
+    grid: &'a Grid,
+    reference: &'a Reference,
     /// The value-iteration model, for Q* in the trace only.
     vi_model: Option<Model<'a>>,
+    /// The cell of every decision (for the loop test).
+    cells: Vec<Pos>,
     discount: f64,
     steps_left: u32,
     done: bool,
     r: EvalResult,
 }
 
-impl<'a> Rollout<'a> {
-    fn new(spec: &NetSpec, q: &Query<'a>, reference: &'a Reference, trace: bool) -> Result<Self, AgentError> {
-        let table = PairTable::fixed(q.grid, q.start, q.goal)?;
-        let mut cfg = EnvConfig::new(1, q.preset);
-        cfg.collision = q.collision;
-        cfg.step_limit = (q.step_limit > 0).then_some(q.step_limit);
-        cfg.capacity = spec.window.max(1);
-        let bank = MapBank::new(&[(q.grid, &table)], &cfg)?;
-        let steps_left = bank.maps[0].step_limit;
-        let mut env = EnvCpu::new(bank, &cfg)?;
-        env.set_epsilon(0.0);
+impl<'a> Track<'a> {
+    fn new(q: &Query<'a>, reference: &'a Reference, step_limit: u32, trace: bool) -> Self {
         let r = EvalResult {
             success: false,
             collided: false,
+            timed_out: false,
+            looped: false,
             path: vec![q.start],
             steps: 0,
             length: 0.0,
@@ -217,53 +404,41 @@ impl<'a> Rollout<'a> {
             optimum_reaches_goal: reference.optimum_reaches_goal,
             trace: Vec::new(),
         };
-        Ok(Rollout {
+        Track {
             grid: q.grid,
             reference,
-            env,
-            ring: Ring { envs: 1, rows: cfg.capacity, window: spec.window },
-            window: vec![0.0; spec.window * OBS_DIM],
-            vi_model: trace.then(|| Model::new(q.grid, q.goal, q.preset.params(), q.collision == Collision::End)),
+            vi_model: trace.then(|| vi_model(q)),
+            cells: Vec::new(),
             discount: 1.0,
-            steps_left,
-            done: steps_left == 0,
+            steps_left: step_limit,
+            done: step_limit == 0,
             r,
-        })
+        }
     }
 
-    /// The observation window the next action is chosen from.
-    fn window(&mut self) -> &[f32] {
-        let s = self.env.state[0];
-        self.ring.act_window(&self.env.ring, s.iteration as u64, 0, s.step, &self.env.obs[..OBS_DIM], &mut self.window);
-        &self.window
-    }
-
-    /// Act greedily on `q` (the net's Q for [`Rollout::window`]), step, and score the step.
-    fn apply(&mut self, q: &[f32]) {
-        let s = self.env.state[0];
-        self.env.q.copy_from_slice(q);
-        self.env.act();
-        let action = self.env.actions[0];
-        let k = s.iteration as u64;
-        self.env.step();
-        let tr = self.env.ring[self.ring.slot(k, 0)];
+    /// Score one step: from state `s` the env took `action` (greedy on the net's `q` for
+    /// `window`) and wrote `tr`.
+    fn apply(&mut self, s: &EnvState, action: u32, tr: &Transition, q: &[f32], window: &[f32]) {
+        let (grid, reference) = (self.grid, self.reference);
         let r = &mut self.r;
+        let here = Pos::new(s.x, s.y);
         if let Some(vi_model) = &self.vi_model {
             r.trace.push(TraceStep {
                 x: s.x,
                 y: s.y,
-                window: self.window.chunks(OBS_DIM).map(|c| c.to_vec()).collect(),
+                window: window.chunks(OBS_DIM).map(|c| c.to_vec()).collect(),
                 q: q.to_vec(),
-                q_star: (0..q.len()).map(|a| value_iteration::q_value(vi_model, &self.reference.v_star, Pos::new(s.x, s.y), a)).collect(),
+                q_star: (0..q.len()).map(|a| value_iteration::q_value(vi_model, &reference.v_star, here, a)).collect(),
                 action,
                 reward: tr.reward,
                 gamma: tr.gamma,
             });
         }
+        self.cells.push(here);
         r.steps += 1;
         r.ret += self.discount * tr.reward as f64;
         self.discount *= tr.gamma as f64;
-        let hit = match self.grid.apply(Pos::new(s.x, s.y), action as usize, false) {
+        let hit = match grid.apply(here, action as usize, false) {
             Move::Collision => true,
             Move::To(next) => {
                 r.length += if action >= 4 { std::f64::consts::SQRT_2 } else { 1.0 };
@@ -277,14 +452,23 @@ impl<'a> Rollout<'a> {
             r.success = !hit;
         }
         self.done = tr.terminal != 0 || tr.truncated != 0 || self.steps_left == 0;
+        r.timed_out = self.done && tr.terminal == 0;
     }
 
-    fn finish(mut self) -> EvalResult {
-        let r = &mut self.r;
+    /// The scored result; `window` is the net's window length n (for the loop test).
+    fn finish(self, window: usize) -> EvalResult {
+        let mut r = self.r;
         if r.success {
             r.length_ratio = r.length / r.optimal_length.max(1e-12);
         }
         r.return_regret = (r.optimal_return - r.ret) / r.optimal_return.abs().max(1.0);
-        self.r
+        r.looped = r.timed_out && repeats_a_window(&self.cells, window.max(1));
+        r
     }
+}
+
+/// Whether some full window of `n` consecutive cells of `cells` occurs twice.
+fn repeats_a_window(cells: &[Pos], n: usize) -> bool {
+    let mut seen = std::collections::HashSet::new();
+    cells.windows(n).any(|w| !seen.insert(w))
 }
