@@ -57,7 +57,8 @@ impl<'a> Model<'a> {
 /// Optimal values of every cell for one goal.
 pub struct ValueTable {
     pub width: usize,
-    /// V*(s) per cell, `[height * width]`; 0 for the goal (terminal) and obstacles.
+    /// V*(s) per cell, `[height * width]`; 0 for the goal (terminal), obstacles and the cells
+    /// that cannot reach the goal.
     pub v: Vec<f64>,
     /// Sweeps until the largest change fell below the tolerance.
     pub sweeps: usize,
@@ -79,11 +80,14 @@ pub struct Rollout {
 
 /// Solve by Gauss-Seidel value iteration, sweeping cells in order of their distance to the goal
 /// (forward and backward alternately), until no value changes by more than `1e-10 * max(1, |V|)`
-/// or 100000 sweeps.
+/// or 100000 sweeps. Only the cells that reach the goal are swept: moves are symmetric, so no
+/// move leaves the goal's component and the other cells cannot change its values (left to
+/// themselves they converge only at the rate gamma, hundreds of sweeps where a pocket of free
+/// cells lets the robot wander).
 pub fn solve(model: &Model) -> ValueTable {
     let grid = model.grid;
     let dist = super::distance_field(grid, model.goal, false);
-    let mut order: Vec<usize> = (0..grid.len()).filter(|&i| !grid.blocked_mask()[i] && grid.pos(i) != model.goal).collect();
+    let mut order: Vec<usize> = (0..grid.len()).filter(|&i| dist[i].is_finite() && grid.pos(i) != model.goal).collect();
     order.sort_by(|&a, &b| dist[a].total_cmp(&dist[b]).then(a.cmp(&b)));
     let mut v = vec![0.0f64; grid.len()];
     let mut sweeps = 0;
