@@ -258,9 +258,12 @@ fn the_suite_writes_a_line_per_query_and_a_summary_of_them() {
     check_suite(&lines, &summary, 3);
     assert!(lines.iter().all(|l| l["bucket"].is_null()) && summary["buckets"].as_array().unwrap().is_empty());
     let succ = summary["successes"].as_u64().unwrap();
-    assert!(succ >= 1 && succ < 30, "the tiny net reaches some goals, not all: {summary}");
+    assert!((1..30).contains(&succ), "the tiny net reaches some goals, not all: {summary}");
     let (again, _) = eval(&run, &glob, &dir.join("random-again"), &["--queries", "10", "--seed", "3"]);
     assert_eq!(lines, again, "the same seed draws the same queries and the same rollouts");
+    // the net's forward on the software adapter (one batch of all running queries per step)
+    let (soft, _) = eval(&run, &glob, &dir.join("software"), &["--queries", "10", "--seed", "3", "--device", "software"]);
+    assert_eq!(lines, soft, "the same rollouts as the cpu reference");
 
     // --max-optimal keeps exactly the queries within it
     let limit = 6.0;
