@@ -20,8 +20,10 @@ struct StepParams {
     gamma_otherwise: f32,
     stride: u32,
     num_maps: u32,
-    _pad0: u32,
-    _pad1: u32,
+    // 1 / goal_scale, or 0: goal features over the map's size
+    goal_inv_scale: f32,
+    // 1: every episode draws its map
+    draw_maps: u32,
 }
 
 struct ActParams {
@@ -120,10 +122,16 @@ struct Obs {
     dist: f32,
 }
 
-fn observe(cell: Cell, x: u32, y: u32, gx: u32, gy: u32, m: MapInfo) -> Obs {
+// goal_inv_scale = 1 / S > 0: clamp(dx / S, -1, 1), clamp(dy / S, -1, 1), min(dist / S, 1)
+// (src/env/cpu.rs `goal_features`); 0: over the map's width, height and diagonal
+fn observe(cell: Cell, x: u32, y: u32, gx: u32, gy: u32, m: MapInfo, goal_inv_scale: f32) -> Obs {
     let dx = f32(i32(gx) - i32(x));
     let dy = f32(i32(gy) - i32(y));
-    return Obs(cell.rays, dx / f32(m.width), dy / f32(m.height), sqrt(dx * dx + dy * dy) / m.diagonal);
+    let dist = sqrt(dx * dx + dy * dy);
+    if (goal_inv_scale > 0.0) {
+        return Obs(cell.rays, clamp(dx * goal_inv_scale, -1.0, 1.0), clamp(dy * goal_inv_scale, -1.0, 1.0), min(dist * goal_inv_scale, 1.0));
+    }
+    return Obs(cell.rays, dx / f32(m.width), dy / f32(m.height), dist / m.diagonal);
 }
 
 fn ray_value(rays: u32, a: u32) -> f32 {

@@ -1,4 +1,5 @@
-// One step of every environment (src/env/cpu.rs `step_one`). Composed after env.wgsl. The
+// One step of every environment (src/env/cpu.rs `step_one`), and the restart of every episode
+// when the map bank is replaced (`restart`). Composed after env.wgsl. The
 // replay ring [capacity] Transition may be split over several bindings (8, 9, ...): the host
 // generates their declarations and `fn ring_store(slot: u32, t: Transition)` (src/gpu/split.rs).
 @group(0) @binding(0) var<uniform> p: StepParams;
@@ -12,6 +13,14 @@
 
 fn cell_at(m: MapInfo, x: u32, y: u32) -> Cell {
     return cells[m.cell_base + y * p.stride + x];
+}
+
+// The map of the episode env e begins at `iteration` (src/env/cpu.rs `episode_map`).
+fn episode_map(e: u32, iteration: u32, map: u32) -> u32 {
+    if (p.draw_maps != 0u) {
+        return hash4(p.seed, iteration, e, PURPOSE_MAP) % p.num_maps;
+    }
+    return map;
 }
 
 fn reset_env(e: u32, iteration: u32, map: u32) -> EnvState {
@@ -40,7 +49,7 @@ fn step_one(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
     let a = actions[e] % 8u;
     let m = maps[s.map];
     let cell = cell_at(m, s.x, s.y);
-    let o_t = observe(cell, s.x, s.y, s.gx, s.gy, m);
+    let o_t = observe(cell, s.x, s.y, s.gx, s.gy, m, p.goal_inv_scale);
     let legal = ((cell.rays >> (4u * a)) & 15u) != 0u;
     // branch-free: a collision "moves" by (0, 0), so the target cell is the current one
     let dx = select(0, action_dx(a), legal);
@@ -63,7 +72,7 @@ fn step_one(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
     s.x = nx;
     s.y = ny;
     s.ret = s.ret + reward;
-    let o_next = observe(next, nx, ny, s.gx, s.gy, m);
+    let o_next = observe(next, nx, ny, s.gx, s.gy, m, p.goal_inv_scale);
 
     let slot = (s.iteration % p.ring_rows) * p.n + e;
     var tr: Transition;
@@ -98,8 +107,9 @@ fn step_one(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
             let ratio = path_cost(s.cardinal, s.diagonal) / path_cost(s.opt_cardinal, s.opt_diagonal);
             st.ratio_sum = st.ratio_sum + select(ratio, 1.0, same);
         }
-        s = reset_env(e, k1, s.map);
-        o_now = observe(cell_at(m, s.x, s.y), s.x, s.y, s.gx, s.gy, m);
+        s = reset_env(e, k1, episode_map(e, k1, s.map));
+        let m1 = maps[s.map];
+        o_now = observe(cell_at(m1, s.x, s.y), s.x, s.y, s.gx, s.gy, m1, p.goal_inv_scale);
     } else {
         s.step = t1;
         s.iteration = k1;
@@ -107,4 +117,17 @@ fn step_one(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
     write_obs(e, o_now);
     state[e] = s;
     stats[e] = st;
+}
+
+// Every environment begins a new episode at its current iteration (src/env/cpu.rs
+// `restart_env`), after the host replaced the map bank; statistics and the ring stay as they are.
+@compute @workgroup_size(WG)
+fn restart(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let e = linear_id(gid, nwg);
+    if (e >= p.n) { return; }
+    let k = state[e].iteration;
+    let s = reset_env(e, k, episode_map(e, k, state[e].map));
+    let m = maps[s.map];
+    write_obs(e, observe(cell_at(m, s.x, s.y), s.x, s.y, s.gx, s.gy, m, p.goal_inv_scale));
+    state[e] = s;
 }

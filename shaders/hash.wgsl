@@ -4,6 +4,7 @@ const PURPOSE_EPSILON: u32 = 1u;
 const PURPOSE_RANDOM_ACTION: u32 = 2u;
 const PURPOSE_START_GOAL: u32 = 3u;
 const PURPOSE_DROPOUT: u32 = 4u;
+const PURPOSE_MAP: u32 = 5u;
 
 fn pcg(v: u32) -> u32 {
     let state = v * 747796405u + 2891336453u;

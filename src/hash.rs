@@ -1,7 +1,7 @@
 //! The counter-based hash behind all randomness that must agree between the CPU backend and
-//! the GPU kernels (DESIGN section 5): epsilon draws, random actions, start/goal draws, dropout
-//! masks. `shaders/hash.wgsl` is the same function in WGSL, line for line; both use only u32
-//! arithmetic with wrap-around, so they give identical bits.
+//! the GPU kernels (DESIGN section 5): epsilon draws, random actions, start/goal draws, map
+//! draws, dropout masks. `shaders/hash.wgsl` is the same function in WGSL, line for line; both
+//! use only u32 arithmetic with wrap-around, so they give identical bits.
 
 /// What a random number is for; part of the hash input so that streams never collide.
 pub mod purpose {
@@ -9,6 +9,8 @@ pub mod purpose {
     pub const RANDOM_ACTION: u32 = 2;
     pub const START_GOAL: u32 = 3;
     pub const DROPOUT: u32 = 4;
+    /// The map of an episode ([`crate::env::EnvConfig::draw_maps`]).
+    pub const MAP: u32 = 5;
 }
 
 /// PCG-style 32-bit permutation (O'Neill's RXS-M-XS output on one LCG step).

@@ -4,7 +4,7 @@
 
 use super::replay::Ring;
 use super::AgentError;
-use crate::env::{EnvCpu, EpisodeSummary, OBS_DIM};
+use crate::env::{EnvCpu, EpisodeSummary, MapBank, OBS_DIM};
 use crate::nn::{cpu, Batch, CpuUpdater, NetSpec};
 use rayon::prelude::*;
 
@@ -54,6 +54,14 @@ pub trait Backend {
     fn load_learner_state(&mut self, s: &LearnerState) -> Result<(), AgentError>;
     /// "cpu", "software" or "gpu", and the adapter's name ("native" for the CPU).
     fn device(&self) -> (String, String);
+    /// Replace the map bank by `bank`, built under the run's env config and with the same
+    /// number of maps, padded size and total pair count as the bank the backend was built with
+    /// ([`crate::env::BankSize`]; [`MapBank::with_shape`] makes such banks), else an error and
+    /// nothing changes. The bank's buffers are rewritten in place. Every env begins a new episode
+    /// at its current iteration on the new bank, as after an auto-reset (its unfinished episode
+    /// is not counted in the statistics); the replay ring is kept: its transitions stay valid
+    /// and windows never reach back past an episode start.
+    fn replace_bank(&mut self, bank: MapBank) -> Result<(), AgentError>;
 }
 
 /// The native CPU backend: [`EnvCpu`] for the envs and the ring, [`CpuUpdater`] for learning,
@@ -165,6 +173,10 @@ impl Backend for CpuBackend {
 
     fn device(&self) -> (String, String) {
         ("cpu".into(), "native".into())
+    }
+
+    fn replace_bank(&mut self, bank: MapBank) -> Result<(), AgentError> {
+        Ok(self.env.replace_bank(bank)?)
     }
 }
 

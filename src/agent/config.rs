@@ -101,6 +101,10 @@ pub struct TrainConfig {
     /// Episode step limit (0 = 4 * (W + H) of the map); reaching it truncates, not terminates.
     #[arg(long, default_value_t = 0)]
     pub step_limit: u32,
+    /// Scale in cells of the goal features (offset and distance over it, clipped to 1: the same
+    /// on every map size); 0 = over the map's width, height and diagonal.
+    #[arg(long, default_value_t = 0.0)]
+    pub goal_scale: f32,
     /// Log (metrics row, greedy evaluation, checkpoint) every this many iterations.
     #[arg(long, default_value_t = 250)]
     pub log_every: u64,
@@ -149,6 +153,8 @@ pub const MAX_BATCH: u64 = 1 << 16;
 pub const MAX_UPDATES: u64 = 256;
 /// Largest episode step limit.
 pub const MAX_STEP_LIMIT: u64 = 1 << 20;
+/// Largest goal feature scale (cells).
+pub const MAX_GOAL_SCALE: f32 = 4096.0;
 
 /// A config value out of range: names the field, the value and the allowed range.
 #[derive(Debug, thiserror::Error)]
@@ -242,6 +248,9 @@ impl TrainConfig {
         if !(self.clip.is_finite() && self.clip >= 0.0) {
             return bad(format!("clip = {} must be >= 0", self.clip));
         }
+        if !(0.0..=MAX_GOAL_SCALE).contains(&self.goal_scale) {
+            return bad(format!("goal_scale = {} is outside 0..={MAX_GOAL_SCALE}", self.goal_scale));
+        }
         if !(0.0..=1.0).contains(&self.tau) {
             return bad(format!("tau = {} is outside [0, 1]", self.tau));
         }
@@ -297,6 +306,7 @@ impl TrainConfig {
         e.collision = self.collision;
         e.step_limit = (self.step_limit > 0).then_some(self.step_limit);
         e.safe_exploration = self.safe_exploration;
+        e.goal_scale = self.goal_scale;
         e
     }
 
@@ -375,6 +385,8 @@ mod tests {
         check(&|c| c.replay_steps = 1_000_000_000, "replay_steps = 1000000000 is outside");
         check(&|c| c.seed = u64::MAX, "seed = 18446744073709551615 is outside");
         check(&|c| c.envs = 10_000, "replay_size = 64000 transitions gives 6 steps per env for 10000 envs");
+        check(&|c| c.goal_scale = -1.0, "goal_scale = -1 is outside 0..=4096");
+        check(&|c| c.goal_scale = f32::NAN, "goal_scale = NaN is outside");
     }
 
     #[test]

@@ -57,8 +57,8 @@ pub struct EvalResult {
     pub trace: Vec<TraceStep>,
 }
 
-/// One evaluation query: a map, a start and a goal, under a reward preset, a collision rule and
-/// an episode step limit (0 = 4 (W + H), as the env).
+/// One evaluation query: a map, a start and a goal, under a reward preset, a collision rule,
+/// an episode step limit (0 = 4 (W + H), as the env) and the goal features' scale.
 #[derive(Clone, Copy, Debug)]
 pub struct Query<'a> {
     pub grid: &'a Grid,
@@ -67,12 +67,14 @@ pub struct Query<'a> {
     pub preset: Preset,
     pub collision: Collision,
     pub step_limit: u32,
+    /// Scale of the goal features (cells; 0 = over the map's size), as the run trained with.
+    pub goal_scale: f32,
 }
 
 impl<'a> Query<'a> {
     /// The query from `start` to `goal` on `grid` under a run's config.
     pub fn new(grid: &'a Grid, start: Pos, goal: Pos, cfg: &super::TrainConfig) -> Self {
-        Query { grid, start, goal, preset: cfg.preset, collision: cfg.collision, step_limit: cfg.step_limit }
+        Query { grid, start, goal, preset: cfg.preset, collision: cfg.collision, step_limit: cfg.step_limit, goal_scale: cfg.goal_scale }
     }
 
     /// The step limit the env applies on this map.
@@ -198,6 +200,7 @@ impl<'a> Rollout<'a> {
         let mut cfg = EnvConfig::new(1, q.preset);
         cfg.collision = q.collision;
         cfg.step_limit = (q.step_limit > 0).then_some(q.step_limit);
+        cfg.goal_scale = q.goal_scale;
         cfg.capacity = spec.window.max(1);
         let bank = MapBank::new(&[(q.grid, &table)], &cfg)?;
         let steps_left = bank.maps[0].step_limit;

@@ -218,6 +218,12 @@ impl Backend for GpuBackend {
         Ok(())
     }
 
+    fn replace_bank(&mut self, bank: MapBank) -> Result<(), AgentError> {
+        // recorded steps must run on the old bank
+        self.flush();
+        Ok(self.env.replace_bank(&self.ctx, &bank)?)
+    }
+
     fn device(&self) -> (String, String) {
         let kind = if self.ctx.info.device_type == wgpu::DeviceType::Cpu { "software" } else { "gpu" };
         (kind.into(), self.ctx.info.name.clone())

@@ -90,6 +90,47 @@ pub fn packed_rays(grid: &Grid, p: Pos) -> u32 {
     (0..NUM_ACTIONS).map(|a| ray(grid, p, a) << (4 * a)).fold(0, |acc, r| acc | r)
 }
 
+/// The padded size of a bank built by [`MapBank::with_shape`]: banks of one shape and map
+/// count have the same buffer sizes, so one can replace another in a running backend
+/// (`Backend::replace_bank`) while the set of maps changes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct BankShape {
+    /// Row stride: the padded width (every map's width must fit).
+    pub stride: u32,
+    /// The padded height (every map's height must fit).
+    pub max_height: u32,
+    /// Pairs in every map's table (each map is given exactly this many).
+    pub pairs_per_map: u32,
+}
+
+/// The buffer sizes of a bank: what a replacement bank must keep
+/// ([`BankSize::check_replacement`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct BankSize {
+    pub maps: usize,
+    pub stride: u32,
+    pub max_height: u32,
+    /// Pairs of all maps together.
+    pub pairs: usize,
+}
+
+impl BankSize {
+    /// Ok when `new` has the same number of maps, the same padded size and the same total pair
+    /// count as `self` (the bank a backend was built with), so its buffers are rewritten in place.
+    pub fn check_replacement(&self, new: &BankSize) -> Result<(), EnvError> {
+        if self == new {
+            return Ok(());
+        }
+        let show = |b: &BankSize| format!("{} maps padded to {}x{} with {} pairs", b.maps, b.stride, b.max_height, b.pairs);
+        Err(EnvError::Bank(format!(
+            "the replacement bank has {}, the running one {}: a replacement must keep all four \
+             (build both with MapBank::with_shape and the same shape and map count)",
+            show(new),
+            show(self)
+        )))
+    }
+}
+
 /// Several maps with their static fields and pair tables, padded to the largest.
 #[derive(Clone, Debug, PartialEq)]
 pub struct MapBank {
@@ -104,9 +145,43 @@ pub struct MapBank {
     pub max_height: u32,
 }
 
+/// Check that start `s` and goal `g` of a pair of map `m` are inside `grid`, free and distinct.
+fn check_pair(grid: &Grid, m: usize, s: Pos, g: Pos) -> Result<(), EnvError> {
+    let (w, h) = (grid.width(), grid.height());
+    for (what, p) in [("start", s), ("goal", g)] {
+        if !grid.contains(p) {
+            return Err(EnvError::Pairs { map: m, msg: format!("{what} {p} is outside the {w}x{h} map") });
+        }
+        if grid.is_blocked(p) {
+            return Err(EnvError::Pairs { map: m, msg: format!("{what} {p} is on an obstacle") });
+        }
+    }
+    if s == g {
+        return Err(EnvError::Pairs { map: m, msg: format!("start and goal are the same cell {s}") });
+    }
+    Ok(())
+}
+
+fn empty_table(m: usize) -> EnvError {
+    EnvError::Pairs { map: m, msg: "the start/goal pair table is empty (no reachable pair)".into() }
+}
+
+/// Check that `count` maps padded to `stride x max_height` fit a bank.
+fn check_cells(count: usize, stride: usize, max_height: usize) -> Result<usize, EnvError> {
+    let total = (stride * max_height) as u128 * count as u128;
+    if total > MAX_BANK_CELLS as u128 {
+        return Err(EnvError::Bank(format!(
+            "{count} maps padded to {stride}x{max_height} need {total} cells, more than the {MAX_BANK_CELLS} a bank holds; \
+             group maps of similar size into separate banks"
+        )));
+    }
+    Ok(total as usize)
+}
+
 impl MapBank {
     /// Build the bank of `maps` (each with its table of start/goal pairs) under `cfg`'s reward
-    /// constants and step limit. Errors: no map, a padded bank above [`MAX_BANK_CELLS`], an
+    /// constants and step limit, padded to the largest map; the optimal move counts of every
+    /// pair come from an A* search. Errors: no map, a padded bank above [`MAX_BANK_CELLS`], an
     /// empty pair table, a pair on an obstacle, outside its map, with start = goal, or
     /// unreachable.
     pub fn new(maps: &[(&Grid, &PairTable)], cfg: &EnvConfig) -> Result<MapBank, EnvError> {
@@ -115,20 +190,84 @@ impl MapBank {
         }
         let stride = maps.iter().map(|(g, _)| g.width()).max().unwrap();
         let max_height = maps.iter().map(|(g, _)| g.height()).max().unwrap();
-        let per_map = stride * max_height;
-        let total = per_map as u128 * maps.len() as u128;
-        if total > MAX_BANK_CELLS as u128 {
-            return Err(EnvError::Bank(format!(
-                "{} maps padded to {stride}x{max_height} need {total} cells, more than the {MAX_BANK_CELLS} a bank holds; \
-                 group maps of similar size into separate banks",
-                maps.len()
-            )));
+        check_cells(maps.len(), stride, max_height)?;
+        let mut astar = AStar::new();
+        let mut recs = Vec::with_capacity(maps.len());
+        for (m, (grid, table)) in maps.iter().enumerate() {
+            if table.pairs.is_empty() {
+                return Err(empty_table(m));
+            }
+            let mut v = Vec::with_capacity(table.pairs.len());
+            for pair in &table.pairs {
+                let (s, g) = (pair.start, pair.goal);
+                check_pair(grid, m, s, g)?;
+                let Some(path) = astar.search(grid, s, g, false).path else {
+                    return Err(EnvError::Pairs { map: m, msg: format!("goal {g} is unreachable from start {s}") });
+                };
+                let diagonal = path.windows(2).filter(|w| w[0].x != w[1].x && w[0].y != w[1].y).count() as u32;
+                let cardinal = (path.len() - 1) as u32 - diagonal;
+                v.push(PairRec { sx: s.x, sy: s.y, gx: g.x, gy: g.y, opt_cardinal: cardinal, opt_diagonal: diagonal });
+            }
+            recs.push(v);
         }
+        let with: Vec<(&Grid, &[PairRec])> = maps.iter().zip(&recs).map(|((g, _), r)| (*g, r.as_slice())).collect();
+        Self::build(&with, stride, max_height, cfg)
+    }
+
+    /// [`MapBank::new`] from pairs whose optimal move counts (`opt_cardinal` straight and
+    /// `opt_diagonal` diagonal moves; cost c + d sqrt 2) the caller computed, e.g. with one
+    /// Dijkstra per goal; no search runs here. Padded to the largest map. Each pair is checked
+    /// to be inside its map, on free cells, with start != goal, and its counts to be at least
+    /// the obstacle-free lower bound (c + d >= max(|dx|, |dy|), c + 2d >= |dx| + |dy|); the
+    /// counts are otherwise trusted (a wrong optimum gives wrong optimality ratios).
+    pub fn with_optima(maps: &[(&Grid, &[PairRec])], cfg: &EnvConfig) -> Result<MapBank, EnvError> {
+        if maps.is_empty() {
+            return Err(EnvError::Bank("a map bank needs at least one map".into()));
+        }
+        let stride = maps.iter().map(|(g, _)| g.width()).max().unwrap();
+        let max_height = maps.iter().map(|(g, _)| g.height()).max().unwrap();
+        Self::build(maps, stride, max_height, cfg)
+    }
+
+    /// [`MapBank::with_optima`] with a fixed `shape`: every map padded to `shape.stride x
+    /// shape.max_height` and given exactly `shape.pairs_per_map` pairs (a caller with fewer
+    /// distinct pairs for a map repeats some), so every bank of this shape and map count has the
+    /// same buffer sizes and may replace another in a running backend. Errors: those of
+    /// `with_optima`, a map larger than the shape, a pair table of another length.
+    pub fn with_shape(maps: &[(&Grid, &[PairRec])], shape: BankShape, cfg: &EnvConfig) -> Result<MapBank, EnvError> {
+        if maps.is_empty() {
+            return Err(EnvError::Bank("a map bank needs at least one map".into()));
+        }
+        if shape.pairs_per_map == 0 {
+            return Err(EnvError::Bank("a bank shape needs at least one pair per map".into()));
+        }
+        for (m, (grid, pairs)) in maps.iter().enumerate() {
+            let (w, h) = (grid.width(), grid.height());
+            if w > shape.stride as usize || h > shape.max_height as usize {
+                return Err(EnvError::Pairs {
+                    map: m,
+                    msg: format!("the {w}x{h} map does not fit the bank's padded size {}x{}", shape.stride, shape.max_height),
+                });
+            }
+            if pairs.len() != shape.pairs_per_map as usize {
+                return Err(EnvError::Pairs {
+                    map: m,
+                    msg: format!("{} start/goal pairs given, the bank's shape has exactly {} per map", pairs.len(), shape.pairs_per_map),
+                });
+            }
+        }
+        Self::build(maps, shape.stride as usize, shape.max_height as usize, cfg)
+    }
+
+    /// The bank of `maps` padded to `stride x max_height` (each map fits), with the pairs'
+    /// optimal move counts given.
+    fn build(maps: &[(&Grid, &[PairRec])], stride: usize, max_height: usize, cfg: &EnvConfig) -> Result<MapBank, EnvError> {
+        let per_map = stride * max_height;
+        let total = check_cells(maps.len(), stride, max_height)?;
         let blocked = Cell { rays: 0, area: AreaType::Obstacle as u32, reward: cfg.reward.r_obstacle };
-        let mut cells = vec![blocked; total as usize];
+        let mut cells = vec![blocked; total];
         let mut infos = Vec::with_capacity(maps.len());
         let mut pairs = Vec::new();
-        let mut astar = AStar::new();
         for (m, (grid, table)) in maps.iter().enumerate() {
             let (w, h) = (grid.width(), grid.height());
             let base = m * per_map;
@@ -144,37 +283,35 @@ impl MapBank {
                     };
                 }
             }
-            if table.pairs.is_empty() {
-                return Err(EnvError::Pairs { map: m, msg: "the start/goal pair table is empty (no reachable pair)".into() });
+            if table.is_empty() {
+                return Err(empty_table(m));
+            }
+            for pr in table.iter() {
+                let (s, g) = (Pos::new(pr.sx, pr.sy), Pos::new(pr.gx, pr.gy));
+                check_pair(grid, m, s, g)?;
+                let (dx, dy) = (s.x.abs_diff(g.x), s.y.abs_diff(g.y));
+                let (c, d) = (pr.opt_cardinal as u64, pr.opt_diagonal as u64);
+                if c + d < dx.max(dy) as u64 || c + 2 * d < (dx + dy) as u64 {
+                    return Err(EnvError::Pairs {
+                        map: m,
+                        msg: format!(
+                            "{c} straight and {d} diagonal moves cannot lead from {s} to {g} (at least max(|dx|, |dy|) = {} moves \
+                             and c + 2d >= |dx| + |dy| = {} are needed): the optimal move counts are wrong",
+                            dx.max(dy),
+                            dx + dy
+                        ),
+                    });
+                }
             }
             let pair_base = pairs.len();
-            for pair in &table.pairs {
-                let (s, g) = (pair.start, pair.goal);
-                for (what, p) in [("start", s), ("goal", g)] {
-                    if !grid.contains(p) {
-                        return Err(EnvError::Pairs { map: m, msg: format!("{what} {p} is outside the {w}x{h} map") });
-                    }
-                    if grid.is_blocked(p) {
-                        return Err(EnvError::Pairs { map: m, msg: format!("{what} {p} is on an obstacle") });
-                    }
-                }
-                if s == g {
-                    return Err(EnvError::Pairs { map: m, msg: format!("start and goal are the same cell {s}") });
-                }
-                let Some(path) = astar.search(grid, s, g, false).path else {
-                    return Err(EnvError::Pairs { map: m, msg: format!("goal {g} is unreachable from start {s}") });
-                };
-                let diagonal = path.windows(2).filter(|w| w[0].x != w[1].x && w[0].y != w[1].y).count() as u32;
-                let cardinal = (path.len() - 1) as u32 - diagonal;
-                pairs.push(PairRec { sx: s.x, sy: s.y, gx: g.x, gy: g.y, opt_cardinal: cardinal, opt_diagonal: diagonal });
-            }
+            pairs.extend_from_slice(table);
             let step_limit = cfg.step_limit.unwrap_or(4 * (w + h) as u32).max(1);
             infos.push(MapInfo {
                 width: w as u32,
                 height: h as u32,
                 cell_base: base as u32,
                 pair_base: pair_base as u32,
-                pair_count: table.pairs.len() as u32,
+                pair_count: table.len() as u32,
                 step_limit,
                 diagonal: ((w * w + h * h) as f32).sqrt(),
                 _pad: 0,
@@ -185,6 +322,11 @@ impl MapBank {
 
     pub fn num_maps(&self) -> usize {
         self.maps.len()
+    }
+
+    /// The buffer sizes a replacement of this bank must keep.
+    pub fn size(&self) -> BankSize {
+        BankSize { maps: self.maps.len(), stride: self.stride, max_height: self.max_height, pairs: self.pairs.len() }
     }
 
     /// The cell at (x, y) of map `m`.

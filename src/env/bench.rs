@@ -1,7 +1,7 @@
 //! `gridnav bench env`: env-steps/s of one full env iteration (epsilon-greedy from a Q buffer,
 //! step, observation, replay write) on a 20x20 map, for N = 1024 .. 65536, on each device.
 
-use super::{EnvConfig, EnvCpu, EnvError, MapBank};
+use super::{BankShape, EnvConfig, EnvCpu, EnvError, MapBank, PairRec};
 use crate::gpu::{self, DeviceKind, GpuContext};
 use crate::map::pairs::PairTable;
 use crate::map::{Grid, Pos, Preset};
@@ -22,6 +22,23 @@ pub fn random_grid(w: usize, h: usize, coverage: f64, seed: u64) -> Grid {
         }
     }
     g
+}
+
+/// A bank of random maps (`(width, height, coverage, seed)` each) in the fixed `shape`: each
+/// map's table holds `shape.pairs_per_map` random pairs at Chebyshev distance >= 3 with their A*
+/// optima, repeated cyclically where the map has fewer distinct ones. Banks from this with one
+/// shape and map count can replace each other in a running backend (tests, benchmarks).
+pub fn random_shaped_bank(maps: &[(usize, usize, f64, u64)], shape: BankShape, cfg: &EnvConfig) -> Result<MapBank, EnvError> {
+    let k = shape.pairs_per_map as usize;
+    let grids: Vec<Grid> = maps.iter().map(|&(w, h, c, seed)| random_grid(w, h, c, seed)).collect();
+    let mut tables: Vec<Vec<PairRec>> = Vec::with_capacity(maps.len());
+    for (g, &(.., seed)) in grids.iter().zip(maps) {
+        let t = PairTable::random(g, k, 3, seed)?;
+        let recs = MapBank::new(&[(g, &t)], cfg)?.pairs;
+        tables.push((0..k).map(|i| recs[i % recs.len()]).collect());
+    }
+    let refs: Vec<(&Grid, &[PairRec])> = grids.iter().zip(&tables).map(|(g, t)| (g, t.as_slice())).collect();
+    MapBank::with_shape(&refs, shape, cfg)
 }
 
 /// Sizes measured.

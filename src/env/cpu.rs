@@ -70,18 +70,41 @@ pub struct Transition {
 /// `array<u32>` with this stride).
 pub const TRANSITION_WORDS: usize = 28;
 
-/// Observation at (x, y) with goal (gx, gy) on map `m`, where `cell` is the cell at (x, y).
-pub fn observe(cell: &Cell, x: u32, y: u32, gx: u32, gy: u32, m: &MapInfo) -> [f32; OBS_DIM] {
+/// The goal features obs[8..11] at (x, y) with goal (gx, gy) on map `m`: with `goal_inv_scale`
+/// = 0, (gx - x) / W, (gy - y) / H, dist / diagonal; with `goal_inv_scale` = 1/S > 0,
+/// clamp(dx / S, -1, 1), clamp(dy / S, -1, 1), min(dist / S, 1) ([`EnvConfig::goal_scale`]).
+/// Shared by [`observe`] and the fast step, so the two cannot drift apart.
+#[inline(always)]
+fn goal_features(x: u32, y: u32, gx: u32, gy: u32, m: &MapInfo, goal_inv_scale: f32) -> [f32; 3] {
+    let dx = (gx as i32 - x as i32) as f32;
+    let dy = (gy as i32 - y as i32) as f32;
+    let dist = (dx * dx + dy * dy).sqrt();
+    if goal_inv_scale > 0.0 {
+        [(dx * goal_inv_scale).clamp(-1.0, 1.0), (dy * goal_inv_scale).clamp(-1.0, 1.0), (dist * goal_inv_scale).min(1.0)]
+    } else {
+        [dx / m.width as f32, dy / m.height as f32, dist / m.diagonal]
+    }
+}
+
+/// Observation at (x, y) with goal (gx, gy) on map `m`, where `cell` is the cell at (x, y) and
+/// `goal_inv_scale` is [`StepParams::goal_inv_scale`] (0: goal features over the map's size).
+pub fn observe(cell: &Cell, x: u32, y: u32, gx: u32, gy: u32, m: &MapInfo, goal_inv_scale: f32) -> [f32; OBS_DIM] {
     let mut o = [0.0f32; OBS_DIM];
     for (a, v) in o.iter_mut().take(NUM_ACTIONS).enumerate() {
         *v = ((cell.rays >> (4 * a)) & 15) as f32 * (1.0 / RAY_RANGE as f32);
     }
-    let dx = (gx as i32 - x as i32) as f32;
-    let dy = (gy as i32 - y as i32) as f32;
-    o[8] = dx / m.width as f32;
-    o[9] = dy / m.height as f32;
-    o[10] = (dx * dx + dy * dy).sqrt() / m.diagonal;
+    o[NUM_ACTIONS..].copy_from_slice(&goal_features(x, y, gx, gy, m, goal_inv_scale));
     o
+}
+
+/// The map of the episode env `e` begins at iteration `iteration`, when its map so far is
+/// `map`: hash(seed, iteration, e, MAP) mod M with [`EnvConfig::draw_maps`], else `map`.
+pub fn episode_map(p: &StepParams, e: u32, iteration: u32, map: u32) -> u32 {
+    if p.draw_maps != 0 {
+        hash4(p.seed, iteration, e, purpose::MAP) % p.num_maps
+    } else {
+        map
+    }
 }
 
 /// The state of env `e` beginning an episode at iteration `iteration` on map `map`: its pair is
@@ -201,7 +224,7 @@ pub fn step_one(
     let a = (action % NUM_ACTIONS as u32) as usize;
     let m = &bank.maps[s.map as usize];
     let cell = bank.cell(s.map, s.x, s.y);
-    let o_t = observe(cell, s.x, s.y, s.gx, s.gy, m);
+    let o_t = observe(cell, s.x, s.y, s.gx, s.gy, m, p.goal_inv_scale);
     let legal = (cell.rays >> (4 * a)) & 15 != 0;
     // a collision "moves" by (0, 0): the target cell is the current one (as in env.wgsl)
     let (dx, dy) = if legal { ACTIONS[a] } else { (0, 0) };
@@ -219,7 +242,7 @@ pub fn step_one(
     s.x = nx;
     s.y = ny;
     s.ret += reward;
-    let o_next = observe(next, nx, ny, s.gx, s.gy, m);
+    let o_next = observe(next, nx, ny, s.gx, s.gy, m, p.goal_inv_scale);
     *tr = Transition {
         obs: o_t,
         next_obs: o_next,
@@ -234,8 +257,8 @@ pub fn step_one(
     let mut o_now = o_next;
     if terminal || truncated {
         record_episode(st, s, t1, truncated, reached);
-        *s = reset_env(bank, p.seed, e, k1, s.map);
-        o_now = observe(bank.cell(s.map, s.x, s.y), s.x, s.y, s.gx, s.gy, m);
+        *s = reset_env(bank, p.seed, e, k1, episode_map(p, e, k1, s.map));
+        o_now = observe(bank.cell(s.map, s.x, s.y), s.x, s.y, s.gx, s.gy, &bank.maps[s.map as usize], p.goal_inv_scale);
     } else {
         s.step = t1;
         s.iteration = k1;
@@ -243,19 +266,32 @@ pub fn step_one(
     obs.copy_from_slice(&o_now);
 }
 
+/// Env `e` with state `s` begins a new episode at its current iteration k (as if it had
+/// auto-reset at step k - 1): the map of [`episode_map`], a pair drawn as in [`reset_env`].
+/// Returns the new state and its observation. Used when the map bank is replaced
+/// ([`EnvCpu::replace_bank`]); statistics and the ring are not touched.
+pub fn restart_env(bank: &MapBank, p: &StepParams, e: u32, s: &EnvState) -> (EnvState, [f32; OBS_DIM]) {
+    let k = s.iteration;
+    let s = reset_env(bank, p.seed, e, k, episode_map(p, e, k, s.map));
+    let o = observe(bank.cell(s.map, s.x, s.y), s.x, s.y, s.gx, s.gy, &bank.maps[s.map as usize], p.goal_inv_scale);
+    (s, o)
+}
+
 /// What [`EnvCpu`] precomputes for its step.
 struct Tables {
     /// The 8 ray floats (count / R) of every bank cell, in action order.
     rays: Vec<[f32; NUM_ACTIONS]>,
-    /// Per env: pcg(e ^ pcg(purpose)) for EPSILON, RANDOM_ACTION and START_GOAL.
-    pre: Vec<[u32; 3]>,
+    /// Per env: pcg(e ^ pcg(purpose)) for EPSILON, RANDOM_ACTION, START_GOAL and MAP.
+    pre: Vec<[u32; 4]>,
 }
 
 impl Tables {
     fn new(bank: &MapBank, n: usize) -> Self {
         let rays =
             bank.cells.iter().map(|c| std::array::from_fn(|a| ((c.rays >> (4 * a)) & 15) as f32 * (1.0 / RAY_RANGE as f32))).collect();
-        let pre = (0..n as u32).map(|e| [purpose::EPSILON, purpose::RANDOM_ACTION, purpose::START_GOAL].map(|p| pcg(e ^ pcg(p)))).collect();
+        let pre = (0..n as u32)
+            .map(|e| [purpose::EPSILON, purpose::RANDOM_ACTION, purpose::START_GOAL, purpose::MAP].map(|p| pcg(e ^ pcg(p))))
+            .collect();
         Tables { rays, pre }
     }
 }
@@ -268,20 +304,16 @@ fn hash_pre(seed: u32, iteration: u32, pre: u32) -> u32 {
 
 /// [`observe`] from the cell's ray floats.
 #[inline(always)]
-fn observe_fast(rays: &[f32; NUM_ACTIONS], x: u32, y: u32, gx: u32, gy: u32, m: &MapInfo) -> [f32; OBS_DIM] {
+fn observe_fast(rays: &[f32; NUM_ACTIONS], x: u32, y: u32, gx: u32, gy: u32, m: &MapInfo, goal_inv_scale: f32) -> [f32; OBS_DIM] {
     let mut o = [0.0f32; OBS_DIM];
     o[..NUM_ACTIONS].copy_from_slice(rays);
-    let dx = (gx as i32 - x as i32) as f32;
-    let dy = (gy as i32 - y as i32) as f32;
-    o[8] = dx / m.width as f32;
-    o[9] = dy / m.height as f32;
-    o[10] = (dx * dx + dy * dy).sqrt() / m.diagonal;
+    o[NUM_ACTIONS..].copy_from_slice(&goal_features(x, y, gx, gy, m, goal_inv_scale));
     o
 }
 
 /// [`act_one`] of env `e` with its precomputed hash rounds `pre`.
 #[inline(always)]
-fn act_env(p: &ActParams, pre: &[u32; 3], iteration: u32, q: &[f32], obs: &[f32]) -> u32 {
+fn act_env(p: &ActParams, pre: &[u32; 4], iteration: u32, q: &[f32], obs: &[f32]) -> u32 {
     let u = unit_f32(hash_pre(p.seed, iteration, pre[0]));
     if u < p.epsilon {
         let h = hash_pre(p.seed, iteration, pre[1]);
@@ -344,7 +376,7 @@ fn step_env(
     s.x = nx;
     s.y = ny;
     s.ret += reward;
-    let o_next = observe_fast(&tables.rays[next_at], nx, ny, s.gx, s.gy, m);
+    let o_next = observe_fast(&tables.rays[next_at], nx, ny, s.gx, s.gy, m, p.goal_inv_scale);
     tr.obs.copy_from_slice(&obs[..OBS_DIM]);
     tr.next_obs = o_next;
     tr.action = a as u32;
@@ -356,7 +388,9 @@ fn step_env(
     let k1 = s.iteration.wrapping_add(1);
     if terminal || truncated {
         record_episode(st, s, t1, truncated, reached);
-        // reset_env with the precomputed hash rounds
+        // episode_map and reset_env with the precomputed hash rounds
+        let map = if p.draw_maps != 0 { hash_pre(p.seed, k1, tables.pre[e][3]) % p.num_maps } else { s.map };
+        let m = &bank.maps[map as usize];
         let h = hash_pre(p.seed, k1, tables.pre[e][2]);
         let pr = bank.pairs[(m.pair_base + h % m.pair_count) as usize];
         *s = EnvState {
@@ -364,7 +398,7 @@ fn step_env(
             y: pr.sy,
             gx: pr.gx,
             gy: pr.gy,
-            map: s.map,
+            map,
             step: 0,
             iteration: k1,
             cardinal: 0,
@@ -374,7 +408,7 @@ fn step_env(
             ret: 0.0,
         };
         let start = (m.cell_base + s.y * bank.stride + s.x) as usize;
-        obs.copy_from_slice(&observe_fast(&tables.rays[start], s.x, s.y, s.gx, s.gy, m));
+        obs.copy_from_slice(&observe_fast(&tables.rays[start], s.x, s.y, s.gx, s.gy, m, p.goal_inv_scale));
     } else {
         s.step = t1;
         s.iteration = k1;
@@ -390,6 +424,13 @@ pub fn check_config(bank: &MapBank, cfg: &EnvConfig) -> Result<Vec<u32>, EnvErro
     }
     if cfg.capacity == 0 || !cfg.capacity.is_multiple_of(n) || cfg.capacity / n > u32::MAX as usize {
         return Err(EnvError::BadCapacity { capacity: cfg.capacity, n });
+    }
+    let g = cfg.goal_scale;
+    if !(g == 0.0 || (g > 0.0 && g.is_finite() && (1.0 / g).is_finite())) {
+        return Err(EnvError::Invalid(format!("goal_scale = {} must be 0 (off) or a finite number of cells > 0", cfg.goal_scale)));
+    }
+    if cfg.draw_maps && cfg.map_of.is_some() {
+        return Err(EnvError::Invalid("draw_maps draws every episode's map: it cannot be combined with map_of".into()));
     }
     let maps = bank.num_maps() as u32;
     let map_of = match &cfg.map_of {
@@ -407,14 +448,17 @@ pub fn check_config(bank: &MapBank, cfg: &EnvConfig) -> Result<Vec<u32>, EnvErro
     Ok(map_of)
 }
 
-/// Initial states (every env begins an episode at iteration 0) and observations `[N, 11]`.
+/// Initial states (every env begins an episode at iteration 0, on map [`episode_map`] of its
+/// map in `map_of` or e mod M) and observations `[N, 11]`.
 pub fn initial_state(bank: &MapBank, cfg: &EnvConfig) -> Result<(Vec<EnvState>, Vec<f32>), EnvError> {
     let map_of = check_config(bank, cfg)?;
-    let state: Vec<EnvState> = map_of.iter().enumerate().map(|(e, &m)| reset_env(bank, cfg.seed, e as u32, 0, m)).collect();
+    let p = StepParams::new(cfg, bank.stride, bank.num_maps() as u32);
+    let state: Vec<EnvState> =
+        map_of.iter().enumerate().map(|(e, &m)| reset_env(bank, cfg.seed, e as u32, 0, episode_map(&p, e as u32, 0, m))).collect();
     let mut obs = vec![0.0; cfg.n * OBS_DIM];
     for (s, o) in state.iter().zip(obs.chunks_mut(OBS_DIM)) {
         let m = &bank.maps[s.map as usize];
-        o.copy_from_slice(&observe(bank.cell(s.map, s.x, s.y), s.x, s.y, s.gx, s.gy, m));
+        o.copy_from_slice(&observe(bank.cell(s.map, s.x, s.y), s.x, s.y, s.gx, s.gy, m, p.goal_inv_scale));
     }
     Ok((state, obs))
 }
@@ -422,7 +466,8 @@ pub fn initial_state(bank: &MapBank, cfg: &EnvConfig) -> Result<(Vec<EnvState>, 
 /// N environments on the CPU. Buffers (row-major, as on the GPU): `state [N]`, `stats [N]`,
 /// `obs [N, 11]`, `q [N, 8]`, `actions [N]`, `ring [capacity]`. `obs` holds the observation of
 /// every env's current state (the step reads o_t from it) and `bank` the maps the step tables
-/// were built from: change either only through [`EnvCpu::new`] and the step.
+/// were built from: change either only through [`EnvCpu::new`], the step and
+/// [`EnvCpu::replace_bank`].
 pub struct EnvCpu {
     pub cfg: EnvConfig,
     pub bank: MapBank,
@@ -501,6 +546,25 @@ impl EnvCpu {
 
     pub fn n(&self) -> usize {
         self.cfg.n
+    }
+
+    /// Replace the map bank by `bank` of the same size ([`super::BankSize::check_replacement`]):
+    /// the per-cell tables are rebuilt and every env begins a new episode at its current
+    /// iteration on the new bank ([`restart_env`]). Its unfinished episode is not recorded in
+    /// the statistics; the replay ring is kept (windows never reach back past an episode start,
+    /// and every env's step-in-episode is 0 again). `bank` must have been built under this
+    /// env's reward constants and step limit.
+    pub fn replace_bank(&mut self, bank: MapBank) -> Result<(), EnvError> {
+        self.bank.size().check_replacement(&bank.size())?;
+        self.bank = bank;
+        self.tables = Tables::new(&self.bank, self.cfg.n);
+        let (bank, p) = (&self.bank, &self.params);
+        self.state.par_iter_mut().zip(self.obs.par_chunks_mut(OBS_DIM)).enumerate().with_min_len(MIN_TASK).for_each(|(e, (s, o))| {
+            let (s1, o1) = restart_env(bank, p, e as u32, s);
+            *s = s1;
+            o.copy_from_slice(&o1);
+        });
+        Ok(())
     }
 
     /// Probability of a random action in [`EnvCpu::act`].
@@ -615,32 +679,61 @@ mod tests {
         v.iter().map(|x| x.to_bits()).collect()
     }
 
+    /// The goal features of state `s` on `bank` as [`EnvConfig::goal_scale`] defines them, for
+    /// scale 0 and for a power-of-two scale (where dx / S is exact).
+    fn goal_features_by_definition(bank: &MapBank, s: &EnvState, scale: f32) -> [f32; 3] {
+        let m = &bank.maps[s.map as usize];
+        let (dx, dy) = (s.gx as f32 - s.x as f32, s.gy as f32 - s.y as f32);
+        let dist = (dx * dx + dy * dy).sqrt();
+        if scale == 0.0 {
+            let diagonal = ((m.width * m.width + m.height * m.height) as f32).sqrt();
+            [dx / m.width as f32, dy / m.height as f32, dist / diagonal]
+        } else {
+            [(dx / scale).clamp(-1.0, 1.0), (dy / scale).clamp(-1.0, 1.0), (dist / scale).min(1.0)]
+        }
+    }
+
+    /// Every env's state is the start of one of its map's pairs in `bank`, at step 0.
+    fn at_pair_starts(bank: &MapBank, state: &[EnvState]) -> bool {
+        state.iter().all(|s| {
+            let m = &bank.maps[s.map as usize];
+            let table = &bank.pairs[m.pair_base as usize..(m.pair_base + m.pair_count) as usize];
+            s.step == 0
+                && s.cardinal == 0
+                && s.diagonal == 0
+                && table.iter().any(|p| {
+                    (p.sx, p.sy, p.gx, p.gy, p.opt_cardinal, p.opt_diagonal) == (s.x, s.y, s.gx, s.gy, s.opt_cardinal, s.opt_diagonal)
+                })
+        })
+    }
+
     /// EnvCpu (tables, precomputed hash rounds, o_t from obs, one pass for act and step, in
     /// parallel) gives the bits of act_one / step_one run env by env: 3 maps of different
     /// sizes, N = 777 (a partial last block), both collision rules, safe and plain exploration,
-    /// epsilon-greedy over random Q and host-set actions above 7, 600 iterations (many
-    /// episodes end and reset).
+    /// goal features over the map's size and over a scale (6: not a power of two, 8),
+    /// fixed and drawn maps, epsilon-greedy over random Q and host-set actions above 7, 600
+    /// iterations (many episodes end and reset), the map bank replaced by 3 other maps at
+    /// iteration 301 (restart_env env by env). The goal features follow their definition.
     #[test]
     fn env_cpu_steps_as_the_plain_functions() {
-        use crate::env::bench::random_grid;
-        use crate::map::pairs::PairTable;
+        use super::super::{BankShape, Collision};
+        use crate::env::bench::random_shaped_bank;
         use rand::{RngExt, SeedableRng};
-        let grids: Vec<_> = [(20, 20, 0.2, 1u64), (13, 9, 0.25, 2), (32, 16, 0.15, 3)]
-            .iter()
-            .map(|&(w, h, c, seed)| {
-                let g = random_grid(w, h, c, seed);
-                let t = PairTable::random(&g, 64, 3, seed).unwrap();
-                (g, t)
-            })
-            .collect();
-        let refs: Vec<_> = grids.iter().map(|(g, t)| (g, t)).collect();
-        for (collision, safe) in [(super::super::Collision::End, true), (super::super::Collision::Stay, false)] {
+        let shape = BankShape { stride: 32, max_height: 20, pairs_per_map: 64 };
+        let maps_a = [(20, 20, 0.2, 1u64), (13, 9, 0.25, 2), (32, 16, 0.15, 3)];
+        let maps_b = [(31, 20, 0.1, 11u64), (10, 10, 0.3, 12), (25, 17, 0.2, 13)];
+        for (collision, safe, goal_scale, draw_maps) in
+            [(Collision::End, true, 0.0, false), (Collision::Stay, false, 6.0, true), (Collision::End, false, 8.0, true)]
+        {
             let mut cfg = EnvConfig::new(777, crate::map::Preset::Clearance);
             cfg.collision = collision;
             cfg.safe_exploration = safe;
             cfg.capacity = 777 * 4;
             cfg.seed = 99;
-            let bank = MapBank::new(&refs, &cfg).unwrap();
+            cfg.goal_scale = goal_scale;
+            cfg.draw_maps = draw_maps;
+            let bank = random_shaped_bank(&maps_a, shape, &cfg).unwrap();
+            let bank_b = random_shaped_bank(&maps_b, shape, &cfg).unwrap();
             let mut env = EnvCpu::new(bank, &cfg).unwrap();
             let mut plain = Plain {
                 state: env.state.clone(),
@@ -650,8 +743,24 @@ mod tests {
                 ring: env.ring.clone(),
             };
             let mut rng = rand::rngs::StdRng::seed_from_u64(5);
+            let mut maps_seen = vec![std::collections::BTreeSet::new(); 777];
+            let mut starts = [0usize; 3];
             env.set_epsilon(0.3);
             for it in 0..600 {
+                let what = format!("{collision:?} safe {safe} goal_scale {goal_scale} draw_maps {draw_maps} iteration {it}");
+                if it == 301 {
+                    let episodes = env.stats();
+                    env.replace_bank(bank_b.clone()).unwrap();
+                    for (e, (s, o)) in plain.state.iter_mut().zip(plain.obs.chunks_mut(OBS_DIM)).enumerate() {
+                        let (s1, o1) = restart_env(&env.bank, &env.params, e as u32, s);
+                        *s = s1;
+                        o.copy_from_slice(&o1);
+                    }
+                    assert_eq!(env.state, plain.state, "{what}: states after the bank replacement");
+                    assert_eq!(bits(&env.obs), bits(&plain.obs), "{what}: observations after the bank replacement");
+                    assert!(at_pair_starts(&bank_b, &env.state), "{what}: an env is not at a start of the new bank");
+                    assert_eq!(env.stats(), episodes, "{what}: the replacement changed the statistics");
+                }
                 let act = it % 5 != 4;
                 if act {
                     env.q = (0..777 * 8).map(|_| rng.random_range(-1.0..1.0)).collect();
@@ -669,14 +778,39 @@ mod tests {
                     }
                     env.step();
                 }
-                let what = format!("{collision:?} safe {safe} iteration {it}");
                 assert_eq!(env.state, plain.state, "{what}: states");
                 assert_eq!(env.actions, plain.actions, "{what}: actions");
                 assert_eq!(bits(&env.obs), bits(&plain.obs), "{what}: observations");
                 assert!(env.stats == plain.stats, "{what}: statistics");
                 assert!(env.ring.iter().zip(&plain.ring).all(|(a, b)| bytemuck::bytes_of(a) == bytemuck::bytes_of(b)), "{what}: ring");
+                if goal_scale != 6.0 {
+                    for (e, s) in env.state.iter().enumerate() {
+                        let want = goal_features_by_definition(&env.bank, s, goal_scale);
+                        assert_eq!(bits(&env.obs[e * OBS_DIM + 8..(e + 1) * OBS_DIM]), bits(&want), "{what}: goal features of env {e}");
+                    }
+                }
+                for (e, s) in env.state.iter().enumerate() {
+                    maps_seen[e].insert(s.map);
+                    starts[s.map as usize] += (s.step == 0) as usize;
+                    if !draw_maps {
+                        assert_eq!(s.map, e as u32 % 3, "{what}: env {e} left its map");
+                    }
+                }
             }
             assert!(env.stats.iter().map(|s| s.episodes).sum::<u32>() > 1000, "too few episodes ended");
+            if draw_maps {
+                // fixed maps: each env plays one map; drawn: most play several, each map begins about a
+                // third of the episodes
+                let all = maps_seen.iter().filter(|m| m.len() == 3).count();
+                let total: usize = starts.iter().sum();
+                let even = starts.iter().all(|&c| c.abs_diff(total / 3) < total / 30);
+                assert!(all > 300 && even, "{all} envs played all 3 maps; episodes begun per map {starts:?}");
+            }
+            if goal_scale > 0.0 {
+                let clipped = env.obs.chunks(OBS_DIM).filter(|o| o[8].abs() == 1.0 || o[9].abs() == 1.0).count();
+                let inside = env.obs.chunks(OBS_DIM).filter(|o| o[8].abs() < 1.0 && o[9].abs() < 1.0).count();
+                assert!(clipped > 50 && inside > 50, "goal offsets: {clipped} clipped, {inside} inside the scale");
+            }
         }
     }
 }

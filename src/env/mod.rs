@@ -21,13 +21,21 @@
 //!   bootstraps). A transition is never both terminal and truncated.
 //! - Observation (11 floats, [`OBS_DIM`]): the 8 ray lengths of [`bank::ray`] divided by R = 8,
 //!   then (gx - x) / W, (gy - y) / H and sqrt(dx^2 + dy^2) / sqrt(W^2 + H^2) with the map's own
-//!   W and H. The rays are a static property of a cell and are precomputed into the map bank.
+//!   W and H, or with [`EnvConfig::goal_scale`] S > 0 features that do not depend on the map's
+//!   size: clamp(dx / S, -1, 1), clamp(dy / S, -1, 1), min(dist / S, 1) (1/S rounded once on the
+//!   host, then multiplied). The rays are a static property of a cell and are precomputed into
+//!   the map bank.
 //! - Randomness: `hash4(seed, iteration, env, purpose)` with the env's own iteration counter k
 //!   (all envs advance together). Epsilon-greedy at iteration k: u = unit(hash(.., EPSILON)),
 //!   random action hash(.., RANDOM_ACTION) mod 8 when u < epsilon (with `safe_exploration`:
 //!   among the moves whose ray is not 0, see [`act_one`]), else the first argmax of Q. An
 //!   episode that begins at iteration k draws pair hash(seed, k, e, START_GOAL) mod P of its
-//!   map's table (the initial episodes: k = 0; after an auto-reset at step k: k + 1).
+//!   map's table (the initial episodes: k = 0; after an auto-reset at step k: k + 1). Its map
+//!   is the env's own (`map_of`, or e mod M), or with [`EnvConfig::draw_maps`]
+//!   hash(seed, k, e, MAP) mod M.
+//! - Replacing the map bank (same buffer sizes, [`BankSize`]): every env begins a new episode
+//!   at its current iteration k on the new bank, drawn as an episode beginning at k; the
+//!   unfinished one is dropped (not counted in the statistics), the ring is kept.
 //! - Replay ring: step k of env e is stored at slot (k mod (capacity / N)) * N + e, which equals
 //!   (k * N + e) mod capacity because capacity is a multiple of N. See [`Transition`] for the
 //!   record. The window of the last n observations of env e (for acting) is the `obs` of its
@@ -39,8 +47,10 @@ pub mod cpu;
 pub mod params;
 pub mod stats;
 
-pub use bank::{path_cost, Cell, MapBank, MapInfo, PairRec};
-pub use cpu::{act_one, initial_state, observe, reset_env, step_one, EnvCpu, EnvState, Transition, TRANSITION_WORDS};
+pub use bank::{path_cost, BankShape, BankSize, Cell, MapBank, MapInfo, PairRec};
+pub use cpu::{
+    act_one, episode_map, initial_state, observe, reset_env, restart_env, step_one, EnvCpu, EnvState, Transition, TRANSITION_WORDS,
+};
 pub use params::{ActParams, Collision, EnvConfig, StepParams, MAX_ENVS, OBS_DIM, RAY_RANGE};
 pub use stats::{EnvStats, EpisodeSummary};
 

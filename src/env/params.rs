@@ -3,8 +3,9 @@
 
 use crate::map::{Preset, RewardParams};
 
-/// Floats per observation: 8 ray lengths in action order, then (gx - x) / W, (gy - y) / H and
-/// the Euclidean distance to the goal over the map diagonal.
+/// Floats per observation: 8 ray lengths in action order, then the 3 goal features (see
+/// [`EnvConfig::goal_scale`]): (gx - x) / W, (gy - y) / H and the Euclidean distance to the goal
+/// over the map diagonal, or the same offsets and distance over a fixed scale, clipped.
 pub const OBS_DIM: usize = 11;
 
 /// Ray range R: a ray counts at most this many cells; the observation holds count / R.
@@ -50,11 +51,22 @@ pub struct EnvConfig {
     pub map_of: Option<Vec<u32>>,
     /// Random actions only among free moves (see [`ActParams::safe`]).
     pub safe_exploration: bool,
+    /// Scale S (in cells) of the goal features obs[8..11]. 0: the map's own size,
+    /// (gx - x) / W, (gy - y) / H, dist / sqrt(W^2 + H^2). S > 0: independent of the map's size,
+    /// clamp(dx * (1/S), -1, 1), clamp(dy * (1/S), -1, 1), min(dist * (1/S), 1), with 1/S
+    /// rounded once on the host (so = dx / S exactly when S is a power of two).
+    pub goal_scale: f32,
+    /// Every episode (the initial ones and each after an auto-reset) draws its map: an episode
+    /// of env e beginning at iteration k plays map hash4(seed, k, e, MAP) mod M, then its pair
+    /// from that map's table as usual. false: env e keeps its map (`map_of`, or e mod M).
+    /// Cannot be combined with `map_of`.
+    pub draw_maps: bool,
 }
 
 impl EnvConfig {
     /// `n` environments with a ring of 8 steps each, seed 0, the preset's rewards, collision
-    /// ends the episode, the default step limit, maps assigned round-robin.
+    /// ends the episode, the default step limit, maps assigned round-robin, goal features over
+    /// the map's size.
     pub fn new(n: usize, preset: Preset) -> Self {
         EnvConfig {
             n,
@@ -66,6 +78,8 @@ impl EnvConfig {
             reward: preset.params(),
             map_of: None,
             safe_exploration: false,
+            goal_scale: 0.0,
+            draw_maps: false,
         }
     }
 }
@@ -97,8 +111,11 @@ pub struct StepParams {
     pub stride: u32,
     /// Number of maps in the bank.
     pub num_maps: u32,
-    pub _pad0: u32,
-    pub _pad1: u32,
+    /// 1 / [`EnvConfig::goal_scale`] (rounded once here), or 0 for the goal features over the
+    /// map's size.
+    pub goal_inv_scale: f32,
+    /// 1: every episode draws its map ([`EnvConfig::draw_maps`]); 0: an env keeps its map.
+    pub draw_maps: u32,
 }
 
 impl StepParams {
@@ -119,8 +136,8 @@ impl StepParams {
             gamma_otherwise: r.gamma_otherwise,
             stride,
             num_maps,
-            _pad0: 0,
-            _pad1: 0,
+            goal_inv_scale: if cfg.goal_scale > 0.0 { 1.0 / cfg.goal_scale } else { 0.0 },
+            draw_maps: cfg.draw_maps as u32,
         }
     }
 }

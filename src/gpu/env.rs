@@ -17,7 +17,7 @@ use super::{GpuContext, GpuError};
 use crate::env::cpu::initial_state;
 use crate::env::params::STATS_CHUNK;
 use crate::env::stats::EpisodeSummary;
-use crate::env::{ActParams, EnvConfig, EnvError, EnvState, EnvStats, MapBank, StepParams, Transition, OBS_DIM};
+use crate::env::{ActParams, BankSize, EnvConfig, EnvError, EnvState, EnvStats, MapBank, StepParams, Transition, OBS_DIM};
 use crate::map::{AreaType, NUM_ACTIONS};
 
 /// Iterations recorded per submit by [`EnvGpu::run`] (several dispatches per submit: wgpu30.md).
@@ -57,6 +57,11 @@ pub struct EnvGpu {
     pub n: usize,
     pub act_params: ActParams,
     act_uniform: wgpu::Buffer,
+    /// The map bank (maps, cells, pairs), rewritten in place by [`EnvGpu::replace_bank`].
+    maps: wgpu::Buffer,
+    cells: wgpu::Buffer,
+    pairs: wgpu::Buffer,
+    bank_size: BankSize,
     pub q: wgpu::Buffer,
     pub actions: wgpu::Buffer,
     pub state: wgpu::Buffer,
@@ -68,10 +73,13 @@ pub struct EnvGpu {
     total: wgpu::Buffer,
     act_kernel: Kernel,
     step_kernel: Kernel,
+    /// `restart` of env_step.wgsl, with the step kernel's bindings.
+    restart_kernel: Kernel,
     partial_kernel: Kernel,
     total_kernel: Kernel,
     act_group: wgpu::BindGroup,
     step_group: wgpu::BindGroup,
+    restart_group: wgpu::BindGroup,
     partial_group: wgpu::BindGroup,
     total_group: wgpu::BindGroup,
 }
@@ -119,12 +127,14 @@ impl EnvGpu {
         let act_kernel = build("env.act_one", "act_one", shader::ENV_ACT, &[U, R, R, W, R], None)?;
         let step_bindings: Vec<Binding> = [U, R, R, R, R, W, W, W].into_iter().chain(ring.bindings(W)).collect();
         let step_kernel = build("env.step_one", "step_one", shader::ENV_STEP, &step_bindings, Some(&ring.layout))?;
+        let restart_kernel = build("env.restart", "restart", shader::ENV_STEP, &step_bindings, Some(&ring.layout))?;
         let partial_kernel = build("env.stats_partial", "stats_partial", shader::ENV_STATS_PARTIAL, &[U, R, W], None)?;
         let total_kernel = build("env.stats_total", "stats_total", shader::ENV_STATS_TOTAL, &[U, R, W], None)?;
         let act_group = act_kernel.bind(ctx, &[&act_uniform, &state, &q, &actions, &obs]);
         let step_buffers: Vec<&wgpu::Buffer> =
             [&step_uniform, &maps, &cells, &pairs, &actions, &state, &stats, &obs].into_iter().chain(&ring.parts).collect();
         let step_group = step_kernel.bind(ctx, &step_buffers);
+        let restart_group = restart_kernel.bind(ctx, &step_buffers);
         let partial_group = partial_kernel.bind(ctx, &[&step_uniform, &stats, &partials]);
         let total_group = total_kernel.bind(ctx, &[&step_uniform, &partials, &total]);
         Ok(EnvGpu {
@@ -132,6 +142,10 @@ impl EnvGpu {
             n,
             act_params,
             act_uniform,
+            maps,
+            cells,
+            pairs,
+            bank_size: bank.size(),
             q,
             actions,
             state,
@@ -142,10 +156,12 @@ impl EnvGpu {
             total,
             act_kernel,
             step_kernel,
+            restart_kernel,
             partial_kernel,
             total_kernel,
             act_group,
             step_group,
+            restart_group,
             partial_group,
             total_group,
         })
@@ -172,6 +188,26 @@ impl EnvGpu {
             return Err(GpuError::Invalid(format!("{} actions for {} environments", actions.len(), self.n)));
         }
         ctx.queue.write_buffer(&self.actions, 0, bytemuck::cast_slice(actions));
+        Ok(())
+    }
+
+    /// Replace the map bank by `bank` of the same size as the one this env was built with
+    /// ([`BankSize::check_replacement`]): its buffers are rewritten in place (no buffer or bind
+    /// group is made) and every env begins a new episode at its current iteration on the new
+    /// bank (`restart` of env_step.wgsl, the twin of [`crate::env::EnvCpu::replace_bank`]);
+    /// statistics and the ring are kept. Submits; does not wait. Commands recorded but not yet
+    /// submitted would see the new bank: submit them first.
+    pub fn replace_bank(&self, ctx: &GpuContext, bank: &MapBank) -> Result<(), EnvError> {
+        self.bank_size.check_replacement(&bank.size())?;
+        ctx.queue.write_buffer(&self.maps, 0, bytemuck::cast_slice(&bank.maps));
+        ctx.queue.write_buffer(&self.cells, 0, bytemuck::cast_slice(&bank.cells));
+        ctx.queue.write_buffer(&self.pairs, 0, bytemuck::cast_slice(&bank.pairs));
+        let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("env.restart") });
+        {
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("env.restart"), timestamp_writes: None });
+            self.restart_kernel.dispatch(&mut pass, &self.restart_group, self.n as u32);
+        }
+        ctx.queue.submit([enc.finish()]);
         Ok(())
     }
 
@@ -259,6 +295,7 @@ mod tests {
             (shader::ENV_ACT, "act_one", None),
             (shader::ENV_STEP, "step_one", Some(&one)),
             (shader::ENV_STEP, "step_one", Some(&three)),
+            (shader::ENV_STEP, "restart", Some(&one)),
             (shader::ENV_STATS_PARTIAL, "stats_partial", None),
             (shader::ENV_STATS_TOTAL, "stats_total", None),
         ] {
