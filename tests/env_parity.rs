@@ -3,10 +3,13 @@
 //! The ring holds 16 steps per env and is compared in full every 16 steps, so every transition
 //! of every env is checked; states, observations, actions and statistics are compared too. One
 //! case splits the ring over 4 bindings (part boundaries in the middle of a ring row), as a
-//! ring larger than one storage binding is.
+//! ring larger than one storage binding is. Another runs goal features over a fixed scale, a
+//! map drawn for every episode and a bank replaced mid-run; the last does the replacement
+//! through the two training backends (`Backend::replace_bank`).
 
-use gridnav::env::bench::random_grid;
-use gridnav::env::{Collision, EnvConfig, EnvCpu, EnvState, MapBank, Transition};
+use gridnav::agent::{Backend, CpuBackend, GpuBackend, TrainConfig};
+use gridnav::env::bench::{random_grid, random_shaped_bank};
+use gridnav::env::{BankShape, Collision, EnvConfig, EnvCpu, EnvState, MapBank, Transition, OBS_DIM};
 use gridnav::gpu::{self, env::EnvGpu, DeviceKind, GpuContext};
 use gridnav::map::pairs::PairTable;
 use gridnav::map::{Grid, Preset};
@@ -184,4 +187,159 @@ fn the_largest_n_steps_in_one_dispatch() {
     c.run(8, true);
     compare_state(8, &g.read_state(&ctx).unwrap(), &c.state);
     compare_ring(8, &g.read_ring(&ctx).unwrap(), &c.ring);
+}
+
+fn bits(v: &[f32]) -> Vec<u32> {
+    v.iter().map(|x| x.to_bits()).collect()
+}
+
+/// Every env stands at the start of one of its map's pairs in `bank`, at step 0.
+fn at_pair_starts(bank: &MapBank, state: &[EnvState]) {
+    for (e, s) in state.iter().enumerate() {
+        let m = &bank.maps[s.map as usize];
+        let table = &bank.pairs[m.pair_base as usize..(m.pair_base + m.pair_count) as usize];
+        let start = table
+            .iter()
+            .any(|p| (p.sx, p.sy, p.gx, p.gy, p.opt_cardinal, p.opt_diagonal) == (s.x, s.y, s.gx, s.gy, s.opt_cardinal, s.opt_diagonal));
+        assert!(start && s.step == 0 && s.cardinal == 0 && s.diagonal == 0 && s.ret == 0.0, "env {e} is not at a pair start: {s:?}");
+    }
+}
+
+/// The padded size both banks of the replacement tests share, and their maps (different sizes).
+const SHAPE: BankShape = BankShape { stride: 32, max_height: 20, pairs_per_map: 64 };
+const MAPS_A: [(usize, usize, f64, u64); 3] = [(20, 20, 0.2, 1), (13, 9, 0.25, 2), (32, 16, 0.15, 3)];
+const MAPS_B: [(usize, usize, f64, u64); 3] = [(31, 20, 0.1, 11), (10, 10, 0.3, 12), (25, 17, 0.2, 13)];
+
+/// Goal features over a scale of 6 cells (clipped on every map, not a power of two), every
+/// episode drawing one of 3 maps of different sizes, epsilon-greedy from random Q, and the bank
+/// replaced by 3 other maps at step 327 (inside a ring row): the GPU equals the CPU in every
+/// state, observation (bit for bit), action, ring slot and statistic. The replacement leaves
+/// the statistics as they were and puts every env at a start of the new bank's pairs; a bank
+/// of another size is refused on both and changes nothing.
+#[test]
+fn gpu_env_matches_cpu_with_goal_scale_drawn_maps_and_a_replaced_bank() {
+    let ctx = gpu::open(test_adapter()).expect("software adapter (run scripts/setup.sh)");
+    let mut cfg = EnvConfig::new(1000, Preset::Clearance);
+    cfg.capacity = cfg.n * ROWS;
+    cfg.seed = 77;
+    cfg.goal_scale = 6.0;
+    cfg.draw_maps = true;
+    let bank_a = random_shaped_bank(&MAPS_A, SHAPE, &cfg).unwrap();
+    let bank_b = random_shaped_bank(&MAPS_B, SHAPE, &cfg).unwrap();
+    let mut g = EnvGpu::new(&ctx, &bank_a, &cfg).unwrap();
+    let mut c = EnvCpu::new(bank_a, &cfg).unwrap();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(21);
+    g.set_epsilon(&ctx, 0.5);
+    c.set_epsilon(0.5);
+    let mut run = |g: &EnvGpu, c: &mut EnvCpu, steps: usize| {
+        let q: Vec<f32> = (0..c.n() * 8).map(|_| rng.random::<f32>() * 2.0 - 1.0).collect();
+        g.write_q(&ctx, &q).unwrap();
+        c.q.copy_from_slice(&q);
+        g.run(&ctx, steps, true);
+        c.run(steps, true);
+    };
+    let exact_obs = |step: usize, g: &EnvGpu, c: &EnvCpu| {
+        assert_eq!(bits(&g.read_obs(&ctx).unwrap()), bits(&c.obs), "step {step}: observations differ in their bits");
+    };
+    let mut step = 0;
+    for _ in 0..20 {
+        run(&g, &mut c, ROWS);
+        step += ROWS;
+        compare_all(step, &ctx, &g, &c);
+        exact_obs(step, &g, &c);
+    }
+    run(&g, &mut c, 7);
+    step += 7;
+    compare_all(step, &ctx, &g, &c);
+    // a bank of another size: refused, nothing changes
+    let other = random_shaped_bank(&MAPS_B, BankShape { pairs_per_map: 63, ..SHAPE }, &cfg).unwrap();
+    let e = g.replace_bank(&ctx, &other).unwrap_err().to_string();
+    assert!(
+        e.contains("the replacement bank has 3 maps padded to 32x20 with 189 pairs, the running one 3 maps padded to 32x20 with 192 pairs"),
+        "{e}"
+    );
+    assert_eq!(c.replace_bank(other).unwrap_err().to_string(), e);
+    compare_all(step, &ctx, &g, &c);
+    // the replacement
+    let before = (g.stats(&ctx).unwrap(), c.stats());
+    let ring_before = c.ring.clone();
+    g.replace_bank(&ctx, &bank_b).unwrap();
+    c.replace_bank(bank_b.clone()).unwrap();
+    compare_all(step, &ctx, &g, &c);
+    exact_obs(step, &g, &c);
+    at_pair_starts(&bank_b, &g.read_state(&ctx).unwrap());
+    assert_eq!((g.stats(&ctx).unwrap(), c.stats()), before, "the replacement changed the statistics");
+    assert!(c.ring.iter().zip(&ring_before).all(|(a, b)| a == b), "the replacement changed the ring");
+    run(&g, &mut c, ROWS - 7);
+    step += ROWS - 7;
+    compare_all(step, &ctx, &g, &c);
+    for _ in 0..20 {
+        run(&g, &mut c, ROWS);
+        step += ROWS;
+        compare_all(step, &ctx, &g, &c);
+        exact_obs(step, &g, &c);
+    }
+    compare_stats(&ctx, &g, &c);
+    // the goal offsets are clipped on some envs and inside the scale on others
+    let clipped = c.obs.chunks(OBS_DIM).filter(|o| o[8].abs() == 1.0 || o[9].abs() == 1.0).count();
+    let inside = c.obs.chunks(OBS_DIM).filter(|o| o[8].abs() < 1.0 && o[9].abs() < 1.0).count();
+    assert!(clipped > 100 && inside > 100, "goal offsets: {clipped} clipped, {inside} inside the scale");
+    let maps: Vec<usize> = (0..3).map(|m| c.state.iter().filter(|s| s.map == m).count()).collect();
+    assert!(maps.iter().all(|&k| k > 100), "envs per map {maps:?}");
+}
+
+/// `Backend::replace_bank` on the two training backends (N = 256, the paper's GRU, window 8,
+/// goal features over 6 cells, epsilon 1 so that actions come from the hash): 40 iterations on
+/// bank A, the replacement, 40 on bank B. The env states, observations, ring and acting
+/// windows (read at iteration 40, right after the replacement, and at 80) agree bit for bit.
+#[test]
+fn backends_replace_the_bank_alike() {
+    let cfg = TrainConfig { envs: 256, replay_steps: 24, goal_scale: 6.0, seed: 5, ..TrainConfig::default() };
+    cfg.validate().unwrap();
+    let env_cfg = cfg.env_config();
+    assert_eq!(env_cfg.goal_scale, 6.0);
+    let bank_a = random_shaped_bank(&MAPS_A, SHAPE, &env_cfg).unwrap();
+    let bank_b = random_shaped_bank(&MAPS_B, SHAPE, &env_cfg).unwrap();
+    let mut gb = GpuBackend::new(gpu::open(test_adapter()).unwrap(), &bank_a, &cfg).unwrap();
+    let learner = gridnav::nn::CpuUpdater::new(&cfg.net_spec(), cfg.update_config(), cfg.seed);
+    let mut cb = CpuBackend::new(EnvCpu::new(bank_a, &env_cfg).unwrap(), learner, cfg.reward_scale);
+    let compare = |what: &str, gb: &mut GpuBackend, cb: &CpuBackend| {
+        gb.flush();
+        let ctx = &gb.ctx;
+        assert_eq!(gb.env.read_state(ctx).unwrap(), cb.env.state, "{what}: states");
+        assert_eq!(bits(&gb.env.read_obs(ctx).unwrap()), bits(&cb.env.obs), "{what}: observations");
+        let ring = gb.env.read_ring(ctx).unwrap();
+        assert!(ring.iter().zip(&cb.env.ring).all(|(a, b)| bytemuck::bytes_of(a) == bytemuck::bytes_of(b)), "{what}: ring");
+        // the acting windows of the last act
+        let (r, wl) = (cb.ring, cb.ring.window * OBS_DIM);
+        let mut want = vec![0.0f32; r.envs * wl];
+        for (e, w) in want.chunks_mut(wl).enumerate() {
+            let s = &cb.env.state[e];
+            r.act_window(&cb.env.ring, s.iteration as u64, e, s.step, &cb.env.obs[e * OBS_DIM..(e + 1) * OBS_DIM], w);
+        }
+        assert_eq!(bits(&gb.replay.read_windows(ctx).unwrap()), bits(&want), "{what}: acting windows");
+    };
+    let both = |gb: &mut GpuBackend, cb: &mut CpuBackend, steps: usize| {
+        for _ in 0..steps {
+            for b in [gb as &mut dyn Backend, cb as &mut dyn Backend] {
+                b.step().unwrap();
+                b.act(1.0).unwrap();
+            }
+        }
+    };
+    for b in [&mut gb as &mut dyn Backend, &mut cb as &mut dyn Backend] {
+        b.act(1.0).unwrap();
+    }
+    both(&mut gb, &mut cb, 40);
+    compare("iteration 40", &mut gb, &cb);
+    assert!(cb.env.state.iter().any(|s| s.step as usize >= cb.ring.window), "no episode is longer than the window");
+    gb.replace_bank(bank_b.clone()).unwrap();
+    cb.replace_bank(bank_b.clone()).unwrap();
+    at_pair_starts(&bank_b, &cb.env.state);
+    for b in [&mut gb as &mut dyn Backend, &mut cb as &mut dyn Backend] {
+        b.act(1.0).unwrap();
+    }
+    compare("after the replacement", &mut gb, &cb);
+    both(&mut gb, &mut cb, 40);
+    compare("iteration 80", &mut gb, &cb);
 }

@@ -235,3 +235,50 @@ fn start_goal_draws_only_give_reachable_pairs() {
     let err = MapBank::new(&[(&g, &bad)], &c).unwrap_err();
     assert!(matches!(err, EnvError::Pairs { .. }) && err.to_string().contains("unreachable"), "{err}");
 }
+
+#[test]
+fn goal_features_over_a_scale_do_not_depend_on_the_map_size() {
+    // offset (-3, 4), distance 5, on a 10x10 and on a 40x30 map: over the map's size the
+    // features differ, over a scale of 8 cells they are -3/8, 4/8, 5/8 on both
+    let (small, large) = (Grid::new(10, 10), Grid::new(40, 30));
+    let (start, goal) = (Pos::new(5, 2), Pos::new(2, 6));
+    let mut c = cfg(Preset::Clearance);
+    let by_size = [&small, &large].map(|g| run(g, start, goal, &c, &[act("N")]).ring[0].obs);
+    assert_eq!((by_size[0][8], by_size[0][9], by_size[0][10]), (-0.3, 0.4, 5.0 / 200f32.sqrt()));
+    assert_eq!((by_size[1][8], by_size[1][9], by_size[1][10]), (-0.075, 4.0 / 30.0, 0.1));
+    c.goal_scale = 8.0;
+    for g in [&small, &large] {
+        let r = run(g, start, goal, &c, &[act("N")]);
+        let (o, o1) = (r.ring[0].obs, r.ring[0].next_obs);
+        assert_eq!((o[8], o[9], o[10]), (-0.375, 0.5, 0.625), "{}x{}", g.width(), g.height());
+        // one step north: offset (-3, 5)
+        assert_eq!((o1[8], o1[9], o1[10]), (-0.375, 0.625, 34f32.sqrt() / 8.0));
+    }
+    // beyond the scale the offsets clip to +-1 and the distance to 1
+    let r = run(&large, Pos::new(1, 1), Pos::new(30, 4), &c, &[act("E")]);
+    let o = r.ring[0].obs;
+    assert_eq!((o[8], o[9], o[10]), (1.0, 0.375, 1.0));
+    let r = run(&large, Pos::new(30, 20), Pos::new(1, 3), &c, &[act("E")]);
+    let o = r.ring[0].obs;
+    assert_eq!((o[8], o[9], o[10]), (-1.0, -1.0, 1.0));
+}
+
+#[test]
+fn goal_scale_and_draw_maps_are_checked() {
+    let g = Grid::new(5, 5);
+    let t = PairTable::fixed(&g, Pos::new(0, 0), Pos::new(4, 4)).unwrap();
+    let mut c = EnvConfig::new(4, Preset::Clearance);
+    let bank = MapBank::new(&[(&g, &t), (&g, &t)], &c).unwrap();
+    for bad in [-1.0, f32::NAN, f32::INFINITY, 1e-40] {
+        c.goal_scale = bad;
+        let e = EnvCpu::new(bank.clone(), &c).err().unwrap().to_string();
+        assert!(e.contains(&format!("goal_scale = {bad} must be 0 (off) or a finite number of cells > 0")), "{e}");
+    }
+    c.goal_scale = 0.0;
+    c.draw_maps = true;
+    c.map_of = Some(vec![0, 1, 1, 0]);
+    let e = EnvCpu::new(bank.clone(), &c).err().unwrap().to_string();
+    assert!(e.contains("draw_maps draws every episode's map: it cannot be combined with map_of"), "{e}");
+    let ctx = gpu::open(DeviceKind::Software).unwrap();
+    assert_eq!(EnvGpu::new(&ctx, &bank, &c).err().unwrap().to_string(), e);
+}

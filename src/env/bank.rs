@@ -377,3 +377,75 @@ mod tests {
         assert!(pr.opt_cardinal > 0);
     }
 }
+
+#[cfg(test)]
+mod shape_tests {
+    use super::*;
+    use crate::env::bench::random_grid;
+    use crate::map::Preset;
+
+    fn err(r: Result<MapBank, EnvError>) -> String {
+        r.unwrap_err().to_string()
+    }
+
+    /// with_optima given the A* optima of `new` builds the same bank; with_shape pads to the
+    /// shape and checks the pair count; both reject bad pairs and impossible optima; banks of
+    /// one shape and map count are replaceable, others are named in the error.
+    #[test]
+    fn banks_from_given_optima_and_fixed_shapes() {
+        let cfg = EnvConfig::new(1, Preset::Clearance);
+        let (g1, g2) = (random_grid(12, 7, 0.2, 1), random_grid(9, 10, 0.2, 2));
+        let (t1, t2) = (PairTable::random(&g1, 20, 2, 1).unwrap(), PairTable::random(&g2, 20, 2, 2).unwrap());
+        let by_astar = MapBank::new(&[(&g1, &t1), (&g2, &t2)], &cfg).unwrap();
+        let m = &by_astar.maps;
+        let p1 = by_astar.pairs[..m[0].pair_count as usize].to_vec();
+        let p2 = by_astar.pairs[m[1].pair_base as usize..].to_vec();
+        let given = MapBank::with_optima(&[(&g1, &p1), (&g2, &p2)], &cfg).unwrap();
+        assert_eq!(given, by_astar);
+        assert_eq!((given.stride, given.max_height), (12, 10));
+
+        // fixed shape: 16x16, 8 pairs per map
+        let shape = BankShape { stride: 16, max_height: 16, pairs_per_map: 8 };
+        let a = MapBank::with_shape(&[(&g1, &p1[..8]), (&g2, &p2[..8])], shape, &cfg).unwrap();
+        assert_eq!((a.stride, a.max_height, a.cells.len(), a.pairs.len()), (16, 16, 2 * 256, 16));
+        assert_eq!((a.maps[1].cell_base, a.maps[1].pair_base, a.maps[1].width, a.maps[1].height), (256, 8, 9, 10));
+        assert_eq!(*a.cell(1, 3, 4), *by_astar.cell(1, 3, 4));
+        assert_eq!(a.cell(0, 12, 0).rays, 0, "padding is blocked");
+        // the same shape with the maps swapped: replaceable
+        let b = MapBank::with_shape(&[(&g2, &p2[8..16]), (&g1, &p1[8..16])], shape, &cfg).unwrap();
+        a.size().check_replacement(&b.size()).unwrap();
+        let e = a.size().check_replacement(&by_astar.size()).unwrap_err().to_string();
+        assert!(
+            e.contains("has 2 maps padded to 12x10 with ") && e.contains("the running one 2 maps padded to 16x16 with 16 pairs"),
+            "{e}"
+        );
+
+        let e = err(MapBank::with_shape(&[(&g1, &p1[..7]), (&g2, &p2[..8])], shape, &cfg));
+        assert!(e.contains("map 0: 7 start/goal pairs given, the bank's shape has exactly 8 per map"), "{e}");
+        let small = BankShape { stride: 10, max_height: 16, pairs_per_map: 8 };
+        let e = err(MapBank::with_shape(&[(&g1, &p1[..8])], small, &cfg));
+        assert!(e.contains("map 0: the 12x7 map does not fit the bank's padded size 10x16"), "{e}");
+        // pairs: blocked, outside, start = goal, counts below the obstacle-free bound
+        let blocked = (0..g1.len()).map(|i| g1.pos(i)).find(|p| g1.is_blocked(*p)).unwrap();
+        let mut bad = p1.clone();
+        bad[3].gx = blocked.x;
+        bad[3].gy = blocked.y;
+        assert!(err(MapBank::with_optima(&[(&g1, &bad)], &cfg)).contains(&format!("map 0: goal {blocked} is on an obstacle")));
+        let mut bad = p1.clone();
+        bad[0].sx = 12;
+        assert!(err(MapBank::with_optima(&[(&g1, &bad)], &cfg)).contains("is outside the 12x7 map"));
+        let mut bad = p1.clone();
+        (bad[0].gx, bad[0].gy) = (bad[0].sx, bad[0].sy);
+        assert!(err(MapBank::with_optima(&[(&g1, &bad)], &cfg)).contains("start and goal are the same cell"));
+        let mut bad = p2.clone();
+        bad[1].opt_cardinal = 0;
+        bad[1].opt_diagonal = 0;
+        let e = err(MapBank::with_optima(&[(&g1, &p1), (&g2, &bad)], &cfg));
+        assert!(
+            e.contains("map 1: 0 straight and 0 diagonal moves cannot lead from") && e.contains("the optimal move counts are wrong"),
+            "{e}"
+        );
+        assert!(err(MapBank::with_optima(&[(&g1, &p1[..0])], &cfg)).contains("the start/goal pair table is empty"));
+        assert!(err(MapBank::with_optima(&[], &cfg)).contains("at least one map"));
+    }
+}
