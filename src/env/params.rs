@@ -48,6 +48,7 @@ pub struct EnvConfig {
     /// The reward constants (`preset.params()` unless changed on purpose).
     pub reward: RewardParams,
     /// Map index of each environment (length `n`). `None`: environment e uses map e mod M.
+    /// Must be `None` with `draw_maps`.
     pub map_of: Option<Vec<u32>>,
     /// Random actions only among free moves (see [`ActParams::safe`]).
     pub safe_exploration: bool,
