@@ -328,7 +328,9 @@ impl Lockstep {
         let mut cfg = config.env_config();
         cfg.n = n;
         cfg.capacity = n * spec.window.max(1);
+        // env e plays query e: its own bank entry, whatever map drawing the run trained with
         cfg.map_of = Some((0..n as u32).collect());
+        cfg.draw_maps = false;
         let maps: Vec<(&Grid, &PairTable)> = grids.iter().copied().zip(tables.iter()).collect();
         let mut bank = MapBank::new(&maps, &cfg)?;
         bank.maps = which.iter().map(|&(m, j)| MapInfo { pair_base: bank.maps[m].pair_base + j, pair_count: 1, ..bank.maps[m] }).collect();
