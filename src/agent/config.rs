@@ -28,6 +28,10 @@ pub struct TrainConfig {
     /// GRU hidden size H.
     #[arg(long, default_value_t = 8)]
     pub hidden: usize,
+    /// Width of the fully connected layers after the GRU (gru: H -> fc -> 8) or of both hidden
+    /// layers (mlp: obs -> fc -> fc -> 8); the paper's is 64.
+    #[arg(long, default_value_t = 64)]
+    pub fc: usize,
     /// Dropout rate between GRU layers and after the ReLU (train forward only).
     #[arg(long, default_value_t = 0.0)]
     pub dropout: f32,
@@ -147,6 +151,8 @@ impl Default for TrainConfig {
 pub const MAX_WINDOW: u64 = 256;
 /// Largest GRU hidden size H.
 pub const MAX_HIDDEN: u64 = 1024;
+/// Largest fully connected width.
+pub const MAX_FC: u64 = 4096;
 /// Most GRU layers L.
 pub const MAX_LAYERS: u64 = 16;
 /// Most replay steps per environment.
@@ -170,10 +176,11 @@ impl TrainConfig {
     pub fn validate(&self) -> Result<(), ConfigError> {
         let bad = |m: String| Err(ConfigError(m));
         // upper bounds: sizes beyond these are typos, not experiments (memory is checked separately)
-        let sizes: [(&str, u64, u64, u64); 10] = [
+        let sizes: [(&str, u64, u64, u64); 11] = [
             ("window", self.window as u64, 1, MAX_WINDOW),
             ("n_step", self.n_step as u64, 1, crate::agent::replay::MAX_N_STEP as u64),
             ("hidden", self.hidden as u64, 0, MAX_HIDDEN),
+            ("fc", self.fc as u64, 1, MAX_FC),
             ("layers", self.layers as u64, 0, MAX_LAYERS),
             ("replay_steps", self.replay_steps as u64, 0, MAX_REPLAY_STEPS),
             ("replay_size", self.replay_size as u64, 1, u32::MAX as u64),
@@ -303,7 +310,7 @@ impl TrainConfig {
             Model::Gru => crate::nn::NetSpec::gru(crate::env::OBS_DIM, self.window, self.layers, self.hidden),
             Model::Mlp => crate::nn::NetSpec::mlp(crate::env::OBS_DIM, self.window),
         };
-        spec.with_dropout(self.dropout)
+        crate::nn::NetSpec { fc: self.fc, ..spec }.with_dropout(self.dropout)
     }
 
     /// The environment configuration of this run (seeds derived from `seed`).

@@ -293,7 +293,9 @@ fn spec_from_checkpoint(tensors: &[Tensor], meta: &BTreeMap<String, String>, fil
     };
     let obs = gridnav::env::OBS_DIM;
     let window_meta = meta.get("window").and_then(|w| w.parse::<usize>().ok());
-    match model {
+    // the fully connected width is fc1's output size (64 in the paper's nets)
+    let fc = shape("fc1.weight").and_then(|s| s.first().copied()).ok_or_else(|| bad(format!("{file}: no fc1.weight: not a gridnav net")))?;
+    let spec = match model {
         Model::Mlp => {
             let input = shape("fc1.weight")
                 .and_then(|s| s.get(1).copied())
@@ -301,7 +303,7 @@ fn spec_from_checkpoint(tensors: &[Tensor], meta: &BTreeMap<String, String>, fil
             if input % obs != 0 {
                 bail!(bad(format!("{file}: fc1.weight takes {input} inputs, not a multiple of the {obs} observation features")));
             }
-            Ok(NetSpec::mlp(obs, window_meta.unwrap_or(input / obs)))
+            NetSpec::mlp(obs, window_meta.unwrap_or(input / obs))
         }
         Model::Gru => {
             let layers = (0..).take_while(|l| shape(&format!("gru.weight_ih_l{l}")).is_some()).count();
@@ -311,7 +313,8 @@ fn spec_from_checkpoint(tensors: &[Tensor], meta: &BTreeMap<String, String>, fil
             let Some(window) = window_meta else {
                 bail!(bad(format!("{file}: the checkpoint does not record its observation window; evaluate it with --run (its run folder) or put its config.toml beside it")));
             };
-            Ok(NetSpec::gru(obs, window, layers, hidden))
+            NetSpec::gru(obs, window, layers, hidden)
         }
-    }
+    };
+    Ok(NetSpec { fc, ..spec })
 }
