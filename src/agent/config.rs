@@ -113,14 +113,70 @@ pub struct TrainConfig {
     #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
     pub exploring_starts: bool,
     /// Stop once the greedy path has been reward-optimal (return regret <= 0.01) at this many
-    /// consecutive logs (0 = always run all iterations).
+    /// consecutive logs (0 = always run all iterations; not with generated maps).
     #[arg(long, default_value_t = 3)]
     pub stop_after_optimal: u32,
     /// The run's result (summary.json, checkpoint.safetensors, path.png) is the net whose greedy
-    /// rollout had the highest discounted return at a log, later logs winning ties; false: the
-    /// net at the last log. resume.safetensors always holds the latest state.
+    /// rollout had the highest discounted return at a log (with generated maps: the highest
+    /// validation success rate, then the lowest length ratio), later logs winning ties; false:
+    /// the net at the last log. resume.safetensors always holds the latest state.
     #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
     pub keep_best: bool,
+    /// Start/goal pairs per map for generated maps and for `--maps` maps without a `.scen` (each
+    /// with its exact optimum, optimal length within pair_distance_min..pair_distance_max).
+    #[arg(long, default_value_t = 64)]
+    pub pairs_per_map: usize,
+    /// Shortest optimal length (cells, octile) of a drawn start/goal pair.
+    #[arg(long, default_value_t = 1.0)]
+    pub pair_distance_min: f32,
+    /// Longest optimal length of a drawn start/goal pair (0 = no limit).
+    #[arg(long, default_value_t = 0.0)]
+    pub pair_distance_max: f32,
+    /// Every training episode draws its map from the bank (else env e keeps map e mod M); always
+    /// on with generated maps.
+    #[arg(long, default_value_t = false, action = clap::ArgAction::Set)]
+    pub draw_maps: bool,
+    /// Held-out queries scored by greedy rollouts at every log with generated maps, one per map
+    /// from the `eval` seed stream (metrics.csv's validation columns).
+    #[arg(long, default_value_t = 64)]
+    pub validation_queries: usize,
+    /// Procedural training maps (the `[generate]` table; off while count = 0).
+    #[command(flatten)]
+    pub generate: GenerateConfig,
+}
+
+/// Procedural training maps, the `[generate]` table of a config file: with count > 0 the run
+/// trains on `count` maps of the project's generator, replaced by a new generation every
+/// `refresh` iterations. Map i of generation g has the seed
+/// `map::generate::stream_seed(seed, Train, g, i)`; validation maps come from the `Eval` stream.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, clap::Args)]
+#[serde(default, deny_unknown_fields)]
+pub struct GenerateConfig {
+    /// Generated training maps per generation (0 = train on --map / --maps / the default map).
+    #[arg(long = "generate-count", id = "generate.count", value_name = "N", default_value_t = 0)]
+    pub count: usize,
+    /// Smallest side of a generated (square) map; map 0 of every generation has size_max, so
+    /// every generation pads to the same bank.
+    #[arg(long = "generate-size-min", id = "generate.size_min", value_name = "N", default_value_t = 24)]
+    pub size_min: usize,
+    /// Largest side of a generated map.
+    #[arg(long = "generate-size-max", id = "generate.size_max", value_name = "N", default_value_t = 32)]
+    pub size_max: usize,
+    /// Lowest obstacle coverage of a generated map (drawn uniformly up to coverage_max).
+    #[arg(long = "generate-coverage-min", id = "generate.coverage_min", value_name = "F", default_value_t = 0.1)]
+    pub coverage_min: f64,
+    /// Highest obstacle coverage of a generated map.
+    #[arg(long = "generate-coverage-max", id = "generate.coverage_max", value_name = "F", default_value_t = 0.3)]
+    pub coverage_max: f64,
+    /// A new generation of maps every this many iterations (0 = one generation for the run).
+    #[arg(long = "generate-refresh", id = "generate.refresh", value_name = "N", default_value_t = 1000)]
+    pub refresh: u64,
+}
+
+impl Default for GenerateConfig {
+    fn default() -> Self {
+        TrainConfig::default().generate
+    }
 }
 
 impl Default for TrainConfig {
@@ -149,6 +205,12 @@ pub const MAX_BATCH: u64 = 1 << 16;
 pub const MAX_UPDATES: u64 = 256;
 /// Largest episode step limit.
 pub const MAX_STEP_LIMIT: u64 = 1 << 20;
+/// Most start/goal pairs per map of a ranged table.
+pub const MAX_PAIRS_PER_MAP: u64 = 1 << 16;
+/// Most validation queries.
+pub const MAX_VALIDATION_QUERIES: u64 = 4096;
+/// Largest side of a generated map.
+pub const MAX_GENERATED_SIDE: u64 = 1024;
 
 /// A config value out of range: names the field, the value and the allowed range.
 #[derive(Debug, thiserror::Error)]
@@ -253,7 +315,81 @@ impl TrainConfig {
                 return bad(format!("{name} = {v} is outside [0, 1]"));
             }
         }
+        self.validate_tasks()
+    }
+
+    /// The pair table, validation and `[generate]` fields.
+    fn validate_tasks(&self) -> Result<(), ConfigError> {
+        let bad = |m: String| Err(ConfigError(m));
+        let g = &self.generate;
+        let sizes: [(&str, u64, u64, u64); 5] = [
+            ("pairs_per_map", self.pairs_per_map as u64, 1, MAX_PAIRS_PER_MAP),
+            ("validation_queries", self.validation_queries as u64, 1, MAX_VALIDATION_QUERIES),
+            ("generate.count", g.count as u64, 0, crate::env::bank::MAX_BANK_CELLS as u64),
+            ("generate.size_min", g.size_min as u64, 2, MAX_GENERATED_SIDE),
+            ("generate.size_max", g.size_max as u64, 2, MAX_GENERATED_SIDE),
+        ];
+        for (name, v, lo, hi) in sizes {
+            if v < lo || v > hi {
+                return bad(format!("{name} = {v} is outside {lo}..={hi}"));
+            }
+        }
+        if !(self.pair_distance_min.is_finite() && self.pair_distance_min >= 0.0) {
+            return bad(format!("pair_distance_min = {} must be >= 0", self.pair_distance_min));
+        }
+        if !(self.pair_distance_max.is_finite() && self.pair_distance_max >= 0.0) {
+            return bad(format!("pair_distance_max = {} must be >= 0 (0 = no limit)", self.pair_distance_max));
+        }
+        if self.pair_distance_max > 0.0 && self.pair_distance_max < self.pair_distance_min {
+            return bad(format!(
+                "pair_distance_max = {} is below pair_distance_min = {}: no pair could be drawn",
+                self.pair_distance_max, self.pair_distance_min
+            ));
+        }
+        if g.size_min > g.size_max {
+            return bad(format!("generate.size_min = {} is above generate.size_max = {}", g.size_min, g.size_max));
+        }
+        for (name, v) in [("generate.coverage_min", g.coverage_min), ("generate.coverage_max", g.coverage_max)] {
+            if !(0.0..=0.6).contains(&v) {
+                return bad(format!("{name} = {v} is outside [0, 0.6] (the generator's range)"));
+            }
+        }
+        if g.coverage_min > g.coverage_max {
+            return bad(format!("generate.coverage_min = {} is above generate.coverage_max = {}", g.coverage_min, g.coverage_max));
+        }
+        let cells = g.count as u128 * (g.size_max * g.size_max) as u128;
+        if cells > crate::env::bank::MAX_BANK_CELLS as u128 {
+            return bad(format!(
+                "generate.count = {} maps of {}x{} need {cells} bank cells, more than the {} a bank holds",
+                g.count,
+                g.size_max,
+                g.size_max,
+                crate::env::bank::MAX_BANK_CELLS
+            ));
+        }
         Ok(())
+    }
+
+    /// Whether the run trains on generated maps (`generate.count > 0`).
+    pub fn generated(&self) -> bool {
+        self.generate.count > 0
+    }
+
+    /// The pair tables' distance range with `pairs_per_map` pairs.
+    pub fn pair_range(&self) -> crate::map::pairs::PairRange {
+        let max = if self.pair_distance_max > 0.0 { self.pair_distance_max as f64 } else { f64::INFINITY };
+        crate::map::pairs::PairRange { count: self.pairs_per_map, min: self.pair_distance_min as f64, max }
+    }
+
+    /// The generator's size and coverage ranges.
+    pub fn map_range(&self) -> crate::map::generate::MapRange {
+        let g = &self.generate;
+        crate::map::generate::MapRange {
+            size_min: g.size_min,
+            size_max: g.size_max,
+            coverage_min: g.coverage_min,
+            coverage_max: g.coverage_max,
+        }
     }
 
     /// Epsilon at iteration `it`: linear from epsilon_start to epsilon_end over the first
@@ -297,6 +433,7 @@ impl TrainConfig {
         e.collision = self.collision;
         e.step_limit = (self.step_limit > 0).then_some(self.step_limit);
         e.safe_exploration = self.safe_exploration;
+        e.draw_maps = self.draw_maps || self.generated();
         e
     }
 
@@ -375,6 +512,35 @@ mod tests {
         check(&|c| c.replay_steps = 1_000_000_000, "replay_steps = 1000000000 is outside");
         check(&|c| c.seed = u64::MAX, "seed = 18446744073709551615 is outside");
         check(&|c| c.envs = 10_000, "replay_size = 64000 transitions gives 6 steps per env for 10000 envs");
+        check(&|c| c.pairs_per_map = 0, "pairs_per_map = 0 is outside 1..=65536");
+        check(&|c| c.pair_distance_min = -1.0, "pair_distance_min = -1 must be >= 0");
+        check(
+            &|c| {
+                c.pair_distance_min = 10.0;
+                c.pair_distance_max = 5.0
+            },
+            "pair_distance_max = 5 is below pair_distance_min = 10",
+        );
+        check(&|c| c.validation_queries = 5000, "validation_queries = 5000 is outside 1..=4096");
+        check(&|c| c.generate.size_min = 1, "generate.size_min = 1 is outside 2..=1024");
+        check(&|c| c.generate.size_max = 2000, "generate.size_max = 2000 is outside 2..=1024");
+        check(&|c| c.generate.size_min = 40, "generate.size_min = 40 is above generate.size_max = 32");
+        check(&|c| c.generate.coverage_max = 0.7, "generate.coverage_max = 0.7 is outside [0, 0.6]");
+        check(&|c| c.generate.coverage_min = 0.5, "generate.coverage_min = 0.5 is above generate.coverage_max = 0.3");
+        check(&|c| c.generate.count = 40_000, "generate.count = 40000 maps of 32x32 need 40960000 bank cells");
+    }
+
+    #[test]
+    fn the_generate_table_reads_from_toml_and_turns_map_draws_on() {
+        let c: TrainConfig = toml::from_str("pairs_per_map = 8\n[generate]\ncount = 16\nsize_min = 10\nrefresh = 50\n").unwrap();
+        assert_eq!((c.generate.count, c.generate.size_min, c.generate.size_max, c.generate.refresh), (16, 10, 32, 50));
+        assert_eq!(c.pairs_per_map, 8);
+        assert!(c.generated() && c.env_config().draw_maps);
+        assert!(!TrainConfig::default().env_config().draw_maps);
+        let back: TrainConfig = toml::from_str(&c.to_toml()).unwrap();
+        assert_eq!(back, c);
+        let e = toml::from_str::<TrainConfig>("[generate]\ncuont = 3\n").unwrap_err().to_string();
+        assert!(e.contains("cuont"), "{e}");
     }
 
     #[test]

@@ -2,11 +2,21 @@
 //! the task came from, every map's start/goal pairs with their optimal lengths, the evaluation
 //! query) and `task/map-<i>.map` (a copy of each map), so that `train --resume` continues on
 //! exactly the task the run started with, whatever the flags or the files on disk say later.
+//!
+//! With generated maps (`generate.count > 0`) the training maps are a pure function of the
+//! config: generation g ([`Generation::new`]) is `count` maps from the `train` seed stream of
+//! (run seed, g), and the validation queries ([`Validation::new`]) come from the `eval` stream,
+//! which training never draws from. task.json then records the generate block and pair settings
+//! ([`GenerateRecord`]) and, as its one map, the first validation map with its query.
 
-use super::config::TrainConfig;
+use super::config::{GenerateConfig, TrainConfig};
+use super::eval::{greedy_rollouts, EvalResult, Query, Reference};
 use super::AgentError;
+use crate::map::generate::{generate_in, stream_seed, SeedStream};
 use crate::map::pairs::{Pair, PairTable};
 use crate::map::{self, Grid, Pos};
+use crate::nn::NetSpec;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -39,6 +49,180 @@ impl TrainTask {
         }
         Ok(TrainTask { maps, eval_map: 0, eval_start: first.start, eval_goal: first.goal })
     }
+
+    /// The task of generation `generation` of the run's generated maps (exploring starts do not
+    /// apply: every table keeps `pairs_per_map` pairs, so later generations fit the same bank).
+    /// The eval fields name the first pair of map 0; the training loop scores the validation
+    /// queries instead.
+    pub fn generated(cfg: &TrainConfig, generation: u64) -> Result<TrainTask, AgentError> {
+        let g = Generation::new(cfg, generation)?;
+        let first = g.maps[0].2.pairs[0];
+        Ok(TrainTask { maps: g.maps, eval_map: 0, eval_start: first.start, eval_goal: first.goal })
+    }
+}
+
+/// The seed of a pair table on the map with seed `map_seed`.
+fn pair_seed(map_seed: u64) -> u64 {
+    map_seed.rotate_left(29) ^ 0x7061_6972_7461_626c
+}
+
+/// One generation of generated training maps with their ranged pair tables and each pair's
+/// optimal (cardinal, diagonal) move counts.
+pub struct Generation {
+    pub maps: TaskMaps,
+    /// `moves[m][i]`: the counts of pair i of map m.
+    pub moves: Vec<Vec<(u32, u32)>>,
+}
+
+impl Generation {
+    /// Generation `generation`: map i has the seed `stream_seed(seed, Train, generation, i)`, a
+    /// side and coverage drawn in the generate ranges (map 0 at size_max, so every generation pads
+    /// to the same bank) and `pairs_per_map` pairs in the distance range. Maps are made in
+    /// parallel; the result depends only on the config and `generation`.
+    pub fn new(cfg: &TrainConfig, generation: u64) -> Result<Generation, AgentError> {
+        let range = cfg.map_range();
+        let made: Vec<Result<_, AgentError>> = (0..cfg.generate.count as u64)
+            .into_par_iter()
+            .map(|i| {
+                let seed = stream_seed(cfg.seed, SeedStream::Train, generation, i);
+                let grid = generate_in(&range, (i == 0).then_some(range.size_max), seed)?;
+                let (table, moves) = PairTable::in_range(&grid, cfg.pair_range(), pair_seed(seed))
+                    .map_err(|e| AgentError::BadInput(format!("generated map {i} of generation {generation}: {e}")))?;
+                Ok(((format!("generated-{generation}-{i}"), grid, table), moves))
+            })
+            .collect();
+        let (mut maps, mut moves) = (Vec::with_capacity(made.len()), Vec::with_capacity(made.len()));
+        for m in made {
+            let (map, mv) = m?;
+            maps.push(map);
+            moves.push(mv);
+        }
+        Ok(Generation { maps, moves })
+    }
+
+    /// The env bank of this generation (the move counts given, no A*).
+    pub fn bank(&self, env: &crate::env::EnvConfig) -> Result<crate::env::MapBank, AgentError> {
+        let refs: Vec<(&Grid, &PairTable)> = self.maps.iter().map(|(_, g, t)| (g, t)).collect();
+        Ok(crate::env::MapBank::with_moves(&refs, &self.moves, env)?)
+    }
+}
+
+/// The held-out validation set of a run on generated maps: `validation_queries` maps from the
+/// `eval` seed stream (map i: `stream_seed(seed, Eval, 0, i)`, the generate ranges), one query
+/// each in the pair distance range, with their references (A* and value iteration).
+pub struct Validation {
+    /// (name, map, query) per validation query.
+    pub maps: Vec<(String, Grid, Pair)>,
+    pub references: Vec<Reference>,
+}
+
+/// What the validation rollouts of one net score.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ValidationScore {
+    /// Share of the queries whose greedy rollout reaches the goal.
+    pub success_rate: f64,
+    /// Mean over the successful rollouts of path length / A* length (NaN with no success).
+    pub length_ratio: f64,
+}
+
+impl ValidationScore {
+    pub fn of(results: &[EvalResult]) -> ValidationScore {
+        let ok: Vec<f64> = results.iter().filter(|r| r.success).map(|r| r.length_ratio).collect();
+        ValidationScore {
+            success_rate: ok.len() as f64 / results.len().max(1) as f64,
+            length_ratio: if ok.is_empty() { f64::NAN } else { ok.iter().sum::<f64>() / ok.len() as f64 },
+        }
+    }
+
+    /// At least as good as `other`: a higher success rate, or the same with a length ratio no
+    /// larger (a score without successes ties with another without).
+    pub fn at_least(&self, other: &ValidationScore) -> bool {
+        if self.success_rate != other.success_rate {
+            return self.success_rate > other.success_rate;
+        }
+        self.length_ratio.is_nan() || other.length_ratio.is_nan() || self.length_ratio <= other.length_ratio
+    }
+}
+
+impl Validation {
+    /// Validation query `i` of `cfg`: (name, map, query).
+    pub fn query(cfg: &TrainConfig, i: u64) -> Result<(String, Grid, Pair), AgentError> {
+        let seed = stream_seed(cfg.seed, SeedStream::Eval, 0, i);
+        let grid = generate_in(&cfg.map_range(), None, seed)?;
+        let pairs = crate::map::pairs::PairRange { count: 1, ..cfg.pair_range() };
+        let (table, _) =
+            PairTable::in_range(&grid, pairs, pair_seed(seed)).map_err(|e| AgentError::BadInput(format!("validation map {i}: {e}")))?;
+        Ok((format!("validation-{i}"), grid, table.pairs[0]))
+    }
+
+    /// The validation set of `cfg` (maps and references made in parallel).
+    pub fn new(cfg: &TrainConfig) -> Result<Validation, AgentError> {
+        let made: Vec<Result<_, AgentError>> = (0..cfg.validation_queries as u64)
+            .into_par_iter()
+            .map(|i| {
+                let (name, grid, pair) = Self::query(cfg, i)?;
+                let reference = Reference::new(&Query::new(&grid, pair.start, pair.goal, cfg))?;
+                Ok(((name, grid, pair), reference))
+            })
+            .collect();
+        let (mut maps, mut references) = (Vec::new(), Vec::new());
+        for m in made {
+            let (map, r) = m?;
+            maps.push(map);
+            references.push(r);
+        }
+        Ok(Validation { maps, references })
+    }
+
+    /// Greedy rollouts of the net `params` on every query, in lockstep (one CPU forward of all
+    /// running rollouts per step), in query order.
+    pub fn rollouts(&self, spec: &NetSpec, params: &[f32], cfg: &TrainConfig) -> Result<Vec<EvalResult>, AgentError> {
+        let queries: Vec<(Query, &Reference)> =
+            self.maps.iter().zip(&self.references).map(|((_, g, p), r)| (Query::new(g, p.start, p.goal, cfg), r)).collect();
+        let mut forward = |windows: &[f32]| Ok(crate::nn::cpu::forward(spec, params, windows, None));
+        greedy_rollouts(spec, &mut forward, &queries, false)
+    }
+}
+
+/// The part of a run's config that defines its generated task, recorded in task.json.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct GenerateRecord {
+    pub seed: u64,
+    pub generate: GenerateConfig,
+    pub pairs_per_map: usize,
+    pub pair_distance_min: f32,
+    pub pair_distance_max: f32,
+    pub validation_queries: usize,
+}
+
+impl GenerateRecord {
+    pub fn of(cfg: &TrainConfig) -> GenerateRecord {
+        GenerateRecord {
+            seed: cfg.seed,
+            generate: cfg.generate.clone(),
+            pairs_per_map: cfg.pairs_per_map,
+            pair_distance_min: cfg.pair_distance_min,
+            pair_distance_max: cfg.pair_distance_max,
+            validation_queries: cfg.validation_queries,
+        }
+    }
+
+    /// The fields where `cfg` differs from this record, as `field = recorded (config: value)`.
+    pub fn differences(&self, cfg: &TrainConfig) -> Vec<String> {
+        let flat = |r: &GenerateRecord| {
+            let mut out = Vec::new();
+            let v = serde_json::to_value(r).expect("a record serialises");
+            for (k, v) in v.as_object().expect("an object") {
+                match v.as_object() {
+                    Some(inner) => out.extend(inner.iter().map(|(k2, v2)| (format!("{k}.{k2}"), v2.clone()))),
+                    None => out.push((k.clone(), v.clone())),
+                }
+            }
+            out
+        };
+        let (a, b) = (flat(self), flat(&GenerateRecord::of(cfg)));
+        a.iter().zip(&b).filter(|(x, y)| x.1 != y.1).map(|(x, y)| format!("{} = {} (config: {})", x.0, x.1, y.1)).collect()
+    }
 }
 
 /// task.json: the task as given, before exploring starts expand it (that expansion is a pure
@@ -49,6 +233,10 @@ pub struct TaskRecord {
     /// --row 0`, or `the default map`), for messages.
     pub source: String,
     pub maps: Vec<MapRecord>,
+    /// With generated training maps: what regenerates them (`maps` then holds the first
+    /// validation map and its query).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub generate: Option<GenerateRecord>,
 }
 
 /// One map of the task: its name as given, the copy in the run folder and its pairs.
@@ -79,6 +267,22 @@ pub const TASK_FILE: &str = "task.json";
 impl TaskRecord {
     /// Write task.json and the map copies into `dir` (each file atomically; task.json last).
     pub fn write(dir: &Path, source: &str, maps: &[(String, Grid, PairTable)]) -> Result<(), AgentError> {
+        Self::write_with(dir, source, maps, None)
+    }
+
+    /// Write the task.json of a run on generated maps: `generate` and, as its map, the first
+    /// validation map with its query `eval`.
+    pub fn write_generated(dir: &Path, source: &str, generate: GenerateRecord, eval: &(String, Grid, Pair)) -> Result<(), AgentError> {
+        let (name, grid, pair) = eval;
+        Self::write_with(dir, source, &[(name.clone(), grid.clone(), PairTable { pairs: vec![*pair] })], Some(generate))
+    }
+
+    fn write_with(
+        dir: &Path,
+        source: &str,
+        maps: &[(String, Grid, PairTable)],
+        generate: Option<GenerateRecord>,
+    ) -> Result<(), AgentError> {
         std::fs::create_dir_all(dir.join("task")).map_err(|e| AgentError::Io { file: dir.join("task").display().to_string(), error: e })?;
         let mut records = Vec::new();
         for (i, (name, grid, table)) in maps.iter().enumerate() {
@@ -91,7 +295,7 @@ impl TaskRecord {
                 .collect();
             records.push(MapRecord { name: name.clone(), file, width: grid.width(), height: grid.height(), pairs });
         }
-        let record = TaskRecord { source: source.to_string(), maps: records };
+        let record = TaskRecord { source: source.to_string(), maps: records, generate };
         let text = serde_json::to_string_pretty(&record).expect("task record serialises");
         map::movingai::write_atomic(&dir.join(TASK_FILE), text.as_bytes())?;
         Ok(())
@@ -100,6 +304,11 @@ impl TaskRecord {
     /// Read the task of the run in `dir`: its source and maps with their pairs, checked
     /// (a map copy that is missing, changed size, or blocks a recorded pair is an error).
     pub fn read(dir: &Path) -> Result<(String, TaskMaps), AgentError> {
+        Self::read_all(dir).map(|(source, maps, _)| (source, maps))
+    }
+
+    /// [`TaskRecord::read`] and the generate record, if the run trains on generated maps.
+    pub fn read_all(dir: &Path) -> Result<(String, TaskMaps, Option<GenerateRecord>), AgentError> {
         let path = dir.join(TASK_FILE);
         let file = path.display().to_string();
         let text = match std::fs::read_to_string(&path) {
@@ -141,6 +350,6 @@ impl TaskRecord {
         if maps.is_empty() {
             return Err(AgentError::BadInput(format!("{file}: the task has no map")));
         }
-        Ok((record.source, maps))
+        Ok((record.source, maps, record.generate))
     }
 }

@@ -8,6 +8,7 @@ use super::config::TrainConfig;
 use super::eval::{greedy_rollout, EvalResult, Query, Reference};
 use super::replay::Ring;
 pub use super::task::TrainTask;
+use super::task::{Generation, Validation, ValidationScore};
 use super::AgentError;
 use crate::map::Grid;
 use rand::SeedableRng;
@@ -40,6 +41,11 @@ pub struct MetricsRow {
     pub greedy_length: f64,
     pub greedy_return: f64,
     pub greedy_return_regret: f64,
+    /// With generated maps (else absent, and metrics.csv has no such columns): the greedy
+    /// rollouts of the held-out validation queries at this log, the share reaching the goal and
+    /// the mean length ratio (path / A*) over those that do (NaN with none).
+    pub validation_success_rate: Option<f64>,
+    pub validation_length_ratio: Option<f64>,
 }
 
 /// summary.json: the result of a run.
@@ -66,8 +72,8 @@ pub struct Summary {
     pub episodes_to_optimal: Option<u64>,
     pub env_steps_to_optimal: Option<u64>,
     pub stopped_early: bool,
-    /// The log whose net the result above is (the best greedy return with `keep_best`, else
-    /// the last log).
+    /// The log whose net the result above is (the best greedy return, or validation score with
+    /// generated maps, with `keep_best`; else the last log).
     pub result_iteration: u64,
     pub device: String,
     pub adapter: String,
@@ -77,6 +83,21 @@ pub struct Summary {
     pub start: [u32; 2],
     pub goal: [u32; 2],
     pub seed: u64,
+    /// With generated maps (else absent from summary.json): the validation score of the result
+    /// net (success share, mean length ratio over successes) over `validation_queries` queries;
+    /// the greedy fields above are its first query (the `map` named here).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub validation_success_rate: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub validation_length_ratio: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub validation_queries: Option<usize>,
+    /// With generated maps: map generations swapped in by this process and the wall seconds those
+    /// refreshes took (generation, pair tables, bank, upload).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub refreshes: Option<u64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub refresh_s: Option<f64>,
     #[serde(skip)]
     pub greedy: Option<EvalResult>,
     #[serde(skip)]
@@ -162,7 +183,9 @@ impl RunDir {
 
     /// The rows of metrics.csv up to and including iteration `upto` (a resumed run drops the
     /// rows logged after its checkpoint, which it will log again).
-    pub fn read_metrics(&self, upto: u64) -> Result<Vec<MetricsRow>, AgentError> {
+    /// `validation`: the run scores validation queries (generated maps), so the file has those
+    /// columns.
+    pub fn read_metrics(&self, upto: u64, validation: bool) -> Result<Vec<MetricsRow>, AgentError> {
         let p = self.path("metrics.csv");
         let text = match std::fs::read_to_string(&p) {
             Ok(t) => t,
@@ -171,12 +194,13 @@ impl RunDir {
         };
         let mut lines = text.lines();
         let header = lines.next().unwrap_or("");
-        if header.trim_end() != csv_header().trim_end() {
+        if header.trim_end() != csv_header(validation).trim_end() {
             return Err(AgentError::BadInput(format!("{}: the header is not the metrics header of this gridnav version", p.display())));
         }
         let mut rows = Vec::new();
         for (i, line) in lines.enumerate().filter(|(_, l)| !l.trim().is_empty()) {
-            let row = parse_csv_row(line).ok_or_else(|| AgentError::BadInput(format!("{}:{}: not a metrics row", p.display(), i + 2)))?;
+            let row = parse_csv_row(line, validation)
+                .ok_or_else(|| AgentError::BadInput(format!("{}:{}: not a metrics row", p.display(), i + 2)))?;
             if row.iteration <= upto {
                 rows.push(row);
             }
@@ -289,14 +313,21 @@ fn io_err(p: &Path, e: std::io::Error) -> AgentError {
     AgentError::Io { file: p.display().to_string(), error: e }
 }
 
-fn csv_header() -> String {
-    "iteration,env_steps,updates,wall_s,env_steps_per_s,epsilon,episodes,episodes_total,success_rate,mean_length,mean_return,mean_optimality_ratio,loss,mean_q,greedy_success,greedy_length,greedy_return,greedy_return_regret\n".into()
+/// The metrics.csv header; runs on generated maps add `validation_success_rate` and
+/// `validation_length_ratio` (see [`MetricsRow`]).
+fn csv_header(validation: bool) -> String {
+    let base = "iteration,env_steps,updates,wall_s,env_steps_per_s,epsilon,episodes,episodes_total,success_rate,mean_length,mean_return,mean_optimality_ratio,loss,mean_q,greedy_success,greedy_length,greedy_return,greedy_return_regret";
+    if validation {
+        format!("{base},validation_success_rate,validation_length_ratio\n")
+    } else {
+        format!("{base}\n")
+    }
 }
 
 /// A metrics.csv line back into its row (the inverse of [`csv_row`] up to its rounding).
-fn parse_csv_row(line: &str) -> Option<MetricsRow> {
+fn parse_csv_row(line: &str, validation: bool) -> Option<MetricsRow> {
     let f: Vec<&str> = line.trim_end().split(',').collect();
-    if f.len() != 18 {
+    if f.len() != 18 + 2 * validation as usize {
         return None;
     }
     let num = |i: usize| f[i].parse::<f64>().ok();
@@ -320,12 +351,18 @@ fn parse_csv_row(line: &str) -> Option<MetricsRow> {
         greedy_length: num(15)?,
         greedy_return: num(16)?,
         greedy_return_regret: num(17)?,
+        validation_success_rate: if validation { Some(num(18)?) } else { None },
+        validation_length_ratio: if validation { Some(num(19)?) } else { None },
     })
 }
 
 fn csv_row(r: &MetricsRow) -> String {
+    let validation = match (r.validation_success_rate, r.validation_length_ratio) {
+        (Some(s), Some(l)) => format!(",{s:.4},{l:.5}"),
+        _ => String::new(),
+    };
     format!(
-        "{},{},{},{:.3},{:.0},{:.4},{},{},{:.4},{:.3},{:.4},{:.5},{:.6},{:.4},{},{:.4},{:.4},{:.5}\n",
+        "{},{},{},{:.3},{:.0},{:.4},{},{},{:.4},{:.3},{:.4},{:.5},{:.6},{:.4},{},{:.4},{:.4},{:.5}{validation}\n",
         r.iteration,
         r.env_steps,
         r.updates,
@@ -362,9 +399,28 @@ pub fn train(
 ) -> Result<Summary, AgentError> {
     cfg.validate()?;
     let spec = cfg.net_spec();
-    let (map_name, grid, _) = &task.maps[task.eval_map];
-    let query = Query::new(grid, task.eval_start, task.eval_goal, cfg);
-    let reference = Reference::new(&query)?;
+    // generated maps: held-out validation queries, the first of them is the eval query
+    let validation = if cfg.generated() { Some(Validation::new(cfg)?) } else { None };
+    let (map_name, grid, start, goal) = match &validation {
+        Some(v) => (&v.maps[0].0, &v.maps[0].1, v.maps[0].2.start, v.maps[0].2.goal),
+        None => (&task.maps[task.eval_map].0, &task.maps[task.eval_map].1, task.eval_start, task.eval_goal),
+    };
+    let query = Query::new(grid, start, goal, cfg);
+    let reference = match &validation {
+        Some(v) => v.references[0].clone(),
+        None => Reference::new(&query)?,
+    };
+    // the greedy rollout on the eval query and, with generated maps, the validation score
+    let evaluate = |params: &[f32]| -> Result<(EvalResult, Option<ValidationScore>), AgentError> {
+        match &validation {
+            None => Ok((greedy_rollout(&spec, params, &query, &reference, false)?, None)),
+            Some(v) => {
+                let mut results = v.rollouts(&spec, params, cfg)?;
+                let score = ValidationScore::of(&results);
+                Ok((results.swap_remove(0), Some(score)))
+            }
+        }
+    };
     let ring = Ring { envs: cfg.envs, rows: cfg.ring_rows(), window: cfg.window };
     let (device, adapter) = backend.device();
 
@@ -378,13 +434,13 @@ pub fn train(
     }
     // a resumed run keeps the rows up to its checkpoint (curves and counters see the whole run)
     let mut history = match run {
-        Some(rd) if first_it > 0 => rd.read_metrics(first_it)?,
+        Some(rd) if first_it > 0 => rd.read_metrics(first_it, validation.is_some())?,
         _ => Vec::new(),
     };
     let mut metrics = match run {
         Some(rd) => {
             let p = rd.path("metrics.csv");
-            let text: String = std::iter::once(csv_header()).chain(history.iter().map(csv_row)).collect();
+            let text: String = std::iter::once(csv_header(validation.is_some())).chain(history.iter().map(csv_row)).collect();
             crate::map::movingai::write_atomic(&p, text.as_bytes())?;
             let f = std::fs::OpenOptions::new().append(true).open(&p).map_err(|e| io_err(&p, e))?;
             Some((p, f))
@@ -404,17 +460,30 @@ pub fn train(
             optimal_streak = 0;
         }
     }
-    // the result: (greedy rollout, iteration) of the best net so far (keep_best) or the last
-    let mut result: Option<(EvalResult, u64)> = None;
+    // the result: (greedy rollout, validation score, iteration) of the best net so far
+    // (keep_best: the best greedy return, or with generated maps the best validation score) or
+    // the last
+    let mut result: Option<(EvalResult, Option<ValidationScore>, u64)> = None;
     if let (Some(rd), true) = (run, first_it > 0 && cfg.keep_best) {
         if let Some((params, at)) = rd.read_net(&spec)? {
-            let g = greedy_rollout(&spec, &params, &query, &reference, false)?;
-            result = Some((g, at));
+            let (g, score) = evaluate(&params)?;
+            result = Some((g, score, at));
         }
     }
     let mut last_checkpoint: Option<u64> = (first_it > 0).then_some(first_it);
+    let env_cfg = cfg.env_config();
+    let (mut refreshes, mut refresh_s) = (0u64, 0.0f64);
     let mut it = first_it;
     while it < cfg.iterations {
+        // 0. generated maps: generation it / refresh replaces the bank every `refresh` iterations
+        // (a resumed run starts on the generation of its checkpoint)
+        if cfg.generated() && cfg.generate.refresh > 0 && it > first_it && it % cfg.generate.refresh == 0 {
+            let t = Instant::now();
+            let generation = Generation::new(cfg, it / cfg.generate.refresh)?;
+            backend.replace_bank(generation.bank(&env_cfg)?)?;
+            refreshes += 1;
+            refresh_s += t.elapsed().as_secs_f64();
+        }
         // 1. act (main net, eval mode, epsilon-greedy)  2. step + store into the replay ring
         backend.act(cfg.epsilon(it))?;
         backend.step()?;
@@ -443,12 +512,12 @@ pub fn train(
             let learner = backend.learner_state()?;
             if let Some(what) = unhealthy(counters.loss, counters.updates, &learner) {
                 let kept = match run {
-                    Some(rd) => rd.kept_after_divergence(&spec, last_checkpoint, result.as_ref().map(|r| r.1)),
+                    Some(rd) => rd.kept_after_divergence(&spec, last_checkpoint, result.as_ref().map(|r| r.2)),
                     None => String::new(),
                 };
                 return Err(AgentError::Diverged { iteration: it, what, kept });
             }
-            let greedy = greedy_rollout(&spec, &learner.main, &query, &reference, false)?;
+            let (greedy, score) = evaluate(&learner.main)?;
             episodes_total += counters.episodes.episodes as u64;
             let wall_s = wall_before + t0.elapsed().as_secs_f64();
             let row = MetricsRow {
@@ -470,6 +539,8 @@ pub fn train(
                 greedy_length: if greedy.success { greedy.length } else { f64::NAN },
                 greedy_return: greedy.ret,
                 greedy_return_regret: greedy.return_regret,
+                validation_success_rate: score.map(|s| s.success_rate),
+                validation_length_ratio: score.map(|s| s.length_ratio),
             };
             if greedy.return_regret <= OPTIMAL_REGRET {
                 optimal_streak += 1;
@@ -477,7 +548,11 @@ pub fn train(
             } else {
                 optimal_streak = 0;
             }
-            let is_result = !cfg.keep_best || result.as_ref().is_none_or(|(best, _)| greedy.ret >= best.ret);
+            let is_result = !cfg.keep_best
+                || result.as_ref().is_none_or(|(best, best_score, _)| match (&score, best_score) {
+                    (Some(s), Some(b)) => s.at_least(b),
+                    _ => greedy.ret >= best.ret,
+                });
             if let (Some(rd), Some((p, f))) = (run, metrics.as_mut()) {
                 f.write_all(csv_row(&row).as_bytes()).map_err(|e| io_err(p, e))?;
                 let meta = BTreeMap::from([
@@ -498,15 +573,16 @@ pub fn train(
             progress(&row);
             history.push(row);
             if is_result {
-                result = Some((greedy, it));
+                result = Some((greedy, score, it));
             }
-            if cfg.stop_after_optimal > 0 && optimal_streak >= cfg.stop_after_optimal {
+            // early stop on the eval query (not with generated maps: it is one of many queries)
+            if validation.is_none() && cfg.stop_after_optimal > 0 && optimal_streak >= cfg.stop_after_optimal {
                 stopped_early = it < cfg.iterations;
                 break;
             }
         }
     }
-    let (greedy, result_iteration) = result.ok_or_else(|| AgentError::Invalid("no log interval was reached".into()))?;
+    let (greedy, score, result_iteration) = result.ok_or_else(|| AgentError::Invalid("no log interval was reached".into()))?;
     let wall_s = wall_before + t0.elapsed().as_secs_f64();
     let summary = Summary {
         success_rate: greedy.success as u8 as f64,
@@ -532,9 +608,14 @@ pub fn train(
         model: format!("{:?}", cfg.model).to_lowercase(),
         preset: cfg.preset.name().to_string(),
         map: map_name.clone(),
-        start: [task.eval_start.x, task.eval_start.y],
-        goal: [task.eval_goal.x, task.eval_goal.y],
+        start: [start.x, start.y],
+        goal: [goal.x, goal.y],
         seed: cfg.seed,
+        validation_success_rate: score.map(|s| s.success_rate),
+        validation_length_ratio: score.map(|s| s.length_ratio),
+        validation_queries: validation.as_ref().map(|v| v.maps.len()),
+        refreshes: cfg.generated().then_some(refreshes),
+        refresh_s: cfg.generated().then_some(refresh_s),
         greedy: Some(greedy),
         history,
     };

@@ -5,7 +5,7 @@ use super::input::{bad, glob_maps, model_name, pairs_from_scen, resolve_device, 
 use anyhow::{bail, Result};
 use clap::{parser::ValueSource, ArgMatches, Args};
 use gridnav::agent::eval::{Query, Reference};
-use gridnav::agent::task::TaskMaps;
+use gridnav::agent::task::{GenerateRecord, TaskMaps, Validation};
 use gridnav::agent::train::RunDir;
 use gridnav::agent::{self, TaskRecord, TrainConfig, TrainTask};
 use gridnav::gpu::{self, DeviceKind};
@@ -69,12 +69,41 @@ fn resolve_config(args: &TrainArgs, matches: &ArgMatches) -> Result<TrainConfig>
     for arg in cmd.get_arguments() {
         let id = arg.get_id().as_str();
         if matches!(matches.value_source(id), Some(ValueSource::CommandLine) | Some(ValueSource::EnvVariable)) {
-            if let (Some(t), Some(v)) = (table.as_table_mut(), flags.get(id)) {
-                t.insert(id.to_string(), v.clone());
+            // `generate.count` is the key `count` of the table `generate`
+            let (path, key) = id.rsplit_once('.').map_or((None, id), |(p, k)| (Some(p), k));
+            let (into, from) = match path {
+                None => (table.as_table_mut(), flags.as_table()),
+                Some(p) => (table.get_mut(p).and_then(|t| t.as_table_mut()), flags.get(p).and_then(|t| t.as_table())),
+            };
+            if let (Some(t), Some(v)) = (into, from.and_then(|f| f.get(key))) {
+                t.insert(key.to_string(), v.clone());
             }
         }
     }
     Ok(table.try_into()?)
+}
+
+/// The config fields that define a run's task (a resumed run cannot change them).
+const TASK_FLAGS: [&str; 9] = [
+    "generate.count",
+    "generate.size_min",
+    "generate.size_max",
+    "generate.coverage_min",
+    "generate.coverage_max",
+    "generate.refresh",
+    "pairs_per_map",
+    "pair_distance_min",
+    "pair_distance_max",
+];
+
+/// How a run on generated maps is described in messages and task.json.
+fn generated_source(cfg: &TrainConfig) -> String {
+    let g = &cfg.generate;
+    let refresh = if g.refresh > 0 { format!("new ones every {} iterations", g.refresh) } else { "one generation".to_string() };
+    format!(
+        "{} generated maps ({}..={} cells a side, coverage {}..{}, {refresh}, {} pairs each)",
+        g.count, g.size_min, g.size_max, g.coverage_min, g.coverage_max, cfg.pairs_per_map
+    )
 }
 
 /// The task the flags ask for, before exploring starts: (its description, the maps with the
@@ -87,7 +116,12 @@ fn task_from_flags(args: &TrainArgs, cfg: &TrainConfig) -> Result<(String, TaskM
         for path in glob_maps(pattern)? {
             let grid = map::read_map(&path)?;
             let scen = PathBuf::from(format!("{}.scen", path.display()));
-            let table = if scen.exists() { pairs_from_scen(&grid, &scen, None)? } else { PairTable::random(&grid, 256, 2, cfg.seed)? };
+            let table = if scen.exists() {
+                pairs_from_scen(&grid, &scen, None)?
+            } else {
+                let seed = map::generate::stream_seed(cfg.seed, map::generate::SeedStream::Train, 0, maps.len() as u64);
+                PairTable::in_range(&grid, cfg.pair_range(), seed).map_err(|e| bad(format!("{}: {e}", path.display())))?.0
+            };
             maps.push((path.display().to_string(), grid, table));
         }
     } else if let Some(path) = &args.map {
@@ -179,6 +213,10 @@ impl Progress {
             if r.mean_optimality_ratio.is_nan() { "-".to_string() } else { format!("{:.3}", r.mean_optimality_ratio) },
             if r.greedy_success { format!("len {:.2} regret {:.4}", r.greedy_length, r.greedy_return_regret) } else { "fails".to_string() }
         );
+        let line = match (r.validation_success_rate, r.validation_length_ratio) {
+            (Some(rate), Some(ratio)) => format!("{line} | validation {:.0}% ratio {ratio:.3}", 100.0 * rate),
+            _ => line,
+        };
         if self.tty {
             eprint!("\r{line}\x1b[K");
         } else {
@@ -200,27 +238,59 @@ fn clock(s: f64) -> String {
 pub fn run(args: TrainArgs, matches: &ArgMatches) -> Result<()> {
     let cfg = resolve_config(&args, matches)?;
     cfg.validate().map_err(|e| bad(e.to_string()))?;
+    if cfg.generated() {
+        if let Some(flag) = ["map", "maps", "scen"].into_iter().find(|id| matches.value_source(id) == Some(ValueSource::CommandLine)) {
+            bail!(bad(format!(
+                "generate.count = {} trains on generated maps; --{flag} cannot be combined with it (set generate.count = 0 to train on files)",
+                cfg.generate.count
+            )));
+        }
+    }
     let (run, source, maps, resume) = match &args.resume {
         Some(dir) => {
             // the run's own task: a flag that would change it is an error, not ignored
-            let given = ["map", "maps", "scen", "row"].into_iter().find(|id| matches.value_source(id) == Some(ValueSource::CommandLine));
+            let task_flags = ["map", "maps", "scen", "row"].into_iter().chain(TASK_FLAGS);
+            let given = task_flags.into_iter().find(|id| matches.value_source(id) == Some(ValueSource::CommandLine));
             if let Some(flag) = given {
                 bail!(bad(format!(
-                    "--resume {} continues the task recorded in the run folder (task.json); --{flag} cannot change it (start a new run with --out instead)",
-                    dir.display()
+                    "--resume {} continues the task recorded in the run folder (task.json); --{} cannot change it (start a new run with --out instead)",
+                    dir.display(),
+                    flag.replace(['.', '_'], "-")
                 )));
             }
             let run = RunDir::create(dir)?;
-            let (source, maps) = TaskRecord::read(dir)?;
+            let (source, maps, generated) = TaskRecord::read_all(dir)?;
+            let differences = match &generated {
+                Some(record) => record.differences(&cfg),
+                None if cfg.generated() => vec![format!("generate.count = 0 (config: {})", cfg.generate.count)],
+                None => Vec::new(),
+            };
+            if !differences.is_empty() {
+                bail!(bad(format!(
+                    "{}: the run's task.json records {}: its config.toml no longer matches the task (start a new run with --out instead)",
+                    dir.display(),
+                    differences.join(", ")
+                )));
+            }
             let resume = run.read_resume(&cfg.net_spec())?;
             (Some(run), source, maps, Some(resume))
         }
+        None if cfg.generated() => (None, generated_source(&cfg), Vec::new(), None),
         None => {
             let (source, maps) = task_from_flags(&args, &cfg)?;
             (None, source, maps, None)
         }
     };
-    let task = finish_task(maps.clone(), &cfg)?;
+    let task = if cfg.generated() {
+        // a resumed run continues on the generation of its checkpoint
+        let at = resume.as_ref().map_or(0, |r| r.iteration);
+        let generation = if cfg.generate.refresh > 0 { at / cfg.generate.refresh } else { 0 };
+        TrainTask::generated(&cfg, generation)?
+    } else {
+        finish_task(maps.clone(), &cfg)?
+    };
+    // the map path.png shows: the eval query's (with generated maps, the first validation query's)
+    let eval_map = if cfg.generated() { Some(Validation::query(&cfg, 0)?) } else { None };
     // the backend (and its memory check) before a new run folder is created
     let device = resolve_device(&args.device)?;
     let memory = agent::memory::MemoryEstimate::new(&cfg, &task, matches!(device, gpu::Selected::Wgpu(_)));
@@ -233,7 +303,10 @@ pub fn run(args: TrainArgs, matches: &ArgMatches) -> Result<()> {
         Some(run) => run,
         None => {
             let run = open_new_run(&args, &cfg)?;
-            TaskRecord::write(&run.dir, &source, &maps)?;
+            match &eval_map {
+                Some(eval) => TaskRecord::write_generated(&run.dir, &source, GenerateRecord::of(&cfg), eval)?,
+                None => TaskRecord::write(&run.dir, &source, &maps)?,
+            }
             run
         }
     };
@@ -255,7 +328,10 @@ pub fn run(args: TrainArgs, matches: &ArgMatches) -> Result<()> {
         eprintln!();
     }
     let summary = result?;
-    let (_, grid, _) = &task.maps[task.eval_map];
+    let grid = match &eval_map {
+        Some((_, grid, _)) => grid,
+        None => &task.maps[task.eval_map].1,
+    };
     write_pictures(&run, grid, &summary, &cfg)?;
     if args.json {
         println!("{}", serde_json::to_string(&summary)?);
@@ -276,6 +352,10 @@ fn print_summary(s: &agent::Summary, dir: &Path) {
     } else {
         format!(" (best greedy return, the net of iteration {})", s.result_iteration)
     };
+    if let (Some(rate), Some(ratio), Some(n)) = (s.validation_success_rate, s.validation_length_ratio, s.validation_queries) {
+        println!("validation: {:.1}% of {n} held-out queries reach the goal, mean length ratio {ratio:.3}{which}", 100.0 * rate);
+        println!("first validation query ({}):", s.map);
+    }
     println!("greedy policy{which} {greedy}");
     println!(
         "return {:.3} vs value-iteration optimum {:.3} (regret {:.4}){}",

@@ -3,7 +3,7 @@
 
 use super::{Grid, MapError, Pos, MAX_SIDE};
 use crate::plan::AStar;
-use rand::{seq::SliceRandom, SeedableRng};
+use rand::{seq::SliceRandom, RngExt, SeedableRng};
 
 /// A generated map with its scenario.
 #[derive(Clone, Debug)]
@@ -62,9 +62,86 @@ pub fn generate(size: usize, coverage: f64, seed: u64) -> Result<Generated, MapE
     )))
 }
 
+/// The seed stream a generated map belongs to. Training maps and held-out evaluation maps are
+/// drawn from different streams of the same run seed, so no evaluation map is a training map.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SeedStream {
+    /// Maps a run trains on (generation g, map i).
+    Train,
+    /// Held-out maps (validation during training, evaluation suites).
+    Eval,
+}
+
+/// SplitMix64 finaliser: a bijective mix of 64 bits.
+fn mix(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// The seed of map `index` of `generation` in `stream` of the run seed `seed`: a hash chain of
+/// (seed, stream tag, generation, index) whose lowest bit is the stream (0 = `train`, 1 =
+/// `eval`), so a training seed never equals an evaluation seed. The same four numbers give the
+/// same seed on every machine (a resumed run regenerates its maps exactly).
+pub fn stream_seed(seed: u64, stream: SeedStream, generation: u64, index: u64) -> u64 {
+    let (tag, bit) = match stream {
+        SeedStream::Train => (u64::from_le_bytes(*b"train\0\0\0"), 0),
+        SeedStream::Eval => (u64::from_le_bytes(*b"eval\0\0\0\0"), 1),
+    };
+    (mix(mix(mix(seed ^ tag) ^ generation) ^ index) << 1) | bit
+}
+
+/// Square maps with sides and obstacle coverages drawn uniformly in ranges.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MapRange {
+    pub size_min: usize,
+    pub size_max: usize,
+    pub coverage_min: f64,
+    pub coverage_max: f64,
+}
+
+/// A map of `range` from `seed`: the side uniform in size_min..=size_max (`size` forces it), the
+/// coverage uniform in [coverage_min, coverage_max], both drawn from `seed`, then [`generate`]
+/// with a seed drawn after them.
+pub fn generate_in(range: &MapRange, size: Option<usize>, seed: u64) -> Result<Grid, MapError> {
+    let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+    let side = rng.random_range(range.size_min..=range.size_max.max(range.size_min));
+    let coverage = range.coverage_min + rng.random::<f64>() * (range.coverage_max - range.coverage_min).max(0.0);
+    Ok(generate(size.unwrap_or(side), coverage, rng.random::<u64>())?.grid)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn stream_seeds_are_deterministic_and_the_streams_disjoint() {
+        let a = stream_seed(7, SeedStream::Train, 3, 11);
+        assert_eq!(a, stream_seed(7, SeedStream::Train, 3, 11));
+        assert_eq!(a & 1, 0);
+        assert_eq!(stream_seed(7, SeedStream::Eval, 3, 11) & 1, 1);
+        let mut seen = std::collections::HashSet::new();
+        for seed in 0..4 {
+            for g in 0..8 {
+                for i in 0..64 {
+                    assert!(seen.insert(stream_seed(seed, SeedStream::Train, g, i)));
+                    assert!(seen.insert(stream_seed(seed, SeedStream::Eval, g, i)));
+                }
+            }
+        }
+        let range = MapRange { size_min: 24, size_max: 32, coverage_min: 0.1, coverage_max: 0.3 };
+        let mut sides = std::collections::BTreeSet::new();
+        for i in 0..40 {
+            let g = generate_in(&range, None, stream_seed(1, SeedStream::Train, 0, i)).unwrap();
+            assert_eq!(g.width(), g.height());
+            assert!((24..=32).contains(&g.width()));
+            assert!(g.coverage() > 0.1 - 0.01 && g.coverage() < 0.3 + 0.01, "{}", g.coverage());
+            sides.insert(g.width());
+        }
+        assert!(sides.len() >= 5, "sides drawn across the range: {sides:?}");
+        assert_eq!(generate_in(&range, Some(32), 5).unwrap().width(), 32);
+    }
 
     #[test]
     fn generated_maps_have_the_coverage_and_a_connected_far_pair() {
