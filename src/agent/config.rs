@@ -375,6 +375,12 @@ impl TrainConfig {
         self.generate.count > 0
     }
 
+    /// The generation of generated maps that iterations from `it` on train on: it / refresh (0
+    /// when the maps are never refreshed).
+    pub fn generation_at(&self, it: u64) -> u64 {
+        it.checked_div(self.generate.refresh).unwrap_or(0)
+    }
+
     /// The pair tables' distance range with `pairs_per_map` pairs.
     pub fn pair_range(&self) -> crate::map::pairs::PairRange {
         let max = if self.pair_distance_max > 0.0 { self.pair_distance_max as f64 } else { f64::INFINITY };

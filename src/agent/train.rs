@@ -479,7 +479,7 @@ pub fn train(
         // (a resumed run starts on the generation of its checkpoint)
         if cfg.generated() && cfg.generate.refresh > 0 && it > first_it && it % cfg.generate.refresh == 0 {
             let t = Instant::now();
-            let generation = Generation::new(cfg, it / cfg.generate.refresh)?;
+            let generation = Generation::new(cfg, cfg.generation_at(it))?;
             backend.replace_bank(generation.bank(&env_cfg)?)?;
             refreshes += 1;
             refresh_s += t.elapsed().as_secs_f64();

@@ -284,13 +284,18 @@ pub fn run(args: TrainArgs, matches: &ArgMatches) -> Result<()> {
     let task = if cfg.generated() {
         // a resumed run continues on the generation of its checkpoint
         let at = resume.as_ref().map_or(0, |r| r.iteration);
-        let generation = if cfg.generate.refresh > 0 { at / cfg.generate.refresh } else { 0 };
-        TrainTask::generated(&cfg, generation)?
+        TrainTask::generated(&cfg, cfg.generation_at(at))?
     } else {
         finish_task(maps.clone(), &cfg)?
     };
     // the map path.png shows: the eval query's (with generated maps, the first validation query's)
     let eval_map = if cfg.generated() { Some(Validation::query(&cfg, 0)?) } else { None };
+    if cfg.generated() {
+        // every validation map has a query in range (checked before a run folder is made)
+        for i in 1..cfg.validation_queries as u64 {
+            Validation::query(&cfg, i)?;
+        }
+    }
     // the backend (and its memory check) before a new run folder is created
     let device = resolve_device(&args.device)?;
     let memory = agent::memory::MemoryEstimate::new(&cfg, &task, matches!(device, gpu::Selected::Wgpu(_)));

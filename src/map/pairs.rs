@@ -2,7 +2,7 @@
 //! Environments draw their episodes from such a table, so every episode can be scored against
 //! the optimum (DESIGN section 3).
 
-use super::{Grid, MapError, Move, Pos, NUM_ACTIONS};
+use super::{Grid, MapError, Pos, ACTIONS, NUM_ACTIONS};
 use crate::plan::{check_query, distance_field, AStar};
 use rand::{RngExt, SeedableRng};
 use std::cmp::Reverse;
@@ -29,30 +29,48 @@ pub fn moves_cost(cardinal: u32, diagonal: u32) -> f32 {
 /// so the optimum determines its counts; costs are compared in f64 from the counts (exact far
 /// beyond the 4096-cell sides maps may have).
 pub fn optimal_moves(grid: &Grid, goal: Pos) -> Vec<Option<(u32, u32)>> {
-    let cost = |m: (u32, u32)| m.0 as f64 + m.1 as f64 * std::f64::consts::SQRT_2;
     let mut best: Vec<Option<(u32, u32)>> = vec![None; grid.len()];
     if !grid.contains(goal) || grid.is_blocked(goal) {
         return best;
     }
-    let t = grid.index(goal);
-    best[t] = Some((0, 0));
+    // on the padded mask (a blocked border) neighbours need no bounds tests: cell (x, y) is at
+    // (y + 1) * pw + x + 1, and a diagonal (dx, dy) also needs the cells at +dx and +dy * pw free
+    let (w, pw) = (grid.width(), grid.width() as isize + 2);
+    let blocked = grid.padded_mask();
+    let to_cell = |u: usize| (u / pw as usize - 1) * w + u % pw as usize - 1;
+    let offsets: [(isize, isize, isize); NUM_ACTIONS] = std::array::from_fn(|a| {
+        let (dx, dy) = (ACTIONS[a].0 as isize, ACTIONS[a].1 as isize);
+        (dy * pw + dx, dx, dy * pw)
+    });
+    let mut dist = vec![f64::INFINITY; blocked.len()];
+    let mut moves = vec![(0u32, 0u32); blocked.len()];
+    let t = (goal.y as usize + 1) * pw as usize + goal.x as usize + 1;
+    dist[t] = 0.0;
     // keys: the cost's f64 bits (non-negative floats order as their bits)
     let mut heap = BinaryHeap::from([Reverse((0u64, t as u32))]);
     while let Some(Reverse((key, u))) = heap.pop() {
         let u = u as usize;
-        let mu = best[u].expect("cells in the heap have counts");
-        if cost(mu).to_bits() < key {
+        if dist[u].to_bits() < key {
             continue; // a shorter route reached u after this entry was pushed
         }
-        let p = grid.pos(u);
-        for a in 0..NUM_ACTIONS {
-            let Move::To(q) = grid.apply(p, a, false) else { continue };
-            let v = grid.index(q);
-            let mv = if a < 4 { (mu.0 + 1, mu.1) } else { (mu.0, mu.1 + 1) };
-            if best[v].is_none_or(|b| cost(mv) < cost(b)) {
-                best[v] = Some(mv);
-                heap.push(Reverse((cost(mv).to_bits(), v as u32)));
+        let mu = moves[u];
+        for (a, &(off, dx, dy)) in offsets.iter().enumerate() {
+            let v = (u as isize + off) as usize;
+            if blocked[v] || (a >= 4 && (blocked[(u as isize + dx) as usize] || blocked[(u as isize + dy) as usize])) {
+                continue;
             }
+            let mv = if a < 4 { (mu.0 + 1, mu.1) } else { (mu.0, mu.1 + 1) };
+            let dv = mv.0 as f64 + mv.1 as f64 * std::f64::consts::SQRT_2;
+            if dv < dist[v] {
+                dist[v] = dv;
+                moves[v] = mv;
+                heap.push(Reverse((dv.to_bits(), v as u32)));
+            }
+        }
+    }
+    for (u, d) in dist.iter().enumerate() {
+        if d.is_finite() {
+            best[to_cell(u)] = Some(moves[u]);
         }
     }
     best
