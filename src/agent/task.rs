@@ -353,3 +353,37 @@ impl TaskRecord {
         Ok((record.source, maps, record.generate))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn validation_scores_rank_success_then_length_ratio() {
+        let score = |success_rate: f64, length_ratio: f64| ValidationScore { success_rate, length_ratio };
+        assert!(score(0.5, 1.3).at_least(&score(0.25, 1.0)));
+        assert!(!score(0.25, 1.0).at_least(&score(0.5, 1.3)));
+        assert!(score(0.5, 1.1).at_least(&score(0.5, 1.2)));
+        assert!(!score(0.5, 1.2).at_least(&score(0.5, 1.1)));
+        assert!(score(0.5, 1.1).at_least(&score(0.5, 1.1)), "ties: the later log wins");
+        assert!(score(0.0, f64::NAN).at_least(&score(0.0, f64::NAN)));
+        assert!(!score(0.0, f64::NAN).at_least(&score(0.1, 1.5)));
+        let r = |success: bool, ratio: f64| EvalResult {
+            success,
+            collided: !success,
+            path: Vec::new(),
+            steps: 1,
+            length: 1.0,
+            optimal_length: 1.0,
+            length_ratio: if success { ratio } else { f64::NAN },
+            ret: 0.0,
+            optimal_return: 0.0,
+            return_regret: 0.0,
+            optimum_reaches_goal: true,
+            trace: Vec::new(),
+        };
+        let s = ValidationScore::of(&[r(true, 1.0), r(false, 0.0), r(true, 1.5), r(false, 0.0)]);
+        assert_eq!((s.success_rate, s.length_ratio), (0.5, 1.25));
+        assert!(ValidationScore::of(&[r(false, 0.0)]).length_ratio.is_nan());
+    }
+}

@@ -67,7 +67,8 @@ pub struct Summary {
     pub updates: u64,
     pub iterations: u64,
     pub episodes: u64,
-    /// First log at which the greedy path was reward-optimal (regret <= 0.01), if any.
+    /// First log at which the greedy path was reward-optimal (regret <= 0.01), if any (never
+    /// with generated maps).
     pub time_to_optimal_s: Option<f64>,
     pub episodes_to_optimal: Option<u64>,
     pub env_steps_to_optimal: Option<u64>,
@@ -453,7 +454,7 @@ pub fn train(
     let mut steps_this_run = 0u64; // ring steps since this (re)start: what the ring holds
     let (mut optimal_streak, mut first_optimal, mut stopped_early) = (0u32, None, false);
     for row in &history {
-        if row.greedy_return_regret <= OPTIMAL_REGRET {
+        if validation.is_none() && row.greedy_return_regret <= OPTIMAL_REGRET {
             optimal_streak += 1;
             first_optimal.get_or_insert((row.wall_s, row.episodes_total, row.env_steps));
         } else {
@@ -542,7 +543,8 @@ pub fn train(
                 validation_success_rate: score.map(|s| s.success_rate),
                 validation_length_ratio: score.map(|s| s.length_ratio),
             };
-            if greedy.return_regret <= OPTIMAL_REGRET {
+            // (the time to an optimal greedy path is a single-query measure)
+            if validation.is_none() && greedy.return_regret <= OPTIMAL_REGRET {
                 optimal_streak += 1;
                 first_optimal.get_or_insert((wall_s, episodes_total, it * cfg.envs as u64));
             } else {
