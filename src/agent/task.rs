@@ -12,6 +12,7 @@
 use super::config::{GenerateConfig, TrainConfig};
 use super::eval::{greedy_rollouts, EvalResult, Query, Reference};
 use super::AgentError;
+use crate::env::{MapBank, PairRec};
 use crate::map::generate::{generate_in, stream_seed, SeedStream};
 use crate::map::pairs::{Pair, PairTable};
 use crate::map::{self, Grid, Pos};
@@ -100,10 +101,27 @@ impl Generation {
         Ok(Generation { maps, moves })
     }
 
-    /// The env bank of this generation (the move counts given, no A*).
-    pub fn bank(&self, env: &crate::env::EnvConfig) -> Result<crate::env::MapBank, AgentError> {
-        let refs: Vec<(&Grid, &PairTable)> = self.maps.iter().map(|(_, g, t)| (g, t)).collect();
-        Ok(crate::env::MapBank::with_moves(&refs, &self.moves, env)?)
+    /// The env bank of this generation (the move counts given, no A*; padded to map 0's
+    /// size_max, as the bank of [`MapBank::new`] over the same maps).
+    pub fn bank(&self, env: &crate::env::EnvConfig) -> Result<MapBank, AgentError> {
+        let recs: Vec<Vec<PairRec>> = self
+            .maps
+            .iter()
+            .zip(&self.moves)
+            .map(|((_, _, table), moves)| {
+                let rec = |(p, m): (&Pair, &(u32, u32))| PairRec {
+                    sx: p.start.x,
+                    sy: p.start.y,
+                    gx: p.goal.x,
+                    gy: p.goal.y,
+                    opt_cardinal: m.0,
+                    opt_diagonal: m.1,
+                };
+                table.pairs.iter().zip(moves).map(rec).collect()
+            })
+            .collect();
+        let refs: Vec<(&Grid, &[PairRec])> = self.maps.iter().zip(&recs).map(|((_, g, _), r)| (g, r.as_slice())).collect();
+        Ok(MapBank::with_optima(&refs, env)?)
     }
 }
 
