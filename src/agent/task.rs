@@ -389,6 +389,8 @@ mod tests {
         let r = |success: bool, ratio: f64| EvalResult {
             success,
             collided: !success,
+            timed_out: false,
+            looped: false,
             path: Vec::new(),
             steps: 1,
             length: 1.0,
