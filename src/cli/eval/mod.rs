@@ -294,7 +294,8 @@ fn spec_from_checkpoint(tensors: &[Tensor], meta: &BTreeMap<String, String>, fil
     let obs = gridnav::env::OBS_DIM;
     let window_meta = meta.get("window").and_then(|w| w.parse::<usize>().ok());
     // the fully connected width is fc1's output size (64 in the paper's nets)
-    let fc = shape("fc1.weight").and_then(|s| s.first().copied()).ok_or_else(|| bad(format!("{file}: no fc1.weight: not a gridnav net")))?;
+    let fc =
+        shape("fc1.weight").and_then(|s| s.first().copied()).ok_or_else(|| bad(format!("{file}: no fc1.weight: not a gridnav net")))?;
     let spec = match model {
         Model::Mlp => {
             let input = shape("fc1.weight")
