@@ -186,7 +186,10 @@ fn generalise_config_smoke_run_writes_validation_columns_and_resume_continues() 
     assert_eq!(task["generate"]["pairs_per_map"], 64);
     assert_eq!(task["maps"][0]["name"], "validation-0");
     let cfg = TrainConfig::from_toml(&dir.join("config.toml")).unwrap();
-    assert_eq!((cfg.generate.count, cfg.goal_scale, cfg.model), (16, 16.0, gridnav::nn::Model::Mlp));
+    let shipped =
+        TrainConfig::from_toml(std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/configs/generalise-mlp.toml"))).unwrap();
+    assert!(shipped.goal_scale > 0.0, "the shipped config observes the goal in cells");
+    assert_eq!((cfg.generate.count, cfg.goal_scale, cfg.model), (16, shipped.goal_scale, gridnav::nn::Model::Mlp));
 
     // resume to 500: rows 100..500, the task starts on generation 3 (no swap at 300), one refresh at 400
     let (code, stdout, err) = gridnav(&["train", "--resume", &out, "--iterations", "500", "--device", "cpu", "--json"]);
