@@ -113,6 +113,14 @@ fn mlp_n8_with_dropout_and_clipping() {
     case(NetSpec::mlp(11, 8).with_dropout(0.2), cfg, 300, None, WeightAccess::Uniform);
 }
 
+/// The fully connected width is a config field (`fc`): widths other than the paper's 64, one
+/// not a multiple of 4, on both models.
+#[test]
+fn other_fc_widths() {
+    case(NetSpec { fc: 24, ..NetSpec::mlp(11, 8) }, adam(LossKind::Huber), 300, None, WeightAccess::Uniform);
+    case(NetSpec { fc: 37, ..NetSpec::gru(11, 4, 2, 16) }, adam(LossKind::Mse), 300, None, WeightAccess::Uniform);
+}
+
 /// H = 64 at B = 4096 (69,384 parameters): per-sample gradient records would take B x P floats
 /// = 1.1 GB; the tapes of one wave of tiles and the rows of partial gradients fit the software
 /// adapter's 128 MiB bindings (two waves there) and all the updater's buffers stay within 256 MiB.

@@ -187,3 +187,35 @@ fn bad_config_values_are_rejected_before_work_starts() {
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("c.toml") && err.contains("learning_rat"), "{err}");
 }
+
+/// `--fc` sets the width of the fully connected layers: the checkpoint's fc tensors have it, and a
+/// bare checkpoint (no config.toml beside it) is evaluated with that width, giving the same
+/// scores as its run folder.
+#[test]
+fn the_fc_width_is_trained_saved_and_read_back_by_eval() {
+    for (model, fc) in [("mlp", "24"), ("gru", "16")] {
+        let out = tmp(&format!("fc-{model}"));
+        let args = ["train", "--device", "cpu", "--model", model, "--fc", fc, "--layers", "1", "--map", MAP, "--scen", SCEN];
+        let (code, _, err) = gridnav(&[&args[..], &["--iterations", "300", "--log-every", "100", "--out", &out]].concat());
+        assert_eq!(code, 0, "{err}");
+        let bytes = std::fs::read(format!("{out}/checkpoint.safetensors")).unwrap();
+        let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
+        let header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + n]).unwrap();
+        let fc: u64 = fc.parse().unwrap();
+        assert_eq!(header["fc1.weight"]["shape"][0], fc, "{model}: {}", header["fc1.weight"]);
+        assert_eq!(header["fc2.bias"]["shape"][0], if model == "mlp" { fc } else { 8 }, "{model}");
+        let bare = tmp(&format!("fc-{model}-bare"));
+        std::fs::create_dir_all(&bare).unwrap();
+        std::fs::copy(format!("{out}/checkpoint.safetensors"), format!("{bare}/net.safetensors")).unwrap();
+        let eval = |how: &[&str]| {
+            let (code, stdout, err) = gridnav(&[&["eval"], how, &["--map", MAP, "--episodes", "20", "--json"]].concat());
+            assert_eq!(code, 0, "{model} {how:?}: {err}");
+            let v: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
+            (v["success_rate"].clone(), v["return"].clone())
+        };
+        assert_eq!(eval(&["--run", &out]), eval(&["--checkpoint", &format!("{bare}/net.safetensors")]), "{model}");
+    }
+    let (code, _, err) = gridnav(&["train", "--device", "cpu", "--fc", "0", "--out", "/nonexistent/should-not-be-created"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("fc = 0"), "{err}");
+}
