@@ -7,22 +7,15 @@
 //! map drawn for every episode and a bank replaced mid-run; the last does the replacement
 //! through the two training backends (`Backend::replace_bank`).
 
+mod common;
+use common::test_adapter;
 use gridnav::agent::{Backend, CpuBackend, GpuBackend, TrainConfig};
 use gridnav::env::bench::{random_grid, random_shaped_bank};
 use gridnav::env::{BankShape, Collision, EnvConfig, EnvCpu, EnvState, MapBank, Transition, OBS_DIM};
-use gridnav::gpu::{self, env::EnvGpu, DeviceKind, GpuContext};
+use gridnav::gpu::{self, env::EnvGpu, GpuContext};
 use gridnav::map::pairs::PairTable;
 use gridnav::map::{Grid, Preset};
 use rand::{RngExt, SeedableRng};
-
-/// The adapter the GPU tests run on: the software one, or the hardware GPU when
-/// `GRIDNAV_TEST_ADAPTER=gpu` (scripts/gpu-check.sh on a machine with one).
-fn test_adapter() -> DeviceKind {
-    match std::env::var("GRIDNAV_TEST_ADAPTER").as_deref() {
-        Ok("gpu") => DeviceKind::Gpu,
-        _ => DeviceKind::Software,
-    }
-}
 
 const ROWS: usize = 16;
 

@@ -1,15 +1,8 @@
 //! A kernel runs on the software adapter (the path CI exercises; the GPU with
 //! GRIDNAV_TEST_ADAPTER=gpu), across a split dispatch.
+mod common;
+use common::test_adapter;
 use gridnav::gpu::{self, smoke::Smoke, DeviceKind};
-
-/// The adapter the GPU tests run on: the software one, or the hardware GPU when
-/// `GRIDNAV_TEST_ADAPTER=gpu` (scripts/gpu-check.sh on a machine with one).
-fn test_adapter() -> DeviceKind {
-    match std::env::var("GRIDNAV_TEST_ADAPTER").as_deref() {
-        Ok("gpu") => DeviceKind::Gpu,
-        _ => DeviceKind::Software,
-    }
-}
 
 #[test]
 fn smoke_kernel_runs_on_the_software_adapter() {

@@ -9,18 +9,10 @@
 //! several dispatches here).
 mod common;
 use common::assert_close;
+use common::test_adapter;
+use gridnav::gpu;
 use gridnav::gpu::nn::{GpuUpdater, UpdatePlan, UpdaterOptions, WeightAccess, WeightFetch};
-use gridnav::gpu::{self, DeviceKind};
 use gridnav::nn::{cpu, loss, Batch, CpuUpdater, LossKind, NetSpec, OptimKind, UpdateConfig};
-
-/// The adapter the GPU tests run on: the software one, or the hardware GPU when
-/// `GRIDNAV_TEST_ADAPTER=gpu` (scripts/gpu-check.sh on a machine with one).
-fn test_adapter() -> DeviceKind {
-    match std::env::var("GRIDNAV_TEST_ADAPTER").as_deref() {
-        Ok("gpu") => DeviceKind::Gpu,
-        _ => DeviceKind::Software,
-    }
-}
 
 fn case(spec: NetSpec, cfg: UpdateConfig, b: usize, max_rows: Option<usize>, access: WeightAccess) {
     case_with(spec, cfg, b, UpdaterOptions { max_rows, fetch: None }, access, 2);

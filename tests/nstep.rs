@@ -10,31 +10,17 @@
 //! (d) a short training run with n_step = 4 on the default map, on the cpu and software devices.
 
 mod common;
+use common::{shipped_map, software};
 
 use gridnav::agent::gpu_backend::{GpuBackend, Layout};
 use gridnav::agent::replay::Ring;
 use gridnav::agent::{self, make_backend, Backend, TrainConfig, TrainTask};
 use gridnav::env::{Collision, EnvConfig, EnvCpu, MapBank, Transition, OBS_DIM};
-use gridnav::gpu::{self, kernel::read_back, replay::ReplayGpu, DeviceKind, GpuContext, Selected};
+use gridnav::gpu::{kernel::read_back, replay::ReplayGpu, Selected};
 use gridnav::map::pairs::PairTable;
-use gridnav::map::{self, Grid, Preset};
+use gridnav::map::Preset;
 use gridnav::nn::Batch;
 use rand::{RngExt, SeedableRng};
-
-fn test_adapter() -> DeviceKind {
-    match std::env::var("GRIDNAV_TEST_ADAPTER").as_deref() {
-        Ok("gpu") => DeviceKind::Gpu,
-        _ => DeviceKind::Software,
-    }
-}
-
-fn software() -> GpuContext {
-    gpu::open(test_adapter()).expect("software adapter (run scripts/setup.sh)")
-}
-
-fn shipped_map() -> Grid {
-    map::read_map(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("maps/paper-20x20-20.map")).unwrap()
-}
 
 fn bits(v: &[f32]) -> Vec<u32> {
     v.iter().map(|x| x.to_bits()).collect()

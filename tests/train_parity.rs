@@ -29,6 +29,7 @@
 //! at most 5 are accepted.
 
 mod common;
+use common::{shipped_map, software, test_adapter};
 
 use common::assert_close;
 use gridnav::agent::gpu_backend::{GpuBackend, Layout};
@@ -36,27 +37,9 @@ use gridnav::agent::replay::Ring;
 use gridnav::agent::train::ResumePoint;
 use gridnav::agent::{self, make_backend, Backend, LearnerState, TrainConfig, TrainTask};
 use gridnav::env::{EnvState, MapBank, Transition, OBS_DIM};
-use gridnav::gpu::{self, kernel::read_back, DeviceKind, GpuContext, Selected};
+use gridnav::gpu::{kernel::read_back, DeviceKind, Selected};
 use gridnav::map::pairs::PairTable;
-use gridnav::map::{self, Grid};
 use rand::SeedableRng;
-
-/// The adapter the GPU tests run on: the software one, or the hardware GPU when
-/// `GRIDNAV_TEST_ADAPTER=gpu` (scripts/gpu-check.sh on a machine with one).
-fn test_adapter() -> DeviceKind {
-    match std::env::var("GRIDNAV_TEST_ADAPTER").as_deref() {
-        Ok("gpu") => DeviceKind::Gpu,
-        _ => DeviceKind::Software,
-    }
-}
-
-fn software() -> GpuContext {
-    gpu::open(test_adapter()).expect("software adapter (run scripts/setup.sh)")
-}
-
-fn shipped_map() -> Grid {
-    map::read_map(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("maps/paper-20x20-20.map")).unwrap()
-}
 
 /// (a) N = 320 envs, window 8, a ring of 12 steps per env stepped 41 times (it wraps 3 times),
 /// collisions end episodes (no safe exploration), so episodes start all over the ring. The ring

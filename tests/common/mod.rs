@@ -1,4 +1,5 @@
-//! Helpers shared by the integration tests: the tolerance helper of the nn tests and the CLI runner.
+//! Helpers shared by the integration tests: the tolerance helper of the nn tests, the adapter of
+//! the GPU tests, the shipped map and the CLI runner.
 #![allow(dead_code)]
 
 /// Assert `got` matches `want` element-wise: |got - want| <= rtol * max(|want|, floor) with
@@ -60,4 +61,23 @@ pub fn fresh_dir(name: &str) -> std::path::PathBuf {
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
     d
+}
+
+/// The adapter the GPU tests run on: the software one, or the hardware GPU when
+/// `GRIDNAV_TEST_ADAPTER=gpu` (scripts/gpu-check.sh on a machine with one).
+pub fn test_adapter() -> gridnav::gpu::DeviceKind {
+    match std::env::var("GRIDNAV_TEST_ADAPTER").as_deref() {
+        Ok("gpu") => gridnav::gpu::DeviceKind::Gpu,
+        _ => gridnav::gpu::DeviceKind::Software,
+    }
+}
+
+/// A context on [`test_adapter`].
+pub fn software() -> gridnav::gpu::GpuContext {
+    gridnav::gpu::open(test_adapter()).expect("software adapter (run scripts/setup.sh)")
+}
+
+/// The shipped maps/paper-20x20-20.map.
+pub fn shipped_map() -> gridnav::map::Grid {
+    gridnav::map::read_map(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("maps/paper-20x20-20.map")).unwrap()
 }
