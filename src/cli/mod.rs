@@ -110,3 +110,13 @@ pub fn one_line(e: &anyhow::Error) -> String {
     }
     out
 }
+
+/// Seconds as `m:ss` (or `h:mm:ss`).
+pub fn clock(s: f64) -> String {
+    let s = s.max(0.0).round() as u64;
+    if s >= 3600 {
+        format!("{}:{:02}:{:02}", s / 3600, s / 60 % 60, s % 60)
+    } else {
+        format!("{}:{:02}", s / 60, s % 60)
+    }
+}

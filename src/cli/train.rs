@@ -1,6 +1,7 @@
 //! `gridnav train`: argument handling, the run folder, progress and the summary. The loop
 //! itself is [`gridnav::agent::train`].
 
+use super::clock;
 use super::input::{bad, glob_maps, model_name, pairs_from_scen, resolve_device, DEFAULT_MAP, DEFAULT_MAP_NAME, DEFAULT_SCEN};
 use anyhow::{bail, Result};
 use clap::{parser::ValueSource, ArgMatches, Args};
@@ -222,16 +223,6 @@ impl Progress {
         } else {
             eprintln!("{line}");
         }
-    }
-}
-
-/// Seconds as `m:ss` (or `h:mm:ss`).
-fn clock(s: f64) -> String {
-    let s = s.max(0.0).round() as u64;
-    if s >= 3600 {
-        format!("{}:{:02}:{:02}", s / 3600, s / 60 % 60, s % 60)
-    } else {
-        format!("{}:{:02}", s / 60, s % 60)
     }
 }
 

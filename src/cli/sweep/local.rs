@@ -5,6 +5,7 @@
 
 use super::spec::Task;
 use super::{format_indices, load, parse_indices, state};
+use crate::cli::clock;
 use crate::cli::compare::results::num;
 use anyhow::{anyhow, bail, Result};
 use clap::Args;
@@ -83,16 +84,6 @@ impl Progress {
             eprint!("\r\x1b[K");
         }
         eprintln!("{msg}");
-    }
-}
-
-/// Seconds as `m:ss` (or `h:mm:ss`).
-fn clock(s: f64) -> String {
-    let s = s.max(0.0).round() as u64;
-    if s >= 3600 {
-        format!("{}:{:02}:{:02}", s / 3600, s / 60 % 60, s % 60)
-    } else {
-        format!("{}:{:02}", s / 60, s % 60)
     }
 }
 
