@@ -10,7 +10,7 @@
 //! ([`GenerateRecord`]) and, as its one map, the first validation map with its query.
 
 use super::config::{GenerateConfig, TrainConfig};
-use super::eval::{greedy_rollouts, EvalResult, Query, Reference};
+use super::eval::{greedy_rollouts, EvalResult, Query, Reference, Scores};
 use super::AgentError;
 use crate::env::{MapBank, PairRec};
 use crate::map::generate::{generate_in, stream_seed, SeedStream};
@@ -144,12 +144,10 @@ pub struct ValidationScore {
 }
 
 impl ValidationScore {
+    /// The two figures of [`Scores`] that rank nets (0 and NaN where Scores has none).
     pub fn of(results: &[EvalResult]) -> ValidationScore {
-        let ok: Vec<f64> = results.iter().filter(|r| r.success).map(|r| r.length_ratio).collect();
-        ValidationScore {
-            success_rate: ok.len() as f64 / results.len().max(1) as f64,
-            length_ratio: if ok.is_empty() { f64::NAN } else { ok.iter().sum::<f64>() / ok.len() as f64 },
-        }
+        let s = Scores::of(results);
+        ValidationScore { success_rate: s.success_rate.unwrap_or(0.0), length_ratio: s.length_ratio.unwrap_or(f64::NAN) }
     }
 
     /// At least as good as `other`: a higher success rate, or the same with a length ratio no
