@@ -94,6 +94,10 @@ struct Transition {
     terminal: u32,
     truncated: u32,
     step: u32,
+    pos: u32,
+    next_pos: u32,
+    occupancy: vec2<u32>,
+    next_occupancy: vec2<u32>,
 }
 
 const SQRT2: f32 = 1.41421356237309504880;

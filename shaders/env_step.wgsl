@@ -54,6 +54,8 @@ fn step_one(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
     // branch-free: a collision "moves" by (0, 0), so the target cell is the current one
     let dx = select(0, action_dx(a), legal);
     let dy = select(0, action_dy(a), legal);
+    let x0 = s.x;
+    let y0 = s.y;
     let nx = u32(i32(s.x) + dx);
     let ny = u32(i32(s.y) + dy);
     let next = cell_at(m, nx, ny);
@@ -92,6 +94,10 @@ fn step_one(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
     tr.terminal = u32(terminal);
     tr.truncated = u32(truncated);
     tr.step = s.step;
+    tr.pos = x0 | (y0 << 16u);
+    tr.next_pos = nx | (ny << 16u);
+    tr.occupancy = vec2<u32>(0u, 0u);
+    tr.next_occupancy = vec2<u32>(0u, 0u);
     ring_store(slot, tr);
 
     let k1 = s.iteration + 1u;

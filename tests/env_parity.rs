@@ -141,9 +141,9 @@ fn gpu_env_matches_cpu_reference_collision_end() {
 
 #[test]
 fn gpu_env_matches_cpu_reference_collision_stay_with_step_cost_given_actions_and_a_split_ring() {
-    // 16000 transitions of 112 bytes in parts of 4464: 4 parts
+    // 16000 transitions of 136 bytes in parts of 3676 (500000 / 136): 5 parts
     let (ctx, g, mut c) = setup(Collision::Stay, Preset::Shortest, Some(24), Some(500_000));
-    assert_eq!((g.ring.parts.len(), g.ring.layout.part_len), (4, 4464));
+    assert_eq!((g.ring.parts.len(), g.ring.layout.part_len), (5, 3676));
     let mut rng = rand::rngs::StdRng::seed_from_u64(5);
     let mut step = 0;
     for _ in 0..8 {

@@ -116,6 +116,7 @@ fn history() -> Vec<Vec<Step>> {
                     terminal: (end == Some(End::Terminal)) as u32,
                     truncated: (end == Some(End::Truncated)) as u32,
                     step: t,
+                    ..Default::default()
                 };
                 out.push(Step { tr, episode });
                 if end.is_some() {

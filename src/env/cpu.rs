@@ -45,7 +45,7 @@ pub struct EnvState {
     pub ret: f32,
 }
 
-/// One replay ring slot (WGSL `Transition`, 28 words = 112 bytes).
+/// One replay ring slot (WGSL `Transition`, 34 words = 136 bytes).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct Transition {
@@ -63,12 +63,26 @@ pub struct Transition {
     pub truncated: u32,
     /// Step-in-episode t of o_t (0 for the first step of an episode).
     pub step: u32,
+    /// The robot's cell at o_t, packed: x | y << 16 ([`pack_pos`]).
+    pub pos: u32,
+    /// The robot's cell at the true o_{t+1}, packed like `pos`.
+    pub next_pos: u32,
+    /// The local occupancy patch of o_t as bits (k x k, k <= 7; 0 when the patch is off).
+    pub occupancy: [u32; 2],
+    /// The local occupancy patch of the true o_{t+1}, like `occupancy`.
+    pub next_occupancy: [u32; 2],
+}
+
+/// A cell packed into one word, x | y << 16 (maps are at most 65535 cells a side).
+#[inline(always)]
+pub fn pack_pos(x: u32, y: u32) -> u32 {
+    x | (y << 16)
 }
 
 /// Words (4 bytes) per [`Transition`]: obs at 0..11, next_obs at 11..22, then action 22,
-/// reward 23, gamma 24, terminal 25, truncated 26, step 27 (a gather kernel may read the ring as
-/// `array<u32>` with this stride).
-pub const TRANSITION_WORDS: usize = 28;
+/// reward 23, gamma 24, terminal 25, truncated 26, step 27, pos 28, next_pos 29, occupancy 30..32,
+/// next_occupancy 32..34 (a gather kernel may read the ring as `array<u32>` with this stride).
+pub const TRANSITION_WORDS: usize = 34;
 
 /// The goal features obs[8..11] at (x, y) with goal (gx, gy) on map `m`: with `goal_inv_scale`
 /// = 0, (gx - x) / W, (gy - y) / H, dist / diagonal; with `goal_inv_scale` = 1/S > 0,
@@ -228,6 +242,7 @@ pub fn step_one(
     let legal = (cell.rays >> (4 * a)) & 15 != 0;
     // a collision "moves" by (0, 0): the target cell is the current one (as in env.wgsl)
     let (dx, dy) = if legal { ACTIONS[a] } else { (0, 0) };
+    let (x0, y0) = (s.x, s.y);
     let nx = (s.x as i32 + dx) as u32;
     let ny = (s.y as i32 + dy) as u32;
     let next = bank.cell(s.map, nx, ny);
@@ -252,6 +267,10 @@ pub fn step_one(
         terminal: terminal as u32,
         truncated: truncated as u32,
         step: s.step,
+        pos: pack_pos(x0, y0),
+        next_pos: pack_pos(nx, ny),
+        occupancy: [0; 2],
+        next_occupancy: [0; 2],
     };
     let k1 = s.iteration.wrapping_add(1);
     let mut o_now = o_next;
@@ -363,6 +382,7 @@ fn step_env(
     let at = (m.cell_base + s.y * bank.stride + s.x) as usize;
     let legal = (bank.cells[at].rays >> (4 * a)) & 15 != 0;
     let (dx, dy) = if legal { ACTIONS[a] } else { (0, 0) };
+    let (x0, y0) = (s.x, s.y);
     let nx = (s.x as i32 + dx) as u32;
     let ny = (s.y as i32 + dy) as u32;
     let next_at = (m.cell_base + ny * bank.stride + nx) as usize;
@@ -385,6 +405,10 @@ fn step_env(
     tr.terminal = terminal as u32;
     tr.truncated = truncated as u32;
     tr.step = s.step;
+    tr.pos = pack_pos(x0, y0);
+    tr.next_pos = pack_pos(nx, ny);
+    tr.occupancy = [0; 2];
+    tr.next_occupancy = [0; 2];
     let k1 = s.iteration.wrapping_add(1);
     if terminal || truncated {
         record_episode(st, s, t1, truncated, reached);
