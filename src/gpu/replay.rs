@@ -302,7 +302,7 @@ mod tests {
             (vec![shader::REPLAY_POLYAK], "polyak", None),
         ] {
             let s = super::kernel_source(entry, &modules, parts);
-            assert!(s.contains("const TW: u32 = 28u;"), "{entry}");
+            assert!(s.contains("const TW: u32 = 34u;"), "{entry}");
             let m = validate(entry, &s);
             assert!(m.entry_points.iter().any(|e| e.name == entry), "no entry point {entry}");
         }
