@@ -24,8 +24,12 @@ pub enum MapsCommand {
         /// Also write a .scen with the start, goal and optimal length.
         #[arg(long)]
         scen: Option<PathBuf>,
+        /// Also place K moving obstacles (from the seed) and write them to FILE.map.movers.
+        #[arg(long, default_value_t = 0)]
+        movers: usize,
     },
-    /// Validate a .map file and print its size, coverage, free cells and connected components.
+    /// Validate a .map file (and its .movers sidecar, if any) and print its size, coverage, free
+    /// cells, connected components and movers.
     Check {
         file: PathBuf,
         /// Print one JSON object.
@@ -36,13 +40,15 @@ pub enum MapsCommand {
 
 pub fn run(what: MapsCommand) -> Result<()> {
     match what {
-        MapsCommand::Generate { size, coverage, seed, out, scen } => generate(size, coverage, seed, &out, scen.as_deref()),
+        MapsCommand::Generate { size, coverage, seed, out, scen, movers } => generate(size, coverage, seed, &out, scen.as_deref(), movers),
         MapsCommand::Check { file, json } => check(&file, json),
     }
 }
 
-fn generate(size: usize, coverage: f64, seed: u64, out: &Path, scen: Option<&Path>) -> Result<()> {
+fn generate(size: usize, coverage: f64, seed: u64, out: &Path, scen: Option<&Path>, movers: usize) -> Result<()> {
     let g = map::generate::generate(size, coverage, seed)?;
+    // draw the movers before writing anything, so a failure leaves no map without its sidecar
+    let set = if movers > 0 { Some(map::generate::generate_movers(&g, movers, seed)?) } else { None };
     map::write_map(out, &g.grid)?;
     println!(
         "wrote {} ({size}x{size}, {} obstacles, coverage {:.3}); start {} goal {} optimal {:.4}",
@@ -53,6 +59,20 @@ fn generate(size: usize, coverage: f64, seed: u64, out: &Path, scen: Option<&Pat
         g.goal,
         g.optimal
     );
+    if let Some(set) = &set {
+        let side = map::movers::sidecar_path(out);
+        map::write_movers(&side, set)?;
+        let horizon = 4 * 2 * size as u32;
+        let st = gridnav::plan::spacetime::search(&g.grid, set, g.start, g.goal, &gridnav::plan::spacetime::SpaceTimeConfig::new(horizon))?;
+        println!(
+            "wrote {} ({} movers, joint period {}); space-time A* (no wait): length {:.4}, arrival at step {}",
+            side.display(),
+            set.len(),
+            set.period(),
+            st.length,
+            st.arrival()
+        );
+    }
     if let Some(scen_path) = scen {
         let name = out.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
         let row = ScenRow {
@@ -71,7 +91,7 @@ fn generate(size: usize, coverage: f64, seed: u64, out: &Path, scen: Option<&Pat
 }
 
 fn check(file: &Path, json: bool) -> Result<()> {
-    let grid = map::read_map(file)?;
+    let (grid, movers) = map::movers_for(file)?;
     let (_, components) = grid.components(false);
     if json {
         println!(
@@ -84,6 +104,8 @@ fn check(file: &Path, json: bool) -> Result<()> {
                 "free_cells": grid.free_cells(),
                 "coverage": grid.coverage(),
                 "components": components,
+                "movers": movers.as_ref().map_or(0, |m| m.len()),
+                "movers_period": movers.as_ref().map(|m| m.period()),
             })
         );
     } else {
@@ -98,6 +120,9 @@ fn check(file: &Path, json: bool) -> Result<()> {
             components,
             if components == 1 { "" } else { "s" }
         );
+        if let Some(m) = &movers {
+            println!("{}: ok, {} movers, joint period {}", map::movers::sidecar_path(file).display(), m.len(), m.period());
+        }
     }
     Ok(())
 }

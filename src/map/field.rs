@@ -58,12 +58,15 @@ pub enum Preset {
     Shortest,
     /// The paper's 2-D numbers, literally (its optimum rarely reaches the goal).
     Paper2d,
-    /// The paper's 3-D numbers, literally.
+    /// The paper's 3-D numbers, literally (its moving-obstacle experiment, Figs. 10-14).
     Paper3d,
+    /// The `clearance` constants, meant for maps with moving obstacles (issue 14); a separate
+    /// name so results on maps with movers say so.
+    Dynamic,
 }
 
 impl Preset {
-    pub const ALL: [Preset; 4] = [Preset::Clearance, Preset::Shortest, Preset::Paper2d, Preset::Paper3d];
+    pub const ALL: [Preset; 5] = [Preset::Clearance, Preset::Shortest, Preset::Paper2d, Preset::Paper3d, Preset::Dynamic];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -71,6 +74,7 @@ impl Preset {
             Preset::Shortest => "shortest",
             Preset::Paper2d => "paper-2d",
             Preset::Paper3d => "paper-3d",
+            Preset::Dynamic => "dynamic",
         }
     }
 
@@ -95,7 +99,7 @@ impl Preset {
         match self {
             Preset::Paper2d => base(100.0, -100.0, -100.0, 0.0, paper_gammas),
             Preset::Paper3d => base(500.0, -500.0, -50.0, 0.0, paper_gammas),
-            Preset::Clearance => base(100.0, -100.0, -2.0, 0.0, (0.99, 0.99, 0.98, 0.97)),
+            Preset::Clearance | Preset::Dynamic => base(100.0, -100.0, -2.0, 0.0, (0.99, 0.99, 0.98, 0.97)),
             Preset::Shortest => base(100.0, -100.0, 0.0, -1.0, (0.99, 0.99, 0.99, 0.99)),
         }
     }
@@ -123,7 +127,10 @@ impl TryFrom<String> for Preset {
 impl std::str::FromStr for Preset {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
-        Preset::from_name(s).ok_or_else(|| format!("unknown preset `{s}` (expected one of: clearance, shortest, paper-2d, paper-3d)"))
+        Preset::from_name(s).ok_or_else(|| {
+            let names: Vec<&str> = Preset::ALL.iter().map(|p| p.name()).collect();
+            format!("unknown preset `{s}` (expected one of: {})", names.join(", "))
+        })
     }
 }
 
@@ -137,6 +144,17 @@ impl RewardParams {
             AreaType::Otherwise => self.gamma_otherwise,
         }
     }
+}
+
+/// The critical reward of a free cell at offset (`dx`, `dy`) from one obstacle cell (static or a
+/// mover), within Chebyshev distance [`CRITICAL_RADIUS`]: eps * exp(-(dx^2/(2 sx^2) + dy^2/(2
+/// sy^2))), in f64 and then rounded to f32. With eps <= 0 (every preset) the cell's critical
+/// reward is the smallest of these over its obstacle cells, the one with the largest penalty.
+pub fn critical_reward(params: &RewardParams, dx: i64, dy: i64) -> f32 {
+    let sx = params.sigma_x as f64;
+    let sy = params.sigma_y as f64;
+    let g = (-((dx * dx) as f64 / (2.0 * sx * sx) + (dy * dy) as f64 / (2.0 * sy * sy))).exp();
+    (params.eps as f64 * g) as f32
 }
 
 /// Per-cell static area type and reward of a map, row-major `[height * width]`.
@@ -154,8 +172,7 @@ pub struct RewardField {
 impl RewardField {
     /// Compute the field of `grid` under `params`. A free cell is critical when an obstacle
     /// cell lies within Chebyshev distance 2 (the border is not an obstacle here); its reward is
-    /// eps * exp(-(dx^2/(2 sx^2) + dy^2/(2 sy^2))) for the obstacle cell with the largest
-    /// penalty among those.
+    /// [`critical_reward`] of the obstacle cell with the largest penalty among those.
     pub fn new(grid: &Grid, params: &RewardParams) -> Self {
         let (w, h) = (grid.width(), grid.height());
         let mut area = vec![AreaType::Otherwise; w * h];
@@ -168,22 +185,20 @@ impl RewardField {
                     reward[i] = params.r_obstacle;
                     continue;
                 }
-                // largest exp(..) term = the nearest obstacle in the Gaussian's metric
-                let mut best: Option<f64> = None;
+                // the largest penalty = the nearest obstacle in the Gaussian's metric
+                let mut best: Option<f32> = None;
                 for dy in -CRITICAL_RADIUS..=CRITICAL_RADIUS {
                     for dx in -CRITICAL_RADIUS..=CRITICAL_RADIUS {
                         let (ox, oy) = (x + dx, y + dy);
                         if (dx, dy) != (0, 0) && grid.in_bounds(ox, oy) && grid.is_blocked_xy(ox, oy) {
-                            let sx = params.sigma_x as f64;
-                            let sy = params.sigma_y as f64;
-                            let g = (-((dx * dx) as f64 / (2.0 * sx * sx) + (dy * dy) as f64 / (2.0 * sy * sy))).exp();
-                            best = Some(best.map_or(g, |b: f64| b.max(g)));
+                            let r = critical_reward(params, dx, dy);
+                            best = Some(best.map_or(r, |b: f32| b.min(r)));
                         }
                     }
                 }
-                if let Some(g) = best {
+                if let Some(r) = best {
                     area[i] = AreaType::Critical;
-                    reward[i] = (params.eps as f64 * g) as f32;
+                    reward[i] = r;
                 }
             }
         }
@@ -267,9 +282,41 @@ mod tests {
         let c = Preset::Clearance.params();
         assert!(c.gamma_obstacle >= c.gamma_goal && c.gamma_goal >= c.gamma_critical && c.gamma_critical >= c.gamma_otherwise);
         assert_eq!(area_type(AreaType::Critical, Pos::new(1, 1), Pos::new(1, 1)), AreaType::Goal);
-        let p3 = Preset::Paper3d.params();
-        assert_eq!((p3.r_goal, p3.r_obstacle, p3.eps), (500.0, -500.0, -50.0));
         assert_eq!("paper-2d".parse::<Preset>().unwrap(), Preset::Paper2d);
         assert!("paper".parse::<Preset>().is_err());
+    }
+
+    #[test]
+    fn paper_3d_and_dynamic_presets_hold_their_constants() {
+        let p3 = Preset::Paper3d.params();
+        let consts = |p: RewardParams| {
+            [
+                p.r_goal,
+                p.r_obstacle,
+                p.eps,
+                p.sigma_x,
+                p.sigma_y,
+                p.step_cost,
+                p.gamma_goal,
+                p.gamma_obstacle,
+                p.gamma_critical,
+                p.gamma_otherwise,
+            ]
+        };
+        // the paper's section 4.2: r_goal 500, r_obstacle -500, eps -50, sx = sy = 1, gammas 0.9 0.9 0.8 0.75
+        assert_eq!(consts(p3), [500.0, -500.0, -50.0, 1.0, 1.0, 0.0, 0.9, 0.9, 0.8, 0.75]);
+        // `dynamic` = the `clearance` constants (DESIGN section 3)
+        let d = Preset::Dynamic.params();
+        assert_eq!(consts(d), [100.0, -100.0, -2.0, 1.0, 1.0, 0.0, 0.99, 0.99, 0.98, 0.97]);
+        assert_eq!(d, Preset::Clearance.params());
+        for (name, preset) in [("paper-3d", Preset::Paper3d), ("dynamic", Preset::Dynamic)] {
+            assert_eq!(name.parse::<Preset>().unwrap(), preset);
+            assert_eq!(preset.to_string(), name);
+            assert_eq!(serde_json::to_string(&preset).unwrap(), format!("\"{name}\""));
+        }
+        let e = "dyn".parse::<Preset>().unwrap_err();
+        assert_eq!(e, "unknown preset `dyn` (expected one of: clearance, shortest, paper-2d, paper-3d, dynamic)");
+        // the critical Gaussian of paper-3d: -50 exp(-0.5) one cell away
+        assert!(close(critical_reward(&p3, 1, 0), -30.326533), "{}", critical_reward(&p3, 1, 0));
     }
 }

@@ -14,7 +14,7 @@ fn parse_err(file: &str, line: usize, col: usize, msg: impl Into<String>) -> Map
 }
 
 /// Decode file bytes as UTF-8 text, naming the line and column of the first bad byte.
-fn decode<'a>(file: &str, bytes: &'a [u8]) -> Result<&'a str, MapError> {
+pub(super) fn decode<'a>(file: &str, bytes: &'a [u8]) -> Result<&'a str, MapError> {
     if let Some(off) = bytes.iter().position(|b| *b == 0) {
         let (line, col) = line_col(bytes, off);
         return Err(parse_err(file, line, col, "binary data (NUL byte): not a text map file"));

@@ -1,9 +1,12 @@
 //! Planners: exact A* and the Dijkstra distance field ([`astar`]), the exact reward optimum by
-//! value iteration ([`value_iteration`]), and ant colony optimisation ([`aco`]).
+//! value iteration ([`value_iteration`]), ant colony optimisation ([`aco`]), and the exact
+//! references among moving obstacles: space-time A* and value iteration over (cell, t mod P)
+//! ([`spacetime`]).
 
 pub mod aco;
 pub mod astar;
 pub mod bench;
+pub mod spacetime;
 pub mod value_iteration;
 
 pub use astar::{distance_field, octile, path_length, AStar, SearchResult};
@@ -19,6 +22,10 @@ pub enum PlanError {
     OnObstacle { what: &'static str, pos: Pos },
     #[error("goal {goal} is unreachable from start {start}")]
     Unreachable { start: Pos, goal: Pos },
+    #[error("goal {goal} is unreachable from start {start} within {horizon} steps (moving obstacles)")]
+    UnreachableWithin { start: Pos, goal: Pos, horizon: u32 },
+    #[error("{what} {pos} is occupied by a moving obstacle at step {t}")]
+    MoverAt { what: &'static str, pos: Pos, t: u32 },
     #[error("unknown algorithm `{0}`")]
     UnknownAlgo(String),
     #[error("{0}")]
