@@ -101,6 +101,34 @@ fn generate_then_check() {
 }
 
 #[test]
+fn generate_with_movers_writes_a_sidecar_that_check_reads() {
+    let dir = tmp_dir("genmovers");
+    let m = dir.join("g.map").display().to_string();
+    let plain = dir.join("plain.map").display().to_string();
+    let (code, out, err) = gridnav(&["maps", "generate", "--size", "16", "--coverage", "0.2", "--seed", "2", "--out", &m, "--movers", "5"]);
+    assert_eq!(code, 0, "{err}");
+    assert!(out.contains("g.map.movers (5 movers, joint period"), "{out}");
+    let side = format!("{m}.movers");
+    assert_eq!(std::fs::read_to_string(&side).unwrap().lines().filter(|l| !l.starts_with('#')).count(), 5);
+    // the movers have their own seed stream: the map is the one generated without them
+    let (code, _, _) = gridnav(&["maps", "generate", "--size", "16", "--coverage", "0.2", "--seed", "2", "--out", &plain]);
+    assert_eq!(code, 0);
+    assert_eq!(std::fs::read(&m).unwrap(), std::fs::read(&plain).unwrap());
+    assert!(!Path::new(&format!("{plain}.movers")).exists());
+    let (code, out, _) = gridnav(&["maps", "check", &m, "--json"]);
+    assert_eq!(code, 0);
+    let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    assert_eq!(v["movers"], 5);
+    assert_eq!(48 % v["movers_period"].as_u64().unwrap(), 0);
+    std::fs::write(&side, "# one mover\nloop phase=0 1,1 3,1\n").unwrap();
+    assert_bad_input(&["maps", "check", &m], "g.map.movers:2:18: path jumps from (1, 1) to (3, 1)");
+    assert_bad_input(
+        &["maps", "generate", "--size", "8", "--coverage", "0", "--out", &m, "--movers", "300"],
+        "--movers 300 is above the maximum of 256",
+    );
+}
+
+#[test]
 fn bad_maps_get_one_clear_line_and_exit_2() {
     let dir = tmp_dir("badmaps");
     let cases: Vec<(&str, Vec<u8>, &str)> = vec![

@@ -85,23 +85,33 @@ fn layered(g: &Grid, m: &Movers, start: Pos, goal: Pos, horizon: u32, wait: Opti
 
 /// Cheapest cost over every action sequence of at most `depth` actions that reaches the goal.
 fn exhaustive(g: &Grid, m: &Movers, start: Pos, goal: Pos, depth: u32, wait: Option<f64>) -> Option<f64> {
-    fn go(g: &Grid, m: &Movers, p: Pos, goal: Pos, t: u32, cost: f64, depth: u32, wait: Option<f64>, best: &mut Option<f64>) {
-        if p == goal {
-            *best = Some(best.map_or(cost, |b| b.min(cost)));
-            return;
-        }
-        if t == depth {
-            return;
-        }
-        for a in 0..if wait.is_some() { 9 } else { 8 } {
-            if let Some(q) = brute_step(g, m, p, a, t, true) {
-                go(g, m, q, goal, t + 1, cost + move_cost(a, wait.unwrap_or(0.0)), depth, wait, best);
+    struct Search<'a> {
+        g: &'a Grid,
+        m: &'a Movers,
+        goal: Pos,
+        depth: u32,
+        wait: Option<f64>,
+        best: Option<f64>,
+    }
+    impl Search<'_> {
+        fn go(&mut self, p: Pos, t: u32, cost: f64) {
+            if p == self.goal {
+                self.best = Some(self.best.map_or(cost, |b| b.min(cost)));
+                return;
+            }
+            if t == self.depth {
+                return;
+            }
+            for a in 0..if self.wait.is_some() { 9 } else { 8 } {
+                if let Some(q) = brute_step(self.g, self.m, p, a, t, true) {
+                    self.go(q, t + 1, cost + move_cost(a, self.wait.unwrap_or(0.0)));
+                }
             }
         }
     }
-    let mut best = None;
-    go(g, m, start, goal, 0, 0.0, depth, wait, &mut best);
-    best
+    let mut s = Search { g, m, goal, depth, wait, best: None };
+    s.go(start, 0, 0.0);
+    s.best
 }
 
 fn st(wait: Option<f64>, horizon: u32) -> SpaceTimeConfig {
@@ -290,26 +300,23 @@ fn backward(g: &Grid, m: &Movers, goal: Pos, params: &RewardParams, wait: bool, 
     v
 }
 
-fn check_against_backward(g: &Grid, m: &Movers, goal: Pos, preset: Preset, wait: bool) -> f64 {
+fn check_against_backward(g: &Grid, m: &Movers, goal: Pos, preset: Preset, wait: bool) {
     let params = preset.params();
     let model = SpaceTimeModel::new(g, m, goal, params, true, wait);
     let values = spacetime::solve(&model).unwrap();
     // the tail beyond the horizon is below gamma_max^h * 600 / (1 - gamma_max): < 1e-12 here
     let h = if preset == Preset::Paper3d { 500 } else { 5000 } + m.period();
     let v = backward(g, m, goal, &params, wait, h);
-    let mut worst = 0.0f64;
     for tau in 0..m.period() {
-        for i in 0..g.len() {
+        for (i, &b) in v[tau as usize].iter().enumerate() {
             let p = g.pos(i);
             if g.is_free(p) && !m.occupied(p, tau) {
-                let (a, b) = (values.value(p, tau), v[tau as usize][i]);
+                let a = values.value(p, tau);
                 // value iteration stops at a relative change of 1e-10: within 1e-10 / (1 - 0.99) of V*
                 assert!((a - b).abs() <= 1e-7 * b.abs().max(1.0), "{preset} wait {wait} {p} t {tau}: VI {a} vs brute {b}");
-                worst = worst.max((a - b).abs());
             }
         }
     }
-    worst
 }
 
 #[test]

@@ -121,6 +121,9 @@ pub fn generate_movers(g: &Generated, count: usize, seed: u64) -> Result<Movers,
                 }
                 path.push(Pos::new(x as u32, y as u32));
             }
+            if path.len() < n {
+                continue; // ran off the map: its period would not divide 48
+            }
             (Mode::Bounce, path)
         };
         let legal = path.len() > 1
