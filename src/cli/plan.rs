@@ -69,7 +69,7 @@ pub struct PlanArgs {
     /// Iterations (aco).
     #[arg(long, default_value_t = AcoParams::default().iterations)]
     iterations: usize,
-    /// Reward preset whose optimum value-iteration finds: clearance, shortest, paper-2d, paper-3d.
+    /// Reward preset whose optimum value-iteration finds: clearance, shortest, paper-2d, paper-3d, dynamic.
     #[arg(long, default_value = "clearance")]
     preset: Preset,
     /// Collisions let the robot stay instead of ending the episode (value-iteration).
