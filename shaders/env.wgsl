@@ -3,7 +3,9 @@
 // of the env kernels (env_act, env_step, env_stats_partial, env_stats_total.wgsl), composed
 // after hash.wgsl; the host generates OBS_DIM, STATS_CHUNK and AREA_CRITICAL (src/gpu/env.rs).
 // Buffers: maps [M], cells [M * stride * max_height], pairs [P], actions [N], q [N, 8],
-// state [N], stats [N], obs [N, 11], ring [capacity], partials [ceil(N / 256)], total [1].
+// state [N], stats [N], obs [N, 11], ring [capacity], partials [ceil(N / 256)], total [1];
+// with the occupancy patch on, cell_occupancy [M * stride * max_height] and occupancy [N]
+// (vec2<u32>: the patch bits of every cell, of every env's current observation).
 
 struct StepParams {
     n: u32,
@@ -24,6 +26,11 @@ struct StepParams {
     goal_inv_scale: f32,
     // 1: every episode draws its map
     draw_maps: u32,
+    // side k of the occupancy patch, 0 = off (the occupancy words are 0)
+    patch_side: u32,
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
 }
 
 struct ActParams {

@@ -1,6 +1,6 @@
 // One step of every environment (src/env/cpu.rs `step_one`), and the restart of every episode
 // when the map bank is replaced (`restart`). Composed after env.wgsl. The
-// replay ring [capacity] Transition may be split over several bindings (8, 9, ...): the host
+// replay ring [capacity] Transition may be split over several bindings (10, 11, ...): the host
 // generates their declarations and `fn ring_store(slot: u32, t: Transition)` (src/gpu/split.rs).
 @group(0) @binding(0) var<uniform> p: StepParams;
 @group(0) @binding(1) var<storage, read> maps: array<MapInfo>;
@@ -10,9 +10,21 @@
 @group(0) @binding(5) var<storage, read_write> state: array<EnvState>;
 @group(0) @binding(6) var<storage, read_write> stats: array<EnvStats>;
 @group(0) @binding(7) var<storage, read_write> obs: array<f32>;
+// the patch bits of every bank cell (one dummy entry when the patch is off) and of every env's
+// current observation
+@group(0) @binding(8) var<storage, read> cell_occupancy: array<vec2<u32>>;
+@group(0) @binding(9) var<storage, read_write> occupancy: array<vec2<u32>>;
 
 fn cell_at(m: MapInfo, x: u32, y: u32) -> Cell {
     return cells[m.cell_base + y * p.stride + x];
+}
+
+// The occupancy words of a robot at (x, y) (src/env/bank.rs `MapBank::occupancy_at`).
+fn occupancy_at(m: MapInfo, x: u32, y: u32) -> vec2<u32> {
+    if (p.patch_side == 0u) {
+        return vec2<u32>(0u, 0u);
+    }
+    return cell_occupancy[m.cell_base + y * p.stride + x];
 }
 
 // The map of the episode env e begins at `iteration` (src/env/cpu.rs `episode_map`).
@@ -96,12 +108,13 @@ fn step_one(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
     tr.step = s.step;
     tr.pos = x0 | (y0 << 16u);
     tr.next_pos = nx | (ny << 16u);
-    tr.occupancy = vec2<u32>(0u, 0u);
-    tr.next_occupancy = vec2<u32>(0u, 0u);
+    tr.occupancy = occupancy[e];
+    tr.next_occupancy = occupancy_at(m, nx, ny);
     ring_store(slot, tr);
 
     let k1 = s.iteration + 1u;
     var o_now = o_next;
+    var occ_now = tr.next_occupancy;
     if (terminal || truncated) {
         st.episodes += 1u;
         st.length_sum += t1;
@@ -116,11 +129,13 @@ fn step_one(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
         s = reset_env(e, k1, episode_map(e, k1, s.map));
         let m1 = maps[s.map];
         o_now = observe(cell_at(m1, s.x, s.y), s.x, s.y, s.gx, s.gy, m1, p.goal_inv_scale);
+        occ_now = occupancy_at(m1, s.x, s.y);
     } else {
         s.step = t1;
         s.iteration = k1;
     }
     write_obs(e, o_now);
+    occupancy[e] = occ_now;
     state[e] = s;
     stats[e] = st;
 }
@@ -135,5 +150,6 @@ fn restart(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroup
     let s = reset_env(e, k, episode_map(e, k, state[e].map));
     let m = maps[s.map];
     write_obs(e, observe(cell_at(m, s.x, s.y), s.x, s.y, s.gx, s.gy, m, p.goal_inv_scale));
+    occupancy[e] = occupancy_at(m, s.x, s.y);
     state[e] = s;
 }

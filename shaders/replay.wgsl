@@ -3,9 +3,10 @@
 // the replay kernels (replay_act_window, replay_gather, replay_loss_add, replay_polyak.wgsl;
 // the first two also get replay_ring.wgsl). The host generates the layout constants
 // (src/gpu/replay.rs, `consts`):
-//   D (obs floats), TW (words per Transition), T_OBS, T_NEXT, T_ACTION, T_REWARD, T_GAMMA,
-//   T_TERMINAL, T_TRUNCATED, T_STEP (word offsets in a Transition), SW (words per EnvState),
-//   S_STEP, S_ITER.
+//   D (floats per window row: OBS + PATCH_FLOATS), OBS (observation floats, 11), PATCH_FLOATS
+//   (k^2 of a k x k occupancy patch, 0 = off), TW (words per Transition), T_OBS, T_NEXT, T_OCC,
+//   T_NEXT_OCC, T_ACTION, T_REWARD, T_GAMMA, T_TERMINAL, T_TRUNCATED, T_STEP (word offsets in a
+//   Transition), SW (words per EnvState), S_STEP, S_ITER.
 // The ring and the env state are read as raw u32 words (floats through bitcast), so the layout
 // follows the Rust structs without a second struct definition to keep in step.
 //
@@ -23,4 +24,9 @@ struct Replay {
     n_step: u32,
     // 1.0 at run time (replay_gather.wgsl: keeps a multiply-add from fusing)
     one: f32,
+}
+
+// Patch float c of occupancy words `occ` (src/agent/replay.rs `patch_floats`): bit c, 0.0 or 1.0.
+fn patch_float(occ: vec2<u32>, c: u32) -> f32 {
+    return f32((occ[c / 32u] >> (c % 32u)) & 1u);
 }

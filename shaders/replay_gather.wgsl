@@ -5,7 +5,9 @@
 // step-in-episode and back(x, i) the slot i steps earlier of the same env as slot x,
 // s[j] = o_t of back(slot, i) for i <= t (else 0); with a = the last transition the target
 // takes and t_a its step-in-episode, s2[j] = the true o_{t_a+1} of a for i = 0, o_t of
-// back(a, i - 1) for 1 <= i <= t_a + 1 (else 0). Row j = 0 also writes a and rgd.
+// back(a, i - 1) for 1 <= i <= t_a + 1 (else 0). Each row: the OBS observation floats, then the
+// PATCH_FLOATS patch floats of the same observation's occupancy words. Row j = 0 also writes a
+// and rgd.
 @group(0) @binding(0) var<uniform> rp: Replay;
 @group(0) @binding(1) var<storage, read> slots: array<u32>;
 @group(0) @binding(2) var<storage, read_write> s: array<f32>;
@@ -65,17 +67,23 @@ fn gather(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
     let dst = idx * D;
     if (i <= t) {
         let src = back(slot, i);
-        for (var c = 0u; c < D; c++) { s[dst + c] = bitcast<f32>(ring_word(src, T_OBS + c)); }
+        for (var c = 0u; c < OBS; c++) { s[dst + c] = bitcast<f32>(ring_word(src, T_OBS + c)); }
+        let occ = ring_occupancy(src, T_OCC);
+        for (var c = 0u; c < PATCH_FLOATS; c++) { s[dst + OBS + c] = patch_float(occ, c); }
     } else {
         for (var c = 0u; c < D; c++) { s[dst + c] = 0.0; }
     }
     let last = nst.last;
     let ta = ring_word(last, T_STEP);
     if (i == 0u) {
-        for (var c = 0u; c < D; c++) { s2[dst + c] = bitcast<f32>(ring_word(last, T_NEXT + c)); }
+        for (var c = 0u; c < OBS; c++) { s2[dst + c] = bitcast<f32>(ring_word(last, T_NEXT + c)); }
+        let occ = ring_occupancy(last, T_NEXT_OCC);
+        for (var c = 0u; c < PATCH_FLOATS; c++) { s2[dst + OBS + c] = patch_float(occ, c); }
     } else if (i <= ta + 1u) {
         let src = back(last, i - 1u);
-        for (var c = 0u; c < D; c++) { s2[dst + c] = bitcast<f32>(ring_word(src, T_OBS + c)); }
+        for (var c = 0u; c < OBS; c++) { s2[dst + c] = bitcast<f32>(ring_word(src, T_OBS + c)); }
+        let occ = ring_occupancy(src, T_OCC);
+        for (var c = 0u; c < PATCH_FLOATS; c++) { s2[dst + OBS + c] = patch_float(occ, c); }
     } else {
         for (var c = 0u; c < D; c++) { s2[dst + c] = 0.0; }
     }

@@ -308,7 +308,7 @@ fn backends_replace_the_bank_alike() {
         let mut want = vec![0.0f32; r.envs * wl];
         for (e, w) in want.chunks_mut(wl).enumerate() {
             let s = &cb.env.state[e];
-            r.act_window(&cb.env.ring, s.iteration as u64, e, s.step, &cb.env.obs[e * OBS_DIM..(e + 1) * OBS_DIM], w);
+            r.act_window(&cb.env.ring, s.iteration as u64, e, s.step, &cb.env.obs[e * OBS_DIM..(e + 1) * OBS_DIM], cb.env.occupancy[e], w);
         }
         assert_eq!(bits(&gb.replay.read_windows(ctx).unwrap()), bits(&want), "{what}: acting windows");
     };
@@ -335,4 +335,73 @@ fn backends_replace_the_bank_alike() {
     compare("after the replacement", &mut gb, &cb);
     both(&mut gb, &mut cb, 40);
     compare("iteration 80", &mut gb, &cb);
+}
+
+/// The occupancy patch (k = 7: both occupancy words in use; and k = 3) on N = 1000 envs, every
+/// episode drawing one of 3 maps of different sizes in a padded bank, epsilon-greedy from random
+/// Q, and the bank replaced by 3 other maps at step 519: the GPU equals the CPU in every state,
+/// observation, action and statistic, the current occupancy words and every ring slot bit for
+/// bit (the occupancy words of o_t and the true o_{t+1} included), over 1040 steps.
+#[test]
+fn gpu_env_matches_cpu_with_the_occupancy_patch() {
+    let ctx = gpu::open(test_adapter()).expect("software adapter (run scripts/setup.sh)");
+    for patch in [7u32, 3] {
+        let mut cfg = EnvConfig::new(1000, Preset::Clearance);
+        cfg.capacity = cfg.n * ROWS;
+        cfg.seed = 31;
+        cfg.draw_maps = true;
+        cfg.patch = patch;
+        let bank_a = random_shaped_bank(&MAPS_A, SHAPE, &cfg).unwrap();
+        let bank_b = random_shaped_bank(&MAPS_B, SHAPE, &cfg).unwrap();
+        assert_eq!((bank_a.patch, bank_a.occupancy.len()), (patch, 3 * 32 * 20));
+        let mut g = EnvGpu::new(&ctx, &bank_a, &cfg).unwrap();
+        let mut c = EnvCpu::new(bank_a, &cfg).unwrap();
+        let mut rng = rand::rngs::StdRng::seed_from_u64(41);
+        g.set_epsilon(&ctx, 0.5);
+        c.set_epsilon(0.5);
+        let mut run = |g: &EnvGpu, c: &mut EnvCpu, steps: usize| {
+            let q: Vec<f32> = (0..c.n() * 8).map(|_| rng.random::<f32>() * 2.0 - 1.0).collect();
+            g.write_q(&ctx, &q).unwrap();
+            c.q.copy_from_slice(&q);
+            g.run(&ctx, steps, true);
+            c.run(steps, true);
+        };
+        let (mut word1, mut blocked) = (0usize, 0u64);
+        let mut exact = |step: usize, g: &EnvGpu, c: &EnvCpu| {
+            compare_all(step, &ctx, g, c);
+            assert_eq!(bits(&g.read_obs(&ctx).unwrap()), bits(&c.obs), "patch {patch} step {step}: observations");
+            assert_eq!(g.read_occupancy(&ctx).unwrap(), c.occupancy, "patch {patch} step {step}: occupancy words");
+            let ring = g.read_ring(&ctx).unwrap();
+            for (i, (a, b)) in ring.iter().zip(&c.ring).enumerate() {
+                assert_eq!(bytemuck::bytes_of(a), bytemuck::bytes_of(b), "patch {patch} step {step}: ring slot {i}");
+            }
+            word1 += c.ring.iter().filter(|t| t.occupancy[1] != 0 || t.next_occupancy[1] != 0).count();
+            blocked += c.occupancy.iter().map(|o| (o[0].count_ones() + o[1].count_ones()) as u64).sum::<u64>();
+        };
+        let mut step = 0;
+        for _ in 0..32 {
+            run(&g, &mut c, ROWS);
+            step += ROWS;
+            exact(step, &g, &c);
+        }
+        run(&g, &mut c, 7);
+        step += 7;
+        g.replace_bank(&ctx, &bank_b).unwrap();
+        c.replace_bank(bank_b.clone()).unwrap();
+        exact(step, &g, &c);
+        run(&g, &mut c, ROWS - 7);
+        step += ROWS - 7;
+        exact(step, &g, &c);
+        for _ in 0..32 {
+            run(&g, &mut c, ROWS);
+            step += ROWS;
+            exact(step, &g, &c);
+        }
+        assert_eq!(step, 1040);
+        compare_stats(&ctx, &g, &c);
+        // about a fifth of a patch is blocked (20% coverage and the borders); bits 32..49 are used
+        let per_obs = blocked as f64 / (66.0 * 1000.0);
+        assert!(per_obs > 0.15 * (patch * patch) as f64, "patch {patch}: {per_obs} blocked cells per observation");
+        assert!((patch == 7) == (word1 > 1000), "patch {patch}: {word1} ring slots use occupancy word 1");
+    }
 }

@@ -46,9 +46,19 @@ use rand::SeedableRng;
 /// is split over 5 bindings of 892 slots, as a ring larger than one storage binding is.
 #[test]
 fn act_window_and_gather_kernels_equal_the_ring_functions() {
+    act_window_and_gather(0);
+}
+
+/// (a) with a 7x7 occupancy patch (rows of 11 + 49 floats, both occupancy words in use).
+#[test]
+fn act_window_and_gather_kernels_equal_the_ring_functions_with_the_occupancy_patch() {
+    act_window_and_gather(7);
+}
+
+fn act_window_and_gather(patch: u32) {
     let grid = shipped_map();
     let table = PairTable::random(&grid, 64, 3, 7).unwrap();
-    let cfg = TrainConfig { envs: 320, replay_steps: 12, batch: 1024, safe_exploration: false, seed: 3, ..TrainConfig::default() };
+    let cfg = TrainConfig { envs: 320, replay_steps: 12, batch: 1024, safe_exploration: false, seed: 3, patch, ..TrainConfig::default() };
     let env_cfg = cfg.env_config();
     let bank = MapBank::new(&[(&grid, &table)], &env_cfg).unwrap();
     let layout = Layout { ring_part_bytes: Some(100_000), ..Layout::default() };
@@ -67,14 +77,26 @@ fn act_window_and_gather_kernels_equal_the_ring_functions() {
     let ctx = &b.ctx;
     let state: Vec<EnvState> = b.env.read_state(ctx).unwrap();
     let obs = b.env.read_obs(ctx).unwrap();
+    let occupancy = b.env.read_occupancy(ctx).unwrap();
     let tr: Vec<Transition> = b.env.read_ring(ctx).unwrap();
     let got = b.replay.read_windows(ctx).unwrap();
-    let wl = ring.window * OBS_DIM;
+    let d = OBS_DIM + (patch * patch) as usize;
+    assert_eq!((ring.patch, ring.row_len(), b.spec().obs), (patch as usize, d, d));
+    let wl = ring.window * d;
+    if patch > 0 {
+        // the patch floats see obstacles and borders, in both occupancy words
+        let row_bits = |w: &[f32]| w.chunks(d).map(|r| r[OBS_DIM..].iter().sum::<f32>()).sum::<f32>();
+        assert!(row_bits(&got) > (ring.envs * ring.window) as f32, "acting windows: {} patch floats set", row_bits(&got));
+        assert!(tr.iter().filter(|t| t.occupancy[1] != 0 && t.next_occupancy[0] != 0).count() > 500, "few occupancy words set");
+    } else {
+        assert!(occupancy.iter().chain(tr.iter().map(|t| &t.occupancy)).all(|o| *o == [0, 0]));
+    }
     let mut want = vec![0.0f32; ring.envs * wl];
     for e in 0..ring.envs {
         let s = &state[e];
         assert_eq!(s.iteration as u64, steps);
-        ring.act_window(&tr, s.iteration as u64, e, s.step, &obs[e * OBS_DIM..(e + 1) * OBS_DIM], &mut want[e * wl..(e + 1) * wl]);
+        let o = &obs[e * OBS_DIM..(e + 1) * OBS_DIM];
+        ring.act_window(&tr, s.iteration as u64, e, s.step, o, occupancy[e], &mut want[e * wl..(e + 1) * wl]);
     }
     assert_eq!(bits(&got), bits(&want), "acting windows differ");
     let starts = state.iter().filter(|s| s.step == 0).count();

@@ -34,7 +34,8 @@ pub struct LearnerState {
 }
 
 /// One device's implementation of the loop's steps. Shapes: N environments, windows
-/// [N, n, 11], Q [N, 8], the replay ring [replay_steps * N] transitions.
+/// [N, n, D] (D = 11 + k^2 with a k x k occupancy patch), Q [N, 8], the replay ring
+/// [replay_steps * N] transitions.
 pub trait Backend {
     /// 1. act: the main net (eval mode) on every env's window, then epsilon-greedy actions.
     fn act(&mut self, epsilon: f32) -> Result<(), AgentError>;
@@ -72,19 +73,29 @@ pub struct CpuBackend {
     pub ring: Ring,
     /// Reward multiplier of the TD target (Q-values are in reward units times this).
     pub reward_scale: f32,
-    /// Acting windows [N, n, 11].
+    /// Acting windows [N, n, D].
     windows: Vec<f32>,
     loss_sum: f64,
     updates: u64,
 }
 
 impl CpuBackend {
-    /// One-step targets; set `ring.n_step` for n-step ones ([`make_backend`] does).
+    /// One-step targets; set `ring.n_step` for n-step ones ([`make_backend`] does). The window
+    /// rows have the env's occupancy patch; the learner's net must read 11 + k^2 floats per row
+    /// (`TrainConfig::net_spec` of the same config does).
     pub fn new(env: EnvCpu, learner: CpuUpdater, reward_scale: f32) -> Self {
         let n = env.n();
         let window = learner.spec.window;
-        let ring = Ring { envs: n, rows: env.cfg.capacity / n, window, n_step: 1 };
-        CpuBackend { windows: vec![0.0; n * window * OBS_DIM], env, learner, ring, reward_scale, loss_sum: 0.0, updates: 0 }
+        let ring = Ring { envs: n, rows: env.cfg.capacity / n, window, n_step: 1, patch: env.cfg.patch as usize };
+        assert_eq!(
+            learner.spec.obs,
+            ring.row_len(),
+            "the net reads {} floats per observation, the env with patch = {} gives {}",
+            learner.spec.obs,
+            ring.patch,
+            ring.row_len()
+        );
+        CpuBackend { windows: vec![0.0; n * window * ring.row_len()], env, learner, ring, reward_scale, loss_sum: 0.0, updates: 0 }
     }
 
     pub fn spec(&self) -> &NetSpec {
@@ -94,11 +105,11 @@ impl CpuBackend {
 
 impl Backend for CpuBackend {
     fn act(&mut self, epsilon: f32) -> Result<(), AgentError> {
-        let wl = self.ring.window * OBS_DIM;
+        let wl = self.ring.window * self.ring.row_len();
         let (ring, env) = (&self.ring, &self.env);
         self.windows.par_chunks_mut(wl).enumerate().for_each(|(e, w)| {
             let s = &env.state[e];
-            ring.act_window(&env.ring, s.iteration as u64, e, s.step, &env.obs[e * OBS_DIM..(e + 1) * OBS_DIM], w);
+            ring.act_window(&env.ring, s.iteration as u64, e, s.step, &env.obs[e * OBS_DIM..(e + 1) * OBS_DIM], env.occupancy[e], w);
         });
         self.env.q = cpu::forward(&self.learner.spec, &self.learner.main, &self.windows, None);
         self.env.set_epsilon(epsilon);
@@ -184,7 +195,7 @@ impl Backend for CpuBackend {
 /// [`Ring::gather`] with the n-step targets and the windows computed in parallel over the
 /// samples (the same batch, bit for bit).
 fn gather(ring: &Ring, slots_ring: &[crate::env::Transition], slots: &[u32], reward_scale: f32) -> Batch {
-    let wl = ring.window * OBS_DIM;
+    let wl = ring.window * ring.row_len();
     let b = slots.len();
     let targets: Vec<NStep> = slots.par_iter().with_min_len(64).map(|&slot| ring.n_step_target(slots_ring, slot as usize)).collect();
     let (mut s, mut s2) = (vec![0.0; b * wl], vec![0.0; b * wl]);
@@ -245,7 +256,7 @@ mod tests {
         env.run(30, true);
         let slots: Vec<u32> = (0..300u32).map(|i| (i * 7919) % (64 * 20)).collect();
         for n_step in [1, 3, 8] {
-            let ring = Ring { envs: 64, rows: 20, window: 8, n_step };
+            let ring = Ring { envs: 64, rows: 20, window: 8, n_step, patch: 0 };
             assert_eq!(gather(&ring, &env.ring, &slots, 0.01), ring.gather(&env.ring, &slots, 0.01), "n_step = {n_step}");
         }
     }

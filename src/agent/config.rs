@@ -113,6 +113,10 @@ pub struct TrainConfig {
     /// on every map size); 0 = over the map's width, height and diagonal.
     #[arg(long, default_value_t = 0.0)]
     pub goal_scale: f32,
+    /// Side k of a local occupancy patch around the robot added to the observation (k x k
+    /// blocked/free cells as k^2 more inputs; 0 = off, else 3, 5 or 7).
+    #[arg(long, default_value_t = 0)]
+    pub patch: u32,
     /// Log (metrics row, greedy evaluation, checkpoint) every this many iterations.
     #[arg(long, default_value_t = 250)]
     pub log_every: u64,
@@ -328,6 +332,7 @@ impl TrainConfig {
         if !(0.0..=MAX_GOAL_SCALE).contains(&self.goal_scale) {
             return bad(format!("goal_scale = {} is outside 0..={MAX_GOAL_SCALE}", self.goal_scale));
         }
+        crate::env::check_patch(self.patch).map_err(ConfigError)?;
         if !(0.0..=1.0).contains(&self.tau) {
             return bad(format!("tau = {} is outside [0, 1]", self.tau));
         }
@@ -446,11 +451,12 @@ impl TrainConfig {
         }
     }
 
-    /// The network this config trains.
+    /// The network this config trains: 11 + patch^2 input floats per observation.
     pub fn net_spec(&self) -> crate::nn::NetSpec {
+        let d = crate::env::input_dim(self.patch);
         let spec = match self.model {
-            Model::Gru => crate::nn::NetSpec::gru(crate::env::OBS_DIM, self.window, self.layers, self.hidden),
-            Model::Mlp => crate::nn::NetSpec::mlp(crate::env::OBS_DIM, self.window),
+            Model::Gru => crate::nn::NetSpec::gru(d, self.window, self.layers, self.hidden),
+            Model::Mlp => crate::nn::NetSpec::mlp(d, self.window),
         };
         crate::nn::NetSpec { fc: self.fc, ..spec }.with_dropout(self.dropout)
     }
@@ -465,6 +471,7 @@ impl TrainConfig {
         e.safe_exploration = self.safe_exploration;
         e.goal_scale = self.goal_scale;
         e.draw_maps = self.draw_maps || self.generated();
+        e.patch = self.patch;
         e
     }
 
@@ -560,6 +567,9 @@ mod tests {
         );
         check(&|c| c.goal_scale = -1.0, "goal_scale = -1 is outside 0..=4096");
         check(&|c| c.goal_scale = f32::NAN, "goal_scale = NaN is outside");
+        for bad in [1, 2, 4, 8, 9] {
+            check(&|c| c.patch = bad, &format!("patch = {bad} must be 0 (off) or the odd side 3, 5 or 7"));
+        }
         check(&|c| c.pairs_per_map = 0, "pairs_per_map = 0 is outside 1..=65536");
         check(&|c| c.pair_distance_min = -1.0, "pair_distance_min = -1 must be >= 0");
         check(
@@ -589,6 +599,18 @@ mod tests {
         assert_eq!(back, c);
         let e = toml::from_str::<TrainConfig>("[generate]\ncuont = 3\n").unwrap_err().to_string();
         assert!(e.contains("cuont"), "{e}");
+    }
+
+    #[test]
+    fn the_patch_widens_the_net_input_and_reaches_the_env() {
+        let c: TrainConfig = toml::from_str("patch = 5\nmodel = \"mlp\"\n").unwrap();
+        c.validate().unwrap();
+        assert_eq!((c.patch, c.net_spec().obs, c.env_config().patch), (5, 36, 5));
+        let g = TrainConfig { patch: 7, ..TrainConfig::default() };
+        assert_eq!((g.net_spec().obs, g.net_spec().tensors()[0].shape.clone()), (60, vec![24, 60]));
+        let off = TrainConfig::default();
+        assert_eq!((off.patch, off.net_spec().obs, off.env_config().patch), (0, 11, 0));
+        assert_eq!(toml::from_str::<TrainConfig>(&c.to_toml()).unwrap(), c);
     }
 
     #[test]

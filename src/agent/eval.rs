@@ -20,7 +20,7 @@ use serde::Serialize;
 pub struct TraceStep {
     pub x: u32,
     pub y: u32,
-    /// The n x 11 observation window fed to the net.
+    /// The n x D observation window fed to the net (D = 11 + k^2 with a k x k occupancy patch).
     pub window: Vec<Vec<f32>>,
     /// The net's 8 Q-values (reward units times the run's `reward_scale`).
     pub q: Vec<f32>,
@@ -248,7 +248,7 @@ pub fn greedy_rollouts(
             tracks.push(Track::new(&q, reference, g.env.bank.maps[e].step_limit, trace && i == 0));
         }
     }
-    let (wlen, actions) = (spec.window * OBS_DIM, spec.actions);
+    let (wlen, actions) = (spec.window * spec.obs, spec.actions);
     let mut windows: Vec<f32> = Vec::new();
     let mut running: Vec<(usize, usize)> = Vec::new(); // (group, env) of each window
     loop {
@@ -292,7 +292,7 @@ pub fn greedy_rollouts(
             let s = before[k];
             let tr = &g.env.ring[g.ring.slot(s.iteration as u64, e)];
             let window = &windows[k * wlen..(k + 1) * wlen];
-            tracks[g.members[e]].apply(&s, g.env.actions[e], tr, &q[k * actions..(k + 1) * actions], window);
+            tracks[g.members[e]].apply(&s, g.env.actions[e], tr, &q[k * actions..(k + 1) * actions], window, spec.obs);
         }
     }
     // groups are consecutive runs of the queries, so track i is query i
@@ -325,6 +325,14 @@ impl Lockstep {
             tables[m].pairs.push(Pair { start: q.start, goal: q.goal, optimal: reference.optimal_length as f32 });
         }
         let n = members.len();
+        let patch = config.patch as usize;
+        if spec.obs != crate::env::input_dim(config.patch) {
+            return Err(AgentError::Invalid(format!(
+                "the net reads {} floats per observation, the run's observation with patch = {patch} has {} (11 + patch^2)",
+                spec.obs,
+                crate::env::input_dim(config.patch)
+            )));
+        }
         let mut cfg = config.env_config();
         cfg.n = n;
         cfg.capacity = n * spec.window.max(1);
@@ -336,13 +344,14 @@ impl Lockstep {
         bank.maps = which.iter().map(|&(m, j)| MapInfo { pair_base: bank.maps[m].pair_base + j, pair_count: 1, ..bank.maps[m] }).collect();
         let mut env = EnvCpu::new(bank, &cfg)?;
         env.set_epsilon(0.0);
-        Ok(Lockstep { env, ring: Ring { envs: n, rows: spec.window.max(1), window: spec.window, n_step: 1 }, members })
+        Ok(Lockstep { env, ring: Ring { envs: n, rows: spec.window.max(1), window: spec.window, n_step: 1, patch }, members })
     }
 
     /// The observation window `[n, D]` env `e` acts on next, into `out`.
     fn window(&self, e: usize, out: &mut [f32]) {
         let s = self.env.state[e];
-        self.ring.act_window(&self.env.ring, s.iteration as u64, e, s.step, &self.env.obs[e * OBS_DIM..(e + 1) * OBS_DIM], out);
+        let obs = &self.env.obs[e * OBS_DIM..(e + 1) * OBS_DIM];
+        self.ring.act_window(&self.env.ring, s.iteration as u64, e, s.step, obs, self.env.occupancy[e], out);
     }
 }
 
@@ -419,8 +428,8 @@ impl<'a> Track<'a> {
     }
 
     /// Score one step: from state `s` the env took `action` (greedy on the net's `q` for
-    /// `window`) and wrote `tr`.
-    fn apply(&mut self, s: &EnvState, action: u32, tr: &Transition, q: &[f32], window: &[f32]) {
+    /// `window`, rows of `row` floats) and wrote `tr`.
+    fn apply(&mut self, s: &EnvState, action: u32, tr: &Transition, q: &[f32], window: &[f32], row: usize) {
         let (grid, reference) = (self.grid, self.reference);
         let r = &mut self.r;
         let here = Pos::new(s.x, s.y);
@@ -428,7 +437,7 @@ impl<'a> Track<'a> {
             r.trace.push(TraceStep {
                 x: s.x,
                 y: s.y,
-                window: window.chunks(OBS_DIM).map(|c| c.to_vec()).collect(),
+                window: window.chunks(row).map(|c| c.to_vec()).collect(),
                 q: q.to_vec(),
                 q_star: (0..q.len()).map(|a| value_iteration::q_value(vi_model, &reference.v_star, here, a)).collect(),
                 action,

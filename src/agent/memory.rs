@@ -6,7 +6,6 @@ use super::config::TrainConfig;
 use super::task::TrainTask;
 use super::AgentError;
 use crate::env::cpu::TRANSITION_WORDS;
-use crate::env::OBS_DIM;
 use crate::gpu::nn::UpdatePlan;
 use crate::gpu::Selected;
 
@@ -45,11 +44,13 @@ impl MemoryEstimate {
             }
         } else {
             // per sample and time step: the input, and per GRU layer h, r, z, n and two pre-activations
-            let per_sample = n * (OBS_DIM as u64 + 6 * (spec.layers * spec.hidden) as u64) + 4 * spec.fc as u64;
+            let per_sample = n * (spec.obs as u64 + 6 * (spec.layers * spec.hidden) as u64) + 4 * spec.fc as u64;
             3 * b * per_sample * f
         };
-        let acting = envs * (2 * n * OBS_DIM as u64 + 8) * f;
-        let bank = task.maps.iter().map(|(_, g, t)| g.len() as u64 * 3 * f + t.pairs.len() as u64 * 6 * f).sum();
+        let acting = envs * (2 * n * spec.obs as u64 + 8) * f;
+        // cells of 3 words, and 2 occupancy words per cell with the patch on
+        let cell_words = if cfg.patch > 0 { 5 } else { 3 };
+        let bank = task.maps.iter().map(|(_, g, t)| g.len() as u64 * cell_words * f + t.pairs.len() as u64 * 6 * f).sum();
         MemoryEstimate { ring, nets: 5 * p * f, update, acting, bank }
     }
 

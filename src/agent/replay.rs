@@ -26,6 +26,11 @@
 //! transition k. A step k can be drawn once k - (n - 1) is still in the ring and its m_max
 //! transitions are written: K - rows + n - 1 <= k <= K - m_max after K steps. The GPU gather
 //! kernel implements the same functions.
+//!
+//! Window rows: every observation in a window is one row of D = 11 + k^2 floats
+//! ([`Ring::row_len`]): its 11 floats, then with the occupancy patch on (side k = [`Ring::patch`])
+//! the k^2 bits of its occupancy words as 0.0 / 1.0 in bit order ([`patch_floats`]); zero rows are
+//! all D floats 0. With k = 0 a row is the 11 floats.
 
 use crate::env::{Transition, OBS_DIM};
 use crate::nn::Batch;
@@ -44,6 +49,16 @@ pub struct Ring {
     pub window: usize,
     /// Most transitions of one learning sample's n-step target (1 = one-step targets).
     pub n_step: usize,
+    /// Side k of the occupancy patch the window rows expand (0 = off: rows of 11 floats).
+    pub patch: usize,
+}
+
+/// The k^2 patch floats of occupancy words `occupancy` into `out` (`out.len()` = k^2): float c
+/// is bit c (word c / 32, bit c % 32), 1.0 when that cell is blocked, else 0.0.
+pub fn patch_floats(occupancy: [u32; 2], out: &mut [f32]) {
+    for (c, v) in out.iter_mut().enumerate() {
+        *v = ((occupancy[c / 32] >> (c % 32)) & 1) as f32;
+    }
 }
 
 /// The n-step target of one sample, before the reward scale.
@@ -62,6 +77,17 @@ pub struct NStep {
 }
 
 impl Ring {
+    /// Floats per window row D: 11 + k^2.
+    pub fn row_len(&self) -> usize {
+        OBS_DIM + self.patch * self.patch
+    }
+
+    /// Window row `out` [D] of an observation: its 11 floats `obs`, then its patch floats.
+    fn put_row(&self, out: &mut [f32], obs: &[f32], occupancy: [u32; 2]) {
+        out[..OBS_DIM].copy_from_slice(obs);
+        patch_floats(occupancy, &mut out[OBS_DIM..]);
+    }
+
     /// Slot of step `k` of env `e`.
     pub fn slot(&self, k: u64, e: usize) -> usize {
         (k % self.rows as u64) as usize * self.envs + e
@@ -105,14 +131,15 @@ impl Ring {
     }
 
     /// The acting window `[n, D]` of env `e` at iteration `k_now` with step-in-episode `t` and
-    /// current observation `obs`.
-    pub fn act_window(&self, ring: &[Transition], k_now: u64, e: usize, t: u32, obs: &[f32], out: &mut [f32]) {
-        let n = self.window;
+    /// current observation `obs` (11 floats) with occupancy words `occupancy`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn act_window(&self, ring: &[Transition], k_now: u64, e: usize, t: u32, obs: &[f32], occupancy: [u32; 2], out: &mut [f32]) {
+        let (n, d) = (self.window, self.row_len());
         out.fill(0.0);
-        out[(n - 1) * OBS_DIM..].copy_from_slice(obs);
+        self.put_row(&mut out[(n - 1) * d..], obs, occupancy);
         for i in 1..n.min(t as usize + 1) {
             let tr = &ring[self.slot(k_now - i as u64, e)];
-            out[(n - 1 - i) * OBS_DIM..(n - i) * OBS_DIM].copy_from_slice(&tr.obs);
+            self.put_row(&mut out[(n - 1 - i) * d..(n - i) * d], &tr.obs, tr.occupancy);
         }
     }
 
@@ -137,23 +164,25 @@ impl Ring {
 
     /// The window `[n, D]` before transition `slot`: its o_t and the episode's earlier ones.
     pub fn state_window(&self, ring: &[Transition], slot: usize, s: &mut [f32]) {
-        let n = self.window;
+        let (n, d) = (self.window, self.row_len());
         let t = ring[slot].step as usize;
         s.fill(0.0);
         for i in 0..n.min(t + 1) {
-            s[(n - 1 - i) * OBS_DIM..(n - i) * OBS_DIM].copy_from_slice(&ring[self.back(slot, i)].obs);
+            let tr = &ring[self.back(slot, i)];
+            self.put_row(&mut s[(n - 1 - i) * d..(n - i) * d], &tr.obs, tr.occupancy);
         }
     }
 
     /// The window `[n, D]` after transition `slot`: its true o_{t+1} and the episode's o_t
     /// before it.
     pub fn next_window(&self, ring: &[Transition], slot: usize, s2: &mut [f32]) {
-        let n = self.window;
+        let (n, d) = (self.window, self.row_len());
         let t = ring[slot].step as usize;
         s2.fill(0.0);
-        s2[(n - 1) * OBS_DIM..].copy_from_slice(&ring[slot].next_obs);
+        self.put_row(&mut s2[(n - 1) * d..], &ring[slot].next_obs, ring[slot].next_occupancy);
         for i in 1..n.min(t + 2) {
-            s2[(n - 1 - i) * OBS_DIM..(n - i) * OBS_DIM].copy_from_slice(&ring[self.back(slot, i - 1)].obs);
+            let tr = &ring[self.back(slot, i - 1)];
+            self.put_row(&mut s2[(n - 1 - i) * d..(n - i) * d], &tr.obs, tr.occupancy);
         }
     }
 
@@ -168,7 +197,7 @@ impl Ring {
     /// The learning batch of `slots` [B]: s, s' [B, n, D], actions, n-step returns times
     /// `reward_scale`, discount products and done flags [B] (module doc).
     pub fn gather(&self, ring: &[Transition], slots: &[u32], reward_scale: f32) -> Batch {
-        let wl = self.window * OBS_DIM;
+        let wl = self.window * self.row_len();
         let b = slots.len();
         let mut batch = Batch {
             s: vec![0.0; b * wl],
@@ -199,7 +228,7 @@ mod tests {
     /// A ring of 2 envs x 5 rows where o_t of step k, env e is filled with 10 k + e, next_obs
     /// with 10 k + e + 0.5; env 0's episode began at step 3, env 1's at step 0.
     fn ring_after(steps: u64) -> (Ring, Vec<Transition>) {
-        let r = Ring { envs: 2, rows: 5, window: 3, n_step: 1 };
+        let r = Ring { envs: 2, rows: 5, window: 3, n_step: 1, patch: 0 };
         let mut ring = vec![Transition::default(); 10];
         for k in 0..steps {
             for e in 0..2 {
@@ -240,15 +269,53 @@ mod tests {
         assert_eq!(firsts(&s2), vec![0.0, 30.0, 30.5]);
         // acting at K = 7 for env 0 (t = 4): o5 o6 then the current observation
         let mut w = vec![0.0; 3 * OBS_DIM];
-        r.act_window(&ring, 7, 0, 4, &[99.0; OBS_DIM], &mut w);
+        r.act_window(&ring, 7, 0, 4, &[99.0; OBS_DIM], [0; 2], &mut w);
         assert_eq!(firsts(&w), vec![50.0, 60.0, 99.0]);
-        r.act_window(&ring, 7, 0, 0, &[99.0; OBS_DIM], &mut w);
+        r.act_window(&ring, 7, 0, 0, &[99.0; OBS_DIM], [0; 2], &mut w);
         assert_eq!(firsts(&w), vec![0.0, 0.0, 99.0]);
+    }
+
+    /// With a 3x3 patch every row is 11 + 9 floats: the observation, then the bits of its
+    /// occupancy words (here the ring's o_t of step k, env e has word 0 = k + 16 e, o_{t+1}
+    /// word 0 = 1 << 8 | k, and the current observation 0b101); zero rows stay zero.
+    #[test]
+    fn window_rows_append_the_patch_bits() {
+        let (r, mut ring) = ring_after(7);
+        for (i, t) in ring.iter_mut().enumerate() {
+            let (k, e) = (t.obs[0] as u32 / 10, i as u32 % 2);
+            t.occupancy = [k + 16 * e, 0];
+            t.next_occupancy = [1 << 8 | k, 0];
+        }
+        let r = Ring { patch: 3, ..r };
+        assert_eq!(r.row_len(), 20);
+        let bits = |w: &[f32], row: usize| -> Vec<f32> { w[row * 20 + 11..(row + 1) * 20].to_vec() };
+        let of = |v: u32| -> Vec<f32> { (0..9).map(|c| ((v >> c) & 1) as f32).collect() };
+        let (mut s, mut s2) = (vec![0.0; 60], vec![0.0; 60]);
+        // env 1, step 6: s = o4 o5 o6 (words 20, 21, 22), s' = o5 o6 o6' (21, 22, 256 + 6)
+        r.sample_windows(&ring, r.slot(6, 1), &mut s, &mut s2);
+        assert_eq!(s.chunks(20).map(|c| c[0]).collect::<Vec<_>>(), vec![41.0, 51.0, 61.0]);
+        assert_eq!((bits(&s, 0), bits(&s, 1), bits(&s, 2)), (of(20), of(21), of(22)));
+        assert_eq!((bits(&s2, 0), bits(&s2, 1), bits(&s2, 2)), (of(21), of(22), of(262)));
+        assert_eq!(bits(&s2, 2), vec![0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]);
+        // env 0, step 3 (t = 0): two zero rows of 20 floats
+        r.sample_windows(&ring, r.slot(3, 0), &mut s, &mut s2);
+        assert!(s[..40].iter().all(|v| *v == 0.0) && s2[..20].iter().all(|v| *v == 0.0));
+        assert_eq!((bits(&s, 2), bits(&s2, 1), bits(&s2, 2)), (of(3), of(3), of(259)));
+        let mut w = vec![1.0; 60];
+        r.act_window(&ring, 7, 0, 4, &[99.0; OBS_DIM], [0b101, 0], &mut w);
+        assert_eq!((bits(&w, 0), bits(&w, 1), bits(&w, 2)), (of(5), of(6), of(5)));
+        assert_eq!(w[40..51], [99.0; 11]);
+        let b = r.gather(&ring, &[r.slot(6, 1) as u32], 1.0);
+        assert_eq!((b.s.len(), &b.s2[51..60]), (60, &of(262)[..]));
+        // a word-1 bit: float 32 + c of a 7x7 patch
+        let mut f = vec![0.0; 49];
+        patch_floats([1 << 31, 1 << 16], &mut f);
+        assert_eq!((f[31], f[48], f.iter().sum::<f32>()), (1.0, 1.0, 2.0));
     }
 
     #[test]
     fn draws_stay_in_the_valid_steps() {
-        let r = Ring { envs: 4, rows: 10, window: 8, n_step: 1 };
+        let r = Ring { envs: 4, rows: 10, window: 8, n_step: 1, patch: 0 };
         assert_eq!(r.valid_steps(0), None);
         assert_eq!(r.valid_steps(3), Some((0, 2)));
         assert_eq!(r.valid_steps(100), Some((97, 99)));

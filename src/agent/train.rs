@@ -422,7 +422,7 @@ pub fn train(
             }
         }
     };
-    let ring = Ring { envs: cfg.envs, rows: cfg.ring_rows(), window: cfg.window, n_step: cfg.n_step };
+    let ring = Ring { envs: cfg.envs, rows: cfg.ring_rows(), window: cfg.window, n_step: cfg.n_step, patch: cfg.patch as usize };
     let (device, adapter) = backend.device();
 
     let (mut first_it, mut updates, mut episodes_total, mut wall_before) = (0u64, 0u64, 0u64, 0.0f64);
@@ -565,6 +565,7 @@ pub fn train(
                     ("model".to_string(), format!("{:?}", cfg.model).to_lowercase()),
                     ("preset".to_string(), cfg.preset.name().to_string()),
                     ("window".to_string(), cfg.window.to_string()),
+                    ("patch".to_string(), cfg.patch.to_string()),
                 ]);
                 rd.write_resume(&spec, &learner, &meta)?;
                 if is_result {

@@ -3,9 +3,11 @@
 //!
 //! Cell `(x, y)` of map `m` is `cells[m.cell_base + y * stride + x]`, where `stride` is the
 //! largest width and every map occupies `stride * max_height` cells; padding cells are blocked.
-//! Pairs of map `m` are `pairs[m.pair_base .. m.pair_base + m.pair_count]`.
+//! Pairs of map `m` are `pairs[m.pair_base .. m.pair_base + m.pair_count]`. With the occupancy
+//! patch on (side k > 0), `occupancy` holds the patch bits of every cell at the same index
+//! ([`patch_bits`]).
 
-use super::params::{EnvConfig, RAY_RANGE};
+use super::params::{check_patch, EnvConfig, RAY_RANGE};
 use super::EnvError;
 use crate::map::pairs::PairTable;
 use crate::map::{AreaType, Grid, Move, Pos, RewardField, NUM_ACTIONS};
@@ -90,6 +92,28 @@ pub fn packed_rays(grid: &Grid, p: Pos) -> u32 {
     (0..NUM_ACTIONS).map(|a| ray(grid, p, a) << (4 * a)).fold(0, |acc, r| acc | r)
 }
 
+/// The local occupancy patch of side `k` (odd, 3 ..= 7) at cell `p` = (x, y) of `grid`, as two
+/// words: with r = (k - 1) / 2, bit (j * k + i) is 1 when the cell (x - r + i, y - r + j) is
+/// blocked (an obstacle or outside the map), for i, j in 0..k; word 0 holds bits 0..32, word 1
+/// bits 32..49 (the rest are 0). The robot's own cell (bit r * k + r) is free wherever a robot
+/// stands; the bank stores the bits of free cells only (0 for obstacles). The network sees bit c
+/// as float c of the k^2 patch floats after the 11 observation floats (0.0 or 1.0).
+pub fn patch_bits(grid: &Grid, p: Pos, k: u32) -> [u32; 2] {
+    let r = (k as i64 - 1) / 2;
+    let (w, h) = (grid.width() as i64, grid.height() as i64);
+    let mut words = [0u32; 2];
+    for j in 0..k as i64 {
+        let y = p.y as i64 - r + j;
+        for i in 0..k as i64 {
+            let x = p.x as i64 - r + i;
+            let blocked = x < 0 || y < 0 || x >= w || y >= h || grid.is_blocked(Pos::new(x as u32, y as u32));
+            let bit = (j * k as i64 + i) as usize;
+            words[bit / 32] |= (blocked as u32) << (bit % 32);
+        }
+    }
+    words
+}
+
 /// The padded size of a bank built by [`MapBank::with_shape`]: banks of one shape and map
 /// count have the same buffer sizes, so one can replace another in a running backend
 /// (`Backend::replace_bank`) while the set of maps changes.
@@ -112,6 +136,8 @@ pub struct BankSize {
     pub max_height: u32,
     /// Pairs of all maps together.
     pub pairs: usize,
+    /// Side of the occupancy patch the bank holds (0 = none).
+    pub patch: u32,
 }
 
 impl BankSize {
@@ -121,10 +147,13 @@ impl BankSize {
         if self == new {
             return Ok(());
         }
-        let show = |b: &BankSize| format!("{} maps padded to {}x{} with {} pairs", b.maps, b.stride, b.max_height, b.pairs);
+        let show = |b: &BankSize| {
+            let patch = if b.patch > 0 { format!(" and a {0}x{0} occupancy patch", b.patch) } else { String::new() };
+            format!("{} maps padded to {}x{} with {} pairs{patch}", b.maps, b.stride, b.max_height, b.pairs)
+        };
         Err(EnvError::Bank(format!(
             "the replacement bank has {}, the running one {}: a replacement must keep all four \
-             (build both with MapBank::with_shape and the same shape and map count)",
+             (build both with MapBank::with_shape and the same shape and map count) and the patch",
             show(new),
             show(self)
         )))
@@ -143,6 +172,12 @@ pub struct MapBank {
     pub stride: u32,
     /// The largest height.
     pub max_height: u32,
+    /// Side k of the occupancy patch ([`EnvConfig::patch`] of the config the bank was built
+    /// under; 0 = off).
+    pub patch: u32,
+    /// `[num_maps * stride * max_height]` the [`patch_bits`] of every free cell (0 for blocked
+    /// and padding cells), indexed like `cells`; empty when `patch` is 0.
+    pub occupancy: Vec<[u32; 2]>,
 }
 
 /// Check that start `s` and goal `g` of a pair of map `m` are inside `grid`, free and distinct.
@@ -262,8 +297,10 @@ impl MapBank {
     /// The bank of `maps` padded to `stride x max_height` (each map fits), with the pairs'
     /// optimal move counts given.
     fn build(maps: &[(&Grid, &[PairRec])], stride: usize, max_height: usize, cfg: &EnvConfig) -> Result<MapBank, EnvError> {
+        check_patch(cfg.patch).map_err(EnvError::Invalid)?;
         let per_map = stride * max_height;
         let total = check_cells(maps.len(), stride, max_height)?;
+        let mut occupancy = vec![[0u32; 2]; if cfg.patch > 0 { total } else { 0 }];
         let blocked = Cell { rays: 0, area: AreaType::Obstacle as u32, reward: cfg.reward.r_obstacle };
         let mut cells = vec![blocked; total];
         let mut infos = Vec::with_capacity(maps.len());
@@ -276,6 +313,9 @@ impl MapBank {
                 for x in 0..w {
                     let p = Pos::new(x as u32, y as u32);
                     let i = y * w + x;
+                    if cfg.patch > 0 && !grid.is_blocked(p) {
+                        occupancy[base + y * stride + x] = patch_bits(grid, p, cfg.patch);
+                    }
                     cells[base + y * stride + x] = Cell {
                         rays: if grid.is_blocked(p) { 0 } else { packed_rays(grid, p) },
                         area: field.area[i] as u32,
@@ -317,7 +357,7 @@ impl MapBank {
                 _pad: 0,
             });
         }
-        Ok(MapBank { maps: infos, cells, pairs, stride: stride as u32, max_height: max_height as u32 })
+        Ok(MapBank { maps: infos, cells, pairs, stride: stride as u32, max_height: max_height as u32, patch: cfg.patch, occupancy })
     }
 
     pub fn num_maps(&self) -> usize {
@@ -326,12 +366,21 @@ impl MapBank {
 
     /// The buffer sizes a replacement of this bank must keep.
     pub fn size(&self) -> BankSize {
-        BankSize { maps: self.maps.len(), stride: self.stride, max_height: self.max_height, pairs: self.pairs.len() }
+        BankSize { maps: self.maps.len(), stride: self.stride, max_height: self.max_height, pairs: self.pairs.len(), patch: self.patch }
     }
 
     /// The cell at (x, y) of map `m`.
     pub fn cell(&self, m: u32, x: u32, y: u32) -> &Cell {
         &self.cells[(self.maps[m as usize].cell_base + y * self.stride + x) as usize]
+    }
+
+    /// The occupancy words of a robot at (x, y) of map `m` ([`patch_bits`]; [0, 0] when the
+    /// patch is off).
+    pub fn occupancy_at(&self, m: u32, x: u32, y: u32) -> [u32; 2] {
+        if self.patch == 0 {
+            return [0; 2];
+        }
+        self.occupancy[(self.maps[m as usize].cell_base + y * self.stride + x) as usize]
     }
 }
 
@@ -447,5 +496,84 @@ mod shape_tests {
         );
         assert!(err(MapBank::with_optima(&[(&g1, &p1[..0])], &cfg)).contains("the start/goal pair table is empty"));
         assert!(err(MapBank::with_optima(&[], &cfg)).contains("at least one map"));
+    }
+
+    /// The occupancy patch of every cell of a bank of 3 maps of different sizes padded to 16x16
+    /// (k = 3, 5, 7) equals a reading of the grid through a padded copy (borders and the bank's
+    /// padding are blocked); obstacle and padding cells hold 0; a hand-checked corner; the bank
+    /// refuses a bad k and a replacement with another patch.
+    #[test]
+    fn patch_bits_read_the_grid_on_a_bank_of_mixed_sizes() {
+        let grids = [random_grid(16, 16, 0.25, 4), random_grid(7, 12, 0.3, 5), random_grid(13, 5, 0.2, 6)];
+        let tables: Vec<PairTable> = grids.iter().map(|g| PairTable::random(g, 8, 2, 1).unwrap()).collect();
+        let maps: Vec<(&Grid, &PairTable)> = grids.iter().zip(&tables).collect();
+        let mut cfg = EnvConfig::new(1, Preset::Clearance);
+        let off = MapBank::new(&maps, &cfg).unwrap();
+        assert!(off.patch == 0 && off.occupancy.is_empty() && off.occupancy_at(1, 3, 3) == [0, 0]);
+        for k in [3u32, 5, 7] {
+            cfg.patch = k;
+            let bank = MapBank::new(&maps, &cfg).unwrap();
+            assert_eq!((bank.stride, bank.max_height, bank.occupancy.len()), (16, 16, 3 * 256));
+            let r = ((k - 1) / 2) as i64;
+            let mut blocked_bits = 0;
+            for (m, g) in grids.iter().enumerate() {
+                let (w, h) = (g.width() as i64, g.height() as i64);
+                // the map with a border of r blocked cells, as rows of chars
+                let rows: Vec<Vec<bool>> = (-r..h + r)
+                    .map(|y| {
+                        (-r..w + r).map(|x| x < 0 || y < 0 || x >= w || y >= h || g.is_blocked(Pos::new(x as u32, y as u32))).collect()
+                    })
+                    .collect();
+                for y in 0..16u32 {
+                    for x in 0..16u32 {
+                        let got = bank.occupancy[(bank.maps[m].cell_base + y * 16 + x) as usize];
+                        if (x as i64) >= w || (y as i64) >= h || g.is_blocked(Pos::new(x, y)) {
+                            assert_eq!(got, [0, 0], "map {m} k {k}: blocked or padding cell ({x}, {y})");
+                            continue;
+                        }
+                        let mut want = [0u32; 2];
+                        for j in 0..k as usize {
+                            for i in 0..k as usize {
+                                if rows[y as usize + j][x as usize + i] {
+                                    let c = j * k as usize + i;
+                                    want[c / 32] |= 1 << (c % 32);
+                                }
+                            }
+                        }
+                        assert_eq!(got, want, "map {m} k {k}: cell ({x}, {y})");
+                        assert_eq!(bank.occupancy_at(m as u32, x, y), want);
+                        assert_eq!(got[0] >> (r * k as i64 + r) as u32 & 1, 0, "the robot's own cell is free");
+                        if k < 7 {
+                            assert!(got[1] == 0 && got[0] >> (k * k) == 0, "bits beyond k^2");
+                        } else {
+                            assert_eq!(got[1] >> 17, 0, "bits beyond 49");
+                        }
+                        blocked_bits += got[0].count_ones() + got[1].count_ones();
+                    }
+                }
+            }
+            assert!(blocked_bits > 100 * k, "k {k}: {blocked_bits} blocked bits");
+        }
+        // a 4x3 open map, k = 3: at (0, 0) the row above and the column left are off the map:
+        // bits 0, 1, 2 (row j = 0), 3 (j = 1, i = 0), 6 (j = 2, i = 0)
+        let open = Grid::new(4, 3);
+        assert_eq!(patch_bits(&open, Pos::new(0, 0), 3), [0b100_1111, 0]);
+        // at (3, 1): the column right of the map, bits 2, 5, 8
+        assert_eq!(patch_bits(&open, Pos::new(3, 1), 3), [0b1_0010_0100, 0]);
+        // k = 7 at (1, 1) of the 4x3 map: rows j = 0, 1 (y = -2, -1) and j = 5, 6 (y = 3, 4) are
+        // off the map (28 bits), and in rows j = 2, 3, 4 the columns i = 0, 1 (x = -2, -1) and
+        // i = 6 (x = 4): 3 x 3 more
+        let w7 = patch_bits(&open, Pos::new(1, 1), 7);
+        assert_eq!(w7[0].count_ones() + w7[1].count_ones(), 28 + 9);
+        assert_eq!(w7[1] >> 17, 0);
+        for bad in [1u32, 2, 4, 9] {
+            cfg.patch = bad;
+            let e = err(MapBank::new(&maps, &cfg));
+            assert!(e.contains(&format!("patch = {bad} must be 0 (off) or the odd side 3, 5 or 7")), "{e}");
+        }
+        cfg.patch = 5;
+        let five = MapBank::new(&maps, &cfg).unwrap();
+        let e = five.size().check_replacement(&off.size()).unwrap_err().to_string();
+        assert!(e.contains("the running one 3 maps padded to 16x16 with 24 pairs and a 5x5 occupancy patch"), "{e}");
     }
 }

@@ -14,7 +14,7 @@
 //! - the loops are compiled for AVX2 as well and pick it at run time.
 
 use super::bank::{path_cost, Cell, MapBank, MapInfo};
-use super::params::{ActParams, EnvConfig, StepParams, MAX_ENVS, OBS_DIM, RAY_RANGE};
+use super::params::{check_patch, ActParams, EnvConfig, StepParams, MAX_ENVS, OBS_DIM, RAY_RANGE};
 use super::stats::{self, EnvStats, EpisodeSummary};
 use super::EnvError;
 use crate::hash::{hash4, pcg, purpose, unit_f32};
@@ -222,8 +222,9 @@ fn record_episode(st: &mut EnvStats, s: &EnvState, t1: u32, truncated: bool, rea
 }
 
 /// One step of env `e` with `action`: updates its state `s` and statistics `st`, writes its
-/// current observation into `obs` (after an auto-reset: the new episode's first one) and the
-/// transition into `tr`, its ring slot for this step.
+/// current observation into `obs` and its occupancy words into `occupancy` (after an
+/// auto-reset: the new episode's first one) and the transition into `tr`, its ring slot for
+/// this step.
 #[allow(clippy::too_many_arguments)]
 pub fn step_one(
     bank: &MapBank,
@@ -233,6 +234,7 @@ pub fn step_one(
     st: &mut EnvStats,
     action: u32,
     obs: &mut [f32],
+    occupancy: &mut [u32; 2],
     tr: &mut Transition,
 ) {
     let a = (action % NUM_ACTIONS as u32) as usize;
@@ -269,8 +271,8 @@ pub fn step_one(
         step: s.step,
         pos: pack_pos(x0, y0),
         next_pos: pack_pos(nx, ny),
-        occupancy: [0; 2],
-        next_occupancy: [0; 2],
+        occupancy: bank.occupancy_at(s.map, x0, y0),
+        next_occupancy: bank.occupancy_at(s.map, nx, ny),
     };
     let k1 = s.iteration.wrapping_add(1);
     let mut o_now = o_next;
@@ -283,6 +285,7 @@ pub fn step_one(
         s.iteration = k1;
     }
     obs.copy_from_slice(&o_now);
+    *occupancy = bank.occupancy_at(s.map, s.x, s.y);
 }
 
 /// Env `e` with state `s` begins a new episode at its current iteration k (as if it had
@@ -362,8 +365,8 @@ fn act_env(p: &ActParams, pre: &[u32; 4], iteration: u32, q: &[f32], obs: &[f32]
     best
 }
 
-/// [`step_one`] of env `e` whose current observation `obs` holds (as [`EnvCpu`] keeps it), with
-/// the precomputed tables.
+/// [`step_one`] of env `e` whose current observation `obs` and occupancy words `occupancy` hold
+/// (as [`EnvCpu`] keeps them), with the precomputed tables.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn step_env(
@@ -375,6 +378,7 @@ fn step_env(
     st: &mut EnvStats,
     action: u32,
     obs: &mut [f32],
+    occupancy: &mut [u32; 2],
     tr: &mut Transition,
 ) {
     let a = (action % NUM_ACTIONS as u32) as usize;
@@ -407,8 +411,10 @@ fn step_env(
     tr.step = s.step;
     tr.pos = pack_pos(x0, y0);
     tr.next_pos = pack_pos(nx, ny);
-    tr.occupancy = [0; 2];
-    tr.next_occupancy = [0; 2];
+    let patch = p.patch != 0;
+    let next_occupancy = if patch { bank.occupancy[next_at] } else { [0; 2] };
+    tr.occupancy = *occupancy;
+    tr.next_occupancy = next_occupancy;
     let k1 = s.iteration.wrapping_add(1);
     if terminal || truncated {
         record_episode(st, s, t1, truncated, reached);
@@ -433,10 +439,12 @@ fn step_env(
         };
         let start = (m.cell_base + s.y * bank.stride + s.x) as usize;
         obs.copy_from_slice(&observe_fast(&tables.rays[start], s.x, s.y, s.gx, s.gy, m, p.goal_inv_scale));
+        *occupancy = if patch { bank.occupancy[start] } else { [0; 2] };
     } else {
         s.step = t1;
         s.iteration = k1;
         obs.copy_from_slice(&o_next);
+        *occupancy = next_occupancy;
     }
 }
 
@@ -452,6 +460,13 @@ pub fn check_config(bank: &MapBank, cfg: &EnvConfig) -> Result<Vec<u32>, EnvErro
     let g = cfg.goal_scale;
     if !(g == 0.0 || (g > 0.0 && g.is_finite() && (1.0 / g).is_finite())) {
         return Err(EnvError::Invalid(format!("goal_scale = {} must be 0 (off) or a finite number of cells > 0", cfg.goal_scale)));
+    }
+    check_patch(cfg.patch).map_err(EnvError::Invalid)?;
+    if bank.patch != cfg.patch {
+        return Err(EnvError::Invalid(format!(
+            "the map bank holds a {0}x{0} occupancy patch (0: none), the env config asks for patch = {1}: build the bank under the same config",
+            bank.patch, cfg.patch
+        )));
     }
     if cfg.draw_maps && cfg.map_of.is_some() {
         return Err(EnvError::Invalid("draw_maps draws every episode's map: it cannot be combined with map_of".into()));
@@ -487,11 +502,16 @@ pub fn initial_state(bank: &MapBank, cfg: &EnvConfig) -> Result<(Vec<EnvState>, 
     Ok((state, obs))
 }
 
+/// The occupancy words `[N]` of the envs in `state` at their current cells ([`MapBank::occupancy_at`]).
+pub fn occupancy_of(bank: &MapBank, state: &[EnvState]) -> Vec<[u32; 2]> {
+    state.iter().map(|s| bank.occupancy_at(s.map, s.x, s.y)).collect()
+}
+
 /// N environments on the CPU. Buffers (row-major, as on the GPU): `state [N]`, `stats [N]`,
-/// `obs [N, 11]`, `q [N, 8]`, `actions [N]`, `ring [capacity]`. `obs` holds the observation of
-/// every env's current state (the step reads o_t from it) and `bank` the maps the step tables
-/// were built from: change either only through [`EnvCpu::new`], the step and
-/// [`EnvCpu::replace_bank`].
+/// `obs [N, 11]`, `occupancy [N]`, `q [N, 8]`, `actions [N]`, `ring [capacity]`. `obs` and
+/// `occupancy` hold the observation of every env's current state (the step reads o_t from
+/// them) and `bank` the maps the step tables were built from: change them only through
+/// [`EnvCpu::new`], the step and [`EnvCpu::replace_bank`].
 pub struct EnvCpu {
     pub cfg: EnvConfig,
     pub bank: MapBank,
@@ -500,6 +520,9 @@ pub struct EnvCpu {
     pub state: Vec<EnvState>,
     pub stats: Vec<EnvStats>,
     pub obs: Vec<f32>,
+    /// The occupancy words of every env's current observation ([`MapBank::occupancy_at`]; 0 when
+    /// the patch is off).
+    pub occupancy: Vec<[u32; 2]>,
     pub q: Vec<f32>,
     pub actions: Vec<u32>,
     pub ring: Vec<Transition>,
@@ -515,6 +538,7 @@ struct Block<'a> {
     state: &'a mut [EnvState],
     stats: &'a mut [EnvStats],
     obs: &'a mut [f32],
+    occupancy: &'a mut [[u32; 2]],
     actions: &'a mut [u32],
     q: &'a [f32],
     ring: &'a mut [Transition],
@@ -544,7 +568,7 @@ fn run_block_impl(bank: &MapBank, tables: &Tables, p: &StepParams, act: Option<&
         if let Some(ap) = act {
             b.actions[i] = act_env(ap, &tables.pre[e], s.iteration, &b.q[i * NUM_ACTIONS..(i + 1) * NUM_ACTIONS], obs);
         }
-        step_env(bank, tables, p, e, s, &mut b.stats[i], b.actions[i], obs, &mut b.ring[i]);
+        step_env(bank, tables, p, e, s, &mut b.stats[i], b.actions[i], obs, &mut b.occupancy[i], &mut b.ring[i]);
     }
 }
 
@@ -553,6 +577,7 @@ impl EnvCpu {
         let (state, obs) = initial_state(&bank, cfg)?;
         let n = cfg.n;
         let params = StepParams::new(cfg, bank.stride, bank.num_maps() as u32);
+        let occupancy = occupancy_of(&bank, &state);
         Ok(EnvCpu {
             cfg: cfg.clone(),
             params,
@@ -562,6 +587,7 @@ impl EnvCpu {
             state,
             stats: vec![EnvStats::default(); n],
             obs,
+            occupancy,
             q: vec![0.0; n * NUM_ACTIONS],
             actions: vec![0; n],
             ring: vec![Transition::default(); cfg.capacity],
@@ -588,6 +614,7 @@ impl EnvCpu {
             *s = s1;
             o.copy_from_slice(&o1);
         });
+        self.occupancy = occupancy_of(&self.bank, &self.state);
         Ok(())
     }
 
@@ -639,12 +666,13 @@ impl EnvCpu {
             .par_chunks_mut(MIN_TASK)
             .zip(self.stats.par_chunks_mut(MIN_TASK))
             .zip(self.obs.par_chunks_mut(MIN_TASK * OBS_DIM))
+            .zip(self.occupancy.par_chunks_mut(MIN_TASK))
             .zip(self.actions.par_chunks_mut(MIN_TASK))
             .zip(self.q.par_chunks(MIN_TASK * NUM_ACTIONS))
             .zip(ring.par_chunks_mut(MIN_TASK))
             .enumerate()
-            .for_each(|(c, (((((state, stats), obs), actions), q), ring))| {
-                run_block(bank, tables, p, ap, Block { e0: c * MIN_TASK, state, stats, obs, actions, q, ring })
+            .for_each(|(c, ((((((state, stats), obs), occupancy), actions), q), ring))| {
+                run_block(bank, tables, p, ap, Block { e0: c * MIN_TASK, state, stats, obs, occupancy, actions, q, ring })
             });
     }
 
@@ -680,6 +708,7 @@ mod tests {
         state: Vec<EnvState>,
         stats: Vec<EnvStats>,
         obs: Vec<f32>,
+        occupancy: Vec<[u32; 2]>,
         actions: Vec<u32>,
         ring: Vec<Transition>,
     }
@@ -694,7 +723,8 @@ mod tests {
                     self.actions[e] = act_one(&env.act_params, e as u32, self.state[e].iteration, &env.q[e * 8..(e + 1) * 8], o);
                 }
                 let tr = &mut self.ring[row * n + e];
-                step_one(&env.bank, &env.params, e as u32, &mut self.state[e], &mut self.stats[e], self.actions[e], o, tr);
+                let occ = &mut self.occupancy[e];
+                step_one(&env.bank, &env.params, e as u32, &mut self.state[e], &mut self.stats[e], self.actions[e], o, occ, tr);
             }
         }
     }
@@ -717,6 +747,28 @@ mod tests {
         }
     }
 
+    /// The occupancy words of a robot at (x, y) of `grid` with a k x k patch, read from a copy of
+    /// the grid padded by r = (k - 1) / 2 blocked cells on every side: the k x k block whose
+    /// top-left corner is (x, y) in the padded copy, row by row, bit j * k + i.
+    fn patch_by_reading(grid: &crate::map::Grid, x: u32, y: u32, k: u32) -> [u32; 2] {
+        let r = ((k - 1) / 2) as usize;
+        let (w, h) = (grid.width(), grid.height());
+        let mut padded = vec![vec![true; w + 2 * r]; h + 2 * r];
+        for (py, row) in padded.iter_mut().enumerate().skip(r).take(h) {
+            for (px, c) in row.iter_mut().enumerate().skip(r).take(w) {
+                *c = grid.is_blocked(crate::map::Pos::new((px - r) as u32, (py - r) as u32));
+            }
+        }
+        let cells: Vec<bool> = (0..k as usize).flat_map(|j| padded[y as usize + j][x as usize..x as usize + k as usize].to_vec()).collect();
+        let mut words = [0u32; 2];
+        for (c, b) in cells.iter().enumerate() {
+            if *b {
+                words[c / 32] |= 1 << (c % 32);
+            }
+        }
+        words
+    }
+
     /// Every env's state is the start of one of its map's pairs in `bank`, at step 0.
     fn at_pair_starts(bank: &MapBank, state: &[EnvState]) -> bool {
         state.iter().all(|s| {
@@ -737,7 +789,9 @@ mod tests {
     /// goal features over the map's size and over a scale (6: not a power of two, 8),
     /// fixed and drawn maps, epsilon-greedy over random Q and host-set actions above 7, 600
     /// iterations (many episodes end and reset), the map bank replaced by 3 other maps at
-    /// iteration 301 (restart_env env by env). The goal features follow their definition.
+    /// iteration 301 (restart_env env by env). The goal features follow their definition. Three
+    /// more cases with the occupancy patch on (k = 3, 5, 7): the occupancy words of the current
+    /// observations and of the ring follow too, and equal a brute-force reading of the grids.
     #[test]
     fn env_cpu_steps_as_the_plain_functions() {
         use super::super::{BankShape, Collision};
@@ -746,10 +800,16 @@ mod tests {
         let shape = BankShape { stride: 32, max_height: 20, pairs_per_map: 64 };
         let maps_a = [(20, 20, 0.2, 1u64), (13, 9, 0.25, 2), (32, 16, 0.15, 3)];
         let maps_b = [(31, 20, 0.1, 11u64), (10, 10, 0.3, 12), (25, 17, 0.2, 13)];
-        for (collision, safe, goal_scale, draw_maps) in
-            [(Collision::End, true, 0.0, false), (Collision::Stay, false, 6.0, true), (Collision::End, false, 8.0, true)]
-        {
+        for (collision, safe, goal_scale, draw_maps, patch) in [
+            (Collision::End, true, 0.0, false, 0),
+            (Collision::Stay, false, 6.0, true, 0),
+            (Collision::End, false, 8.0, true, 0),
+            (Collision::End, true, 0.0, false, 3),
+            (Collision::Stay, false, 6.0, true, 5),
+            (Collision::End, false, 8.0, true, 7),
+        ] {
             let mut cfg = EnvConfig::new(777, crate::map::Preset::Clearance);
+            cfg.patch = patch;
             cfg.collision = collision;
             cfg.safe_exploration = safe;
             cfg.capacity = 777 * 4;
@@ -763,15 +823,21 @@ mod tests {
                 state: env.state.clone(),
                 stats: env.stats.clone(),
                 obs: env.obs.clone(),
+                occupancy: env.occupancy.clone(),
                 actions: env.actions.clone(),
                 ring: env.ring.clone(),
             };
+            let grids = |maps: &[(usize, usize, f64, u64)]| -> Vec<crate::map::Grid> {
+                maps.iter().map(|&(w, h, c, seed)| crate::env::bench::random_grid(w, h, c, seed)).collect()
+            };
+            let (grids_a, grids_b) = (grids(&maps_a), grids(&maps_b));
+            let mut patch_bits_set = 0u64;
             let mut rng = rand::rngs::StdRng::seed_from_u64(5);
             let mut maps_seen = vec![std::collections::BTreeSet::new(); 777];
             let mut starts = [0usize; 3];
             env.set_epsilon(0.3);
             for it in 0..600 {
-                let what = format!("{collision:?} safe {safe} goal_scale {goal_scale} draw_maps {draw_maps} iteration {it}");
+                let what = format!("{collision:?} safe {safe} goal_scale {goal_scale} draw_maps {draw_maps} patch {patch} iteration {it}");
                 if it == 301 {
                     let episodes = env.stats();
                     env.replace_bank(bank_b.clone()).unwrap();
@@ -779,7 +845,9 @@ mod tests {
                         let (s1, o1) = restart_env(&env.bank, &env.params, e as u32, s);
                         *s = s1;
                         o.copy_from_slice(&o1);
+                        plain.occupancy[e] = env.bank.occupancy_at(s.map, s.x, s.y);
                     }
+                    assert_eq!(env.occupancy, plain.occupancy, "{what}: occupancy after the bank replacement");
                     assert_eq!(env.state, plain.state, "{what}: states after the bank replacement");
                     assert_eq!(bits(&env.obs), bits(&plain.obs), "{what}: observations after the bank replacement");
                     assert!(at_pair_starts(&bank_b, &env.state), "{what}: an env is not at a start of the new bank");
@@ -805,6 +873,19 @@ mod tests {
                 assert_eq!(env.state, plain.state, "{what}: states");
                 assert_eq!(env.actions, plain.actions, "{what}: actions");
                 assert_eq!(bits(&env.obs), bits(&plain.obs), "{what}: observations");
+                assert_eq!(env.occupancy, plain.occupancy, "{what}: occupancy words");
+                let grids = if it >= 301 { &grids_b } else { &grids_a };
+                for (e, s) in env.state.iter().enumerate() {
+                    let want = if patch == 0 { [0; 2] } else { patch_by_reading(&grids[s.map as usize], s.x, s.y, patch) };
+                    assert_eq!(env.occupancy[e], want, "{what}: occupancy of env {e} at ({}, {})", s.x, s.y);
+                    patch_bits_set += (want[0].count_ones() + want[1].count_ones()) as u64;
+                }
+                for t in &env.ring {
+                    assert!(
+                        patch > 0 || (t.occupancy == [0; 2] && t.next_occupancy == [0; 2]),
+                        "{what}: occupancy words with the patch off"
+                    );
+                }
                 assert!(env.stats == plain.stats, "{what}: statistics");
                 assert!(env.ring.iter().zip(&plain.ring).all(|(a, b)| bytemuck::bytes_of(a) == bytemuck::bytes_of(b)), "{what}: ring");
                 if goal_scale != 6.0 {
@@ -822,6 +903,9 @@ mod tests {
                 }
             }
             assert!(env.stats.iter().map(|s| s.episodes).sum::<u32>() > 1000, "too few episodes ended");
+            // a k x k patch sees obstacles and borders: about 20% of its cells and more
+            let per_obs = patch_bits_set as f64 / (600.0 * 777.0);
+            assert!(patch == 0 || per_obs > 0.15 * (patch * patch) as f64, "patch {patch}: {per_obs} blocked cells per observation");
             if draw_maps {
                 // fixed maps: each env plays one map; drawn: most play several, each map begins about a
                 // third of the episodes

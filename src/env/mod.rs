@@ -25,6 +25,14 @@
 //!   size: clamp(dx / S, -1, 1), clamp(dy / S, -1, 1), min(dist / S, 1) (1/S rounded once on the
 //!   host, then multiplied). The rays are a static property of a cell and are precomputed into
 //!   the map bank.
+//! - Occupancy patch ([`EnvConfig::patch`] = k, odd 3 ..= 7; 0 = off): every observation also
+//!   has two occupancy words, with r = (k - 1) / 2 bit (j k + i) = 1 when the cell
+//!   (x - r + i, y - r + j) is blocked (an obstacle or outside the map), i, j in 0..k; word 0
+//!   holds bits 0..32, word 1 bits 32..49 ([`bank::patch_bits`], precomputed per free cell into
+//!   the bank). The robot's own cell is free. The env keeps them beside the 11 floats (`obs`
+//!   [N, 11] and `occupancy` [N], the ring's `occupancy` / `next_occupancy`); the network
+//!   windows expand them to k^2 floats 0.0 / 1.0 after the 11 (`agent::replay`). Off: both
+//!   words are 0 and the network sees 11 floats.
 //! - Randomness: `hash4(seed, iteration, env, purpose)` with the env's own iteration counter k
 //!   (all envs advance together). Epsilon-greedy at iteration k: u = unit(hash(.., EPSILON)),
 //!   random action hash(.., RANDOM_ACTION) mod 8 when u < epsilon (with `safe_exploration`:
@@ -47,11 +55,12 @@ pub mod cpu;
 pub mod params;
 pub mod stats;
 
-pub use bank::{path_cost, BankShape, BankSize, Cell, MapBank, MapInfo, PairRec};
+pub use bank::{patch_bits, path_cost, BankShape, BankSize, Cell, MapBank, MapInfo, PairRec};
 pub use cpu::{
-    act_one, episode_map, initial_state, observe, reset_env, restart_env, step_one, EnvCpu, EnvState, Transition, TRANSITION_WORDS,
+    act_one, episode_map, initial_state, observe, occupancy_of, reset_env, restart_env, step_one, EnvCpu, EnvState, Transition,
+    TRANSITION_WORDS,
 };
-pub use params::{ActParams, Collision, EnvConfig, StepParams, MAX_ENVS, OBS_DIM, RAY_RANGE};
+pub use params::{check_patch, input_dim, ActParams, Collision, EnvConfig, StepParams, MAX_ENVS, MAX_PATCH, OBS_DIM, RAY_RANGE};
 pub use stats::{EnvStats, EpisodeSummary};
 
 use crate::gpu::GpuError;

@@ -11,6 +11,25 @@ pub const OBS_DIM: usize = 11;
 /// Ray range R: a ray counts at most this many cells; the observation holds count / R.
 pub const RAY_RANGE: u32 = 8;
 
+/// Largest side k of the local occupancy patch ([`EnvConfig::patch`]): k^2 <= 49 bits fit the
+/// two occupancy words of a [`super::Transition`].
+pub const MAX_PATCH: u32 = 7;
+
+/// Ok when `k` is a patch side the env supports: 0 (off) or odd 3 ..= [`MAX_PATCH`].
+pub fn check_patch(k: u32) -> Result<(), String> {
+    if k == 0 || (k % 2 == 1 && (3..=MAX_PATCH).contains(&k)) {
+        Ok(())
+    } else {
+        Err(format!("patch = {k} must be 0 (off) or the odd side 3, 5 or 7 of the k x k occupancy patch around the robot"))
+    }
+}
+
+/// Network input floats per window row with a patch of side `k`: the [`OBS_DIM`] observation
+/// floats, then the k^2 patch floats (0 when the patch is off).
+pub fn input_dim(k: u32) -> usize {
+    OBS_DIM + (k * k) as usize
+}
+
 /// Largest number of environments stepped in one dispatch.
 pub const MAX_ENVS: usize = 65536;
 
@@ -62,6 +81,10 @@ pub struct EnvConfig {
     /// from that map's table as usual. false: env e keeps its map (`map_of`, or e mod M).
     /// Cannot be combined with `map_of`.
     pub draw_maps: bool,
+    /// Side k of the local occupancy patch (0 = off, else odd 3 ..= [`MAX_PATCH`]): the
+    /// occupancy words of every observation hold the k x k cells around the robot
+    /// ([`super::bank::patch_bits`]); the bank must be built with the same k.
+    pub patch: u32,
 }
 
 impl EnvConfig {
@@ -81,12 +104,13 @@ impl EnvConfig {
             safe_exploration: false,
             goal_scale: 0.0,
             draw_maps: false,
+            patch: 0,
         }
     }
 }
 
 /// The constants of one step, as the WGSL uniform `StepParams` holds them (4-byte scalars only,
-/// 64 bytes). Step costs are premultiplied by the move length on the host so that a reward is
+/// 80 bytes). Step costs are premultiplied by the move length on the host so that a reward is
 /// one addition on both backends (bit-identical).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
@@ -117,6 +141,11 @@ pub struct StepParams {
     pub goal_inv_scale: f32,
     /// 1: every episode draws its map ([`EnvConfig::draw_maps`]); 0: an env keeps its map.
     pub draw_maps: u32,
+    /// Side k of the occupancy patch ([`EnvConfig::patch`]; 0 = off: the occupancy words are 0).
+    /// WGSL `patch_side` (`patch` is a reserved word there).
+    pub patch: u32,
+    /// Padding to a multiple of 16 bytes.
+    pub _pad: [u32; 3],
 }
 
 impl StepParams {
@@ -139,6 +168,8 @@ impl StepParams {
             num_maps,
             goal_inv_scale: if cfg.goal_scale > 0.0 { 1.0 / cfg.goal_scale } else { 0.0 },
             draw_maps: cfg.draw_maps as u32,
+            patch: cfg.patch,
+            _pad: [0; 3],
         }
     }
 }
@@ -161,7 +192,7 @@ mod tests {
     use super::*;
     #[test]
     fn uniform_structs_have_the_wgsl_sizes() {
-        assert_eq!(std::mem::size_of::<StepParams>(), 64);
+        assert_eq!(std::mem::size_of::<StepParams>(), 80);
         assert_eq!(std::mem::size_of::<ActParams>(), 16);
     }
 }

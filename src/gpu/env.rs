@@ -5,7 +5,10 @@
 //!
 //! - `maps [M]` MapInfo, `cells [M * stride * max_height]` Cell, `pairs [P]` PairRec (the map bank)
 //! - `q [N, 8]` f32 (input of `act`), `actions [N]` u32
-//! - `state [N]` EnvState, `stats [N]` EnvStats, `obs [N, 11]` f32 (the current observations)
+//! - `cell_occupancy [M * stride * max_height]` vec2<u32> (the bank's patch bits; one zero
+//!   entry when the patch is off)
+//! - `state [N]` EnvState, `stats [N]` EnvStats, `obs [N, 11]` f32 and `occupancy [N]`
+//!   vec2<u32> (the current observations)
 //! - `ring [capacity]` Transition (the replay ring), split over several bindings when it is
 //!   larger than one ([`SplitArray`]; the step kernel writes it through `ring_store`)
 //! - `partials [ceil(N / 256)]`, `total [1]` EnvStats (the statistics reduction)
@@ -14,7 +17,7 @@ use super::kernel::{read_back, storage_from, storage_zeroed, uniform_from, Bindi
 use super::shader::{self, compose_with, Const, Generated, Module, WORKGROUP_SIZE};
 use super::split::{SplitArray, SplitLayout};
 use super::{GpuContext, GpuError};
-use crate::env::cpu::initial_state;
+use crate::env::cpu::{initial_state, occupancy_of};
 use crate::env::params::STATS_CHUNK;
 use crate::env::stats::EpisodeSummary;
 use crate::env::{ActParams, BankSize, EnvConfig, EnvError, EnvState, EnvStats, MapBank, StepParams, Transition, OBS_DIM};
@@ -24,8 +27,8 @@ use crate::map::{AreaType, NUM_ACTIONS};
 pub const ITERATIONS_PER_SUBMIT: usize = 16;
 
 /// Storage bindings of the step kernel besides the ring's parts (maps, cells, pairs, actions,
-/// state, stats, obs); the ring's parts follow them from binding 8.
-pub const STEP_STORAGE_BINDINGS: u32 = 7;
+/// state, stats, obs, cell_occupancy, occupancy); the ring's parts follow them from binding 10.
+pub const STEP_STORAGE_BINDINGS: u32 = 9;
 
 /// The source of one env kernel: the hash, env.wgsl (structs and helpers) and `kernel` (its
 /// bindings and entry point), with the constants the env shares with the CPU twin, and the
@@ -44,7 +47,7 @@ pub(crate) fn kernel_source(label: &str, kernel: Module, ring: Option<&SplitLayo
     compose_with(label, WORKGROUP_SIZE, &[shader::HASH, shader::ENV, kernel], &consts, &generated)
 }
 
-/// The ring's bindings (from 8, read_write) and `fn ring_store(slot: u32, t: Transition)`.
+/// The ring's bindings (from 10, read_write) and `fn ring_store(slot: u32, t: Transition)`.
 fn ring_store(r: &SplitLayout) -> Generated {
     let decls = r.declarations("ring", "Transition", Binding::ReadWrite, 1 + STEP_STORAGE_BINDINGS);
     let store = r.accessor("ring", "fn ring_store(slot: u32, t: Transition)", "slot", "{part}[{i}] = t;");
@@ -61,12 +64,15 @@ pub struct EnvGpu {
     maps: wgpu::Buffer,
     cells: wgpu::Buffer,
     pairs: wgpu::Buffer,
+    cell_occupancy: wgpu::Buffer,
     bank_size: BankSize,
     pub q: wgpu::Buffer,
     pub actions: wgpu::Buffer,
     pub state: wgpu::Buffer,
     pub stats: wgpu::Buffer,
     pub obs: wgpu::Buffer,
+    /// The occupancy words of every env's current observation [N] (zeros with the patch off).
+    pub occupancy: wgpu::Buffer,
     /// The replay ring [capacity] Transition, in one or more parts.
     pub ring: SplitArray,
     pub partials: wgpu::Buffer,
@@ -103,11 +109,17 @@ impl EnvGpu {
         let maps = storage_from(ctx, "env map bank: maps", &bank.maps)?;
         let cells = storage_from(ctx, "env map bank: cells", &bank.cells)?;
         let pairs = storage_from(ctx, "env map bank: pairs", &bank.pairs)?;
+        let cell_occupancy = if bank.occupancy.is_empty() {
+            storage_from(ctx, "env map bank: occupancy (patch off)", &[[0u32; 2]])?
+        } else {
+            storage_from(ctx, "env map bank: occupancy", &bank.occupancy)?
+        };
         let q = storage_zeroed(ctx, "env.q", (n * NUM_ACTIONS * 4) as u64)?;
         let actions = storage_zeroed(ctx, "env.actions", (n * 4) as u64)?;
         let state = storage_from(ctx, "env.state", &state0)?;
         let stats = storage_zeroed(ctx, "env.stats", (n * std::mem::size_of::<EnvStats>()) as u64)?;
         let obs = storage_from(ctx, "env.obs", &obs0)?;
+        let occupancy = storage_from(ctx, "env.occupancy", &occupancy_of(bank, &state0))?;
         let ring = SplitArray::zeroed(
             ctx,
             "env replay ring",
@@ -125,14 +137,17 @@ impl EnvGpu {
             Kernel::new(ctx, label, &kernel_source(label, kernel, ring), entry, bindings)
         };
         let act_kernel = build("env.act_one", "act_one", shader::ENV_ACT, &[U, R, R, W, R], None)?;
-        let step_bindings: Vec<Binding> = [U, R, R, R, R, W, W, W].into_iter().chain(ring.bindings(W)).collect();
+        let step_bindings: Vec<Binding> = [U, R, R, R, R, W, W, W, R, W].into_iter().chain(ring.bindings(W)).collect();
         let step_kernel = build("env.step_one", "step_one", shader::ENV_STEP, &step_bindings, Some(&ring.layout))?;
         let restart_kernel = build("env.restart", "restart", shader::ENV_STEP, &step_bindings, Some(&ring.layout))?;
         let partial_kernel = build("env.stats_partial", "stats_partial", shader::ENV_STATS_PARTIAL, &[U, R, W], None)?;
         let total_kernel = build("env.stats_total", "stats_total", shader::ENV_STATS_TOTAL, &[U, R, W], None)?;
         let act_group = act_kernel.bind(ctx, &[&act_uniform, &state, &q, &actions, &obs]);
         let step_buffers: Vec<&wgpu::Buffer> =
-            [&step_uniform, &maps, &cells, &pairs, &actions, &state, &stats, &obs].into_iter().chain(&ring.parts).collect();
+            [&step_uniform, &maps, &cells, &pairs, &actions, &state, &stats, &obs, &cell_occupancy, &occupancy]
+                .into_iter()
+                .chain(&ring.parts)
+                .collect();
         let step_group = step_kernel.bind(ctx, &step_buffers);
         let restart_group = restart_kernel.bind(ctx, &step_buffers);
         let partial_group = partial_kernel.bind(ctx, &[&step_uniform, &stats, &partials]);
@@ -145,12 +160,14 @@ impl EnvGpu {
             maps,
             cells,
             pairs,
+            cell_occupancy,
             bank_size: bank.size(),
             q,
             actions,
             state,
             stats,
             obs,
+            occupancy,
             ring,
             partials,
             total,
@@ -202,6 +219,9 @@ impl EnvGpu {
         ctx.queue.write_buffer(&self.maps, 0, bytemuck::cast_slice(&bank.maps));
         ctx.queue.write_buffer(&self.cells, 0, bytemuck::cast_slice(&bank.cells));
         ctx.queue.write_buffer(&self.pairs, 0, bytemuck::cast_slice(&bank.pairs));
+        if !bank.occupancy.is_empty() {
+            ctx.queue.write_buffer(&self.cell_occupancy, 0, bytemuck::cast_slice(&bank.occupancy));
+        }
         let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("env.restart") });
         {
             let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("env.restart"), timestamp_writes: None });
@@ -271,6 +291,9 @@ impl EnvGpu {
     }
     pub fn read_obs(&self, ctx: &GpuContext) -> Result<Vec<f32>, GpuError> {
         read_back(ctx, &self.obs, self.n * OBS_DIM)
+    }
+    pub fn read_occupancy(&self, ctx: &GpuContext) -> Result<Vec<[u32; 2]>, GpuError> {
+        read_back(ctx, &self.occupancy, self.n)
     }
     pub fn read_actions(&self, ctx: &GpuContext) -> Result<Vec<u32>, GpuError> {
         read_back(ctx, &self.actions, self.n)

@@ -2,11 +2,11 @@
 //! [`crate::agent::replay::Ring`] (same functions, same shapes), plus two small kernels of the
 //! training loop. Pipelines and bind groups are built once in [`ReplayGpu::new`]:
 //!
-//! - `act_window` (N * n invocations): the acting windows `[N, n, 11]` from the env state
-//!   (step-in-episode, iteration), the current observations and the ring, as
-//!   [`Ring::act_window`]; the eval forward reads them.
+//! - `act_window` (N * n invocations): the acting windows `[N, n, D]` (D = 11 + k^2 with a k x k
+//!   occupancy patch) from the env state (step-in-episode, iteration), the current observations
+//!   and occupancy words and the ring, as [`Ring::act_window`]; the eval forward reads them.
 //! - `gather` (B * n invocations): for the B ring slots uploaded with [`ReplayGpu::write_slots`]
-//!   (B * 4 bytes per update), s, s' `[B, n, 11]`, actions `[B]` and `[R * reward_scale, G,
+//!   (B * 4 bytes per update), s, s' `[B, n, D]`, actions `[B]` and `[R * reward_scale, G,
 //!   done, 0]` `[B]` (the n-step target, [`Ring::n_step_target`]) written straight into the
 //!   updater's batch buffers, as [`Ring::sample_windows`] and [`Ring::gather`], bit for bit.
 //! - `loss_add` (1 invocation): adds the last update's mean loss to a device accumulator (Kahan
@@ -45,11 +45,16 @@ pub struct ReplayParams {
     pub one: f32,
 }
 
-/// The layout constants of the replay kernels, taken from the Rust structs (word offsets).
-pub fn consts() -> Vec<Const> {
+/// The layout constants of the replay kernels, taken from the Rust structs (word offsets), for
+/// windows with a patch of side `patch` (0 = off): D = 11 + patch^2 floats per window row.
+pub fn consts(patch: usize) -> Vec<Const> {
     let w = |bytes: usize| bytes / 4;
     vec![
-        Const::u32("D", OBS_DIM),
+        Const::u32("D", OBS_DIM + patch * patch),
+        Const::u32("OBS", OBS_DIM),
+        Const::u32("PATCH_FLOATS", patch * patch),
+        Const::u32("T_OCC", w(offset_of!(Transition, occupancy))),
+        Const::u32("T_NEXT_OCC", w(offset_of!(Transition, next_occupancy))),
         Const::u32("TW", w(size_of::<Transition>())),
         Const::u32("T_OBS", w(offset_of!(Transition, obs))),
         Const::u32("T_NEXT", w(offset_of!(Transition, next_obs))),
@@ -67,10 +72,11 @@ pub fn consts() -> Vec<Const> {
 
 /// The source of one replay kernel: replay.wgsl (the struct), then `kernels` (the ring helpers
 /// for the kernels that read the ring, and the kernel's bindings and entry point); for a kernel
-/// that reads the ring, its parts (bindings from `ring.1`, read-only) and `ring_word`.
-pub(crate) fn kernel_source(label: &str, kernel: &[Module], ring: Option<(&SplitLayout, u32)>) -> String {
+/// that reads the ring, its parts (bindings from `ring.1`, read-only) and `ring_word`. Window
+/// rows carry a patch of side `patch` (0 = off).
+pub(crate) fn kernel_source(label: &str, kernel: &[Module], ring: Option<(&SplitLayout, u32)>, patch: usize) -> String {
     let modules: Vec<Module> = std::iter::once(shader::REPLAY).chain(kernel.iter().copied()).collect();
-    let mut consts = consts();
+    let mut consts = consts(patch);
     let mut generated: Vec<Generated> = Vec::new();
     if let Some((r, first)) = ring {
         consts.push(r.part_const("ring"));
@@ -86,7 +92,7 @@ pub struct ReplayGpu {
     pub ring: Ring,
     pub batch: usize,
     pub params: ReplayParams,
-    /// Acting windows [N, n, 11].
+    /// Acting windows [N, n, D].
     pub windows: wgpu::Buffer,
     /// Ring slots of the next gather [B].
     pub slots: wgpu::Buffer,
@@ -115,13 +121,18 @@ impl ReplayGpu {
     pub fn new(ctx: &GpuContext, env: &EnvGpu, learner: &GpuUpdater, reward_scale: f32, n_step: usize) -> Result<Self, GpuError> {
         let n = env.n;
         let spec = learner.spec();
-        if spec.obs != OBS_DIM {
-            return Err(GpuError::Invalid(format!("the net reads {} observation floats, the env writes {OBS_DIM}", spec.obs)));
+        let patch = env.cfg.patch as usize;
+        if spec.obs != crate::env::input_dim(env.cfg.patch) {
+            return Err(GpuError::Invalid(format!(
+                "the net reads {} observation floats, the env with patch = {patch} gives {} (11 + patch^2)",
+                spec.obs,
+                crate::env::input_dim(env.cfg.patch)
+            )));
         }
         if !(1..=MAX_N_STEP).contains(&n_step) {
             return Err(GpuError::Invalid(format!("n_step = {n_step} is outside 1..={MAX_N_STEP}")));
         }
-        let ring = Ring { envs: n, rows: env.cfg.capacity / n, window: spec.window, n_step };
+        let ring = Ring { envs: n, rows: env.cfg.capacity / n, window: spec.window, n_step, patch };
         if ring.rows + 1 < ring.window + n_step {
             return Err(GpuError::Invalid(format!(
                 "the replay ring holds {} steps per env, fewer than window + n_step - 1 = {}",
@@ -145,13 +156,13 @@ impl ReplayGpu {
         let act_uniform = uniform_from(ctx, "replay act params", &[base])?;
         let gather_uniform = uniform_from(ctx, "replay gather params", &[params])?;
         let polyak_uniform = uniform_from(ctx, "replay polyak params", &[ReplayParams { count: p as u32, ..base }])?;
-        let windows = storage_zeroed(ctx, "replay act windows", (n * ring.window * OBS_DIM * 4) as u64)?;
+        let windows = storage_zeroed(ctx, "replay act windows", (n * ring.window * ring.row_len() * 4) as u64)?;
         let slots = storage_zeroed(ctx, "replay slots", (batch * 4) as u64)?;
         let loss_acc = storage_zeroed(ctx, "replay loss accumulator", 16)?;
 
         use Binding::{ReadOnly as R, ReadWrite as W, Uniform as U};
         let build = |label: &'static str, entry: &str, modules: &[Module], bindings: &[Binding], ring: Option<(&SplitLayout, u32)>| {
-            Kernel::new(ctx, label, &kernel_source(label, modules, ring), entry, bindings)
+            Kernel::new(ctx, label, &kernel_source(label, modules, ring, patch), entry, bindings)
         };
         let ring_helpers = shader::REPLAY_RING;
         let parts = &env.ring;
@@ -160,8 +171,8 @@ impl ReplayGpu {
             "replay.act_window",
             "act_window",
             &[ring_helpers, shader::REPLAY_ACT_WINDOW],
-            &with_ring(&[U, R, R, W]),
-            Some((&parts.layout, 4)),
+            &with_ring(&[U, R, R, W, R]),
+            Some((&parts.layout, 5)),
         )?;
         let gather = build(
             "replay.gather",
@@ -172,7 +183,8 @@ impl ReplayGpu {
         )?;
         let loss_add = build("replay.loss_add", "loss_add", &[shader::REPLAY_LOSS_ADD], &[R, W], None)?;
         let polyak = build("replay.polyak", "polyak", &[shader::REPLAY_POLYAK], &[U, R, W], None)?;
-        let act_buffers: Vec<&wgpu::Buffer> = [&act_uniform, &env.state, &env.obs, &windows].into_iter().chain(&parts.parts).collect();
+        let act_buffers: Vec<&wgpu::Buffer> =
+            [&act_uniform, &env.state, &env.obs, &windows, &env.occupancy].into_iter().chain(&parts.parts).collect();
         let act_group = act_window.bind(ctx, &act_buffers);
         let [s, s2, actions, rgd] = learner.batch_buffers();
         let gather_buffers: Vec<&wgpu::Buffer> = [&gather_uniform, &slots, s, s2, actions, rgd].into_iter().chain(&parts.parts).collect();
@@ -253,9 +265,9 @@ impl ReplayGpu {
         Ok(acc[0] as f64 - acc[1] as f64)
     }
 
-    /// The acting windows [N, n, 11] (tests).
+    /// The acting windows [N, n, D] (tests).
     pub fn read_windows(&self, ctx: &GpuContext) -> Result<Vec<f32>, GpuError> {
-        read_back(ctx, &self.windows, self.ring.envs * self.ring.window * OBS_DIM)
+        read_back(ctx, &self.windows, self.ring.envs * self.ring.window * self.ring.row_len())
     }
 
     /// Record the acting windows alone and submit (tests).
@@ -293,15 +305,17 @@ mod tests {
     fn every_kernel_source_validates() {
         let ring = shader::REPLAY_RING;
         let (one, three) = (SplitLayout::new(64, 64), SplitLayout::new(64, 30));
-        for (modules, entry, parts) in [
-            (vec![ring, shader::REPLAY_ACT_WINDOW], "act_window", Some((&one, 4))),
-            (vec![ring, shader::REPLAY_ACT_WINDOW], "act_window", Some((&three, 4))),
-            (vec![ring, shader::REPLAY_GATHER], "gather", Some((&one, 6))),
-            (vec![ring, shader::REPLAY_GATHER], "gather", Some((&three, 6))),
-            (vec![shader::REPLAY_LOSS_ADD], "loss_add", None),
-            (vec![shader::REPLAY_POLYAK], "polyak", None),
+        for (modules, entry, parts, patch) in [
+            (vec![ring, shader::REPLAY_ACT_WINDOW], "act_window", Some((&one, 5)), 0),
+            (vec![ring, shader::REPLAY_ACT_WINDOW], "act_window", Some((&three, 5)), 5),
+            (vec![ring, shader::REPLAY_GATHER], "gather", Some((&one, 6)), 0),
+            (vec![ring, shader::REPLAY_GATHER], "gather", Some((&three, 6)), 7),
+            (vec![shader::REPLAY_LOSS_ADD], "loss_add", None, 0),
+            (vec![shader::REPLAY_POLYAK], "polyak", None, 0),
         ] {
-            let s = super::kernel_source(entry, &modules, parts);
+            let s = super::kernel_source(entry, &modules, parts, patch);
+            let d = 11 + patch * patch;
+            assert!(s.contains(&format!("const D: u32 = {d}u;")) && s.contains("const T_OCC: u32 = 30u;"), "{entry}");
             assert!(s.contains("const TW: u32 = 34u;"), "{entry}");
             let m = validate(entry, &s);
             assert!(m.entry_points.iter().any(|e| e.name == entry), "no entry point {entry}");

@@ -11,6 +11,7 @@ use clap::Args;
 use gridnav::agent::checkpoint::{self, Tensor};
 use gridnav::agent::eval::{greedy_rollouts, EvalResult, Query, Reference, Scores};
 use gridnav::agent::{TaskRecord, TrainConfig};
+use gridnav::env::input_dim;
 use gridnav::gpu::{self, nn::GpuUpdater, DeviceKind};
 use gridnav::map::pairs::PairTable;
 use gridnav::map::{self, Grid, Pos};
@@ -248,11 +249,24 @@ fn load_net(args: &EvalArgs) -> Result<Net> {
     }
     let (tensors, meta) = checkpoint::read(&ckpt)?;
     let file = ckpt.display().to_string();
-    let spec = match (&args.run, ckpt.parent().map(|d| d.join("config.toml")).filter(|p| p.exists())) {
+    let (spec, patch) = match (&args.run, ckpt.parent().map(|d| d.join("config.toml")).filter(|p| p.exists())) {
         (None, None) => spec_from_checkpoint(&tensors, &meta, &file)?,
-        _ => cfg.net_spec(),
+        _ => {
+            // the config's observation must be the one the net was trained on
+            if let Some(d) = input_width(&tensors) {
+                if d != input_dim(cfg.patch) {
+                    bail!(bad(format!(
+                        "{file}: the net reads {d} observation floats ({}), but its config.toml has patch = {} (11 + patch^2 = {} floats)",
+                        describe_width(d),
+                        cfg.patch,
+                        input_dim(cfg.patch)
+                    )));
+                }
+            }
+            (cfg.net_spec(), cfg.patch)
+        }
     };
-    let cfg = TrainConfig { model: spec.model, window: spec.window, layers: spec.layers, hidden: spec.hidden, ..cfg };
+    let cfg = TrainConfig { model: spec.model, window: spec.window, layers: spec.layers, hidden: spec.hidden, patch, ..cfg };
     let params = checkpoint::flat(&spec, &tensors, "", &file)?;
     if let Some(i) = params.iter().position(|v| !v.is_finite()) {
         bail!(bad(format!(
@@ -280,9 +294,33 @@ fn rollouts(device: &[DeviceKind], net: &Net, queries: &[(Query, &Reference)], t
     })
 }
 
-/// The net of a bare checkpoint: `model` from its metadata, the GRU's layers and hidden size
-/// from the tensor shapes, the window from its metadata (the mlp's also from fc1's input).
-fn spec_from_checkpoint(tensors: &[Tensor], meta: &BTreeMap<String, String>, file: &str) -> Result<NetSpec> {
+/// The observation floats D the net's first layer reads (`gru.weight_ih_l0` or the mlp's
+/// `fc1.weight`: `[rows, D]`), if the checkpoint has that tensor.
+fn input_width(tensors: &[Tensor]) -> Option<usize> {
+    let first = tensors.iter().find(|t| t.name == "gru.weight_ih_l0").or_else(|| tensors.iter().find(|t| t.name == "fc1.weight"))?;
+    first.shape.get(1).copied()
+}
+
+/// The patch side k of an input of `d` = 11 + k^2 floats, when k is one the env supports.
+fn patch_of_width(d: usize) -> Option<u32> {
+    [0u32, 3, 5, 7].into_iter().find(|&k| input_dim(k) == d)
+}
+
+/// What an input width `d` means: "11 floats, no occupancy patch", "11 floats and a 5x5
+/// occupancy patch", or that it is no supported patch.
+fn describe_width(d: usize) -> String {
+    match patch_of_width(d) {
+        Some(0) => "11 floats, no occupancy patch".to_string(),
+        Some(k) => format!("11 floats and a {k}x{k} occupancy patch"),
+        None => "not 11 + k^2 for a patch side k of 0, 3, 5 or 7".to_string(),
+    }
+}
+
+/// The net of a bare checkpoint and its patch side: `model` from its metadata, the GRU's layers
+/// and hidden size from the tensor shapes, the window from its metadata (the mlp's also from
+/// fc1's input), the observation width D = 11 + k^2 from the first layer's input (and the
+/// metadata `patch`, when there is one, must agree).
+fn spec_from_checkpoint(tensors: &[Tensor], meta: &BTreeMap<String, String>, file: &str) -> Result<(NetSpec, u32)> {
     let shape = |name: &str| tensors.iter().find(|t| t.name == name).map(|t| t.shape.clone());
     let model = match meta.get("model").map(String::as_str) {
         Some("gru") => Model::Gru,
@@ -291,7 +329,18 @@ fn spec_from_checkpoint(tensors: &[Tensor], meta: &BTreeMap<String, String>, fil
         None if shape("gru.weight_ih_l0").is_some() => Model::Gru,
         None => Model::Mlp,
     };
-    let obs = gridnav::env::OBS_DIM;
+    let obs = input_width(tensors).ok_or_else(|| bad(format!("{file}: no gru.weight_ih_l0 or fc1.weight: not a gridnav net")))?;
+    let Some(patch) = patch_of_width(obs) else {
+        bail!(bad(format!("{file}: the net reads {obs} observation floats, {}", describe_width(obs))));
+    };
+    if let Some(m) = meta.get("patch") {
+        if m.parse::<u32>().ok() != Some(patch) {
+            bail!(bad(format!(
+                "{file}: the metadata says patch = {m}, but the net reads {obs} observation floats ({})",
+                describe_width(obs)
+            )));
+        }
+    }
     let window_meta = meta.get("window").and_then(|w| w.parse::<usize>().ok());
     // the fully connected width is fc1's output size (64 in the paper's nets)
     let fc =
@@ -317,5 +366,5 @@ fn spec_from_checkpoint(tensors: &[Tensor], meta: &BTreeMap<String, String>, fil
             NetSpec::gru(obs, window, layers, hidden)
         }
     };
-    Ok(NetSpec { fc, ..spec })
+    Ok((NetSpec { fc, ..spec }, patch))
 }
