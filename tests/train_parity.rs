@@ -43,7 +43,8 @@ use rand::SeedableRng;
 
 /// (a) N = 320 envs, window 8, a ring of 12 steps per env stepped 41 times (it wraps 3 times),
 /// collisions end episodes (no safe exploration), so episodes start all over the ring. The ring
-/// is split over 5 bindings of 892 slots, as a ring larger than one storage binding is.
+/// is split over 6 bindings of 735 slots (100000 / 136 bytes), as a ring larger than one storage
+/// binding is.
 #[test]
 fn act_window_and_gather_kernels_equal_the_ring_functions() {
     act_window_and_gather(0);
@@ -65,7 +66,7 @@ fn act_window_and_gather(patch: u32) {
     let mut b = GpuBackend::with_layout(software(), &bank, &cfg, &layout).unwrap();
     let ring: Ring = b.ring();
     assert_eq!((ring.envs, ring.rows, ring.window), (320, 12, 8));
-    assert_eq!((b.env.ring.parts.len(), b.env.ring.layout.part_len), (5, 892));
+    assert_eq!((b.env.ring.parts.len(), b.env.ring.layout.part_len), (6, 735));
     let steps = 41u64;
     for _ in 0..steps {
         b.act(1.0).unwrap();
