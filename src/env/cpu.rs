@@ -464,7 +464,7 @@ pub fn check_config(bank: &MapBank, cfg: &EnvConfig) -> Result<Vec<u32>, EnvErro
     check_patch(cfg.patch).map_err(EnvError::Invalid)?;
     if bank.patch != cfg.patch {
         return Err(EnvError::Invalid(format!(
-            "the map bank holds a {0}x{0} occupancy patch (0: none), the env config asks for patch = {1}: build the bank under the same config",
+            "the map bank was built with patch = {}, the env config asks for patch = {}: build the bank under the same config",
             bank.patch, cfg.patch
         )));
     }
