@@ -259,5 +259,19 @@ mod tests {
             let ring = Ring { envs: 64, rows: 20, window: 8, n_step, patch: 0 };
             assert_eq!(gather(&ring, &env.ring, &slots, 0.01), ring.gather(&env.ring, &slots, 0.01), "n_step = {n_step}");
         }
+        // with a 5x5 occupancy patch: rows of 36 floats whose last 25 are the patch bits
+        let grid = crate::env::bench::random_grid(20, 20, 0.2, 7);
+        let table = crate::map::pairs::PairTable::random(&grid, 64, 3, 7).unwrap();
+        cfg.patch = 5;
+        let mut env = EnvCpu::new(crate::env::MapBank::new(&[(&grid, &table)], &cfg).unwrap(), &cfg).unwrap();
+        env.q.copy_from_slice(&q);
+        env.set_epsilon(0.5);
+        env.run(30, true);
+        let ring = Ring { envs: 64, rows: 20, window: 8, n_step: 3, patch: 5 };
+        let b = gather(&ring, &env.ring, &slots, 0.01);
+        assert_eq!(b, ring.gather(&env.ring, &slots, 0.01));
+        assert_eq!(b.s.len(), 300 * 8 * 36);
+        let set: f32 = b.s.chunks(36).map(|r| r[11..].iter().sum::<f32>()).sum();
+        assert!(set > 300.0 * 8.0, "{set} patch floats set");
     }
 }
