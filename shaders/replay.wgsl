@@ -4,8 +4,9 @@
 // the first two also get replay_ring.wgsl). The host generates the layout constants
 // (src/gpu/replay.rs, `consts`):
 //   D (obs floats), TW (words per Transition), T_OBS, T_NEXT, T_ACTION, T_REWARD, T_GAMMA,
-//   T_TERMINAL, T_TRUNCATED, T_STEP (word offsets in a Transition), SW (words per EnvState),
-//   S_STEP, S_ITER.
+//   T_TERMINAL, T_TRUNCATED, T_STEP, T_POS, T_NEXT_POS (word offsets in a Transition), SW (words
+//   per EnvState), S_STEP, S_ITER, GOAL_OBS (the goal features' offset in an observation) and
+//   NO_RELABEL (the relabel word of a sample that keeps its goal).
 // The ring and the env state are read as raw u32 words (floats through bitcast), so the layout
 // follows the Rust structs without a second struct definition to keep in step.
 //

@@ -86,8 +86,8 @@ impl Backend for Recorder {
         self.steps += 1;
         self.inner.step()
     }
-    fn learn(&mut self, slots: &[u32]) -> Result<(), AgentError> {
-        self.inner.learn(slots)
+    fn learn(&mut self, slots: &[u32], relabel: &[u32]) -> Result<(), AgentError> {
+        self.inner.learn(slots, relabel)
     }
     fn set_lr(&mut self, lr: f32) {
         self.inner.set_lr(lr)

@@ -112,11 +112,11 @@ fn act_window_and_gather_kernels_equal_the_ring_functions() {
     }
 
     // bad slots are errors, not panics or out-of-bounds reads on the device
-    let e = b.learn(&slots[..3]).unwrap_err().to_string();
+    let e = b.learn(&slots[..3], &[]).unwrap_err().to_string();
     assert!(e.contains("3 slots for a batch of 1024"), "{e}");
     let mut bad = slots.clone();
     bad[7] = (ring.rows * ring.envs) as u32;
-    let e = b.learn(&bad).unwrap_err().to_string();
+    let e = b.learn(&bad, &[]).unwrap_err().to_string();
     assert!(e.contains("ring slot 3840 is outside the ring of 3840 slots"), "{e}");
 }
 
@@ -342,8 +342,8 @@ fn lockstep(name: &str, cfg: &TrainConfig) -> Lockstep {
                 let l = &c.learner;
                 let y = loss::td_target(&spec, &l.main, &l.target, &batch.s2, &batch.r, &batch.gamma, &batch.done);
                 let q2 = cpu::forward(&spec, &l.main, &batch.s2, None);
-                g.learn(&slots).unwrap();
-                c.learn(&slots).unwrap();
+                g.learn(&slots, &[]).unwrap();
+                c.learn(&slots, &[]).unwrap();
                 updates += 1;
                 g.flush();
                 let gy = g.learner.targets(&g.ctx).unwrap();

@@ -2,7 +2,7 @@
 //! CPU backend ([`CpuBackend`]) and on a wgpu device ([`crate::agent::gpu_backend`]), with the
 //! same buffers and semantics, so a CPU run reproduces a GPU run from the same seed.
 
-use super::replay::{NStep, Ring};
+use super::replay::{GoalRule, NStep, Ring};
 use super::AgentError;
 use crate::env::{EnvCpu, EpisodeSummary, MapBank, OBS_DIM};
 use crate::nn::{cpu, Batch, CpuUpdater, NetSpec};
@@ -40,8 +40,9 @@ pub trait Backend {
     fn act(&mut self, epsilon: f32) -> Result<(), AgentError>;
     /// 2. step: every env steps with its action and writes the transition into the ring.
     fn step(&mut self) -> Result<(), AgentError>;
-    /// 3. learn: one double-DQN update on the ring slots `slots` [B].
-    fn learn(&mut self, slots: &[u32]) -> Result<(), AgentError>;
+    /// 3. learn: one double-DQN update on the ring slots `slots` [B], with hindsight
+    /// relabelling by the words `relabel` [B] ([`Ring::draw_relabel`]; empty: none relabelled).
+    fn learn(&mut self, slots: &[u32], relabel: &[u32]) -> Result<(), AgentError>;
     /// The learning rate of the next updates (the loop's schedule).
     fn set_lr(&mut self, lr: f32);
     /// 4. target sync: hard copy (`tau` = None) or Polyak with rate `tau`.
@@ -111,8 +112,11 @@ impl Backend for CpuBackend {
         Ok(())
     }
 
-    fn learn(&mut self, slots: &[u32]) -> Result<(), AgentError> {
-        let batch = gather(&self.ring, &self.env.ring, slots, self.reward_scale);
+    fn learn(&mut self, slots: &[u32], relabel: &[u32]) -> Result<(), AgentError> {
+        let rule = GoalRule::new(&self.env.params);
+        self.ring.check_relabel(relabel, slots.len(), &rule).map_err(AgentError::Invalid)?;
+        let relabel = (!relabel.is_empty()).then_some((relabel, &rule));
+        let batch = gather(&self.ring, &self.env.ring, slots, relabel, self.reward_scale);
         let stats = self.learner.update(&batch);
         self.loss_sum += stats.loss as f64;
         self.updates += 1;
@@ -181,19 +185,34 @@ impl Backend for CpuBackend {
     }
 }
 
-/// [`Ring::gather`] with the n-step targets and the windows computed in parallel over the
-/// samples (the same batch, bit for bit).
-fn gather(ring: &Ring, slots_ring: &[crate::env::Transition], slots: &[u32], reward_scale: f32) -> Batch {
+/// [`Ring::gather_relabelled`] with the n-step targets and the windows computed in parallel
+/// over the samples (the same batch, bit for bit).
+fn gather(
+    ring: &Ring,
+    slots_ring: &[crate::env::Transition],
+    slots: &[u32],
+    relabel: Option<(&[u32], &GoalRule)>,
+    reward_scale: f32,
+) -> Batch {
     let wl = ring.window * OBS_DIM;
     let b = slots.len();
-    let targets: Vec<NStep> = slots.par_iter().with_min_len(64).map(|&slot| ring.n_step_target(slots_ring, slot as usize)).collect();
+    let targets: Vec<(NStep, Option<u32>)> = slots
+        .par_iter()
+        .enumerate()
+        .with_min_len(64)
+        .map(|(i, &slot)| ring.sample_target(slots_ring, slot as usize, relabel.map(|(w, rule)| (w[i], rule))))
+        .collect();
     let (mut s, mut s2) = (vec![0.0; b * wl], vec![0.0; b * wl]);
     s.par_chunks_mut(wl).zip(s2.par_chunks_mut(wl)).zip(slots.par_iter().zip(&targets)).with_min_len(64).for_each(
-        |((w, w2), (&slot, target))| {
+        |((w, w2), (&slot, (target, goal)))| {
             ring.state_window(slots_ring, slot as usize, w);
             ring.next_window(slots_ring, target.last, w2);
+            if let (Some(g), Some((_, rule))) = (goal, relabel) {
+                ring.relabel_windows(slots_ring, slot as usize, target.last, *g, rule, w, w2);
+            }
         },
     );
+    let targets: Vec<NStep> = targets.into_iter().map(|(t, _)| t).collect();
     Batch {
         s,
         a: slots.iter().map(|&slot| slots_ring[slot as usize].action).collect(),
@@ -234,11 +253,13 @@ pub fn make_backend(
 mod tests {
     use super::*;
 
-    /// The parallel gather of the CPU backend gives the batch of `Ring::gather`.
+    /// The parallel gather of the CPU backend gives the batch of `Ring::gather` (and of
+    /// `Ring::gather_relabelled` with half the samples relabelled).
     #[test]
     fn parallel_gather_equals_the_ring_gather() {
+        use rand::SeedableRng;
         let (bank, mut cfg, q) = crate::env::bench::setup(64).unwrap();
-        cfg.capacity = 64 * 20;
+        (cfg.capacity, cfg.goal_scale) = (64 * 20, 8.0);
         let mut env = EnvCpu::new(bank, &cfg).unwrap();
         env.q.copy_from_slice(&q);
         env.set_epsilon(0.5);
@@ -246,7 +267,12 @@ mod tests {
         let slots: Vec<u32> = (0..300u32).map(|i| (i * 7919) % (64 * 20)).collect();
         for n_step in [1, 3, 8] {
             let ring = Ring { envs: 64, rows: 20, window: 8, n_step };
-            assert_eq!(gather(&ring, &env.ring, &slots, 0.01), ring.gather(&env.ring, &slots, 0.01), "n_step = {n_step}");
+            assert_eq!(gather(&ring, &env.ring, &slots, None, 0.01), ring.gather(&env.ring, &slots, 0.01), "n_step = {n_step}");
+            let words = ring.draw_relabel(&mut rand::rngs::StdRng::seed_from_u64(5), 30, &slots, 0.5, 8);
+            let relabel = Some((&words[..], &GoalRule::new(&env.params)));
+            let want = ring.gather_relabelled(&env.ring, &slots, relabel, 0.01);
+            assert_eq!(gather(&ring, &env.ring, &slots, relabel, 0.01), want, "n_step = {n_step}, relabelled");
+            assert_ne!(want, ring.gather(&env.ring, &slots, 0.01), "n_step = {n_step}: relabelling changed nothing");
         }
     }
 }

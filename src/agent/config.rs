@@ -88,6 +88,13 @@ pub struct TrainConfig {
     /// an episode end (truncation bootstraps), then the target net (1 = one-step, 1..=16).
     #[arg(long, default_value_t = 1)]
     pub n_step: usize,
+    /// Hindsight relabelling: the fraction of sampled transitions whose goal is replaced by a
+    /// position the episode reached later, rewards recomputed (0 = off; needs goal_scale > 0).
+    #[arg(long, default_value_t = 0.0)]
+    pub her_fraction: f32,
+    /// Most transitions walked forward (from the sample itself) for a relabelled goal.
+    #[arg(long, default_value_t = 32)]
+    pub her_horizon: u32,
     /// Hard target sync every this many updates (ignored when tau > 0).
     #[arg(long, default_value_t = 50)]
     pub target_sync: u64,
@@ -219,6 +226,8 @@ pub const MAX_BATCH: u64 = 1 << 16;
 pub const MAX_UPDATES: u64 = 256;
 /// Largest episode step limit.
 pub const MAX_STEP_LIMIT: u64 = 1 << 20;
+/// Most transitions walked forward for a relabelled goal.
+pub const MAX_HER_HORIZON: u64 = 1 << 16;
 /// Largest goal feature scale (cells).
 pub const MAX_GOAL_SCALE: f32 = 4096.0;
 /// Most start/goal pairs per map of a ranged table.
@@ -238,7 +247,7 @@ impl TrainConfig {
     pub fn validate(&self) -> Result<(), ConfigError> {
         let bad = |m: String| Err(ConfigError(m));
         // upper bounds: sizes beyond these are typos, not experiments (memory is checked separately)
-        let sizes: [(&str, u64, u64, u64); 11] = [
+        let sizes: [(&str, u64, u64, u64); 12] = [
             ("window", self.window as u64, 1, MAX_WINDOW),
             ("n_step", self.n_step as u64, 1, crate::agent::replay::MAX_N_STEP as u64),
             ("hidden", self.hidden as u64, 0, MAX_HIDDEN),
@@ -250,6 +259,7 @@ impl TrainConfig {
             ("updates", self.updates as u64, 1, MAX_UPDATES),
             ("step_limit", self.step_limit as u64, 0, MAX_STEP_LIMIT),
             ("seed", self.seed, 0, i64::MAX as u64),
+            ("her_horizon", self.her_horizon as u64, 1, MAX_HER_HORIZON),
         ];
         for (name, v, lo, hi) in sizes {
             if v < lo || v > hi {
@@ -327,6 +337,15 @@ impl TrainConfig {
         }
         if !(0.0..=MAX_GOAL_SCALE).contains(&self.goal_scale) {
             return bad(format!("goal_scale = {} is outside 0..={MAX_GOAL_SCALE}", self.goal_scale));
+        }
+        if !(0.0..=1.0).contains(&self.her_fraction) {
+            return bad(format!("her_fraction = {} is outside [0, 1]", self.her_fraction));
+        }
+        if self.her_fraction > 0.0 && self.goal_scale == 0.0 {
+            return bad(format!(
+                "her_fraction = {} needs goal_scale > 0: a relabelled goal's features are recomputed over the scale, not over the map's size",
+                self.her_fraction
+            ));
         }
         if !(0.0..=1.0).contains(&self.tau) {
             return bad(format!("tau = {} is outside [0, 1]", self.tau));
@@ -560,6 +579,10 @@ mod tests {
         );
         check(&|c| c.goal_scale = -1.0, "goal_scale = -1 is outside 0..=4096");
         check(&|c| c.goal_scale = f32::NAN, "goal_scale = NaN is outside");
+        check(&|c| c.her_fraction = 1.5, "her_fraction = 1.5 is outside [0, 1]");
+        check(&|c| c.her_fraction = f32::NAN, "her_fraction = NaN is outside [0, 1]");
+        check(&|c| c.her_fraction = 0.5, "her_fraction = 0.5 needs goal_scale > 0");
+        check(&|c| c.her_horizon = 0, "her_horizon = 0 is outside 1..=65536");
         check(&|c| c.pairs_per_map = 0, "pairs_per_map = 0 is outside 1..=65536");
         check(&|c| c.pair_distance_min = -1.0, "pair_distance_min = -1 must be >= 0");
         check(

@@ -5,7 +5,8 @@
 //! Everything lives on the device: env state, observations and the replay ring ([`EnvGpu`]),
 //! the acting windows and the batch gather ([`ReplayGpu`]), the nets, Adam state and batch
 //! buffers ([`GpuUpdater`]). Per iteration the host writes epsilon (16 bytes) and, per update,
-//! the B ring slots it drew (B * 4 bytes); it reads back only in [`Backend::read_log`] (episode
+//! the B ring slots it drew (B * 4 bytes, and B * 4 more for the relabel words while hindsight
+//! relabelling is on); it reads back only in [`Backend::read_log`] (episode
 //! statistics, the loss sum, Q [N, 8] for the mean max-Q) and [`Backend::learner_state`].
 //!
 //! Submits: commands are recorded into one pending encoder and submitted only when the host
@@ -137,9 +138,10 @@ impl Backend for GpuBackend {
         Ok(())
     }
 
-    fn learn(&mut self, slots: &[u32]) -> Result<(), AgentError> {
+    fn learn(&mut self, slots: &[u32], relabel: &[u32]) -> Result<(), AgentError> {
         // every gather recorded before has been submitted (below), so the slots may be replaced
         self.replay.write_slots(&self.ctx, slots)?;
+        self.replay.write_relabel(&self.ctx, relabel)?;
         self.record("gather", |b, pass| b.replay.encode_gather(pass));
         self.flush();
         self.learner.update(&self.ctx);

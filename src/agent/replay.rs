@@ -26,13 +26,91 @@
 //! transition k. A step k can be drawn once k - (n - 1) is still in the ring and its m_max
 //! transitions are written: K - rows + n - 1 <= k <= K - m_max after K steps. The GPU gather
 //! kernel implements the same functions.
+//!
+//! Hindsight relabelling (`her_fraction`, `her_horizon`; the "future" strategy): the host draws,
+//! after the slots and from the same rng, which samples are relabelled and an offset j for each
+//! ([`Ring::draw_relabel`]: j uniform in 0..=min(her_horizon - 1, K - 1 - k), so every
+//! transition it may reach is written). For a relabelled sample at step k of env e:
+//! - the goal g' is an achieved position later in its episode ([`Ring::hindsight_goal`]): walk
+//!   the transitions k, k + 1, ..., k + j of env e while each continues the episode of the one
+//!   before (as the n-step walk: the previous one neither terminal nor truncated, its
+//!   step-in-episode one more); g' = next_pos of the last one walked that moved (next_pos !=
+//!   pos: a collision stays in place and there is no wait action). If none moved (the sample
+//!   collided and so did every later one walked) the sample is not relabelled;
+//! - every transition its n-step walk takes is recomputed for g' ([`GoalRule::fields`]): one that
+//!   moved onto g' reaches it: reward r_goal + the move's penalty, discount gamma_goal, terminal
+//!   (what the env's `outcome` gives for the goal cell), so the n-step walk ends there; every other
+//!   one keeps its stored reward, discount and terminal flag, which do not depend on the goal (a
+//!   free cell's reward and area discount, or a collision's). A transition that reached the
+//!   episode's own goal ended the episode, so the walks take it only when g' is that goal: its
+//!   stored fields are the relabelled ones;
+//! - the goal features obs[8..11] of every observation in s and s' (not the zero padding) are
+//!   recomputed for g' from that observation's cell (`pos`, or `next_pos` for the true o_{t+1}
+//!   ending s'), as the env computes them over `goal_scale` ([`crate::env::scaled_goal_features`];
+//!   relabelling needs goal_scale > 0, so no map size is needed: the bank may have changed since).
+//!
+//! The rays, the action and the windows' rows are those of the unrelabelled sample.
 
-use crate::env::{Transition, OBS_DIM};
+use crate::env::{scaled_goal_features, unpack_pos, StepParams, Transition, OBS_DIM};
+use crate::map::NUM_ACTIONS;
 use crate::nn::Batch;
 use rand::RngExt;
 
 /// Most transitions of one n-step target.
 pub const MAX_N_STEP: usize = 16;
+
+/// The relabel word of a sample that keeps its episode's goal ([`Ring::draw_relabel`]).
+pub const NO_RELABEL: u32 = u32::MAX;
+
+/// Offset of the goal features in an observation: obs[GOAL_OBS..GOAL_OBS + 3].
+pub const GOAL_OBS: usize = NUM_ACTIONS;
+
+/// The reward rule a relabelled transition is recomputed with: the env's goal reward, move
+/// penalties and goal discount, and the scale of the goal features (the env's f32 values).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GoalRule {
+    pub r_goal: f32,
+    pub pen_cardinal: f32,
+    pub pen_diagonal: f32,
+    pub gamma_goal: f32,
+    /// 1 / goal_scale: relabelling needs goal features over a scale (> 0), not over the map's size.
+    pub goal_inv_scale: f32,
+}
+
+impl GoalRule {
+    /// The rule of the env with step parameters `p`.
+    pub fn new(p: &StepParams) -> Self {
+        GoalRule {
+            r_goal: p.r_goal,
+            pen_cardinal: p.pen_cardinal,
+            pen_diagonal: p.pen_diagonal,
+            gamma_goal: p.gamma_goal,
+            goal_inv_scale: p.goal_inv_scale,
+        }
+    }
+
+    /// The rule of the env config `cfg` (its step parameters do not depend on the bank).
+    pub fn of(cfg: &crate::env::EnvConfig) -> Self {
+        Self::new(&StepParams::new(cfg, 0, 1))
+    }
+
+    /// Reward, discount and terminal flag of transition `tr` with the goal at the packed cell
+    /// `goal` (module doc): a move onto the goal reaches it, everything else keeps its fields.
+    pub fn fields(&self, tr: &Transition, goal: u32) -> (f32, f32, u32) {
+        if tr.next_pos != tr.pos && tr.next_pos == goal {
+            let pen = if tr.action as usize >= 4 { self.pen_diagonal } else { self.pen_cardinal };
+            (self.r_goal + pen, self.gamma_goal, 1)
+        } else {
+            (tr.reward, tr.gamma, tr.terminal)
+        }
+    }
+
+    /// The goal features obs[8..11] at the packed cell `pos` with the goal at `goal`.
+    pub fn goal_features(&self, pos: u32, goal: u32) -> [f32; 3] {
+        let ((x, y), (gx, gy)) = (unpack_pos(pos), unpack_pos(goal));
+        scaled_goal_features(x, y, gx, gy, self.goal_inv_scale)
+    }
+}
 
 /// Geometry of a replay ring: N environments, `rows` steps per environment, and how far a
 /// learning sample reaches.
@@ -119,20 +197,137 @@ impl Ring {
     /// The n-step target of ring slot `slot` (module doc): the transitions it takes, walking
     /// forward in its env, and their return, discount product and last terminal flag.
     pub fn n_step_target(&self, ring: &[Transition], slot: usize) -> NStep {
-        let first = &ring[slot];
-        let mut out = NStep { last: slot, taken: 1, ret: first.reward, gamma: first.gamma, terminal: first.terminal };
+        self.n_step_target_for(ring, slot, None)
+    }
+
+    /// [`Ring::n_step_target`] with the goal at the packed cell `goal.0` under the rule `goal.1`
+    /// (a relabelled sample: each transition's fields from [`GoalRule::fields`]), or the
+    /// episode's goal (None: the stored fields).
+    pub fn n_step_target_for(&self, ring: &[Transition], slot: usize, goal: Option<(u32, &GoalRule)>) -> NStep {
+        let fields = |tr: &Transition| match goal {
+            Some((g, rule)) => rule.fields(tr, g),
+            None => (tr.reward, tr.gamma, tr.terminal),
+        };
+        let (ret, gamma, terminal) = fields(&ring[slot]);
+        let mut out = NStep { last: slot, taken: 1, ret, gamma, terminal };
         for j in 1..self.n_step {
             let (prev, next) = (&ring[out.last], &ring[self.ahead(slot, j)]);
-            if prev.terminal != 0 || prev.truncated != 0 || next.step != prev.step.wrapping_add(1) {
+            if out.terminal != 0 || prev.truncated != 0 || next.step != prev.step.wrapping_add(1) {
                 break;
             }
-            out.ret += out.gamma * next.reward;
-            out.gamma *= next.gamma;
-            out.terminal = next.terminal;
+            let (r, g, d) = fields(next);
+            out.ret += out.gamma * r;
+            out.gamma *= g;
+            out.terminal = d;
             out.last = self.ahead(slot, j);
             out.taken = j + 1;
         }
         out
+    }
+
+    /// The step the ring slot `slot` holds after `steps` >= 1 iterations: the latest k < steps
+    /// in its row.
+    pub fn step_of(&self, slot: usize, steps: u64) -> u64 {
+        let (rows, last) = (self.rows as u64, steps - 1);
+        last - (last % rows + rows - (slot / self.envs) as u64 % rows) % rows
+    }
+
+    /// The relabel words [B] of the drawn `slots` after `steps` iterations, drawn from `rng`
+    /// after the slots: a sample is relabelled with probability `fraction` and then holds its
+    /// offset j, uniform in 0..=min(horizon - 1, steps - 1 - k) (k = its step), else
+    /// [`NO_RELABEL`]. Empty, drawing nothing, when `fraction` is 0.
+    pub fn draw_relabel(&self, rng: &mut impl rand::Rng, steps: u64, slots: &[u32], fraction: f32, horizon: u32) -> Vec<u32> {
+        if fraction <= 0.0 {
+            return Vec::new();
+        }
+        slots
+            .iter()
+            .map(|&slot| {
+                if rng.random::<f32>() >= fraction {
+                    return NO_RELABEL;
+                }
+                let future = steps - 1 - self.step_of(slot as usize, steps);
+                rng.random_range(0..=future.min(horizon.max(1) as u64 - 1)) as u32
+            })
+            .collect()
+    }
+
+    /// Check the relabel words `words` of a batch of `batch` samples under `rule`: empty (no
+    /// relabelling) or one per sample, each [`NO_RELABEL`] or an offset below the ring's rows,
+    /// and relabelling only with goal features over a scale.
+    pub fn check_relabel(&self, words: &[u32], batch: usize, rule: &GoalRule) -> Result<(), String> {
+        if words.is_empty() {
+            return Ok(());
+        }
+        if words.len() != batch {
+            return Err(format!("{} relabel words for a batch of {batch}", words.len()));
+        }
+        if let Some(w) = words.iter().find(|&&w| w != NO_RELABEL && w as usize >= self.rows) {
+            return Err(format!("relabel offset {w} reaches past the ring's {} steps per env", self.rows));
+        }
+        if rule.goal_inv_scale <= 0.0 && words.iter().any(|&w| w != NO_RELABEL) {
+            return Err("hindsight relabelling needs goal features over a scale: set goal_scale > 0".into());
+        }
+        Ok(())
+    }
+
+    /// The hindsight goal of the sample at `slot` with relabel offset `offset` (module doc): the
+    /// next_pos of the last transition among `slot` and the next `offset` of its episode that
+    /// moved, None if none did. The offset is at most steps - 1 - k ([`Ring::draw_relabel`]).
+    pub fn hindsight_goal(&self, ring: &[Transition], slot: usize, offset: u32) -> Option<u32> {
+        let (mut goal, mut at) = (None, slot);
+        for j in 0..=(offset as usize).min(self.rows - 1) {
+            if j > 0 {
+                let (prev, next) = (&ring[at], &ring[self.ahead(slot, j)]);
+                if prev.terminal != 0 || prev.truncated != 0 || next.step != prev.step.wrapping_add(1) {
+                    break;
+                }
+                at = self.ahead(slot, j);
+            }
+            if ring[at].next_pos != ring[at].pos {
+                goal = Some(ring[at].next_pos);
+            }
+        }
+        goal
+    }
+
+    /// The target of the sample at `slot` with relabel word `relabel.0` under the rule
+    /// `relabel.1` (None: not relabelled): its n-step target and its hindsight goal, if any.
+    pub fn sample_target(&self, ring: &[Transition], slot: usize, relabel: Option<(u32, &GoalRule)>) -> (NStep, Option<u32>) {
+        let goal = match relabel {
+            Some((word, rule)) if word != NO_RELABEL => self.hindsight_goal(ring, slot, word).map(|g| (g, rule)),
+            _ => None,
+        };
+        (self.n_step_target_for(ring, slot, goal), goal.map(|(g, _)| g))
+    }
+
+    /// Recompute the goal features of the windows s and s' [n, D] of the sample at `slot` whose
+    /// n-step target ends at `last` for the goal `goal` (packed cell): every row that holds an
+    /// observation, from that observation's cell; the zero padding stays zero.
+    #[allow(clippy::too_many_arguments)]
+    pub fn relabel_windows(
+        &self,
+        ring: &[Transition],
+        slot: usize,
+        last: usize,
+        goal: u32,
+        rule: &GoalRule,
+        s: &mut [f32],
+        s2: &mut [f32],
+    ) {
+        let n = self.window;
+        let set = |w: &mut [f32], row: usize, pos: u32| {
+            w[row * OBS_DIM + GOAL_OBS..row * OBS_DIM + GOAL_OBS + 3].copy_from_slice(&rule.goal_features(pos, goal));
+        };
+        let t = ring[slot].step as usize;
+        for i in 0..n.min(t + 1) {
+            set(s, n - 1 - i, ring[self.back(slot, i)].pos);
+        }
+        let ta = ring[last].step as usize;
+        set(s2, n - 1, ring[last].next_pos);
+        for i in 1..n.min(ta + 2) {
+            set(s2, n - 1 - i, ring[self.back(last, i - 1)].pos);
+        }
     }
 
     /// The window `[n, D]` before transition `slot`: its o_t and the episode's earlier ones.
@@ -168,6 +363,12 @@ impl Ring {
     /// The learning batch of `slots` [B]: s, s' [B, n, D], actions, n-step returns times
     /// `reward_scale`, discount products and done flags [B] (module doc).
     pub fn gather(&self, ring: &[Transition], slots: &[u32], reward_scale: f32) -> Batch {
+        self.gather_relabelled(ring, slots, None, reward_scale)
+    }
+
+    /// [`Ring::gather`] with hindsight relabelling: `relabel` = the relabel words [B] of the
+    /// samples ([`Ring::draw_relabel`]) and the rule (None or no words: none relabelled).
+    pub fn gather_relabelled(&self, ring: &[Transition], slots: &[u32], relabel: Option<(&[u32], &GoalRule)>, reward_scale: f32) -> Batch {
         let wl = self.window * OBS_DIM;
         let b = slots.len();
         let mut batch = Batch {
@@ -180,9 +381,14 @@ impl Ring {
         };
         for (i, &slot) in slots.iter().enumerate() {
             let slot = slot as usize;
-            let target = self.n_step_target(ring, slot);
-            self.state_window(ring, slot, &mut batch.s[i * wl..(i + 1) * wl]);
-            self.next_window(ring, target.last, &mut batch.s2[i * wl..(i + 1) * wl]);
+            let word = relabel.filter(|(w, _)| !w.is_empty()).map(|(w, rule)| (w[i], rule));
+            let (target, goal) = self.sample_target(ring, slot, word);
+            let (s, s2) = (&mut batch.s[i * wl..(i + 1) * wl], &mut batch.s2[i * wl..(i + 1) * wl]);
+            self.state_window(ring, slot, s);
+            self.next_window(ring, target.last, s2);
+            if let (Some(g), Some((_, rule))) = (goal, word) {
+                self.relabel_windows(ring, slot, target.last, g, rule, s, s2);
+            }
             batch.a.push(ring[slot].action);
             batch.r.push(target.ret * reward_scale);
             batch.gamma.push(target.gamma);

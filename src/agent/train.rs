@@ -496,7 +496,8 @@ pub fn train(
             backend.set_lr(cfg.lr_at(it));
             for _ in 0..cfg.updates {
                 let slots = ring.draw(&mut rng, steps_this_run, cfg.batch);
-                backend.learn(&slots)?;
+                let relabel = ring.draw_relabel(&mut rng, steps_this_run, &slots, cfg.her_fraction, cfg.her_horizon);
+                backend.learn(&slots, &relabel)?;
                 updates += 1;
                 // 4. target sync (hard every K updates, or Polyak after every update)
                 if cfg.tau > 0.0 {

@@ -79,6 +79,12 @@ pub fn pack_pos(x: u32, y: u32) -> u32 {
     x | (y << 16)
 }
 
+/// The cell (x, y) of a word packed by [`pack_pos`].
+#[inline(always)]
+pub fn unpack_pos(p: u32) -> (u32, u32) {
+    (p & 0xFFFF, p >> 16)
+}
+
 /// Words (4 bytes) per [`Transition`]: obs at 0..11, next_obs at 11..22, then action 22,
 /// reward 23, gamma 24, terminal 25, truncated 26, step 27, pos 28, next_pos 29, occupancy 30..32,
 /// next_occupancy 32..34 (a gather kernel may read the ring as `array<u32>` with this stride).
@@ -90,14 +96,24 @@ pub const TRANSITION_WORDS: usize = 34;
 /// Shared by [`observe`] and the fast step, so the two cannot drift apart.
 #[inline(always)]
 fn goal_features(x: u32, y: u32, gx: u32, gy: u32, m: &MapInfo, goal_inv_scale: f32) -> [f32; 3] {
+    if goal_inv_scale > 0.0 {
+        return scaled_goal_features(x, y, gx, gy, goal_inv_scale);
+    }
     let dx = (gx as i32 - x as i32) as f32;
     let dy = (gy as i32 - y as i32) as f32;
     let dist = (dx * dx + dy * dy).sqrt();
-    if goal_inv_scale > 0.0 {
-        [(dx * goal_inv_scale).clamp(-1.0, 1.0), (dy * goal_inv_scale).clamp(-1.0, 1.0), (dist * goal_inv_scale).min(1.0)]
-    } else {
-        [dx / m.width as f32, dy / m.height as f32, dist / m.diagonal]
-    }
+    [dx / m.width as f32, dy / m.height as f32, dist / m.diagonal]
+}
+
+/// The goal features at (x, y) with goal (gx, gy) over a scale, `goal_inv_scale` = 1/S > 0:
+/// clamp(dx / S, -1, 1), clamp(dy / S, -1, 1), min(dist / S, 1), independent of the map (the
+/// replay gather recomputes them for a relabelled goal, [`crate::agent::replay`]).
+#[inline(always)]
+pub fn scaled_goal_features(x: u32, y: u32, gx: u32, gy: u32, goal_inv_scale: f32) -> [f32; 3] {
+    let dx = (gx as i32 - x as i32) as f32;
+    let dy = (gy as i32 - y as i32) as f32;
+    let dist = (dx * dx + dy * dy).sqrt();
+    [(dx * goal_inv_scale).clamp(-1.0, 1.0), (dy * goal_inv_scale).clamp(-1.0, 1.0), (dist * goal_inv_scale).min(1.0)]
 }
 
 /// Observation at (x, y) with goal (gx, gy) on map `m`, where `cell` is the cell at (x, y) and

@@ -49,7 +49,8 @@ pub mod stats;
 
 pub use bank::{path_cost, BankShape, BankSize, Cell, MapBank, MapInfo, PairRec};
 pub use cpu::{
-    act_one, episode_map, initial_state, observe, reset_env, restart_env, step_one, EnvCpu, EnvState, Transition, TRANSITION_WORDS,
+    act_one, episode_map, initial_state, observe, pack_pos, reset_env, restart_env, scaled_goal_features, step_one, unpack_pos, EnvCpu,
+    EnvState, Transition, TRANSITION_WORDS,
 };
 pub use params::{ActParams, Collision, EnvConfig, StepParams, MAX_ENVS, OBS_DIM, RAY_RANGE};
 pub use stats::{EnvStats, EpisodeSummary};

@@ -8,7 +8,9 @@
 //! - `gather` (B * n invocations): for the B ring slots uploaded with [`ReplayGpu::write_slots`]
 //!   (B * 4 bytes per update), s, s' `[B, n, 11]`, actions `[B]` and `[R * reward_scale, G,
 //!   done, 0]` `[B]` (the n-step target, [`Ring::n_step_target`]) written straight into the
-//!   updater's batch buffers, as [`Ring::sample_windows`] and [`Ring::gather`], bit for bit.
+//!   updater's batch buffers, as [`Ring::sample_windows`] and [`Ring::gather`], bit for bit;
+//!   with the relabel words `[B]` of [`ReplayGpu::write_relabel`] (hindsight goals, B * 4 bytes
+//!   per update while relabelling is on) as [`Ring::gather_relabelled`].
 //! - `loss_add` (1 invocation): adds the last update's mean loss to a device accumulator (Kahan
 //!   sum, no float atomics, nothing read back per update).
 //! - `polyak` (P invocations): target <- target + tau (main - target).
@@ -17,12 +19,12 @@
 //! get its declarations and `ring_word(slot, w)` generated for its number of parts.
 
 use super::env::EnvGpu;
-use super::kernel::{read_back, storage_zeroed, uniform_from, Binding, Kernel};
+use super::kernel::{read_back, storage_from, storage_zeroed, uniform_from, Binding, Kernel};
 use super::nn::GpuUpdater;
 use super::shader::{self, compose_with, Const, Generated, Module, WORKGROUP_SIZE};
 use super::split::{SplitArray, SplitLayout};
 use super::{GpuContext, GpuError};
-use crate::agent::replay::{Ring, MAX_N_STEP};
+use crate::agent::replay::{GoalRule, Ring, GOAL_OBS, MAX_N_STEP, NO_RELABEL};
 use crate::env::{EnvState, Transition, OBS_DIM};
 use bytemuck::{Pod, Zeroable};
 use std::mem::{offset_of, size_of};
@@ -45,6 +47,31 @@ pub struct ReplayParams {
     pub one: f32,
 }
 
+/// `struct Hindsight` of replay_gather.wgsl: the reward rule of relabelled samples ([`GoalRule`]).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Pod, Zeroable)]
+pub struct HindsightParams {
+    pub r_goal: f32,
+    pub pen_cardinal: f32,
+    pub pen_diagonal: f32,
+    pub gamma_goal: f32,
+    pub goal_inv_scale: f32,
+    pub _pad: [u32; 3],
+}
+
+impl HindsightParams {
+    pub fn new(rule: &GoalRule) -> Self {
+        HindsightParams {
+            r_goal: rule.r_goal,
+            pen_cardinal: rule.pen_cardinal,
+            pen_diagonal: rule.pen_diagonal,
+            gamma_goal: rule.gamma_goal,
+            goal_inv_scale: rule.goal_inv_scale,
+            _pad: [0; 3],
+        }
+    }
+}
+
 /// The layout constants of the replay kernels, taken from the Rust structs (word offsets).
 pub fn consts() -> Vec<Const> {
     let w = |bytes: usize| bytes / 4;
@@ -59,6 +86,10 @@ pub fn consts() -> Vec<Const> {
         Const::u32("T_TERMINAL", w(offset_of!(Transition, terminal))),
         Const::u32("T_TRUNCATED", w(offset_of!(Transition, truncated))),
         Const::u32("T_STEP", w(offset_of!(Transition, step))),
+        Const::u32("T_POS", w(offset_of!(Transition, pos))),
+        Const::u32("T_NEXT_POS", w(offset_of!(Transition, next_pos))),
+        Const::u32("GOAL_OBS", GOAL_OBS),
+        Const::u32("NO_RELABEL", NO_RELABEL as usize),
         Const::u32("SW", w(size_of::<EnvState>())),
         Const::u32("S_STEP", w(offset_of!(EnvState, step))),
         Const::u32("S_ITER", w(offset_of!(EnvState, iteration))),
@@ -90,12 +121,19 @@ pub struct ReplayGpu {
     pub windows: wgpu::Buffer,
     /// Ring slots of the next gather [B].
     pub slots: wgpu::Buffer,
+    /// Relabel words of the next gather [B] (all [`NO_RELABEL`] while `relabelling` is false).
+    pub relabel: wgpu::Buffer,
+    /// The reward rule of relabelled samples.
+    pub rule: GoalRule,
+    /// Whether `relabel` holds words other than [`NO_RELABEL`].
+    relabelling: std::cell::Cell<bool>,
     /// Loss accumulator [sum, compensation, 0, 0].
     pub loss_acc: wgpu::Buffer,
     polyak_uniform: wgpu::Buffer,
     // uniforms only the bind groups below read, kept with them
     _act_uniform: wgpu::Buffer,
     _gather_uniform: wgpu::Buffer,
+    _hindsight_uniform: wgpu::Buffer,
     act_window: Kernel,
     gather: Kernel,
     loss_add: Kernel,
@@ -147,6 +185,9 @@ impl ReplayGpu {
         let polyak_uniform = uniform_from(ctx, "replay polyak params", &[ReplayParams { count: p as u32, ..base }])?;
         let windows = storage_zeroed(ctx, "replay act windows", (n * ring.window * OBS_DIM * 4) as u64)?;
         let slots = storage_zeroed(ctx, "replay slots", (batch * 4) as u64)?;
+        let rule = GoalRule::of(&env.cfg);
+        let hindsight_uniform = uniform_from(ctx, "replay hindsight params", &[HindsightParams::new(&rule)])?;
+        let relabel = storage_from(ctx, "replay relabel words", &vec![NO_RELABEL; batch])?;
         let loss_acc = storage_zeroed(ctx, "replay loss accumulator", 16)?;
 
         use Binding::{ReadOnly as R, ReadWrite as W, Uniform as U};
@@ -167,15 +208,16 @@ impl ReplayGpu {
             "replay.gather",
             "gather",
             &[ring_helpers, shader::REPLAY_GATHER],
-            &with_ring(&[U, R, W, W, W, W]),
-            Some((&parts.layout, 6)),
+            &with_ring(&[U, R, W, W, W, W, U, R]),
+            Some((&parts.layout, 8)),
         )?;
         let loss_add = build("replay.loss_add", "loss_add", &[shader::REPLAY_LOSS_ADD], &[R, W], None)?;
         let polyak = build("replay.polyak", "polyak", &[shader::REPLAY_POLYAK], &[U, R, W], None)?;
         let act_buffers: Vec<&wgpu::Buffer> = [&act_uniform, &env.state, &env.obs, &windows].into_iter().chain(&parts.parts).collect();
         let act_group = act_window.bind(ctx, &act_buffers);
         let [s, s2, actions, rgd] = learner.batch_buffers();
-        let gather_buffers: Vec<&wgpu::Buffer> = [&gather_uniform, &slots, s, s2, actions, rgd].into_iter().chain(&parts.parts).collect();
+        let gather_buffers: Vec<&wgpu::Buffer> =
+            [&gather_uniform, &slots, s, s2, actions, rgd, &hindsight_uniform, &relabel].into_iter().chain(&parts.parts).collect();
         let gather_group = gather.bind(ctx, &gather_buffers);
         let loss_group = loss_add.bind(ctx, &[learner.stats_buffer(), &loss_acc]);
         let (w, _) = learner.main_buffers();
@@ -187,10 +229,14 @@ impl ReplayGpu {
             params,
             windows,
             slots,
+            relabel,
+            rule,
+            relabelling: std::cell::Cell::new(false),
             loss_acc,
             polyak_uniform,
             _act_uniform: act_uniform,
             _gather_uniform: gather_uniform,
+            _hindsight_uniform: hindsight_uniform,
             act_window,
             gather,
             loss_add,
@@ -214,6 +260,21 @@ impl ReplayGpu {
             return Err(GpuError::Invalid(format!("ring slot {s} is outside the ring of {cap} slots")));
         }
         ctx.queue.write_buffer(&self.slots, 0, bytemuck::cast_slice(slots));
+        Ok(())
+    }
+
+    /// Upload the relabel words [B] of the next gather ([`Ring::draw_relabel`]; empty: none
+    /// relabelled, which uploads nothing unless the last words relabelled some). Same timing as
+    /// [`ReplayGpu::write_slots`]. Errors: [`Ring::check_relabel`].
+    pub fn write_relabel(&self, ctx: &GpuContext, words: &[u32]) -> Result<(), GpuError> {
+        self.ring.check_relabel(words, self.batch, &self.rule).map_err(GpuError::Invalid)?;
+        if !words.is_empty() {
+            ctx.queue.write_buffer(&self.relabel, 0, bytemuck::cast_slice(words));
+            self.relabelling.set(true);
+        } else if self.relabelling.get() {
+            ctx.queue.write_buffer(&self.relabel, 0, bytemuck::cast_slice(&vec![NO_RELABEL; self.batch]));
+            self.relabelling.set(false);
+        }
         Ok(())
     }
 
@@ -265,7 +326,13 @@ impl ReplayGpu {
 
     /// Upload `slots`, record the gather alone and submit (tests).
     pub fn run_gather(&self, ctx: &GpuContext, slots: &[u32]) -> Result<(), GpuError> {
+        self.run_gather_relabelled(ctx, slots, &[])
+    }
+
+    /// Upload `slots` and the relabel words `relabel`, record the gather alone and submit (tests).
+    pub fn run_gather_relabelled(&self, ctx: &GpuContext, slots: &[u32], relabel: &[u32]) -> Result<(), GpuError> {
         self.write_slots(ctx, slots)?;
+        self.write_relabel(ctx, relabel)?;
         submit_pass(ctx, "replay gather", |pass| self.encode_gather(pass));
         Ok(())
     }
@@ -296,8 +363,8 @@ mod tests {
         for (modules, entry, parts) in [
             (vec![ring, shader::REPLAY_ACT_WINDOW], "act_window", Some((&one, 4))),
             (vec![ring, shader::REPLAY_ACT_WINDOW], "act_window", Some((&three, 4))),
-            (vec![ring, shader::REPLAY_GATHER], "gather", Some((&one, 6))),
-            (vec![ring, shader::REPLAY_GATHER], "gather", Some((&three, 6))),
+            (vec![ring, shader::REPLAY_GATHER], "gather", Some((&one, 8))),
+            (vec![ring, shader::REPLAY_GATHER], "gather", Some((&three, 8))),
             (vec![shader::REPLAY_LOSS_ADD], "loss_add", None),
             (vec![shader::REPLAY_POLYAK], "polyak", None),
         ] {
