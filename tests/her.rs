@@ -174,8 +174,8 @@ fn expected(w: &World, hist: &[Step], e: usize, k: usize, j: usize, n_step: usiz
         tr
     };
     let (mut ret, mut disc, mut last, mut reached) = (0.0f32, 1.0f32, k, false);
-    for h in k..k + n_step {
-        if hist[h].episode != ep {
+    for (h, step) in hist.iter().enumerate().skip(k).take(n_step) {
+        if step.episode != ep {
             break;
         }
         let t = resim(h);
@@ -357,7 +357,7 @@ fn the_host_draws_fraction_and_offsets_within_the_written_steps() {
         slots.iter().zip(&words).filter(|(_, w)| **w != NO_RELABEL).map(|(s, w)| (ring.step_of(*s as usize, steps), *w)).collect();
     let share = relabelled.len() as f64 / slots.len() as f64;
     assert!((share - 0.3).abs() < 0.02, "share relabelled {share}");
-    assert!(relabelled.iter().all(|&(k, j)| j < 10 && k + j as u64 <= steps - 1), "an offset past the horizon or the head");
+    assert!(relabelled.iter().all(|&(k, j)| j < 10 && k + (j as u64) < steps), "an offset past the horizon or the head");
     // far from the head every offset 0..=9 is drawn about equally often; at step 98 only 0 and 1
     let far: Vec<u32> = relabelled.iter().filter(|(k, _)| *k <= 89).map(|(_, j)| *j).collect();
     for j in 0..10 {
@@ -471,7 +471,7 @@ fn gpu_gather_equals_the_ring_gather_with_relabelling() {
             let what =
                 format!("{collision:?}, n_step {n_step}: {relabelled} relabelled, {skipped} not (nothing moved), {reached} newly terminal");
             eprintln!("{what}");
-            assert!(relabelled > 500 && reached > 20, "{what}");
+            assert!(relabelled > 500 && reached > 100, "{what}");
             if collision == Collision::Stay {
                 assert!(skipped > 0, "{what}");
             }

@@ -40,8 +40,8 @@ pub trait Backend {
     fn act(&mut self, epsilon: f32) -> Result<(), AgentError>;
     /// 2. step: every env steps with its action and writes the transition into the ring.
     fn step(&mut self) -> Result<(), AgentError>;
-    /// 3. learn: one double-DQN update on the ring slots `slots` [B], with hindsight
-    /// relabelling by the words `relabel` [B] ([`Ring::draw_relabel`]; empty: none relabelled).
+    /// 3. learn: one double-DQN update on the ring slots `slots` [B], with hindsight relabelling
+    ///    by the words `relabel` [B] ([`Ring::draw_relabel`]; empty: none relabelled).
     fn learn(&mut self, slots: &[u32], relabel: &[u32]) -> Result<(), AgentError>;
     /// The learning rate of the next updates (the loop's schedule).
     fn set_lr(&mut self, lr: f32);
