@@ -226,7 +226,7 @@ impl Ring {
     }
 
     /// The step the ring slot `slot` holds after `steps` >= 1 iterations: the latest k < steps
-    /// in its row.
+    /// in its row (the slot must hold a written step, as every drawn slot does).
     pub fn step_of(&self, slot: usize, steps: u64) -> u64 {
         let (rows, last) = (self.rows as u64, steps - 1);
         last - (last % rows + rows - (slot / self.envs) as u64 % rows) % rows
