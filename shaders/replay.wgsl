@@ -5,8 +5,10 @@
 // (src/gpu/replay.rs, `consts`):
 //   D (floats per window row: OBS + PATCH_FLOATS), OBS (observation floats, 11), PATCH_FLOATS
 //   (k^2 of a k x k occupancy patch, 0 = off), TW (words per Transition), T_OBS, T_NEXT, T_OCC,
-//   T_NEXT_OCC, T_ACTION, T_REWARD, T_GAMMA, T_TERMINAL, T_TRUNCATED, T_STEP (word offsets in a
-//   Transition), SW (words per EnvState), S_STEP, S_ITER.
+//   T_NEXT_OCC, T_ACTION, T_REWARD, T_GAMMA, T_TERMINAL, T_TRUNCATED, T_STEP, T_POS, T_NEXT_POS
+//   (word offsets in a Transition), SW (words per EnvState), S_STEP, S_ITER, GOAL_OBS (the goal
+//   features' offset in an observation) and NO_RELABEL (the relabel word of a sample that keeps
+//   its goal).
 // The ring and the env state are read as raw u32 words (floats through bitcast), so the layout
 // follows the Rust structs without a second struct definition to keep in step.
 //
