@@ -14,7 +14,7 @@
 //! (d) short training runs with relabelling on, cpu and software devices; config errors.
 
 mod common;
-use common::{shipped_map, software};
+use common::{assert_same_batch, bits, shipped_map, software};
 
 use gridnav::agent::gpu_backend::{GpuBackend, Layout};
 use gridnav::agent::replay::{GoalRule, Ring, GOAL_OBS, NO_RELABEL};
@@ -27,19 +27,6 @@ use gridnav::map::pairs::PairTable;
 use gridnav::map::{Preset, ACTIONS};
 use gridnav::nn::Batch;
 use rand::SeedableRng;
-
-fn bits(v: &[f32]) -> Vec<u32> {
-    v.iter().map(|x| x.to_bits()).collect()
-}
-
-fn assert_same_batch(what: &str, got: &Batch, want: &Batch) {
-    assert_eq!(bits(&got.s), bits(&want.s), "{what}: s");
-    assert_eq!(bits(&got.s2), bits(&want.s2), "{what}: s'");
-    assert_eq!(got.a, want.a, "{what}: actions");
-    assert_eq!(bits(&got.r), bits(&want.r), "{what}: r");
-    assert_eq!(bits(&got.gamma), bits(&want.gamma), "{what}: gamma");
-    assert_eq!(bits(&got.done), bits(&want.done), "{what}: done");
-}
 
 // ---------------------------------------------------------------------------------------------
 // (a) the hand-built ring

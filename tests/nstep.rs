@@ -10,7 +10,7 @@
 //! (d) a short training run with n_step = 4 on the default map, on the cpu and software devices.
 
 mod common;
-use common::{shipped_map, software};
+use common::{assert_same_batch, bits, shipped_map, software};
 
 use gridnav::agent::gpu_backend::{GpuBackend, Layout};
 use gridnav::agent::replay::Ring;
@@ -21,20 +21,6 @@ use gridnav::map::pairs::PairTable;
 use gridnav::map::Preset;
 use gridnav::nn::Batch;
 use rand::{RngExt, SeedableRng};
-
-fn bits(v: &[f32]) -> Vec<u32> {
-    v.iter().map(|x| x.to_bits()).collect()
-}
-
-/// The batches are equal bit for bit (NaN-safe: compares the bit patterns).
-fn assert_same_batch(what: &str, got: &Batch, want: &Batch) {
-    assert_eq!(bits(&got.s), bits(&want.s), "{what}: s");
-    assert_eq!(bits(&got.s2), bits(&want.s2), "{what}: s'");
-    assert_eq!(got.a, want.a, "{what}: actions");
-    assert_eq!(bits(&got.r), bits(&want.r), "{what}: r");
-    assert_eq!(bits(&got.gamma), bits(&want.gamma), "{what}: gamma");
-    assert_eq!(bits(&got.done), bits(&want.done), "{what}: done");
-}
 
 // ---------------------------------------------------------------------------------------------
 // (a) the hand-built ring

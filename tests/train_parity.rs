@@ -29,7 +29,7 @@
 //! at most 5 are accepted.
 
 mod common;
-use common::{shipped_map, software, test_adapter};
+use common::{bits, shipped_map, software, test_adapter};
 
 use common::assert_close;
 use gridnav::agent::gpu_backend::{GpuBackend, Layout};
@@ -141,10 +141,6 @@ fn act_window_and_gather(patch: u32) {
     bad[7] = (ring.rows * ring.envs) as u32;
     let e = b.learn(&bad, &[]).unwrap_err().to_string();
     assert!(e.contains("ring slot 3840 is outside the ring of 3840 slots"), "{e}");
-}
-
-fn bits(v: &[f32]) -> Vec<u32> {
-    v.iter().map(|x| x.to_bits()).collect()
 }
 
 /// The small config of (b): N = 64, B = 64, window 8, the paper's net (3 x GRU 8, FC 64),

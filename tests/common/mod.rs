@@ -81,3 +81,18 @@ pub fn software() -> gridnav::gpu::GpuContext {
 pub fn shipped_map() -> gridnav::map::Grid {
     gridnav::map::read_map(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("maps/paper-20x20-20.map")).unwrap()
 }
+
+/// The bit patterns of `v` (compares floats bit for bit, NaN included).
+pub fn bits(v: &[f32]) -> Vec<u32> {
+    v.iter().map(|x| x.to_bits()).collect()
+}
+
+/// The learning batches are equal bit for bit (NaN-safe: compares the bit patterns).
+pub fn assert_same_batch(what: &str, got: &gridnav::nn::Batch, want: &gridnav::nn::Batch) {
+    assert_eq!(bits(&got.s), bits(&want.s), "{what}: s");
+    assert_eq!(bits(&got.s2), bits(&want.s2), "{what}: s'");
+    assert_eq!(got.a, want.a, "{what}: actions");
+    assert_eq!(bits(&got.r), bits(&want.r), "{what}: r");
+    assert_eq!(bits(&got.gamma), bits(&want.gamma), "{what}: gamma");
+    assert_eq!(bits(&got.done), bits(&want.done), "{what}: done");
+}
