@@ -127,6 +127,19 @@ fn n_step_target(slot: u32, goal: u32) -> NStep {
     return out;
 }
 
+// Float c of the window row of one observation of ring slot `src`: its OBS floats from word
+// `obs_w`, then the PATCH_FLOATS patch floats of its occupancy words at `occ_w`; with a hindsight
+// goal (goal != NO_RELABEL) the goal features recomputed for it from its cell at word `pos_w`.
+fn row_float(src: u32, obs_w: u32, occ_w: u32, pos_w: u32, goal: u32, c: u32) -> f32 {
+    if (c >= OBS) {
+        return patch_float(ring_occupancy(src, occ_w), c - OBS);
+    }
+    if (goal != NO_RELABEL && c >= GOAL_OBS && c < GOAL_OBS + 3u) {
+        return goal_features(ring_word(src, pos_w), goal)[c - GOAL_OBS];
+    }
+    return bitcast<f32>(ring_word(src, obs_w + c));
+}
+
 @compute @workgroup_size(WG)
 fn gather(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let idx = linear_id(gid, nwg);
@@ -143,41 +156,17 @@ fn gather(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
     let dst = idx * D;
     if (i <= t) {
         let src = back(slot, i);
-        for (var c = 0u; c < OBS; c++) { s[dst + c] = bitcast<f32>(ring_word(src, T_OBS + c)); }
-        let occ = ring_occupancy(src, T_OCC);
-        for (var c = 0u; c < PATCH_FLOATS; c++) { s[dst + OBS + c] = patch_float(occ, c); }
-        if (goal != NO_RELABEL) {
-            let f = goal_features(ring_word(src, T_POS), goal);
-            s[dst + GOAL_OBS] = f.x;
-            s[dst + GOAL_OBS + 1u] = f.y;
-            s[dst + GOAL_OBS + 2u] = f.z;
-        }
+        for (var c = 0u; c < D; c++) { s[dst + c] = row_float(src, T_OBS, T_OCC, T_POS, goal, c); }
     } else {
         for (var c = 0u; c < D; c++) { s[dst + c] = 0.0; }
     }
     let last = nst.last;
     let ta = ring_word(last, T_STEP);
     if (i == 0u) {
-        for (var c = 0u; c < OBS; c++) { s2[dst + c] = bitcast<f32>(ring_word(last, T_NEXT + c)); }
-        let occ = ring_occupancy(last, T_NEXT_OCC);
-        for (var c = 0u; c < PATCH_FLOATS; c++) { s2[dst + OBS + c] = patch_float(occ, c); }
-        if (goal != NO_RELABEL) {
-            let f = goal_features(ring_word(last, T_NEXT_POS), goal);
-            s2[dst + GOAL_OBS] = f.x;
-            s2[dst + GOAL_OBS + 1u] = f.y;
-            s2[dst + GOAL_OBS + 2u] = f.z;
-        }
+        for (var c = 0u; c < D; c++) { s2[dst + c] = row_float(last, T_NEXT, T_NEXT_OCC, T_NEXT_POS, goal, c); }
     } else if (i <= ta + 1u) {
         let src = back(last, i - 1u);
-        for (var c = 0u; c < OBS; c++) { s2[dst + c] = bitcast<f32>(ring_word(src, T_OBS + c)); }
-        let occ = ring_occupancy(src, T_OCC);
-        for (var c = 0u; c < PATCH_FLOATS; c++) { s2[dst + OBS + c] = patch_float(occ, c); }
-        if (goal != NO_RELABEL) {
-            let f = goal_features(ring_word(src, T_POS), goal);
-            s2[dst + GOAL_OBS] = f.x;
-            s2[dst + GOAL_OBS + 1u] = f.y;
-            s2[dst + GOAL_OBS + 2u] = f.z;
-        }
+        for (var c = 0u; c < D; c++) { s2[dst + c] = row_float(src, T_OBS, T_OCC, T_POS, goal, c); }
     } else {
         for (var c = 0u; c < D; c++) { s2[dst + c] = 0.0; }
     }
