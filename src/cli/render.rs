@@ -1,4 +1,5 @@
-//! `gridnav render`: a map with paths from files to a PNG.
+//! `gridnav render`: a map with paths from files to a PNG; a map with a `<map>.movers` sidecar
+//! also gets its movers' paths, one colour per mover, each mover's cell at t = 0 marked.
 
 use super::input::{bad, pick_row, read_scen_for};
 use anyhow::{bail, Context, Result};
@@ -9,7 +10,7 @@ use std::path::{Path, PathBuf};
 
 #[derive(Args)]
 pub struct RenderArgs {
-    /// MovingAI .map file.
+    /// MovingAI .map file (its `<map>.movers` sidecar, if any, is drawn too).
     #[arg(long)]
     map: PathBuf,
     /// A path to draw: a JSON file with {"path": [[x,y],...]} (e.g. one line of `plan --json`)
@@ -62,7 +63,7 @@ fn read_path_file(path: &Path, grid: &Grid) -> Result<Vec<Pos>> {
 }
 
 pub fn run(args: RenderArgs) -> Result<()> {
-    let grid = map::read_map(&args.map)?;
+    let (grid, movers) = map::movers_for(&args.map)?;
     let (start, goal) = match (&args.scen, args.row) {
         (Some(s), Some(k)) => {
             let r = pick_row(read_scen_for(s, &grid)?, k, s)?;
@@ -88,7 +89,16 @@ pub fn run(args: RenderArgs) -> Result<()> {
         .zip(paths)
         .map(|(f, p)| (f.file_stem().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(), p))
         .collect();
-    let img = render::render_with_legend(&grid, start, goal, &labelled, args.scale);
+    let img = match &movers {
+        None => render::render_with_legend(&grid, start, goal, &labelled, args.scale),
+        Some(m) => {
+            let styled: Vec<StyledPath> = labelled.iter().map(|(_, p)| p.clone()).collect();
+            let mut entries: Vec<(String, render::Color, Style)> =
+                labelled.iter().filter(|(n, _)| !n.is_empty()).map(|(n, p)| (n.clone(), p.color, p.style)).collect();
+            entries.extend(render::mover_legend(m));
+            render::with_legend_below(&render::render_with_movers(&grid, m, start, goal, &styled, args.scale), &entries)
+        }
+    };
     render::save_png(&img, &args.out).with_context(|| format!("writing {}", args.out.display()))?;
     println!("wrote {} ({}x{} px)", args.out.display(), img.width(), img.height());
     Ok(())

@@ -1,11 +1,13 @@
 //! Planners: exact A* and the Dijkstra distance field ([`astar`]), the exact reward optimum by
 //! value iteration ([`value_iteration`]), ant colony optimisation ([`aco`]), and the exact
 //! references among moving obstacles: space-time A* and value iteration over (cell, t mod P)
-//! ([`spacetime`]).
+//! ([`spacetime`]), and the baselines that replan every step on what the scan sees of the movers
+//! ([`replan`]).
 
 pub mod aco;
 pub mod astar;
 pub mod bench;
+pub mod replan;
 pub mod spacetime;
 pub mod value_iteration;
 

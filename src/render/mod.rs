@@ -1,17 +1,21 @@
 //! Off-screen figures drawn with `plotters` into `image::RgbImage`s. This file: path PNGs (free
 //! cells white, obstacles black, critical cells faintly tinted, start green, goal red, each path
 //! a coloured polyline through cell centres, solid or dashed, as the paper's Figs. 6/7), with an
-//! optional legend strip below the map. Line plots are in [`plot`].
+//! optional legend strip below the map; a map's moving obstacles drawn as their paths, and
+//! animated GIFs of a robot among them, are in [`anim`]. Line plots are in [`plot`].
 //!
 //! Text uses DejaVu Sans, compiled into the binary (`assets/DejaVuSans.ttf`, licence beside it)
 //! and handed to plotters' `ab_glyph` renderer. Plotters' other font path (`ttf`: font-kit and
 //! fontconfig) looks fonts up on the machine at run time, so a fresh CI machine without fonts or
 //! fontconfig would draw no text or fail; bytes built into the binary draw the same everywhere.
 
+pub mod anim;
 mod legend;
 pub mod plot;
 
-use crate::map::{AreaType, Grid, Pos, Preset, RewardField};
+pub use anim::{mover_legend, render_with_movers, save_gif, MOVER_COLORS};
+
+use crate::map::{AreaType, Grid, Movers, Pos, Preset, RewardField};
 use image::{Rgb, RgbImage};
 use plotters::coord::Shift;
 use plotters::prelude::{BitMapBackend, Circle, DrawingArea, IntoDrawingArea, PathElement, Rectangle};
@@ -171,15 +175,30 @@ fn pieces(points: &[(f64, f64)], style: Style, dash: f64, gap: f64) -> Vec<Vec<(
 /// cell. The image is exactly `scale` times the grid size unless that exceeds
 /// [`MAX_IMAGE_SIDE`].
 pub fn render(grid: &Grid, start: Option<Pos>, goal: Option<Pos>, paths: &[StyledPath], scale: u32) -> RgbImage {
-    let longest = grid.width().max(grid.height()).max(1) as u32;
-    let s = scale.clamp(1, (MAX_IMAGE_SIDE / longest).max(1));
+    let s = fit_scale(grid, scale);
     let (w, h) = ((grid.width() as u32 * s).max(1), (grid.height() as u32 * s).max(1));
     let mut img = RgbImage::from_pixel(w, h, Rgb(FREE));
-    draw_into(&mut img, |area| draw_map(area, grid, start, goal, paths, s as i32));
+    draw_into(&mut img, |area| draw_map(area, grid, None, start, goal, paths, s as i32));
     img
 }
 
-fn draw_map(area: &Area, grid: &Grid, start: Option<Pos>, goal: Option<Pos>, paths: &[StyledPath], s: i32) -> Drawn<()> {
+/// The scale [`render`] uses for `grid` at `scale` pixels per cell.
+fn fit_scale(grid: &Grid, scale: u32) -> u32 {
+    let longest = grid.width().max(grid.height()).max(1) as u32;
+    scale.clamp(1, (MAX_IMAGE_SIDE / longest).max(1))
+}
+
+/// The map, then the movers' paths (when given, see [`anim`]), the robot paths, the movers'
+/// cells at t = 0, and the start and goal markers on top.
+fn draw_map(
+    area: &Area,
+    grid: &Grid,
+    movers: Option<&Movers>,
+    start: Option<Pos>,
+    goal: Option<Pos>,
+    paths: &[StyledPath],
+    s: i32,
+) -> Drawn<()> {
     let (w, h) = (grid.width() as i32 * s, grid.height() as i32 * s);
     // a filled rectangle covers columns x0..x1 and rows y0..y1, end exclusive
     let fill = |x0: i32, y0: i32, x1: i32, y1: i32, c: Color| area.draw(&Rectangle::new([(x0, y0), (x1, y1)], rgb(c).filled()));
@@ -213,6 +232,10 @@ fn draw_map(area: &Area, grid: &Grid, start: Option<Pos>, goal: Option<Pos>, pat
     let width = path_width(s as u32);
     let centres = |p: &StyledPath| p.cells.iter().map(|c| (c.x as i32 * s + s / 2, c.y as i32 * s + s / 2)).collect::<Vec<_>>();
     let (dash, gap) = (1.2 * s as f64, 0.6 * s as f64);
+    let mover_paths = movers.map(anim::mover_paths).unwrap_or_default();
+    for p in &mover_paths {
+        stroke(area, &centres(p), p.color, width, p.style, dash, gap)?;
+    }
     // a white casing under every path first, so paths stand out from obstacles and grid lines
     // without hiding each other
     if s >= 8 {
@@ -223,8 +246,13 @@ fn draw_map(area: &Area, grid: &Grid, start: Option<Pos>, goal: Option<Pos>, pat
     for p in paths {
         stroke(area, &centres(p), p.color, width, p.style, dash, gap)?;
     }
-    // markers on top of the paths
+    // markers on top of the paths: each mover's cell at t = 0, then the start and goal
     let m = (s / 6).max(1);
+    for (i, mv) in movers.map(|m| m.movers()).unwrap_or_default().iter().enumerate() {
+        let p = mv.position(0);
+        let (x, y) = (p.x as i32 * s, p.y as i32 * s);
+        fill(x + m, y + m, x + s - m, y + s - m, anim::mover_color(i))?;
+    }
     for (p, c) in [(start, START), (goal, GOAL)] {
         if let Some(p) = p {
             let (x, y) = (p.x as i32 * s, p.y as i32 * s);

@@ -38,7 +38,7 @@ pub struct EvalArgs {
     pub map: Option<PathBuf>,
     /// The evaluation suite: every map matching GLOB (wildcards in the file name), with the
     /// queries of --scen or --queries; writes one JSON line per query and a summary to --out.
-    #[arg(long, value_name = "GLOB", conflicts_with_all = ["map", "episodes", "row", "png", "trace"])]
+    #[arg(long, value_name = "GLOB", conflicts_with_all = ["map", "episodes", "row", "png", "trace", "gif"])]
     pub maps: Option<String>,
     /// With --map: the scenario file with the queries (every row, or --row). With --maps: no
     /// value; each map's queries are the rows of its `<map>.scen` beside it.
@@ -73,6 +73,10 @@ pub struct EvalArgs {
     /// Draw the map with the learned and A* paths (first query).
     #[arg(long)]
     pub png: Option<PathBuf>,
+    /// Animate the first query's greedy rollout (its path cells, one frame per step) to this GIF,
+    /// with the map's movers when it has a `<map>.movers` sidecar.
+    #[arg(long)]
+    pub gif: Option<PathBuf>,
     /// Write one JSON object per step of the first query: x, y, window, q, q_star, action, reward, gamma.
     #[arg(long)]
     pub trace: Option<PathBuf>,
@@ -220,6 +224,12 @@ pub fn run(args: EvalArgs) -> Result<()> {
             ),
         ];
         render::save_png(&render::render_with_legend(&grid, Some(start), Some(goal), &paths, 24), png)?;
+    }
+    if let Some(gif) = &args.gif {
+        let side = map::movers::sidecar_path(Path::new(&map_name));
+        let movers = if side.exists() { Some(map::read_movers(&side, &grid)?) } else { None };
+        let frames = render::anim::frames(&grid, movers.as_ref(), &first.path, Some(queries[0].1), 24);
+        render::save_gif(&frames, render::anim::GIF_DELAY_MS, gif)?;
     }
     let report = EvalReport::new(&results, cfg, &map_name, ckpt);
     if args.json {
