@@ -281,6 +281,17 @@ fn render_and_plan_draw_the_movers() {
     let (code, _, err) = gridnav(&["plan", "--map", "maps/dynamic-room-a.map", "--scen", scen, "--row", "0", "--wait"]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("--wait applies to --algo replan-astar and replan-aco only"), "{err}");
+    // no arrival within the horizon is bad input (exit 2), as an unreachable goal is for A*
+    let (code, _, err) = gridnav(&["plan", "--map", "maps/dynamic-room-a.map", "--scen", scen, "--row", "0", "--horizon", "20"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("is unreachable from start (0, 0) within 20 steps (moving obstacles)"), "{err}");
+    // spacetime on a map without movers is the A* length
+    let (code, out, err) =
+        gridnav(&["plan", "--map", &d("bare.map"), "--start", "0,0", "--goal", "19,19", "--algo", "spacetime", "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(out.trim()).unwrap();
+    assert!((v["length"].as_f64().unwrap() - row.optimal).abs() < 1e-6);
+    assert_eq!(v["movers"], 0);
     // astar on a map with movers says it ignores them
     let (code, _, err) = gridnav(&["plan", "--map", "maps/dynamic-room-a.map", "--scen", scen, "--row", "0", "--algo", "astar"]);
     assert_eq!(code, 0);
