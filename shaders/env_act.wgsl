@@ -1,9 +1,16 @@
-// Epsilon-greedy actions from Q [N, 8] (src/env/cpu.rs `act_one`). Composed after env.wgsl.
+// Epsilon-greedy actions from Q [N, 8] (src/env/cpu.rs `act_one`); safe random actions among
+// the free moves of the step's collision rule (`free_moves`, movers included). Composed after
+// env.wgsl and env_movers.wgsl.
 @group(0) @binding(0) var<uniform> ap: ActParams;
 @group(0) @binding(1) var<storage, read> state: array<EnvState>;
 @group(0) @binding(2) var<storage, read> q: array<f32>;
 @group(0) @binding(3) var<storage, read_write> actions: array<u32>;
-@group(0) @binding(4) var<storage, read> obs: array<f32>;
+@group(0) @binding(4) var<uniform> p: StepParams;
+@group(0) @binding(5) var<storage, read> maps: array<MapInfo>;
+@group(0) @binding(6) var<storage, read> cells: array<Cell>;
+@group(0) @binding(7) var<storage, read> mover_ranges: array<vec2<u32>>;
+@group(0) @binding(8) var<storage, read> movers: array<MoverRec>;
+@group(0) @binding(9) var<storage, read> mover_cells: array<u32>;
 
 @compute @workgroup_size(WG)
 fn act_one(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
@@ -14,16 +21,18 @@ fn act_one(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroup
     if (u < ap.epsilon) {
         let h = hash4(ap.seed, k, e, PURPOSE_RANDOM_ACTION);
         var free = 0u;
-        for (var a = 0u; a < 8u; a++) {
-            if (obs[e * OBS_DIM + a] > 0.0) { free += 1u; }
+        if (ap.safe != 0u) {
+            let s = state[e];
+            free = free_moves(maps[s.map], s.map, s.x, s.y, s.step);
         }
-        if (ap.safe == 0u || free == 0u) {
+        let count = countOneBits(free);
+        if (ap.safe == 0u || count == 0u) {
             actions[e] = h % 8u;
             return;
         }
-        var pick = h % free;
+        var pick = h % count;
         for (var a = 0u; a < 8u; a++) {
-            if (obs[e * OBS_DIM + a] > 0.0) {
+            if (((free >> a) & 1u) != 0u) {
                 if (pick == 0u) {
                     actions[e] = a;
                     return;

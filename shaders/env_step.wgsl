@@ -1,7 +1,8 @@
 // One step of every environment (src/env/cpu.rs `step_one`), and the restart of every episode
-// when the map bank is replaced (`restart`). Composed after env.wgsl. The
-// replay ring [capacity] Transition may be split over several bindings (10, 11, ...): the host
+// when the map bank is replaced (`restart`). Composed after env.wgsl and env_movers.wgsl. The
+// replay ring [capacity] Transition may be split over several bindings (14, 15, ...): the host
 // generates their declarations and `fn ring_store(slot: u32, t: Transition)` (src/gpu/split.rs).
+// The episode step t is the movers' clock: o_t sees them at t, the move and o_{t+1} at t+1.
 @group(0) @binding(0) var<uniform> p: StepParams;
 @group(0) @binding(1) var<storage, read> maps: array<MapInfo>;
 @group(0) @binding(2) var<storage, read> cells: array<Cell>;
@@ -14,17 +15,78 @@
 // current observation
 @group(0) @binding(8) var<storage, read> cell_occupancy: array<vec2<u32>>;
 @group(0) @binding(9) var<storage, read_write> occupancy: array<vec2<u32>>;
+// the movers of the bank (one dummy entry each when no map has movers) and the movers' part of
+// the reward field, [(dy + 2) * 5 + dx + 2] for a mover at offset (dx, dy) from the cell
+@group(0) @binding(10) var<storage, read> mover_ranges: array<vec2<u32>>;
+@group(0) @binding(11) var<storage, read> movers: array<MoverRec>;
+@group(0) @binding(12) var<storage, read> mover_cells: array<u32>;
+@group(0) @binding(13) var<storage, read> mover_reward: array<f32>;
 
 fn cell_at(m: MapInfo, x: u32, y: u32) -> Cell {
     return cells[m.cell_base + y * p.stride + x];
 }
 
-// The occupancy words of a robot at (x, y) (src/env/bank.rs `MapBank::occupancy_at`).
-fn occupancy_at(m: MapInfo, x: u32, y: u32) -> vec2<u32> {
+// The cell (x, y) of map `map` as the robot senses it at step t (src/env/bank.rs
+// `MapBank::cell_at_step`): rays cut before the movers at t, area and reward with the movers' part.
+fn cell_at_step(m: MapInfo, map: u32, x: u32, y: u32, t: u32) -> Cell {
+    var c = cell_at(m, x, y);
+    let mr = mover_ranges[map];
+    let r = i32(CRITICAL_RADIUS);
+    var part = 0.0;
+    var any = false;
+    for (var i = mr.x; i < mr.x + mr.y; i++) {
+        let q = mover_at(i, t);
+        let dx = i32(q & 0xFFFFu) - i32(x);
+        let dy = i32(q >> 16u) - i32(y);
+        let ax = abs(dx);
+        let ay = abs(dy);
+        if (dx == 0 && dy == 0) {
+            continue;
+        }
+        if (ax <= r && ay <= r) {
+            let v = mover_reward[u32((dy + r) * (2 * r + 1) + dx + r)];
+            part = select(v, min(part, v), any);
+            any = true;
+        }
+        if (ax == 0 || ay == 0 || ax == ay) {
+            let a = dir_action(sign(dx), sign(dy));
+            let cut = u32(max(ax, ay) - 1);
+            if (cut < ((c.rays >> (4u * a)) & 15u)) {
+                c.rays = (c.rays & ~(15u << (4u * a))) | (cut << (4u * a));
+            }
+        }
+    }
+    if (any && c.area != AREA_OBSTACLE) {
+        c.reward = select(part, min(c.reward, part), c.area == AREA_CRITICAL);
+        c.area = AREA_CRITICAL;
+    }
+    return c;
+}
+
+// The occupancy words of a robot at (x, y) of map `map` at step t (src/env/bank.rs
+// `MapBank::occupancy_at_step`): the static bits and the movers' cells at t, the own cell free.
+fn occupancy_at_step(m: MapInfo, map: u32, x: u32, y: u32, t: u32) -> vec2<u32> {
     if (p.patch_side == 0u) {
         return vec2<u32>(0u, 0u);
     }
-    return cell_occupancy[m.cell_base + y * p.stride + x];
+    var w = cell_occupancy[m.cell_base + y * p.stride + x];
+    let k = i32(p.patch_side);
+    let r = (k - 1) / 2;
+    let mr = mover_ranges[map];
+    for (var n = mr.x; n < mr.x + mr.y; n++) {
+        let q = mover_at(n, t);
+        let i = i32(q & 0xFFFFu) - i32(x) + r;
+        let j = i32(q >> 16u) - i32(y) + r;
+        if (i >= 0 && i < k && j >= 0 && j < k && !(i == r && j == r)) {
+            let bit = u32(j * k + i);
+            if (bit < 32u) {
+                w.x |= 1u << bit;
+            } else {
+                w.y |= 1u << (bit - 32u);
+            }
+        }
+    }
+    return w;
 }
 
 // The map of the episode env e begins at `iteration` (src/env/cpu.rs `episode_map`).
@@ -60,9 +122,11 @@ fn step_one(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
     var st = stats[e];
     let a = actions[e] % 8u;
     let m = maps[s.map];
+    let t = s.step;
     let cell = cell_at(m, s.x, s.y);
-    let o_t = observe(cell, s.x, s.y, s.gx, s.gy, m, p.goal_inv_scale);
-    let legal = ((cell.rays >> (4u * a)) & 15u) != 0u;
+    let o_t = observe(cell_at_step(m, s.map, s.x, s.y, t), s.x, s.y, s.gx, s.gy, m, p.goal_inv_scale);
+    let there = u32(i32(s.x) + action_dx(a)) | (u32(i32(s.y) + action_dy(a)) << 16u);
+    let legal = ((cell.rays >> (4u * a)) & 15u) != 0u && !hits_mover(s.map, s.x | (s.y << 16u), there, t);
     // branch-free: a collision "moves" by (0, 0), so the target cell is the current one
     let dx = select(0, action_dx(a), legal);
     let dy = select(0, action_dy(a), legal);
@@ -70,7 +134,7 @@ fn step_one(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
     let y0 = s.y;
     let nx = u32(i32(s.x) + dx);
     let ny = u32(i32(s.y) + dy);
-    let next = cell_at(m, nx, ny);
+    let next = cell_at_step(m, s.map, nx, ny, t + 1u);
     let diag = a >= 4u;
     let reached = legal && nx == s.gx && ny == s.gy;
     let pen = select(p.pen_cardinal, p.pen_diagonal, diag);
@@ -109,7 +173,7 @@ fn step_one(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
     tr.pos = x0 | (y0 << 16u);
     tr.next_pos = nx | (ny << 16u);
     tr.occupancy = occupancy[e];
-    tr.next_occupancy = occupancy_at(m, nx, ny);
+    tr.next_occupancy = occupancy_at_step(m, s.map, nx, ny, t1);
     ring_store(slot, tr);
 
     let k1 = s.iteration + 1u;
@@ -128,8 +192,8 @@ fn step_one(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
         }
         s = reset_env(e, k1, episode_map(e, k1, s.map));
         let m1 = maps[s.map];
-        o_now = observe(cell_at(m1, s.x, s.y), s.x, s.y, s.gx, s.gy, m1, p.goal_inv_scale);
-        occ_now = occupancy_at(m1, s.x, s.y);
+        o_now = observe(cell_at_step(m1, s.map, s.x, s.y, 0u), s.x, s.y, s.gx, s.gy, m1, p.goal_inv_scale);
+        occ_now = occupancy_at_step(m1, s.map, s.x, s.y, 0u);
     } else {
         s.step = t1;
         s.iteration = k1;
@@ -149,7 +213,7 @@ fn restart(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroup
     let k = state[e].iteration;
     let s = reset_env(e, k, episode_map(e, k, state[e].map));
     let m = maps[s.map];
-    write_obs(e, observe(cell_at(m, s.x, s.y), s.x, s.y, s.gx, s.gy, m, p.goal_inv_scale));
-    occupancy[e] = occupancy_at(m, s.x, s.y);
+    write_obs(e, observe(cell_at_step(m, s.map, s.x, s.y, 0u), s.x, s.y, s.gx, s.gy, m, p.goal_inv_scale));
+    occupancy[e] = occupancy_at_step(m, s.map, s.x, s.y, 0u);
     state[e] = s;
 }

@@ -6,11 +6,29 @@
 //! Pairs of map `m` are `pairs[m.pair_base .. m.pair_base + m.pair_count]`. With the occupancy
 //! patch on (side k > 0), `occupancy` holds the patch bits of every cell at the same index
 //! ([`patch_bits`]).
+//!
+//! Moving obstacles (issue 14, [`crate::map::movers`]): the movers of map `m` are
+//! `movers[r[0] .. r[0] + r[1]]` with `r = mover_ranges[m]` (none for a map without movers), each
+//! a [`MoverRec`] whose path cells are a range of `mover_cells`. The episode step t
+//! ([`super::EnvState::step`]) is their clock. What the robot senses and what a step does at t
+//! ([`MapBank::cell_at_step`], [`MapBank::hits_mover`], [`MapBank::occupancy_at_step`]):
+//! - the rays stop before the first cell a mover occupies at t, as before a wall (a mover on the
+//!   robot's own cell is not seen; the corner rule of a diagonal looks at static obstacles only);
+//! - the occupancy patch marks the movers' cells at t as blocked (the robot's own cell stays free);
+//! - the collision rule is [`crate::plan::spacetime::apply`]'s: a move into a mover's cell at t+1,
+//!   or a swap with a mover, is a collision, besides the static rules;
+//! - the reward field at t is the static part and the movers' part at t combined
+//!   ([`MoverCritical`], the same table the space-time value iteration uses).
+//!
+//! A map without movers gives the static numbers, bit for bit.
 
+use super::cpu::pack_pos;
 use super::params::{check_patch, EnvConfig, RAY_RANGE};
 use super::EnvError;
+use crate::map::movers::MoverCritical;
 use crate::map::pairs::PairTable;
-use crate::map::{AreaType, Grid, Move, Pos, RewardField, NUM_ACTIONS};
+use crate::map::{AreaType, Grid, Move, Movers, Pos, RewardField, ACTIONS, NUM_ACTIONS};
+use crate::plan::spacetime::{self, SpaceTimeConfig};
 use crate::plan::AStar;
 
 /// Largest number of (padded) cells a bank may hold: 2^25 (400 MB of cells).
@@ -59,6 +77,30 @@ pub struct PairRec {
     pub gy: u32,
     pub opt_cardinal: u32,
     pub opt_diagonal: u32,
+}
+
+/// One moving obstacle of the bank (WGSL `MoverRec`, 4 words): its path is
+/// `mover_cells[path_base .. path_base + path_len]`, and at step t it is on path index
+/// k = (t mod period + phase) mod period when k < path_len, else period - k, as
+/// [`crate::map::Mover::position`] (the mode is in the period: 2 (n - 1), or 1 for one cell, for
+/// a bounce; n for a loop, where k < n always).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, bytemuck::Pod, bytemuck::Zeroable)]
+pub struct MoverRec {
+    pub path_base: u32,
+    pub path_len: u32,
+    pub phase: u32,
+    pub period: u32,
+}
+
+/// The action whose direction is (sx, sy) (signs, not both 0), 3 bits at 3 ((sx + 1) + 3 (sy + 1)):
+/// NW N NE / W - E / SW S SE = 4 0 5 / 2 - 3 / 6 1 7 (WGSL `dir_action`).
+pub const DIR_ACTIONS: u32 = 0x739_8544;
+
+/// The action index of the direction (sx, sy), each of -1, 0, 1 and not both 0.
+#[inline(always)]
+pub fn dir_action(sx: i32, sy: i32) -> usize {
+    ((DIR_ACTIONS >> (3 * ((sx + 1) + 3 * (sy + 1)))) & 7) as usize
 }
 
 /// Path cost of `cardinal` straight and `diagonal` diagonal moves, the same expression as the
@@ -138,6 +180,9 @@ pub struct BankSize {
     pub pairs: usize,
     /// Side of the occupancy patch the bank holds (0 = none).
     pub patch: u32,
+    /// Movers of all maps together, and their path cells (0 and 0 without movers).
+    pub movers: usize,
+    pub mover_cells: usize,
 }
 
 impl BankSize {
@@ -149,11 +194,12 @@ impl BankSize {
         }
         let show = |b: &BankSize| {
             let patch = if b.patch > 0 { format!(" and a {0}x{0} occupancy patch", b.patch) } else { String::new() };
-            format!("{} maps padded to {}x{} with {} pairs{patch}", b.maps, b.stride, b.max_height, b.pairs)
+            let movers = if b.movers > 0 { format!(" and {} movers on {} path cells", b.movers, b.mover_cells) } else { String::new() };
+            format!("{} maps padded to {}x{} with {} pairs{patch}{movers}", b.maps, b.stride, b.max_height, b.pairs)
         };
         Err(EnvError::Bank(format!(
             "the replacement bank has {}, the running one {}: a replacement must keep all four \
-             (build both with MapBank::with_shape and the same shape and map count) and the patch",
+             (build both with MapBank::with_shape and the same shape and map count), the patch and the sizes of the movers' table",
             show(new),
             show(self)
         )))
@@ -178,6 +224,15 @@ pub struct MapBank {
     /// `[num_maps * stride * max_height]` the [`patch_bits`] of every free cell (0 for blocked
     /// and padding cells), indexed like `cells`; empty when `patch` is 0.
     pub occupancy: Vec<[u32; 2]>,
+    /// `[num_maps]` (first mover, count) of every map's movers in `movers` ((0, 0): none).
+    pub mover_ranges: Vec<[u32; 2]>,
+    /// `[total movers]` the movers of all maps, in map order and each map's file order.
+    pub movers: Vec<MoverRec>,
+    /// `[total path cells]` the movers' path cells, packed x | y << 16 ([`pack_pos`]).
+    pub mover_cells: Vec<u32>,
+    /// The movers' part of the reward field: [`MoverCritical::table`] of the bank's reward
+    /// constants, `[(dy + 2) * 5 + dx + 2]` for a mover at offset (dx, dy) from the cell.
+    pub mover_critical: [f32; 25],
 }
 
 /// Check that start `s` and goal `g` of a pair of map `m` are inside `grid`, free and distinct.
@@ -220,33 +275,55 @@ impl MapBank {
     /// empty pair table, a pair on an obstacle, outside its map, with start = goal, or
     /// unreachable.
     pub fn new(maps: &[(&Grid, &PairTable)], cfg: &EnvConfig) -> Result<MapBank, EnvError> {
+        let none = Movers::default();
+        let with: Vec<(&Grid, &PairTable, &Movers)> = maps.iter().map(|&(g, t)| (g, t, &none)).collect();
+        Self::with_movers(&with, cfg)
+    }
+
+    /// [`MapBank::new`] with each map's movers (an empty set: none). On a map with movers the
+    /// optimal move counts of every pair come from space-time A* among them
+    /// ([`spacetime::search`]: the 8 moves, no wait, arrival by the map's step limit), so the
+    /// env's optimality ratio is over the space-time optimum. Errors besides `new`'s: a mover
+    /// cell outside its map or on an obstacle, a pair whose start is a mover's cell at step 0, a
+    /// goal that space-time A* does not reach within the step limit.
+    pub fn with_movers(maps: &[(&Grid, &PairTable, &Movers)], cfg: &EnvConfig) -> Result<MapBank, EnvError> {
         if maps.is_empty() {
             return Err(EnvError::Bank("a map bank needs at least one map".into()));
         }
-        let stride = maps.iter().map(|(g, _)| g.width()).max().unwrap();
-        let max_height = maps.iter().map(|(g, _)| g.height()).max().unwrap();
+        let stride = maps.iter().map(|(g, ..)| g.width()).max().unwrap();
+        let max_height = maps.iter().map(|(g, ..)| g.height()).max().unwrap();
         check_cells(maps.len(), stride, max_height)?;
         let mut astar = AStar::new();
         let mut recs = Vec::with_capacity(maps.len());
-        for (m, (grid, table)) in maps.iter().enumerate() {
+        for (m, (grid, table, movers)) in maps.iter().enumerate() {
             if table.pairs.is_empty() {
                 return Err(empty_table(m));
             }
+            let limit = step_limit_of(cfg, grid);
             let mut v = Vec::with_capacity(table.pairs.len());
             for pair in &table.pairs {
                 let (s, g) = (pair.start, pair.goal);
                 check_pair(grid, m, s, g)?;
-                let Some(path) = astar.search(grid, s, g, false).path else {
-                    return Err(EnvError::Pairs { map: m, msg: format!("goal {g} is unreachable from start {s}") });
+                let (cardinal, diagonal) = if movers.is_empty() {
+                    let Some(path) = astar.search(grid, s, g, false).path else {
+                        return Err(EnvError::Pairs { map: m, msg: format!("goal {g} is unreachable from start {s}") });
+                    };
+                    let diagonal = path.windows(2).filter(|w| w[0].x != w[1].x && w[0].y != w[1].y).count() as u32;
+                    ((path.len() - 1) as u32 - diagonal, diagonal)
+                } else {
+                    let path = spacetime::search(grid, movers, s, g, &SpaceTimeConfig::new(limit)).map_err(|e| EnvError::Pairs {
+                        map: m,
+                        msg: format!("start {s}, goal {g} among the map's {} movers (step limit {limit}): {e}", movers.len()),
+                    })?;
+                    (path.cardinal, path.diagonal)
                 };
-                let diagonal = path.windows(2).filter(|w| w[0].x != w[1].x && w[0].y != w[1].y).count() as u32;
-                let cardinal = (path.len() - 1) as u32 - diagonal;
                 v.push(PairRec { sx: s.x, sy: s.y, gx: g.x, gy: g.y, opt_cardinal: cardinal, opt_diagonal: diagonal });
             }
             recs.push(v);
         }
-        let with: Vec<(&Grid, &[PairRec])> = maps.iter().zip(&recs).map(|((g, _), r)| (*g, r.as_slice())).collect();
-        Self::build(&with, stride, max_height, cfg)
+        let with: Vec<(&Grid, &[PairRec])> = maps.iter().zip(&recs).map(|((g, ..), r)| (*g, r.as_slice())).collect();
+        let movers: Vec<&Movers> = maps.iter().map(|(_, _, m)| *m).collect();
+        Self::build(&with, &movers, stride, max_height, cfg)
     }
 
     /// [`MapBank::new`] from pairs whose optimal move counts (`opt_cardinal` straight and
@@ -261,7 +338,7 @@ impl MapBank {
         }
         let stride = maps.iter().map(|(g, _)| g.width()).max().unwrap();
         let max_height = maps.iter().map(|(g, _)| g.height()).max().unwrap();
-        Self::build(maps, stride, max_height, cfg)
+        Self::build(maps, &[], stride, max_height, cfg)
     }
 
     /// [`MapBank::with_optima`] with a fixed `shape`: every map padded to `shape.stride x
@@ -291,13 +368,20 @@ impl MapBank {
                 });
             }
         }
-        Self::build(maps, shape.stride as usize, shape.max_height as usize, cfg)
+        Self::build(maps, &[], shape.stride as usize, shape.max_height as usize, cfg)
     }
 
     /// The bank of `maps` padded to `stride x max_height` (each map fits), with the pairs'
-    /// optimal move counts given.
-    fn build(maps: &[(&Grid, &[PairRec])], stride: usize, max_height: usize, cfg: &EnvConfig) -> Result<MapBank, EnvError> {
+    /// optimal move counts given, and each map's movers (`movers` empty: none on any map).
+    fn build(
+        maps: &[(&Grid, &[PairRec])],
+        movers: &[&Movers],
+        stride: usize,
+        max_height: usize,
+        cfg: &EnvConfig,
+    ) -> Result<MapBank, EnvError> {
         check_patch(cfg.patch).map_err(EnvError::Invalid)?;
+        let (mut mover_ranges, mut mover_recs, mut mover_cells) = (Vec::with_capacity(maps.len()), Vec::new(), Vec::new());
         let per_map = stride * max_height;
         let total = check_cells(maps.len(), stride, max_height)?;
         let mut occupancy = vec![[0u32; 2]; if cfg.patch > 0 { total } else { 0 }];
@@ -343,9 +427,31 @@ impl MapBank {
                     });
                 }
             }
+            let set = movers.get(m).copied().filter(|s| !s.is_empty());
+            mover_ranges.push([mover_recs.len() as u32, set.map_or(0, |s| s.len() as u32)]);
+            for mv in set.map(|s| s.movers()).unwrap_or_default() {
+                for &c in mv.path() {
+                    if !grid.is_free(c) {
+                        return Err(EnvError::Pairs { map: m, msg: format!("a mover's path cell {c} is not a free cell of the map") });
+                    }
+                }
+                if let Some(pr) = table.iter().find(|pr| mv.position(0) == Pos::new(pr.sx, pr.sy)) {
+                    return Err(EnvError::Pairs {
+                        map: m,
+                        msg: format!("start ({}, {}) is a mover's cell at step 0 (every episode starts at step 0)", pr.sx, pr.sy),
+                    });
+                }
+                mover_recs.push(MoverRec {
+                    path_base: mover_cells.len() as u32,
+                    path_len: mv.path().len() as u32,
+                    phase: mv.phase(),
+                    period: mv.period(),
+                });
+                mover_cells.extend(mv.path().iter().map(|c| pack_pos(c.x, c.y)));
+            }
             let pair_base = pairs.len();
             pairs.extend_from_slice(table);
-            let step_limit = cfg.step_limit.unwrap_or(4 * (w + h) as u32).max(1);
+            let step_limit = step_limit_of(cfg, grid);
             infos.push(MapInfo {
                 width: w as u32,
                 height: h as u32,
@@ -357,7 +463,19 @@ impl MapBank {
                 _pad: 0,
             });
         }
-        Ok(MapBank { maps: infos, cells, pairs, stride: stride as u32, max_height: max_height as u32, patch: cfg.patch, occupancy })
+        Ok(MapBank {
+            maps: infos,
+            cells,
+            pairs,
+            stride: stride as u32,
+            max_height: max_height as u32,
+            patch: cfg.patch,
+            occupancy,
+            mover_ranges,
+            movers: mover_recs,
+            mover_cells,
+            mover_critical: MoverCritical::new(&cfg.reward).table,
+        })
     }
 
     pub fn num_maps(&self) -> usize {
@@ -366,7 +484,15 @@ impl MapBank {
 
     /// The buffer sizes a replacement of this bank must keep.
     pub fn size(&self) -> BankSize {
-        BankSize { maps: self.maps.len(), stride: self.stride, max_height: self.max_height, pairs: self.pairs.len(), patch: self.patch }
+        BankSize {
+            maps: self.maps.len(),
+            stride: self.stride,
+            max_height: self.max_height,
+            pairs: self.pairs.len(),
+            patch: self.patch,
+            movers: self.movers.len(),
+            mover_cells: self.mover_cells.len(),
+        }
     }
 
     /// The cell at (x, y) of map `m`.
@@ -382,6 +508,112 @@ impl MapBank {
         }
         self.occupancy[(self.maps[m as usize].cell_base + y * self.stride + x) as usize]
     }
+
+    /// Whether some map of the bank has movers.
+    pub fn has_movers(&self) -> bool {
+        !self.movers.is_empty()
+    }
+
+    /// The indices into `movers` of map `m`'s movers.
+    #[inline(always)]
+    pub fn movers_of(&self, m: u32) -> std::ops::Range<usize> {
+        let [first, count] = self.mover_ranges[m as usize];
+        first as usize..(first + count) as usize
+    }
+
+    /// The cell of mover `i` (an index into `movers`) at step t, packed ([`MoverRec`]).
+    #[inline(always)]
+    pub fn mover_at(&self, i: usize, t: u32) -> u32 {
+        let mv = &self.movers[i];
+        let k = (t % mv.period + mv.phase) % mv.period;
+        self.mover_cells[(mv.path_base + if k < mv.path_len { k } else { mv.period - k }) as usize]
+    }
+
+    /// The movers' part of the collision rule ([`spacetime::hits_mover`]) on map `m`: the robot
+    /// going from the packed cell `from` to `to` between steps t and t+1 collides when `to` is a
+    /// mover's cell at t+1 or a mover goes `to` -> `from`.
+    #[inline(always)]
+    pub fn hits_mover(&self, m: u32, from: u32, to: u32, t: u32) -> bool {
+        self.movers_of(m).any(|i| {
+            let (m0, m1) = (self.mover_at(i, t), self.mover_at(i, t.wrapping_add(1)));
+            m1 == to || (m0 == to && m1 == from)
+        })
+    }
+
+    /// The moves of a robot at (x, y) of map `m` at step t that are no collision, as bits
+    /// (bit a: action a): static rays not 0 ([`Cell::rays`]) and no mover hit
+    /// ([`MapBank::hits_mover`]). Without movers: the bits of the rays that are not 0.
+    pub fn free_moves(&self, m: u32, x: u32, y: u32, t: u32) -> u32 {
+        let rays = self.cell(m, x, y).rays;
+        let mut free = 0;
+        for (a, &(dx, dy)) in ACTIONS.iter().enumerate() {
+            if (rays >> (4 * a)) & 15 != 0 {
+                let to = pack_pos((x as i32 + dx) as u32, (y as i32 + dy) as u32);
+                free |= (!self.hits_mover(m, pack_pos(x, y), to, t) as u32) << a;
+            }
+        }
+        free
+    }
+
+    /// The cell (x, y) of map `m` as the robot senses it at step t: its rays cut before the first
+    /// mover cell at t on each ray (a mover at distance d leaves at most d - 1), its area and
+    /// reward the static part and the movers' part at t combined ([`MoverCritical::combine`] with
+    /// the bank's `mover_critical`; obstacle cells keep theirs). Without movers: the cell itself.
+    #[inline(always)]
+    pub fn cell_at_step(&self, m: u32, x: u32, y: u32, t: u32) -> Cell {
+        let mut c = *self.cell(m, x, y);
+        let (mut part, r) = (None::<f32>, crate::map::field::CRITICAL_RADIUS as i32);
+        for i in self.movers_of(m) {
+            let q = self.mover_at(i, t);
+            let (dx, dy) = ((q & 0xFFFF) as i32 - x as i32, (q >> 16) as i32 - y as i32);
+            let (ax, ay) = (dx.abs(), dy.abs());
+            if (dx, dy) == (0, 0) {
+                continue;
+            }
+            if ax <= r && ay <= r {
+                let v = self.mover_critical[((dy + r) * (2 * r + 1) + dx + r) as usize];
+                part = Some(part.map_or(v, |b| b.min(v)));
+            }
+            if ax == 0 || ay == 0 || ax == ay {
+                let a = dir_action(dx.signum(), dy.signum());
+                let cut = (ax.max(ay) - 1) as u32;
+                if cut < (c.rays >> (4 * a)) & 15 {
+                    c.rays = (c.rays & !(15 << (4 * a))) | (cut << (4 * a));
+                }
+            }
+        }
+        if let (Some(v), false) = (part, c.area == AreaType::Obstacle as u32) {
+            c.reward = if c.area == AreaType::Critical as u32 { c.reward.min(v) } else { v };
+            c.area = AreaType::Critical as u32;
+        }
+        c
+    }
+
+    /// The occupancy words of a robot at (x, y) of map `m` at step t: [`MapBank::occupancy_at`]
+    /// with the movers' cells at t inside the k x k patch set as blocked, the robot's own cell
+    /// left free. [0, 0] when the patch is off.
+    #[inline(always)]
+    pub fn occupancy_at_step(&self, m: u32, x: u32, y: u32, t: u32) -> [u32; 2] {
+        let mut words = self.occupancy_at(m, x, y);
+        if self.patch == 0 {
+            return words;
+        }
+        let (k, r) = (self.patch as i32, (self.patch as i32 - 1) / 2);
+        for i in self.movers_of(m) {
+            let q = self.mover_at(i, t);
+            let (i, j) = ((q & 0xFFFF) as i32 - x as i32 + r, (q >> 16) as i32 - y as i32 + r);
+            if (0..k).contains(&i) && (0..k).contains(&j) && (i, j) != (r, r) {
+                let bit = (j * k + i) as usize;
+                words[bit / 32] |= 1 << (bit % 32);
+            }
+        }
+        words
+    }
+}
+
+/// The step limit of episodes on `grid` under `cfg`: `cfg.step_limit`, or 4 (W + H); at least 1.
+fn step_limit_of(cfg: &EnvConfig, grid: &Grid) -> u32 {
+    cfg.step_limit.unwrap_or(4 * (grid.width() + grid.height()) as u32).max(1)
 }
 
 #[cfg(test)]

@@ -116,7 +116,8 @@ pub fn scaled_goal_features(x: u32, y: u32, gx: u32, gy: u32, goal_inv_scale: f3
     [(dx * goal_inv_scale).clamp(-1.0, 1.0), (dy * goal_inv_scale).clamp(-1.0, 1.0), (dist * goal_inv_scale).min(1.0)]
 }
 
-/// Observation at (x, y) with goal (gx, gy) on map `m`, where `cell` is the cell at (x, y) and
+/// Observation at (x, y) with goal (gx, gy) on map `m`, where `cell` is the cell at (x, y) as
+/// the robot senses it ([`MapBank::cell_at_step`]: its rays see the movers) and
 /// `goal_inv_scale` is [`StepParams::goal_inv_scale`] (0: goal features over the map's size).
 pub fn observe(cell: &Cell, x: u32, y: u32, gx: u32, gy: u32, m: &MapInfo, goal_inv_scale: f32) -> [f32; OBS_DIM] {
     let mut o = [0.0f32; OBS_DIM];
@@ -158,21 +159,28 @@ pub fn reset_env(bank: &MapBank, seed: u32, e: u32, iteration: u32, map: u32) ->
         ret: 0.0,
     }
 }
+/// The moves of env state `s` that are no collision, as bits (bit a: action a), at its step:
+/// [`MapBank::free_moves`]. Without movers these are the moves whose ray in the observation is
+/// not 0; with movers the collision rule of the step decides (a mover's cell at t+1, a swap).
+pub fn free_moves(bank: &MapBank, s: &EnvState) -> u32 {
+    bank.free_moves(s.map, s.x, s.y, s.step)
+}
+
 /// Epsilon-greedy action of env `e` at iteration `iteration` from its Q values `q` (8 floats)
-/// and its current observation `obs` (11 floats). With probability epsilon the action is
-/// random: hash(.., RANDOM_ACTION) mod 8, or with `safe` the (hash mod c)-th of the c moves
-/// whose ray is not 0 (a ray of 0 means the move collides); else the first argmax of `q`.
-pub fn act_one(p: &ActParams, e: u32, iteration: u32, q: &[f32], obs: &[f32]) -> u32 {
+/// and its free moves `free` ([`free_moves`], 8 bits). With probability epsilon the action is
+/// random: hash(.., RANDOM_ACTION) mod 8, or with `safe` the (hash mod c)-th of the c free
+/// moves (in action order); else the first argmax of `q`.
+pub fn act_one(p: &ActParams, e: u32, iteration: u32, q: &[f32], free: u32) -> u32 {
     let u = unit_f32(hash4(p.seed, iteration, e, purpose::EPSILON));
     if u < p.epsilon {
         let h = hash4(p.seed, iteration, e, purpose::RANDOM_ACTION);
-        let free = obs.iter().take(NUM_ACTIONS).filter(|r| **r > 0.0).count() as u32;
-        if p.safe == 0 || free == 0 {
+        let count = (free & 0xFF).count_ones();
+        if p.safe == 0 || count == 0 {
             return h % NUM_ACTIONS as u32;
         }
-        let mut pick = h % free;
-        for (a, r) in obs.iter().take(NUM_ACTIONS).enumerate() {
-            if *r > 0.0 {
+        let mut pick = h % count;
+        for a in 0..NUM_ACTIONS {
+            if free >> a & 1 != 0 {
                 if pick == 0 {
                     return a as u32;
                 }
@@ -255,16 +263,19 @@ pub fn step_one(
 ) {
     let a = (action % NUM_ACTIONS as u32) as usize;
     let m = &bank.maps[s.map as usize];
-    let cell = bank.cell(s.map, s.x, s.y);
-    let o_t = observe(cell, s.x, s.y, s.gx, s.gy, m, p.goal_inv_scale);
-    let legal = (cell.rays >> (4 * a)) & 15 != 0;
+    // the episode step t is the movers' clock: o_t sees them at t, the move and o_{t+1} at t+1
+    let t = s.step;
+    let o_t = observe(&bank.cell_at_step(s.map, s.x, s.y, t), s.x, s.y, s.gx, s.gy, m, p.goal_inv_scale);
+    let static_legal = (bank.cell(s.map, s.x, s.y).rays >> (4 * a)) & 15 != 0;
+    let (tx, ty) = ((s.x as i32 + ACTIONS[a].0) as u32, (s.y as i32 + ACTIONS[a].1) as u32);
+    let legal = static_legal && !bank.hits_mover(s.map, pack_pos(s.x, s.y), pack_pos(tx, ty), t);
     // a collision "moves" by (0, 0): the target cell is the current one (as in env.wgsl)
     let (dx, dy) = if legal { ACTIONS[a] } else { (0, 0) };
     let (x0, y0) = (s.x, s.y);
     let nx = (s.x as i32 + dx) as u32;
     let ny = (s.y as i32 + dy) as u32;
-    let next = bank.cell(s.map, nx, ny);
-    let Outcome { diag, reached, reward, gamma, terminal } = outcome(p, a, legal, nx, ny, s.gx, s.gy, next);
+    let next = bank.cell_at_step(s.map, nx, ny, t + 1);
+    let Outcome { diag, reached, reward, gamma, terminal } = outcome(p, a, legal, nx, ny, s.gx, s.gy, &next);
     s.diagonal += (legal && diag) as u32;
     s.cardinal += (legal && !diag) as u32;
     if !legal {
@@ -275,7 +286,7 @@ pub fn step_one(
     s.x = nx;
     s.y = ny;
     s.ret += reward;
-    let o_next = observe(next, nx, ny, s.gx, s.gy, m, p.goal_inv_scale);
+    let o_next = observe(&next, nx, ny, s.gx, s.gy, m, p.goal_inv_scale);
     *tr = Transition {
         obs: o_t,
         next_obs: o_next,
@@ -287,21 +298,21 @@ pub fn step_one(
         step: s.step,
         pos: pack_pos(x0, y0),
         next_pos: pack_pos(nx, ny),
-        occupancy: bank.occupancy_at(s.map, x0, y0),
-        next_occupancy: bank.occupancy_at(s.map, nx, ny),
+        occupancy: bank.occupancy_at_step(s.map, x0, y0, t),
+        next_occupancy: bank.occupancy_at_step(s.map, nx, ny, t1),
     };
     let k1 = s.iteration.wrapping_add(1);
     let mut o_now = o_next;
     if terminal || truncated {
         record_episode(st, s, t1, truncated, reached);
         *s = reset_env(bank, p.seed, e, k1, episode_map(p, e, k1, s.map));
-        o_now = observe(bank.cell(s.map, s.x, s.y), s.x, s.y, s.gx, s.gy, &bank.maps[s.map as usize], p.goal_inv_scale);
+        o_now = observe(&bank.cell_at_step(s.map, s.x, s.y, 0), s.x, s.y, s.gx, s.gy, &bank.maps[s.map as usize], p.goal_inv_scale);
     } else {
         s.step = t1;
         s.iteration = k1;
     }
     obs.copy_from_slice(&o_now);
-    *occupancy = bank.occupancy_at(s.map, s.x, s.y);
+    *occupancy = bank.occupancy_at_step(s.map, s.x, s.y, s.step);
 }
 
 /// Env `e` with state `s` begins a new episode at its current iteration k (as if it had
@@ -311,7 +322,7 @@ pub fn step_one(
 pub fn restart_env(bank: &MapBank, p: &StepParams, e: u32, s: &EnvState) -> (EnvState, [f32; OBS_DIM]) {
     let k = s.iteration;
     let s = reset_env(bank, p.seed, e, k, episode_map(p, e, k, s.map));
-    let o = observe(bank.cell(s.map, s.x, s.y), s.x, s.y, s.gx, s.gy, &bank.maps[s.map as usize], p.goal_inv_scale);
+    let o = observe(&bank.cell_at_step(s.map, s.x, s.y, 0), s.x, s.y, s.gx, s.gy, &bank.maps[s.map as usize], p.goal_inv_scale);
     (s, o)
 }
 
@@ -349,20 +360,28 @@ fn observe_fast(rays: &[f32; NUM_ACTIONS], x: u32, y: u32, gx: u32, gy: u32, m: 
     o
 }
 
-/// [`act_one`] of env `e` with its precomputed hash rounds `pre`.
+/// [`act_one`] of env `e` in state `s` with its precomputed hash rounds `pre`: on a map without
+/// movers the free moves are the rays of its current observation `obs` that are not 0.
 #[inline(always)]
-fn act_env(p: &ActParams, pre: &[u32; 4], iteration: u32, q: &[f32], obs: &[f32]) -> u32 {
+fn act_env(p: &ActParams, bank: &MapBank, pre: &[u32; 4], s: &EnvState, q: &[f32], obs: &[f32]) -> u32 {
+    let iteration = s.iteration;
     let u = unit_f32(hash_pre(p.seed, iteration, pre[0]));
     if u < p.epsilon {
         let h = hash_pre(p.seed, iteration, pre[1]);
-        let rays = &obs[..NUM_ACTIONS];
-        let free = rays.iter().filter(|r| **r > 0.0).count() as u32;
-        if p.safe == 0 || free == 0 {
+        let free = if p.safe == 0 {
+            0
+        } else if bank.mover_ranges[s.map as usize][1] == 0 {
+            obs[..NUM_ACTIONS].iter().enumerate().fold(0, |f, (a, r)| f | ((*r > 0.0) as u32) << a)
+        } else {
+            free_moves(bank, s)
+        };
+        let count = free.count_ones();
+        if p.safe == 0 || count == 0 {
             return h % NUM_ACTIONS as u32;
         }
-        let mut pick = h % free;
-        for (a, r) in rays.iter().enumerate() {
-            if *r > 0.0 {
+        let mut pick = h % count;
+        for a in 0..NUM_ACTIONS {
+            if free >> a & 1 != 0 {
                 if pick == 0 {
                     return a as u32;
                 }
@@ -399,14 +418,25 @@ fn step_env(
 ) {
     let a = (action % NUM_ACTIONS as u32) as usize;
     let m = &bank.maps[s.map as usize];
+    let movers = bank.mover_ranges[s.map as usize][1] != 0;
     let at = (m.cell_base + s.y * bank.stride + s.x) as usize;
-    let legal = (bank.cells[at].rays >> (4 * a)) & 15 != 0;
+    let mut legal = (bank.cells[at].rays >> (4 * a)) & 15 != 0;
+    if movers && legal {
+        let (tx, ty) = ((s.x as i32 + ACTIONS[a].0) as u32, (s.y as i32 + ACTIONS[a].1) as u32);
+        legal = !bank.hits_mover(s.map, pack_pos(s.x, s.y), pack_pos(tx, ty), s.step);
+    }
     let (dx, dy) = if legal { ACTIONS[a] } else { (0, 0) };
     let (x0, y0) = (s.x, s.y);
     let nx = (s.x as i32 + dx) as u32;
     let ny = (s.y as i32 + dy) as u32;
     let next_at = (m.cell_base + ny * bank.stride + nx) as usize;
-    let next = &bank.cells[next_at];
+    let sensed;
+    let next = if movers {
+        sensed = bank.cell_at_step(s.map, nx, ny, s.step + 1);
+        &sensed
+    } else {
+        &bank.cells[next_at]
+    };
     let Outcome { diag, reached, reward, gamma, terminal } = outcome(p, a, legal, nx, ny, s.gx, s.gy, next);
     s.diagonal += (legal && diag) as u32;
     s.cardinal += (legal && !diag) as u32;
@@ -416,7 +446,11 @@ fn step_env(
     s.x = nx;
     s.y = ny;
     s.ret += reward;
-    let o_next = observe_fast(&tables.rays[next_at], nx, ny, s.gx, s.gy, m, p.goal_inv_scale);
+    let o_next = if movers {
+        observe(next, nx, ny, s.gx, s.gy, m, p.goal_inv_scale)
+    } else {
+        observe_fast(&tables.rays[next_at], nx, ny, s.gx, s.gy, m, p.goal_inv_scale)
+    };
     tr.obs.copy_from_slice(&obs[..OBS_DIM]);
     tr.next_obs = o_next;
     tr.action = a as u32;
@@ -428,7 +462,11 @@ fn step_env(
     tr.pos = pack_pos(x0, y0);
     tr.next_pos = pack_pos(nx, ny);
     let patch = p.patch != 0;
-    let next_occupancy = if patch { bank.occupancy[next_at] } else { [0; 2] };
+    let next_occupancy = match (patch, movers) {
+        (false, _) => [0; 2],
+        (true, false) => bank.occupancy[next_at],
+        (true, true) => bank.occupancy_at_step(s.map, nx, ny, t1),
+    };
     tr.occupancy = *occupancy;
     tr.next_occupancy = next_occupancy;
     let k1 = s.iteration.wrapping_add(1);
@@ -454,8 +492,13 @@ fn step_env(
             ret: 0.0,
         };
         let start = (m.cell_base + s.y * bank.stride + s.x) as usize;
-        obs.copy_from_slice(&observe_fast(&tables.rays[start], s.x, s.y, s.gx, s.gy, m, p.goal_inv_scale));
-        *occupancy = if patch { bank.occupancy[start] } else { [0; 2] };
+        if bank.mover_ranges[map as usize][1] == 0 {
+            obs.copy_from_slice(&observe_fast(&tables.rays[start], s.x, s.y, s.gx, s.gy, m, p.goal_inv_scale));
+            *occupancy = if patch { bank.occupancy[start] } else { [0; 2] };
+        } else {
+            obs.copy_from_slice(&observe(&bank.cell_at_step(map, s.x, s.y, 0), s.x, s.y, s.gx, s.gy, m, p.goal_inv_scale));
+            *occupancy = bank.occupancy_at_step(map, s.x, s.y, 0);
+        }
     } else {
         s.step = t1;
         s.iteration = k1;
@@ -513,14 +556,15 @@ pub fn initial_state(bank: &MapBank, cfg: &EnvConfig) -> Result<(Vec<EnvState>, 
     let mut obs = vec![0.0; cfg.n * OBS_DIM];
     for (s, o) in state.iter().zip(obs.chunks_mut(OBS_DIM)) {
         let m = &bank.maps[s.map as usize];
-        o.copy_from_slice(&observe(bank.cell(s.map, s.x, s.y), s.x, s.y, s.gx, s.gy, m, p.goal_inv_scale));
+        o.copy_from_slice(&observe(&bank.cell_at_step(s.map, s.x, s.y, s.step), s.x, s.y, s.gx, s.gy, m, p.goal_inv_scale));
     }
     Ok((state, obs))
 }
 
-/// The occupancy words `[N]` of the envs in `state` at their current cells ([`MapBank::occupancy_at`]).
+/// The occupancy words `[N]` of the envs in `state` at their current cells and steps
+/// ([`MapBank::occupancy_at_step`]).
 pub fn occupancy_of(bank: &MapBank, state: &[EnvState]) -> Vec<[u32; 2]> {
-    state.iter().map(|s| bank.occupancy_at(s.map, s.x, s.y)).collect()
+    state.iter().map(|s| bank.occupancy_at_step(s.map, s.x, s.y, s.step)).collect()
 }
 
 /// N environments on the CPU. Buffers (row-major, as on the GPU): `state [N]`, `stats [N]`,
@@ -582,7 +626,7 @@ fn run_block_impl(bank: &MapBank, tables: &Tables, p: &StepParams, act: Option<&
         let e = b.e0 + i;
         let obs = &mut b.obs[i * OBS_DIM..(i + 1) * OBS_DIM];
         if let Some(ap) = act {
-            b.actions[i] = act_env(ap, &tables.pre[e], s.iteration, &b.q[i * NUM_ACTIONS..(i + 1) * NUM_ACTIONS], obs);
+            b.actions[i] = act_env(ap, bank, &tables.pre[e], s, &b.q[i * NUM_ACTIONS..(i + 1) * NUM_ACTIONS], obs);
         }
         step_env(bank, tables, p, e, s, &mut b.stats[i], b.actions[i], obs, &mut b.occupancy[i], &mut b.ring[i]);
     }
@@ -642,14 +686,15 @@ impl EnvCpu {
     /// Epsilon-greedy actions from `q` into `actions` ([`act_one`] of every env).
     pub fn act(&mut self) {
         let p = self.act_params;
-        let (state, obs, tables) = (&self.state, &self.obs, &self.tables);
+        let (state, obs, tables, bank) = (&self.state, &self.obs, &self.tables, &self.bank);
         self.actions.par_chunks_mut(MIN_TASK).zip(self.q.par_chunks(MIN_TASK * NUM_ACTIONS)).enumerate().for_each(|(c, (a, q))| {
             for (i, a) in a.iter_mut().enumerate() {
                 let e = c * MIN_TASK + i;
                 *a = act_env(
                     &p,
+                    bank,
                     &tables.pre[e],
-                    state[e].iteration,
+                    &state[e],
                     &q[i * NUM_ACTIONS..(i + 1) * NUM_ACTIONS],
                     &obs[e * OBS_DIM..(e + 1) * OBS_DIM],
                 );
@@ -736,7 +781,8 @@ mod tests {
             for e in 0..n {
                 let o = &mut self.obs[e * OBS_DIM..(e + 1) * OBS_DIM];
                 if act {
-                    self.actions[e] = act_one(&env.act_params, e as u32, self.state[e].iteration, &env.q[e * 8..(e + 1) * 8], o);
+                    let free = free_moves(&env.bank, &self.state[e]);
+                    self.actions[e] = act_one(&env.act_params, e as u32, self.state[e].iteration, &env.q[e * 8..(e + 1) * 8], free);
                 }
                 let tr = &mut self.ring[row * n + e];
                 let occ = &mut self.occupancy[e];

@@ -33,15 +33,26 @@
 //!   [N, 11] and `occupancy` [N], the ring's `occupancy` / `next_occupancy`); the network
 //!   windows expand them to k^2 floats 0.0 / 1.0 after the 11 (`agent::replay`). Off: both
 //!   words are 0 and the network sees 11 floats.
+//! - Moving obstacles (issue 14; a map's movers are part of the bank, [`bank`]'s module docs):
+//!   the step t of the episode (`EnvState::step`) is their clock. The rays of o_t stop at the
+//!   first cell a mover occupies at t, as at a wall, and the occupancy patch marks the movers'
+//!   cells at t as blocked (the robot's own cell stays free). A move is a collision under the
+//!   rule of [`crate::plan::spacetime::apply`] (the static rules, a mover's cell at t+1, a swap
+//!   with a mover); entering a free cell at t+1 gives the reward field at t+1: static part +
+//!   movers' part ([`crate::map::movers::MoverCritical`], the numbers the space-time value
+//!   iteration uses), so that iteration's V* is the env's own optimum. Maps without movers give
+//!   today's numbers bit for bit.
 //! - Randomness: `hash4(seed, iteration, env, purpose)` with the env's own iteration counter k
 //!   (all envs advance together). Epsilon-greedy at iteration k: u = unit(hash(.., EPSILON)),
 //!   random action hash(.., RANDOM_ACTION) mod 8 when u < epsilon (with `safe_exploration`:
-//!   among the moves whose ray is not 0, see [`act_one`]), else the first argmax of Q. An
+//!   among the moves that are no collision under the step's rule, [`free_moves`]: without
+//!   movers the moves whose ray is not 0; see [`act_one`]), else the first argmax of Q. An
 //!   episode that begins at iteration k draws pair hash(seed, k, e, START_GOAL) mod P of its
 //!   map's table (the initial episodes: k = 0; after an auto-reset at step k: k + 1). Its map
 //!   is the env's own (`map_of`, or e mod M), or with [`EnvConfig::draw_maps`]
 //!   hash(seed, k, e, MAP) mod M.
-//! - Replacing the map bank (same buffer sizes, [`BankSize`]): every env begins a new episode
+//! - Replacing the map bank (same buffer sizes, the movers' table included, [`BankSize`]): the
+//!   new bank's movers replace the old ones, and every env begins a new episode
 //!   at its current iteration k on the new bank, drawn as an episode beginning at k; the
 //!   unfinished one is dropped (not counted in the statistics), the ring is kept.
 //! - Replay ring: step k of env e is stored at slot (k mod (capacity / N)) * N + e, which equals
@@ -55,10 +66,10 @@ pub mod cpu;
 pub mod params;
 pub mod stats;
 
-pub use bank::{patch_bits, path_cost, BankShape, BankSize, Cell, MapBank, MapInfo, PairRec};
+pub use bank::{patch_bits, path_cost, BankShape, BankSize, Cell, MapBank, MapInfo, MoverRec, PairRec};
 pub use cpu::{
-    act_one, episode_map, initial_state, observe, occupancy_of, pack_pos, reset_env, restart_env, scaled_goal_features, step_one,
-    unpack_pos, EnvCpu, EnvState, Transition, TRANSITION_WORDS,
+    act_one, episode_map, free_moves, initial_state, observe, occupancy_of, pack_pos, reset_env, restart_env, scaled_goal_features,
+    step_one, unpack_pos, EnvCpu, EnvState, Transition, TRANSITION_WORDS,
 };
 pub use params::{check_patch, input_dim, ActParams, Collision, EnvConfig, StepParams, MAX_ENVS, MAX_PATCH, OBS_DIM, RAY_RANGE};
 pub use stats::{EnvStats, EpisodeSummary};

@@ -9,6 +9,9 @@
 //!   entry when the patch is off)
 //! - `state [N]` EnvState, `stats [N]` EnvStats, `obs [N, 11]` f32 and `occupancy [N]`
 //!   vec2<u32> (the current observations)
+//! - `mover_ranges [M]` vec2<u32>, `movers [K]` MoverRec, `mover_cells [C]` u32 and
+//!   `mover_reward [25]` f32 (the bank's movers; one zero entry each of the last three when no
+//!   map has movers)
 //! - `ring [capacity]` Transition (the replay ring), split over several bindings when it is
 //!   larger than one ([`SplitArray`]; the step kernel writes it through `ring_store`)
 //! - `partials [ceil(N / 256)]`, `total [1]` EnvStats (the statistics reduction)
@@ -17,18 +20,21 @@ use super::kernel::{read_back, storage_from, storage_zeroed, uniform_from, Bindi
 use super::shader::{self, compose_with, Const, Generated, Module, WORKGROUP_SIZE};
 use super::split::{SplitArray, SplitLayout};
 use super::{GpuContext, GpuError};
+use crate::env::bank::{MoverRec, DIR_ACTIONS};
 use crate::env::cpu::{initial_state, occupancy_of};
 use crate::env::params::STATS_CHUNK;
 use crate::env::stats::EpisodeSummary;
 use crate::env::{ActParams, BankSize, EnvConfig, EnvError, EnvState, EnvStats, MapBank, StepParams, Transition, OBS_DIM};
+use crate::map::field::CRITICAL_RADIUS;
 use crate::map::{AreaType, NUM_ACTIONS};
 
 /// Iterations recorded per submit by [`EnvGpu::run`] (several dispatches per submit: wgpu30.md).
 pub const ITERATIONS_PER_SUBMIT: usize = 16;
 
 /// Storage bindings of the step kernel besides the ring's parts (maps, cells, pairs, actions,
-/// state, stats, obs, cell_occupancy, occupancy); the ring's parts follow them from binding 10.
-pub const STEP_STORAGE_BINDINGS: u32 = 9;
+/// state, stats, obs, cell_occupancy, occupancy, mover_ranges, movers, mover_cells,
+/// mover_reward); the ring's parts follow them from binding 14.
+pub const STEP_STORAGE_BINDINGS: u32 = 13;
 
 /// The source of one env kernel: the hash, env.wgsl (structs and helpers) and `kernel` (its
 /// bindings and entry point), with the constants the env shares with the CPU twin, and the
@@ -38,13 +44,22 @@ pub(crate) fn kernel_source(label: &str, kernel: Module, ring: Option<&SplitLayo
         Const::u32("OBS_DIM", OBS_DIM),
         Const::u32("STATS_CHUNK", STATS_CHUNK),
         Const::u32("AREA_CRITICAL", AreaType::Critical as usize),
+        Const::u32("AREA_OBSTACLE", AreaType::Obstacle as usize),
     ];
     let mut generated = Vec::new();
     if let Some(r) = ring {
         consts.push(r.part_const("ring"));
         generated.push(ring_store(r));
     }
-    compose_with(label, WORKGROUP_SIZE, &[shader::HASH, shader::ENV, kernel], &consts, &generated)
+    // the act and step kernels see the movers
+    let movers = kernel == shader::ENV_ACT || kernel == shader::ENV_STEP;
+    if movers {
+        consts.push(Const::u32("DIR_ACTIONS", DIR_ACTIONS as usize));
+        consts.push(Const::u32("CRITICAL_RADIUS", CRITICAL_RADIUS as usize));
+    }
+    let files: &[Module] =
+        if movers { &[shader::HASH, shader::ENV, shader::ENV_MOVERS, kernel] } else { &[shader::HASH, shader::ENV, kernel] };
+    compose_with(label, WORKGROUP_SIZE, files, &consts, &generated)
 }
 
 /// The ring's bindings (from 10, read_write) and `fn ring_store(slot: u32, t: Transition)`.
@@ -65,6 +80,11 @@ pub struct EnvGpu {
     cells: wgpu::Buffer,
     pairs: wgpu::Buffer,
     cell_occupancy: wgpu::Buffer,
+    /// The bank's movers (rewritten with the bank).
+    mover_ranges: wgpu::Buffer,
+    movers: wgpu::Buffer,
+    mover_cells: wgpu::Buffer,
+    mover_reward: wgpu::Buffer,
     bank_size: BankSize,
     pub q: wgpu::Buffer,
     pub actions: wgpu::Buffer,
@@ -114,6 +134,18 @@ impl EnvGpu {
         } else {
             storage_from(ctx, "env map bank: occupancy", &bank.occupancy)?
         };
+        let mover_ranges = storage_from(ctx, "env map bank: mover ranges", &bank.mover_ranges)?;
+        let movers = if bank.movers.is_empty() {
+            storage_from(ctx, "env map bank: movers (none)", &[MoverRec { path_base: 0, path_len: 1, phase: 0, period: 1 }])?
+        } else {
+            storage_from(ctx, "env map bank: movers", &bank.movers)?
+        };
+        let mover_cells = if bank.mover_cells.is_empty() {
+            storage_from(ctx, "env map bank: mover cells (none)", &[0u32])?
+        } else {
+            storage_from(ctx, "env map bank: mover cells", &bank.mover_cells)?
+        };
+        let mover_reward = storage_from(ctx, "env map bank: mover reward", &bank.mover_critical[..])?;
         let q = storage_zeroed(ctx, "env.q", (n * NUM_ACTIONS * 4) as u64)?;
         let actions = storage_zeroed(ctx, "env.actions", (n * 4) as u64)?;
         let state = storage_from(ctx, "env.state", &state0)?;
@@ -136,18 +168,33 @@ impl EnvGpu {
         let build = |label: &'static str, entry: &str, kernel: Module, bindings: &[Binding], ring: Option<&SplitLayout>| {
             Kernel::new(ctx, label, &kernel_source(label, kernel, ring), entry, bindings)
         };
-        let act_kernel = build("env.act_one", "act_one", shader::ENV_ACT, &[U, R, R, W, R], None)?;
-        let step_bindings: Vec<Binding> = [U, R, R, R, R, W, W, W, R, W].into_iter().chain(ring.bindings(W)).collect();
+        let act_kernel = build("env.act_one", "act_one", shader::ENV_ACT, &[U, R, R, W, U, R, R, R, R, R], None)?;
+        let step_bindings: Vec<Binding> = [U, R, R, R, R, W, W, W, R, W, R, R, R, R].into_iter().chain(ring.bindings(W)).collect();
         let step_kernel = build("env.step_one", "step_one", shader::ENV_STEP, &step_bindings, Some(&ring.layout))?;
         let restart_kernel = build("env.restart", "restart", shader::ENV_STEP, &step_bindings, Some(&ring.layout))?;
         let partial_kernel = build("env.stats_partial", "stats_partial", shader::ENV_STATS_PARTIAL, &[U, R, W], None)?;
         let total_kernel = build("env.stats_total", "stats_total", shader::ENV_STATS_TOTAL, &[U, R, W], None)?;
-        let act_group = act_kernel.bind(ctx, &[&act_uniform, &state, &q, &actions, &obs]);
-        let step_buffers: Vec<&wgpu::Buffer> =
-            [&step_uniform, &maps, &cells, &pairs, &actions, &state, &stats, &obs, &cell_occupancy, &occupancy]
-                .into_iter()
-                .chain(&ring.parts)
-                .collect();
+        let act_group =
+            act_kernel.bind(ctx, &[&act_uniform, &state, &q, &actions, &step_uniform, &maps, &cells, &mover_ranges, &movers, &mover_cells]);
+        let step_buffers: Vec<&wgpu::Buffer> = [
+            &step_uniform,
+            &maps,
+            &cells,
+            &pairs,
+            &actions,
+            &state,
+            &stats,
+            &obs,
+            &cell_occupancy,
+            &occupancy,
+            &mover_ranges,
+            &movers,
+            &mover_cells,
+            &mover_reward,
+        ]
+        .into_iter()
+        .chain(&ring.parts)
+        .collect();
         let step_group = step_kernel.bind(ctx, &step_buffers);
         let restart_group = restart_kernel.bind(ctx, &step_buffers);
         let partial_group = partial_kernel.bind(ctx, &[&step_uniform, &stats, &partials]);
@@ -161,6 +208,10 @@ impl EnvGpu {
             cells,
             pairs,
             cell_occupancy,
+            mover_ranges,
+            movers,
+            mover_cells,
+            mover_reward,
             bank_size: bank.size(),
             q,
             actions,
@@ -222,6 +273,12 @@ impl EnvGpu {
         if !bank.occupancy.is_empty() {
             ctx.queue.write_buffer(&self.cell_occupancy, 0, bytemuck::cast_slice(&bank.occupancy));
         }
+        ctx.queue.write_buffer(&self.mover_ranges, 0, bytemuck::cast_slice(&bank.mover_ranges));
+        if !bank.movers.is_empty() {
+            ctx.queue.write_buffer(&self.movers, 0, bytemuck::cast_slice(&bank.movers));
+            ctx.queue.write_buffer(&self.mover_cells, 0, bytemuck::cast_slice(&bank.mover_cells));
+        }
+        ctx.queue.write_buffer(&self.mover_reward, 0, bytemuck::cast_slice(&bank.mover_critical[..]));
         let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("env.restart") });
         {
             let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("env.restart"), timestamp_writes: None });
@@ -316,6 +373,7 @@ mod tests {
         let (one, three) = (SplitLayout::new(64, 64), SplitLayout::new(64, 30));
         for (kernel, entry, ring) in [
             (shader::ENV_ACT, "act_one", None),
+            (shader::ENV_STEP, "restart", Some(&three)),
             (shader::ENV_STEP, "step_one", Some(&one)),
             (shader::ENV_STEP, "step_one", Some(&three)),
             (shader::ENV_STEP, "restart", Some(&one)),

@@ -61,6 +61,7 @@ pub const HASH: Module = wgsl!("hash");
 pub const SMOKE: Module = wgsl!("smoke");
 
 pub const ENV: Module = wgsl!("env");
+pub const ENV_MOVERS: Module = wgsl!("env_movers");
 pub const ENV_ACT: Module = wgsl!("env_act");
 pub const ENV_STEP: Module = wgsl!("env_step");
 pub const ENV_STATS_PARTIAL: Module = wgsl!("env_stats_partial");
@@ -99,6 +100,7 @@ pub const ALL: &[Module] = &[
     HASH,
     SMOKE,
     ENV,
+    ENV_MOVERS,
     ENV_ACT,
     ENV_STEP,
     ENV_STATS_PARTIAL,
