@@ -405,3 +405,68 @@ fn gpu_env_matches_cpu_with_the_occupancy_patch() {
         assert!((patch == 7) == (word1 > 1000), "patch {patch}: {word1} ring slots use occupancy word 1");
     }
 }
+
+/// Moving obstacles (8 on each of 3 maps of different sizes) on N = 1000 envs, in both
+/// collision modes (with safe exploration and a 7x7 occupancy patch in one, plain exploration
+/// and no patch in the other), epsilon-greedy from random Q, and the bank replaced at step 263
+/// by the same maps with the movers' phases shifted: the GPU equals the CPU bit for bit in every
+/// state, observation, occupancy word, action and ring slot, and in the statistics, over 512
+/// steps (the movers' joint periods are 120 and less, so every phase is visited).
+#[test]
+fn gpu_env_matches_cpu_with_movers() {
+    use gridnav::env::bench::{random_mover_bank, shifted_mover_bank};
+    let ctx = gpu::open(test_adapter()).expect("software adapter (run scripts/setup.sh)");
+    let maps = [(20, 20, 0.15, 1u64), (13, 9, 0.2, 2), (24, 16, 0.1, 3)];
+    for (collision, safe, patch) in [(Collision::End, true, 7u32), (Collision::Stay, false, 0)] {
+        let mut cfg = EnvConfig::new(1000, Preset::Clearance);
+        (cfg.capacity, cfg.seed, cfg.collision, cfg.safe_exploration, cfg.patch) = (1000 * ROWS, 23, collision, safe, patch);
+        let (bank_a, _, _) = random_mover_bank(&maps, 8, &cfg).unwrap();
+        let bank_b = shifted_mover_bank(&maps, 8, 7, &cfg).unwrap().expect("pairs among the shifted movers");
+        let mut g = EnvGpu::new(&ctx, &bank_a, &cfg).unwrap();
+        let mut c = EnvCpu::new(bank_a, &cfg).unwrap();
+        let mut rng = rand::rngs::StdRng::seed_from_u64(43);
+        g.set_epsilon(&ctx, 0.4);
+        c.set_epsilon(0.4);
+        let mut run = |g: &EnvGpu, c: &mut EnvCpu, steps: usize| {
+            let q: Vec<f32> = (0..c.n() * 8).map(|_| rng.random::<f32>() * 2.0 - 1.0).collect();
+            g.write_q(&ctx, &q).unwrap();
+            c.q.copy_from_slice(&q);
+            g.run(&ctx, steps, true);
+            c.run(steps, true);
+        };
+        let what = format!("{collision:?} safe {safe} patch {patch}");
+        let exact = |step: usize, g: &EnvGpu, c: &EnvCpu| {
+            assert_eq!(g.read_state(&ctx).unwrap(), c.state, "{what} step {step}: states");
+            assert_eq!(bits(&g.read_obs(&ctx).unwrap()), bits(&c.obs), "{what} step {step}: observations");
+            assert_eq!(g.read_occupancy(&ctx).unwrap(), c.occupancy, "{what} step {step}: occupancy words");
+            assert_eq!(g.read_actions(&ctx).unwrap(), c.actions, "{what} step {step}: actions");
+            let ring = g.read_ring(&ctx).unwrap();
+            for (i, (a, b)) in ring.iter().zip(&c.ring).enumerate() {
+                assert_eq!(bytemuck::bytes_of(a), bytemuck::bytes_of(b), "{what} step {step}: ring slot {i}");
+            }
+        };
+        let mut step = 0;
+        for _ in 0..16 {
+            run(&g, &mut c, ROWS);
+            step += ROWS;
+            exact(step, &g, &c);
+        }
+        run(&g, &mut c, 7);
+        step += 7;
+        g.replace_bank(&ctx, &bank_b).unwrap();
+        c.replace_bank(bank_b.clone()).unwrap();
+        exact(step, &g, &c);
+        run(&g, &mut c, ROWS - 7);
+        step += ROWS - 7;
+        exact(step, &g, &c);
+        for _ in 0..15 {
+            run(&g, &mut c, ROWS);
+            step += ROWS;
+            exact(step, &g, &c);
+        }
+        assert_eq!(step, 512);
+        compare_stats(&ctx, &g, &c);
+        let s = c.stats();
+        assert!(s.successes > 100 && s.collisions > 100, "{what}: {s:?}");
+    }
+}

@@ -4,7 +4,8 @@
 use super::{BankShape, EnvConfig, EnvCpu, EnvError, MapBank, PairRec};
 use crate::gpu::{self, DeviceKind, GpuContext};
 use crate::map::pairs::PairTable;
-use crate::map::{Grid, Pos, Preset};
+use crate::map::{Grid, Mode, Move, Mover, Movers, Pos, Preset};
+use crate::plan::spacetime::{self, SpaceTimeConfig};
 use rand::{RngExt, SeedableRng};
 use serde_json::{json, Value};
 use std::time::Instant;
@@ -39,6 +40,112 @@ pub fn random_shaped_bank(maps: &[(usize, usize, f64, u64)], shape: BankShape, c
     }
     let refs: Vec<(&Grid, &[PairRec])> = grids.iter().zip(&tables).map(|(g, t)| (g, t.as_slice())).collect();
     MapBank::with_shape(&refs, shape, cfg)
+}
+
+/// `count` random movers on `grid` from `seed` (tests): with probability 3/4 a `bounce` along a
+/// straight run of 1 ..= 6 cells in one of the 8 directions (each step a legal move), else a
+/// `loop` round a free 2 x 2 square; the phase uniform over the period. Every period divides
+/// 120, so the joint period does.
+pub fn random_movers(grid: &Grid, count: usize, seed: u64) -> Movers {
+    let mut rng = rand::rngs::StdRng::seed_from_u64(seed ^ 0x6d6f_7665_7273);
+    let free: Vec<Pos> = (0..grid.len()).map(|i| grid.pos(i)).filter(|p| grid.is_free(*p)).collect();
+    let mut movers = Vec::with_capacity(count);
+    while movers.len() < count {
+        let p = free[rng.random_range(0..free.len())];
+        let (mode, path) = if rng.random::<f64>() < 0.25 {
+            let square = [(0, 0), (1, 0), (1, 1), (0, 1)].map(|(dx, dy)| (p.x as usize + dx, p.y as usize + dy));
+            if square.iter().any(|&(x, y)| x >= grid.width() || y >= grid.height()) {
+                continue;
+            }
+            (Mode::Loop, square.iter().map(|&(x, y)| Pos::new(x as u32, y as u32)).collect())
+        } else {
+            let (a, n) = (rng.random_range(0..8), rng.random_range(1..=6));
+            let mut path = vec![p];
+            while path.len() < n {
+                match grid.apply(path[path.len() - 1], a, false) {
+                    Move::To(q) => path.push(q),
+                    Move::Collision => break,
+                }
+            }
+            (Mode::Bounce, path)
+        };
+        if let Ok(m) = Mover::new(grid, mode, 0, path.clone()) {
+            let phase = rng.random_range(0..m.period());
+            movers.push(Mover::new(grid, mode, phase, path).expect("the same path with a phase below its period"));
+        }
+    }
+    Movers::new(movers).expect("periods dividing 120")
+}
+
+/// `movers` with every phase advanced by `shift` (mod its period): the same table sizes, other
+/// positions (a replacement bank for tests).
+pub fn shifted_movers(grid: &Grid, movers: &Movers, shift: u32) -> Movers {
+    let moved = movers
+        .movers()
+        .iter()
+        .map(|m| Mover::new(grid, m.mode(), (m.phase() + shift) % m.period(), m.path().to_vec()).expect("a mover of this grid"));
+    Movers::new(moved.collect()).expect("the same periods")
+}
+
+/// Up to `count` random pairs on `grid` at Chebyshev distance >= 3 that a bank with `movers`
+/// takes: the start is no mover's cell at step 0 and space-time A* reaches the goal within
+/// `step_limit`.
+pub fn pairs_among_movers(grid: &Grid, movers: &Movers, count: usize, step_limit: u32, seed: u64) -> Result<PairTable, EnvError> {
+    let mut table = PairTable::random(grid, count, 3, seed)?;
+    table.pairs.retain(|p| spacetime::search(grid, movers, p.start, p.goal, &SpaceTimeConfig::new(step_limit)).is_ok());
+    Ok(table)
+}
+
+/// A bank of random maps (`(width, height, coverage, seed)` each) with `movers` random movers
+/// on each ([`random_movers`]) and up to 64 pairs that fit them ([`pairs_among_movers`]);
+/// returns the grids and movers too.
+pub fn random_mover_bank(
+    maps: &[(usize, usize, f64, u64)],
+    movers: usize,
+    cfg: &EnvConfig,
+) -> Result<(MapBank, Vec<Grid>, Vec<Movers>), EnvError> {
+    let grids: Vec<Grid> = maps.iter().map(|&(w, h, c, seed)| random_grid(w, h, c, seed)).collect();
+    let sets: Vec<Movers> = grids.iter().zip(maps).map(|(g, &(.., seed))| random_movers(g, movers, seed)).collect();
+    let mut tables = Vec::with_capacity(grids.len());
+    for ((g, m), &(.., seed)) in grids.iter().zip(&sets).zip(maps) {
+        let limit = cfg.step_limit.unwrap_or(4 * (g.width() + g.height()) as u32);
+        tables.push(pairs_among_movers(g, m, 64, limit, seed)?);
+    }
+    let refs: Vec<(&Grid, &PairTable, &Movers)> = grids.iter().zip(&tables).zip(&sets).map(|((g, t), m)| (g, t, m)).collect();
+    let bank = MapBank::with_movers(&refs, cfg)?;
+    Ok((bank, grids, sets))
+}
+
+/// [`random_mover_bank`]'s maps and pairs with each map's movers shifted by `shift`
+/// ([`shifted_movers`]); the pairs whose start a shifted mover takes at step 0, or that the
+/// shifted movers make unreachable, are replaced by copies of the first pair that fits, so the
+/// bank keeps its size. Returns `None` when no pair of some map fits.
+pub fn shifted_mover_bank(
+    maps: &[(usize, usize, f64, u64)],
+    movers: usize,
+    shift: u32,
+    cfg: &EnvConfig,
+) -> Result<Option<MapBank>, EnvError> {
+    let (bank, grids, sets) = random_mover_bank(maps, movers, cfg)?;
+    let shifted: Vec<Movers> = grids.iter().zip(&sets).map(|(g, m)| shifted_movers(g, m, shift)).collect();
+    let mut tables = Vec::with_capacity(grids.len());
+    for (i, (g, m)) in grids.iter().zip(&shifted).enumerate() {
+        let info = &bank.maps[i];
+        let limit = info.step_limit;
+        let fits = |p: &PairRec| spacetime::search(g, m, Pos::new(p.sx, p.sy), Pos::new(p.gx, p.gy), &SpaceTimeConfig::new(limit)).is_ok();
+        let recs = &bank.pairs[info.pair_base as usize..(info.pair_base + info.pair_count) as usize];
+        let Some(good) = recs.iter().find(|p| fits(p)) else { return Ok(None) };
+        let pairs = recs
+            .iter()
+            .map(|p| {
+                let p = if fits(p) { p } else { good };
+                crate::map::pairs::Pair { start: Pos::new(p.sx, p.sy), goal: Pos::new(p.gx, p.gy), optimal: 0.0 }
+            })
+            .collect();
+        tables.push(PairTable { pairs });
+    }
+    let refs: Vec<(&Grid, &PairTable, &Movers)> = grids.iter().zip(&tables).zip(&shifted).map(|((g, t), m)| (g, t, m)).collect();
+    Ok(Some(MapBank::with_movers(&refs, cfg)?))
 }
 
 /// Sizes measured.

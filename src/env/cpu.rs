@@ -983,4 +983,98 @@ mod tests {
             }
         }
     }
+
+    /// With movers (8 on each of 3 maps of different sizes, N = 777): EnvCpu gives the bits of
+    /// act_one / step_one env by env, in both collision modes, with safe and plain exploration,
+    /// the occupancy patch on and off, epsilon-greedy from random Q and host-set actions, 400
+    /// iterations, the bank replaced at 201 by the same maps with the movers' phases shifted (the
+    /// movers travel with the bank). The movers matter: some rays are shorter than the static
+    /// ones, some statically legal moves collide, some rewards come from the movers' part, and
+    /// with safe exploration and epsilon 1 nothing collides.
+    #[test]
+    fn env_cpu_steps_as_the_plain_functions_with_movers() {
+        use super::super::Collision;
+        use crate::env::bench::{random_mover_bank, shifted_mover_bank};
+        use rand::{RngExt, SeedableRng};
+        let maps = [(20, 20, 0.15, 1u64), (13, 9, 0.2, 2), (24, 16, 0.1, 3)];
+        for (collision, safe, patch) in [(Collision::End, true, 5), (Collision::Stay, false, 0), (Collision::Stay, true, 7)] {
+            let mut cfg = EnvConfig::new(777, crate::map::Preset::Clearance);
+            (cfg.collision, cfg.safe_exploration, cfg.patch, cfg.capacity, cfg.seed) = (collision, safe, patch, 777 * 4, 17);
+            let (bank, _, _) = random_mover_bank(&maps, 8, &cfg).unwrap();
+            let bank_b = shifted_mover_bank(&maps, 8, 5, &cfg).unwrap().expect("pairs among the shifted movers");
+            assert!(bank.movers.len() == 24 && bank.size() == bank_b.size() && bank.movers != bank_b.movers);
+            let mut env = EnvCpu::new(bank, &cfg).unwrap();
+            let mut plain = Plain {
+                state: env.state.clone(),
+                stats: env.stats.clone(),
+                obs: env.obs.clone(),
+                occupancy: env.occupancy.clone(),
+                actions: env.actions.clone(),
+                ring: env.ring.clone(),
+            };
+            let mut rng = rand::rngs::StdRng::seed_from_u64(8);
+            let (mut cut_rays, mut mover_hits, mut mover_rewards) = (0usize, 0usize, 0usize);
+            for it in 0..400 {
+                let what = format!("{collision:?} safe {safe} patch {patch} iteration {it}");
+                if it == 201 {
+                    env.replace_bank(bank_b.clone()).unwrap();
+                    for (e, (s, o)) in plain.state.iter_mut().zip(plain.obs.chunks_mut(OBS_DIM)).enumerate() {
+                        let (s1, o1) = restart_env(&env.bank, &env.params, e as u32, s);
+                        *s = s1;
+                        o.copy_from_slice(&o1);
+                        plain.occupancy[e] = env.bank.occupancy_at_step(s.map, s.x, s.y, 0);
+                    }
+                    assert_eq!(env.bank.movers, bank_b.movers);
+                }
+                // epsilon 1 for the first 50 iterations: with safe exploration nothing collides
+                env.set_epsilon(if it < 50 { 1.0 } else { 0.3 });
+                let act = it % 5 != 4;
+                if act {
+                    env.q = (0..777 * 8).map(|_| rng.random_range(-1.0..1.0)).collect();
+                } else {
+                    env.actions = (0..777).map(|_| rng.random_range(0..20)).collect();
+                    plain.actions = env.actions.clone();
+                }
+                let before = env.state.clone();
+                plain.iterate(&env, act);
+                if it % 2 == 0 {
+                    env.run(1, act);
+                } else {
+                    if act {
+                        env.act();
+                    }
+                    env.step();
+                }
+                assert_eq!(env.state, plain.state, "{what}: states");
+                assert_eq!(env.actions, plain.actions, "{what}: actions");
+                assert_eq!(bits(&env.obs), bits(&plain.obs), "{what}: observations");
+                assert_eq!(env.occupancy, plain.occupancy, "{what}: occupancy words");
+                assert!(env.stats == plain.stats, "{what}: statistics");
+                assert!(env.ring.iter().zip(&plain.ring).all(|(a, b)| bytemuck::bytes_of(a) == bytemuck::bytes_of(b)), "{what}: ring");
+                let row = (before[0].iteration % env.params.ring_rows) as usize * 777;
+                for (e, s) in before.iter().enumerate() {
+                    let tr = &env.ring[row + e];
+                    let cell = env.bank.cell(s.map, s.x, s.y);
+                    let a = tr.action as usize;
+                    cut_rays += (cell.rays != env.bank.cell_at_step(s.map, s.x, s.y, s.step).rays) as usize;
+                    let static_legal = (cell.rays >> (4 * a)) & 15 != 0;
+                    let hit = static_legal && tr.next_pos == tr.pos;
+                    mover_hits += hit as usize;
+                    if it < 50 && safe && act {
+                        assert!(tr.next_pos != tr.pos, "{what}: env {e}: a safe random move collided");
+                    }
+                    if !hit && tr.next_pos != tr.pos && tr.terminal == 0 {
+                        let (nx, ny) = unpack_pos(tr.next_pos);
+                        mover_rewards +=
+                            (env.bank.cell(s.map, nx, ny).reward != env.bank.cell_at_step(s.map, nx, ny, s.step + 1).reward) as usize;
+                    }
+                }
+            }
+            assert!(env.stats.iter().map(|s| s.episodes).sum::<u32>() > 500, "too few episodes ended");
+            assert!(
+                cut_rays > 1000 && mover_hits > 100 && mover_rewards > 1000,
+                "rays cut {cut_rays}, mover hits {mover_hits}, mover rewards {mover_rewards}"
+            );
+        }
+    }
 }
