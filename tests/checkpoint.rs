@@ -248,7 +248,7 @@ fn small_task() -> TrainTask {
     let grid = gridnav::map::read_map(&Path::new(env!("CARGO_MANIFEST_DIR")).join("maps/paper-10x10-20.map")).unwrap();
     let table = PairTable::random(&grid, 32, 3, 1).unwrap();
     let (start, goal) = (table.pairs[0].start, table.pairs[0].goal);
-    TrainTask { maps: vec![("paper-10x10-20".into(), grid, table)], eval_map: 0, eval_start: start, eval_goal: goal }
+    TrainTask { maps: vec![("paper-10x10-20".into(), grid, table)], eval_map: 0, eval_start: start, eval_goal: goal, movers: Vec::new() }
 }
 
 /// SGD with an absurd learning rate blows the parameters up once learning starts (after the

@@ -171,7 +171,7 @@ fn task() -> TrainTask {
     let grid = shipped_map();
     let table = PairTable::random(&grid, 128, 3, 1).unwrap();
     let (start, goal) = (table.pairs[0].start, table.pairs[0].goal);
-    TrainTask { maps: vec![("paper-20x20-20".into(), grid, table)], eval_map: 0, eval_start: start, eval_goal: goal }
+    TrainTask { maps: vec![("paper-20x20-20".into(), grid, table)], eval_map: 0, eval_start: start, eval_goal: goal, movers: Vec::new() }
 }
 
 struct Run {

@@ -245,8 +245,11 @@ pub fn make_backend(
     let gpu = matches!(device, crate::gpu::Selected::Wgpu(_));
     super::memory::MemoryEstimate::new(cfg, task, gpu).check(&device, cfg)?;
     let env_cfg = cfg.env_config();
-    let refs: Vec<(&crate::map::Grid, &crate::map::pairs::PairTable)> = task.maps.iter().map(|(_, g, t)| (g, t)).collect();
-    let bank = crate::env::MapBank::new(&refs, &env_cfg)?;
+    // the maps' movers travel with the bank (none: empty sets)
+    let none = crate::map::Movers::default();
+    let refs: Vec<(&crate::map::Grid, &crate::map::pairs::PairTable, &crate::map::Movers)> =
+        task.maps.iter().enumerate().map(|(i, (_, g, t))| (g, t, task.movers_of(i).unwrap_or(&none))).collect();
+    let bank = crate::env::MapBank::with_movers(&refs, &env_cfg)?;
     let spec = cfg.net_spec();
     match device {
         crate::gpu::Selected::Cpu => {

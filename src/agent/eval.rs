@@ -3,14 +3,22 @@
 //! `length_ratio` = path length / A* optimum and `return_regret` = (V*(start) - G) /
 //! max(|V*(start)|, 1), with G the discounted return of the rollout and V* from value iteration.
 //! [`Scores`] defines every figure over a set of rollouts once.
+//!
+//! On a map with moving obstacles ([`Query::with_movers`]) the references are the space-time ones
+//! of [`crate::plan::spacetime`]: the optimal length is space-time A*'s (the 8 moves, no wait,
+//! arrival by the step limit) and V* is the space-time value iteration's V*(start, t = 0), the
+//! exact optimum of the env among the movers; success is reaching the goal without a collision
+//! under the same rule.
 
 use super::replay::Ring;
 use super::{AgentError, TrainConfig};
 use crate::env::bank::MAX_BANK_CELLS;
 use crate::env::{Collision, EnvCpu, EnvState, MapBank, MapInfo, Transition, MAX_ENVS, OBS_DIM};
+use crate::map::movers::Trajectories;
 use crate::map::pairs::{Pair, PairTable};
-use crate::map::{Grid, Move, Pos};
+use crate::map::{Grid, Move, Movers, Pos};
 use crate::nn::{cpu, NetSpec};
+use crate::plan::spacetime::{self, SpaceTimeConfig, SpaceTimeModel};
 use crate::plan::value_iteration::{self, Model};
 use crate::plan::AStar;
 use serde::Serialize;
@@ -25,7 +33,8 @@ pub struct TraceStep {
     /// The net's 8 Q-values (reward units times the run's `reward_scale`).
     pub q: Vec<f32>,
     /// The exact optimal Q*(cell, a) of value iteration for the 8 actions, in reward units:
-    /// the learned values should be `reward_scale` times these.
+    /// the learned values should be `reward_scale` times these (among movers Q*((cell, t), a)
+    /// of the space-time value iteration).
     pub q_star: Vec<f64>,
     pub action: u32,
     pub reward: f32,
@@ -41,22 +50,22 @@ pub struct EvalResult {
     /// The rollout reached the step limit without reaching the goal.
     pub timed_out: bool,
     /// Timed out in a cycle: the net's whole input (its last `window` observations, each a
-    /// function of the cell and the goal) repeated an earlier one, so the greedy policy would
-    /// repeat the same moves forever. Implies `timed_out`.
+    /// function of the cell, the goal and the movers' phase t mod P) repeated an earlier one, so
+    /// the greedy policy would repeat the same moves forever. Implies `timed_out`.
     pub looped: bool,
     /// Cells visited from the start (the goal last on success).
     pub path: Vec<Pos>,
     pub steps: u32,
     /// Path length (1 per straight move, sqrt 2 per diagonal).
     pub length: f64,
-    /// A* shortest length.
+    /// A* shortest length (among movers: space-time A*'s).
     pub optimal_length: f64,
     /// length / optimal_length (only meaningful on success).
     pub length_ratio: f64,
     /// Discounted return sum_t (prod_{k<t} gamma_k) r_t of the rollout.
     #[serde(rename = "return")]
     pub ret: f64,
-    /// V*(start) of value iteration for the same reward.
+    /// V*(start) of value iteration for the same reward (among movers: V*(start, t = 0)).
     pub optimal_return: f64,
     /// (V* - G) / max(|V*|, 1).
     pub return_regret: f64,
@@ -150,12 +159,24 @@ pub struct Query<'a> {
     pub start: Pos,
     pub goal: Pos,
     pub config: &'a TrainConfig,
+    /// The map's moving obstacles (None: none; never an empty set).
+    pub movers: Option<&'a Movers>,
 }
 
 impl<'a> Query<'a> {
     /// The query from `start` to `goal` on `grid` under a run's config.
     pub fn new(grid: &'a Grid, start: Pos, goal: Pos, cfg: &'a TrainConfig) -> Self {
-        Query { grid, start, goal, config: cfg }
+        Query { grid, start, goal, config: cfg, movers: None }
+    }
+
+    /// The same query among `movers` (an empty set: none).
+    pub fn with_movers(self, movers: &'a Movers) -> Self {
+        Query { movers: (!movers.is_empty()).then_some(movers), ..self }
+    }
+
+    /// The movers' cells over one joint period (none: an empty table of period 1).
+    fn trajectories(&self) -> Trajectories {
+        self.movers.map_or_else(|| Movers::default().trajectories(), |m| m.trajectories())
     }
 
     /// The step limit the env applies on this map.
@@ -184,14 +205,32 @@ pub struct Reference {
     pub optimum_path: Vec<Pos>,
     pub optimum_length: f64,
     pub astar_path: Vec<Pos>,
-    /// V* of every cell `[H * W]` (row-major), for Q* in traces.
+    /// V* of every cell `[H * W]` (row-major), for Q* in traces; among movers V*(cell, tau) of
+    /// every phase, `[P * H * W]` (index tau * H * W + y * W + x, [`spacetime::SpaceTimeValues`]).
     pub v_star: Vec<f64>,
 }
 
 impl Reference {
-    /// A* and value iteration for `q` (the reward optimum's rollout runs to the step limit).
+    /// A* and value iteration for `q` (the reward optimum's rollout runs to the step limit);
+    /// among movers space-time A* and the space-time value iteration.
     pub fn new(q: &Query) -> Result<Self, AgentError> {
         let (grid, start, goal, step_limit) = (q.grid, q.start, q.goal, q.effective_limit());
+        if let Some(movers) = q.movers {
+            let path = spacetime::search(grid, movers, start, goal, &SpaceTimeConfig::new(step_limit))
+                .map_err(|e| AgentError::Invalid(format!("among the map's {} movers: {e}", movers.len())))?;
+            let model = spacetime_model(q, movers);
+            let table = spacetime::solve(&model).map_err(|e| AgentError::Invalid(e.to_string()))?;
+            let opt = table.rollout(&model, start, step_limit as usize);
+            return Ok(Reference {
+                optimal_length: path.length,
+                optimal_return: table.value(start, 0),
+                optimum_reaches_goal: opt.reached_goal,
+                optimum_path: opt.path,
+                optimum_length: opt.length,
+                astar_path: path.cells,
+                v_star: table.v,
+            });
+        }
         let astar = AStar::new().search(grid, start, goal, false);
         let (Some(len), Some(path)) = (astar.length, astar.path) else {
             return Err(AgentError::Invalid(format!("goal {goal} is unreachable from start {start}")));
@@ -214,6 +253,18 @@ impl Reference {
 /// The value-iteration model of a query's reward.
 fn vi_model<'a>(q: &Query<'a>) -> Model<'a> {
     Model::new(q.grid, q.goal, q.config.preset.params(), q.config.collision == Collision::End)
+}
+
+/// The space-time value-iteration model of a query's reward among `movers` (the env's 8 moves,
+/// no wait).
+fn spacetime_model<'a>(q: &Query<'a>, movers: &Movers) -> SpaceTimeModel<'a> {
+    SpaceTimeModel::new(q.grid, movers, q.goal, q.config.preset.params(), q.config.collision == Collision::End, false)
+}
+
+/// The model Q* of a trace comes from.
+enum QModel<'a> {
+    Static(Model<'a>),
+    SpaceTime(SpaceTimeModel<'a>),
 }
 
 /// Greedy rollout of the net `spec` with `params` on the query `q` with the env's step function
@@ -311,13 +362,15 @@ impl Lockstep {
     /// The queries `members` of `queries` (all under one config) as one env.
     fn new(spec: &NetSpec, queries: &[(Query, &Reference)], members: Vec<usize>) -> Result<Lockstep, AgentError> {
         let config = queries[members[0]].0.config;
-        let mut grids: Vec<&Grid> = Vec::new();
+        let none = Movers::default();
+        let mut grids: Vec<(&Grid, &Movers)> = Vec::new();
         let mut tables: Vec<PairTable> = Vec::new();
         let mut which = Vec::with_capacity(members.len()); // (map, pair within its table)
         for &i in &members {
             let (q, reference) = &queries[i];
-            let m = grids.iter().position(|g| std::ptr::eq(*g, q.grid)).unwrap_or_else(|| {
-                grids.push(q.grid);
+            let movers = q.movers.unwrap_or(&none);
+            let m = grids.iter().position(|(g, m)| std::ptr::eq(*g, q.grid) && std::ptr::eq(*m, movers)).unwrap_or_else(|| {
+                grids.push((q.grid, movers));
                 tables.push(PairTable { pairs: Vec::new() });
                 grids.len() - 1
             });
@@ -339,9 +392,10 @@ impl Lockstep {
         // env e plays query e: its own bank entry, whatever map drawing the run trained with
         cfg.map_of = Some((0..n as u32).collect());
         cfg.draw_maps = false;
-        let maps: Vec<(&Grid, &PairTable)> = grids.iter().copied().zip(tables.iter()).collect();
-        let mut bank = MapBank::new(&maps, &cfg)?;
+        let maps: Vec<(&Grid, &PairTable, &Movers)> = grids.iter().zip(tables.iter()).map(|(&(g, m), t)| (g, t, m)).collect();
+        let mut bank = MapBank::with_movers(&maps, &cfg)?;
         bank.maps = which.iter().map(|&(m, j)| MapInfo { pair_base: bank.maps[m].pair_base + j, pair_count: 1, ..bank.maps[m] }).collect();
+        bank.mover_ranges = which.iter().map(|&(m, _)| bank.mover_ranges[m]).collect();
         let mut env = EnvCpu::new(bank, &cfg)?;
         env.set_epsilon(0.0);
         Ok(Lockstep { env, ring: Ring { envs: n, rows: spec.window.max(1), window: spec.window, n_step: 1, patch }, members })
@@ -388,9 +442,11 @@ struct Track<'a> {
     grid: &'a Grid,
     reference: &'a Reference,
     /// The value-iteration model, for Q* in the trace only.
-    vi_model: Option<Model<'a>>,
-    /// The cell of every decision (for the loop test).
-    cells: Vec<Pos>,
+    vi_model: Option<QModel<'a>>,
+    /// The movers' cells over their joint period (none: period 1), for the collision rule.
+    traj: Trajectories,
+    /// The cell and phase t mod P of every decision (for the loop test).
+    cells: Vec<(Pos, u32)>,
     discount: f64,
     steps_left: u32,
     done: bool,
@@ -415,10 +471,15 @@ impl<'a> Track<'a> {
             optimum_reaches_goal: reference.optimum_reaches_goal,
             trace: Vec::new(),
         };
+        let vi_model = trace.then(|| match q.movers {
+            None => QModel::Static(vi_model(q)),
+            Some(m) => QModel::SpaceTime(spacetime_model(q, m)),
+        });
         Track {
             grid: q.grid,
             reference,
-            vi_model: trace.then(|| vi_model(q)),
+            vi_model,
+            traj: q.trajectories(),
             cells: Vec::new(),
             discount: 1.0,
             steps_left: step_limit,
@@ -439,17 +500,23 @@ impl<'a> Track<'a> {
                 y: s.y,
                 window: window.chunks(row).map(|c| c.to_vec()).collect(),
                 q: q.to_vec(),
-                q_star: (0..q.len()).map(|a| value_iteration::q_value(vi_model, &reference.v_star, here, a)).collect(),
+                q_star: (0..q.len())
+                    .map(|a| match vi_model {
+                        QModel::Static(m) => value_iteration::q_value(m, &reference.v_star, here, a),
+                        QModel::SpaceTime(m) => m.q_value(&reference.v_star, here, a, s.step),
+                    })
+                    .collect(),
                 action,
                 reward: tr.reward,
                 gamma: tr.gamma,
             });
         }
-        self.cells.push(here);
+        self.cells.push((here, s.step % self.traj.period));
         r.steps += 1;
         r.ret += self.discount * tr.reward as f64;
         self.discount *= tr.gamma as f64;
-        let hit = match grid.apply(here, action as usize, false) {
+        // the collision rule among the movers (without movers: the static rule of Grid::apply)
+        let hit = match spacetime::apply(grid, &self.traj, here, action as usize, s.step, false) {
             Move::Collision => true,
             Move::To(next) => {
                 r.length += if action >= 4 { std::f64::consts::SQRT_2 } else { 1.0 };
@@ -478,8 +545,8 @@ impl<'a> Track<'a> {
     }
 }
 
-/// Whether some full window of `n` consecutive cells of `cells` occurs twice.
-fn repeats_a_window(cells: &[Pos], n: usize) -> bool {
+/// Whether some full window of `n` consecutive (cell, phase) of `cells` occurs twice.
+fn repeats_a_window(cells: &[(Pos, u32)], n: usize) -> bool {
     let mut seen = std::collections::HashSet::new();
     cells.windows(n).any(|w| !seen.insert(w))
 }

@@ -148,7 +148,13 @@ mod tests {
     fn task() -> TrainTask {
         let grid = Grid::new(10, 10);
         let table = PairTable::fixed(&grid, Pos::new(0, 0), Pos::new(9, 9)).unwrap();
-        TrainTask { maps: vec![("m".into(), grid, table)], eval_map: 0, eval_start: Pos::new(0, 0), eval_goal: Pos::new(9, 9) }
+        TrainTask {
+            maps: vec![("m".into(), grid, table)],
+            eval_map: 0,
+            eval_start: Pos::new(0, 0),
+            eval_goal: Pos::new(9, 9),
+            movers: Vec::new(),
+        }
     }
 
     #[test]

@@ -15,7 +15,7 @@ use super::AgentError;
 use crate::env::{MapBank, PairRec};
 use crate::map::generate::{generate_in, stream_seed, SeedStream};
 use crate::map::pairs::{Pair, PairTable};
-use crate::map::{self, Grid, Pos};
+use crate::map::{self, Grid, Movers, Pos};
 use crate::nn::NetSpec;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -28,6 +28,9 @@ pub struct TrainTask {
     pub eval_map: usize,
     pub eval_start: Pos,
     pub eval_goal: Pos,
+    /// The moving obstacles of each map (`<map>.movers`), in map order; empty when no map has
+    /// any (else one set per map, an empty set for a map without movers).
+    pub movers: Vec<Movers>,
 }
 
 impl TrainTask {
@@ -48,7 +51,50 @@ impl TrainTask {
                 }
             }
         }
-        Ok(TrainTask { maps, eval_map: 0, eval_start: first.start, eval_goal: first.goal })
+        Ok(TrainTask { maps, eval_map: 0, eval_start: first.start, eval_goal: first.goal, movers: Vec::new() })
+    }
+
+    /// [`TrainTask::new`] with each map's movers (`movers[i]` for map i; all empty: none). On a
+    /// map with movers a pair trains only where the env can play it: its start is no mover's
+    /// cell at step 0 (every episode starts at step 0) and space-time A* reaches its goal within
+    /// the step limit ([`fits_movers`]); the others are dropped (after exploring starts expand a
+    /// table). Errors: a movers list of another length, the eval query (the first pair of the
+    /// first map) not fitting, a map left without pairs.
+    pub fn with_movers(maps: TaskMaps, movers: Vec<Movers>, cfg: &TrainConfig) -> Result<TrainTask, AgentError> {
+        if movers.len() != maps.len() {
+            return Err(AgentError::Invalid(format!("{} mover sets for {} maps", movers.len(), maps.len())));
+        }
+        if let Some((name, grid, table)) = maps.first() {
+            if let (Some(p), false) = (table.pairs.first(), movers[0].is_empty()) {
+                fits_movers(grid, &movers[0], p.start, p.goal, cfg)
+                    .map_err(|e| AgentError::BadInput(format!("{name}: the evaluation query {} -> {}: {e}", p.start, p.goal)))?;
+            }
+        }
+        let mut task = TrainTask::new(maps, cfg)?;
+        if movers.iter().all(|m| m.is_empty()) {
+            return Ok(task);
+        }
+        for ((name, grid, table), m) in task.maps.iter_mut().zip(&movers) {
+            if m.is_empty() {
+                continue;
+            }
+            let before = table.pairs.len();
+            table.pairs.retain(|p| fits_movers(grid, m, p.start, p.goal, cfg).is_ok());
+            if table.pairs.is_empty() {
+                return Err(AgentError::BadInput(format!(
+                    "{name}: none of its {before} start/goal pairs fits its {} movers (each start is a mover's cell at step 0, \
+                     or space-time A* does not reach the goal within the step limit)",
+                    m.len()
+                )));
+            }
+        }
+        task.movers = movers;
+        Ok(task)
+    }
+
+    /// The movers of map `i` (an empty set when it has none).
+    pub fn movers_of(&self, i: usize) -> Option<&Movers> {
+        self.movers.get(i).filter(|m| !m.is_empty())
     }
 
     /// The task of generation `generation` of the run's generated maps (exploring starts do not
@@ -58,8 +104,18 @@ impl TrainTask {
     pub fn generated(cfg: &TrainConfig, generation: u64) -> Result<TrainTask, AgentError> {
         let g = Generation::new(cfg, generation)?;
         let first = g.maps[0].2.pairs[0];
-        Ok(TrainTask { maps: g.maps, eval_map: 0, eval_start: first.start, eval_goal: first.goal })
+        Ok(TrainTask { maps: g.maps, eval_map: 0, eval_start: first.start, eval_goal: first.goal, movers: Vec::new() })
     }
+}
+
+/// Ok when the env can play `start` -> `goal` on `grid` among `movers` under `cfg`: the start is
+/// no mover's cell at step 0 and space-time A* (the 8 moves, no wait) reaches the goal within
+/// the run's step limit; else what is wrong.
+pub fn fits_movers(grid: &Grid, movers: &Movers, start: Pos, goal: Pos, cfg: &TrainConfig) -> Result<(), String> {
+    let limit = super::eval::step_limit_on(cfg.step_limit, grid);
+    crate::plan::spacetime::search(grid, movers, start, goal, &crate::plan::spacetime::SpaceTimeConfig::new(limit))
+        .map(|_| ())
+        .map_err(|e| e.to_string())
 }
 
 /// The seed of a pair table on the map with seed `map_seed`.
@@ -264,6 +320,15 @@ pub struct MapRecord {
     pub width: usize,
     pub height: usize,
     pub pairs: Vec<PairRecord>,
+    /// The copy of the map's movers sidecar (`task/map-<i>.map.movers`), relative to the run
+    /// folder; absent when the map has no movers.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub movers: Option<String>,
+    /// How many movers and their joint period (for readers; the copy is what counts).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mover_count: Option<usize>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mover_period: Option<u32>,
 }
 
 /// A start/goal pair and its exact optimal length.
@@ -283,20 +348,27 @@ pub const TASK_FILE: &str = "task.json";
 impl TaskRecord {
     /// Write task.json and the map copies into `dir` (each file atomically; task.json last).
     pub fn write(dir: &Path, source: &str, maps: &[(String, Grid, PairTable)]) -> Result<(), AgentError> {
-        Self::write_with(dir, source, maps, None)
+        Self::write_with(dir, source, maps, &[], None)
+    }
+
+    /// [`TaskRecord::write`] with each map's movers (`movers` empty: none): a map with movers
+    /// gets a copy of them, `task/map-<i>.map.movers`, named in its record.
+    pub fn write_with_movers(dir: &Path, source: &str, maps: &[(String, Grid, PairTable)], movers: &[Movers]) -> Result<(), AgentError> {
+        Self::write_with(dir, source, maps, movers, None)
     }
 
     /// Write the task.json of a run on generated maps: `generate` and, as its map, the first
     /// validation map with its query `eval`.
     pub fn write_generated(dir: &Path, source: &str, generate: GenerateRecord, eval: &(String, Grid, Pair)) -> Result<(), AgentError> {
         let (name, grid, pair) = eval;
-        Self::write_with(dir, source, &[(name.clone(), grid.clone(), PairTable { pairs: vec![*pair] })], Some(generate))
+        Self::write_with(dir, source, &[(name.clone(), grid.clone(), PairTable { pairs: vec![*pair] })], &[], Some(generate))
     }
 
     fn write_with(
         dir: &Path,
         source: &str,
         maps: &[(String, Grid, PairTable)],
+        movers: &[Movers],
         generate: Option<GenerateRecord>,
     ) -> Result<(), AgentError> {
         std::fs::create_dir_all(dir.join("task")).map_err(|e| AgentError::Io { file: dir.join("task").display().to_string(), error: e })?;
@@ -309,7 +381,25 @@ impl TaskRecord {
                 .iter()
                 .map(|p| PairRecord { start: [p.start.x, p.start.y], goal: [p.goal.x, p.goal.y], optimal: p.optimal })
                 .collect();
-            records.push(MapRecord { name: name.clone(), file, width: grid.width(), height: grid.height(), pairs });
+            let set = movers.get(i).filter(|m| !m.is_empty());
+            let movers_file = match set {
+                Some(m) => {
+                    let f = format!("{file}.movers");
+                    map::write_movers(&dir.join(&f), m)?;
+                    Some(f)
+                }
+                None => None,
+            };
+            records.push(MapRecord {
+                name: name.clone(),
+                file,
+                width: grid.width(),
+                height: grid.height(),
+                pairs,
+                movers: movers_file,
+                mover_count: set.map(|m| m.len()),
+                mover_period: set.map(|m| m.period()),
+            });
         }
         let record = TaskRecord { source: source.to_string(), maps: records, generate };
         let text = serde_json::to_string_pretty(&record).expect("task record serialises");
@@ -325,6 +415,12 @@ impl TaskRecord {
 
     /// [`TaskRecord::read`] and the generate record, if the run trains on generated maps.
     pub fn read_all(dir: &Path) -> Result<(String, TaskMaps, Option<GenerateRecord>), AgentError> {
+        Self::read_with_movers(dir).map(|(source, maps, generate, _)| (source, maps, generate))
+    }
+
+    /// [`TaskRecord::read_all`] and each map's movers, read from their copies in the run folder
+    /// (empty when no map has movers, else one set per map).
+    pub fn read_with_movers(dir: &Path) -> Result<(String, TaskMaps, Option<GenerateRecord>, Vec<Movers>), AgentError> {
         let path = dir.join(TASK_FILE);
         let file = path.display().to_string();
         let text = match std::fs::read_to_string(&path) {
@@ -340,8 +436,13 @@ impl TaskRecord {
         let record: TaskRecord =
             serde_json::from_str(&text).map_err(|e| AgentError::BadInput(format!("{file}: not a task record: {e}")))?;
         let mut maps = Vec::new();
+        let mut movers = Vec::new();
         for m in &record.maps {
             let grid = map::read_map(&dir.join(&m.file))?;
+            movers.push(match &m.movers {
+                Some(f) => map::read_movers(&dir.join(f), &grid)?,
+                None => Movers::default(),
+            });
             if (grid.width(), grid.height()) != (m.width, m.height) {
                 return Err(AgentError::BadInput(format!(
                     "{file}: {} is {}x{} but the record says {}x{}",
@@ -366,7 +467,10 @@ impl TaskRecord {
         if maps.is_empty() {
             return Err(AgentError::BadInput(format!("{file}: the task has no map")));
         }
-        Ok((record.source, maps, record.generate))
+        if movers.iter().all(|m| m.is_empty()) {
+            movers.clear();
+        }
+        Ok((record.source, maps, record.generate, movers))
     }
 }
 

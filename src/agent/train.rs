@@ -93,6 +93,10 @@ pub struct Summary {
     pub validation_length_ratio: Option<f64>,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub validation_queries: Option<usize>,
+    /// The number of moving obstacles on the eval query's map (absent without): the greedy
+    /// fields above are then scored against space-time A* and the space-time value iteration.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub movers: Option<usize>,
     /// With generated maps: map generations swapped in by this process and the wall seconds those
     /// refreshes took (generation, pair tables, bank, upload).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -406,7 +410,9 @@ pub fn train(
         Some(v) => (&v.maps[0].0, &v.maps[0].1, v.maps[0].2.start, v.maps[0].2.goal),
         None => (&task.maps[task.eval_map].0, &task.maps[task.eval_map].1, task.eval_start, task.eval_goal),
     };
-    let query = Query::new(grid, start, goal, cfg);
+    let none = crate::map::Movers::default();
+    let eval_movers = if validation.is_some() { &none } else { task.movers_of(task.eval_map).unwrap_or(&none) };
+    let query = Query::new(grid, start, goal, cfg).with_movers(eval_movers);
     let reference = match &validation {
         Some(v) => v.references[0].clone(),
         None => Reference::new(&query)?,
@@ -618,6 +624,7 @@ pub fn train(
         validation_success_rate: score.map(|s| s.success_rate),
         validation_length_ratio: score.map(|s| s.length_ratio),
         validation_queries: validation.as_ref().map(|v| v.maps.len()),
+        movers: query.movers.map(|m| m.len()),
         refreshes: cfg.generated().then_some(refreshes),
         refresh_s: cfg.generated().then_some(refresh_s),
         greedy: Some(greedy),

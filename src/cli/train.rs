@@ -11,7 +11,7 @@ use gridnav::agent::train::RunDir;
 use gridnav::agent::{self, TaskRecord, TrainConfig, TrainTask};
 use gridnav::gpu::{self, DeviceKind};
 use gridnav::map::pairs::PairTable;
-use gridnav::map::{self, Grid, Pos};
+use gridnav::map::{self, Grid, Movers, Pos};
 use gridnav::render::{self, Style, StyledPath};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -108,14 +108,17 @@ fn generated_source(cfg: &TrainConfig) -> String {
 }
 
 /// The task the flags ask for, before exploring starts: (its description, the maps with the
-/// pairs they were given).
-fn task_from_flags(args: &TrainArgs, cfg: &TrainConfig) -> Result<(String, TaskMaps)> {
+/// pairs they were given, each map's movers from its `<map>.movers` sidecar when there is one:
+/// empty when no map has one).
+fn task_from_flags(args: &TrainArgs, cfg: &TrainConfig) -> Result<(String, TaskMaps, Vec<Movers>)> {
     let mut maps = Vec::new();
+    let mut movers = Vec::new();
     let source;
     if let Some(pattern) = &args.maps {
         source = format!("--maps {pattern}");
         for path in glob_maps(pattern)? {
-            let grid = map::read_map(&path)?;
+            let (grid, set) = map::movers_for(&path)?;
+            movers.push(set.unwrap_or_default());
             let scen = PathBuf::from(format!("{}.scen", path.display()));
             let table = if scen.exists() {
                 pairs_from_scen(&grid, &scen, None)?
@@ -126,7 +129,8 @@ fn task_from_flags(args: &TrainArgs, cfg: &TrainConfig) -> Result<(String, TaskM
             maps.push((path.display().to_string(), grid, table));
         }
     } else if let Some(path) = &args.map {
-        let grid = map::read_map(path)?;
+        let (grid, set) = map::movers_for(path)?;
+        movers.push(set.unwrap_or_default());
         let table = match &args.scen {
             Some(s) => {
                 source = format!("--map {} --scen {} --row {}", path.display(), s.display(), args.row);
@@ -144,13 +148,51 @@ fn task_from_flags(args: &TrainArgs, cfg: &TrainConfig) -> Result<(String, TaskM
         let rows = map::movingai::parse_scen("maps/paper-20x20-20.map.scen", DEFAULT_SCEN.as_bytes())?;
         let table = PairTable::fixed(&grid, rows[0].start, rows[0].goal)?;
         maps.push((DEFAULT_MAP_NAME.to_string(), grid, table));
+        movers.push(Movers::default());
     }
-    Ok((source, maps))
+    if movers.iter().all(|m| m.is_empty()) {
+        movers.clear();
+    }
+    Ok((source, maps, movers))
 }
 
 /// The task over `maps` (see [`TrainTask::new`]).
 pub fn finish_task(maps: Vec<(String, Grid, PairTable)>, cfg: &TrainConfig) -> Result<TrainTask> {
     Ok(TrainTask::new(maps, cfg)?)
+}
+
+/// The task over `maps` among their `movers` (empty: none; see [`TrainTask::with_movers`]).
+fn finish_task_with_movers(maps: Vec<(String, Grid, PairTable)>, movers: Vec<Movers>, cfg: &TrainConfig) -> Result<TrainTask> {
+    if movers.is_empty() {
+        return finish_task(maps, cfg);
+    }
+    Ok(TrainTask::with_movers(maps, movers, cfg)?)
+}
+
+/// A resumed run trains among the movers it recorded: a map of the run (named by the path it
+/// was given) whose `<map>.movers` on disk now says otherwise (changed, added or removed) is an
+/// error. Maps no longer on disk are not compared (the run's copies are what it trains on).
+fn check_sidecars(dir: &Path, maps: &TaskMaps, recorded: &[Movers]) -> Result<()> {
+    for (i, (name, grid, _)) in maps.iter().enumerate() {
+        let path = Path::new(name);
+        if !path.is_file() {
+            continue;
+        }
+        let want = recorded.get(i).cloned().unwrap_or_default();
+        let side = map::movers::sidecar_path(path);
+        let now = if side.exists() { map::read_movers(&side, grid).map_err(|e| bad(e.to_string()))? } else { Movers::default() };
+        if now != want {
+            bail!(bad(format!(
+                "--resume {}: the run trained on {name} with {} movers (recorded in its task folder), but {} now {}: \
+                 a resumed run keeps its movers (restore the sidecar, or start a new run with --out)",
+                dir.display(),
+                want.len(),
+                side.display(),
+                if side.exists() { format!("holds {} other movers", now.len()) } else { "does not exist".to_string() }
+            )));
+        }
+    }
+    Ok(())
 }
 
 /// The folder of a new run, locked: `--out DIR` (refused if it holds a run, unless
@@ -237,7 +279,7 @@ pub fn run(args: TrainArgs, matches: &ArgMatches) -> Result<()> {
             )));
         }
     }
-    let (run, source, maps, resume) = match &args.resume {
+    let (run, source, maps, movers, resume) = match &args.resume {
         Some(dir) => {
             // the run's own task: a flag that would change it is an error, not ignored
             let task_flags = ["map", "maps", "scen", "row"].into_iter().chain(TASK_FLAGS);
@@ -259,7 +301,8 @@ pub fn run(args: TrainArgs, matches: &ArgMatches) -> Result<()> {
                 )));
             }
             let run = RunDir::create(dir)?;
-            let (source, maps, generated) = TaskRecord::read_all(dir)?;
+            let (source, maps, generated, movers) = TaskRecord::read_with_movers(dir)?;
+            check_sidecars(dir, &maps, &movers)?;
             let differences = match &generated {
                 Some(record) => record.differences(&cfg),
                 None if cfg.generated() => vec![format!("generate.count = 0 (config: {})", cfg.generate.count)],
@@ -273,12 +316,12 @@ pub fn run(args: TrainArgs, matches: &ArgMatches) -> Result<()> {
                 )));
             }
             let resume = run.read_resume(&cfg.net_spec())?;
-            (Some(run), source, maps, Some(resume))
+            (Some(run), source, maps, movers, Some(resume))
         }
-        None if cfg.generated() => (None, generated_source(&cfg), Vec::new(), None),
+        None if cfg.generated() => (None, generated_source(&cfg), Vec::new(), Vec::new(), None),
         None => {
-            let (source, maps) = task_from_flags(&args, &cfg)?;
-            (None, source, maps, None)
+            let (source, maps, movers) = task_from_flags(&args, &cfg)?;
+            (None, source, maps, movers, None)
         }
     };
     let task = if cfg.generated() {
@@ -286,7 +329,7 @@ pub fn run(args: TrainArgs, matches: &ArgMatches) -> Result<()> {
         let at = resume.as_ref().map_or(0, |r| r.iteration);
         TrainTask::generated(&cfg, cfg.generation_at(at))?
     } else {
-        finish_task(maps.clone(), &cfg)?
+        finish_task_with_movers(maps.clone(), movers.clone(), &cfg)?
     };
     // the map path.png shows: the eval query's (with generated maps, the first validation query's)
     let eval_map = if cfg.generated() { Some(Validation::query(&cfg, 0)?) } else { None };
@@ -310,14 +353,18 @@ pub fn run(args: TrainArgs, matches: &ArgMatches) -> Result<()> {
             let run = open_new_run(&args, &cfg)?;
             match &eval_map {
                 Some(eval) => TaskRecord::write_generated(&run.dir, &source, GenerateRecord::of(&cfg), eval)?,
-                None => TaskRecord::write(&run.dir, &source, &maps)?,
+                None => TaskRecord::write_with_movers(&run.dir, &source, &maps, &movers)?,
             }
             run
         }
     };
     map::movingai::write_atomic(&run.path("config.toml"), cfg.to_toml().as_bytes())?;
+    let among = match task.movers.iter().map(|m| m.len()).sum::<usize>() {
+        0 => String::new(),
+        k => format!(" among {k} moving obstacles"),
+    };
     eprintln!(
-        "{} {} on {source}: run folder {}",
+        "{} {} on {source}{among}: run folder {}",
         if resume.is_some() { "resuming" } else { "training" },
         model_name(cfg.model),
         run.dir.display()
@@ -337,7 +384,8 @@ pub fn run(args: TrainArgs, matches: &ArgMatches) -> Result<()> {
         Some((_, grid, _)) => grid,
         None => &task.maps[task.eval_map].1,
     };
-    write_pictures(&run, grid, &summary, &cfg)?;
+    let eval_movers = if eval_map.is_some() { None } else { task.movers_of(task.eval_map) };
+    write_pictures(&run, grid, eval_movers, &summary, &cfg)?;
     if args.json {
         println!("{}", serde_json::to_string(&summary)?);
     } else {
@@ -347,11 +395,15 @@ pub fn run(args: TrainArgs, matches: &ArgMatches) -> Result<()> {
 }
 
 fn print_summary(s: &agent::Summary, dir: &Path) {
+    let astar = if s.movers.is_some() { "space-time A*" } else { "A*" };
     let greedy = if s.success_rate > 0.0 {
-        format!("reaches the goal: path length {:.3} vs A* {:.3} (ratio {:.3})", s.mean_length, s.optimal_length, s.length_ratio)
+        format!("reaches the goal: path length {:.3} vs {astar} {:.3} (ratio {:.3})", s.mean_length, s.optimal_length, s.length_ratio)
     } else {
-        format!("does not reach the goal (A* length {:.3})", s.optimal_length)
+        format!("does not reach the goal ({astar} length {:.3})", s.optimal_length)
     };
+    if let Some(k) = s.movers {
+        println!("among {k} moving obstacles: scored against space-time A* and the space-time value iteration V*(start, t = 0)");
+    }
     let which = if s.result_iteration == s.iterations {
         String::new()
     } else {
@@ -386,10 +438,12 @@ fn print_summary(s: &agent::Summary, dir: &Path) {
 
 /// path.png: map, critical shading, the learned greedy path (blue), the A* optimum (orange,
 /// dashed) and the reward optimum of value iteration (teal, dashed).
-fn write_pictures(run: &RunDir, grid: &Grid, s: &agent::Summary, cfg: &TrainConfig) -> Result<()> {
+/// Among movers (`movers`) the orange path is space-time A*'s (the movers are not drawn).
+fn write_pictures(run: &RunDir, grid: &Grid, movers: Option<&Movers>, s: &agent::Summary, cfg: &TrainConfig) -> Result<()> {
     let start = Pos::new(s.start[0], s.start[1]);
     let goal = Pos::new(s.goal[0], s.goal[1]);
-    let reference = Reference::new(&Query::new(grid, start, goal, cfg))?;
+    let query = Query::new(grid, start, goal, cfg);
+    let reference = Reference::new(&movers.map_or(query, |m| query.with_movers(m)))?;
     let mut paths = vec![
         StyledPath { cells: reference.astar_path.clone(), color: render::ORANGE, style: Style::Dashed },
         StyledPath { cells: reference.optimum_path.clone(), color: render::TEAL, style: Style::Dashed },
@@ -401,7 +455,7 @@ fn write_pictures(run: &RunDir, grid: &Grid, s: &agent::Summary, cfg: &TrainConf
     let img = render::render(grid, Some(start), Some(goal), &paths, scale);
     let legend = vec![
         ("GRU-DDQN (greedy)".replace("GRU-DDQN", if s.model == "mlp" { "DDQN" } else { "GRU-DDQN" }), render::BLUE, Style::Solid),
-        ("A* shortest".to_string(), render::ORANGE, Style::Dashed),
+        (if movers.is_some() { "space-time A* shortest" } else { "A* shortest" }.to_string(), render::ORANGE, Style::Dashed),
         (format!("reward optimum ({})", s.preset), render::TEAL, Style::Dashed),
     ];
     let img = render::with_legend_below(&img, &legend);

@@ -14,7 +14,7 @@ use gridnav::agent::{TaskRecord, TrainConfig};
 use gridnav::env::input_dim;
 use gridnav::gpu::{self, nn::GpuUpdater, DeviceKind};
 use gridnav::map::pairs::PairTable;
-use gridnav::map::{self, Grid, Pos};
+use gridnav::map::{self, Grid, Movers, Pos};
 use gridnav::nn::UpdateConfig;
 use gridnav::nn::{Model, NetSpec};
 use gridnav::render::{self, Style, StyledPath};
@@ -173,35 +173,33 @@ pub fn run(args: EvalArgs) -> Result<()> {
     let Net { cfg, checkpoint: ckpt, .. } = &net;
 
     // the map and the queries: --map with --scen or random --episodes, else the run's own
-    let (map_name, grid, queries): (String, Grid, Vec<(Pos, Pos)>) = match (&args.map, &args.run) {
+    // a map's movers: its `<map>.movers` sidecar, or the run's recorded copy
+    let (map_name, grid, movers, queries): (String, Grid, Movers, Vec<(Pos, Pos)>) = match (&args.map, &args.run) {
         (Some(path), _) => {
-            let grid = map::read_map(path)?;
+            let (grid, movers) = map::movers_for(path)?;
+            let movers = movers.unwrap_or_default();
             let queries = match &args.scen {
                 Some(Some(s)) => pairs_from_scen(&grid, s, args.row)?.pairs.iter().map(|p| (p.start, p.goal)).collect(),
                 Some(None) => {
                     bail!(bad("--scen needs a scenario file with --map (without a file it means each map's <map>.scen, with --maps)"))
                 }
-                None => PairTable::random(&grid, args.episodes.unwrap_or(1) as usize, 1, cfg.seed)?
-                    .pairs
-                    .iter()
-                    .map(|p| (p.start, p.goal))
-                    .collect(),
+                None => random_queries(&grid, &movers, args.episodes.unwrap_or(1) as usize, cfg)?,
             };
-            (path.display().to_string(), grid, queries)
+            (path.display().to_string(), grid, movers, queries)
         }
         (None, Some(dir)) => {
             if args.scen.is_some() {
                 bail!(bad("--scen needs --map (the map its rows belong to), or --maps for each map's <map>.scen"));
             }
-            let (_, maps) = TaskRecord::read(dir)?;
+            let (_, maps, _, movers) = TaskRecord::read_with_movers(dir)?;
             let (name, grid, table) = maps.into_iter().next().expect("a task record has a map");
             let first = table.pairs[0];
-            (name, grid, vec![(first.start, first.goal)])
+            (name, grid, movers.into_iter().next().unwrap_or_default(), vec![(first.start, first.goal)])
         }
         (None, None) => bail!(bad(format!("--checkpoint needs --map (a map to evaluate on, e.g. {DEFAULT_MAP_NAME}) or --maps GLOB"))),
     };
 
-    let qs: Vec<Query> = queries.iter().map(|(start, goal)| Query::new(&grid, *start, *goal, cfg)).collect();
+    let qs: Vec<Query> = queries.iter().map(|(start, goal)| Query::new(&grid, *start, *goal, cfg).with_movers(&movers)).collect();
     let references = qs.iter().map(Reference::new).collect::<Result<Vec<_>, _>>()?;
     let pairs: Vec<(Query, &Reference)> = qs.iter().copied().zip(references.iter()).collect();
     let results = rollouts(&args.device, &net, &pairs, args.trace.is_some())?;
@@ -228,6 +226,22 @@ pub fn run(args: EvalArgs) -> Result<()> {
         report.print();
     }
     Ok(())
+}
+
+/// `count` random reachable queries on `grid` from the run's seed; among `movers` only those the
+/// env can play (a start free at step 0, the goal reached by space-time A* within the step
+/// limit; an error when none is).
+fn random_queries(grid: &Grid, movers: &Movers, count: usize, cfg: &TrainConfig) -> Result<Vec<(Pos, Pos)>> {
+    let draw = if movers.is_empty() { count } else { count * 4 };
+    let mut pairs = PairTable::random(grid, draw, 1, cfg.seed)?.pairs;
+    if !movers.is_empty() {
+        pairs.retain(|p| gridnav::agent::task::fits_movers(grid, movers, p.start, p.goal, cfg).is_ok());
+        if pairs.is_empty() {
+            bail!(bad(format!("no random query on this map fits its {} movers", movers.len())));
+        }
+        pairs.truncate(count);
+    }
+    Ok(pairs.iter().map(|p| (p.start, p.goal)).collect())
 }
 
 /// The net of `--run` or `--checkpoint`, checked (finite parameters).
