@@ -20,7 +20,10 @@ fn act(name: &str) -> u32 {
     N_ACT.iter().position(|a| *a == name).unwrap() as u32
 }
 
-fn movers(g: &Grid, list: &[(Mode, u32, &[(u32, u32)])]) -> Movers {
+/// A mover as (mode, phase, path cells).
+type Spec<'a> = (Mode, u32, &'a [(u32, u32)]);
+
+fn movers(g: &Grid, list: &[Spec]) -> Movers {
     Movers::new(list.iter().map(|(m, ph, c)| Mover::new(g, *m, *ph, c.iter().map(|&(x, y)| Pos::new(x, y)).collect()).unwrap()).collect())
         .unwrap()
 }
@@ -242,4 +245,59 @@ fn an_episode_returns_what_the_space_time_references_say() {
     }
     assert_eq!(checked, 6);
     assert!(reached >= 6, "{reached} reward optima reach the goal");
+}
+
+/// Greedy rollouts of an untrained net in lockstep over queries on a map with movers and on
+/// one without (both collision rules) equal each query's rollout alone; among movers the
+/// references are the space-time ones, and every rollout's path follows the space-time rule
+/// (each move is one `spacetime::apply` allows at its step; with collision = end a collision
+/// ends it right after the last cell of its path).
+#[test]
+fn greedy_rollouts_among_movers_follow_the_space_time_rule() {
+    use gridnav::agent::eval::{greedy_rollout, greedy_rollouts, Query, Reference};
+    use gridnav::agent::TrainConfig;
+    use gridnav::map::ACTIONS;
+    use gridnav::nn::{cpu, NetSpec};
+    let grid = random_grid(14, 12, 0.15, 9);
+    let m = gridnav::env::bench::random_movers(&grid, 6, 9);
+    let plain = random_grid(11, 9, 0.2, 4);
+    let with = gridnav::env::bench::pairs_among_movers(&grid, &m, 12, 4 * 26, 9).unwrap();
+    let without = PairTable::random(&plain, 6, 1, 4).unwrap();
+    let traj = m.trajectories();
+    let mut collided = 0;
+    for (collision, spec) in [(Collision::End, NetSpec::gru(OBS_DIM, 4, 2, 16)), (Collision::Stay, NetSpec::mlp(OBS_DIM, 3))] {
+        let cfg = TrainConfig { collision, model: spec.model, window: spec.window, ..TrainConfig::default() };
+        let params = spec.init(3);
+        let mut qs: Vec<Query> = with.pairs.iter().map(|p| Query::new(&grid, p.start, p.goal, &cfg).with_movers(&m)).collect();
+        qs.extend(without.pairs.iter().map(|p| Query::new(&plain, p.start, p.goal, &cfg)));
+        let refs: Vec<Reference> = qs.iter().map(|q| Reference::new(q).unwrap()).collect();
+        let pairs: Vec<(Query, &Reference)> = qs.iter().copied().zip(refs.iter()).collect();
+        let mut forward = |w: &[f32]| Ok(cpu::forward(&spec, &params, w, None));
+        let together = greedy_rollouts(&spec, &mut forward, &pairs, false).unwrap();
+        for (i, (q, r)) in pairs.iter().enumerate() {
+            let alone = greedy_rollout(&spec, &params, q, r, false).unwrap();
+            let t = &together[i];
+            assert_eq!(
+                (t.success, t.collided, t.timed_out, &t.path, t.steps),
+                (alone.success, alone.collided, alone.timed_out, &alone.path, alone.steps),
+                "query {i}"
+            );
+            assert_eq!(t.ret.to_bits(), alone.ret.to_bits(), "query {i}");
+            if q.movers.is_none() {
+                continue;
+            }
+            let st = spacetime::search(&grid, &m, q.start, q.goal, &SpaceTimeConfig::new(4 * 26)).unwrap();
+            assert_eq!((r.optimal_length, &r.astar_path), (st.length, &st.cells), "query {i}: space-time A*");
+            if collision == Collision::End {
+                for (k, w) in t.path.windows(2).enumerate() {
+                    let d = (w[1].x as i32 - w[0].x as i32, w[1].y as i32 - w[0].y as i32);
+                    let a = ACTIONS.iter().position(|&x| x == d).unwrap();
+                    assert_eq!(spacetime::apply(&grid, &traj, w[0], a, k as u32, false), Move::To(w[1]), "query {i} step {k}");
+                }
+                collided += t.collided as usize;
+                assert!(!t.collided || t.steps as usize == t.path.len(), "query {i}: the collision is the last step");
+            }
+        }
+    }
+    assert!(collided > 0, "an untrained net runs into something");
 }
