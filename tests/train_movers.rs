@@ -128,3 +128,42 @@ fn a_start_on_a_mover_is_refused() {
     assert!(err.contains("the evaluation query (0, 0) -> (9, 0)") && err.contains("start"), "{err}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Without a scenario: random pairs, those that fit the movers (the first of them is the
+/// evaluation query, scored among the movers).
+#[test]
+fn random_pairs_among_movers_train() {
+    let dir = fresh_dir("train-movers-random");
+    let map = write_room(&dir);
+    let out = dir.join("run").display().to_string();
+    let args = [
+        "train",
+        "--device",
+        "cpu",
+        "--map",
+        &map,
+        "--iterations",
+        "100",
+        "--log-every",
+        "50",
+        "--envs",
+        "8",
+        "--batch",
+        "16",
+        "--out",
+        &out,
+        "--json",
+    ];
+    let (code, stdout, err) = gridnav(&args);
+    assert_eq!(code, 0, "{err}");
+    let s = json(&stdout);
+    assert_eq!(s["movers"], 2, "{s}");
+    let (grid, movers) = movers_for(Path::new(&map)).unwrap();
+    let (start, goal) = (
+        Pos::new(s["start"][0].as_u64().unwrap() as u32, s["start"][1].as_u64().unwrap() as u32),
+        Pos::new(s["goal"][0].as_u64().unwrap() as u32, s["goal"][1].as_u64().unwrap() as u32),
+    );
+    let path = spacetime::search(&grid, &movers.unwrap(), start, goal, &SpaceTimeConfig::new(80)).unwrap();
+    assert!((s["optimal_length"].as_f64().unwrap() - path.length).abs() < 1e-9, "{s}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -64,6 +64,9 @@ impl TrainTask {
         if movers.len() != maps.len() {
             return Err(AgentError::Invalid(format!("{} mover sets for {} maps", movers.len(), maps.len())));
         }
+        if let Some(((name, _, _), m)) = maps.iter().zip(&movers).find(|((_, _, t), m)| t.pairs.is_empty() && !m.is_empty()) {
+            return Err(AgentError::BadInput(format!("{name}: no start/goal pair fits its {} movers", m.len())));
+        }
         if let Some((name, grid, table)) = maps.first() {
             if let (Some(p), false) = (table.pairs.first(), movers[0].is_empty()) {
                 fits_movers(grid, &movers[0], p.start, p.goal, cfg)

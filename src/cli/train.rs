@@ -124,7 +124,8 @@ fn task_from_flags(args: &TrainArgs, cfg: &TrainConfig) -> Result<(String, TaskM
                 pairs_from_scen(&grid, &scen, None)?
             } else {
                 let seed = map::generate::stream_seed(cfg.seed, map::generate::SeedStream::Train, 0, maps.len() as u64);
-                PairTable::in_range(&grid, cfg.pair_range(), seed).map_err(|e| bad(format!("{}: {e}", path.display())))?.0
+                let table = PairTable::in_range(&grid, cfg.pair_range(), seed).map_err(|e| bad(format!("{}: {e}", path.display())))?.0;
+                fitting(table, &grid, movers.last().expect("pushed above"), cfg)
             };
             maps.push((path.display().to_string(), grid, table));
         }
@@ -138,7 +139,8 @@ fn task_from_flags(args: &TrainArgs, cfg: &TrainConfig) -> Result<(String, TaskM
             }
             None => {
                 source = format!("--map {} (256 random pairs from seed {})", path.display(), cfg.seed);
-                PairTable::random(&grid, 256, ((grid.width().min(grid.height())) / 2) as u32, cfg.seed)?
+                let table = PairTable::random(&grid, 256, ((grid.width().min(grid.height())) / 2) as u32, cfg.seed)?;
+                fitting(table, &grid, movers.last().expect("pushed above"), cfg)
             }
         };
         maps.push((path.display().to_string(), grid, table));
@@ -154,6 +156,16 @@ fn task_from_flags(args: &TrainArgs, cfg: &TrainConfig) -> Result<(String, TaskM
         movers.clear();
     }
     Ok((source, maps, movers))
+}
+
+/// The random pairs of `table` the env can play among `movers` ([`agent::task::fits_movers`]),
+/// so the first that fits becomes the evaluation query (scenario rows are kept as given: a row
+/// that does not fit is an error).
+fn fitting(mut table: PairTable, grid: &Grid, movers: &Movers, cfg: &TrainConfig) -> PairTable {
+    if !movers.is_empty() {
+        table.pairs.retain(|p| agent::task::fits_movers(grid, movers, p.start, p.goal, cfg).is_ok());
+    }
+    table
 }
 
 /// The task over `maps` (see [`TrainTask::new`]).
