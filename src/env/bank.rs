@@ -660,6 +660,75 @@ mod tests {
 }
 
 #[cfg(test)]
+mod mover_tests {
+    use super::*;
+    use crate::env::bench::{random_grid, random_movers};
+    use crate::map::movers::MoverCritical;
+    use crate::map::Preset;
+
+    /// The packed direction table names the action of every direction.
+    #[test]
+    fn dir_action_names_each_direction() {
+        for (a, &(dx, dy)) in ACTIONS.iter().enumerate() {
+            assert_eq!(dir_action(dx, dy), a, "({dx}, {dy})");
+        }
+    }
+
+    /// cell_at_step, occupancy_at_step, hits_mover and free_moves restated by brute force on a
+    /// copy of the grid with the movers at t as obstacles (rays, patch; the robot's own cell
+    /// free) and by the rule of plan::spacetime (collisions), for every free cell and 12 steps
+    /// of a 16 x 12 map with 10 movers; the reward part is MoverCritical's.
+    #[test]
+    fn sensed_cells_equal_a_grid_with_the_movers_as_walls() {
+        let mut cfg = EnvConfig::new(1, Preset::Clearance);
+        cfg.patch = 5;
+        let g = random_grid(16, 12, 0.15, 3);
+        let m = random_movers(&g, 10, 3);
+        let table = crate::env::bench::pairs_among_movers(&g, &m, 4, 4 * 28, 3).unwrap();
+        let bank = MapBank::with_movers(&[(&g, &table, &m)], &cfg).unwrap();
+        let mc = MoverCritical::new(&cfg.reward);
+        let field = RewardField::new(&g, &cfg.reward);
+        let traj = m.trajectories();
+        let (mut cut, mut hits) = (0, 0);
+        for t in 0..12u32 {
+            let mut walls = g.clone();
+            for q in m.positions(t) {
+                walls.set_blocked(q, true);
+            }
+            for i in 0..g.len() {
+                let p = g.pos(i);
+                if !g.is_free(p) {
+                    continue;
+                }
+                // a mover on p itself is not seen: the copy keeps p free
+                let mut seen = walls.clone();
+                seen.set_blocked(p, false);
+                let c = bank.cell_at_step(0, p.x, p.y, t);
+                for a in 0..NUM_ACTIONS {
+                    // the ray among the movers: the static ray, stopped before a mover cell
+                    let want = (1..=ray(&g, p, a)).take_while(|&d| {
+                        let (dx, dy) = ACTIONS[a];
+                        !seen.is_blocked(Pos::new((p.x as i32 + dx * d as i32) as u32, (p.y as i32 + dy * d as i32) as u32))
+                    });
+                    assert_eq!((c.rays >> (4 * a)) & 15, want.count() as u32, "t {t} {p} ray {a}");
+                }
+                cut += (c.rays != bank.cell(0, p.x, p.y).rays) as usize;
+                let (area, reward) = MoverCritical::combine(field.area[i], field.reward[i], mc.part(p, traj.at(t)));
+                assert_eq!((c.area, c.reward.to_bits()), (area as u32, reward.to_bits()), "t {t} {p}");
+                assert_eq!(bank.occupancy_at_step(0, p.x, p.y, t), patch_bits(&seen, p, 5), "t {t} {p} patch");
+                let free = bank.free_moves(0, p.x, p.y, t);
+                for a in 0..NUM_ACTIONS {
+                    let ok = matches!(spacetime::apply(&g, &traj, p, a, t, false), Move::To(_));
+                    assert_eq!(free >> a & 1 == 1, ok, "t {t} {p} action {a}");
+                    hits += (!ok && matches!(g.apply(p, a, false), Move::To(_))) as usize;
+                }
+            }
+        }
+        assert!(cut > 50 && hits > 50, "{cut} cells with cut rays, {hits} mover collisions");
+    }
+}
+
+#[cfg(test)]
 mod shape_tests {
     use super::*;
     use crate::env::bench::random_grid;

@@ -6,7 +6,9 @@
 //!
 //! - o_t is copied from the env's current observation (which the previous step computed)
 //!   instead of being observed again;
-//! - the 8 ray floats of every bank cell are decoded once, into a per-cell table;
+//! - the 8 ray floats of every bank cell are decoded once, into a per-cell table (on a map with
+//!   movers the rays, patch and reward of a cell are computed per step instead,
+//!   [`MapBank::cell_at_step`], as the plain functions do);
 //! - the first two of the hash's four rounds depend only on (env, purpose) and are computed
 //!   once per env ([`crate::hash::hash4`] = pcg(seed ^ pcg(k ^ pre)), pre = pcg(e ^ pcg(purpose)));
 //! - the argmax is branch-free;
