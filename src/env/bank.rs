@@ -704,10 +704,9 @@ mod mover_tests {
                 let mut seen = walls.clone();
                 seen.set_blocked(p, false);
                 let c = bank.cell_at_step(0, p.x, p.y, t);
-                for a in 0..NUM_ACTIONS {
+                for (a, &(dx, dy)) in ACTIONS.iter().enumerate() {
                     // the ray among the movers: the static ray, stopped before a mover cell
                     let want = (1..=ray(&g, p, a)).take_while(|&d| {
-                        let (dx, dy) = ACTIONS[a];
                         !seen.is_blocked(Pos::new((p.x as i32 + dx * d as i32) as u32, (p.y as i32 + dy * d as i32) as u32))
                     });
                     assert_eq!((c.rays >> (4 * a)) & 15, want.count() as u32, "t {t} {p} ray {a}");
