@@ -328,7 +328,8 @@ fn eval_gif_animates_the_greedy_rollout_with_the_movers() {
     let m = m.unwrap();
     let row = &map::read_scen(Path::new("maps/dynamic-room-b.map.scen")).unwrap()[2];
     let cfg = TrainConfig { model: spec.model, window: 2, ..TrainConfig::default() };
-    let q = Query::new(&g, row.start, row.goal, &cfg);
+    // the env sees the movers: the rollout is the one among them
+    let q = Query::new(&g, row.start, row.goal, &cfg).with_movers(&m);
     let result = greedy_rollout(&spec, &params, &q, &Reference::new(&q).unwrap(), false).unwrap();
     let frames = decode_gif(&gif);
     assert_eq!(frames.len(), result.path.len());
