@@ -4,12 +4,13 @@
 //! lines ([`ResultRow`]).
 
 use gridnav::agent::eval::Reference;
-use gridnav::map::{Grid, Pos};
+use gridnav::map::{Grid, Movers, Pos};
 use gridnav::nn::Model;
 use gridnav::render::{self, Color, Style};
 use serde::{Serialize, Serializer};
 
-/// The algorithms of the comparison, in table order.
+/// The algorithms of the comparison, in table order: [`Algo::ALL`] on a map without movers,
+/// [`Algo::DYNAMIC`] on a map with a `<map>.movers` sidecar.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Algo {
     /// The reward optimum (the reference row).
@@ -19,10 +20,37 @@ pub enum Algo {
     /// DDQN with the MLP net.
     Ddqn,
     GruDdqn,
+    /// Among movers: the reward optimum of the value iteration over (cell, t mod P) (the
+    /// reference of `return_regret`).
+    SpaceTimeValueIteration,
+    /// Among movers: space-time A*, the shortest collision-free path (the reference of
+    /// `length_ratio`).
+    SpaceTimeAstar,
+    /// Among movers: A* replanned every step on what the scan sees (`plan::replan`).
+    ReplanAstar,
+    /// Among movers: ACO replanned every step on what the scan sees, one run per seed.
+    ReplanAco,
+    /// Among movers: the static A* path executed blindly, ignoring the movers.
+    BlindAstar,
 }
 
+/// Number of [`Algo`] variants.
+const ALGOS: usize = 10;
+
 impl Algo {
+    /// The rows of a map without movers (the static comparison).
     pub const ALL: [Algo; 5] = [Algo::ValueIteration, Algo::Astar, Algo::Aco, Algo::Ddqn, Algo::GruDdqn];
+
+    /// The rows of a map with movers.
+    pub const DYNAMIC: [Algo; 7] = [
+        Algo::SpaceTimeValueIteration,
+        Algo::SpaceTimeAstar,
+        Algo::ReplanAstar,
+        Algo::ReplanAco,
+        Algo::BlindAstar,
+        Algo::Ddqn,
+        Algo::GruDdqn,
+    ];
 
     /// The name in tables, CSV and JSON.
     pub fn name(self) -> &'static str {
@@ -32,6 +60,11 @@ impl Algo {
             Algo::Aco => "aco",
             Algo::Ddqn => "ddqn",
             Algo::GruDdqn => "gru-ddqn",
+            Algo::SpaceTimeValueIteration => "spacetime-value-iteration",
+            Algo::SpaceTimeAstar => "spacetime-astar",
+            Algo::ReplanAstar => "replan-astar",
+            Algo::ReplanAco => "replan-aco",
+            Algo::BlindAstar => "blind-astar",
         }
     }
 
@@ -43,17 +76,25 @@ impl Algo {
             Algo::Aco => "ACO",
             Algo::Ddqn => "DDQN",
             Algo::GruDdqn => "GRU-DDQN",
+            Algo::SpaceTimeValueIteration => "reward optimum (space-time VI)",
+            Algo::SpaceTimeAstar => "space-time A*",
+            Algo::ReplanAstar => "replanning A*",
+            Algo::ReplanAco => "replanning ACO",
+            Algo::BlindAstar => "A* ignoring the movers",
         }
     }
 
     /// Colour and line style in the figures.
     pub fn style(self) -> (Color, Style) {
         match self {
-            Algo::ValueIteration => (render::TEAL, Style::Dashed),
-            Algo::Astar => (render::ORANGE, Style::Solid),
+            Algo::ValueIteration | Algo::SpaceTimeValueIteration => (render::TEAL, Style::Dashed),
+            Algo::Astar | Algo::SpaceTimeAstar => (render::ORANGE, Style::Solid),
             Algo::Aco => (render::PURPLE, Style::Solid),
             Algo::Ddqn => (render::YELLOW, Style::Dashed),
             Algo::GruDdqn => (render::BLUE, Style::Solid),
+            Algo::ReplanAstar => (render::MAGENTA, Style::Solid),
+            Algo::ReplanAco => (render::PURPLE, Style::Dashed),
+            Algo::BlindAstar => (DARK_RED, Style::Dashed),
         }
     }
 
@@ -65,6 +106,9 @@ impl Algo {
         }
     }
 }
+
+/// The colour of the blind A* path (apart from the movers' colours and the other paths).
+const DARK_RED: Color = [170, 30, 30];
 
 impl Serialize for Algo {
     fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
@@ -86,25 +130,56 @@ pub struct Samples {
     pub to_optimal_s: Vec<f64>,
     pub episodes_to_optimal: Vec<f64>,
     pub success: Vec<f64>,
+    /// Among movers: 1 for a run whose path collided with a mover or an obstacle, else 0 (empty
+    /// on a map without movers).
+    pub collision: Vec<f64>,
     /// Learners, per seed: (env steps, greedy path length or NaN) at every log.
     pub curves: Vec<Vec<(f64, f64)>>,
+    /// Learners among movers, per seed: the training curves of metrics.csv at every log (the
+    /// paper's Figs. 11-13).
+    pub logs: Vec<Vec<LogPoint>>,
     /// The path of the first run (seed 0), if it has one.
     pub path: Option<Vec<Pos>>,
 }
 
-/// One map's query, reference and the samples of every algorithm.
+/// One metrics.csv row of a learner run, as the training figures draw it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LogPoint {
+    pub iteration: f64,
+    /// Mean Q of the batch (metrics.csv `mean_q`).
+    pub mean_q: f64,
+    /// Mean discounted return of the training episodes finished in the interval (`mean_return`;
+    /// NaN when none finished).
+    pub mean_return: f64,
+    pub loss: f64,
+}
+
+/// One map's query, its movers (if it has a sidecar), reference and the samples of every
+/// algorithm.
 pub struct MapResults {
     pub name: String,
     pub grid: Grid,
+    pub movers: Option<Movers>,
     pub start: Pos,
     pub goal: Pos,
     pub reference: Reference,
-    samples: [Samples; 5],
+    samples: [Samples; ALGOS],
 }
 
 impl MapResults {
-    pub fn new(name: String, grid: Grid, start: Pos, goal: Pos, reference: Reference) -> Self {
-        MapResults { name, grid, start, goal, reference, samples: Default::default() }
+    /// `movers`: the map's movers, `None` (or an empty set) for a map without.
+    pub fn new(name: String, grid: Grid, movers: Option<Movers>, start: Pos, goal: Pos, reference: Reference) -> Self {
+        let movers = movers.filter(|m| !m.is_empty());
+        MapResults { name, grid, movers, start, goal, reference, samples: Default::default() }
+    }
+
+    /// The map's rows: [`Algo::DYNAMIC`] with movers, else [`Algo::ALL`].
+    pub fn algos(&self) -> &'static [Algo] {
+        if self.movers.is_some() {
+            &Algo::DYNAMIC
+        } else {
+            &Algo::ALL
+        }
     }
 
     pub fn get(&self, algo: Algo) -> &Samples {
@@ -115,9 +190,9 @@ impl MapResults {
         &mut self.samples[algo as usize]
     }
 
-    /// The table rows, in [`Algo::ALL`] order.
+    /// The table rows, in [`MapResults::algos`] order.
     pub fn rows(&self, preset: &'static str) -> Vec<ResultRow> {
-        Algo::ALL.iter().map(|&a| ResultRow::new(&self.name, a, preset, self.get(a))).collect()
+        self.algos().iter().map(|&a| ResultRow::new(&self.name, a, preset, self.get(a))).collect()
     }
 }
 
@@ -160,6 +235,10 @@ pub struct ResultRow {
     pub episodes_to_optimal_std: Option<f64>,
     /// Share of runs that reached the goal.
     pub success_rate: Option<f64>,
+    /// Among movers only (absent from CSV and JSON on a map without): share of runs whose path
+    /// collided.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub collision_rate: Option<f64>,
 }
 
 impl ResultRow {
@@ -182,6 +261,7 @@ impl ResultRow {
             episodes_to_optimal_mean: mean(&s.episodes_to_optimal),
             episodes_to_optimal_std: std(&s.episodes_to_optimal),
             success_rate: mean(&s.success),
+            collision_rate: mean(&s.collision),
         }
     }
 
@@ -216,18 +296,28 @@ pub fn csv(rows: &[ResultRow]) -> String {
 /// Extra columns of a table: a header and one cell per row (a sweep's axis values).
 pub type Extra = (String, Vec<String>);
 
-/// [`csv`] with `extra` columns after the [`ResultRow`] ones.
+/// [`csv`] with `extra` columns after the [`ResultRow`] ones. The columns are every field any
+/// row has, in field order (`collision_rate` only when some row is among movers; empty for the
+/// others).
 pub fn csv_with(rows: &[ResultRow], extra: &[Extra]) -> String {
+    let fields: Vec<_> = rows.iter().map(|r| r.fields()).collect();
+    let mut keys: Vec<&str> = Vec::new();
+    for f in &fields {
+        for k in f.keys() {
+            if !keys.contains(&k.as_str()) {
+                keys.push(k);
+            }
+        }
+    }
     let mut out = String::new();
-    for (i, row) in rows.iter().enumerate() {
-        let fields = row.fields();
+    for (i, f) in fields.iter().enumerate() {
         if i == 0 {
-            let mut header: Vec<&str> = fields.keys().map(|k| k.as_str()).collect();
+            let mut header = keys.clone();
             header.extend(extra.iter().map(|e| e.0.as_str()));
             out.push_str(&header.join(","));
             out.push('\n');
         }
-        let mut values: Vec<String> = fields.values().map(csv_field).collect();
+        let mut values: Vec<String> = keys.iter().map(|k| f.get(*k).map(csv_field).unwrap_or_default()).collect();
         values.extend(extra.iter().map(|e| csv_field(&serde_json::Value::String(e.1[i].clone()))));
         out.push_str(&values.join(","));
         out.push('\n');
@@ -294,18 +384,26 @@ pub fn markdown_table(rows: &[ResultRow]) -> String {
     markdown_table_with(rows, &[])
 }
 
-/// [`markdown_table`] with `extra` columns after the algorithm (a sweep's axis values).
+/// The column after `success` in the tables of a map with movers.
+const COLLISIONS: Column = ("collisions", |r| num(r.collision_rate, 2));
+
+/// [`markdown_table`] with `extra` columns after the algorithm (a sweep's axis values). A
+/// `collisions` column ends the table when some row has a collision rate (a map with movers).
 pub fn markdown_table_with(rows: &[ResultRow], extra: &[Extra]) -> String {
+    let mut columns = COLUMNS.to_vec();
+    if rows.iter().any(|r| r.collision_rate.is_some()) {
+        columns.push(COLLISIONS);
+    }
     let line = |cells: Vec<String>| format!("| {} |\n", cells.join(" | "));
-    let mut header: Vec<String> = vec![COLUMNS[0].0.to_string()];
+    let mut header: Vec<String> = vec![columns[0].0.to_string()];
     header.extend(extra.iter().map(|e| e.0.clone()));
-    header.extend(COLUMNS[1..].iter().map(|c| c.0.to_string()));
+    header.extend(columns[1..].iter().map(|c| c.0.to_string()));
     let mut out = line(header);
-    out.push_str(&format!("|{}\n", "---|".repeat(COLUMNS.len() + extra.len())));
+    out.push_str(&format!("|{}\n", "---|".repeat(columns.len() + extra.len())));
     for (i, r) in rows.iter().enumerate() {
-        let mut cells = vec![(COLUMNS[0].1)(r)];
+        let mut cells = vec![(columns[0].1)(r)];
         cells.extend(extra.iter().map(|e| e.1[i].clone()));
-        cells.extend(COLUMNS[1..].iter().map(|c| (c.1)(r)));
+        cells.extend(columns[1..].iter().map(|c| (c.1)(r)));
         out.push_str(&line(cells));
     }
     out
@@ -357,6 +455,29 @@ mod tests {
         assert!(json["return_regret_mean"].is_null());
         let md = markdown_table(&[row]);
         assert_eq!(md.lines().nth(2).unwrap(), "| aco | 2 | 10.000 | - | - | 1.0000 ± 0.7071 | - | - | 0.50 |");
+    }
+
+    #[test]
+    fn collisions_column_only_among_movers() {
+        let s = Samples { length: vec![10.0], time_s: vec![0.5], success: vec![1.0], ..Default::default() };
+        let hit = Samples { collision: vec![1.0, 0.0], time_s: vec![0.1, 0.2], success: vec![0.0, 1.0], ..Default::default() };
+        let rows = [ResultRow::new("a", Algo::Astar, "dynamic", &s), ResultRow::new("b", Algo::BlindAstar, "dynamic", &hit)];
+        // one table per map: the static one has no collisions column
+        let plain = markdown_table(&rows[..1]);
+        assert!(plain.lines().next().unwrap().ends_with("| success |"), "{plain}");
+        let md = markdown_table(&rows[1..]);
+        let lines: Vec<&str> = md.lines().collect();
+        assert!(lines[0].ends_with("| success | collisions |"), "{md}");
+        assert_eq!(lines[1], format!("|{}", "---|".repeat(10)));
+        assert!(lines[2].starts_with("| blind-astar | 2 |") && lines[2].ends_with("| 0.50 | 0.50 |"), "{md}");
+        // the CSV of both: one more column, empty for the row without movers
+        let csv = csv(&rows);
+        let lines: Vec<&str> = csv.lines().collect();
+        assert!(lines[0].ends_with(",success_rate,collision_rate"), "{csv}");
+        assert!(lines[1].starts_with("a,astar,dynamic,1,") && lines[1].ends_with(",1,"), "{csv}");
+        assert!(lines[2].starts_with("b,blind-astar,dynamic,2,") && lines[2].ends_with(",0.5,0.5"), "{csv}");
+        let json: serde_json::Value = serde_json::from_str(&rows[0].json()).unwrap();
+        assert!(json.get("collision_rate").is_none(), "{json}");
     }
 
     #[test]

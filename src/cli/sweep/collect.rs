@@ -55,18 +55,30 @@ fn read_run<'a>(dir: &Path, task: &'a Task) -> Result<Finished<'a>> {
 
 /// (env_steps, greedy_length) of every metrics.csv row.
 fn read_curve(p: &Path) -> Result<Vec<(f64, f64)>> {
+    Ok(read_columns(p, &["env_steps", "greedy_length"])?.into_iter().map(|r| (r[0], r[1])).collect())
+}
+
+/// The training curves of a run's metrics.csv (`iteration`, `mean_q`, `mean_return`, `loss` of
+/// every row), for the figures of `compare` among movers.
+pub fn read_logs(run: &Path) -> Result<Vec<results::LogPoint>> {
+    let rows = read_columns(&run.join("metrics.csv"), &["iteration", "mean_q", "mean_return", "loss"])?;
+    Ok(rows.into_iter().map(|r| results::LogPoint { iteration: r[0], mean_q: r[1], mean_return: r[2], loss: r[3] }).collect())
+}
+
+/// The columns `names` of every row of a metrics.csv (by header name; NaN parses as NaN).
+fn read_columns(p: &Path, names: &[&str]) -> Result<Vec<Vec<f64>>> {
     let text = std::fs::read_to_string(p).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
     let mut lines = text.lines();
     let header: Vec<&str> = lines.next().unwrap_or("").trim_end().split(',').collect();
     let col = |name: &str| header.iter().position(|h| *h == name).ok_or_else(|| anyhow::anyhow!("{}: no column `{name}`", p.display()));
-    let (xs, ys) = (col("env_steps")?, col("greedy_length")?);
+    let cols = names.iter().map(|n| col(n)).collect::<Result<Vec<usize>>>()?;
     let mut out = Vec::new();
     for (i, line) in lines.enumerate().filter(|(_, l)| !l.trim().is_empty()) {
         let f: Vec<&str> = line.trim_end().split(',').collect();
         let get = |c: usize| {
             f.get(c).and_then(|v| v.parse::<f64>().ok()).ok_or_else(|| anyhow::anyhow!("{}:{}: not a metrics row", p.display(), i + 2))
         };
-        out.push((get(xs)?, get(ys)?));
+        out.push(cols.iter().map(|&c| get(c)).collect::<Result<Vec<f64>>>()?);
     }
     Ok(out)
 }
