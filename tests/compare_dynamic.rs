@@ -55,6 +55,8 @@ fn compare_dynamic_room_matches_the_library() {
     let (code, stdout, err) = common::gridnav(&[&args[..], &["--json", "--jobs", "2"]].concat());
     assert_eq!(code, 0, "{err}");
     assert!(err.contains("4 task(s) to run, 0 finished"), "{err}");
+    // every learner's greedy rollout here scores what its run recorded
+    assert!(!err.contains("warning:"), "{err}");
     let rows: Vec<Value> = stdout.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
     assert_eq!(rows.iter().map(|r| r["algo"].as_str().unwrap()).collect::<Vec<_>>(), ALGOS);
     let row = |a: &str| rows.iter().find(|r| r["algo"] == a).unwrap();

@@ -232,11 +232,13 @@ pub fn write_sweep_results(dir: &Path, tasks: &[Task], runs: &[Finished], opts: 
                     let run = r.task.run_dir(dir);
                     let rollout = greedy(&run, &r.task.config, &res)?;
                     if let (Some(e), Some(want)) = (&rollout, r.summary.return_regret) {
-                        // the rollout here must be the one the run scored (same net, map, movers)
+                        // the rollout here should be the one the run scored (same net, map and
+                        // movers; the forward here runs on the CPU, a GPU run's may break a tie
+                        // of Q-values the other way)
                         if (e.return_regret - want).abs() > 1e-6 * want.abs().max(1.0) {
-                            bail!(
-                                "{}: its result net scores return regret {} here but {} in its summary.json: the map or its movers \
-                                 changed since the run (train it again in a new --out)",
+                            eprintln!(
+                                "warning: {}: its result net's greedy rollout scores return regret {} here but {} in its \
+                                 summary.json; the collisions column uses the rollout here (did the map or its movers change?)",
                                 run.display(),
                                 e.return_regret,
                                 want
