@@ -101,8 +101,9 @@ pub fn write_training_figures(out: &Path, res: &MapResults) -> Result<Vec<String
     Ok(written)
 }
 
-/// The mean over seeds of a learner's greedy-length curves with a +-1 std band (a gap where
-/// no seed's greedy path reached the goal); `None` without curves.
+/// The mean over seeds of a learner's curves (x, y per log; greedy length or a training measure)
+/// with a +-1 std band (a gap where no seed has a finite value, e.g. no greedy path reached the
+/// goal); `None` without curves.
 fn mean_curve(algo: Algo, curves: &[Vec<(f64, f64)>]) -> Option<Series> {
     let first = curves.first()?;
     let mut pts = Vec::new();
