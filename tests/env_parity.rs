@@ -224,13 +224,7 @@ fn gpu_env_matches_cpu_with_goal_scale_drawn_maps_and_a_replaced_bank() {
     let mut rng = rand::rngs::StdRng::seed_from_u64(21);
     g.set_epsilon(&ctx, 0.5);
     c.set_epsilon(0.5);
-    let mut run = |g: &EnvGpu, c: &mut EnvCpu, steps: usize| {
-        let q: Vec<f32> = (0..c.n() * 8).map(|_| rng.random::<f32>() * 2.0 - 1.0).collect();
-        g.write_q(&ctx, &q).unwrap();
-        c.q.copy_from_slice(&q);
-        g.run(&ctx, steps, true);
-        c.run(steps, true);
-    };
+    let mut run = |g: &EnvGpu, c: &mut EnvCpu, steps: usize| run_both(&ctx, &mut rng, g, c, steps);
     let exact_obs = |step: usize, g: &EnvGpu, c: &EnvCpu| {
         assert_eq!(bits(&g.read_obs(&ctx).unwrap()), bits(&c.obs), "step {step}: observations differ in their bits");
     };
@@ -337,6 +331,50 @@ fn backends_replace_the_bank_alike() {
     compare("iteration 80", &mut gb, &cb);
 }
 
+/// Both envs act epsilon-greedily from the same random Q [N, 8] and step `steps` times.
+fn run_both(ctx: &GpuContext, rng: &mut impl rand::Rng, g: &EnvGpu, c: &mut EnvCpu, steps: usize) {
+    let q: Vec<f32> = (0..c.n() * 8).map(|_| rng.random::<f32>() * 2.0 - 1.0).collect();
+    g.write_q(ctx, &q).unwrap();
+    c.q.copy_from_slice(&q);
+    g.run(ctx, steps, true);
+    c.run(steps, true);
+}
+
+/// The schedule of the bank-replacement parity tests ([`run_both`] throughout): `blocks.0`
+/// blocks of ROWS steps, 7 more, both banks replaced by `bank_b`, ROWS - 7 steps, then `blocks.1`
+/// blocks; `check` compares the two after every block and right after the replacement.
+/// Returns the steps taken.
+fn around_a_replacement(
+    ctx: &GpuContext,
+    rng: &mut impl rand::Rng,
+    g: &EnvGpu,
+    c: &mut EnvCpu,
+    bank_b: &MapBank,
+    blocks: (usize, usize),
+    check: &mut impl FnMut(usize, &EnvGpu, &EnvCpu),
+) -> usize {
+    let mut step = 0;
+    for _ in 0..blocks.0 {
+        run_both(ctx, rng, g, c, ROWS);
+        step += ROWS;
+        check(step, g, c);
+    }
+    run_both(ctx, rng, g, c, 7);
+    step += 7;
+    g.replace_bank(ctx, bank_b).unwrap();
+    c.replace_bank(bank_b.clone()).unwrap();
+    check(step, g, c);
+    run_both(ctx, rng, g, c, ROWS - 7);
+    step += ROWS - 7;
+    check(step, g, c);
+    for _ in 0..blocks.1 {
+        run_both(ctx, rng, g, c, ROWS);
+        step += ROWS;
+        check(step, g, c);
+    }
+    step
+}
+
 /// The occupancy patch (k = 7: both occupancy words in use; and k = 3) on N = 1000 envs, every
 /// episode drawing one of 3 maps of different sizes in a padded bank, epsilon-greedy from random
 /// Q, and the bank replaced by 3 other maps at step 519: the GPU equals the CPU in every state,
@@ -359,13 +397,6 @@ fn gpu_env_matches_cpu_with_the_occupancy_patch() {
         let mut rng = rand::rngs::StdRng::seed_from_u64(41);
         g.set_epsilon(&ctx, 0.5);
         c.set_epsilon(0.5);
-        let mut run = |g: &EnvGpu, c: &mut EnvCpu, steps: usize| {
-            let q: Vec<f32> = (0..c.n() * 8).map(|_| rng.random::<f32>() * 2.0 - 1.0).collect();
-            g.write_q(&ctx, &q).unwrap();
-            c.q.copy_from_slice(&q);
-            g.run(&ctx, steps, true);
-            c.run(steps, true);
-        };
         let (mut word1, mut blocked) = (0usize, 0u64);
         let mut exact = |step: usize, g: &EnvGpu, c: &EnvCpu| {
             compare_all(step, &ctx, g, c);
@@ -378,26 +409,7 @@ fn gpu_env_matches_cpu_with_the_occupancy_patch() {
             word1 += c.ring.iter().filter(|t| t.occupancy[1] != 0 || t.next_occupancy[1] != 0).count();
             blocked += c.occupancy.iter().map(|o| (o[0].count_ones() + o[1].count_ones()) as u64).sum::<u64>();
         };
-        let mut step = 0;
-        for _ in 0..32 {
-            run(&g, &mut c, ROWS);
-            step += ROWS;
-            exact(step, &g, &c);
-        }
-        run(&g, &mut c, 7);
-        step += 7;
-        g.replace_bank(&ctx, &bank_b).unwrap();
-        c.replace_bank(bank_b.clone()).unwrap();
-        exact(step, &g, &c);
-        run(&g, &mut c, ROWS - 7);
-        step += ROWS - 7;
-        exact(step, &g, &c);
-        for _ in 0..32 {
-            run(&g, &mut c, ROWS);
-            step += ROWS;
-            exact(step, &g, &c);
-        }
-        assert_eq!(step, 1040);
+        assert_eq!(around_a_replacement(&ctx, &mut rng, &g, &mut c, &bank_b, (32, 32), &mut exact), 1040);
         compare_stats(&ctx, &g, &c);
         // about a fifth of a patch is blocked (20% coverage and the borders); bits 32..49 are used
         let per_obs = blocked as f64 / (66.0 * 1000.0);
@@ -427,15 +439,8 @@ fn gpu_env_matches_cpu_with_movers() {
         let mut rng = rand::rngs::StdRng::seed_from_u64(43);
         g.set_epsilon(&ctx, 0.4);
         c.set_epsilon(0.4);
-        let mut run = |g: &EnvGpu, c: &mut EnvCpu, steps: usize| {
-            let q: Vec<f32> = (0..c.n() * 8).map(|_| rng.random::<f32>() * 2.0 - 1.0).collect();
-            g.write_q(&ctx, &q).unwrap();
-            c.q.copy_from_slice(&q);
-            g.run(&ctx, steps, true);
-            c.run(steps, true);
-        };
         let what = format!("{collision:?} safe {safe} patch {patch}");
-        let exact = |step: usize, g: &EnvGpu, c: &EnvCpu| {
+        let mut exact = |step: usize, g: &EnvGpu, c: &EnvCpu| {
             assert_eq!(g.read_state(&ctx).unwrap(), c.state, "{what} step {step}: states");
             assert_eq!(bits(&g.read_obs(&ctx).unwrap()), bits(&c.obs), "{what} step {step}: observations");
             assert_eq!(g.read_occupancy(&ctx).unwrap(), c.occupancy, "{what} step {step}: occupancy words");
@@ -445,26 +450,7 @@ fn gpu_env_matches_cpu_with_movers() {
                 assert_eq!(bytemuck::bytes_of(a), bytemuck::bytes_of(b), "{what} step {step}: ring slot {i}");
             }
         };
-        let mut step = 0;
-        for _ in 0..16 {
-            run(&g, &mut c, ROWS);
-            step += ROWS;
-            exact(step, &g, &c);
-        }
-        run(&g, &mut c, 7);
-        step += 7;
-        g.replace_bank(&ctx, &bank_b).unwrap();
-        c.replace_bank(bank_b.clone()).unwrap();
-        exact(step, &g, &c);
-        run(&g, &mut c, ROWS - 7);
-        step += ROWS - 7;
-        exact(step, &g, &c);
-        for _ in 0..15 {
-            run(&g, &mut c, ROWS);
-            step += ROWS;
-            exact(step, &g, &c);
-        }
-        assert_eq!(step, 512);
+        assert_eq!(around_a_replacement(&ctx, &mut rng, &g, &mut c, &bank_b, (16, 15), &mut exact), 512);
         compare_stats(&ctx, &g, &c);
         let s = c.stats();
         assert!(s.successes > 100 && s.collisions > 100, "{what}: {s:?}");
