@@ -34,6 +34,20 @@ pub enum PlanError {
     BadParam(String),
 }
 
+/// The greedy action among `actions` with values `q(a)`: the lowest index among exact ties (values
+/// within 1e-12 of the best), which is the paper's action order. Shared by the value-iteration
+/// policies ([`value_iteration`], [`spacetime`]).
+pub fn greedy_action(actions: usize, q: impl Fn(usize) -> f64) -> usize {
+    let mut best = (0, f64::NEG_INFINITY);
+    for a in 0..actions {
+        let v = q(a);
+        if v > best.1 + 1e-12 {
+            best = (a, v);
+        }
+    }
+    best.0
+}
+
 /// Check that `start` and `goal` are free cells inside `grid`.
 pub fn check_query(grid: &Grid, start: Pos, goal: Pos) -> Result<(), PlanError> {
     for (what, pos) in [("start", start), ("goal", goal)] {

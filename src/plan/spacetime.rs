@@ -352,14 +352,7 @@ impl SpaceTimeValues {
     /// The greedy action at (p, t) (lowest index among exact ties, the paper's action order,
     /// then the wait).
     pub fn greedy(&self, model: &SpaceTimeModel, p: Pos, t: u32) -> usize {
-        let mut best = (0, f64::NEG_INFINITY);
-        for a in 0..model.actions() {
-            let q = model.q_value(&self.v, p, a, t);
-            if q > best.1 + 1e-12 {
-                best = (a, q);
-            }
-        }
-        best.0
+        super::greedy_action(model.actions(), |a| model.q_value(&self.v, p, a, t))
     }
 
     /// Follow the greedy policy from `start` at step 0 for at most `max_steps` steps, stopping

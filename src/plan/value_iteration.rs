@@ -126,14 +126,7 @@ impl ValueTable {
 
     /// The greedy action at `p` (lowest index among exact ties, the paper's action order).
     pub fn greedy(&self, model: &Model, p: Pos) -> usize {
-        let mut best = (0, f64::NEG_INFINITY);
-        for a in 0..NUM_ACTIONS {
-            let q = q_value(model, &self.v, p, a);
-            if q > best.1 + 1e-12 {
-                best = (a, q);
-            }
-        }
-        best.0
+        super::greedy_action(NUM_ACTIONS, |a| q_value(model, &self.v, p, a))
     }
 
     /// Follow the greedy policy from `start` for at most `max_steps` steps, stopping at a
