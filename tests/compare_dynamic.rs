@@ -204,3 +204,29 @@ fn a_query_a_mover_blocks_is_refused_before_training() {
     assert!(!out.join("runs").exists(), "nothing trained");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// `--config FILE` is the learners' base: with configs/acceptance-gru.toml every GRU-DDQN run
+/// has its 1 x 32 GRU over n = 4, both learners its batch 512 and learning-rate decay, and the
+/// comparison keeps its own preset, iterations and seeds.
+#[test]
+fn a_config_file_is_the_learners_base() {
+    let out = std::env::temp_dir().join(format!("gridnav-compare-dynamic-config-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let args = ["compare", "--preset", "dynamic", "--config", "configs/acceptance-gru.toml", "--iterations", "3000", "--seeds", "2"];
+    let (code, _, err) = common::gridnav(&[&args[..], &["--slurm", "--out", &out.display().to_string()]].concat());
+    assert_eq!(code, 0, "{err}");
+    let sweep = std::fs::read_to_string(out.join("sweep.toml")).unwrap();
+    assert!(sweep.contains("base = ") && sweep.contains("acceptance-gru.toml"), "{sweep}");
+    let mut models = Vec::new();
+    for line in std::fs::read_to_string(out.join("tasks.jsonl")).unwrap().lines() {
+        let task: Value = serde_json::from_str(line).unwrap();
+        let c: TrainConfig = serde_json::from_value(task["config"].clone()).unwrap();
+        assert_eq!((c.preset, c.iterations, c.batch, c.lr_end), (Preset::Dynamic, 3000, 512, 0.02));
+        if c.model == gridnav::nn::Model::Gru {
+            assert_eq!((c.layers, c.hidden, c.window), (1, 32, 4));
+        }
+        models.push((c.model, c.seed));
+    }
+    assert_eq!(models.len(), 2 * 2 * 2, "2 maps x 2 learners x 2 seeds: {models:?}");
+    let _ = std::fs::remove_dir_all(&out);
+}

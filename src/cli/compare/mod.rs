@@ -58,9 +58,14 @@ pub struct CompareArgs {
     /// Smoke run: 1 seed and small training budgets (under 3 minutes on 2 cores).
     #[arg(long)]
     pub quick: bool,
-    /// Training iterations per learner run (default: 20000, or 1500 with --quick).
+    /// Training iterations per learner run (default: 20000, or 1500 with --quick; over --config's).
     #[arg(long)]
     pub iterations: Option<u64>,
+    /// A TOML config both learners start from (the sweep's `base`, e.g. configs/acceptance-gru.toml:
+    /// its GRU fields shape GRU-DDQN, the mlp ignores them); the preset, model, iterations and
+    /// seeds are the comparison's own. Default: the `gridnav train` defaults.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
     /// Device for the learners (a comma-separated list takes the first that opens).
     #[arg(long, value_enum, value_delimiter = ',', env = "GRIDNAV_DEVICE", default_value = "auto")]
     pub device: Vec<DeviceKind>,
@@ -105,8 +110,15 @@ pub fn run(args: CompareArgs) -> Result<()> {
         let abs = std::path::absolute(p).map_err(|e| anyhow!("{}: {e}", p.display()))?;
         maps.push(toml::Value::String(abs.display().to_string()));
     }
+    let base = match &args.config {
+        Some(c) => {
+            let abs = std::path::absolute(c).map_err(|e| anyhow!("{}: {e}", c.display()))?;
+            format!("base = {}\n", toml::Value::String(abs.display().to_string()))
+        }
+        None => String::new(),
+    };
     let sweep_file = format!(
-        "# written by `gridnav compare`: its learner runs as a sweep\ncompare = true\ndevice = \"{device}\"\nrow = 0\n\n[config]\npreset = \"{}\"\niterations = {iterations}\n\n[axes]\nmaps = {}\nmodel = [\"mlp\", \"gru\"]\nseeds = {seeds}\n",
+        "# written by `gridnav compare`: its learner runs as a sweep\ncompare = true\ndevice = \"{device}\"\nrow = 0\n{base}\n[config]\npreset = \"{}\"\niterations = {iterations}\n\n[axes]\nmaps = {}\nmodel = [\"mlp\", \"gru\"]\nseeds = {seeds}\n",
         args.preset,
         toml::Value::Array(maps)
     );
@@ -191,8 +203,15 @@ pub fn write_sweep_results(dir: &Path, tasks: &[Task], runs: &[Finished], opts: 
             maps.push(t);
         }
     }
-    let mut md =
-        format!("# gridnav compare: preset `{preset}`, {} seed(s), {iterations} training iterations per learner run\n\n", seeds.len());
+    let gru = tasks.iter().find(|t| t.config.model == gridnav::nn::Model::Gru).map_or(&first.config, |t| &t.config);
+    let mut md = format!(
+        "# gridnav compare: preset `{preset}`, {} seed(s), {iterations} training iterations per learner run (GRU-DDQN: {} x {} GRU over n = {}; batch {})\n\n",
+        seeds.len(),
+        gru.layers,
+        gru.hidden,
+        gru.window,
+        gru.batch
+    );
     let mut all_rows: Vec<Vec<ResultRow>> = Vec::new();
     let (mut static_rows, mut dynamic_rows): (Vec<Vec<ResultRow>>, Vec<Vec<ResultRow>>) = (Vec::new(), Vec::new());
     for t in maps {
