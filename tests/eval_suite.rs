@@ -357,3 +357,54 @@ fn bad_suite_input_is_one_line_and_exit_code_2() {
         assert!(err.contains(needle) && err.trim().lines().count() == 1, "{a:?}: want `{needle}` in: {err}");
     }
 }
+
+/// A map with a `<map>.movers` sidecar in the suite: its queries are rolled out among the movers
+/// and scored against space-time A* (each line's `optimal` is the space-time length, longer than
+/// the static A* length where the movers are in the way), exactly as the library's greedy rollout
+/// among them; a static map beside it is scored as before.
+#[test]
+fn the_suite_rolls_out_among_a_maps_movers() {
+    use gridnav::agent::checkpoint;
+    use gridnav::plan::spacetime::{self, SpaceTimeConfig};
+    let dir = fresh_dir("suite-movers");
+    let suite = dir.join("suite");
+    std::fs::create_dir_all(&suite).unwrap();
+    for f in ["dynamic-room-a.map", "dynamic-room-a.map.movers", "dynamic-room-a.map.scen", "paper-20x20-20.map", "paper-20x20-20.map.scen"]
+    {
+        std::fs::copy(Path::new("maps").join(f), suite.join(f)).unwrap();
+    }
+    let spec = NetSpec::mlp(OBS_DIM, 2);
+    let params = spec.init(5);
+    let ck = dir.join("net.safetensors");
+    let meta = std::collections::BTreeMap::from([("model".to_string(), "mlp".to_string()), ("window".to_string(), "2".to_string())]);
+    checkpoint::write(&ck, &checkpoint::named(&spec, &params, ""), &meta).unwrap();
+    let out = dir.join("out");
+    let glob = suite.join("*.map").display().to_string();
+    let a = ["eval", "--checkpoint", &ck.display().to_string(), "--maps", &glob, "--scen", "--out", &out.display().to_string(), "--json"];
+    let (code, _, err) = gridnav(&a);
+    assert_eq!(code, 0, "{err}");
+    let lines: Vec<Value> =
+        std::fs::read_to_string(out.join("queries.jsonl")).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    let room = suite.join("dynamic-room-a.map");
+    let (grid, movers) = map::movers_for(&room).unwrap();
+    let movers = movers.unwrap();
+    let rows = map::read_scen(&suite.join("dynamic-room-a.map.scen")).unwrap();
+    let on_room: Vec<&Value> = lines.iter().filter(|l| l["map"].as_str().unwrap().ends_with("dynamic-room-a.map")).collect();
+    assert_eq!(on_room.len(), rows.len());
+    assert_eq!(lines.len() - on_room.len(), map::read_scen(&suite.join("paper-20x20-20.map.scen")).unwrap().len());
+    let cfg = TrainConfig { model: spec.model, window: 2, ..TrainConfig::default() };
+    let limit = gridnav::agent::eval::step_limit_on(0, &grid);
+    let mut longer = 0;
+    for (line, row) in on_room.iter().zip(&rows) {
+        let st = spacetime::search(&grid, &movers, row.start, row.goal, &SpaceTimeConfig::new(limit)).unwrap();
+        assert!((line["optimal"].as_f64().unwrap() - st.length).abs() < 1e-6, "{line}: space-time A* {}", st.length);
+        longer += (st.length > row.optimal + 1e-6) as usize;
+        let q = Query::new(&grid, row.start, row.goal, &cfg).with_movers(&movers);
+        let want = greedy_rollout(&spec, &params, &q, &Reference::new(&q).unwrap(), false).unwrap();
+        assert_eq!(line["success"].as_bool().unwrap(), want.success, "{line}");
+        assert_eq!(line["steps"].as_u64().unwrap(), want.steps as u64, "{line}");
+        assert_eq!(line["collided"].as_bool().unwrap(), want.collided, "{line}");
+    }
+    assert!(longer > 0, "the movers lengthen no query's optimum");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -7,8 +7,10 @@ use super::{clean_zero, rollouts, EvalArgs, Net};
 use crate::cli::input::{bad, glob_maps, model_name, paper_name, read_scen_for, warn_if_optimal_differs};
 use anyhow::{bail, Context, Result};
 use gridnav::agent::eval::{EvalResult, Query, Reference, Scores};
+use gridnav::agent::task::fits_movers;
+use gridnav::agent::TrainConfig;
 use gridnav::map::pairs::PairTable;
-use gridnav::map::{self, Grid, Pos};
+use gridnav::map::{self, Grid, Movers, Pos};
 use gridnav::plan::AStar;
 use gridnav::render::{self, Style, StyledPath};
 use rayon::prelude::*;
@@ -28,6 +30,8 @@ enum Source {
 struct SuiteMap {
     name: String,
     grid: Grid,
+    /// The map's `<map>.movers` (empty without a sidecar): its queries are rolled out among them.
+    movers: Movers,
     queries: Vec<SuiteQuery>,
 }
 
@@ -118,12 +122,13 @@ pub fn run(args: &EvalArgs, net: &Net, pattern: &str) -> Result<()> {
             bail!(bad(format!("--max-optimal {l}: must be a positive length")));
         }
     }
-    let maps = load_maps(pattern, &source, args.max_optimal)?;
     let cfg = &net.cfg;
+    let maps = load_maps(pattern, &source, args.max_optimal, cfg)?;
 
     // references (A* and value iteration) of every query, in parallel; then all rollouts at once
     let queries: Vec<(usize, SuiteQuery)> = maps.iter().enumerate().flat_map(|(m, sm)| sm.queries.iter().map(move |q| (m, *q))).collect();
-    let qs: Vec<Query> = queries.iter().map(|(m, q)| Query::new(&maps[*m].grid, q.start, q.goal, cfg)).collect();
+    let qs: Vec<Query> =
+        queries.iter().map(|(m, q)| Query::new(&maps[*m].grid, q.start, q.goal, cfg).with_movers(&maps[*m].movers)).collect();
     let references = qs.par_iter().map(Reference::new).collect::<Result<Vec<_>, _>>()?;
     let pairs: Vec<(Query, &Reference)> = qs.iter().copied().zip(references.iter()).collect();
     let results = rollouts(&args.device, net, &pairs, false)?;
@@ -195,14 +200,18 @@ pub fn run(args: &EvalArgs, net: &Net, pattern: &str) -> Result<()> {
     Ok(())
 }
 
-/// The maps of `pattern` and their queries (A* length at most `max_optimal`), checked.
-fn load_maps(pattern: &str, source: &Source, max_optimal: Option<f64>) -> Result<Vec<SuiteMap>> {
+/// The maps of `pattern` with their movers (a `<map>.movers` sidecar) and their queries (static A*
+/// length at most `max_optimal`), checked; on a map with movers the queries the env cannot play
+/// among them (a mover on the start at step 0, no collision-free arrival within the step limit of
+/// `cfg`) are skipped with a note.
+fn load_maps(pattern: &str, source: &Source, max_optimal: Option<f64>, cfg: &TrainConfig) -> Result<Vec<SuiteMap>> {
     let files = glob_maps(pattern)?;
     let mut maps = Vec::with_capacity(files.len());
     let mut dropped = 0usize;
     let mut emptied = Vec::new();
     for (i, file) in files.iter().enumerate() {
-        let grid = map::read_map(file)?;
+        let (grid, movers) = map::movers_for(file)?;
+        let movers = movers.unwrap_or_default();
         let queries = match source {
             Source::Scen => scen_queries(&grid, file)?,
             Source::Random { k, seed } => PairTable::random(&grid, *k, 1, seed.wrapping_add(i as u64))
@@ -215,10 +224,20 @@ fn load_maps(pattern: &str, source: &Source, max_optimal: Option<f64>) -> Result
         let before = queries.len();
         let queries: Vec<SuiteQuery> = queries.into_iter().filter(|q| max_optimal.is_none_or(|l| q.optimal <= l)).collect();
         dropped += before - queries.len();
+        let (queries, unfit): (Vec<SuiteQuery>, Vec<SuiteQuery>) =
+            queries.into_iter().partition(|q| movers.is_empty() || fits_movers(&grid, &movers, q.start, q.goal, cfg).is_ok());
+        if !unfit.is_empty() {
+            eprintln!(
+                "note: {}: {} of its queries do not fit its {} movers (a mover on the start at step 0, or no collision-free arrival within the step limit); skipped",
+                file.display(),
+                unfit.len(),
+                movers.len()
+            );
+        }
         if queries.is_empty() {
             emptied.push(file.display().to_string());
         }
-        maps.push(SuiteMap { name: file.display().to_string(), grid, queries });
+        maps.push(SuiteMap { name: file.display().to_string(), grid, movers, queries });
     }
     let total: usize = maps.iter().map(|m| m.queries.len()).sum();
     if total == 0 {
