@@ -325,6 +325,7 @@ fn lockstep(name: &str, cfg: &TrainConfig) -> Lockstep {
     let mut g = GpuBackend::new(software(), &bank, cfg).unwrap();
     let mut c =
         CpuBackend::new(EnvCpu::new(bank, &env_cfg).unwrap(), CpuUpdater::new(&spec, cfg.update_config(), cfg.seed), cfg.reward_scale);
+    c.ring.n_step = cfg.n_step;
     let ring = g.ring();
     let mut rng = rand::rngs::StdRng::seed_from_u64(cfg.seed);
     let mut out = Lockstep::default();
@@ -422,6 +423,13 @@ fn lockstep(name: &str, cfg: &TrainConfig) -> Lockstep {
 #[test]
 fn lockstep_training_with_hard_sync_and_greedy_actions_matches_the_cpu_backend() {
     lockstep("lockstep, hard sync, epsilon 1 -> 0.1", &small(0.1));
+}
+
+/// (b) lockstep with 4-step targets (n-step returns over episode ends, truncations and new
+/// episodes in the ring), otherwise as the hard-sync test above.
+#[test]
+fn lockstep_training_with_four_step_targets_matches_the_cpu_backend() {
+    lockstep("lockstep, n_step 4", &TrainConfig { n_step: 4, ..small(0.1) });
 }
 
 /// (b) lockstep, epsilon 1, hard sync: the configuration in which a TD-target argmax near-tie
