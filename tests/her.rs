@@ -14,7 +14,7 @@
 //! (d) short training runs with relabelling on, cpu and software devices; config errors.
 
 mod common;
-use common::{assert_same_batch, bits, shipped_map, software};
+use common::{assert_same_batch, bits, ring_of, shipped_map, software, window_of};
 
 use gridnav::agent::gpu_backend::{GpuBackend, Layout};
 use gridnav::agent::replay::{GoalRule, Ring, GOAL_OBS, NO_RELABEL};
@@ -100,26 +100,6 @@ fn world(collision: Collision) -> World {
     World { bank, p, hist }
 }
 
-/// The ring after the K steps: step k of env e at slot (k mod ROWS) * ENVS + e.
-fn ring_of(hist: &[Vec<Step>]) -> Vec<Transition> {
-    let mut ring = vec![Transition::default(); ROWS * ENVS];
-    for k in 0..K {
-        for (e, steps) in hist.iter().enumerate() {
-            ring[(k % ROWS) * ENVS + e] = steps[k].tr;
-        }
-    }
-    ring
-}
-
-fn window_of(obs: &[[f32; OBS_DIM]]) -> Vec<f32> {
-    let kept = &obs[obs.len().saturating_sub(WINDOW)..];
-    let mut w = vec![0.0; (WINDOW - kept.len()) * OBS_DIM];
-    for o in kept {
-        w.extend_from_slice(o);
-    }
-    w
-}
-
 /// What a relabelled sample should hold, from the history alone.
 #[derive(Debug)]
 struct Expected {
@@ -185,8 +165,8 @@ fn expected(w: &World, hist: &[Step], e: usize, k: usize, j: usize, n_step: usiz
         r: ret * SCALE,
         gamma: disc,
         done,
-        s: window_of(&s),
-        s2: window_of(&after),
+        s: window_of(&s, WINDOW),
+        s2: window_of(&after, WINDOW),
         taken: last - k + 1,
         reached,
     })
@@ -197,7 +177,7 @@ fn expected(w: &World, hist: &[Step], e: usize, k: usize, j: usize, n_step: usiz
 fn relabelled_samples_equal_a_brute_force_re_simulation() {
     for collision in [Collision::End, Collision::Stay] {
         let w = world(collision);
-        let tr = ring_of(&w.hist);
+        let tr = ring_of(&w.hist, ROWS, |s| s.tr);
         let rule = GoalRule::new(&w.p);
         let (mut relabelled, mut skipped, mut later_goal, mut reached_early, mut full_walks) = (0, 0, 0, 0, 0);
         let mut stats = std::collections::BTreeMap::new();
@@ -295,7 +275,7 @@ fn relabelled_samples_equal_a_brute_force_re_simulation() {
 #[test]
 fn an_offset_of_zero_relabels_a_move_to_its_own_next_cell() {
     let w = world(Collision::End);
-    let tr = ring_of(&w.hist);
+    let tr = ring_of(&w.hist, ROWS, |s| s.tr);
     let rule = GoalRule::new(&w.p);
     let ring = Ring { envs: ENVS, rows: ROWS, window: WINDOW, n_step: 3, patch: 0 };
     let inv = 1.0f32 / 6.0;

@@ -10,7 +10,7 @@
 //! (d) a short training run with n_step = 4 on the default map, on the cpu and software devices.
 
 mod common;
-use common::{assert_same_batch, bits, shipped_map, software};
+use common::{assert_same_batch, bits, ring_of, shipped_map, software, window_of};
 
 use gridnav::agent::gpu_backend::{GpuBackend, Layout};
 use gridnav::agent::replay::Ring;
@@ -116,28 +116,6 @@ fn history() -> Vec<Vec<Step>> {
         .collect()
 }
 
-/// The ring after the K steps of `hist`: step k of env e at slot (k mod ROWS) * ENVS + e.
-fn ring_of(hist: &[Vec<Step>]) -> Vec<Transition> {
-    let mut ring = vec![Transition::default(); ROWS * ENVS];
-    for k in 0..K {
-        for (e, steps) in hist.iter().enumerate() {
-            ring[(k % ROWS) * ENVS + e] = steps[k].tr;
-        }
-    }
-    ring
-}
-
-/// The window [WINDOW, D] of the observations `obs` (oldest first, at most WINDOW of them
-/// kept, the newest last), zero-padded in front.
-fn window_of(obs: &[[f32; OBS_DIM]]) -> Vec<f32> {
-    let kept = &obs[obs.len().saturating_sub(WINDOW)..];
-    let mut w = vec![0.0; (WINDOW - kept.len()) * OBS_DIM];
-    for o in kept {
-        w.extend_from_slice(o);
-    }
-    w
-}
-
 /// What a sample should hold, recomputed from the history by walking forward one step at a
 /// time: (R * scale, G, done, s, s', transitions taken, how the walk stopped).
 struct Expected {
@@ -193,8 +171,8 @@ fn expected(hist: &[Step], k: usize, n_step: usize, scale: f32) -> Expected {
         gamma: disc,
         done: hist[last].tr.terminal as f32,
         action: hist[k].tr.action,
-        s: window_of(&obs_until(k)),
-        s2: window_of(&after),
+        s: window_of(&obs_until(k), WINDOW),
+        s2: window_of(&after, WINDOW),
         taken: last - k + 1,
         stop,
     }
@@ -204,7 +182,7 @@ fn expected(hist: &[Step], k: usize, n_step: usize, scale: f32) -> Expected {
 #[test]
 fn n_step_targets_equal_a_brute_force_walk_over_the_history() {
     let hist = history();
-    let tr = ring_of(&hist);
+    let tr = ring_of(&hist, ROWS, |s| s.tr);
     let scale = 0.01;
     let mut seen = std::collections::HashMap::new();
     for n_step in 1..=16 {
@@ -334,7 +312,7 @@ fn one_step_targets_are_todays_batches_bit_for_bit() {
         }
     }
     // and on the hand-built ring
-    let tr = ring_of(&history());
+    let tr = ring_of(&history(), ROWS, |s| s.tr);
     let ring = Ring { envs: ENVS, rows: ROWS, window: WINDOW, n_step: 1, patch: 0 };
     let slots: Vec<u32> = (0..(ENVS * ROWS) as u32).collect();
     assert_same_batch("hand-built ring", &ring.gather(&tr, &slots, 0.01), &one_step_gather_before_n_step(&ring, &tr, &slots, 0.01));

@@ -96,3 +96,28 @@ pub fn assert_same_batch(what: &str, got: &gridnav::nn::Batch, want: &gridnav::n
     assert_eq!(bits(&got.gamma), bits(&want.gamma), "{what}: gamma");
     assert_eq!(bits(&got.done), bits(&want.done), "{what}: done");
 }
+
+/// A replay ring of `rows` steps per env filled from per-env histories (`hist[e][k]` = step k of
+/// env e, every env the same length): step k of env e at slot (k mod rows) * envs + e, so the
+/// ring holds the last `rows` steps (`tr` takes a history entry's transition).
+pub fn ring_of<S>(hist: &[Vec<S>], rows: usize, tr: impl Fn(&S) -> gridnav::env::Transition) -> Vec<gridnav::env::Transition> {
+    let envs = hist.len();
+    let mut ring = vec![gridnav::env::Transition::default(); rows * envs];
+    for (e, steps) in hist.iter().enumerate() {
+        for (k, s) in steps.iter().enumerate() {
+            ring[(k % rows) * envs + e] = tr(s);
+        }
+    }
+    ring
+}
+
+/// The window [window, 11] of the observations `obs` (oldest first, at most `window` of them kept,
+/// the newest last), zero-padded in front.
+pub fn window_of(obs: &[[f32; gridnav::env::OBS_DIM]], window: usize) -> Vec<f32> {
+    let kept = &obs[obs.len().saturating_sub(window)..];
+    let mut w = vec![0.0; (window - kept.len()) * gridnav::env::OBS_DIM];
+    for o in kept {
+        w.extend_from_slice(o);
+    }
+    w
+}
