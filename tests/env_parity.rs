@@ -289,7 +289,7 @@ fn backends_replace_the_bank_alike() {
     let bank_b = random_shaped_bank(&MAPS_B, SHAPE, &env_cfg).unwrap();
     let mut gb = GpuBackend::new(gpu::open(test_adapter()).unwrap(), &bank_a, &cfg).unwrap();
     let learner = gridnav::nn::CpuUpdater::new(&cfg.net_spec(), cfg.update_config(), cfg.seed);
-    let mut cb = CpuBackend::new(EnvCpu::new(bank_a, &env_cfg).unwrap(), learner, cfg.reward_scale);
+    let mut cb = CpuBackend::new(EnvCpu::new(bank_a, &env_cfg).unwrap(), learner, cfg.reward_scale, cfg.n_step);
     let compare = |what: &str, gb: &mut GpuBackend, cb: &CpuBackend| {
         gb.flush();
         let ctx = &gb.ctx;

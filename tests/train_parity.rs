@@ -323,9 +323,12 @@ fn lockstep(name: &str, cfg: &TrainConfig) -> Lockstep {
     let bank = MapBank::new(&[(grid, table)], &env_cfg).unwrap();
     let spec = cfg.net_spec();
     let mut g = GpuBackend::new(software(), &bank, cfg).unwrap();
-    let mut c =
-        CpuBackend::new(EnvCpu::new(bank, &env_cfg).unwrap(), CpuUpdater::new(&spec, cfg.update_config(), cfg.seed), cfg.reward_scale);
-    c.ring.n_step = cfg.n_step;
+    let mut c = CpuBackend::new(
+        EnvCpu::new(bank, &env_cfg).unwrap(),
+        CpuUpdater::new(&spec, cfg.update_config(), cfg.seed),
+        cfg.reward_scale,
+        cfg.n_step,
+    );
     let ring = g.ring();
     let mut rng = rand::rngs::StdRng::seed_from_u64(cfg.seed);
     let mut out = Lockstep::default();

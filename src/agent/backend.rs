@@ -81,13 +81,13 @@ pub struct CpuBackend {
 }
 
 impl CpuBackend {
-    /// One-step targets; set `ring.n_step` for n-step ones ([`make_backend`] does). The window
-    /// rows have the env's occupancy patch; the learner's net must read 11 + k^2 floats per row
-    /// (`TrainConfig::net_spec` of the same config does).
-    pub fn new(env: EnvCpu, learner: CpuUpdater, reward_scale: f32) -> Self {
+    /// Targets of at most `n_step` transitions (`TrainConfig::n_step`, as the GPU backend takes
+    /// it). The window rows have the env's occupancy patch; the learner's net must read 11 + k^2
+    /// floats per row (`TrainConfig::net_spec` of the same config does).
+    pub fn new(env: EnvCpu, learner: CpuUpdater, reward_scale: f32, n_step: usize) -> Self {
         let n = env.n();
         let window = learner.spec.window;
-        let ring = Ring { envs: n, rows: env.cfg.capacity / n, window, n_step: 1, patch: env.cfg.patch as usize };
+        let ring = Ring { envs: n, rows: env.cfg.capacity / n, window, n_step, patch: env.cfg.patch as usize };
         assert_eq!(
             learner.spec.obs,
             ring.row_len(),
@@ -255,9 +255,7 @@ pub fn make_backend(
         crate::gpu::Selected::Cpu => {
             let env = EnvCpu::new(bank, &env_cfg)?;
             let learner = CpuUpdater::new(&spec, cfg.update_config(), cfg.seed);
-            let mut backend = CpuBackend::new(env, learner, cfg.reward_scale);
-            backend.ring.n_step = cfg.n_step;
-            Ok(Box::new(backend))
+            Ok(Box::new(CpuBackend::new(env, learner, cfg.reward_scale, cfg.n_step)))
         }
         crate::gpu::Selected::Wgpu(ctx) => Ok(Box::new(super::GpuBackend::new(*ctx, &bank, cfg)?)),
     }
