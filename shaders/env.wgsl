@@ -4,8 +4,10 @@
 // after hash.wgsl; the host generates OBS_DIM, STATS_CHUNK and AREA_CRITICAL (src/gpu/env.rs).
 // Buffers: maps [M], cells [M * stride * max_height], pairs [P], actions [N], q [N, 8],
 // state [N], stats [N], obs [N, 11], ring [capacity], partials [ceil(N / 256)], total [1];
-// with the occupancy patch on, cell_occupancy [M * stride * max_height] and occupancy [N]
-// (vec2<u32>: the patch bits of every cell, of every env's current observation).
+// with the occupancy patch on, cell_occupancy [M * stride * max_height] (vec2<u32>: the patch
+// bits of every cell); occupancy [N] (vec4<u32>: the patch words and the visit words of every
+// env's current observation); with visit marks on, visited [N * visit_words] (every env's
+// visited-cells bitset, bit y * stride + x).
 
 struct StepParams {
     n: u32,
@@ -28,9 +30,11 @@ struct StepParams {
     draw_maps: u32,
     // side k of the occupancy patch, 0 = off (the occupancy words are 0)
     patch_side: u32,
+    // side k of the window of visit marks, 0 = off (the visit words are 0)
+    visits: u32,
+    // words per env of the visited-cells bitset (0 when visit marks are off)
+    visit_words: u32,
     _pad0: u32,
-    _pad1: u32,
-    _pad2: u32,
 }
 
 struct ActParams {
@@ -103,8 +107,12 @@ struct Transition {
     step: u32,
     pos: u32,
     next_pos: u32,
+    // occupancy words 0..2 (the patch) and 2..4 (the visit marks) of o_t, then of the true
+    // o_{t+1} (Rust `occupancy: [u32; 4]`, `next_occupancy: [u32; 4]`)
     occupancy: vec2<u32>,
+    visits: vec2<u32>,
     next_occupancy: vec2<u32>,
+    next_visits: vec2<u32>,
 }
 
 const SQRT2: f32 = 1.41421356237309504880;

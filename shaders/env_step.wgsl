@@ -1,6 +1,6 @@
 // One step of every environment (src/env/cpu.rs `step_one`), and the restart of every episode
 // when the map bank is replaced (`restart`). Composed after env.wgsl and env_movers.wgsl. The
-// replay ring [capacity] Transition may be split over several bindings (14, 15, ...): the host
+// replay ring [capacity] Transition may be split over several bindings (15, 16, ...): the host
 // generates their declarations and `fn ring_store(slot: u32, t: Transition)` (src/gpu/split.rs).
 // The episode step t is the movers' clock: o_t sees them at t, the move and o_{t+1} at t+1.
 @group(0) @binding(0) var<uniform> p: StepParams;
@@ -11,16 +11,60 @@
 @group(0) @binding(5) var<storage, read_write> state: array<EnvState>;
 @group(0) @binding(6) var<storage, read_write> stats: array<EnvStats>;
 @group(0) @binding(7) var<storage, read_write> obs: array<f32>;
-// the patch bits of every bank cell (one dummy entry when the patch is off) and of every env's
-// current observation
+// the patch bits of every bank cell (one dummy entry when the patch is off), and the patch and
+// visit words of every env's current observation
 @group(0) @binding(8) var<storage, read> cell_occupancy: array<vec2<u32>>;
-@group(0) @binding(9) var<storage, read_write> occupancy: array<vec2<u32>>;
+@group(0) @binding(9) var<storage, read_write> occupancy: array<vec4<u32>>;
 // the movers of the bank (one dummy entry each when no map has movers) and the movers' part of
 // the reward field, [(dy + 2) * 5 + dx + 2] for a mover at offset (dx, dy) from the cell
 @group(0) @binding(10) var<storage, read> mover_ranges: array<vec2<u32>>;
 @group(0) @binding(11) var<storage, read> movers: array<MoverRec>;
 @group(0) @binding(12) var<storage, read> mover_cells: array<u32>;
 @group(0) @binding(13) var<storage, read> mover_reward: array<f32>;
+// every env's visited-cells bitset [N * visit_words], bit y * stride + x (one dummy word when
+// visit marks are off)
+@group(0) @binding(14) var<storage, read_write> visited: array<u32>;
+
+// Mark cell (x, y) visited in env e's bitset (src/env/cpu.rs `mark_visited`).
+fn mark_visited(e: u32, x: u32, y: u32) {
+    let b = y * p.stride + x;
+    let w = e * p.visit_words + b / 32u;
+    visited[w] = visited[w] | (1u << (b % 32u));
+}
+
+// Begin the visits of env e's episode in state s (`start_visits`): clear, mark the start.
+fn start_visits(e: u32, s: EnvState) {
+    if (p.visits == 0u) { return; }
+    for (var i = 0u; i < p.visit_words; i++) {
+        visited[e * p.visit_words + i] = 0u;
+    }
+    mark_visited(e, s.x, s.y);
+}
+
+// The visit marks of env e at (x, y) of map m (`visit_marks`): bit j k + i = cell
+// (x - r + i, y - r + j) inside the map and visited; 0 when visit marks are off.
+fn visit_marks(e: u32, m: MapInfo, x: u32, y: u32) -> vec2<u32> {
+    var w = vec2<u32>(0u, 0u);
+    let k = i32(p.visits);
+    let r = (k - 1) / 2;
+    for (var j = 0; j < k; j++) {
+        let cy = i32(y) - r + j;
+        if (cy < 0 || cy >= i32(m.height)) { continue; }
+        for (var i = 0; i < k; i++) {
+            let cx = i32(x) - r + i;
+            if (cx < 0 || cx >= i32(m.width)) { continue; }
+            let b = u32(cy) * p.stride + u32(cx);
+            let v = (visited[e * p.visit_words + b / 32u] >> (b % 32u)) & 1u;
+            let bit = u32(j * k + i);
+            if (bit < 32u) {
+                w.x |= v << bit;
+            } else {
+                w.y |= v << (bit - 32u);
+            }
+        }
+    }
+    return w;
+}
 
 fn cell_at(m: MapInfo, x: u32, y: u32) -> Cell {
     return cells[m.cell_base + y * p.stride + x];
@@ -172,13 +216,19 @@ fn step_one(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
     tr.step = s.step;
     tr.pos = x0 | (y0 << 16u);
     tr.next_pos = nx | (ny << 16u);
-    tr.occupancy = occupancy[e];
+    let occ = occupancy[e];
+    tr.occupancy = occ.xy;
+    tr.visits = occ.zw;
+    if (p.visits != 0u) {
+        mark_visited(e, nx, ny);
+    }
     tr.next_occupancy = occupancy_at_step(m, s.map, nx, ny, t1);
+    tr.next_visits = visit_marks(e, m, nx, ny);
     ring_store(slot, tr);
 
     let k1 = s.iteration + 1u;
     var o_now = o_next;
-    var occ_now = tr.next_occupancy;
+    var occ_now = vec4<u32>(tr.next_occupancy, tr.next_visits);
     if (terminal || truncated) {
         st.episodes += 1u;
         st.length_sum += t1;
@@ -193,7 +243,8 @@ fn step_one(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
         s = reset_env(e, k1, episode_map(e, k1, s.map));
         let m1 = maps[s.map];
         o_now = observe(cell_at_step(m1, s.map, s.x, s.y, 0u), s.x, s.y, s.gx, s.gy, m1, p.goal_inv_scale);
-        occ_now = occupancy_at_step(m1, s.map, s.x, s.y, 0u);
+        start_visits(e, s);
+        occ_now = vec4<u32>(occupancy_at_step(m1, s.map, s.x, s.y, 0u), visit_marks(e, m1, s.x, s.y));
     } else {
         s.step = t1;
         s.iteration = k1;
@@ -214,6 +265,7 @@ fn restart(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroup
     let s = reset_env(e, k, episode_map(e, k, state[e].map));
     let m = maps[s.map];
     write_obs(e, observe(cell_at_step(m, s.map, s.x, s.y, 0u), s.x, s.y, s.gx, s.gy, m, p.goal_inv_scale));
-    occupancy[e] = occupancy_at_step(m, s.map, s.x, s.y, 0u);
+    start_visits(e, s);
+    occupancy[e] = vec4<u32>(occupancy_at_step(m, s.map, s.x, s.y, 0u), visit_marks(e, m, s.x, s.y));
     state[e] = s;
 }

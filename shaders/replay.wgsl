@@ -3,8 +3,9 @@
 // the replay kernels (replay_act_window, replay_gather, replay_loss_add, replay_polyak.wgsl;
 // the first two also get replay_ring.wgsl). The host generates the layout constants
 // (src/gpu/replay.rs, `consts`):
-//   D (floats per window row: OBS + PATCH_FLOATS), OBS (observation floats, 11), PATCH_FLOATS
-//   (k^2 of a k x k occupancy patch, 0 = off), TW (words per Transition), T_OBS, T_NEXT, T_OCC,
+//   D (floats per window row: OBS + PATCH_FLOATS + VISIT_FLOATS), OBS (observation floats, 11),
+//   PATCH_FLOATS (k^2 of a k x k occupancy patch, 0 = off), VISIT_FLOATS (v^2 of a v x v window
+//   of visit marks, 0 = off; their words follow the patch words, T_OCC + 2), TW (words per Transition), T_OBS, T_NEXT, T_OCC,
 //   T_NEXT_OCC, T_ACTION, T_REWARD, T_GAMMA, T_TERMINAL, T_TRUNCATED, T_STEP, T_POS, T_NEXT_POS
 //   (word offsets in a Transition), SW (words per EnvState), S_STEP, S_ITER, GOAL_OBS (the goal
 //   features' offset in an observation) and NO_RELABEL (the relabel word of a sample that keeps

@@ -1,12 +1,13 @@
 // Acting windows [envs, window, D] (Ring::act_window): one invocation per window row.
 // Row j of env e holds, with i = window - 1 - j and t = the env's step-in-episode and k its
 // iteration: the current observation for i = 0, o_t of slot (k - i) for 1 <= i <= t, else 0;
-// each as its OBS floats, then its PATCH_FLOATS patch floats.
+// each as its OBS floats, then its PATCH_FLOATS patch floats, then its VISIT_FLOATS visit floats.
 @group(0) @binding(0) var<uniform> rp: Replay;
 @group(0) @binding(1) var<storage, read> state: array<u32>;
 @group(0) @binding(2) var<storage, read> obs: array<f32>;
 @group(0) @binding(3) var<storage, read_write> windows: array<f32>;
-@group(0) @binding(4) var<storage, read> occupancy: array<vec2<u32>>;
+// the patch words (xy) and visit words (zw) of every env's current observation
+@group(0) @binding(4) var<storage, read> occupancy: array<vec4<u32>>;
 // the ring's parts: bindings 5, ... (generated)
 
 @compute @workgroup_size(WG)
@@ -22,12 +23,15 @@ fn act_window(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgr
     if (i == 0u) {
         for (var c = 0u; c < OBS; c++) { windows[dst + c] = obs[e * OBS + c]; }
         let occ = occupancy[e];
-        for (var c = 0u; c < PATCH_FLOATS; c++) { windows[dst + OBS + c] = patch_float(occ, c); }
+        for (var c = 0u; c < PATCH_FLOATS; c++) { windows[dst + OBS + c] = patch_float(occ.xy, c); }
+        for (var c = 0u; c < VISIT_FLOATS; c++) { windows[dst + OBS + PATCH_FLOATS + c] = patch_float(occ.zw, c); }
     } else if (i <= t) {
         let src = ((k - i) % rp.rows) * rp.envs + e;
         for (var c = 0u; c < OBS; c++) { windows[dst + c] = bitcast<f32>(ring_word(src, T_OBS + c)); }
         let occ = ring_occupancy(src, T_OCC);
         for (var c = 0u; c < PATCH_FLOATS; c++) { windows[dst + OBS + c] = patch_float(occ, c); }
+        let marks = ring_occupancy(src, T_OCC + 2u);
+        for (var c = 0u; c < VISIT_FLOATS; c++) { windows[dst + OBS + PATCH_FLOATS + c] = patch_float(marks, c); }
     } else {
         for (var c = 0u; c < D; c++) { windows[dst + c] = 0.0; }
     }

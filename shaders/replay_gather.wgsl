@@ -6,8 +6,8 @@
 // s[j] = o_t of back(slot, i) for i <= t (else 0); with a = the last transition the target
 // takes and t_a its step-in-episode, s2[j] = the true o_{t_a+1} of a for i = 0, o_t of
 // back(a, i - 1) for 1 <= i <= t_a + 1 (else 0). Each row: the OBS observation floats, then the
-// PATCH_FLOATS patch floats of the same observation's occupancy words. Row j = 0 also writes a
-// and rgd.
+// PATCH_FLOATS patch floats of the same observation's occupancy words 0..2, then its
+// VISIT_FLOATS visit floats of its words 2..4. Row j = 0 also writes a and rgd.
 // Hindsight relabelling (src/agent/replay.rs, module doc): a sample whose relabel word is not
 // NO_RELABEL gets the goal g' of hindsight_goal; its n-step target is computed for g' (fields)
 // and the goal features of its rows that hold an observation are recomputed for g'.
@@ -128,9 +128,14 @@ fn n_step_target(slot: u32, goal: u32) -> NStep {
 }
 
 // Float c of the window row of one observation of ring slot `src`: its OBS floats from word
-// `obs_w`, then the PATCH_FLOATS patch floats of its occupancy words at `occ_w`; with a hindsight
-// goal (goal != NO_RELABEL) the goal features recomputed for it from its cell at word `pos_w`.
+// `obs_w`, then the PATCH_FLOATS patch floats of its occupancy words at `occ_w`, then the
+// VISIT_FLOATS visit floats of its visit words at `occ_w + 2` (the marks do not depend on the
+// goal); with a hindsight goal (goal != NO_RELABEL) the goal features recomputed for it from its
+// cell at word `pos_w`.
 fn row_float(src: u32, obs_w: u32, occ_w: u32, pos_w: u32, goal: u32, c: u32) -> f32 {
+    if (c >= OBS + PATCH_FLOATS) {
+        return patch_float(ring_occupancy(src, occ_w + 2u), c - OBS - PATCH_FLOATS);
+    }
     if (c >= OBS) {
         return patch_float(ring_occupancy(src, occ_w), c - OBS);
     }

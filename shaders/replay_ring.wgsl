@@ -10,7 +10,8 @@ fn back(slot: u32, i: u32) -> u32 {
     return (slot + cap - (i % rp.rows) * rp.envs) % cap;
 }
 
-// The occupancy words at word w (T_OCC or T_NEXT_OCC) of ring slot `slot`.
+// The two occupancy words at word w of ring slot `slot` (the patch words at T_OCC or
+// T_NEXT_OCC, the visit words 2 words later).
 fn ring_occupancy(slot: u32, w: u32) -> vec2<u32> {
     return vec2<u32>(ring_word(slot, w), ring_word(slot, w + 1u));
 }

@@ -34,6 +34,7 @@ struct Run {
     states: Vec<EnvState>,
     /// The observation before every step.
     obs: Vec<[f32; OBS_DIM]>,
+    /// The patch words before every step.
     occupancy: Vec<[u32; 2]>,
 }
 
@@ -48,7 +49,7 @@ fn run(grid: &Grid, movers: &Movers, start: Pos, goal: Pos, cfg: &EnvConfig, act
     let mut out = Run { ring: Vec::new(), states: vec![cpu.state[0]], obs: Vec::new(), occupancy: Vec::new() };
     for &a in actions {
         out.obs.push(cpu.obs[..OBS_DIM].try_into().unwrap());
-        out.occupancy.push(cpu.occupancy[0]);
+        out.occupancy.push([cpu.occupancy[0][0], cpu.occupancy[0][1]]);
         cpu.actions[0] = a;
         cpu.step();
         g.write_actions(&ctx, &[a]).unwrap();

@@ -6,7 +6,9 @@
 //!     rules. Every drawable sample with every offset, for n_step 1, 2, 3, 5 and 8, against a
 //!     brute force: the goal g' found by walking the history's episodes, then every transition
 //!     re-simulated by `step_one` from its recorded state with the goal moved to g' (rewards,
-//!     discounts, terminal flags and observations as the env itself gives them for g');
+//!     discounts, terminal flags and observations as the env itself gives them for g'), and
+//!     with 3x3 visit marks on: every row's visit floats those of the cells its episode had
+//!     visited, recomputed from the history's positions (relabelling keeps them);
 //! (b) the host draw: fraction and offsets, never past the ring head; fraction 0 draws nothing
 //!     and the relabel-free gather is today's batch bit for bit;
 //! (c) the GPU gather (software adapter) equals the CPU gather bit for bit with relabelling on,
@@ -20,7 +22,8 @@ use gridnav::agent::gpu_backend::{GpuBackend, Layout};
 use gridnav::agent::replay::{GoalRule, Ring, GOAL_OBS, NO_RELABEL};
 use gridnav::agent::{self, make_backend, Backend, TrainConfig, TrainTask};
 use gridnav::env::{
-    pack_pos, reset_env, step_one, unpack_pos, Collision, EnvConfig, EnvCpu, EnvState, EnvStats, MapBank, StepParams, Transition, OBS_DIM,
+    pack_pos, reset_env, start_visits, step_one, unpack_pos, visit_words, Collision, EnvConfig, EnvCpu, EnvState, EnvStats, MapBank,
+    StepParams, Transition, OBS_DIM,
 };
 use gridnav::gpu::{kernel::read_back, replay::ReplayGpu, Selected};
 use gridnav::map::pairs::PairTable;
@@ -39,6 +42,10 @@ const K: usize = 60;
 /// Most transitions walked for a relabelled goal.
 const HORIZON: u32 = 8;
 const SCALE: f32 = 0.01;
+/// Side of the visit marks the world's env keeps (rows of 11 + 9 floats in test (a)).
+const VISITS: u32 = 3;
+/// Floats per window row in test (a).
+const ROW: usize = OBS_DIM + (VISITS * VISITS) as usize;
 /// Steps at which env e restarts its episode from outside (no flag on the transition before).
 const RESETS: [&[usize]; ENVS] = [&[], &[40], &[45, 52], &[], &[38, 50], &[55]];
 
@@ -75,21 +82,26 @@ fn world(collision: Collision) -> World {
     let table = PairTable::random(&grid, 32, 2, 5).unwrap();
     let mut cfg = EnvConfig::new(ENVS, Preset::Clearance);
     (cfg.capacity, cfg.step_limit, cfg.collision, cfg.goal_scale, cfg.seed) = (ENVS * ROWS, Some(9), collision, 6.0, 17);
+    cfg.visits = VISITS;
     let bank = MapBank::new(&[(&grid, &table)], &cfg).unwrap();
-    let p = StepParams::new(&cfg, bank.stride, 1);
+    let p = StepParams::of_bank(&cfg, &bank);
     let mut hist = Vec::new();
     for (e, resets) in RESETS.iter().enumerate() {
         let mut s = reset_env(&bank, cfg.seed, e as u32, 0, 0);
         let (mut st, mut obs, mut episode) = (EnvStats::default(), [0.0; OBS_DIM], 0);
+        let mut visited = vec![0; visit_words(&bank)];
+        start_visits(&mut visited, bank.stride, &s);
         let mut steps = Vec::with_capacity(K);
         for k in 0..K {
             if resets.contains(&k) {
                 s = reset_env(&bank, cfg.seed ^ 99, e as u32, k as u32, 0);
+                start_visits(&mut visited, bank.stride, &s);
                 episode += 1;
             }
             let before = s;
             let mut tr = Transition::default();
-            step_one(&bank, &p, e as u32, &mut s, &mut st, scripted_action(&bank, &before, k, e), &mut obs, &mut [0; 2], &mut tr);
+            let a = scripted_action(&bank, &before, k, e);
+            step_one(&bank, &p, e as u32, &mut s, &mut st, a, &mut obs, &mut [0; 4], &mut visited, &mut tr);
             steps.push(Step { before, tr, episode });
             if tr.terminal == 1 || tr.truncated == 1 {
                 episode += 1;
@@ -136,7 +148,9 @@ fn expected(w: &World, hist: &[Step], e: usize, k: usize, j: usize, n_step: usiz
     let resim = |h: usize| -> Transition {
         let mut s = EnvState { gx, gy, ..hist[h].before };
         let (mut st, mut obs, mut tr) = (EnvStats::default(), [0.0; OBS_DIM], Transition::default());
-        step_one(&w.bank, &w.p, e as u32, &mut s, &mut st, hist[h].tr.action, &mut obs, &mut [0; 2], &mut tr);
+        // a scratch bitset: the re-simulation's visit marks are not used (`row` below)
+        let scratch = &mut vec![0; visit_words(&w.bank)];
+        step_one(&w.bank, &w.p, e as u32, &mut s, &mut st, hist[h].tr.action, &mut obs, &mut [0; 4], scratch, &mut tr);
         assert_eq!((tr.pos, tr.next_pos), (hist[h].tr.pos, hist[h].tr.next_pos), "env {e} step {h}: the re-simulated move");
         tr
     };
@@ -155,9 +169,24 @@ fn expected(w: &World, hist: &[Step], e: usize, k: usize, j: usize, n_step: usiz
         }
     }
     let first = |at: usize| (0..=at).rev().take_while(|&i| hist[i].episode == hist[at].episode).last().unwrap();
-    let s: Vec<[f32; OBS_DIM]> = (first(k)..=k).map(|h| resim(h).obs).collect();
-    let mut after: Vec<[f32; OBS_DIM]> = (first(last)..=last).map(|h| resim(h).obs).collect();
-    after.push(resim(last).next_obs);
+    // a window row: the observation, then the 3x3 visit floats at `pos` of the cells in `seen`
+    let row = |obs: [f32; OBS_DIM], pos: (u32, u32), seen: &[(u32, u32)]| -> [f32; ROW] {
+        let mut r = [0.0; ROW];
+        r[..OBS_DIM].copy_from_slice(&obs);
+        for c in 0..9 {
+            let cell = ((pos.0 + c % 3) as i64 - 1, (pos.1 + c / 3) as i64 - 1);
+            r[OBS_DIM + c as usize] = seen.iter().any(|&(x, y)| (x as i64, y as i64) == cell) as u32 as f32;
+        }
+        r
+    };
+    // the cells of the episode up to o_t of step h: where the robot stood before each step
+    let seen_at = |h: usize| -> Vec<(u32, u32)> { (first(h)..=h).map(|i| (hist[i].before.x, hist[i].before.y)).collect() };
+    let here = |h: usize| (hist[h].before.x, hist[h].before.y);
+    let s: Vec<[f32; ROW]> = (first(k)..=k).map(|h| row(resim(h).obs, here(h), &seen_at(h))).collect();
+    let mut after: Vec<[f32; ROW]> = (first(last)..=last).map(|h| row(resim(h).obs, here(h), &seen_at(h))).collect();
+    let mut seen = seen_at(last);
+    seen.push(unpack_pos(hist[last].tr.next_pos));
+    after.push(row(resim(last).next_obs, unpack_pos(hist[last].tr.next_pos), &seen));
     let done = resim(last).terminal as f32;
     Some(Expected {
         goal: (gx, gy),
@@ -195,7 +224,7 @@ fn relabelled_samples_equal_a_brute_force_re_simulation() {
         );
         let mut own_goal = 0;
         for n_step in [1, 2, 3, 5, 8] {
-            let ring = Ring { envs: ENVS, rows: ROWS, window: WINDOW, n_step, patch: 0 };
+            let ring = Ring { envs: ENVS, rows: ROWS, window: WINDOW, n_step, patch: 0, visits: VISITS as usize };
             let (lo, hi) = (K + WINDOW - 1 - ROWS, K - n_step);
             assert_eq!(ring.valid_steps(K as u64), Some((lo as u64, hi as u64)));
             // every (k, e) and every offset j <= min(HORIZON - 1, K - 1 - k), plus NO_RELABEL
@@ -211,7 +240,7 @@ fn relabelled_samples_equal_a_brute_force_re_simulation() {
             ring.check_relabel(&words, slots.len(), &rule).unwrap();
             let batch = ring.gather_relabelled(&tr, &slots, Some((&words, &rule)), SCALE);
             let plain = ring.gather(&tr, &slots, SCALE);
-            let wl = WINDOW * OBS_DIM;
+            let wl = WINDOW * ROW;
             for (i, &(k, e, j)) in samples.iter().enumerate() {
                 let what = format!("{collision:?}, n_step {n_step}, env {e}, step {k}, offset {j:?}");
                 let got = |v: &[f32]| bits(&v[i * wl..(i + 1) * wl]);
@@ -277,7 +306,7 @@ fn an_offset_of_zero_relabels_a_move_to_its_own_next_cell() {
     let w = world(Collision::End);
     let tr = ring_of(&w.hist, ROWS, |s| s.tr);
     let rule = GoalRule::new(&w.p);
-    let ring = Ring { envs: ENVS, rows: ROWS, window: WINDOW, n_step: 3, patch: 0 };
+    let ring = Ring { envs: ENVS, rows: ROWS, window: WINDOW, n_step: 3, patch: 0, visits: 0 };
     let inv = 1.0f32 / 6.0;
     let mut checked = 0;
     for k in 40..=57 {
@@ -311,7 +340,7 @@ fn an_offset_of_zero_relabels_a_move_to_its_own_next_cell() {
 /// 0..=min(horizon - 1, K - 1 - k) (never past the ring head), fraction 0 draws nothing.
 #[test]
 fn the_host_draws_fraction_and_offsets_within_the_written_steps() {
-    let ring = Ring { envs: 16, rows: 40, window: 4, n_step: 2, patch: 0 };
+    let ring = Ring { envs: 16, rows: 40, window: 4, n_step: 2, patch: 0, visits: 0 };
     let mut rng = rand::rngs::StdRng::seed_from_u64(3);
     let steps = 100u64;
     let slots = ring.draw(&mut rng, steps, 20000);
@@ -355,7 +384,7 @@ fn relabelling_off_is_todays_batch_bit_for_bit() {
     let rule = GoalRule::new(&env.params);
     let slots: Vec<u32> = (0..(256 * 20) as u32).collect();
     for n_step in [1, 4] {
-        let ring = Ring { envs: 256, rows: 20, window: 8, n_step, patch: 0 };
+        let ring = Ring { envs: 256, rows: 20, window: 8, n_step, patch: 0, visits: 0 };
         let want = ring.gather(&env.ring, &slots, 0.01);
         assert_same_batch("no words", &ring.gather_relabelled(&env.ring, &slots, Some((&[], &rule)), 0.01), &want);
         let none = vec![NO_RELABEL; slots.len()];
@@ -363,7 +392,7 @@ fn relabelling_off_is_todays_batch_bit_for_bit() {
         let some: Vec<u32> = (0..slots.len() as u32).map(|i| if i % 2 == 0 { i % 5 } else { NO_RELABEL }).collect();
         assert_ne!(ring.gather_relabelled(&env.ring, &slots, Some((&some, &rule)), 0.01), want);
     }
-    let ring = Ring { envs: 256, rows: 20, window: 8, n_step: 1, patch: 0 };
+    let ring = Ring { envs: 256, rows: 20, window: 8, n_step: 1, patch: 0, visits: 0 };
     let e = ring.check_relabel(&[0, 1], 3, &rule).unwrap_err();
     assert!(e.contains("2 relabel words for a batch of 3"), "{e}");
     let e = ring.check_relabel(&[20], 1, &rule).unwrap_err();
@@ -393,7 +422,7 @@ fn read_batch(b: &GpuBackend, n: usize, wl: usize) -> Batch {
 /// with random actions (no safe exploration, step limit 12, goal scale 6); B = 1024 draws with
 /// 70% relabelled over a horizon of 16, n_step 1, 3 and 8, both collision rules; then relabelling
 /// off again (the device's words reset to NO_RELABEL): the plain gather. With `stay` the rows
-/// carry a 5 x 5 occupancy patch.
+/// carry a 5 x 5 occupancy patch and 3 x 3 visit marks.
 #[test]
 fn gpu_gather_equals_the_ring_gather_with_relabelling() {
     let grid = shipped_map();
@@ -408,8 +437,9 @@ fn gpu_gather_equals_the_ring_gather_with_relabelling() {
             collision,
             goal_scale: 6.0,
             seed: 3,
-            // rows of 11 + 25 floats: relabelling writes the goal features at the row stride
+            // rows of 11 + 25 + 9 floats: relabelling writes the goal features at the row stride
             patch: if collision == Collision::Stay { 5 } else { 0 },
+            visits: if collision == Collision::Stay { 3 } else { 0 },
             ..TrainConfig::default()
         };
         let bank = MapBank::new(&[(&grid, &table)], &cfg.env_config()).unwrap();
@@ -446,7 +476,7 @@ fn gpu_gather_equals_the_ring_gather_with_relabelling() {
                 assert!(skipped > 0, "{what}");
             }
             replay.run_gather_relabelled(&b.ctx, &slots, &words).unwrap();
-            assert_eq!(ring.row_len(), 11 + (cfg.patch * cfg.patch) as usize);
+            assert_eq!(ring.row_len(), 11 + (cfg.patch * cfg.patch + cfg.visits * cfg.visits) as usize);
             let wl = ring.window * ring.row_len();
             assert_same_batch(&what, &read_batch(&b, cfg.batch, wl), &want);
             replay.run_gather(&b.ctx, &slots).unwrap();

@@ -43,30 +43,38 @@ use rand::SeedableRng;
 
 /// (a) N = 320 envs, window 8, a ring of 12 steps per env stepped 41 times (it wraps 3 times),
 /// collisions end episodes (no safe exploration), so episodes start all over the ring. The ring
-/// is split over 6 bindings of 735 slots (100000 / 136 bytes), as a ring larger than one storage
+/// is split over 6 bindings of 657 slots (100000 / 152 bytes), as a ring larger than one storage
 /// binding is.
 #[test]
 fn act_window_and_gather_kernels_equal_the_ring_functions() {
-    act_window_and_gather(0);
+    act_window_and_gather(0, 0);
 }
 
 /// (a) with a 7x7 occupancy patch (rows of 11 + 49 floats, both occupancy words in use).
 #[test]
 fn act_window_and_gather_kernels_equal_the_ring_functions_with_the_occupancy_patch() {
-    act_window_and_gather(7);
+    act_window_and_gather(7, 0);
 }
 
-fn act_window_and_gather(patch: u32) {
+/// (a) with a 3x3 occupancy patch and 7x7 visit marks (rows of 11 + 9 + 49 floats, both visit
+/// words in use).
+#[test]
+fn act_window_and_gather_kernels_equal_the_ring_functions_with_visit_marks() {
+    act_window_and_gather(3, 7);
+}
+
+fn act_window_and_gather(patch: u32, visits: u32) {
     let grid = shipped_map();
     let table = PairTable::random(&grid, 64, 3, 7).unwrap();
-    let cfg = TrainConfig { envs: 320, replay_steps: 12, batch: 1024, safe_exploration: false, seed: 3, patch, ..TrainConfig::default() };
+    let cfg =
+        TrainConfig { envs: 320, replay_steps: 12, batch: 1024, safe_exploration: false, seed: 3, patch, visits, ..TrainConfig::default() };
     let env_cfg = cfg.env_config();
     let bank = MapBank::new(&[(&grid, &table)], &env_cfg).unwrap();
     let layout = Layout { ring_part_bytes: Some(100_000), ..Layout::default() };
     let mut b = GpuBackend::with_layout(software(), &bank, &cfg, &layout).unwrap();
     let ring: Ring = b.ring();
     assert_eq!((ring.envs, ring.rows, ring.window), (320, 12, 8));
-    assert_eq!((b.env.ring.parts.len(), b.env.ring.layout.part_len), (6, 735));
+    assert_eq!((b.env.ring.parts.len(), b.env.ring.layout.part_len), (6, 657));
     let steps = 41u64;
     for _ in 0..steps {
         b.act(1.0).unwrap();
@@ -81,17 +89,26 @@ fn act_window_and_gather(patch: u32) {
     let occupancy = b.env.read_occupancy(ctx).unwrap();
     let tr: Vec<Transition> = b.env.read_ring(ctx).unwrap();
     let got = b.replay.read_windows(ctx).unwrap();
-    let d = OBS_DIM + (patch * patch) as usize;
-    assert_eq!((ring.patch, ring.row_len(), b.spec().obs), (patch as usize, d, d));
+    let p = OBS_DIM + (patch * patch) as usize;
+    let d = p + (visits * visits) as usize;
+    assert_eq!((ring.patch, ring.visits, ring.row_len(), b.spec().obs), (patch as usize, visits as usize, d, d));
     let wl = ring.window * d;
-    if patch > 0 {
+    let row_bits = |w: &[f32], floats: std::ops::Range<usize>| w.chunks(d).map(|r| r[floats.clone()].iter().sum::<f32>()).sum::<f32>();
+    if patch == 7 {
         // the patch floats see obstacles and borders, in both occupancy words
-        let row_bits = |w: &[f32]| w.chunks(d).map(|r| r[OBS_DIM..].iter().sum::<f32>()).sum::<f32>();
-        assert!(row_bits(&got) > (ring.envs * ring.window) as f32, "acting windows: {} patch floats set", row_bits(&got));
+        let set = row_bits(&got, OBS_DIM..p);
+        assert!(set > (ring.envs * ring.window) as f32, "acting windows: {set} patch floats set");
         assert!(tr.iter().filter(|t| t.occupancy[1] != 0 && t.next_occupancy[0] != 0).count() > 500, "few occupancy words set");
-    } else {
-        assert!(occupancy.iter().chain(tr.iter().map(|t| &t.occupancy)).all(|o| *o == [0, 0]));
     }
+    if visits > 0 {
+        // every observation marks its own cell, and the walk more, in both visit words
+        let set = row_bits(&got, p..d);
+        assert!(set > 1.5 * (ring.envs * ring.window) as f32, "acting windows: {set} visit floats set");
+        assert!(tr.iter().filter(|t| t.occupancy[3] != 0 && t.next_occupancy[2] != 0).count() > 100, "few visit words set");
+    }
+    // patch words only with the patch on, visit words only with visit marks on
+    let allowed = |o: &[u32; 4]| (patch > 0 || o[..2] == [0, 0]) && (visits > 0 || o[2..] == [0, 0]);
+    assert!(occupancy.iter().chain(tr.iter().map(|t| &t.occupancy)).all(allowed));
     let mut want = vec![0.0f32; ring.envs * wl];
     for e in 0..ring.envs {
         let s = &state[e];

@@ -34,7 +34,7 @@ pub struct LearnerState {
 }
 
 /// One device's implementation of the loop's steps. Shapes: N environments, windows
-/// [N, n, D] (D = 11 + k^2 with a k x k occupancy patch), Q [N, 8], the replay ring
+/// [N, n, D] (D = 11 + k^2 + v^2 with a k x k occupancy patch and v x v visit marks), Q [N, 8], the replay ring
 /// [replay_steps * N] transitions.
 pub trait Backend {
     /// 1. act: the main net (eval mode) on every env's window, then epsilon-greedy actions.
@@ -82,18 +82,20 @@ pub struct CpuBackend {
 
 impl CpuBackend {
     /// Targets of at most `n_step` transitions (`TrainConfig::n_step`, as the GPU backend takes
-    /// it). The window rows have the env's occupancy patch; the learner's net must read 11 + k^2
-    /// floats per row (`TrainConfig::net_spec` of the same config does).
+    /// it). The window rows have the env's occupancy patch and visit marks; the learner's net must
+    /// read 11 + k^2 + v^2 floats per row (`TrainConfig::net_spec` of the same config does).
     pub fn new(env: EnvCpu, learner: CpuUpdater, reward_scale: f32, n_step: usize) -> Self {
         let n = env.n();
         let window = learner.spec.window;
-        let ring = Ring { envs: n, rows: env.cfg.capacity / n, window, n_step, patch: env.cfg.patch as usize };
+        let (patch, visits) = (env.cfg.patch as usize, env.cfg.visits as usize);
+        let ring = Ring { envs: n, rows: env.cfg.capacity / n, window, n_step, patch, visits };
         assert_eq!(
             learner.spec.obs,
             ring.row_len(),
-            "the net reads {} floats per observation, the env with patch = {} gives {}",
+            "the net reads {} floats per observation, the env with patch = {} and visits = {} gives {}",
             learner.spec.obs,
             ring.patch,
+            ring.visits,
             ring.row_len()
         );
         CpuBackend { windows: vec![0.0; n * window * ring.row_len()], env, learner, ring, reward_scale, loss_sum: 0.0, updates: 0 }
@@ -278,7 +280,7 @@ mod tests {
         env.run(30, true);
         let slots: Vec<u32> = (0..300u32).map(|i| (i * 7919) % (64 * 20)).collect();
         for n_step in [1, 3, 8] {
-            let ring = Ring { envs: 64, rows: 20, window: 8, n_step, patch: 0 };
+            let ring = Ring { envs: 64, rows: 20, window: 8, n_step, patch: 0, visits: 0 };
             assert_eq!(gather(&ring, &env.ring, &slots, None, 0.01), ring.gather(&env.ring, &slots, 0.01), "n_step = {n_step}");
             let words = ring.draw_relabel(&mut rand::rngs::StdRng::seed_from_u64(5), 30, &slots, 0.5, 8);
             let relabel = Some((&words[..], &GoalRule::new(&env.params)));
@@ -286,19 +288,24 @@ mod tests {
             assert_eq!(gather(&ring, &env.ring, &slots, relabel, 0.01), want, "n_step = {n_step}, relabelled");
             assert_ne!(want, ring.gather(&env.ring, &slots, 0.01), "n_step = {n_step}: relabelling changed nothing");
         }
-        // with a 5x5 occupancy patch: rows of 36 floats whose last 25 are the patch bits
+        // with a 5x5 occupancy patch and 3x3 visit marks: rows of 45 floats, 11, then 25 patch
+        // bits, then 9 visit bits (at least the own cell in every row that holds an observation)
         let grid = crate::env::bench::random_grid(20, 20, 0.2, 7);
         let table = crate::map::pairs::PairTable::random(&grid, 64, 3, 7).unwrap();
-        cfg.patch = 5;
+        (cfg.patch, cfg.visits) = (5, 3);
         let mut env = EnvCpu::new(crate::env::MapBank::new(&[(&grid, &table)], &cfg).unwrap(), &cfg).unwrap();
         env.q.copy_from_slice(&q);
         env.set_epsilon(0.5);
         env.run(30, true);
-        let ring = Ring { envs: 64, rows: 20, window: 8, n_step: 3, patch: 5 };
+        let ring = Ring { envs: 64, rows: 20, window: 8, n_step: 3, patch: 5, visits: 3 };
         let b = gather(&ring, &env.ring, &slots, None, 0.01);
         assert_eq!(b, ring.gather(&env.ring, &slots, 0.01));
-        assert_eq!(b.s.len(), 300 * 8 * 36);
-        let set: f32 = b.s.chunks(36).map(|r| r[11..].iter().sum::<f32>()).sum();
+        assert_eq!(b.s.len(), 300 * 8 * 45);
+        let set: f32 = b.s.chunks(45).map(|r| r[11..36].iter().sum::<f32>()).sum();
         assert!(set > 300.0 * 8.0, "{set} patch floats set");
+        let rows = b.s.chunks(45).filter(|r| r[..11].iter().any(|v| *v != 0.0));
+        let (rows, marks) = rows.fold((0, 0.0), |(n, m), r| (n + 1, m + r[36..].iter().sum::<f32>()));
+        assert!(rows > 500 && marks > 1.5 * rows as f32, "{marks} visit floats set in {rows} observation rows");
+        assert!(b.s.chunks(45).all(|r| r[..11].iter().all(|v| *v == 0.0) || r[36 + 4] == 1.0), "a row without its own cell marked");
     }
 }

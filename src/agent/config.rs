@@ -124,6 +124,11 @@ pub struct TrainConfig {
     /// blocked/free cells as k^2 more inputs; 0 = off, else 3, 5 or 7).
     #[arg(long, default_value_t = 0)]
     pub patch: u32,
+    /// Side k of a window of visit marks around the robot added to the observation (k x k cells,
+    /// 1 where the robot has been in this episode, as k^2 more inputs after the patch; 0 = off,
+    /// else 3, 5 or 7).
+    #[arg(long, default_value_t = 0)]
+    pub visits: u32,
     /// Log (metrics row, greedy evaluation, checkpoint) every this many iterations.
     #[arg(long, default_value_t = 250)]
     pub log_every: u64,
@@ -343,6 +348,7 @@ impl TrainConfig {
             return bad(format!("goal_scale = {} is outside 0..={MAX_GOAL_SCALE}", self.goal_scale));
         }
         crate::env::check_patch(self.patch).map_err(ConfigError)?;
+        crate::env::check_visits(self.visits).map_err(ConfigError)?;
         if !(0.0..=1.0).contains(&self.her_fraction) {
             return bad(format!("her_fraction = {} is outside [0, 1]", self.her_fraction));
         }
@@ -470,9 +476,9 @@ impl TrainConfig {
         }
     }
 
-    /// The network this config trains: 11 + patch^2 input floats per observation.
+    /// The network this config trains: 11 + patch^2 + visits^2 input floats per observation.
     pub fn net_spec(&self) -> crate::nn::NetSpec {
-        let d = crate::env::input_dim(self.patch);
+        let d = crate::env::input_dim(self.patch, self.visits);
         let spec = match self.model {
             Model::Gru => crate::nn::NetSpec::gru(d, self.window, self.layers, self.hidden),
             Model::Mlp => crate::nn::NetSpec::mlp(d, self.window),
@@ -491,6 +497,7 @@ impl TrainConfig {
         e.goal_scale = self.goal_scale;
         e.draw_maps = self.draw_maps || self.generated();
         e.patch = self.patch;
+        e.visits = self.visits;
         e
     }
 
@@ -588,6 +595,10 @@ mod tests {
         check(&|c| c.goal_scale = f32::NAN, "goal_scale = NaN is outside");
         for bad in [1, 2, 4, 8, 9] {
             check(&|c| c.patch = bad, &format!("patch = {bad} must be 0 (off) or the odd side 3, 5 or 7"));
+            check(
+                &|c| c.visits = bad,
+                &format!("visits = {bad} must be 0 (off) or the odd side 3, 5 or 7 of the k x k window of visit marks"),
+            );
         }
         check(&|c| c.her_fraction = 1.5, "her_fraction = 1.5 is outside [0, 1]");
         check(&|c| c.her_fraction = f32::NAN, "her_fraction = NaN is outside [0, 1]");
@@ -634,6 +645,12 @@ mod tests {
         let off = TrainConfig::default();
         assert_eq!((off.patch, off.net_spec().obs, off.env_config().patch), (0, 11, 0));
         assert_eq!(toml::from_str::<TrainConfig>(&c.to_toml()).unwrap(), c);
+        // visit marks add their k^2 floats after the patch's
+        let v: TrainConfig = toml::from_str("patch = 5\nvisits = 3\n").unwrap();
+        v.validate().unwrap();
+        assert_eq!((v.visits, v.net_spec().obs, v.env_config().visits, off.visits, off.env_config().visits), (3, 45, 3, 0, 0));
+        assert_eq!(TrainConfig { visits: 7, ..TrainConfig::default() }.net_spec().obs, 60);
+        assert_eq!(toml::from_str::<TrainConfig>(&v.to_toml()).unwrap(), v);
     }
 
     #[test]

@@ -28,7 +28,8 @@ use serde::Serialize;
 pub struct TraceStep {
     pub x: u32,
     pub y: u32,
-    /// The n x D observation window fed to the net (D = 11 + k^2 with a k x k occupancy patch).
+    /// The n x D observation window fed to the net (D = 11 + k^2 + v^2 with a k x k occupancy
+    /// patch and a v x v window of visit marks).
     pub window: Vec<Vec<f32>>,
     /// The net's 8 Q-values (reward units times the run's `reward_scale`).
     pub q: Vec<f32>,
@@ -378,12 +379,12 @@ impl Lockstep {
             tables[m].pairs.push(Pair { start: q.start, goal: q.goal, optimal: reference.optimal_length as f32 });
         }
         let n = members.len();
-        let patch = config.patch as usize;
-        if spec.obs != crate::env::input_dim(config.patch) {
+        let (patch, visits) = (config.patch as usize, config.visits as usize);
+        if spec.obs != crate::env::input_dim(config.patch, config.visits) {
             return Err(AgentError::Invalid(format!(
-                "the net reads {} floats per observation, the run's observation with patch = {patch} has {} (11 + patch^2)",
+                "the net reads {} floats per observation, the run's observation with patch = {patch} and visits = {visits} has {} (11 + patch^2 + visits^2)",
                 spec.obs,
-                crate::env::input_dim(config.patch)
+                crate::env::input_dim(config.patch, config.visits)
             )));
         }
         let mut cfg = config.env_config();
@@ -398,7 +399,7 @@ impl Lockstep {
         bank.mover_ranges = which.iter().map(|&(m, _)| bank.mover_ranges[m]).collect();
         let mut env = EnvCpu::new(bank, &cfg)?;
         env.set_epsilon(0.0);
-        Ok(Lockstep { env, ring: Ring { envs: n, rows: spec.window.max(1), window: spec.window, n_step: 1, patch }, members })
+        Ok(Lockstep { env, ring: Ring { envs: n, rows: spec.window.max(1), window: spec.window, n_step: 1, patch, visits }, members })
     }
 
     /// The observation window `[n, D]` env `e` acts on next, into `out`.

@@ -47,7 +47,11 @@ impl MemoryEstimate {
             let per_sample = n * (spec.obs as u64 + 6 * (spec.layers * spec.hidden) as u64) + 4 * spec.fc as u64;
             3 * b * per_sample * f
         };
-        let acting = envs * (2 * n * spec.obs as u64 + 8) * f;
+        // with visit marks on, every env's visited-cells bitset over the padded bank (1 bit a cell)
+        let padded = task.maps.iter().map(|(_, g, _)| g.width() as u64).max().unwrap_or(0)
+            * task.maps.iter().map(|(_, g, _)| g.height() as u64).max().unwrap_or(0);
+        let visited = if cfg.visits > 0 { envs * padded.div_ceil(32) * f } else { 0 };
+        let acting = envs * (2 * n * spec.obs as u64 + 8) * f + visited;
         // cells of 3 words, and 2 occupancy words per cell with the patch on
         let cell_words = if cfg.patch > 0 { 5 } else { 3 };
         let bank = task.maps.iter().map(|(_, g, t)| g.len() as u64 * cell_words * f + t.pairs.len() as u64 * 6 * f).sum();

@@ -27,10 +27,12 @@
 //! transitions are written: K - rows + n - 1 <= k <= K - m_max after K steps. The GPU gather
 //! kernel implements the same functions.
 //!
-//! Window rows: every observation in a window is one row of D = 11 + k^2 floats
+//! Window rows: every observation in a window is one row of D = 11 + k^2 + v^2 floats
 //! ([`Ring::row_len`]): its 11 floats, then with the occupancy patch on (side k = [`Ring::patch`])
-//! the k^2 bits of its occupancy words as 0.0 / 1.0 in bit order ([`patch_floats`]); zero rows are
-//! all D floats 0. With k = 0 a row is the 11 floats.
+//! the k^2 bits of its patch words (occupancy words 0..2) as 0.0 / 1.0 in bit order
+//! ([`patch_floats`]), then with visit marks on (side v = [`Ring::visits`]) the v^2 bits of its
+//! visit words (occupancy words 2..4) the same way; zero rows are all D floats 0. With k = v = 0
+//! a row is the 11 floats.
 //!
 //! Hindsight relabelling (`her_fraction`, `her_horizon`; the "future" strategy): the host draws,
 //! after the slots and from the same rng, which samples are relabelled and an offset j for each
@@ -54,7 +56,8 @@
 //!   ending s'), as the env computes them over `goal_scale` ([`crate::env::scaled_goal_features`];
 //!   relabelling needs goal_scale > 0, so no map size is needed: the bank may have changed since).
 //!
-//! The rays, the action and the windows' rows are those of the unrelabelled sample.
+//! The rays, the patch and visit marks (they do not depend on the goal), the action and the
+//! windows' rows are those of the unrelabelled sample.
 
 use crate::env::{scaled_goal_features, unpack_pos, StepParams, Transition, OBS_DIM};
 use crate::map::NUM_ACTIONS;
@@ -127,8 +130,10 @@ pub struct Ring {
     pub window: usize,
     /// Most transitions of one learning sample's n-step target (1 = one-step targets).
     pub n_step: usize,
-    /// Side k of the occupancy patch the window rows expand (0 = off: rows of 11 floats).
+    /// Side k of the occupancy patch the window rows expand (0 = off).
     pub patch: usize,
+    /// Side v of the window of visit marks the window rows expand after the patch (0 = off).
+    pub visits: usize,
 }
 
 /// The k^2 patch floats of occupancy words `occupancy` into `out` (`out.len()` = k^2): float c
@@ -155,15 +160,18 @@ pub struct NStep {
 }
 
 impl Ring {
-    /// Floats per window row D: 11 + k^2.
+    /// Floats per window row D: 11 + k^2 + v^2.
     pub fn row_len(&self) -> usize {
-        OBS_DIM + self.patch * self.patch
+        OBS_DIM + self.patch * self.patch + self.visits * self.visits
     }
 
-    /// Window row `out` [D] of an observation: its 11 floats `obs`, then its patch floats.
-    fn put_row(&self, out: &mut [f32], obs: &[f32], occupancy: [u32; 2]) {
+    /// Window row `out` [D] of an observation: its 11 floats `obs`, then its patch floats (from
+    /// occupancy words 0..2), then its visit floats (from words 2..4).
+    fn put_row(&self, out: &mut [f32], obs: &[f32], occupancy: [u32; 4]) {
+        let p = OBS_DIM + self.patch * self.patch;
         out[..OBS_DIM].copy_from_slice(obs);
-        patch_floats(occupancy, &mut out[OBS_DIM..]);
+        patch_floats([occupancy[0], occupancy[1]], &mut out[OBS_DIM..p]);
+        patch_floats([occupancy[2], occupancy[3]], &mut out[p..]);
     }
 
     /// Slot of step `k` of env `e`.
@@ -209,9 +217,9 @@ impl Ring {
     }
 
     /// The acting window `[n, D]` of env `e` at iteration `k_now` with step-in-episode `t` and
-    /// current observation `obs` (11 floats) with occupancy words `occupancy`.
+    /// current observation `obs` (11 floats) with occupancy words `occupancy` (patch, visit marks).
     #[allow(clippy::too_many_arguments)]
-    pub fn act_window(&self, ring: &[Transition], k_now: u64, e: usize, t: u32, obs: &[f32], occupancy: [u32; 2], out: &mut [f32]) {
+    pub fn act_window(&self, ring: &[Transition], k_now: u64, e: usize, t: u32, obs: &[f32], occupancy: [u32; 4], out: &mut [f32]) {
         let (n, d) = (self.window, self.row_len());
         out.fill(0.0);
         self.put_row(&mut out[(n - 1) * d..], obs, occupancy);
@@ -434,7 +442,7 @@ mod tests {
     /// A ring of 2 envs x 5 rows where o_t of step k, env e is filled with 10 k + e, next_obs
     /// with 10 k + e + 0.5; env 0's episode began at step 3, env 1's at step 0.
     fn ring_after(steps: u64) -> (Ring, Vec<Transition>) {
-        let r = Ring { envs: 2, rows: 5, window: 3, n_step: 1, patch: 0 };
+        let r = Ring { envs: 2, rows: 5, window: 3, n_step: 1, patch: 0, visits: 0 };
         let mut ring = vec![Transition::default(); 10];
         for k in 0..steps {
             for e in 0..2 {
@@ -475,9 +483,9 @@ mod tests {
         assert_eq!(firsts(&s2), vec![0.0, 30.0, 30.5]);
         // acting at K = 7 for env 0 (t = 4): o5 o6 then the current observation
         let mut w = vec![0.0; 3 * OBS_DIM];
-        r.act_window(&ring, 7, 0, 4, &[99.0; OBS_DIM], [0; 2], &mut w);
+        r.act_window(&ring, 7, 0, 4, &[99.0; OBS_DIM], [0; 4], &mut w);
         assert_eq!(firsts(&w), vec![50.0, 60.0, 99.0]);
-        r.act_window(&ring, 7, 0, 0, &[99.0; OBS_DIM], [0; 2], &mut w);
+        r.act_window(&ring, 7, 0, 0, &[99.0; OBS_DIM], [0; 4], &mut w);
         assert_eq!(firsts(&w), vec![0.0, 0.0, 99.0]);
     }
 
@@ -489,8 +497,8 @@ mod tests {
         let (r, mut ring) = ring_after(7);
         for (i, t) in ring.iter_mut().enumerate() {
             let (k, e) = (t.obs[0] as u32 / 10, i as u32 % 2);
-            t.occupancy = [k + 16 * e, 0];
-            t.next_occupancy = [1 << 8 | k, 0];
+            t.occupancy = [k + 16 * e, 0, 0, 0];
+            t.next_occupancy = [1 << 8 | k, 0, 0, 0];
         }
         let r = Ring { patch: 3, ..r };
         assert_eq!(r.row_len(), 20);
@@ -508,7 +516,7 @@ mod tests {
         assert!(s[..40].iter().all(|v| *v == 0.0) && s2[..20].iter().all(|v| *v == 0.0));
         assert_eq!((bits(&s, 2), bits(&s2, 1), bits(&s2, 2)), (of(3), of(3), of(259)));
         let mut w = vec![1.0; 60];
-        r.act_window(&ring, 7, 0, 4, &[99.0; OBS_DIM], [0b101, 0], &mut w);
+        r.act_window(&ring, 7, 0, 4, &[99.0; OBS_DIM], [0b101, 0, 0, 0], &mut w);
         assert_eq!((bits(&w, 0), bits(&w, 1), bits(&w, 2)), (of(5), of(6), of(5)));
         assert_eq!(w[40..51], [99.0; 11]);
         let b = r.gather(&ring, &[r.slot(6, 1) as u32], 1.0);
@@ -517,11 +525,33 @@ mod tests {
         let mut f = vec![0.0; 49];
         patch_floats([1 << 31, 1 << 16], &mut f);
         assert_eq!((f[31], f[48], f.iter().sum::<f32>()), (1.0, 1.0, 2.0));
+        // visit marks of side 5 after the 3x3 patch: rows of 11 + 9 + 25 floats, the visit bits
+        // from occupancy words 2..4 (here o_t word 2 = k, word 3 = 1 << 24 (float 56); the current
+        // observation 0b110)
+        for (i, t) in ring.iter_mut().enumerate() {
+            let k = t.obs[0] as u32 / 10;
+            t.occupancy[2..].copy_from_slice(&[k, 1 << 24]);
+            t.next_occupancy[2..].copy_from_slice(&[1 << 3 | k, i as u32 % 2]);
+        }
+        let r = Ring { visits: 5, ..r };
+        assert_eq!(r.row_len(), 45);
+        let of5 = |w0: u32, w1: u32| -> Vec<f32> {
+            (0..25).map(|c| if c < 32 { ((w0 >> c) & 1) as f32 } else { ((w1 >> (c - 32)) & 1) as f32 }).collect()
+        };
+        let visit = |w: &[f32], row: usize| -> Vec<f32> { w[row * 45 + 20..(row + 1) * 45].to_vec() };
+        let (mut s, mut s2) = (vec![0.0; 135], vec![0.0; 135]);
+        r.sample_windows(&ring, r.slot(6, 1), &mut s, &mut s2);
+        assert_eq!((visit(&s, 0), visit(&s, 2), visit(&s2, 2)), (of5(4, 0), of5(6, 0), of5(14, 0)));
+        assert_eq!(s[2 * 45 + 11..2 * 45 + 20], of(22)[..], "the patch floats stay before the visit floats");
+        let mut w = vec![1.0; 135];
+        r.act_window(&ring, 7, 0, 4, &[99.0; OBS_DIM], [0b101, 0, 0b110, 0], &mut w);
+        assert_eq!((visit(&w, 0), visit(&w, 2)), (of5(5, 0), of5(6, 0)));
+        assert_eq!(w[90 + 11..90 + 20], of(5)[..]);
     }
 
     #[test]
     fn draws_stay_in_the_valid_steps() {
-        let r = Ring { envs: 4, rows: 10, window: 8, n_step: 1, patch: 0 };
+        let r = Ring { envs: 4, rows: 10, window: 8, n_step: 1, patch: 0, visits: 0 };
         assert_eq!(r.valid_steps(0), None);
         assert_eq!(r.valid_steps(3), Some((0, 2)));
         assert_eq!(r.valid_steps(100), Some((97, 99)));

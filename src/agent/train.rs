@@ -428,7 +428,14 @@ pub fn train(
             }
         }
     };
-    let ring = Ring { envs: cfg.envs, rows: cfg.ring_rows(), window: cfg.window, n_step: cfg.n_step, patch: cfg.patch as usize };
+    let ring = Ring {
+        envs: cfg.envs,
+        rows: cfg.ring_rows(),
+        window: cfg.window,
+        n_step: cfg.n_step,
+        patch: cfg.patch as usize,
+        visits: cfg.visits as usize,
+    };
     let (device, adapter) = backend.device();
 
     let (mut first_it, mut updates, mut episodes_total, mut wall_before) = (0u64, 0u64, 0u64, 0.0f64);
@@ -573,6 +580,7 @@ pub fn train(
                     ("preset".to_string(), cfg.preset.name().to_string()),
                     ("window".to_string(), cfg.window.to_string()),
                     ("patch".to_string(), cfg.patch.to_string()),
+                    ("visits".to_string(), cfg.visits.to_string()),
                 ]);
                 rd.write_resume(&spec, &learner, &meta)?;
                 if is_result {

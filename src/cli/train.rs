@@ -303,14 +303,15 @@ pub fn run(args: TrainArgs, matches: &ArgMatches) -> Result<()> {
                     flag.replace(['.', '_'], "-")
                 )));
             }
-            // the net's input is the run's: the occupancy patch cannot change
-            let recorded = TrainConfig::from_toml(&dir.join("config.toml")).map_err(|e| bad(e.to_string()))?.patch;
-            if cfg.patch != recorded {
-                bail!(bad(format!(
-                    "--resume {} continues a net trained with patch = {recorded} (its config.toml); --patch {} would change its input (start a new run with --out instead)",
-                    dir.display(),
-                    cfg.patch
-                )));
+            // the net's input is the run's: the occupancy patch and the visit marks cannot change
+            let recorded = TrainConfig::from_toml(&dir.join("config.toml")).map_err(|e| bad(e.to_string()))?;
+            for (name, now, then) in [("patch", cfg.patch, recorded.patch), ("visits", cfg.visits, recorded.visits)] {
+                if now != then {
+                    bail!(bad(format!(
+                        "--resume {} continues a net trained with {name} = {then} (its config.toml); --{name} {now} would change its input (start a new run with --out instead)",
+                        dir.display(),
+                    )));
+                }
             }
             let run = RunDir::create(dir)?;
             let (source, maps, generated, movers) = TaskRecord::read_with_movers(dir)?;

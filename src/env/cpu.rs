@@ -16,7 +16,7 @@
 //! - the loops are compiled for AVX2 as well and pick it at run time.
 
 use super::bank::{path_cost, Cell, MapBank, MapInfo};
-use super::params::{check_patch, ActParams, EnvConfig, StepParams, MAX_ENVS, OBS_DIM, RAY_RANGE};
+use super::params::{check_patch, check_visits, ActParams, EnvConfig, StepParams, MAX_ENVS, OBS_DIM, RAY_RANGE};
 use super::stats::{self, EnvStats, EpisodeSummary};
 use super::EnvError;
 use crate::hash::{hash4, pcg, purpose, unit_f32};
@@ -47,7 +47,7 @@ pub struct EnvState {
     pub ret: f32,
 }
 
-/// One replay ring slot (WGSL `Transition`, 34 words = 136 bytes).
+/// One replay ring slot (WGSL `Transition`, 38 words = 152 bytes).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct Transition {
@@ -69,10 +69,11 @@ pub struct Transition {
     pub pos: u32,
     /// The robot's cell at the true o_{t+1}, packed like `pos`.
     pub next_pos: u32,
-    /// The local occupancy patch of o_t as bits (k x k, k <= 7; 0 when the patch is off).
-    pub occupancy: [u32; 2],
-    /// The local occupancy patch of the true o_{t+1}, like `occupancy`.
-    pub next_occupancy: [u32; 2],
+    /// The occupancy words of o_t: words 0..2 the local occupancy patch as bits (k x k, k <= 7;
+    /// 0 when the patch is off), words 2..4 the visit marks ([`visit_marks`]; 0 when off).
+    pub occupancy: [u32; 4],
+    /// The occupancy words of the true o_{t+1}, like `occupancy`.
+    pub next_occupancy: [u32; 4],
 }
 
 /// A cell packed into one word, x | y << 16 (maps are at most 65535 cells a side).
@@ -88,9 +89,69 @@ pub fn unpack_pos(p: u32) -> (u32, u32) {
 }
 
 /// Words (4 bytes) per [`Transition`]: obs at 0..11, next_obs at 11..22, then action 22,
-/// reward 23, gamma 24, terminal 25, truncated 26, step 27, pos 28, next_pos 29, occupancy 30..32,
-/// next_occupancy 32..34 (a gather kernel may read the ring as `array<u32>` with this stride).
-pub const TRANSITION_WORDS: usize = 34;
+/// reward 23, gamma 24, terminal 25, truncated 26, step 27, pos 28, next_pos 29, occupancy 30..34
+/// (patch 30..32, visit marks 32..34), next_occupancy 34..38 (patch 34..36, visit marks 36..38);
+/// a gather kernel may read the ring as `array<u32>` with this stride.
+pub const TRANSITION_WORDS: usize = 38;
+
+/// The four occupancy words of an observation: its patch words `patch`, then its visit marks
+/// `visits`.
+#[inline(always)]
+pub fn occupancy_words(patch: [u32; 2], visits: [u32; 2]) -> [u32; 4] {
+    [patch[0], patch[1], visits[0], visits[1]]
+}
+
+/// Words per env of the visited-cells bitset of envs on `bank`: one bit per padded cell, bit
+/// y * stride + x for cell (x, y) of the env's current map.
+pub fn visit_words(bank: &MapBank) -> usize {
+    (bank.stride as usize * bank.max_height as usize).div_ceil(32)
+}
+
+/// Mark cell (x, y) visited in one env's bitset `visited` (row stride `stride`).
+#[inline(always)]
+pub fn mark_visited(visited: &mut [u32], stride: u32, x: u32, y: u32) {
+    let b = (y * stride + x) as usize;
+    visited[b / 32] |= 1 << (b % 32);
+}
+
+/// Begin the visits of the episode of state `s`: clear the env's bitset `visited`, then mark
+/// its start cell.
+#[inline(always)]
+pub fn start_visits(visited: &mut [u32], stride: u32, s: &EnvState) {
+    visited.fill(0);
+    mark_visited(visited, stride, s.x, s.y);
+}
+
+/// The visit marks of a robot at (x, y) of map `m` with a k x k window (odd k <= 7, 0 = off:
+/// [0, 0]), from the env's bitset `visited`: with r = (k - 1) / 2, bit (j * k + i) is 1 when
+/// the cell (x - r + i, y - r + j) is inside the map and visited in this episode, for i, j in
+/// 0..k (the bit order of [`super::bank::patch_bits`]; the robot's own cell, bit r * k + r, is
+/// always visited). Word 0 holds bits 0..32, word 1 bits 32..49.
+#[inline(always)]
+pub fn visit_marks(bank: &MapBank, visited: &[u32], m: u32, x: u32, y: u32, k: u32) -> [u32; 2] {
+    let mut words = [0u32; 2];
+    if k == 0 {
+        return words;
+    }
+    let info = &bank.maps[m as usize];
+    let (k, r) = (k as i32, (k as i32 - 1) / 2);
+    for j in 0..k {
+        let cy = y as i32 - r + j;
+        if cy < 0 || cy >= info.height as i32 {
+            continue;
+        }
+        for i in 0..k {
+            let cx = x as i32 - r + i;
+            if cx < 0 || cx >= info.width as i32 {
+                continue;
+            }
+            let b = (cy as u32 * bank.stride + cx as u32) as usize;
+            let bit = (j * k + i) as usize;
+            words[bit / 32] |= ((visited[b / 32] >> (b % 32)) & 1) << (bit % 32);
+        }
+    }
+    words
+}
 
 /// The goal features obs[8..11] at (x, y) with goal (gx, gy) on map `m`: with `goal_inv_scale`
 /// = 0, (gx - x) / W, (gy - y) / H, dist / diagonal; with `goal_inv_scale` = 1/S > 0,
@@ -247,10 +308,12 @@ fn record_episode(st: &mut EnvStats, s: &EnvState, t1: u32, truncated: bool, rea
     }
 }
 
-/// One step of env `e` with `action`: updates its state `s` and statistics `st`, writes its
-/// current observation into `obs` and its occupancy words into `occupancy` (after an
-/// auto-reset: the new episode's first one) and the transition into `tr`, its ring slot for
-/// this step.
+/// One step of env `e` with `action`: updates its state `s`, statistics `st` and visited-cells
+/// bitset `visited` ([`visit_words`] words; empty when visits are off), writes its current
+/// observation into `obs` and its occupancy words into `occupancy` (after an auto-reset: the
+/// new episode's first one) and the transition into `tr`, its ring slot for this step. The
+/// robot's new cell is marked visited; an episode that begins clears the bitset and marks its
+/// start ([`start_visits`]).
 #[allow(clippy::too_many_arguments)]
 pub fn step_one(
     bank: &MapBank,
@@ -260,11 +323,13 @@ pub fn step_one(
     st: &mut EnvStats,
     action: u32,
     obs: &mut [f32],
-    occupancy: &mut [u32; 2],
+    occupancy: &mut [u32; 4],
+    visited: &mut [u32],
     tr: &mut Transition,
 ) {
     let a = (action % NUM_ACTIONS as u32) as usize;
     let m = &bank.maps[s.map as usize];
+    let marks_t = visit_marks(bank, visited, s.map, s.x, s.y, p.visits);
     // the episode step t is the movers' clock: o_t sees them at t, the move and o_{t+1} at t+1
     let t = s.step;
     let o_t = observe(&bank.cell_at_step(s.map, s.x, s.y, t), s.x, s.y, s.gx, s.gy, m, p.goal_inv_scale);
@@ -289,6 +354,10 @@ pub fn step_one(
     s.y = ny;
     s.ret += reward;
     let o_next = observe(&next, nx, ny, s.gx, s.gy, m, p.goal_inv_scale);
+    if p.visits > 0 {
+        mark_visited(visited, bank.stride, nx, ny);
+    }
+    let marks_next = visit_marks(bank, visited, s.map, nx, ny, p.visits);
     *tr = Transition {
         obs: o_t,
         next_obs: o_next,
@@ -300,8 +369,8 @@ pub fn step_one(
         step: s.step,
         pos: pack_pos(x0, y0),
         next_pos: pack_pos(nx, ny),
-        occupancy: bank.occupancy_at_step(s.map, x0, y0, t),
-        next_occupancy: bank.occupancy_at_step(s.map, nx, ny, t1),
+        occupancy: occupancy_words(bank.occupancy_at_step(s.map, x0, y0, t), marks_t),
+        next_occupancy: occupancy_words(bank.occupancy_at_step(s.map, nx, ny, t1), marks_next),
     };
     let k1 = s.iteration.wrapping_add(1);
     let mut o_now = o_next;
@@ -309,18 +378,22 @@ pub fn step_one(
         record_episode(st, s, t1, truncated, reached);
         *s = reset_env(bank, p.seed, e, k1, episode_map(p, e, k1, s.map));
         o_now = observe(&bank.cell_at_step(s.map, s.x, s.y, 0), s.x, s.y, s.gx, s.gy, &bank.maps[s.map as usize], p.goal_inv_scale);
+        if p.visits > 0 {
+            start_visits(visited, bank.stride, s);
+        }
     } else {
         s.step = t1;
         s.iteration = k1;
     }
     obs.copy_from_slice(&o_now);
-    *occupancy = bank.occupancy_at_step(s.map, s.x, s.y, s.step);
+    *occupancy = occupancy_words(bank.occupancy_at_step(s.map, s.x, s.y, s.step), visit_marks(bank, visited, s.map, s.x, s.y, p.visits));
 }
 
 /// Env `e` with state `s` begins a new episode at its current iteration k (as if it had
 /// auto-reset at step k - 1): the map of [`episode_map`], a pair drawn as in [`reset_env`].
 /// Returns the new state and its observation. Used when the map bank is replaced
-/// ([`EnvCpu::replace_bank`]); statistics and the ring are not touched.
+/// ([`EnvCpu::replace_bank`]); statistics and the ring are not touched, the env's visits begin
+/// anew with [`start_visits`] (the caller's part).
 pub fn restart_env(bank: &MapBank, p: &StepParams, e: u32, s: &EnvState) -> (EnvState, [f32; OBS_DIM]) {
     let k = s.iteration;
     let s = reset_env(bank, p.seed, e, k, episode_map(p, e, k, s.map));
@@ -403,7 +476,7 @@ fn act_env(p: &ActParams, bank: &MapBank, pre: &[u32; 4], s: &EnvState, q: &[f32
 }
 
 /// [`step_one`] of env `e` whose current observation `obs` and occupancy words `occupancy` hold
-/// (as [`EnvCpu`] keeps them), with the precomputed tables.
+/// (as [`EnvCpu`] keeps them), with the precomputed tables; `visited` is its bitset.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn step_env(
@@ -415,7 +488,8 @@ fn step_env(
     st: &mut EnvStats,
     action: u32,
     obs: &mut [f32],
-    occupancy: &mut [u32; 2],
+    occupancy: &mut [u32; 4],
+    visited: &mut [u32],
     tr: &mut Transition,
 ) {
     let a = (action % NUM_ACTIONS as u32) as usize;
@@ -464,11 +538,19 @@ fn step_env(
     tr.pos = pack_pos(x0, y0);
     tr.next_pos = pack_pos(nx, ny);
     let patch = p.patch != 0;
-    let next_occupancy = match (patch, movers) {
+    let next_patch = match (patch, movers) {
         (false, _) => [0; 2],
         (true, false) => bank.occupancy[next_at],
         (true, true) => bank.occupancy_at_step(s.map, nx, ny, t1),
     };
+    let visits = p.visits != 0;
+    let next_marks = if visits {
+        mark_visited(visited, bank.stride, nx, ny);
+        visit_marks(bank, visited, s.map, nx, ny, p.visits)
+    } else {
+        [0; 2]
+    };
+    let next_occupancy = occupancy_words(next_patch, next_marks);
     tr.occupancy = *occupancy;
     tr.next_occupancy = next_occupancy;
     let k1 = s.iteration.wrapping_add(1);
@@ -494,13 +576,24 @@ fn step_env(
             ret: 0.0,
         };
         let start = (m.cell_base + s.y * bank.stride + s.x) as usize;
-        if bank.mover_ranges[map as usize][1] == 0 {
+        let start_patch = if bank.mover_ranges[map as usize][1] == 0 {
             obs.copy_from_slice(&observe_fast(&tables.rays[start], s.x, s.y, s.gx, s.gy, m, p.goal_inv_scale));
-            *occupancy = if patch { bank.occupancy[start] } else { [0; 2] };
+            if patch {
+                bank.occupancy[start]
+            } else {
+                [0; 2]
+            }
         } else {
             obs.copy_from_slice(&observe(&bank.cell_at_step(map, s.x, s.y, 0), s.x, s.y, s.gx, s.gy, m, p.goal_inv_scale));
-            *occupancy = bank.occupancy_at_step(map, s.x, s.y, 0);
-        }
+            bank.occupancy_at_step(map, s.x, s.y, 0)
+        };
+        let start_marks = if visits {
+            start_visits(visited, bank.stride, s);
+            visit_marks(bank, visited, map, s.x, s.y, p.visits)
+        } else {
+            [0; 2]
+        };
+        *occupancy = occupancy_words(start_patch, start_marks);
     } else {
         s.step = t1;
         s.iteration = k1;
@@ -523,6 +616,7 @@ pub fn check_config(bank: &MapBank, cfg: &EnvConfig) -> Result<Vec<u32>, EnvErro
         return Err(EnvError::Invalid(format!("goal_scale = {} must be 0 (off) or a finite number of cells > 0", cfg.goal_scale)));
     }
     check_patch(cfg.patch).map_err(EnvError::Invalid)?;
+    check_visits(cfg.visits).map_err(EnvError::Invalid)?;
     if bank.patch != cfg.patch {
         return Err(EnvError::Invalid(format!(
             "the map bank was built with patch = {}, the env config asks for patch = {}: build the bank under the same config",
@@ -563,17 +657,40 @@ pub fn initial_state(bank: &MapBank, cfg: &EnvConfig) -> Result<(Vec<EnvState>, 
     Ok((state, obs))
 }
 
-/// The occupancy words `[N]` of the envs in `state` at their current cells and steps
-/// ([`MapBank::occupancy_at_step`]).
-pub fn occupancy_of(bank: &MapBank, state: &[EnvState]) -> Vec<[u32; 2]> {
-    state.iter().map(|s| bank.occupancy_at_step(s.map, s.x, s.y, s.step)).collect()
+/// The visited-cells bitsets `[N, p.visit_words]` of the envs in `state` at the start of their
+/// episodes: each its start cell ([`start_visits`]; empty when visits are off).
+pub fn initial_visits(bank: &MapBank, p: &StepParams, state: &[EnvState]) -> Vec<u32> {
+    let w = p.visit_words as usize;
+    let mut visited = vec![0u32; state.len() * w];
+    if w > 0 {
+        for (s, v) in state.iter().zip(visited.chunks_mut(w)) {
+            start_visits(v, bank.stride, s);
+        }
+    }
+    visited
+}
+
+/// The occupancy words `[N]` of the envs in `state` at their current cells and steps: the patch
+/// ([`MapBank::occupancy_at_step`]) and the visit marks of their bitsets `visited`
+/// `[N, p.visit_words]` ([`visit_marks`]).
+pub fn occupancy_of(bank: &MapBank, p: &StepParams, state: &[EnvState], visited: &[u32]) -> Vec<[u32; 4]> {
+    let w = p.visit_words as usize;
+    state
+        .iter()
+        .enumerate()
+        .map(|(e, s)| {
+            let v = &visited[e * w..(e + 1) * w];
+            occupancy_words(bank.occupancy_at_step(s.map, s.x, s.y, s.step), visit_marks(bank, v, s.map, s.x, s.y, p.visits))
+        })
+        .collect()
 }
 
 /// N environments on the CPU. Buffers (row-major, as on the GPU): `state [N]`, `stats [N]`,
-/// `obs [N, 11]`, `occupancy [N]`, `q [N, 8]`, `actions [N]`, `ring [capacity]`. `obs` and
-/// `occupancy` hold the observation of every env's current state (the step reads o_t from
-/// them) and `bank` the maps the step tables were built from: change them only through
-/// [`EnvCpu::new`], the step and [`EnvCpu::replace_bank`].
+/// `obs [N, 11]`, `occupancy [N]` (4 words each), `visited [N, params.visit_words]`, `q [N, 8]`,
+/// `actions [N]`, `ring [capacity]`. `obs` and `occupancy` hold the observation of every env's
+/// current state (the step reads o_t from them), `visited` the cells of its episode so far and
+/// `bank` the maps the step tables were built from: change them only through [`EnvCpu::new`],
+/// the step and [`EnvCpu::replace_bank`].
 pub struct EnvCpu {
     pub cfg: EnvConfig,
     pub bank: MapBank,
@@ -582,9 +699,13 @@ pub struct EnvCpu {
     pub state: Vec<EnvState>,
     pub stats: Vec<EnvStats>,
     pub obs: Vec<f32>,
-    /// The occupancy words of every env's current observation ([`MapBank::occupancy_at`]; 0 when
-    /// the patch is off).
-    pub occupancy: Vec<[u32; 2]>,
+    /// The occupancy words of every env's current observation: the patch
+    /// ([`MapBank::occupancy_at`]; 0 when the patch is off), then the visit marks
+    /// ([`visit_marks`]; 0 when visits are off).
+    pub occupancy: Vec<[u32; 4]>,
+    /// `[N, params.visit_words]` every env's visited cells in its episode (empty when visits are
+    /// off).
+    pub visited: Vec<u32>,
     pub q: Vec<f32>,
     pub actions: Vec<u32>,
     pub ring: Vec<Transition>,
@@ -600,7 +721,9 @@ struct Block<'a> {
     state: &'a mut [EnvState],
     stats: &'a mut [EnvStats],
     obs: &'a mut [f32],
-    occupancy: &'a mut [[u32; 2]],
+    occupancy: &'a mut [[u32; 4]],
+    /// The blocks' visited-cells bitsets (empty when visits are off).
+    visited: &'a mut [u32],
     actions: &'a mut [u32],
     q: &'a [f32],
     ring: &'a mut [Transition],
@@ -630,7 +753,9 @@ fn run_block_impl(bank: &MapBank, tables: &Tables, p: &StepParams, act: Option<&
         if let Some(ap) = act {
             b.actions[i] = act_env(ap, bank, &tables.pre[e], s, &b.q[i * NUM_ACTIONS..(i + 1) * NUM_ACTIONS], obs);
         }
-        step_env(bank, tables, p, e, s, &mut b.stats[i], b.actions[i], obs, &mut b.occupancy[i], &mut b.ring[i]);
+        let w = p.visit_words as usize;
+        let visited = &mut b.visited[i * w..(i + 1) * w];
+        step_env(bank, tables, p, e, s, &mut b.stats[i], b.actions[i], obs, &mut b.occupancy[i], visited, &mut b.ring[i]);
     }
 }
 
@@ -638,8 +763,9 @@ impl EnvCpu {
     pub fn new(bank: MapBank, cfg: &EnvConfig) -> Result<EnvCpu, EnvError> {
         let (state, obs) = initial_state(&bank, cfg)?;
         let n = cfg.n;
-        let params = StepParams::new(cfg, bank.stride, bank.num_maps() as u32);
-        let occupancy = occupancy_of(&bank, &state);
+        let params = StepParams::of_bank(cfg, &bank);
+        let visited = initial_visits(&bank, &params, &state);
+        let occupancy = occupancy_of(&bank, &params, &state, &visited);
         Ok(EnvCpu {
             cfg: cfg.clone(),
             params,
@@ -650,6 +776,7 @@ impl EnvCpu {
             stats: vec![EnvStats::default(); n],
             obs,
             occupancy,
+            visited,
             q: vec![0.0; n * NUM_ACTIONS],
             actions: vec![0; n],
             ring: vec![Transition::default(); cfg.capacity],
@@ -662,7 +789,7 @@ impl EnvCpu {
 
     /// Replace the map bank by `bank` of the same size ([`super::BankSize::check_replacement`]):
     /// the per-cell tables are rebuilt and every env begins a new episode at its current
-    /// iteration on the new bank ([`restart_env`]). Its unfinished episode is not recorded in
+    /// iteration on the new bank ([`restart_env`], its visits anew). Its unfinished episode is not recorded in
     /// the statistics; the replay ring is kept (windows never reach back past an episode start,
     /// and every env's step-in-episode is 0 again). `bank` must have been built under this
     /// env's reward constants and step limit.
@@ -676,7 +803,13 @@ impl EnvCpu {
             *s = s1;
             o.copy_from_slice(&o1);
         });
-        self.occupancy = occupancy_of(&self.bank, &self.state);
+        let w = p.visit_words as usize;
+        if w > 0 {
+            for (s, v) in self.state.iter().zip(self.visited.chunks_mut(w)) {
+                start_visits(v, bank.stride, s);
+            }
+        }
+        self.occupancy = occupancy_of(&self.bank, &self.params, &self.state, &self.visited);
         Ok(())
     }
 
@@ -725,6 +858,16 @@ impl EnvCpu {
         let ring = &mut self.ring[row * n..(row + 1) * n];
         let (bank, tables, p, ap) = (&self.bank, &self.tables, &self.params, self.act_params);
         let ap = act.then_some(&ap);
+        // every block's share of the visited bitsets (empty slices when visits are off)
+        let w = p.visit_words as usize;
+        let mut rest = &mut self.visited[..];
+        let visited: Vec<&mut [u32]> = (0..n.div_ceil(MIN_TASK))
+            .map(|c| {
+                let (block, tail) = std::mem::take(&mut rest).split_at_mut(MIN_TASK.min(n - c * MIN_TASK) * w);
+                rest = tail;
+                block
+            })
+            .collect();
         self.state
             .par_chunks_mut(MIN_TASK)
             .zip(self.stats.par_chunks_mut(MIN_TASK))
@@ -733,9 +876,10 @@ impl EnvCpu {
             .zip(self.actions.par_chunks_mut(MIN_TASK))
             .zip(self.q.par_chunks(MIN_TASK * NUM_ACTIONS))
             .zip(ring.par_chunks_mut(MIN_TASK))
+            .zip(visited.into_par_iter())
             .enumerate()
-            .for_each(|(c, ((((((state, stats), obs), occupancy), actions), q), ring))| {
-                run_block(bank, tables, p, ap, Block { e0: c * MIN_TASK, state, stats, obs, occupancy, actions, q, ring })
+            .for_each(|(c, (((((((state, stats), obs), occupancy), actions), q), ring), visited))| {
+                run_block(bank, tables, p, ap, Block { e0: c * MIN_TASK, state, stats, obs, occupancy, visited, actions, q, ring })
             });
     }
 
@@ -757,6 +901,8 @@ mod tests {
     fn buffer_structs_have_the_wgsl_sizes() {
         use std::mem::size_of;
         assert_eq!(size_of::<Transition>(), TRANSITION_WORDS * 4);
+        assert_eq!(std::mem::offset_of!(Transition, occupancy), 30 * 4);
+        assert_eq!(std::mem::offset_of!(Transition, next_occupancy), 34 * 4);
         assert_eq!(size_of::<EnvState>(), 48);
         assert_eq!(size_of::<EnvStats>(), 32);
         assert_eq!(size_of::<MapInfo>(), 32);
@@ -771,7 +917,8 @@ mod tests {
         state: Vec<EnvState>,
         stats: Vec<EnvStats>,
         obs: Vec<f32>,
-        occupancy: Vec<[u32; 2]>,
+        occupancy: Vec<[u32; 4]>,
+        visited: Vec<u32>,
         actions: Vec<u32>,
         ring: Vec<Transition>,
     }
@@ -788,8 +935,79 @@ mod tests {
                 }
                 let tr = &mut self.ring[row * n + e];
                 let occ = &mut self.occupancy[e];
-                step_one(&env.bank, &env.params, e as u32, &mut self.state[e], &mut self.stats[e], self.actions[e], o, occ, tr);
+                let w = env.params.visit_words as usize;
+                let v = &mut self.visited[e * w..(e + 1) * w];
+                step_one(&env.bank, &env.params, e as u32, &mut self.state[e], &mut self.stats[e], self.actions[e], o, occ, v, tr);
             }
+        }
+    }
+
+    /// The visits of env `e` in state `s` begin anew (after a bank replacement) in the bitsets
+    /// `visited`; its occupancy words.
+    fn restart_visits(env: &EnvCpu, visited: &mut [u32], e: usize, s: &EnvState) -> [u32; 4] {
+        let w = env.params.visit_words as usize;
+        let v = &mut visited[e * w..(e + 1) * w];
+        if w > 0 {
+            start_visits(v, env.bank.stride, s);
+        }
+        occupancy_words(env.bank.occupancy_at_step(s.map, s.x, s.y, 0), visit_marks(&env.bank, v, s.map, s.x, s.y, env.params.visits))
+    }
+
+    /// The visit marks of a k x k window at (x, y) on a `w` x `h` map whose visited cells in the
+    /// episode are `seen`, by definition: bit j k + i for the cell (x - r + i, y - r + j) in `seen`.
+    fn marks_by_definition(seen: &std::collections::HashSet<(i64, i64)>, x: u32, y: u32, k: u32) -> [u32; 2] {
+        let r = (k as i64 - 1) / 2;
+        let mut words = [0u32; 2];
+        for j in 0..k as i64 {
+            for i in 0..k as i64 {
+                if seen.contains(&(x as i64 - r + i, y as i64 - r + j)) {
+                    let c = (j * k as i64 + i) as usize;
+                    words[c / 32] |= 1 << (c % 32);
+                }
+            }
+        }
+        words
+    }
+
+    /// Visited cells of every env's episode, recomputed from the trajectory of its states (a
+    /// state at step 0 begins an episode), and the visit marks checked against them: the current
+    /// observations' and, for the ring slots of one iteration, o_t's (the cells before the step)
+    /// and the true o_{t+1}'s (those and the cell it moved to, before any reset).
+    struct Trajectories {
+        seen: Vec<std::collections::HashSet<(i64, i64)>>,
+    }
+
+    impl Trajectories {
+        fn new(env: &EnvCpu) -> Self {
+            Trajectories { seen: env.state.iter().map(|s| [(s.x as i64, s.y as i64)].into()).collect() }
+        }
+
+        /// After a bank replacement every episode begins anew.
+        fn restart(&mut self, env: &EnvCpu) {
+            *self = Trajectories::new(env);
+        }
+
+        /// After the step of iteration `row`'s ring slots: check that step's transitions and the
+        /// current observations, and count the marks set.
+        fn check_step(&mut self, env: &EnvCpu, row: usize, what: &str) -> u64 {
+            let (k, mut set) = (env.cfg.visits, 0u64);
+            for (e, s) in env.state.iter().enumerate() {
+                let tr = &env.ring[row * env.n() + e];
+                let ((x0, y0), (x1, y1)) = (unpack_pos(tr.pos), unpack_pos(tr.next_pos));
+                let seen = &mut self.seen[e];
+                let want_t = if k == 0 { [0; 2] } else { marks_by_definition(seen, x0, y0, k) };
+                assert_eq!(tr.occupancy[2..], want_t, "{what}: visit marks of o_t of env {e} at ({x0}, {y0})");
+                seen.insert((x1 as i64, y1 as i64));
+                let want_next = if k == 0 { [0; 2] } else { marks_by_definition(seen, x1, y1, k) };
+                assert_eq!(tr.next_occupancy[2..], want_next, "{what}: visit marks of o_t+1 of env {e} at ({x1}, {y1})");
+                if s.step == 0 {
+                    *seen = [(s.x as i64, s.y as i64)].into();
+                }
+                let want = if k == 0 { [0; 2] } else { marks_by_definition(seen, s.x, s.y, k) };
+                assert_eq!(env.occupancy[e][2..], want, "{what}: visit marks of env {e} at ({}, {})", s.x, s.y);
+                set += (want[0].count_ones() + want[1].count_ones()) as u64;
+            }
+            set
         }
     }
 
@@ -856,6 +1074,9 @@ mod tests {
     /// iteration 301 (restart_env env by env). The goal features follow their definition. Three
     /// more cases with the occupancy patch on (k = 3, 5, 7): the occupancy words of the current
     /// observations and of the ring follow too, and equal a brute-force reading of the grids.
+    /// With visit marks on (k = 3, 5, 7, with and without the patch) the marks of the current
+    /// observations and of the ring equal the visited cells recomputed from every env's
+    /// trajectory ([`Trajectories`]), across auto-resets and the bank replacement.
     #[test]
     fn env_cpu_steps_as_the_plain_functions() {
         use super::super::{BankShape, Collision};
@@ -864,16 +1085,17 @@ mod tests {
         let shape = BankShape { stride: 32, max_height: 20, pairs_per_map: 64 };
         let maps_a = [(20, 20, 0.2, 1u64), (13, 9, 0.25, 2), (32, 16, 0.15, 3)];
         let maps_b = [(31, 20, 0.1, 11u64), (10, 10, 0.3, 12), (25, 17, 0.2, 13)];
-        for (collision, safe, goal_scale, draw_maps, patch) in [
-            (Collision::End, true, 0.0, false, 0),
-            (Collision::Stay, false, 6.0, true, 0),
-            (Collision::End, false, 8.0, true, 0),
-            (Collision::End, true, 0.0, false, 3),
-            (Collision::Stay, false, 6.0, true, 5),
-            (Collision::End, false, 8.0, true, 7),
+        for (collision, safe, goal_scale, draw_maps, patch, visits) in [
+            (Collision::End, true, 0.0, false, 0, 0),
+            (Collision::Stay, false, 6.0, true, 0, 3),
+            (Collision::End, false, 8.0, true, 0, 0),
+            (Collision::End, true, 0.0, false, 3, 5),
+            (Collision::Stay, false, 6.0, true, 5, 0),
+            (Collision::End, false, 8.0, true, 7, 7),
         ] {
             let mut cfg = EnvConfig::new(777, crate::map::Preset::Clearance);
             cfg.patch = patch;
+            cfg.visits = visits;
             cfg.collision = collision;
             cfg.safe_exploration = safe;
             cfg.capacity = 777 * 4;
@@ -888,6 +1110,7 @@ mod tests {
                 stats: env.stats.clone(),
                 obs: env.obs.clone(),
                 occupancy: env.occupancy.clone(),
+                visited: env.visited.clone(),
                 actions: env.actions.clone(),
                 ring: env.ring.clone(),
             };
@@ -896,12 +1119,16 @@ mod tests {
             };
             let (grids_a, grids_b) = (grids(&maps_a), grids(&maps_b));
             let mut patch_bits_set = 0u64;
+            let (mut walks, mut marks_set) = (Trajectories::new(&env), 0u64);
+            assert_eq!(env.visited.len(), if visits > 0 { 777 * 20 } else { 0 }, "32 x 20 cells: 20 words per env");
             let mut rng = rand::rngs::StdRng::seed_from_u64(5);
             let mut maps_seen = vec![std::collections::BTreeSet::new(); 777];
             let mut starts = [0usize; 3];
             env.set_epsilon(0.3);
             for it in 0..600 {
-                let what = format!("{collision:?} safe {safe} goal_scale {goal_scale} draw_maps {draw_maps} patch {patch} iteration {it}");
+                let what = format!(
+                    "{collision:?} safe {safe} goal_scale {goal_scale} draw_maps {draw_maps} patch {patch} visits {visits} iteration {it}"
+                );
                 if it == 301 {
                     let episodes = env.stats();
                     env.replace_bank(bank_b.clone()).unwrap();
@@ -909,9 +1136,11 @@ mod tests {
                         let (s1, o1) = restart_env(&env.bank, &env.params, e as u32, s);
                         *s = s1;
                         o.copy_from_slice(&o1);
-                        plain.occupancy[e] = env.bank.occupancy_at(s.map, s.x, s.y);
+                        plain.occupancy[e] = restart_visits(&env, &mut plain.visited, e, s);
                     }
                     assert_eq!(env.occupancy, plain.occupancy, "{what}: occupancy after the bank replacement");
+                    assert_eq!(env.visited, plain.visited, "{what}: visited cells after the bank replacement");
+                    walks.restart(&env);
                     assert_eq!(env.state, plain.state, "{what}: states after the bank replacement");
                     assert_eq!(bits(&env.obs), bits(&plain.obs), "{what}: observations after the bank replacement");
                     assert!(at_pair_starts(&bank_b, &env.state), "{what}: an env is not at a start of the new bank");
@@ -924,6 +1153,7 @@ mod tests {
                     env.actions = (0..777).map(|_| rng.random_range(0..20)).collect();
                     plain.actions = env.actions.clone();
                 }
+                let row = (env.state[0].iteration % env.params.ring_rows) as usize;
                 plain.iterate(&env, act);
                 if it % 3 == 0 {
                     env.run(1, act);
@@ -938,15 +1168,17 @@ mod tests {
                 assert_eq!(env.actions, plain.actions, "{what}: actions");
                 assert_eq!(bits(&env.obs), bits(&plain.obs), "{what}: observations");
                 assert_eq!(env.occupancy, plain.occupancy, "{what}: occupancy words");
+                assert_eq!(env.visited, plain.visited, "{what}: visited cells");
+                marks_set += walks.check_step(&env, row, &what);
                 let grids = if it >= 301 { &grids_b } else { &grids_a };
                 for (e, s) in env.state.iter().enumerate() {
                     let want = if patch == 0 { [0; 2] } else { patch_by_reading(&grids[s.map as usize], s.x, s.y, patch) };
-                    assert_eq!(env.occupancy[e], want, "{what}: occupancy of env {e} at ({}, {})", s.x, s.y);
+                    assert_eq!(env.occupancy[e][..2], want, "{what}: occupancy of env {e} at ({}, {})", s.x, s.y);
                     patch_bits_set += (want[0].count_ones() + want[1].count_ones()) as u64;
                 }
                 for t in &env.ring {
                     assert!(
-                        patch > 0 || (t.occupancy == [0; 2] && t.next_occupancy == [0; 2]),
+                        patch > 0 || (t.occupancy[..2] == [0; 2] && t.next_occupancy[..2] == [0; 2]),
                         "{what}: occupancy words with the patch off"
                     );
                 }
@@ -970,6 +1202,9 @@ mod tests {
             // a k x k patch sees obstacles and borders: about 20% of its cells and more
             let per_obs = patch_bits_set as f64 / (600.0 * 777.0);
             assert!(patch == 0 || per_obs > 0.15 * (patch * patch) as f64, "patch {patch}: {per_obs} blocked cells per observation");
+            // the own cell and, along the walk, several more of the window are marked
+            let marks_per_obs = marks_set as f64 / (600.0 * 777.0);
+            assert!(visits == 0 || marks_per_obs > 2.0, "visits {visits}: {marks_per_obs} cells marked per observation");
             if draw_maps {
                 // fixed maps: each env plays one map; drawn: most play several, each map begins about a
                 // third of the episodes
@@ -999,9 +1234,12 @@ mod tests {
         use crate::env::bench::{random_mover_bank, shifted_mover_bank};
         use rand::{RngExt, SeedableRng};
         let maps = [(20, 20, 0.15, 1u64), (13, 9, 0.2, 2), (24, 16, 0.1, 3)];
-        for (collision, safe, patch) in [(Collision::End, true, 5), (Collision::Stay, false, 0), (Collision::Stay, true, 7)] {
+        for (collision, safe, patch, visits) in
+            [(Collision::End, true, 5, 3), (Collision::Stay, false, 0, 0), (Collision::Stay, true, 7, 7)]
+        {
             let mut cfg = EnvConfig::new(777, crate::map::Preset::Clearance);
             (cfg.collision, cfg.safe_exploration, cfg.patch, cfg.capacity, cfg.seed) = (collision, safe, patch, 777 * 4, 17);
+            cfg.visits = visits;
             let (bank, _, _) = random_mover_bank(&maps, 8, &cfg).unwrap();
             let bank_b = shifted_mover_bank(&maps, 8, 5, &cfg).unwrap().expect("pairs among the shifted movers");
             assert!(bank.movers.len() == 24 && bank.size() == bank_b.size() && bank.movers != bank_b.movers);
@@ -1011,20 +1249,21 @@ mod tests {
                 stats: env.stats.clone(),
                 obs: env.obs.clone(),
                 occupancy: env.occupancy.clone(),
+                visited: env.visited.clone(),
                 actions: env.actions.clone(),
                 ring: env.ring.clone(),
             };
             let mut rng = rand::rngs::StdRng::seed_from_u64(8);
             let (mut cut_rays, mut mover_hits, mut mover_rewards) = (0usize, 0usize, 0usize);
             for it in 0..400 {
-                let what = format!("{collision:?} safe {safe} patch {patch} iteration {it}");
+                let what = format!("{collision:?} safe {safe} patch {patch} visits {visits} iteration {it}");
                 if it == 201 {
                     env.replace_bank(bank_b.clone()).unwrap();
                     for (e, (s, o)) in plain.state.iter_mut().zip(plain.obs.chunks_mut(OBS_DIM)).enumerate() {
                         let (s1, o1) = restart_env(&env.bank, &env.params, e as u32, s);
                         *s = s1;
                         o.copy_from_slice(&o1);
-                        plain.occupancy[e] = env.bank.occupancy_at_step(s.map, s.x, s.y, 0);
+                        plain.occupancy[e] = restart_visits(&env, &mut plain.visited, e, s);
                     }
                     assert_eq!(env.bank.movers, bank_b.movers);
                 }
@@ -1051,6 +1290,7 @@ mod tests {
                 assert_eq!(env.actions, plain.actions, "{what}: actions");
                 assert_eq!(bits(&env.obs), bits(&plain.obs), "{what}: observations");
                 assert_eq!(env.occupancy, plain.occupancy, "{what}: occupancy words");
+                assert_eq!(env.visited, plain.visited, "{what}: visited cells");
                 assert!(env.stats == plain.stats, "{what}: statistics");
                 assert!(env.ring.iter().zip(&plain.ring).all(|(a, b)| bytemuck::bytes_of(a) == bytemuck::bytes_of(b)), "{what}: ring");
                 let row = (before[0].iteration % env.params.ring_rows) as usize * 777;

@@ -33,6 +33,16 @@
 //!   [N, 11] and `occupancy` [N], the ring's `occupancy` / `next_occupancy`); the network
 //!   windows expand them to k^2 floats 0.0 / 1.0 after the 11 (`agent::replay`). Off: both
 //!   words are 0 and the network sees 11 floats.
+//! - Visit marks ([`EnvConfig::visits`] = v, odd 3 ..= 7; 0 = off; issue 11, against loops):
+//!   every env keeps a bitset of the cells of its map it has been on in the current episode
+//!   (`visited` [N, words], bit y * stride + x, [`visit_words`]): cleared at every episode start
+//!   (the initial ones, an auto-reset, a bank replacement) and the start cell marked; after every
+//!   step the robot's cell is marked (a collision marks nothing new). Every observation carries
+//!   two visit words beside its patch words (occupancy words 2..4 of `occupancy` [N] and of the
+//!   ring's `occupancy` / `next_occupancy`): with r = (v - 1) / 2, bit (j v + i) = 1 when cell
+//!   (x - r + i, y - r + j) is inside the map and visited ([`visit_marks`]; the own cell always
+//!   is). The true o_{t+1} of a transition includes the cell it moved to. The network windows
+//!   expand them to v^2 floats after the patch's. Off: the visit words are 0, no bitset is kept.
 //! - Moving obstacles (issue 14; a map's movers are part of the bank, [`bank`]'s module docs):
 //!   the step t of the episode (`EnvState::step`) is their clock. The rays of o_t stop at the
 //!   first cell a mover occupies at t, as at a wall, and the occupancy patch marks the movers'
@@ -68,10 +78,13 @@ pub mod stats;
 
 pub use bank::{patch_bits, path_cost, BankShape, BankSize, Cell, MapBank, MapInfo, MoverRec, PairRec};
 pub use cpu::{
-    act_one, episode_map, free_moves, initial_state, observe, occupancy_of, pack_pos, reset_env, restart_env, scaled_goal_features,
-    step_one, unpack_pos, EnvCpu, EnvState, Transition, TRANSITION_WORDS,
+    act_one, episode_map, free_moves, initial_state, initial_visits, mark_visited, observe, occupancy_of, occupancy_words, pack_pos,
+    reset_env, restart_env, scaled_goal_features, start_visits, step_one, unpack_pos, visit_marks, visit_words, EnvCpu, EnvState,
+    Transition, TRANSITION_WORDS,
 };
-pub use params::{check_patch, input_dim, ActParams, Collision, EnvConfig, StepParams, MAX_ENVS, MAX_PATCH, OBS_DIM, RAY_RANGE};
+pub use params::{
+    check_patch, check_visits, input_dim, ActParams, Collision, EnvConfig, StepParams, MAX_ENVS, MAX_PATCH, MAX_VISITS, OBS_DIM, RAY_RANGE,
+};
 pub use stats::{EnvStats, EpisodeSummary};
 
 use crate::gpu::GpuError;

@@ -24,10 +24,25 @@ pub fn check_patch(k: u32) -> Result<(), String> {
     }
 }
 
-/// Network input floats per window row with a patch of side `k`: the [`OBS_DIM`] observation
-/// floats, then the k^2 patch floats (0 when the patch is off).
-pub fn input_dim(k: u32) -> usize {
-    OBS_DIM + (k * k) as usize
+/// Largest side k of the window of visit marks ([`EnvConfig::visits`]): k^2 <= 49 bits fit the
+/// two visit words of a [`super::Transition`]'s occupancy.
+pub const MAX_VISITS: u32 = 7;
+
+/// Ok when `k` is a side of the window of visit marks the env supports: 0 (off) or odd 3 ..=
+/// [`MAX_VISITS`].
+pub fn check_visits(k: u32) -> Result<(), String> {
+    if k == 0 || (k % 2 == 1 && (3..=MAX_VISITS).contains(&k)) {
+        Ok(())
+    } else {
+        Err(format!("visits = {k} must be 0 (off) or the odd side 3, 5 or 7 of the k x k window of visit marks around the robot"))
+    }
+}
+
+/// Network input floats per window row with a patch of side `patch` and visit marks of side
+/// `visits`: the [`OBS_DIM`] observation floats, then the patch^2 patch floats, then the
+/// visits^2 visit floats (each 0 when off).
+pub fn input_dim(patch: u32, visits: u32) -> usize {
+    OBS_DIM + (patch * patch) as usize + (visits * visits) as usize
 }
 
 /// Largest number of environments stepped in one dispatch.
@@ -85,6 +100,10 @@ pub struct EnvConfig {
     /// occupancy words of every observation hold the k x k cells around the robot
     /// ([`super::bank::patch_bits`]); the bank must be built with the same k.
     pub patch: u32,
+    /// Side k of the window of visit marks (0 = off, else odd 3 ..= [`MAX_VISITS`]): the visit
+    /// words of every observation hold, for the k x k cells around the robot, whether the robot
+    /// has been on that cell in this episode ([`super::cpu::visit_marks`]).
+    pub visits: u32,
 }
 
 impl EnvConfig {
@@ -105,6 +124,7 @@ impl EnvConfig {
             goal_scale: 0.0,
             draw_maps: false,
             patch: 0,
+            visits: 0,
         }
     }
 }
@@ -144,8 +164,13 @@ pub struct StepParams {
     /// Side k of the occupancy patch ([`EnvConfig::patch`]; 0 = off: the occupancy words are 0).
     /// WGSL `patch_side` (`patch` is a reserved word there).
     pub patch: u32,
+    /// Side k of the window of visit marks ([`EnvConfig::visits`]; 0 = off: the visit words are 0).
+    pub visits: u32,
+    /// Words per env of the visited-cells bitset ([`super::cpu::visit_words`]; 0 when visits are
+    /// off). Set by [`StepParams::of_bank`].
+    pub visit_words: u32,
     /// Padding to a multiple of 16 bytes.
-    pub _pad: [u32; 3],
+    pub _pad: u32,
 }
 
 impl StepParams {
@@ -169,8 +194,16 @@ impl StepParams {
             goal_inv_scale: if cfg.goal_scale > 0.0 { 1.0 / cfg.goal_scale } else { 0.0 },
             draw_maps: cfg.draw_maps as u32,
             patch: cfg.patch,
-            _pad: [0; 3],
+            visits: cfg.visits,
+            visit_words: 0,
+            _pad: 0,
         }
+    }
+
+    /// [`StepParams::new`] for `cfg` on `bank`, with the words of the visited-cells bitset.
+    pub fn of_bank(cfg: &EnvConfig, bank: &super::MapBank) -> Self {
+        let visit_words = if cfg.visits > 0 { super::cpu::visit_words(bank) as u32 } else { 0 };
+        StepParams { visit_words, ..Self::new(cfg, bank.stride, bank.num_maps() as u32) }
     }
 }
 

@@ -8,7 +8,9 @@
 //! - `cell_occupancy [M * stride * max_height]` vec2<u32> (the bank's patch bits; one zero
 //!   entry when the patch is off)
 //! - `state [N]` EnvState, `stats [N]` EnvStats, `obs [N, 11]` f32 and `occupancy [N]`
-//!   vec2<u32> (the current observations)
+//!   vec4<u32> (the current observations: patch words, visit words)
+//! - `visited [N * visit_words]` u32 (every env's visited-cells bitset; one zero word when visit
+//!   marks are off)
 //! - `mover_ranges [M]` vec2<u32>, `movers [K]` MoverRec, `mover_cells [C]` u32 and
 //!   `mover_reward [25]` f32 (the bank's movers; one zero entry each of the last three when no
 //!   map has movers)
@@ -16,12 +18,12 @@
 //!   larger than one ([`SplitArray`]; the step kernel writes it through `ring_store`)
 //! - `partials [ceil(N / 256)]`, `total [1]` EnvStats (the statistics reduction)
 
-use super::kernel::{read_back, storage_from, storage_zeroed, uniform_from, Binding, Kernel};
+use super::kernel::{check_size, read_back, storage_from, storage_zeroed, uniform_from, Binding, Kernel};
 use super::shader::{self, compose_with, Const, Generated, Module, WORKGROUP_SIZE};
 use super::split::{SplitArray, SplitLayout};
 use super::{GpuContext, GpuError};
 use crate::env::bank::{MoverRec, DIR_ACTIONS};
-use crate::env::cpu::{initial_state, occupancy_of};
+use crate::env::cpu::{initial_state, initial_visits, occupancy_of};
 use crate::env::params::STATS_CHUNK;
 use crate::env::stats::EpisodeSummary;
 use crate::env::{ActParams, BankSize, EnvConfig, EnvError, EnvState, EnvStats, MapBank, StepParams, Transition, OBS_DIM};
@@ -33,8 +35,8 @@ pub const ITERATIONS_PER_SUBMIT: usize = 16;
 
 /// Storage bindings of the step kernel besides the ring's parts (maps, cells, pairs, actions,
 /// state, stats, obs, cell_occupancy, occupancy, mover_ranges, movers, mover_cells,
-/// mover_reward); the ring's parts follow them from binding 14.
-pub const STEP_STORAGE_BINDINGS: u32 = 13;
+/// mover_reward, visited); the ring's parts follow them from binding 15.
+pub const STEP_STORAGE_BINDINGS: u32 = 14;
 
 /// The source of one env kernel: the hash, env.wgsl (structs and helpers) and `kernel` (its
 /// bindings and entry point), with the constants the env shares with the CPU twin, and the
@@ -62,7 +64,7 @@ pub(crate) fn kernel_source(label: &str, kernel: Module, ring: Option<&SplitLayo
     compose_with(label, WORKGROUP_SIZE, files, &consts, &generated)
 }
 
-/// The ring's bindings (from 10, read_write) and `fn ring_store(slot: u32, t: Transition)`.
+/// The ring's bindings (from 15, read_write) and `fn ring_store(slot: u32, t: Transition)`.
 fn ring_store(r: &SplitLayout) -> Generated {
     let decls = r.declarations("ring", "Transition", Binding::ReadWrite, 1 + STEP_STORAGE_BINDINGS);
     let store = r.accessor("ring", "fn ring_store(slot: u32, t: Transition)", "slot", "{part}[{i}] = t;");
@@ -86,13 +88,18 @@ pub struct EnvGpu {
     mover_cells: wgpu::Buffer,
     mover_reward: wgpu::Buffer,
     bank_size: BankSize,
+    /// Words per env of `visited` (0 with visit marks off).
+    visit_words: usize,
     pub q: wgpu::Buffer,
     pub actions: wgpu::Buffer,
     pub state: wgpu::Buffer,
     pub stats: wgpu::Buffer,
     pub obs: wgpu::Buffer,
-    /// The occupancy words of every env's current observation [N] (zeros with the patch off).
+    /// The occupancy words of every env's current observation [N] vec4<u32>: the patch words
+    /// (zeros with the patch off), then the visit words (zeros with visit marks off).
     pub occupancy: wgpu::Buffer,
+    /// Every env's visited-cells bitset [N * visit_words] (one zero word with visit marks off).
+    pub visited: wgpu::Buffer,
     /// The replay ring [capacity] Transition, in one or more parts.
     pub ring: SplitArray,
     pub partials: wgpu::Buffer,
@@ -122,7 +129,7 @@ impl EnvGpu {
     pub fn with_ring_parts(ctx: &GpuContext, bank: &MapBank, cfg: &EnvConfig, max_part_bytes: Option<u64>) -> Result<EnvGpu, EnvError> {
         let (state0, obs0) = initial_state(bank, cfg)?;
         let n = cfg.n;
-        let step_params = StepParams::new(cfg, bank.stride, bank.num_maps() as u32);
+        let step_params = StepParams::of_bank(cfg, bank);
         let act_params = ActParams { n: n as u32, seed: cfg.seed, epsilon: 1.0, safe: cfg.safe_exploration as u32 };
         let step_uniform = uniform_from(ctx, "env.step_params", &[step_params])?;
         let act_uniform = uniform_from(ctx, "env.act_params", &[act_params])?;
@@ -151,7 +158,16 @@ impl EnvGpu {
         let state = storage_from(ctx, "env.state", &state0)?;
         let stats = storage_zeroed(ctx, "env.stats", (n * std::mem::size_of::<EnvStats>()) as u64)?;
         let obs = storage_from(ctx, "env.obs", &obs0)?;
-        let occupancy = storage_from(ctx, "env.occupancy", &occupancy_of(bank, &state0))?;
+        // the visited-cells bitsets: checked against the adapter's limits before they are made
+        let visited_bytes = (n * step_params.visit_words as usize * 4) as u64;
+        let what = format!(
+            "env.visited (the visited-cells bitsets of visits = {}: {n} envs x {} words for the bank's padded {}x{} cells)",
+            cfg.visits, step_params.visit_words, bank.stride, bank.max_height
+        );
+        check_size(ctx, &what, visited_bytes, true)?;
+        let visited0 = initial_visits(bank, &step_params, &state0);
+        let occupancy = storage_from(ctx, "env.occupancy", &occupancy_of(bank, &step_params, &state0, &visited0))?;
+        let visited = storage_from(ctx, "env.visited", &visited0)?;
         let ring = SplitArray::zeroed(
             ctx,
             "env replay ring",
@@ -169,7 +185,7 @@ impl EnvGpu {
             Kernel::new(ctx, label, &kernel_source(label, kernel, ring), entry, bindings)
         };
         let act_kernel = build("env.act_one", "act_one", shader::ENV_ACT, &[U, R, R, W, U, R, R, R, R, R], None)?;
-        let step_bindings: Vec<Binding> = [U, R, R, R, R, W, W, W, R, W, R, R, R, R].into_iter().chain(ring.bindings(W)).collect();
+        let step_bindings: Vec<Binding> = [U, R, R, R, R, W, W, W, R, W, R, R, R, R, W].into_iter().chain(ring.bindings(W)).collect();
         let step_kernel = build("env.step_one", "step_one", shader::ENV_STEP, &step_bindings, Some(&ring.layout))?;
         let restart_kernel = build("env.restart", "restart", shader::ENV_STEP, &step_bindings, Some(&ring.layout))?;
         let partial_kernel = build("env.stats_partial", "stats_partial", shader::ENV_STATS_PARTIAL, &[U, R, W], None)?;
@@ -191,6 +207,7 @@ impl EnvGpu {
             &movers,
             &mover_cells,
             &mover_reward,
+            &visited,
         ]
         .into_iter()
         .chain(&ring.parts)
@@ -213,12 +230,14 @@ impl EnvGpu {
             mover_cells,
             mover_reward,
             bank_size: bank.size(),
+            visit_words: step_params.visit_words as usize,
             q,
             actions,
             state,
             stats,
             obs,
             occupancy,
+            visited,
             ring,
             partials,
             total,
@@ -349,8 +368,12 @@ impl EnvGpu {
     pub fn read_obs(&self, ctx: &GpuContext) -> Result<Vec<f32>, GpuError> {
         read_back(ctx, &self.obs, self.n * OBS_DIM)
     }
-    pub fn read_occupancy(&self, ctx: &GpuContext) -> Result<Vec<[u32; 2]>, GpuError> {
+    pub fn read_occupancy(&self, ctx: &GpuContext) -> Result<Vec<[u32; 4]>, GpuError> {
         read_back(ctx, &self.occupancy, self.n)
+    }
+    /// The visited-cells bitsets [N * visit_words] (empty with visit marks off).
+    pub fn read_visited(&self, ctx: &GpuContext) -> Result<Vec<u32>, GpuError> {
+        read_back(ctx, &self.visited, self.visit_words * self.n)
     }
     pub fn read_actions(&self, ctx: &GpuContext) -> Result<Vec<u32>, GpuError> {
         read_back(ctx, &self.actions, self.n)

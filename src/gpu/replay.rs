@@ -2,8 +2,8 @@
 //! [`crate::agent::replay::Ring`] (same functions, same shapes), plus two small kernels of the
 //! training loop. Pipelines and bind groups are built once in [`ReplayGpu::new`]:
 //!
-//! - `act_window` (N * n invocations): the acting windows `[N, n, D]` (D = 11 + k^2 with a k x k
-//!   occupancy patch) from the env state (step-in-episode, iteration), the current observations
+//! - `act_window` (N * n invocations): the acting windows `[N, n, D]` (D = 11 + k^2 + v^2 with a
+//!   k x k occupancy patch and v x v visit marks) from the env state (step-in-episode, iteration), the current observations
 //!   and occupancy words and the ring, as [`Ring::act_window`]; the eval forward reads them.
 //! - `gather` (B * n invocations): for the B ring slots uploaded with [`ReplayGpu::write_slots`]
 //!   (B * 4 bytes per update), s, s' `[B, n, D]`, actions `[B]` and `[R * reward_scale, G,
@@ -73,13 +73,15 @@ impl HindsightParams {
 }
 
 /// The layout constants of the replay kernels, taken from the Rust structs (word offsets), for
-/// windows with a patch of side `patch` (0 = off): D = 11 + patch^2 floats per window row.
-pub fn consts(patch: usize) -> Vec<Const> {
+/// windows with a patch of side `patch` and visit marks of side `visits` (0 = off): D = 11 +
+/// patch^2 + visits^2 floats per window row.
+pub fn consts(patch: usize, visits: usize) -> Vec<Const> {
     let w = |bytes: usize| bytes / 4;
     vec![
-        Const::u32("D", OBS_DIM + patch * patch),
+        Const::u32("D", OBS_DIM + patch * patch + visits * visits),
         Const::u32("OBS", OBS_DIM),
         Const::u32("PATCH_FLOATS", patch * patch),
+        Const::u32("VISIT_FLOATS", visits * visits),
         Const::u32("T_OCC", w(offset_of!(Transition, occupancy))),
         Const::u32("T_NEXT_OCC", w(offset_of!(Transition, next_occupancy))),
         Const::u32("TW", w(size_of::<Transition>())),
@@ -104,10 +106,10 @@ pub fn consts(patch: usize) -> Vec<Const> {
 /// The source of one replay kernel: replay.wgsl (the struct), then `kernels` (the ring helpers
 /// for the kernels that read the ring, and the kernel's bindings and entry point); for a kernel
 /// that reads the ring, its parts (bindings from `ring.1`, read-only) and `ring_word`. Window
-/// rows carry a patch of side `patch` (0 = off).
-pub(crate) fn kernel_source(label: &str, kernel: &[Module], ring: Option<(&SplitLayout, u32)>, patch: usize) -> String {
+/// rows carry a patch of side `patch` and visit marks of side `visits` (0 = off).
+pub(crate) fn kernel_source(label: &str, kernel: &[Module], ring: Option<(&SplitLayout, u32)>, patch: usize, visits: usize) -> String {
     let modules: Vec<Module> = std::iter::once(shader::REPLAY).chain(kernel.iter().copied()).collect();
-    let mut consts = consts(patch);
+    let mut consts = consts(patch, visits);
     let mut generated: Vec<Generated> = Vec::new();
     if let Some((r, first)) = ring {
         consts.push(r.part_const("ring"));
@@ -159,18 +161,18 @@ impl ReplayGpu {
     pub fn new(ctx: &GpuContext, env: &EnvGpu, learner: &GpuUpdater, reward_scale: f32, n_step: usize) -> Result<Self, GpuError> {
         let n = env.n;
         let spec = learner.spec();
-        let patch = env.cfg.patch as usize;
-        if spec.obs != crate::env::input_dim(env.cfg.patch) {
+        let (patch, visits) = (env.cfg.patch as usize, env.cfg.visits as usize);
+        if spec.obs != crate::env::input_dim(env.cfg.patch, env.cfg.visits) {
             return Err(GpuError::Invalid(format!(
-                "the net reads {} observation floats, the env with patch = {patch} gives {} (11 + patch^2)",
+                "the net reads {} observation floats, the env with patch = {patch} and visits = {visits} gives {} (11 + patch^2 + visits^2)",
                 spec.obs,
-                crate::env::input_dim(env.cfg.patch)
+                crate::env::input_dim(env.cfg.patch, env.cfg.visits)
             )));
         }
         if !(1..=MAX_N_STEP).contains(&n_step) {
             return Err(GpuError::Invalid(format!("n_step = {n_step} is outside 1..={MAX_N_STEP}")));
         }
-        let ring = Ring { envs: n, rows: env.cfg.capacity / n, window: spec.window, n_step, patch };
+        let ring = Ring { envs: n, rows: env.cfg.capacity / n, window: spec.window, n_step, patch, visits };
         if ring.rows + 1 < ring.window + n_step {
             return Err(GpuError::Invalid(format!(
                 "the replay ring holds {} steps per env, fewer than window + n_step - 1 = {}",
@@ -203,7 +205,7 @@ impl ReplayGpu {
 
         use Binding::{ReadOnly as R, ReadWrite as W, Uniform as U};
         let build = |label: &'static str, entry: &str, modules: &[Module], bindings: &[Binding], ring: Option<(&SplitLayout, u32)>| {
-            Kernel::new(ctx, label, &kernel_source(label, modules, ring, patch), entry, bindings)
+            Kernel::new(ctx, label, &kernel_source(label, modules, ring, patch, visits), entry, bindings)
         };
         let ring_helpers = shader::REPLAY_RING;
         let parts = &env.ring;
@@ -372,18 +374,19 @@ mod tests {
     fn every_kernel_source_validates() {
         let ring = shader::REPLAY_RING;
         let (one, three) = (SplitLayout::new(64, 64), SplitLayout::new(64, 30));
-        for (modules, entry, parts, patch) in [
-            (vec![ring, shader::REPLAY_ACT_WINDOW], "act_window", Some((&one, 5)), 0),
-            (vec![ring, shader::REPLAY_ACT_WINDOW], "act_window", Some((&three, 5)), 5),
-            (vec![ring, shader::REPLAY_GATHER], "gather", Some((&one, 8)), 0),
-            (vec![ring, shader::REPLAY_GATHER], "gather", Some((&three, 8)), 7),
-            (vec![shader::REPLAY_LOSS_ADD], "loss_add", None, 0),
-            (vec![shader::REPLAY_POLYAK], "polyak", None, 0),
+        for (modules, entry, parts, patch, visits) in [
+            (vec![ring, shader::REPLAY_ACT_WINDOW], "act_window", Some((&one, 5)), 0, 0),
+            (vec![ring, shader::REPLAY_ACT_WINDOW], "act_window", Some((&three, 5)), 5, 3),
+            (vec![ring, shader::REPLAY_GATHER], "gather", Some((&one, 8)), 0, 5),
+            (vec![ring, shader::REPLAY_GATHER], "gather", Some((&three, 8)), 7, 7),
+            (vec![shader::REPLAY_LOSS_ADD], "loss_add", None, 0, 0),
+            (vec![shader::REPLAY_POLYAK], "polyak", None, 0, 0),
         ] {
-            let s = super::kernel_source(entry, &modules, parts, patch);
-            let d = 11 + patch * patch;
+            let s = super::kernel_source(entry, &modules, parts, patch, visits);
+            let d = 11 + patch * patch + visits * visits;
             assert!(s.contains(&format!("const D: u32 = {d}u;")) && s.contains("const T_OCC: u32 = 30u;"), "{entry}");
-            assert!(s.contains("const TW: u32 = 34u;"), "{entry}");
+            // 38 words per transition: the occupancy words of o_t at 30..34, of o_t+1 at 34..38
+            assert!(s.contains("const TW: u32 = 38u;") && s.contains("const T_NEXT_OCC: u32 = 34u;"), "{entry}");
             let m = validate(entry, &s);
             assert!(m.entry_points.iter().any(|e| e.name == entry), "no entry point {entry}");
         }

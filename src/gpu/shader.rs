@@ -307,7 +307,7 @@ pub(crate) mod tests {
         ] {
             assert_eq!(struct_size(&env, name), host, "{name}");
         }
-        let replay = validate("replay", &crate::gpu::replay::kernel_source("replay.polyak", &[REPLAY_POLYAK], None, 0));
+        let replay = validate("replay", &crate::gpu::replay::kernel_source("replay.polyak", &[REPLAY_POLYAK], None, 0, 0));
         assert_eq!(struct_size(&replay, "Replay"), size_of::<ReplayParams>(), "Replay");
         let src = crate::gpu::nn::KernelSources::new(
             &crate::nn::NetSpec::paper(),

@@ -111,11 +111,11 @@ pub fn ring_of<S>(hist: &[Vec<S>], rows: usize, tr: impl Fn(&S) -> gridnav::env:
     ring
 }
 
-/// The window [window, 11] of the observations `obs` (oldest first, at most `window` of them kept,
-/// the newest last), zero-padded in front.
-pub fn window_of(obs: &[[f32; gridnav::env::OBS_DIM]], window: usize) -> Vec<f32> {
+/// The window [window, D] of the observation rows `obs` (D floats each, e.g. the 11 of an
+/// observation; oldest first, at most `window` of them kept, the newest last), zero-padded in front.
+pub fn window_of<const D: usize>(obs: &[[f32; D]], window: usize) -> Vec<f32> {
     let kept = &obs[obs.len().saturating_sub(window)..];
-    let mut w = vec![0.0; (window - kept.len()) * gridnav::env::OBS_DIM];
+    let mut w = vec![0.0; (window - kept.len()) * D];
     for o in kept {
         w.extend_from_slice(o);
     }

@@ -273,24 +273,25 @@ fn load_net(args: &EvalArgs) -> Result<Net> {
     }
     let (tensors, meta) = checkpoint::read(&ckpt)?;
     let file = ckpt.display().to_string();
-    let (spec, patch) = match (&args.run, ckpt.parent().map(|d| d.join("config.toml")).filter(|p| p.exists())) {
+    let (spec, patch, visits) = match (&args.run, ckpt.parent().map(|d| d.join("config.toml")).filter(|p| p.exists())) {
         (None, None) => spec_from_checkpoint(&tensors, &meta, &file)?,
         _ => {
             // the config's observation must be the one the net was trained on
             if let Some(d) = input_width(&tensors) {
-                if d != input_dim(cfg.patch) {
+                if d != input_dim(cfg.patch, cfg.visits) {
                     bail!(bad(format!(
-                        "{file}: the net reads {d} observation floats ({}), but its config.toml has patch = {} (11 + patch^2 = {} floats)",
-                        describe_width(d),
+                        "{file}: the net reads {d} observation floats ({}), but its config.toml has patch = {} and visits = {} (11 + patch^2 + visits^2 = {} floats)",
+                        describe_width(d, meta_visits(&meta, &file)?),
                         cfg.patch,
-                        input_dim(cfg.patch)
+                        cfg.visits,
+                        input_dim(cfg.patch, cfg.visits)
                     )));
                 }
             }
-            (cfg.net_spec(), cfg.patch)
+            (cfg.net_spec(), cfg.patch, cfg.visits)
         }
     };
-    let cfg = TrainConfig { model: spec.model, window: spec.window, layers: spec.layers, hidden: spec.hidden, patch, ..cfg };
+    let cfg = TrainConfig { model: spec.model, window: spec.window, layers: spec.layers, hidden: spec.hidden, patch, visits, ..cfg };
     let params = checkpoint::flat(&spec, &tensors, "", &file)?;
     if let Some(i) = params.iter().position(|v| !v.is_finite()) {
         bail!(bad(format!(
@@ -325,26 +326,44 @@ fn input_width(tensors: &[Tensor]) -> Option<usize> {
     first.shape.get(1).copied()
 }
 
-/// The patch side k of an input of `d` = 11 + k^2 floats, when k is one the env supports.
-fn patch_of_width(d: usize) -> Option<u32> {
-    [0u32, 3, 5, 7].into_iter().find(|&k| input_dim(k) == d)
+/// The patch side k of an input of `d` = 11 + k^2 + v^2 floats with visit marks of side `v`,
+/// when k is one the env supports.
+fn patch_of_width(d: usize, visits: u32) -> Option<u32> {
+    [0u32, 3, 5, 7].into_iter().find(|&k| input_dim(k, visits) == d)
 }
 
-/// What an input width `d` means: "11 floats, no occupancy patch", "11 floats and a 5x5
-/// occupancy patch", or that it is no supported patch.
-fn describe_width(d: usize) -> String {
-    match patch_of_width(d) {
-        Some(0) => "11 floats, no occupancy patch".to_string(),
-        Some(k) => format!("11 floats and a {k}x{k} occupancy patch"),
-        None => "not 11 + k^2 for a patch side k of 0, 3, 5 or 7".to_string(),
+/// The side of the visit marks a checkpoint's metadata records (`visits`; none: 0, the
+/// checkpoints written before visit marks existed).
+fn meta_visits(meta: &BTreeMap<String, String>, file: &str) -> Result<u32> {
+    match meta.get("visits") {
+        None => Ok(0),
+        Some(m) => match m.parse::<u32>().ok().filter(|v| gridnav::env::check_visits(*v).is_ok()) {
+            Some(v) => Ok(v),
+            None => bail!(bad(format!("{file}: the metadata says visits = {m}, which is not 0, 3, 5 or 7"))),
+        },
+    }
+}
+
+/// What an input width `d` means with visit marks of side `visits`: "11 floats, no occupancy
+/// patch", "11 floats and a 5x5 occupancy patch", "11 floats and 3x3 visit marks", "11 floats
+/// and a 5x5 occupancy patch and 3x3 visit marks", or that it is no supported patch.
+fn describe_width(d: usize, visits: u32) -> String {
+    let marks = if visits > 0 { format!(" and {visits}x{visits} visit marks") } else { String::new() };
+    match patch_of_width(d, visits) {
+        Some(0) if visits == 0 => "11 floats, no occupancy patch".to_string(),
+        Some(0) => format!("11 floats{marks}"),
+        Some(k) => format!("11 floats and a {k}x{k} occupancy patch{marks}"),
+        None if visits == 0 => "not 11 + k^2 for a patch side k of 0, 3, 5 or 7".to_string(),
+        None => format!("not 11 + k^2 + {} for a patch side k of 0, 3, 5 or 7 and visits = {visits}", visits * visits),
     }
 }
 
 /// The net of a bare checkpoint and its patch side: `model` from its metadata, the GRU's layers
 /// and hidden size from the tensor shapes, the window from its metadata (the mlp's also from
 /// fc1's input), the observation width D = 11 + k^2 from the first layer's input (and the
-/// metadata `patch`, when there is one, must agree).
-fn spec_from_checkpoint(tensors: &[Tensor], meta: &BTreeMap<String, String>, file: &str) -> Result<(NetSpec, u32)> {
+/// metadata `patch`, when there is one, must agree), less the visit marks' v^2 of the metadata
+/// `visits` (none: 0). Returns the net, its patch side and its visit marks' side.
+fn spec_from_checkpoint(tensors: &[Tensor], meta: &BTreeMap<String, String>, file: &str) -> Result<(NetSpec, u32, u32)> {
     let shape = |name: &str| tensors.iter().find(|t| t.name == name).map(|t| t.shape.clone());
     let model = match meta.get("model").map(String::as_str) {
         Some("gru") => Model::Gru,
@@ -354,14 +373,15 @@ fn spec_from_checkpoint(tensors: &[Tensor], meta: &BTreeMap<String, String>, fil
         None => Model::Mlp,
     };
     let obs = input_width(tensors).ok_or_else(|| bad(format!("{file}: no gru.weight_ih_l0 or fc1.weight: not a gridnav net")))?;
-    let Some(patch) = patch_of_width(obs) else {
-        bail!(bad(format!("{file}: the net reads {obs} observation floats, {}", describe_width(obs))));
+    let visits = meta_visits(meta, file)?;
+    let Some(patch) = patch_of_width(obs, visits) else {
+        bail!(bad(format!("{file}: the net reads {obs} observation floats, {}", describe_width(obs, visits))));
     };
     if let Some(m) = meta.get("patch") {
         if m.parse::<u32>().ok() != Some(patch) {
             bail!(bad(format!(
                 "{file}: the metadata says patch = {m}, but the net reads {obs} observation floats ({})",
-                describe_width(obs)
+                describe_width(obs, visits)
             )));
         }
     }
@@ -390,5 +410,5 @@ fn spec_from_checkpoint(tensors: &[Tensor], meta: &BTreeMap<String, String>, fil
             NetSpec::gru(obs, window, layers, hidden)
         }
     };
-    Ok((NetSpec { fc, ..spec }, patch))
+    Ok((NetSpec { fc, ..spec }, patch, visits))
 }
