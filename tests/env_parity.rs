@@ -141,9 +141,9 @@ fn gpu_env_matches_cpu_reference_collision_end() {
 
 #[test]
 fn gpu_env_matches_cpu_reference_collision_stay_with_step_cost_given_actions_and_a_split_ring() {
-    // 16000 transitions of 136 bytes in parts of 3676 (500000 / 136): 5 parts
+    // 16000 transitions of 152 bytes in parts of 3289 (500000 / 152): 5 parts
     let (ctx, g, mut c) = setup(Collision::Stay, Preset::Shortest, Some(24), Some(500_000));
-    assert_eq!((g.ring.parts.len(), g.ring.layout.part_len), (5, 3676));
+    assert_eq!((g.ring.parts.len(), g.ring.layout.part_len), (5, 3289));
     let mut rng = rand::rngs::StdRng::seed_from_u64(5);
     let mut step = 0;
     for _ in 0..8 {
@@ -276,12 +276,12 @@ fn gpu_env_matches_cpu_with_goal_scale_drawn_maps_and_a_replaced_bank() {
 }
 
 /// `Backend::replace_bank` on the two training backends (N = 256, the paper's GRU, window 8,
-/// goal features over 6 cells, epsilon 1 so that actions come from the hash): 40 iterations on
-/// bank A, the replacement, 40 on bank B. The env states, observations, ring and acting
-/// windows (read at iteration 40, right after the replacement, and at 80) agree bit for bit.
+/// goal features over 6 cells, 3x3 visit marks, epsilon 1 so that actions come from the hash):
+/// 40 iterations on bank A, the replacement, 40 on bank B. The env states, observations, ring and
+/// acting windows (read at iteration 40, right after the replacement, and at 80) agree bit for bit.
 #[test]
 fn backends_replace_the_bank_alike() {
-    let cfg = TrainConfig { envs: 256, replay_steps: 24, goal_scale: 6.0, seed: 5, ..TrainConfig::default() };
+    let cfg = TrainConfig { envs: 256, replay_steps: 24, goal_scale: 6.0, seed: 5, visits: 3, ..TrainConfig::default() };
     cfg.validate().unwrap();
     let env_cfg = cfg.env_config();
     assert_eq!(env_cfg.goal_scale, 6.0);
@@ -298,7 +298,8 @@ fn backends_replace_the_bank_alike() {
         let ring = gb.env.read_ring(ctx).unwrap();
         assert!(ring.iter().zip(&cb.env.ring).all(|(a, b)| bytemuck::bytes_of(a) == bytemuck::bytes_of(b)), "{what}: ring");
         // the acting windows of the last act
-        let (r, wl) = (cb.ring, cb.ring.window * OBS_DIM);
+        let (r, wl) = (cb.ring, cb.ring.window * cb.ring.row_len());
+        assert_eq!(r.row_len(), 20);
         let mut want = vec![0.0f32; r.envs * wl];
         for (e, w) in want.chunks_mut(wl).enumerate() {
             let s = &cb.env.state[e];
@@ -375,20 +376,22 @@ fn around_a_replacement(
     step
 }
 
-/// The occupancy patch (k = 7: both occupancy words in use; and k = 3) on N = 1000 envs, every
-/// episode drawing one of 3 maps of different sizes in a padded bank, epsilon-greedy from random
-/// Q, and the bank replaced by 3 other maps at step 519: the GPU equals the CPU in every state,
-/// observation, action and statistic, the current occupancy words and every ring slot bit for
-/// bit (the occupancy words of o_t and the true o_{t+1} included), over 1040 steps.
+/// The occupancy patch (k = 7: both occupancy words in use; and k = 3 with 7x7 visit marks, both
+/// visit words in use) on N = 1000 envs, every episode drawing one of 3 maps of different sizes
+/// in a padded bank, epsilon-greedy from random Q, and the bank replaced by 3 other maps at step
+/// 519: the GPU equals the CPU in every state, observation, action and statistic, the current
+/// occupancy words, the visited-cells bitsets and every ring slot bit for bit (the occupancy
+/// words of o_t and the true o_{t+1} included), over 1040 steps.
 #[test]
 fn gpu_env_matches_cpu_with_the_occupancy_patch() {
     let ctx = gpu::open(test_adapter()).expect("software adapter (run scripts/setup.sh)");
-    for patch in [7u32, 3] {
+    for (patch, visits) in [(7u32, 0u32), (3, 7)] {
         let mut cfg = EnvConfig::new(1000, Preset::Clearance);
         cfg.capacity = cfg.n * ROWS;
         cfg.seed = 31;
         cfg.draw_maps = true;
         cfg.patch = patch;
+        cfg.visits = visits;
         let bank_a = random_shaped_bank(&MAPS_A, SHAPE, &cfg).unwrap();
         let bank_b = random_shaped_bank(&MAPS_B, SHAPE, &cfg).unwrap();
         assert_eq!((bank_a.patch, bank_a.occupancy.len()), (patch, 3 * 32 * 20));
@@ -397,16 +400,19 @@ fn gpu_env_matches_cpu_with_the_occupancy_patch() {
         let mut rng = rand::rngs::StdRng::seed_from_u64(41);
         g.set_epsilon(&ctx, 0.5);
         c.set_epsilon(0.5);
-        let (mut word1, mut blocked) = (0usize, 0u64);
+        let (mut word1, mut blocked, mut visit_word1) = (0usize, 0u64, 0usize);
         let mut exact = |step: usize, g: &EnvGpu, c: &EnvCpu| {
             compare_all(step, &ctx, g, c);
-            assert_eq!(bits(&g.read_obs(&ctx).unwrap()), bits(&c.obs), "patch {patch} step {step}: observations");
-            assert_eq!(g.read_occupancy(&ctx).unwrap(), c.occupancy, "patch {patch} step {step}: occupancy words");
+            let what = format!("patch {patch} visits {visits} step {step}");
+            assert_eq!(bits(&g.read_obs(&ctx).unwrap()), bits(&c.obs), "{what}: observations");
+            assert_eq!(g.read_occupancy(&ctx).unwrap(), c.occupancy, "{what}: occupancy words");
+            assert_eq!(g.read_visited(&ctx).unwrap(), c.visited, "{what}: visited cells");
             let ring = g.read_ring(&ctx).unwrap();
             for (i, (a, b)) in ring.iter().zip(&c.ring).enumerate() {
-                assert_eq!(bytemuck::bytes_of(a), bytemuck::bytes_of(b), "patch {patch} step {step}: ring slot {i}");
+                assert_eq!(bytemuck::bytes_of(a), bytemuck::bytes_of(b), "{what}: ring slot {i}");
             }
             word1 += c.ring.iter().filter(|t| t.occupancy[1] != 0 || t.next_occupancy[1] != 0).count();
+            visit_word1 += c.ring.iter().filter(|t| t.occupancy[3] != 0 || t.next_occupancy[3] != 0).count();
             blocked += c.occupancy.iter().map(|o| (o[0].count_ones() + o[1].count_ones()) as u64).sum::<u64>();
         };
         assert_eq!(around_a_replacement(&ctx, &mut rng, &g, &mut c, &bank_b, (32, 32), &mut exact), 1040);
@@ -415,12 +421,14 @@ fn gpu_env_matches_cpu_with_the_occupancy_patch() {
         let per_obs = blocked as f64 / (66.0 * 1000.0);
         assert!(per_obs > 0.15 * (patch * patch) as f64, "patch {patch}: {per_obs} blocked cells per observation");
         assert!((patch == 7) == (word1 > 1000), "patch {patch}: {word1} ring slots use occupancy word 1");
+        assert!((visits == 7) == (visit_word1 > 1000), "visits {visits}: {visit_word1} ring slots use visit word 1");
+        assert_eq!(c.visited.len(), if visits > 0 { 1000 * 20 } else { 0 }, "32 x 20 padded cells: 20 words per env");
     }
 }
 
 /// Moving obstacles (8 on each of 3 maps of different sizes) on N = 1000 envs, in both
-/// collision modes (with safe exploration and a 7x7 occupancy patch in one, plain exploration
-/// and no patch in the other), epsilon-greedy from random Q, and the bank replaced at step 263
+/// collision modes (with safe exploration, a 7x7 occupancy patch and 5x5 visit marks in one,
+/// plain exploration and neither in the other), epsilon-greedy from random Q, and the bank replaced at step 263
 /// by the same maps with the movers' phases shifted: the GPU equals the CPU bit for bit in every
 /// state, observation, occupancy word, action and ring slot, and in the statistics, over 512
 /// steps (the movers' joint periods are 120 and less, so every phase is visited).
@@ -429,9 +437,10 @@ fn gpu_env_matches_cpu_with_movers() {
     use gridnav::env::bench::{random_mover_bank, shifted_mover_bank};
     let ctx = gpu::open(test_adapter()).expect("software adapter (run scripts/setup.sh)");
     let maps = [(20, 20, 0.15, 1u64), (13, 9, 0.2, 2), (24, 16, 0.1, 3)];
-    for (collision, safe, patch) in [(Collision::End, true, 7u32), (Collision::Stay, false, 0)] {
+    for (collision, safe, patch, visits) in [(Collision::End, true, 7u32, 5u32), (Collision::Stay, false, 0, 0)] {
         let mut cfg = EnvConfig::new(1000, Preset::Clearance);
         (cfg.capacity, cfg.seed, cfg.collision, cfg.safe_exploration, cfg.patch) = (1000 * ROWS, 23, collision, safe, patch);
+        cfg.visits = visits;
         let (bank_a, _, _) = random_mover_bank(&maps, 8, &cfg).unwrap();
         let bank_b = shifted_mover_bank(&maps, 8, 7, &cfg).unwrap().expect("pairs among the shifted movers");
         let mut g = EnvGpu::new(&ctx, &bank_a, &cfg).unwrap();
@@ -439,11 +448,12 @@ fn gpu_env_matches_cpu_with_movers() {
         let mut rng = rand::rngs::StdRng::seed_from_u64(43);
         g.set_epsilon(&ctx, 0.4);
         c.set_epsilon(0.4);
-        let what = format!("{collision:?} safe {safe} patch {patch}");
+        let what = format!("{collision:?} safe {safe} patch {patch} visits {visits}");
         let mut exact = |step: usize, g: &EnvGpu, c: &EnvCpu| {
             assert_eq!(g.read_state(&ctx).unwrap(), c.state, "{what} step {step}: states");
             assert_eq!(bits(&g.read_obs(&ctx).unwrap()), bits(&c.obs), "{what} step {step}: observations");
             assert_eq!(g.read_occupancy(&ctx).unwrap(), c.occupancy, "{what} step {step}: occupancy words");
+            assert_eq!(g.read_visited(&ctx).unwrap(), c.visited, "{what} step {step}: visited cells");
             assert_eq!(g.read_actions(&ctx).unwrap(), c.actions, "{what} step {step}: actions");
             let ring = g.read_ring(&ctx).unwrap();
             for (i, (a, b)) in ring.iter().zip(&c.ring).enumerate() {

@@ -223,26 +223,36 @@ fn the_fc_width_is_trained_saved_and_read_back_by_eval() {
 /// `--patch 5` (a 5x5 occupancy patch) with both models on cpu and the GRU on the software
 /// adapter: the net's first layer reads 11 + 25 = 36 floats, the checkpoint records patch = 5,
 /// and eval runs it from its run folder and as a bare checkpoint (the patch read from the
-/// tensors' width) with the same scores. Refused with one clear line: a resume with another
-/// patch, a checkpoint beside a config of another patch, bad patch values (flag and TOML).
+/// tensors' width) with the same scores. The same with `--visits 3` (3x3 visit marks: 9 more
+/// floats, recorded as visits = 3; the bare checkpoint's patch is its width less 11 + 9), the
+/// mlp on cpu without a patch and the GRU on the software adapter with the 5x5 patch. Refused
+/// with one clear line: a resume with another patch or visits, a checkpoint beside a config of
+/// another patch or visits, bad patch and visits values (flag and TOML).
 #[test]
 fn the_occupancy_patch_is_trained_saved_and_read_back_by_eval() {
-    for (device, model) in [("cpu", "gru"), ("cpu", "mlp"), ("software", "gru")] {
-        let what = format!("{device} {model}");
-        let out = tmp(&format!("patch-{device}-{model}"));
-        let args = ["train", "--device", device, "--model", model, "--patch", "5", "--map", MAP, "--scen", SCEN, "--envs", "16"];
+    for (device, model, patch, visits) in
+        [("cpu", "gru", 5u32, 0u32), ("cpu", "mlp", 5, 0), ("software", "gru", 5, 0), ("cpu", "mlp", 0, 3), ("software", "gru", 5, 3)]
+    {
+        let what = format!("{device} {model} patch {patch} visits {visits}");
+        let out = tmp(&format!("patch-{device}-{model}-{patch}-{visits}"));
+        let (p, v) = (patch.to_string(), visits.to_string());
+        let args =
+            ["train", "--device", device, "--model", model, "--patch", &p, "--visits", &v, "--map", MAP, "--scen", SCEN, "--envs", "16"];
         let (code, _, err) = gridnav(&[&args[..], &["--batch", "32", "--iterations", "200", "--log-every", "100", "--out", &out]].concat());
         assert_eq!(code, 0, "{what}: {err}");
         let config = std::fs::read_to_string(format!("{out}/config.toml")).unwrap();
-        assert!(config.lines().any(|l| l == "patch = 5"), "{what}: {config}");
+        assert!(config.lines().any(|l| l == format!("patch = {patch}")), "{what}: {config}");
+        assert!(config.lines().any(|l| l == format!("visits = {visits}")), "{what}: {config}");
+        let width = 11 + patch * patch + visits * visits;
         let bytes = std::fs::read(format!("{out}/checkpoint.safetensors")).unwrap();
         let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
         let header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + n]).unwrap();
         let first = if model == "gru" { "gru.weight_ih_l0" } else { "fc1.weight" };
         let rows = if model == "gru" { 24 } else { 64 };
-        assert_eq!(header[first]["shape"], serde_json::json!([rows, 36]), "{what}: {}", header[first]);
-        assert_eq!(header["__metadata__"]["patch"], "5", "{what}");
-        let bare = tmp(&format!("patch-{device}-{model}-bare"));
+        assert_eq!(header[first]["shape"], serde_json::json!([rows, width]), "{what}: {}", header[first]);
+        assert_eq!(header["__metadata__"]["patch"], p.as_str(), "{what}");
+        assert_eq!(header["__metadata__"]["visits"], v.as_str(), "{what}");
+        let bare = tmp(&format!("patch-{device}-{model}-{patch}-{visits}-bare"));
         std::fs::create_dir_all(&bare).unwrap();
         std::fs::copy(format!("{out}/checkpoint.safetensors"), format!("{bare}/net.safetensors")).unwrap();
         let eval = |how: &[&str]| {
@@ -253,7 +263,25 @@ fn the_occupancy_patch_is_trained_saved_and_read_back_by_eval() {
             (v["success_rate"].clone(), v["return"].clone())
         };
         assert_eq!(eval(&["--run", &out]), eval(&["--checkpoint", &format!("{bare}/net.safetensors")]), "{what}");
-        if device == "cpu" && model == "gru" {
+        if (device, model, visits) == ("cpu", "mlp", 3) {
+            // the same checkpoint beside a config without the visit marks; a resume cannot add them
+            let other = tmp("visits-other-config");
+            std::fs::create_dir_all(&other).unwrap();
+            std::fs::copy(format!("{out}/checkpoint.safetensors"), format!("{other}/checkpoint.safetensors")).unwrap();
+            std::fs::write(format!("{other}/config.toml"), config.replace("visits = 3", "visits = 0")).unwrap();
+            let (code, _, err) = gridnav(&["eval", "--checkpoint", &format!("{other}/checkpoint.safetensors"), "--map", MAP]);
+            assert_eq!(code, 2, "{err}");
+            assert!(
+                err.contains(
+                    "the net reads 20 observation floats (11 floats and 3x3 visit marks), but its config.toml has patch = 0 and visits = 0"
+                ) && err.lines().count() == 1,
+                "{err}"
+            );
+            let (code, _, err) = gridnav(&["train", "--device", "cpu", "--resume", &out, "--visits", "5", "--iterations", "300"]);
+            assert_eq!(code, 2, "{err}");
+            assert!(err.contains("continues a net trained with visits = 3 (its config.toml); --visits 5 would change its input"), "{err}");
+        }
+        if (device, model, visits) == ("cpu", "gru", 0) {
             // the same checkpoint beside a config of another patch
             let other = tmp("patch-other-config");
             std::fs::create_dir_all(&other).unwrap();
@@ -274,15 +302,23 @@ fn the_occupancy_patch_is_trained_saved_and_read_back_by_eval() {
         }
     }
     for bad in ["1", "4", "9"] {
-        let (code, _, err) = gridnav(&["train", "--device", "cpu", "--patch", bad, "--out", "/nonexistent/should-not-be-created"]);
-        assert_eq!(code, 2, "{err}");
-        assert!(err.contains(&format!("patch = {bad} must be 0 (off) or the odd side 3, 5 or 7")) && err.lines().count() == 1, "{err}");
+        for field in ["patch", "visits"] {
+            let (code, _, err) =
+                gridnav(&["train", "--device", "cpu", &format!("--{field}"), bad, "--out", "/nonexistent/should-not-be-created"]);
+            assert_eq!(code, 2, "{err}");
+            assert!(
+                err.contains(&format!("{field} = {bad} must be 0 (off) or the odd side 3, 5 or 7")) && err.lines().count() == 1,
+                "{err}"
+            );
+        }
     }
     let dir = tmp("patch-cfg");
     std::fs::create_dir_all(&dir).unwrap();
     let f = format!("{dir}/c.toml");
-    std::fs::write(&f, "patch = 6\n").unwrap();
-    let (code, _, err) = gridnav(&["train", "--device", "cpu", "--config", &f, "--out", &dir]);
-    assert_eq!(code, 2, "{err}");
-    assert!(err.contains("c.toml") && err.contains("patch = 6 must be 0 (off) or the odd side 3, 5 or 7"), "{err}");
+    for line in ["patch = 6", "visits = 6"] {
+        std::fs::write(&f, format!("{line}\n")).unwrap();
+        let (code, _, err) = gridnav(&["train", "--device", "cpu", "--config", &f, "--out", &dir]);
+        assert_eq!(code, 2, "{err}");
+        assert!(err.contains("c.toml") && err.contains(&format!("{line} must be 0 (off) or the odd side 3, 5 or 7")), "{err}");
+    }
 }
