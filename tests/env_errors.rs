@@ -1,5 +1,6 @@
 //! Bad input gives clear errors, never a panic: N = 0, N above 65536, a ring that is not a
-//! multiple of N, a map bank or ring that does not fit, pair tables without a reachable pair.
+//! multiple of N, a map bank, ring or visited-cells bitsets that do not fit, pair tables without a
+//! reachable pair.
 
 use gridnav::env::{EnvConfig, EnvCpu, EnvError, MapBank, MAX_ENVS};
 use gridnav::gpu::{self, env::EnvGpu, DeviceKind, GpuError};
@@ -74,6 +75,22 @@ fn a_bank_or_ring_that_does_not_fit_is_refused() {
     big.capacity = 40_000_000;
     let e = EnvGpu::new(&ctx, &bank, &big).err().unwrap();
     assert!(e.to_string().contains("env replay ring needs"), "{e}");
+    // visited-cells bitsets above the storage binding: 65536 envs x 256 x 256 bits = 512 MiB
+    let open = Grid::new(256, 256);
+    let to = PairTable::fixed(&open, Pos::new(0, 0), Pos::new(9, 9)).unwrap();
+    let mut many = EnvConfig::new(MAX_ENVS, Preset::Clearance);
+    many.visits = 3;
+    let bank = MapBank::new(&[(&open, &to)], &many).unwrap();
+    match EnvGpu::new(&ctx, &bank, &many) {
+        Err(EnvError::Gpu(e @ GpuError::BufferTooLarge { .. })) => assert!(
+            e.to_string().contains(
+                "env.visited (the visited-cells bitsets of visits = 3: 65536 envs x 2048 words for the bank's padded 256x256 cells) needs 536870912 bytes"
+            ),
+            "{e}"
+        ),
+        Err(e) => panic!("unexpected error {e}"),
+        Ok(_) => assert!(ctx.limits.max_storage_buffer_binding_size >= 1 << 29),
+    }
 }
 
 #[test]
