@@ -4,6 +4,8 @@
 //! written, truncated files and a run without a checkpoint give one clear bad-input line, and a
 //! diverged run names only a checkpoint that loads back.
 
+mod common;
+
 use gridnav::agent::checkpoint::{self, CheckpointError};
 use gridnav::agent::train::ResumePoint;
 use gridnav::agent::{self, make_backend, AgentError, LearnerState, RunDir, TrainConfig, TrainTask};
@@ -13,10 +15,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("gridnav-ckpt-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    common::fresh_dir(&format!("ckpt-{name}"))
 }
 
 /// `n` random finite floats drawn from all bit patterns (subnormals, -0, the extremes).

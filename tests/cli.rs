@@ -8,9 +8,7 @@ mod common;
 use common::gridnav;
 
 fn tmp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("gridnav-cli-{name}-{}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    common::fresh_dir(&format!("cli-{name}"))
 }
 
 fn write(dir: &Path, name: &str, bytes: &[u8]) -> String {

@@ -9,8 +9,7 @@ const ALGOS: [&str; 5] = ["value-iteration", "astar", "aco", "ddqn", "gru-ddqn"]
 
 #[test]
 fn compare_quick_writes_tables_and_figures() {
-    let out = std::env::temp_dir().join(format!("gridnav-compare-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&out);
+    let out = common::scratch("compare");
     let o = out.display().to_string();
     // `auto` (a hardware GPU if there is one, else the CPU backend) is resolved once for the
     // 12 learner runs

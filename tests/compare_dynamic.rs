@@ -46,8 +46,7 @@ fn assert_opt(row: &Value, key: &str, want: Option<f64>) {
 
 #[test]
 fn compare_dynamic_room_matches_the_library() {
-    let out = std::env::temp_dir().join(format!("gridnav-compare-dynamic-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&out);
+    let out = common::scratch("compare-dynamic");
     let o = out.display().to_string();
     let map_path = root().join("maps/dynamic-room-a.map");
     let m = map_path.display().to_string();
@@ -173,8 +172,7 @@ fn compare_dynamic_room_matches_the_library() {
 
 #[test]
 fn dynamic_preset_defaults_to_the_rooms_with_movers() {
-    let out = std::env::temp_dir().join(format!("gridnav-compare-dynamic-default-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&out);
+    let out = common::scratch("compare-dynamic-default");
     // --slurm without --submit plans the sweep and writes the job script, training nothing
     let (code, _, err) = common::gridnav(&["compare", "--preset", "dynamic", "--slurm", "--out", &out.display().to_string()]);
     assert_eq!(code, 0, "{err}");
@@ -187,9 +185,7 @@ fn dynamic_preset_defaults_to_the_rooms_with_movers() {
 
 #[test]
 fn a_query_a_mover_blocks_is_refused_before_training() {
-    let dir = std::env::temp_dir().join(format!("gridnav-compare-dynamic-bad-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = common::fresh_dir("compare-dynamic-bad");
     let m = dir.join("box.map");
     std::fs::write(&m, "type octile\nheight 5\nwidth 5\nmap\n.....\n.....\n.....\n.....\n.....\n").unwrap();
     // the mover stands on the start (0, 0) at step 0
@@ -210,8 +206,7 @@ fn a_query_a_mover_blocks_is_refused_before_training() {
 /// comparison keeps its own preset, iterations and seeds.
 #[test]
 fn a_config_file_is_the_learners_base() {
-    let out = std::env::temp_dir().join(format!("gridnav-compare-dynamic-config-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&out);
+    let out = common::scratch("compare-dynamic-config");
     let args = ["compare", "--preset", "dynamic", "--config", "configs/acceptance-gru.toml", "--iterations", "3000", "--seeds", "2"];
     let (code, _, err) = common::gridnav(&[&args[..], &["--slurm", "--out", &out.display().to_string()]].concat());
     assert_eq!(code, 0, "{err}");

@@ -13,9 +13,7 @@ mod common;
 use common::gridnav;
 
 fn tmp(name: &str) -> String {
-    let d = std::env::temp_dir().join(format!("gridnav-generalise-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d.display().to_string()
+    common::scratch(&format!("generalise-{name}")).display().to_string()
 }
 
 /// A small generated-maps config: 6 maps of 8..12 cells a side, 16 pairs each.

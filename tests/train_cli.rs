@@ -9,9 +9,7 @@ mod common;
 use common::gridnav;
 
 fn tmp(name: &str) -> String {
-    let d = std::env::temp_dir().join(format!("gridnav-train-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d.display().to_string()
+    common::scratch(&format!("train-{name}")).display().to_string()
 }
 
 const MAP: &str = "maps/paper-10x10-20.map";

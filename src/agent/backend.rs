@@ -199,7 +199,8 @@ impl Backend for CpuBackend {
 }
 
 /// [`Ring::gather_relabelled`] with the n-step targets and the windows computed in parallel
-/// over the samples (the same batch, bit for bit).
+/// over chunks of samples (the same batch, bit for bit); each chunk first touches the ring
+/// transitions its samples read ([`Ring::touch_sample`]), so their cache misses overlap.
 fn gather(
     ring: &Ring,
     slots_ring: &[crate::env::Transition],
@@ -207,25 +208,36 @@ fn gather(
     relabel: Option<(&[u32], &GoalRule)>,
     reward_scale: f32,
 ) -> Batch {
+    const CHUNK: usize = 32;
     let wl = ring.window * ring.row_len();
     let b = slots.len();
-    let targets: Vec<(NStep, Option<u32>)> = slots
-        .par_iter()
-        .enumerate()
-        .with_min_len(64)
-        .map(|(i, &slot)| ring.sample_target(slots_ring, slot as usize, relabel.map(|(w, rule)| (w[i], rule))))
-        .collect();
+    let word = |i: usize| relabel.map_or(super::replay::NO_RELABEL, |(w, _)| w[i]);
     let (mut s, mut s2) = (vec![0.0; b * wl], vec![0.0; b * wl]);
-    s.par_chunks_mut(wl).zip(s2.par_chunks_mut(wl)).zip(slots.par_iter().zip(&targets)).with_min_len(64).for_each(
-        |((w, w2), (&slot, (target, goal)))| {
-            ring.state_window(slots_ring, slot as usize, w);
-            ring.next_window(slots_ring, target.last, w2);
-            if let (Some(g), Some((_, rule))) = (goal, relabel) {
-                ring.relabel_windows(slots_ring, slot as usize, target.last, *g, rule, w, w2);
+    let targets: Vec<NStep> = s
+        .par_chunks_mut(CHUNK * wl)
+        .zip(s2.par_chunks_mut(CHUNK * wl))
+        .zip(slots.par_chunks(CHUNK))
+        .enumerate()
+        .flat_map_iter(|(c, ((w, w2), chunk))| {
+            let first = c * CHUNK;
+            let touched =
+                chunk.iter().enumerate().fold(0, |a, (k, &slot)| a ^ ring.touch_sample(slots_ring, slot as usize, word(first + k)));
+            std::hint::black_box(touched);
+            let mut out = Vec::with_capacity(chunk.len());
+            for (k, &slot) in chunk.iter().enumerate() {
+                let (slot, i) = (slot as usize, first + k);
+                let (target, goal) = ring.sample_target(slots_ring, slot, relabel.map(|(w, rule)| (w[i], rule)));
+                let (w, w2) = (&mut w[k * wl..(k + 1) * wl], &mut w2[k * wl..(k + 1) * wl]);
+                ring.state_window(slots_ring, slot, w);
+                ring.next_window(slots_ring, target.last, w2);
+                if let (Some(g), Some((_, rule))) = (goal, relabel) {
+                    ring.relabel_windows(slots_ring, slot, target.last, g, rule, w, w2);
+                }
+                out.push(target);
             }
-        },
-    );
-    let targets: Vec<NStep> = targets.into_iter().map(|(t, _)| t).collect();
+            out
+        })
+        .collect();
     Batch {
         s,
         a: slots.iter().map(|&slot| slots_ring[slot as usize].action).collect(),

@@ -389,6 +389,22 @@ impl Ring {
         }
     }
 
+    /// Read one word of every cache line of the transitions the sample at `slot` may touch
+    /// (its window back from the slot, and ahead of it the n-step walk and, with relabel word
+    /// `relabel`, the hindsight walk), so that a batch's random ring reads are issued together
+    /// before the windows are built from them (the ring is far larger than the caches: built
+    /// one sample at a time, every row waits for memory). Returns the words' xor, for the caller
+    /// to keep the reads from being optimised away.
+    pub fn touch_sample(&self, ring: &[Transition], slot: usize, relabel: u32) -> u32 {
+        // a 152-byte transition spans at most 4 lines of 64 bytes: words 0, 16, 32 and 37 hit each
+        const LINE_WORDS: [usize; 4] = [0, 16, 32, 37];
+        let words: &[u32] = bytemuck::cast_slice(ring);
+        let tw = std::mem::size_of::<Transition>() / 4;
+        let ahead = (self.n_step - 1).max(if relabel == NO_RELABEL { 0 } else { relabel as usize }).min(self.rows - 1);
+        let rows = (0..self.window.min(self.rows)).map(|i| self.back(slot, i)).chain((1..=ahead).map(|j| self.ahead(slot, j)));
+        rows.fold(0, |acc, t| LINE_WORDS.iter().fold(acc, |a, &w| a ^ words[t * tw + w]))
+    }
+
     /// Windows s and s' `[n, D]` of the sample at ring slot `slot` (the step it holds and its
     /// env follow from the slot; steps of the same env are `envs` slots apart, wrapping): s
     /// before its transition, s' after the last transition of its n-step target.

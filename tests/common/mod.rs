@@ -55,10 +55,18 @@ pub fn gridnav_in(dir: &std::path::Path, args: &[&str]) -> (i32, String, String)
     (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stdout).into(), String::from_utf8_lossy(&out.stderr).into())
 }
 
-/// A fresh, empty temp folder for one test: `<tmp>/gridnav-<name>-<pid>`.
-pub fn fresh_dir(name: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("gridnav-{name}-{}", std::process::id()));
+/// A path for one test's files that does not exist yet: `target/tmp/gridnav-<name>` (cargo's
+/// scratch folder for integration tests, so test runs leave nothing in the system's temp folder
+/// and a rerun replaces the last run's files; what a failed test wrote stays there to look at).
+pub fn scratch(name: &str) -> std::path::PathBuf {
+    let d = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("gridnav-{name}"));
     let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+/// A fresh, empty folder for one test ([`scratch`], created).
+pub fn fresh_dir(name: &str) -> std::path::PathBuf {
+    let d = scratch(name);
     std::fs::create_dir_all(&d).unwrap();
     d
 }
