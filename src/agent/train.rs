@@ -143,14 +143,31 @@ pub const RUN_FILES: [&str; 9] = [
     "task",
 ];
 
+/// Attempts to take a run folder's lock, [`LOCK_RETRY`] apart, before it counts as held.
+const LOCK_TRIES: u32 = 10;
+const LOCK_RETRY: std::time::Duration = std::time::Duration::from_millis(20);
+
 impl RunDir {
     /// Open the run folder `dir` (created if missing) and take its lock; a folder another
-    /// process holds is [`AgentError::BadInput`] naming that process.
+    /// process holds is [`AgentError::BadInput`] naming that process. The lock is tried for
+    /// [`LOCK_TRIES`] x [`LOCK_RETRY`] before giving up: a process that spawns children (the
+    /// tests, a sweep) lends its open lock files to each child for the moment between fork and
+    /// exec, so a folder just released can look held for that moment.
     pub fn create(dir: &Path) -> Result<RunDir, AgentError> {
         std::fs::create_dir_all(dir).map_err(|e| io_err(dir, e))?;
         let p = dir.join(".lock");
         let mut f = std::fs::OpenOptions::new().create(true).truncate(false).read(true).write(true).open(&p).map_err(|e| io_err(&p, e))?;
-        match f.try_lock() {
+        let mut tries = 1;
+        let locked = loop {
+            match f.try_lock() {
+                Err(std::fs::TryLockError::WouldBlock) if tries < LOCK_TRIES => {
+                    tries += 1;
+                    std::thread::sleep(LOCK_RETRY);
+                }
+                other => break other,
+            }
+        };
+        match locked {
             Ok(()) => {}
             Err(std::fs::TryLockError::WouldBlock) => {
                 let holder = std::fs::read_to_string(&p).unwrap_or_default();
