@@ -261,42 +261,37 @@ fn the_occupancy_patch_is_trained_saved_and_read_back_by_eval() {
             (v["success_rate"].clone(), v["return"].clone())
         };
         assert_eq!(eval(&["--run", &out]), eval(&["--checkpoint", &format!("{bare}/net.safetensors")]), "{what}");
-        if (device, model, visits) == ("cpu", "mlp", 3) {
-            // the same checkpoint beside a config without the visit marks; a resume cannot add them
-            let other = tmp("visits-other-config");
+        // the same checkpoint beside a config whose input differs is refused, and so is a resume
+        // that would change the input
+        let refused = |name: &str, edit: (&str, &str), eval_err: &str, flag: [&str; 2], resume_err: &str| {
+            let other = tmp(name);
             std::fs::create_dir_all(&other).unwrap();
             std::fs::copy(format!("{out}/checkpoint.safetensors"), format!("{other}/checkpoint.safetensors")).unwrap();
-            std::fs::write(format!("{other}/config.toml"), config.replace("visits = 3", "visits = 0")).unwrap();
+            std::fs::write(format!("{other}/config.toml"), config.replace(edit.0, edit.1)).unwrap();
             let (code, _, err) = gridnav(&["eval", "--checkpoint", &format!("{other}/checkpoint.safetensors"), "--map", MAP]);
             assert_eq!(code, 2, "{err}");
-            assert!(
-                err.contains(
-                    "the net reads 20 observation floats (11 floats and 3x3 visit marks), but its config.toml has patch = 0 and visits = 0"
-                ) && err.lines().count() == 1,
-                "{err}"
-            );
-            let (code, _, err) = gridnav(&["train", "--device", "cpu", "--resume", &out, "--visits", "5", "--iterations", "300"]);
+            assert!(err.contains(eval_err) && err.lines().count() == 1, "{err}");
+            let (code, _, err) = gridnav(&["train", "--device", "cpu", "--resume", &out, flag[0], flag[1], "--iterations", "300"]);
             assert_eq!(code, 2, "{err}");
-            assert!(err.contains("continues a net trained with visits = 3 (its config.toml); --visits 5 would change its input"), "{err}");
+            assert!(err.contains(resume_err), "{err}");
+        };
+        if (device, model, visits) == ("cpu", "mlp", 3) {
+            refused(
+                "visits-other-config",
+                ("visits = 3", "visits = 0"),
+                "the net reads 20 observation floats (11 floats and 3x3 visit marks), but its config.toml has patch = 0 and visits = 0",
+                ["--visits", "5"],
+                "continues a net trained with visits = 3 (its config.toml); --visits 5 would change its input",
+            );
         }
         if (device, model, visits) == ("cpu", "gru", 0) {
-            // the same checkpoint beside a config of another patch
-            let other = tmp("patch-other-config");
-            std::fs::create_dir_all(&other).unwrap();
-            std::fs::copy(format!("{out}/checkpoint.safetensors"), format!("{other}/checkpoint.safetensors")).unwrap();
-            std::fs::write(format!("{other}/config.toml"), config.replace("patch = 5", "patch = 3")).unwrap();
-            let (code, _, err) = gridnav(&["eval", "--checkpoint", &format!("{other}/checkpoint.safetensors"), "--map", MAP]);
-            assert_eq!(code, 2, "{err}");
-            assert!(
-                err.contains(
-                    "the net reads 36 observation floats (11 floats and a 5x5 occupancy patch), but its config.toml has patch = 3"
-                ) && err.lines().count() == 1,
-                "{err}"
+            refused(
+                "patch-other-config",
+                ("patch = 5", "patch = 3"),
+                "the net reads 36 observation floats (11 floats and a 5x5 occupancy patch), but its config.toml has patch = 3",
+                ["--patch", "3"],
+                "continues a net trained with patch = 5 (its config.toml); --patch 3 would change its input",
             );
-            // a resume cannot change the net's input
-            let (code, _, err) = gridnav(&["train", "--device", "cpu", "--resume", &out, "--patch", "3", "--iterations", "300"]);
-            assert_eq!(code, 2, "{err}");
-            assert!(err.contains("continues a net trained with patch = 5 (its config.toml); --patch 3 would change its input"), "{err}");
         }
     }
     for bad in ["1", "4", "9"] {

@@ -141,16 +141,22 @@ pub fn packed_rays(grid: &Grid, p: Pos) -> u32 {
 /// stands; the bank stores the bits of free cells only (0 for obstacles). The network sees bit c
 /// as float c of the k^2 patch floats after the 11 observation floats (0.0 or 1.0).
 pub fn patch_bits(grid: &Grid, p: Pos, k: u32) -> [u32; 2] {
-    let r = (k as i64 - 1) / 2;
     let (w, h) = (grid.width() as i64, grid.height() as i64);
+    window_bits(p.x, p.y, k, |x, y| x < 0 || y < 0 || x >= w || y >= h || grid.is_blocked(Pos::new(x as u32, y as u32)))
+}
+
+/// The bits of the k x k window (odd k <= 7) around cell (x, y) as two words: with
+/// r = (k - 1) / 2, bit (j * k + i) is `cell(x - r + i, y - r + j)` for i, j in 0..k (word 0
+/// bits 0..32, word 1 bits 32..49). The one bit order of the occupancy patch ([`patch_bits`])
+/// and the visit marks ([`super::cpu::visit_marks`]).
+#[inline(always)]
+pub fn window_bits(x: u32, y: u32, k: u32, cell: impl Fn(i64, i64) -> bool) -> [u32; 2] {
+    let r = (k as i64 - 1) / 2;
     let mut words = [0u32; 2];
     for j in 0..k as i64 {
-        let y = p.y as i64 - r + j;
         for i in 0..k as i64 {
-            let x = p.x as i64 - r + i;
-            let blocked = x < 0 || y < 0 || x >= w || y >= h || grid.is_blocked(Pos::new(x as u32, y as u32));
             let bit = (j * k as i64 + i) as usize;
-            words[bit / 32] |= (blocked as u32) << (bit % 32);
+            words[bit / 32] |= (cell(x as i64 - r + i, y as i64 - r + j) as u32) << (bit % 32);
         }
     }
     words

@@ -129,28 +129,15 @@ pub fn start_visits(visited: &mut [u32], stride: u32, s: &EnvState) {
 /// always visited). Word 0 holds bits 0..32, word 1 bits 32..49.
 #[inline(always)]
 pub fn visit_marks(bank: &MapBank, visited: &[u32], m: u32, x: u32, y: u32, k: u32) -> [u32; 2] {
-    let mut words = [0u32; 2];
     if k == 0 {
-        return words;
+        return [0; 2];
     }
     let info = &bank.maps[m as usize];
-    let (k, r) = (k as i32, (k as i32 - 1) / 2);
-    for j in 0..k {
-        let cy = y as i32 - r + j;
-        if cy < 0 || cy >= info.height as i32 {
-            continue;
-        }
-        for i in 0..k {
-            let cx = x as i32 - r + i;
-            if cx < 0 || cx >= info.width as i32 {
-                continue;
-            }
-            let b = (cy as u32 * bank.stride + cx as u32) as usize;
-            let bit = (j * k + i) as usize;
-            words[bit / 32] |= ((visited[b / 32] >> (b % 32)) & 1) << (bit % 32);
-        }
-    }
-    words
+    let (w, h) = (info.width as i64, info.height as i64);
+    super::bank::window_bits(x, y, k, |cx, cy| {
+        let b = (cy * bank.stride as i64 + cx) as usize;
+        cx >= 0 && cy >= 0 && cx < w && cy < h && (visited[b / 32] >> (b % 32)) & 1 == 1
+    })
 }
 
 /// The goal features obs[8..11] at (x, y) with goal (gx, gy) on map `m`: with `goal_inv_scale`

@@ -15,27 +15,29 @@ pub const RAY_RANGE: u32 = 8;
 /// two occupancy words of a [`super::Transition`].
 pub const MAX_PATCH: u32 = 7;
 
-/// Ok when `k` is a patch side the env supports: 0 (off) or odd 3 ..= [`MAX_PATCH`].
-pub fn check_patch(k: u32) -> Result<(), String> {
-    if k == 0 || (k % 2 == 1 && (3..=MAX_PATCH).contains(&k)) {
-        Ok(())
-    } else {
-        Err(format!("patch = {k} must be 0 (off) or the odd side 3, 5 or 7 of the k x k occupancy patch around the robot"))
-    }
-}
-
 /// Largest side k of the window of visit marks ([`EnvConfig::visits`]): k^2 <= 49 bits fit the
 /// two visit words of a [`super::Transition`]'s occupancy.
 pub const MAX_VISITS: u32 = 7;
 
+/// Ok when `k` is a side of the window `field` names (`what`: what the k x k window holds) that
+/// the env supports: 0 (off) or odd 3 ..= `max`.
+fn check_window_side(field: &str, what: &str, k: u32, max: u32) -> Result<(), String> {
+    if k == 0 || (k % 2 == 1 && (3..=max).contains(&k)) {
+        Ok(())
+    } else {
+        Err(format!("{field} = {k} must be 0 (off) or the odd side 3, 5 or 7 of the k x k {what} around the robot"))
+    }
+}
+
+/// Ok when `k` is a patch side the env supports: 0 (off) or odd 3 ..= [`MAX_PATCH`].
+pub fn check_patch(k: u32) -> Result<(), String> {
+    check_window_side("patch", "occupancy patch", k, MAX_PATCH)
+}
+
 /// Ok when `k` is a side of the window of visit marks the env supports: 0 (off) or odd 3 ..=
 /// [`MAX_VISITS`].
 pub fn check_visits(k: u32) -> Result<(), String> {
-    if k == 0 || (k % 2 == 1 && (3..=MAX_VISITS).contains(&k)) {
-        Ok(())
-    } else {
-        Err(format!("visits = {k} must be 0 (off) or the odd side 3, 5 or 7 of the k x k window of visit marks around the robot"))
-    }
+    check_window_side("visits", "window of visit marks", k, MAX_VISITS)
 }
 
 /// Network input floats per window row with a patch of side `patch` and visit marks of side
