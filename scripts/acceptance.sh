@@ -1,12 +1,13 @@
 #!/usr/bin/env bash
 # The training acceptance matrix (issue 5): every shipped paper map, from its scenario, for
 # GRU-DDQN and the mlp DDQN baseline, under each preset, with configs/acceptance-<model>.toml
-# (model: mlp, gru = 1 x 32 GRU over n = 4, paper = the paper's 3 x 8 GRU over n = 8).
+# (model: mlp, gru = 1 x 32 GRU over n = 4, paper = the paper's 3 x 8 GRU over n = 8; `default`:
+# no config file, the bare `gridnav train` defaults).
 # Each run is a normal `gridnav train` run folder; finished runs are skipped, so the script can
 # be stopped and restarted. Writes OUT/acceptance.md (one row per run) at the end.
 #
 #   scripts/acceptance.sh OUT [DEVICE]        DEVICE: cpu (default), software, gpu, auto
-#   env: MAPS="paper-10x10-10 ...", MODELS="mlp gru" (or paper), PRESETS="clearance shortest paper-2d",
+#   env: MAPS="paper-10x10-10 ...", MODELS="mlp gru" (or paper, default), PRESETS="clearance shortest paper-2d",
 #        GRIDNAV=path/to/gridnav (default target/release/gridnav),
 #        EXTRA="--iterations 40000" (more `gridnav train` flags, after the config file)
 set -euo pipefail
@@ -24,7 +25,9 @@ for preset in $presets; do
       [ -f "$run/summary.json" ] && continue
       rm -rf "$run"
       echo "$(date +%T) $preset $model $map ($device)"
-      "$bin" train --config "configs/acceptance-$model.toml" --preset "$preset" \
+      config=(--config "configs/acceptance-$model.toml")
+      [ "$model" = default ] && config=()
+      "$bin" train "${config[@]}" --preset "$preset" \
         --map "maps/$map.map" --scen "maps/$map.map.scen" --device "$device" --out "$run" ${EXTRA:-} \
         > "$run.log" 2>&1 || echo "  failed: see $run.log"
     done

@@ -176,6 +176,10 @@ fn small(epsilon_end: f32) -> TrainConfig {
         epsilon_decay: 0.5,
         stop_after_optimal: 0,
         seed: 5,
+        // the schedule and targets the lockstep tolerances were set on (the defaults before
+        // 2026-12-17): one-step targets, the learning rate decaying to 10%
+        n_step: 1,
+        lr_end: 0.1,
         ..TrainConfig::default()
     }
 }

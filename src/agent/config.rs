@@ -8,8 +8,8 @@ use crate::nn::{LossKind, Model, OptimKind};
 use serde::{Deserialize, Serialize};
 
 /// How a GRU-DDQN (or DDQN) agent is trained. Defaults: the paper's network with the
-/// `clearance` preset, tuned to converge on the shipped 20x20 map in well under a minute on
-/// two CPU cores.
+/// `clearance` preset; n_step, lr_end and iterations tuned for the paper's 3 x 8 GRU on the
+/// shipped 20x20 map (about a minute on two CPU cores; README, "Convergence by preset").
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, clap::Args)]
 #[serde(default, deny_unknown_fields)]
 pub struct TrainConfig {
@@ -41,8 +41,9 @@ pub struct TrainConfig {
     /// Seed of everything random (initialisation, replay draws, exploration, starts).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Iterations of the loop (each steps all N environments once).
-    #[arg(long, default_value_t = 15000)]
+    /// Iterations of the loop (each steps all N environments once; the default trains the
+    /// paper's net on the shipped 20x20 map in about a minute on two CPU cores).
+    #[arg(long, default_value_t = 80000)]
     pub iterations: u64,
     /// Replay ring capacity in transitions, shared by the N environments: each keeps its last
     /// replay_size / N steps (ignored when replay_steps > 0).
@@ -72,7 +73,7 @@ pub struct TrainConfig {
     pub lr: f32,
     /// Final learning rate as a fraction of lr: the rate decays linearly from lr to
     /// lr * lr_end over the iterations (1 = constant).
-    #[arg(long, default_value_t = 0.1)]
+    #[arg(long, default_value_t = 0.02)]
     pub lr_end: f32,
     /// Global gradient-norm clip (0 = off).
     #[arg(long, default_value_t = 10.0)]
@@ -86,7 +87,7 @@ pub struct TrainConfig {
     pub reward_scale: f32,
     /// n-step double-DQN targets: the discounted return of up to this many transitions, cut at
     /// an episode end (truncation bootstraps), then the target net (1 = one-step, 1..=16).
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 3)]
     pub n_step: usize,
     /// Hindsight relabelling: the fraction of sampled transitions whose goal is replaced by a
     /// position the episode reached later, rewards recomputed (0 = off; needs goal_scale > 0).
