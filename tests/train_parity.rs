@@ -176,8 +176,13 @@ fn small(epsilon_end: f32) -> TrainConfig {
         epsilon_decay: 0.5,
         stop_after_optimal: 0,
         seed: 5,
-        // the schedule and targets the lockstep tolerances were set on (the defaults before
-        // 2026-12-17): one-step targets, the learning rate decaying to 10%
+        // the defaults before 2026-12-17 (one-step targets, the learning rate decaying to 10%),
+        // pinned so that a change of the defaults does not move these trajectories. With lr_end
+        // 0.02 the 4-step run jumps apart at update ~70 in fc1.weight row 10 only (parameters
+        // 1451-1452, a rarely active ReLU unit: Adam v ~5e-9), whose gradient differs by 9% in
+        // that update and ends 1e-2 apart (all else within 3e-6): most likely one sample's
+        // pre-activation of that unit at 0, active on one device only, a near-tie the test does
+        // not detect (it detects those of the argmaxes).
         n_step: 1,
         lr_end: 0.1,
         ..TrainConfig::default()

@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 
 /// How a GRU-DDQN (or DDQN) agent is trained. Defaults: the paper's network with the
 /// `clearance` preset; n_step, lr_end and iterations tuned for the paper's 3 x 8 GRU on the
-/// shipped 20x20 map (about a minute on two CPU cores; README, "Convergence by preset").
+/// shipped 20x20 map (about a minute on two CPU cores; README, "The bare `gridnav train`").
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, clap::Args)]
 #[serde(default, deny_unknown_fields)]
 pub struct TrainConfig {

@@ -114,8 +114,17 @@ pub struct Summary {
 /// holds an exclusive lock on `.lock` in the folder, so two processes never write one run.
 pub struct RunDir {
     pub dir: PathBuf,
-    /// The locked `.lock` file (the lock is released when this is dropped).
-    _lock: std::fs::File,
+    /// The locked `.lock` file (unlocked when this is dropped, see the `Drop` impl).
+    lock: std::fs::File,
+}
+
+impl Drop for RunDir {
+    /// Unlock explicitly rather than by closing: the lock belongs to the open file, which a
+    /// child being spawned at that moment (the tests, a sweep) also holds between fork and exec,
+    /// so closing our descriptor alone could leave the folder looking held for that moment.
+    fn drop(&mut self) {
+        let _ = self.lock.unlock();
+    }
 }
 
 /// Where a resumed run picks up.
@@ -143,31 +152,14 @@ pub const RUN_FILES: [&str; 9] = [
     "task",
 ];
 
-/// Attempts to take a run folder's lock, [`LOCK_RETRY`] apart, before it counts as held.
-const LOCK_TRIES: u32 = 10;
-const LOCK_RETRY: std::time::Duration = std::time::Duration::from_millis(20);
-
 impl RunDir {
     /// Open the run folder `dir` (created if missing) and take its lock; a folder another
-    /// process holds is [`AgentError::BadInput`] naming that process. The lock is tried for
-    /// [`LOCK_TRIES`] x [`LOCK_RETRY`] before giving up: a process that spawns children (the
-    /// tests, a sweep) lends its open lock files to each child for the moment between fork and
-    /// exec, so a folder just released can look held for that moment.
+    /// process holds is [`AgentError::BadInput`] naming that process.
     pub fn create(dir: &Path) -> Result<RunDir, AgentError> {
         std::fs::create_dir_all(dir).map_err(|e| io_err(dir, e))?;
         let p = dir.join(".lock");
         let mut f = std::fs::OpenOptions::new().create(true).truncate(false).read(true).write(true).open(&p).map_err(|e| io_err(&p, e))?;
-        let mut tries = 1;
-        let locked = loop {
-            match f.try_lock() {
-                Err(std::fs::TryLockError::WouldBlock) if tries < LOCK_TRIES => {
-                    tries += 1;
-                    std::thread::sleep(LOCK_RETRY);
-                }
-                other => break other,
-            }
-        };
-        match locked {
+        match f.try_lock() {
             Ok(()) => {}
             Err(std::fs::TryLockError::WouldBlock) => {
                 let holder = std::fs::read_to_string(&p).unwrap_or_default();
@@ -182,7 +174,7 @@ impl RunDir {
         }
         f.set_len(0).map_err(|e| io_err(&p, e))?;
         f.write_all(format!("pid {}", std::process::id()).as_bytes()).map_err(|e| io_err(&p, e))?;
-        Ok(RunDir { dir: dir.to_path_buf(), _lock: f })
+        Ok(RunDir { dir: dir.to_path_buf(), lock: f })
     }
 
     /// The first run file the folder holds, if any (a folder with one holds a run).
