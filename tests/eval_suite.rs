@@ -5,13 +5,14 @@
 
 mod common;
 use common::{fresh_dir, gridnav};
-use gridnav::agent::eval::{greedy_rollout, greedy_rollouts, percentile, EvalResult, Query, Reference};
+use gridnav::agent::eval::{greedy_rollout, greedy_rollouts, percentile, score_walk, EvalResult, Query, Reference};
 use gridnav::agent::TrainConfig;
 use gridnav::env::bench::random_grid;
 use gridnav::env::{Collision, OBS_DIM};
 use gridnav::map::pairs::PairTable;
 use gridnav::map::{self, Grid, ScenRow};
 use gridnav::nn::{cpu, NetSpec};
+use gridnav::plan::freespace::Sensing;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 
@@ -71,6 +72,48 @@ fn lockstep_rollouts_over_many_maps_equal_each_query_alone() {
             assert!(together.iter().all(|r| !r.timed_out || !r.collided), "with collision = end a collision ends the episode");
         }
     }
+}
+
+#[test]
+fn a_walk_is_scored_like_a_rollout_and_the_optimum_scores_v_star() {
+    let grids: Vec<Grid> = [(14, 11), (18, 18)].iter().enumerate().map(|(i, &(w, h))| random_grid(w, h, 0.2, 300 + i as u64)).collect();
+    for preset in [map::Preset::Shortest, map::Preset::Clearance] {
+        let cfg = TrainConfig { preset, ..TrainConfig::default() };
+        let (mut scored, mut walked) = (0, 0);
+        for g in &grids {
+            for p in PairTable::random(g, 20, 1, 9).unwrap().pairs {
+                let q = Query::new(g, p.start, p.goal, &cfg);
+                let r = Reference::new(&q).unwrap();
+                // the value-iteration optimum's own path: its return is V*(start), regret 0
+                let opt = score_walk(&q, &r, &r.optimum_path, r.optimum_reaches_goal).unwrap();
+                assert!(
+                    (opt.ret - r.optimal_return).abs() <= 1e-9 * r.optimal_return.abs().max(1.0),
+                    "{} vs {}",
+                    opt.ret,
+                    r.optimal_return
+                );
+                assert!(opt.return_regret.abs() < 1e-9 && opt.success == r.optimum_reaches_goal);
+                assert!((opt.length - r.optimum_length).abs() < 1e-9);
+                // the free-space replanner's walk: scored like any walk, never better than V*
+                let walk = gridnav::plan::freespace::navigate(g, p.start, p.goal, Sensing::of_observation(3), 400).unwrap();
+                let w = score_walk(&q, &r, &walk.path, walk.success).unwrap();
+                assert!(w.success && !w.timed_out && w.steps == walk.steps && (w.length - walk.length).abs() < 1e-9);
+                assert!(w.return_regret >= -1e-9, "{preset}: the walk's return {} beats V* {}", w.ret, r.optimal_return);
+                assert!((w.length_ratio - walk.length / r.optimal_length).abs() < 1e-12);
+                walked += (w.length > r.optimal_length + 1e-6) as usize;
+                scored += 1;
+            }
+        }
+        assert!(walked >= 3 && scored == 40, "{preset}: {walked} of {scored} walks detour");
+    }
+    // a walk that jumps is an error, not a number
+    let g = &grids[0];
+    let p = PairTable::random(g, 1, 4, 9).unwrap().pairs[0];
+    let cfg = TrainConfig::default();
+    let q = Query::new(g, p.start, p.goal, &cfg);
+    let r = Reference::new(&q).unwrap();
+    let err = score_walk(&q, &r, &[p.start, p.goal], true).unwrap_err().to_string();
+    assert!(err.contains("is not a legal move"), "{err}");
 }
 
 #[test]
@@ -285,6 +328,33 @@ fn the_suite_writes_a_line_per_query_and_a_summary_of_them() {
         assert!((f(l, "optimal") - row.optimal).abs() < 1e-5, "{l} vs row optimal {}", row.optimal);
     }
     assert!(!summary["buckets"].as_array().unwrap().is_empty());
+    assert!(summary.get("freespace").is_none() && lines[0].get("freespace_length").is_none(), "only with --freespace");
+
+    // --freespace: the same rollouts, and beside them the free-space replanner on every query
+    let (fs_lines, fs_summary) = eval(&run, &glob, &dir.join("freespace"), &["--scen", "--freespace"]);
+    assert_eq!(fs_lines.len(), lines.len());
+    assert_eq!(fs_summary["freespace_sensing"], serde_json::json!({"patch": 0, "ray_range": 8}), "the run's sensing: rays, no patch");
+    let (mut ratios, mut longer) = (Vec::new(), 0);
+    for (l, net) in fs_lines.iter().zip(&lines) {
+        let mut same = l.clone();
+        same.as_object_mut().unwrap().retain(|k, _| !k.starts_with("freespace"));
+        assert_eq!(&same, net, "the net's fields do not change");
+        let grid = map::read_map(Path::new(l["map"].as_str().unwrap())).unwrap();
+        let at = |p: &Value| map::Pos::new(p["x"].as_u64().unwrap() as u32, p["y"].as_u64().unwrap() as u32);
+        let walk = gridnav::plan::freespace::navigate(&grid, at(&l["start"]), at(&l["goal"]), Sensing::of_observation(0), 96).unwrap();
+        assert_eq!(l["freespace_success"].as_bool(), Some(true), "the replanner reaches every reachable goal: {l}");
+        assert!(close(f(l, "freespace_length"), walk.length), "{l}: library walk {}", walk.length);
+        assert!(f(l, "freespace_length") >= f(l, "optimal") - 1e-9, "{l}");
+        longer += (f(l, "freespace_length") > f(l, "optimal") + 1e-6) as usize;
+        ratios.push(f(l, "freespace_length") / f(l, "optimal"));
+    }
+    assert!(longer > 0, "rays of 8 on 12x12 maps at 20% coverage: some walks detour");
+    let fs = &fs_summary["freespace"];
+    assert_eq!(fs["queries"].as_u64(), Some(36));
+    assert!(close(f(fs, "success_rate"), 1.0) && close(f(fs, "length_ratio"), ratios.iter().sum::<f64>() / 36.0), "{fs}");
+    for row in fs_summary["maps"].as_array().unwrap().iter().chain(fs_summary["buckets"].as_array().unwrap()) {
+        assert_eq!(row["freespace"]["queries"], row["queries"], "{row}");
+    }
 
     // one PNG per map with its first 2 queries side by side
     let png = dir.join("png");
@@ -406,5 +476,11 @@ fn the_suite_rolls_out_among_a_maps_movers() {
         assert_eq!(line["collided"].as_bool().unwrap(), want.collided, "{line}");
     }
     assert!(longer > 0, "the movers lengthen no query's optimum");
+    // the free-space replanner plans among static obstacles: a suite with movers is refused
+    let mut b = a.to_vec();
+    b.push("--freespace");
+    let (code, _, err) = gridnav(&b);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("--freespace") && err.contains("dynamic-room-a.map has moving obstacles"), "{err}");
     std::fs::remove_dir_all(&dir).unwrap();
 }

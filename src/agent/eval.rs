@@ -16,7 +16,7 @@ use crate::env::bank::MAX_BANK_CELLS;
 use crate::env::{Collision, EnvCpu, EnvState, MapBank, MapInfo, Transition, MAX_ENVS, OBS_DIM};
 use crate::map::movers::Trajectories;
 use crate::map::pairs::{Pair, PairTable};
-use crate::map::{Grid, Move, Movers, Pos};
+use crate::map::{Grid, Move, Movers, Pos, ACTIONS};
 use crate::nn::{cpu, NetSpec};
 use crate::plan::spacetime::{self, SpaceTimeConfig, SpaceTimeModel};
 use crate::plan::value_iteration::{self, Model};
@@ -249,6 +249,45 @@ impl Reference {
             v_star: table.v,
         })
     }
+}
+
+/// A planner's walk on the static query `q` scored as a greedy rollout is, against `reference`,
+/// so that planners and nets share one [`Scores`]: `path` is the cells from the start, one legal
+/// move apart, `success` whether it ended on the goal (else it ran out of steps: `timed_out`).
+/// Its return G uses the value-iteration model's rewards (the env's numbers, in f64).
+pub fn score_walk(q: &Query, reference: &Reference, path: &[Pos], success: bool) -> Result<EvalResult, AgentError> {
+    if q.movers.is_some() {
+        return Err(AgentError::Invalid("score_walk scores walks on static maps only (this map has movers)".into()));
+    }
+    let model = vi_model(q);
+    let (mut ret, mut discount, mut length) = (0.0, 1.0, 0.0);
+    for w in path.windows(2) {
+        let (dx, dy) = (w[1].x as i64 - w[0].x as i64, w[1].y as i64 - w[0].y as i64);
+        let a = ACTIONS.iter().position(|&m| (m.0 as i64, m.1 as i64) == (dx, dy));
+        let t = a.map(|a| (a, model.step(w[0], a)));
+        let Some((a, t)) = t.filter(|(_, t)| !t.collision && t.next == w[1]) else {
+            return Err(AgentError::Invalid(format!("the walk's move {} -> {} is not a legal move", w[0], w[1])));
+        };
+        ret += discount * t.reward;
+        discount *= t.gamma;
+        length += if a >= 4 { std::f64::consts::SQRT_2 } else { 1.0 };
+    }
+    Ok(EvalResult {
+        success,
+        collided: false,
+        timed_out: !success,
+        looped: false,
+        path: path.to_vec(),
+        steps: path.len().saturating_sub(1) as u32,
+        length,
+        optimal_length: reference.optimal_length,
+        length_ratio: if success { length / reference.optimal_length.max(1e-12) } else { f64::NAN },
+        ret,
+        optimal_return: reference.optimal_return,
+        return_regret: (reference.optimal_return - ret) / reference.optimal_return.abs().max(1.0),
+        optimum_reaches_goal: reference.optimum_reaches_goal,
+        trace: Vec::new(),
+    })
 }
 
 /// The value-iteration model of a query's reward.

@@ -7,6 +7,7 @@
 pub mod aco;
 pub mod astar;
 pub mod bench;
+pub mod freespace;
 pub mod replan;
 pub mod spacetime;
 pub mod value_iteration;

@@ -84,6 +84,12 @@ pub struct EvalArgs {
     /// reference, default), gpu, software or auto; a comma-separated list takes the first that opens.
     #[arg(long, value_enum, value_delimiter = ',', default_value = "cpu")]
     pub device: Vec<DeviceKind>,
+    /// With --maps: also walk every query with the free-space replanner (A* replanned each step
+    /// on what the robot has sensed so far, unknown cells free) sensing what the net senses (its
+    /// rays and occupancy patch): the classical reference for the same local view, in
+    /// summary.json under `freespace` (all, per map, per bucket). Static maps only.
+    #[arg(long, requires = "maps")]
+    pub freespace: bool,
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,

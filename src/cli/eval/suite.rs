@@ -6,11 +6,12 @@
 use super::{clean_zero, rollouts, EvalArgs, Net};
 use crate::cli::input::{bad, glob_maps, model_name, paper_name, read_scen_for, warn_if_optimal_differs};
 use anyhow::{bail, Context, Result};
-use gridnav::agent::eval::{EvalResult, Query, Reference, Scores};
+use gridnav::agent::eval::{score_walk, EvalResult, Query, Reference, Scores};
 use gridnav::agent::task::fits_movers;
 use gridnav::agent::TrainConfig;
 use gridnav::map::pairs::PairTable;
 use gridnav::map::{self, Grid, Movers, Pos};
+use gridnav::plan::freespace::{self, Sensing};
 use gridnav::plan::AStar;
 use gridnav::render::{self, Style, StyledPath};
 use rayon::prelude::*;
@@ -66,6 +67,11 @@ struct QueryLine<'a> {
     timed_out: bool,
     /// Timed out in a cycle (see `EvalResult::looped`).
     looped: bool,
+    /// With --freespace: whether the free-space replanner reached the goal, and its path length.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    freespace_success: Option<bool>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    freespace_length: Option<f64>,
 }
 
 /// The scores of one map.
@@ -74,6 +80,9 @@ struct MapRow {
     map: String,
     #[serde(flatten)]
     scores: Scores,
+    /// With --freespace: the free-space replanner's scores on the same queries.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    freespace: Option<Scores>,
 }
 
 /// The scores of one MovingAI bucket (all maps).
@@ -82,6 +91,9 @@ struct BucketRow {
     bucket: u32,
     #[serde(flatten)]
     scores: Scores,
+    /// With --freespace: the free-space replanner's scores on the same queries.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    freespace: Option<Scores>,
 }
 
 /// summary.json: the scores of all queries, then per map and per bucket.
@@ -102,6 +114,19 @@ struct Summary {
     maps: Vec<MapRow>,
     /// Only scenario queries have a bucket: empty for random queries.
     buckets: Vec<BucketRow>,
+    /// With --freespace: the free-space replanner ([`freespace`]) on the same queries with the
+    /// net's sensing (its rays and occupancy patch), scored like the net's rollouts.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    freespace: Option<Scores>,
+    /// The replanner's sensed square side (the run's `patch`) and ray range.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    freespace_sensing: Option<SensingLine>,
+}
+
+#[derive(Serialize)]
+struct SensingLine {
+    patch: u32,
+    ray_range: u32,
 }
 
 pub fn run(args: &EvalArgs, net: &Net, pattern: &str) -> Result<()> {
@@ -124,6 +149,9 @@ pub fn run(args: &EvalArgs, net: &Net, pattern: &str) -> Result<()> {
     }
     let cfg = &net.cfg;
     let maps = load_maps(pattern, &source, args.max_optimal, cfg)?;
+    if let Some(m) = maps.iter().find(|m| args.freespace && !m.movers.is_empty()) {
+        bail!(bad(format!("--freespace: {} has moving obstacles; the free-space replanner plans among static obstacles only", m.name)));
+    }
 
     // references (A* and value iteration) of every query, in parallel; then all rollouts at once
     let queries: Vec<(usize, SuiteQuery)> = maps.iter().enumerate().flat_map(|(m, sm)| sm.queries.iter().map(move |q| (m, *q))).collect();
@@ -132,6 +160,19 @@ pub fn run(args: &EvalArgs, net: &Net, pattern: &str) -> Result<()> {
     let references = qs.par_iter().map(Reference::new).collect::<Result<Vec<_>, _>>()?;
     let pairs: Vec<(Query, &Reference)> = qs.iter().copied().zip(references.iter()).collect();
     let results = rollouts(&args.device, net, &pairs, false)?;
+    let sensing = Sensing::of_observation(cfg.patch);
+    let walks: Option<Vec<EvalResult>> = args
+        .freespace
+        .then(|| {
+            pairs
+                .par_iter()
+                .map(|(q, r)| {
+                    let walk = freespace::navigate(q.grid, q.start, q.goal, sensing, q.effective_limit())?;
+                    Ok(score_walk(q, r, &walk.path, walk.success)?)
+                })
+                .collect::<Result<Vec<_>>>()
+        })
+        .transpose()?;
 
     let lines: Vec<QueryLine> = queries
         .iter()
@@ -150,17 +191,28 @@ pub fn run(args: &EvalArgs, net: &Net, pattern: &str) -> Result<()> {
             collided: r.collided,
             timed_out: r.timed_out,
             looped: r.looped,
+            freespace_success: None,
+            freespace_length: None,
+        })
+        .zip(0..)
+        .map(|(l, i)| match &walks {
+            Some(w) => QueryLine { freespace_success: Some(w[i].success), freespace_length: Some(w[i].length), ..l },
+            None => l,
         })
         .collect();
-    let of_map = |m: usize| queries.iter().zip(&results).filter(move |((qm, _), _)| *qm == m).map(|(_, r)| r);
-    let mut by_bucket: BTreeMap<u32, Vec<&EvalResult>> = BTreeMap::new();
-    for ((_, q), r) in queries.iter().zip(&results) {
+    // the scores of the net and of the replanner over the queries with indices `of`
+    let scores = |of: &[usize]| Scores::of(of.iter().map(|&i| &results[i]));
+    let freespace_scores = |of: &[usize]| walks.as_ref().map(|w| Scores::of(of.iter().map(|&i| &w[i])));
+    let of_map = |m: usize| (0..queries.len()).filter(|&i| queries[i].0 == m).collect::<Vec<_>>();
+    let mut by_bucket: BTreeMap<u32, Vec<usize>> = BTreeMap::new();
+    for (i, (_, q)) in queries.iter().enumerate() {
         if let Some(b) = q.bucket {
-            by_bucket.entry(b).or_default().push(r);
+            by_bucket.entry(b).or_default().push(i);
         }
     }
+    let all: Vec<usize> = (0..queries.len()).collect();
     let summary = Summary {
-        scores: Scores::of(&results),
+        scores: scores(&all),
         model: model_name(cfg.model).to_string(),
         preset: cfg.preset.name().to_string(),
         checkpoint: net.checkpoint.display().to_string(),
@@ -178,8 +230,17 @@ pub fn run(args: &EvalArgs, net: &Net, pattern: &str) -> Result<()> {
             Source::Scen => None,
         },
         max_optimal: args.max_optimal,
-        maps: maps.iter().enumerate().map(|(m, sm)| MapRow { map: sm.name.clone(), scores: Scores::of(of_map(m)) }).collect(),
-        buckets: by_bucket.into_iter().map(|(bucket, rs)| BucketRow { bucket, scores: Scores::of(rs) }).collect(),
+        maps: maps
+            .iter()
+            .enumerate()
+            .map(|(m, sm)| MapRow { map: sm.name.clone(), scores: scores(&of_map(m)), freespace: freespace_scores(&of_map(m)) })
+            .collect(),
+        buckets: by_bucket
+            .into_iter()
+            .map(|(bucket, of)| BucketRow { bucket, scores: scores(&of), freespace: freespace_scores(&of) })
+            .collect(),
+        freespace: freespace_scores(&all),
+        freespace_sensing: walks.is_some().then_some(SensingLine { patch: sensing.patch, ray_range: sensing.ray_range }),
     };
 
     if let Some(dir) = &args.out {
@@ -369,6 +430,18 @@ fn print(s: &Summary, model: &str, out: Option<&Path>) {
         opt(a.timeout_share, 3),
         opt(a.loop_share, 3)
     );
+    if let (Some(f), Some(sensing)) = (&s.freespace, &s.freespace_sensing) {
+        println!(
+            "free-space replanner with the same sensing ({}x{} patch, rays of {}; perfect memory): success rate {}, length ratio {} (p50 {}, p95 {})",
+            sensing.patch,
+            sensing.patch,
+            sensing.ray_range,
+            opt(f.success_rate, 3),
+            opt(f.length_ratio, 3),
+            opt(f.ratio_p50, 3),
+            opt(f.ratio_p95, 3)
+        );
+    }
     let header = |first: &str| {
         println!(
             "{first:<40} {:>7} {:>8} {:>7} {:>7} {:>7} {:>9} {:>8} {:>6}",
