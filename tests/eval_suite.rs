@@ -366,6 +366,21 @@ fn the_suite_writes_a_line_per_query_and_a_summary_of_them() {
         let img = image::open(png.join(format!("m{i}.png"))).unwrap();
         assert!(img.width() > 2 * 288 && img.width() < 3 * 288 && img.height() > 288, "m{i}: {}x{}", img.width(), img.height());
     }
+    // with --freespace each panel also draws the replanner's walk, in teal
+    let teal = |img: &image::RgbImage| img.pixels().filter(|p| p.0 == gridnav::render::TEAL).count();
+    let png_fs = dir.join("png-freespace");
+    let mut b = a.to_vec();
+    let png_fs_arg = png_fs.display().to_string();
+    let at = b.len() - 3;
+    b[at] = &png_fs_arg;
+    b.push("--freespace");
+    let (code, _, err) = gridnav(&b);
+    assert_eq!(code, 0, "{err}");
+    for i in 0..3 {
+        let plain = image::open(png.join(format!("m{i}.png"))).unwrap().to_rgb8();
+        let with = image::open(png_fs.join(format!("m{i}.png"))).unwrap().to_rgb8();
+        assert!(teal(&plain) == 0 && teal(&with) > 100, "m{i}: teal pixels {} without, {} with --freespace", teal(&plain), teal(&with));
+    }
 }
 
 #[test]

@@ -251,7 +251,7 @@ pub fn run(args: &EvalArgs, net: &Net, pattern: &str) -> Result<()> {
     }
     if let Some(dir) = &args.png_dir {
         let k = args.png_per_map.unwrap_or(4) as usize;
-        draw_maps(dir, &maps, &queries, &results, &references, net, k)?;
+        draw_maps(dir, &maps, &queries, &results, walks.as_deref(), &references, net, k)?;
     }
     if args.json {
         println!("{}", serde_json::to_string(&summary)?);
@@ -350,6 +350,7 @@ fn draw_maps(
     maps: &[SuiteMap],
     queries: &[(usize, SuiteQuery)],
     results: &[EvalResult],
+    walks: Option<&[EvalResult]>,
     references: &[Reference],
     net: &Net,
     k: usize,
@@ -374,16 +375,18 @@ fn draw_maps(
                 } else {
                     format!("collided at step {}", r.steps)
                 };
-                let paths = vec![
-                    (
-                        format!("A* {:.1}", reference.optimal_length),
-                        StyledPath { cells: reference.astar_path.clone(), color: render::ORANGE, style: Style::Dashed },
-                    ),
-                    (
-                        format!("{}: {outcome}", paper_name(net.cfg.model)),
-                        StyledPath { cells: r.path.clone(), color: render::BLUE, style: Style::Solid },
-                    ),
-                ];
+                let mut paths = vec![(
+                    format!("A* {:.1}", reference.optimal_length),
+                    StyledPath { cells: reference.astar_path.clone(), color: render::ORANGE, style: Style::Dashed },
+                )];
+                if let Some(w) = walks.map(|w| &w[i]) {
+                    let label = format!("free-space replanner {:.1}", w.length);
+                    paths.push((label, StyledPath { cells: w.path.clone(), color: render::TEAL, style: Style::Dashed }));
+                }
+                paths.push((
+                    format!("{}: {outcome}", paper_name(net.cfg.model)),
+                    StyledPath { cells: r.path.clone(), color: render::BLUE, style: Style::Solid },
+                ));
                 render::render_with_legend(&sm.grid, Some(q.start), Some(q.goal), &paths, scale)
             })
             .collect();
