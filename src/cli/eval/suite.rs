@@ -251,7 +251,8 @@ pub fn run(args: &EvalArgs, net: &Net, pattern: &str) -> Result<()> {
     }
     if let Some(dir) = &args.png_dir {
         let k = args.png_per_map.unwrap_or(4) as usize;
-        draw_maps(dir, &maps, &queries, &results, walks.as_deref(), &references, net, k)?;
+        let rollouts = Rollouts { net: &results, freespace: walks.as_deref() };
+        draw_maps(dir, &maps, &queries, rollouts, &references, net, k)?;
     }
     if args.json {
         println!("{}", serde_json::to_string(&summary)?);
@@ -345,12 +346,19 @@ fn astar_length(grid: &Grid, start: Pos, goal: Pos) -> f64 {
 }
 
 /// One PNG per map: its first `k` queries side by side, each with the greedy and the A* path.
+/// The scored walks of every query: the net's greedy rollouts and, with --freespace, the
+/// replanner's.
+#[derive(Clone, Copy)]
+struct Rollouts<'a> {
+    net: &'a [EvalResult],
+    freespace: Option<&'a [EvalResult]>,
+}
+
 fn draw_maps(
     dir: &Path,
     maps: &[SuiteMap],
     queries: &[(usize, SuiteQuery)],
-    results: &[EvalResult],
-    walks: Option<&[EvalResult]>,
+    rollouts: Rollouts,
     references: &[Reference],
     net: &Net,
     k: usize,
@@ -365,7 +373,7 @@ fn draw_maps(
         let panels: Vec<image::RgbImage> = picked
             .iter()
             .map(|&i| {
-                let (q, r, reference) = (&queries[i].1, &results[i], &references[i]);
+                let (q, r, reference) = (&queries[i].1, &rollouts.net[i], &references[i]);
                 let outcome = if r.success {
                     format!("reached, {:.1}", r.length)
                 } else if r.looped {
@@ -379,7 +387,7 @@ fn draw_maps(
                     format!("A* {:.1}", reference.optimal_length),
                     StyledPath { cells: reference.astar_path.clone(), color: render::ORANGE, style: Style::Dashed },
                 )];
-                if let Some(w) = walks.map(|w| &w[i]) {
+                if let Some(w) = rollouts.freespace.map(|w| &w[i]) {
                     let label = format!("free-space replanner {:.1}", w.length);
                     paths.push((label, StyledPath { cells: w.path.clone(), color: render::TEAL, style: Style::Dashed }));
                 }
