@@ -27,7 +27,7 @@
 
 use super::{check_query, AStar, PlanError};
 use crate::env::RAY_RANGE;
-use crate::map::{Grid, Move, Pos, ACTIONS, NUM_ACTIONS};
+use crate::map::{Grid, Move, Pos, ACTIONS};
 
 /// What the robot senses at each step (module docs).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -113,7 +113,6 @@ pub fn navigate(grid: &Grid, start: Pos, goal: Pos, sensing: Sensing, step_limit
             .iter()
             .position(|&(dx, dy)| p.x as i64 + dx as i64 == next.x as i64 && p.y as i64 + dy as i64 == next.y as i64)
             .expect("consecutive plan cells are one move apart");
-        debug_assert!(a < NUM_ACTIONS);
         assert_eq!(grid.apply(p, a, false), Move::To(next), "the rays from the robot's cell reveal every blocked move");
         length += if a < 4 { 1.0 } else { std::f64::consts::SQRT_2 };
         p = next;
@@ -127,6 +126,7 @@ pub fn navigate(grid: &Grid, start: Pos, goal: Pos, sensing: Sensing, step_limit
 mod tests {
     use super::*;
     use crate::map::generate::generate;
+    use crate::map::NUM_ACTIONS;
     use crate::plan::{octile, path_length};
     use rand::rngs::StdRng;
     use rand::{RngExt, SeedableRng};
