@@ -97,9 +97,9 @@ fn a_walk_is_scored_like_a_rollout_and_the_optimum_scores_v_star() {
                 // the free-space replanner's walk: scored like any walk, never better than V*
                 let walk = gridnav::plan::freespace::navigate(g, p.start, p.goal, Sensing::of_observation(3), 400).unwrap();
                 let w = score_walk(&q, &r, &walk.path, walk.success).unwrap();
-                assert!(w.success && !w.timed_out && w.steps == walk.steps && (w.length - walk.length).abs() < 1e-9);
+                assert!(w.success && !w.timed_out && !w.collided, "{preset}: a walk that reached the goal");
                 assert!(w.return_regret >= -1e-9, "{preset}: the walk's return {} beats V* {}", w.ret, r.optimal_return);
-                assert!((w.length_ratio - walk.length / r.optimal_length).abs() < 1e-12);
+                assert!((w.length_ratio - walk.length() / r.optimal_length).abs() < 1e-12);
                 walked += (w.length > r.optimal_length + 1e-6) as usize;
                 scored += 1;
             }
@@ -343,7 +343,7 @@ fn the_suite_writes_a_line_per_query_and_a_summary_of_them() {
         let at = |p: &Value| map::Pos::new(p["x"].as_u64().unwrap() as u32, p["y"].as_u64().unwrap() as u32);
         let walk = gridnav::plan::freespace::navigate(&grid, at(&l["start"]), at(&l["goal"]), Sensing::of_observation(0), 96).unwrap();
         assert_eq!(l["freespace_success"].as_bool(), Some(true), "the replanner reaches every reachable goal: {l}");
-        assert!(close(f(l, "freespace_length"), walk.length), "{l}: library walk {}", walk.length);
+        assert!(close(f(l, "freespace_length"), walk.length()), "{l}: library walk {}", walk.length());
         assert!(f(l, "freespace_length") >= f(l, "optimal") - 1e-9, "{l}");
         longer += (f(l, "freespace_length") > f(l, "optimal") + 1e-6) as usize;
         ratios.push(f(l, "freespace_length") / f(l, "optimal"));

@@ -16,11 +16,11 @@ use crate::env::bank::MAX_BANK_CELLS;
 use crate::env::{Collision, EnvCpu, EnvState, MapBank, MapInfo, Transition, MAX_ENVS, OBS_DIM};
 use crate::map::movers::Trajectories;
 use crate::map::pairs::{Pair, PairTable};
-use crate::map::{Grid, Move, Movers, Pos, ACTIONS};
+use crate::map::{action_between, Grid, Move, Movers, Pos};
 use crate::nn::{cpu, NetSpec};
 use crate::plan::spacetime::{self, SpaceTimeConfig, SpaceTimeModel};
 use crate::plan::value_iteration::{self, Model};
-use crate::plan::AStar;
+use crate::plan::{path_length, AStar};
 use serde::Serialize;
 
 /// One step of a greedy rollout, as `gridnav eval --trace` writes it.
@@ -260,18 +260,16 @@ pub fn score_walk(q: &Query, reference: &Reference, path: &[Pos], success: bool)
         return Err(AgentError::Invalid("score_walk scores walks on static maps only (this map has movers)".into()));
     }
     let model = vi_model(q);
-    let (mut ret, mut discount, mut length) = (0.0, 1.0, 0.0);
+    let (mut ret, mut discount) = (0.0, 1.0);
     for w in path.windows(2) {
-        let (dx, dy) = (w[1].x as i64 - w[0].x as i64, w[1].y as i64 - w[0].y as i64);
-        let a = ACTIONS.iter().position(|&m| (m.0 as i64, m.1 as i64) == (dx, dy));
-        let t = a.map(|a| (a, model.step(w[0], a)));
-        let Some((a, t)) = t.filter(|(_, t)| !t.collision && t.next == w[1]) else {
+        let t = action_between(w[0], w[1]).map(|a| model.step(w[0], a));
+        let Some(t) = t.filter(|t| !t.collision && t.next == w[1]) else {
             return Err(AgentError::Invalid(format!("the walk's move {} -> {} is not a legal move", w[0], w[1])));
         };
         ret += discount * t.reward;
         discount *= t.gamma;
-        length += if a >= 4 { std::f64::consts::SQRT_2 } else { 1.0 };
     }
+    let length = path_length(path);
     Ok(EvalResult {
         success,
         collided: false,

@@ -31,6 +31,13 @@ pub const ACTIONS: [(i32, i32); NUM_ACTIONS] = [(0, -1), (0, 1), (-1, 0), (1, 0)
 /// Short names of the actions, in [`ACTIONS`] order.
 pub const ACTION_NAMES: [&str; NUM_ACTIONS] = ["N", "S", "W", "E", "NW", "NE", "SW", "SE"];
 
+/// The action that moves the robot from `p` to `q`, when `q` is one of its 8 neighbours (whether
+/// the move is legal on a map is [`Grid::apply`]'s question).
+pub fn action_between(p: Pos, q: Pos) -> Option<usize> {
+    let d = (q.x as i64 - p.x as i64, q.y as i64 - p.y as i64);
+    ACTIONS.iter().position(|&(dx, dy)| (dx as i64, dy as i64) == d)
+}
+
 /// Path cost of each action: 1 cardinal, sqrt(2) diagonal.
 pub const ACTION_COST: [f32; NUM_ACTIONS] =
     [1.0, 1.0, 1.0, 1.0, std::f32::consts::SQRT_2, std::f32::consts::SQRT_2, std::f32::consts::SQRT_2, std::f32::consts::SQRT_2];
@@ -187,6 +194,17 @@ impl Grid {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn action_between_names_each_neighbour_and_nothing_else() {
+        let p = Pos::new(5, 5);
+        for (a, &(dx, dy)) in ACTIONS.iter().enumerate() {
+            assert_eq!(action_between(p, Pos::new((5 + dx) as u32, (5 + dy) as u32)), Some(a));
+        }
+        for q in [p, Pos::new(7, 5), Pos::new(5, 3), Pos::new(3, 7)] {
+            assert_eq!(action_between(p, q), None, "{q}");
+        }
+    }
 
     #[test]
     fn diagonal_between_two_blocked_cells_is_refused() {

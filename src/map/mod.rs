@@ -10,7 +10,7 @@ pub mod movingai;
 pub mod pairs;
 
 pub use field::{area_type, AreaType, Preset, RewardField, RewardParams};
-pub use grid::{Grid, Move, Pos, ACTIONS, ACTION_COST, ACTION_NAMES, MAX_SIDE, NUM_ACTIONS};
+pub use grid::{action_between, Grid, Move, Pos, ACTIONS, ACTION_COST, ACTION_NAMES, MAX_SIDE, NUM_ACTIONS};
 pub use movers::{movers_for, read_movers, write_movers, Mode, Mover, MoverError, Movers};
 pub use movingai::{read_map, read_scen, write_map, ScenRow};
 

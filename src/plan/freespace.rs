@@ -25,9 +25,9 @@
 //! make one of its moves illegal. The belief only ever marks true obstacles, so a reachable goal
 //! stays reachable on it and the replanner reaches every reachable goal, given steps enough.
 
-use super::{check_query, AStar, PlanError};
+use super::{check_query, path_length, AStar, PlanError};
 use crate::env::RAY_RANGE;
-use crate::map::{Grid, Move, Pos, ACTIONS};
+use crate::map::{action_between, Grid, Move, Pos, ACTIONS};
 
 /// What the robot senses at each step (module docs).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -53,13 +53,23 @@ pub struct FreespaceResult {
     pub success: bool,
     /// Cells visited from the start (the goal last on success).
     pub path: Vec<Pos>,
+}
+
+impl FreespaceResult {
     /// Path length (1 per straight move, sqrt 2 per diagonal).
-    pub length: f64,
-    pub steps: u32,
+    pub fn length(&self) -> f64 {
+        path_length(&self.path)
+    }
+
+    /// Moves made.
+    pub fn steps(&self) -> u32 {
+        self.path.len() as u32 - 1
+    }
 }
 
 /// Mark in `belief` every obstacle that the robot at `p` senses on `grid` (module docs). The
-/// belief is a grid of the same size whose blocked cells are the obstacles sensed so far.
+/// belief is a grid of the same size whose blocked cells are the obstacles sensed so far; the
+/// patch side is 0 or odd ([`navigate`] checks it).
 pub fn sense(grid: &Grid, belief: &mut Grid, p: Pos, sensing: Sensing) {
     let mut mark = |x: i64, y: i64| {
         if grid.in_bounds(x, y) && grid.is_blocked_xy(x, y) {
@@ -104,22 +114,18 @@ pub fn navigate(grid: &Grid, start: Pos, goal: Pos, sensing: Sensing, step_limit
         return Err(PlanError::Unreachable { start, goal });
     }
     let mut belief = Grid::new(grid.width(), grid.height());
-    let (mut p, mut path, mut length, mut steps) = (start, vec![start], 0.0, 0);
-    while p != goal && steps < step_limit {
+    let mut path = vec![start];
+    let mut p = start;
+    while p != goal && path.len() <= step_limit as usize {
         sense(grid, &mut belief, p, sensing);
         let plan = astar.search(&belief, p, goal, false).path.expect("the belief blocks only true obstacles, so the goal stays reachable");
         let next = plan[1];
-        let a = ACTIONS
-            .iter()
-            .position(|&(dx, dy)| p.x as i64 + dx as i64 == next.x as i64 && p.y as i64 + dy as i64 == next.y as i64)
-            .expect("consecutive plan cells are one move apart");
+        let a = action_between(p, next).expect("consecutive plan cells are one move apart");
         assert_eq!(grid.apply(p, a, false), Move::To(next), "the rays from the robot's cell reveal every blocked move");
-        length += if a < 4 { 1.0 } else { std::f64::consts::SQRT_2 };
         p = next;
         path.push(p);
-        steps += 1;
     }
-    Ok(FreespaceResult { success: p == goal, path, length, steps })
+    Ok(FreespaceResult { success: p == goal, path })
 }
 
 #[cfg(test)]
@@ -127,7 +133,7 @@ mod tests {
     use super::*;
     use crate::map::generate::generate;
     use crate::map::NUM_ACTIONS;
-    use crate::plan::{octile, path_length};
+    use crate::plan::octile;
     use rand::rngs::StdRng;
     use rand::{RngExt, SeedableRng};
 
@@ -193,8 +199,8 @@ mod tests {
         let g = Grid::new(16, 9);
         let r = navigate(&g, Pos::new(1, 7), Pos::new(14, 2), Sensing::of_observation(5), 100).unwrap();
         assert!(r.success);
-        assert_eq!(r.steps, 13);
-        assert!((r.length - octile(Pos::new(1, 7), Pos::new(14, 2))).abs() < 1e-12);
+        assert_eq!(r.steps(), 13);
+        assert!((r.length() - octile(Pos::new(1, 7), Pos::new(14, 2))).abs() < 1e-12);
     }
 
     #[test]
@@ -216,11 +222,10 @@ mod tests {
         let optimal = AStar::new().search(&g, s, t, false).length.unwrap();
         let rays_only = navigate(&g, s, t, Sensing { patch: 0, ray_range: 8 }, 200).unwrap();
         assert!(rays_only.success);
-        assert!((path_length(&rays_only.path) - rays_only.length).abs() < 1e-9);
-        assert!(rays_only.length > optimal + 6.0, "rays only: {} against optimal {optimal}", rays_only.length);
+        assert!(rays_only.length() > optimal + 6.0, "rays only: {} against optimal {optimal}", rays_only.length());
         // a sensed square that covers the whole map from the start: the first plan is the optimum
         let full = navigate(&g, s, t, Sensing { patch: 31, ray_range: 8 }, 200).unwrap();
-        assert!((full.length - optimal).abs() < 1e-9, "full sensing {} against optimal {optimal}", full.length);
+        assert!((full.length() - optimal).abs() < 1e-9, "full sensing {} against optimal {optimal}", full.length());
     }
 
     #[test]
@@ -238,7 +243,7 @@ mod tests {
             let r = navigate(&g, s, t, Sensing::of_observation(5), 10_000).unwrap();
             assert!(r.success, "map {i}: {s} -> {t}");
             assert!(r.path.windows(2).all(|w| (0..NUM_ACTIONS).any(|a| g.apply(w[0], a, false) == Move::To(w[1]))));
-            assert!(r.length >= optimal - 1e-9, "map {i}: {} < A* {optimal}", r.length);
+            assert!(r.length() >= optimal - 1e-9, "map {i}: {} < A* {optimal}", r.length());
         }
     }
 

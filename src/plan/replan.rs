@@ -34,7 +34,7 @@ use super::aco::{self, AcoParams};
 use super::spacetime::{self, SpaceTimeConfig, WAIT};
 use super::{check_query, AStar, PlanError};
 use crate::env::RAY_RANGE;
-use crate::map::{Grid, Move, Movers, Pos, ACTIONS, NUM_ACTIONS};
+use crate::map::{action_between, Grid, Move, Movers, Pos, NUM_ACTIONS};
 
 /// The default step limit on `grid`: 4 (W + H), the environment's default episode limit.
 pub fn default_step_limit(grid: &Grid) -> u32 {
@@ -144,8 +144,7 @@ pub struct ReplanResult {
 
 /// The action that goes from `p` to the adjacent cell `q`.
 fn action_to(p: Pos, q: Pos) -> usize {
-    let d = (q.x as i64 - p.x as i64, q.y as i64 - p.y as i64);
-    (0..NUM_ACTIONS).find(|&a| (ACTIONS[a].0 as i64, ACTIONS[a].1 as i64) == d).expect("consecutive plan cells are adjacent")
+    action_between(p, q).expect("consecutive plan cells are adjacent")
 }
 
 /// True when `path` (its first cell included) is a legal path on `grid`: free cells, each step

@@ -177,7 +177,8 @@ pub fn run(args: &EvalArgs, net: &Net, pattern: &str) -> Result<()> {
     let lines: Vec<QueryLine> = queries
         .iter()
         .zip(&results)
-        .map(|((m, q), r)| QueryLine {
+        .enumerate()
+        .map(|(i, ((m, q), r))| QueryLine {
             map: &maps[*m].name,
             start: q.start,
             goal: q.goal,
@@ -191,13 +192,8 @@ pub fn run(args: &EvalArgs, net: &Net, pattern: &str) -> Result<()> {
             collided: r.collided,
             timed_out: r.timed_out,
             looped: r.looped,
-            freespace_success: None,
-            freespace_length: None,
-        })
-        .zip(0..)
-        .map(|(l, i)| match &walks {
-            Some(w) => QueryLine { freespace_success: Some(w[i].success), freespace_length: Some(w[i].length), ..l },
-            None => l,
+            freespace_success: walks.as_ref().map(|w| w[i].success),
+            freespace_length: walks.as_ref().map(|w| w[i].length),
         })
         .collect();
     // the scores of the net and of the replanner over the queries with indices `of`
@@ -233,7 +229,10 @@ pub fn run(args: &EvalArgs, net: &Net, pattern: &str) -> Result<()> {
         maps: maps
             .iter()
             .enumerate()
-            .map(|(m, sm)| MapRow { map: sm.name.clone(), scores: scores(&of_map(m)), freespace: freespace_scores(&of_map(m)) })
+            .map(|(m, sm)| {
+                let of = of_map(m);
+                MapRow { map: sm.name.clone(), scores: scores(&of), freespace: freespace_scores(&of) }
+            })
             .collect(),
         buckets: by_bucket
             .into_iter()
@@ -345,7 +344,6 @@ fn astar_length(grid: &Grid, start: Pos, goal: Pos) -> f64 {
     AStar::new().search(grid, start, goal, false).length.expect("the query was checked reachable")
 }
 
-/// One PNG per map: its first `k` queries side by side, each with the greedy and the A* path.
 /// The scored walks of every query: the net's greedy rollouts and, with --freespace, the
 /// replanner's.
 #[derive(Clone, Copy)]
@@ -354,6 +352,8 @@ struct Rollouts<'a> {
     freespace: Option<&'a [EvalResult]>,
 }
 
+/// One PNG per map: its first `k` queries side by side, each with the greedy and the A* path
+/// (and the replanner's walk with --freespace).
 fn draw_maps(
     dir: &Path,
     maps: &[SuiteMap],
