@@ -200,6 +200,14 @@ pub struct GenerateConfig {
     /// A new generation of maps every this many iterations (0 = one generation for the run).
     #[arg(long = "generate-refresh", id = "generate.refresh", value_name = "N", default_value_t = 1000)]
     pub refresh: u64,
+    /// Distance curriculum: the longest optimal pair length of generation 0 (0 = off). Each new
+    /// generation's limit rises linearly to pair_distance_max (0 there: the longest octile line
+    /// of a size_max map) over `curriculum_iterations`; validation always uses the full range.
+    #[arg(long = "generate-curriculum-distance", id = "generate.curriculum_distance", value_name = "F", default_value_t = 0.0)]
+    pub curriculum_distance: f32,
+    /// Iterations over which the curriculum's limit reaches the full pair distance range.
+    #[arg(long = "generate-curriculum-iterations", id = "generate.curriculum_iterations", value_name = "N", default_value_t = 0)]
+    pub curriculum_iterations: u64,
 }
 
 impl Default for GenerateConfig {
@@ -412,6 +420,23 @@ impl TrainConfig {
         if g.coverage_min > g.coverage_max {
             return bad(format!("generate.coverage_min = {} is above generate.coverage_max = {}", g.coverage_min, g.coverage_max));
         }
+        if g.curriculum_distance != 0.0 {
+            let c = g.curriculum_distance;
+            if !(c.is_finite() && c >= self.pair_distance_min.max(1.0)) {
+                return bad(format!(
+                    "generate.curriculum_distance = {c} must be 0 (off) or at least pair_distance_min = {} and 1",
+                    self.pair_distance_min
+                ));
+            }
+            if self.pair_distance_max > 0.0 && c > self.pair_distance_max {
+                return bad(format!("generate.curriculum_distance = {c} is above pair_distance_max = {}", self.pair_distance_max));
+            }
+            if g.count == 0 || g.refresh == 0 || g.curriculum_iterations == 0 {
+                return bad(format!(
+                    "generate.curriculum_distance = {c} needs generated maps that are refreshed (generate.count and generate.refresh > 0) and generate.curriculum_iterations > 0"
+                ));
+            }
+        }
         let cells = g.count as u128 * (g.size_max * g.size_max) as u128;
         if cells > crate::env::bank::MAX_BANK_CELLS as u128 {
             return bad(format!(
@@ -440,6 +465,20 @@ impl TrainConfig {
     pub fn pair_range(&self) -> crate::map::pairs::PairRange {
         let max = if self.pair_distance_max > 0.0 { self.pair_distance_max as f64 } else { f64::INFINITY };
         crate::map::pairs::PairRange { count: self.pairs_per_map, min: self.pair_distance_min as f64, max }
+    }
+
+    /// The pair distance range of generation `generation` of generated maps: [`Self::pair_range`]
+    /// with the distance curriculum's limit (`[generate]` curriculum fields) while it lasts.
+    pub fn pair_range_of_generation(&self, generation: u64) -> crate::map::pairs::PairRange {
+        let (full, g) = (self.pair_range(), &self.generate);
+        let at = generation.saturating_mul(g.refresh);
+        if g.curriculum_distance <= 0.0 || at >= g.curriculum_iterations {
+            return full;
+        }
+        let end = if full.max.is_finite() { full.max } else { (g.size_max as f64 - 1.0) * std::f64::consts::SQRT_2 };
+        let start = g.curriculum_distance as f64;
+        let max = start + (end - start).max(0.0) * at as f64 / g.curriculum_iterations as f64;
+        crate::map::pairs::PairRange { max, ..full }
     }
 
     /// The generator's size and coverage ranges.
@@ -621,6 +660,54 @@ mod tests {
         check(&|c| c.generate.coverage_max = 0.7, "generate.coverage_max = 0.7 is outside [0, 0.6]");
         check(&|c| c.generate.coverage_min = 0.5, "generate.coverage_min = 0.5 is above generate.coverage_max = 0.3");
         check(&|c| c.generate.count = 40_000, "generate.count = 40000 maps of 32x32 need 40960000 bank cells");
+        let curriculum = |d: f32, iterations: u64| {
+            move |c: &mut TrainConfig| {
+                (c.generate.count, c.generate.refresh) = (8, 100);
+                (c.generate.curriculum_distance, c.generate.curriculum_iterations) = (d, iterations)
+            }
+        };
+        check(&curriculum(0.5, 1000), "generate.curriculum_distance = 0.5 must be 0 (off) or at least pair_distance_min = 1 and 1");
+        check(&curriculum(f32::NAN, 1000), "generate.curriculum_distance = NaN must be 0 (off)");
+        check(&curriculum(8.0, 0), "generate.curriculum_distance = 8 needs generated maps that are refreshed");
+        check(
+            &|c| {
+                curriculum(8.0, 1000)(c);
+                c.generate.refresh = 0
+            },
+            "needs generated maps that are refreshed (generate.count and generate.refresh > 0)",
+        );
+        check(
+            &|c| {
+                curriculum(8.0, 1000)(c);
+                c.pair_distance_max = 6.0
+            },
+            "generate.curriculum_distance = 8 is above pair_distance_max = 6",
+        );
+    }
+
+    #[test]
+    fn the_distance_curriculum_widens_the_pair_range_per_generation_to_the_full_range() {
+        let mut c = TrainConfig { pair_distance_min: 2.0, ..TrainConfig::default() };
+        (c.generate.count, c.generate.size_min, c.generate.size_max, c.generate.refresh) = (8, 16, 21, 100);
+        (c.generate.curriculum_distance, c.generate.curriculum_iterations) = (8.0, 400);
+        c.validate().unwrap();
+        // no pair_distance_max: the limit rises from 8 to the 21x21 map's diagonal 20 sqrt 2
+        let end = 20.0 * std::f64::consts::SQRT_2;
+        for (generation, max) in [(0, 8.0), (1, 8.0 + (end - 8.0) / 4.0), (3, 8.0 + 3.0 * (end - 8.0) / 4.0)] {
+            let r = c.pair_range_of_generation(generation);
+            assert_eq!((r.count, r.min), (c.pairs_per_map, 2.0));
+            assert!((r.max - max).abs() < 1e-9, "generation {generation}: max {} against {max}", r.max);
+        }
+        for generation in [4, 5, 1000] {
+            assert_eq!(c.pair_range_of_generation(generation).max, f64::INFINITY);
+        }
+        // with pair_distance_max the limit ends there
+        c.pair_distance_max = 16.0;
+        assert!((c.pair_range_of_generation(2).max - 12.0).abs() < 1e-9);
+        assert_eq!(c.pair_range_of_generation(4).max, 16.0);
+        // off: every generation has the full range
+        c.generate.curriculum_distance = 0.0;
+        assert_eq!(c.pair_range_of_generation(0).max, 16.0);
     }
 
     #[test]

@@ -137,7 +137,8 @@ pub struct Generation {
 impl Generation {
     /// Generation `generation`: map i has the seed `stream_seed(seed, Train, generation, i)`, a
     /// side and coverage drawn in the generate ranges (map 0 at size_max, so every generation pads
-    /// to the same bank) and `pairs_per_map` pairs in the distance range. Maps are made in
+    /// to the same bank) and `pairs_per_map` pairs in the generation's distance range
+    /// ([`TrainConfig::pair_range_of_generation`]). Maps are made in
     /// parallel; the result depends only on the config and `generation`.
     pub fn new(cfg: &TrainConfig, generation: u64) -> Result<Generation, AgentError> {
         let range = cfg.map_range();
@@ -146,7 +147,7 @@ impl Generation {
             .map(|i| {
                 let seed = stream_seed(cfg.seed, SeedStream::Train, generation, i);
                 let grid = generate_in(&range, (i == 0).then_some(range.size_max), seed)?;
-                let (table, moves) = PairTable::in_range(&grid, cfg.pair_range(), pair_seed(seed))
+                let (table, moves) = PairTable::in_range(&grid, cfg.pair_range_of_generation(generation), pair_seed(seed))
                     .map_err(|e| AgentError::BadInput(format!("generated map {i} of generation {generation}: {e}")))?;
                 Ok(((format!("generated-{generation}-{i}"), grid, table), moves))
             })
@@ -510,5 +511,29 @@ mod tests {
         let s = ValidationScore::of(&[r(true, 1.0), r(false, 0.0), r(true, 1.5), r(false, 0.0)]);
         assert_eq!((s.success_rate, s.length_ratio), (0.5, 1.25));
         assert!(ValidationScore::of(&[r(false, 0.0)]).length_ratio.is_nan());
+    }
+
+    #[test]
+    fn generations_draw_their_pairs_within_the_curriculum_limit() {
+        let mut cfg = TrainConfig { pairs_per_map: 32, pair_distance_min: 2.0, ..TrainConfig::default() };
+        cfg.generate = GenerateConfig { count: 6, size_min: 16, size_max: 20, refresh: 100, ..GenerateConfig::default() };
+        (cfg.generate.curriculum_distance, cfg.generate.curriculum_iterations) = (5.0, 300);
+        cfg.validate().unwrap();
+        let optima = |cfg: &TrainConfig, generation: u64| -> Vec<f64> {
+            let g = Generation::new(cfg, generation).unwrap();
+            g.maps.iter().flat_map(|(_, _, table)| table.pairs.iter().map(|p| p.optimal as f64)).collect()
+        };
+        // generation 0: every pair within [2, 5]; generation 2: within 5 + 2/3 (19 sqrt 2 - 5)
+        let first = optima(&cfg, 0);
+        assert_eq!(first.len(), 6 * 32);
+        assert!(first.iter().all(|&d| (2.0..=5.0 + 1e-9).contains(&d)), "{first:?}");
+        let limit = 5.0 + 2.0 / 3.0 * (19.0 * std::f64::consts::SQRT_2 - 5.0);
+        let second = optima(&cfg, 2);
+        assert!(second.iter().all(|&d| d >= 2.0 && d <= limit + 1e-9));
+        assert!(second.iter().any(|&d| d > 10.0), "the limit widened: longest {:?}", second.iter().cloned().fold(0.0, f64::max));
+        // after the ramp the pairs are those of the full range, as without a curriculum
+        let after = optima(&cfg, 3);
+        cfg.generate.curriculum_distance = 0.0;
+        assert_eq!(after, optima(&cfg, 3));
     }
 }

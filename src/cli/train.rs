@@ -85,13 +85,15 @@ fn resolve_config(args: &TrainArgs, matches: &ArgMatches) -> Result<TrainConfig>
 }
 
 /// The config fields that define a run's task (a resumed run cannot change them).
-const TASK_FLAGS: [&str; 9] = [
+const TASK_FLAGS: [&str; 11] = [
     "generate.count",
     "generate.size_min",
     "generate.size_max",
     "generate.coverage_min",
     "generate.coverage_max",
     "generate.refresh",
+    "generate.curriculum_distance",
+    "generate.curriculum_iterations",
     "pairs_per_map",
     "pair_distance_min",
     "pair_distance_max",
@@ -101,8 +103,13 @@ const TASK_FLAGS: [&str; 9] = [
 fn generated_source(cfg: &TrainConfig) -> String {
     let g = &cfg.generate;
     let refresh = if g.refresh > 0 { format!("new ones every {} iterations", g.refresh) } else { "one generation".to_string() };
+    let curriculum = if g.curriculum_distance > 0.0 {
+        format!(", pair lengths up to {} rising to the full range over {} iterations", g.curriculum_distance, g.curriculum_iterations)
+    } else {
+        String::new()
+    };
     format!(
-        "{} generated maps ({}..={} cells a side, coverage {}..{}, {refresh}, {} pairs each)",
+        "{} generated maps ({}..={} cells a side, coverage {}..{}, {refresh}, {} pairs each{curriculum})",
         g.count, g.size_min, g.size_max, g.coverage_min, g.coverage_max, cfg.pairs_per_map
     )
 }
