@@ -15,6 +15,7 @@ struct Update {
     iteration: u32, seed: u32, loss_kind: u32, batch: u32,
     lr: f32, beta1: f32, beta2: f32, eps: f32,
     step_size: f32, bc2_sqrt: f32, clip: f32, optim: u32,
+    action_gap: f32, _p0: u32, _p1: u32, _p2: u32,
 }
 
 // The invocation's local index, for the weight fetch (nn_fetch_*.wgsl); every entry point sets it.

@@ -3,8 +3,9 @@
 // tape), steps ps.t0 .. ps.t1 - 1 in this dispatch. Invocations past the batch run on its last
 // sample (no early return, see gru.wgsl) in tape slots of their own and write no loss.
 //  - `train`: the train forward of the main net on s, recording the tape; after the last step
-//    the head, the loss term and dL/dQ (nn::cpu::loss_term: MSE or Huber, mean over the whole
-//    batch, against the TD targets y of td_target.wgsl), and the head's backward;
+//    the head, the loss term and dL/dQ (nn::Loss::term: MSE or Huber, mean over the whole
+//    batch, against the TD targets y of td_target.wgsl less the advantage-learning term), and
+//    the head's backward;
 //  - `backward`: the backward (BPTT) steps ps.t1 - 1 down to ps.t0.
 // grad_partial.wgsl then sums each tile's gradient from its tapes. Binding 0 (WM) is declared
 // by nn_wm_*.wgsl.
@@ -41,7 +42,11 @@ fn train(
     if (ps.t1 < N) { return; }
     train_head(bl, bg);
     let a = actions[bg];
-    let d = rec[ri(bl, DQ + a)] - y[bg];
+    // advantage learning (nn::Loss): y - action_gap (max_b Q(s, b) - Q(s, a))
+    var q_max = rec[ri(bl, DQ)];
+    for (var k = 1u; k < A; k++) { q_max = max(q_max, rec[ri(bl, DQ + k)]); }
+    let q_a = rec[ri(bl, DQ + a)];
+    let d = q_a - (y[bg] - up.action_gap * (q_max - q_a));
     let inv_b = 1.0 / f32(up.batch);
     var l = d * d;
     var g = 2.0 * d * inv_b;

@@ -4,7 +4,7 @@
 //! term shows as an error of order 1), so the bound is 1e-4 relative to max(|fd|, 0.1 max|fd|)
 //! per tensor (common::assert_close). Also: results do not depend on the thread count.
 mod common;
-use gridnav::nn::{batched, cpu, reference, shared::Dropout, Batch, LossKind, NetSpec};
+use gridnav::nn::{batched, cpu, reference, shared::Dropout, Batch, Loss, LossKind, NetSpec};
 
 fn check(spec: &NetSpec, kind: LossKind, dropout: Option<Dropout>) {
     let b = 5;
@@ -13,8 +13,8 @@ fn check(spec: &NetSpec, kind: LossKind, dropout: Option<Dropout>) {
     let w: Vec<f64> = spec.init(3).iter().map(|x| *x as f64 * 2.0).collect();
     let s: Vec<f64> = batch.s.iter().map(|x| *x as f64).collect();
     let y: Vec<f64> = batch.r.iter().map(|x| *x as f64 * 3.0).collect();
-    let loss = |w: &[f64]| reference::loss_and_grad(spec, w, &s, &batch.a, &y, kind, dropout).0;
-    let (_, grad) = reference::loss_and_grad(spec, &w, &s, &batch.a, &y, kind, dropout);
+    let loss = |w: &[f64]| reference::loss_and_grad(spec, w, &s, &batch.a, &y, kind.into(), dropout).0;
+    let (_, grad) = reference::loss_and_grad(spec, &w, &s, &batch.a, &y, kind.into(), dropout);
     let eps = 1e-5;
     let mut fd = vec![0.0f64; w.len()];
     let mut wp = w.clone();
@@ -66,13 +66,13 @@ fn results_do_not_depend_on_the_thread_count() {
     let drop = Some(Dropout { p: 0.1, seed: 4, iteration: 3 });
     let batch = Batch::random(&spec, 300, 5);
     let w = spec.init(1);
-    type Pass = fn(&NetSpec, &[f32], &[f32], &[u32], &[f32], LossKind, Option<Dropout>) -> (f32, Vec<f32>);
+    type Pass = fn(&NetSpec, &[f32], &[f32], &[u32], &[f32], Loss, Option<Dropout>) -> (f32, Vec<f32>);
     let passes: [(&str, Pass); 3] =
         [("batched", batched::loss_and_grad), ("reference", reference::loss_and_grad::<f32>), ("cpu", cpu::loss_and_grad)];
     for (name, pass) in passes {
         let run = |threads: usize| {
             let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
-            pool.install(|| pass(&spec, &w, &batch.s, &batch.a, &batch.r, LossKind::Mse, drop))
+            pool.install(|| pass(&spec, &w, &batch.s, &batch.a, &batch.r, LossKind::Mse.into(), drop))
         };
         let (l1, g1) = run(1);
         for threads in [2, 3] {

@@ -16,7 +16,7 @@
 mod common;
 use common::assert_close;
 use gridnav::nn::shared::Dropout;
-use gridnav::nn::{batched, cpu, reference, Batch, LossKind, NetSpec};
+use gridnav::nn::{batched, cpu, reference, Batch, Loss, LossKind, NetSpec};
 
 fn name(spec: &NetSpec, b: usize) -> String {
     format!("{:?} n{} L{} H{} p{} B{b}", spec.model, spec.window, spec.layers, spec.hidden, spec.dropout)
@@ -67,7 +67,13 @@ fn batched_gradient_matches_the_reference() {
     for base in batched_specs() {
         for p in [0.0, 0.2] {
             let spec = base.clone().with_dropout(p);
-            for (b, kind) in [(1usize, LossKind::Mse), (77, LossKind::Huber), (300, LossKind::Mse)] {
+            let gap = |kind, action_gap| Loss { kind, action_gap };
+            for (b, kind) in [
+                (1usize, gap(LossKind::Mse, 0.0)),
+                (77, gap(LossKind::Huber, 0.0)),
+                (300, gap(LossKind::Mse, 0.0)),
+                (130, gap(LossKind::Huber, 0.7)),
+            ] {
                 let batch = Batch::random(&spec, b, 33);
                 let w = spec.init(6);
                 let y: Vec<f32> = batch.r.iter().map(|r| 3.0 * r).collect();
@@ -101,7 +107,7 @@ fn batched_results_do_not_depend_on_the_thread_count() {
             let run = |threads: usize| {
                 let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
                 pool.install(|| {
-                    let (l, g) = batched::loss_and_grad(&spec, &w, &batch.s, &batch.a, &batch.r, LossKind::Mse, drop);
+                    let (l, g) = batched::loss_and_grad(&spec, &w, &batch.s, &batch.a, &batch.r, LossKind::Mse.into(), drop);
                     (l, g, batched::forward(&spec, &w, &batch.s, None))
                 })
             };
@@ -141,8 +147,8 @@ fn cpu_backend_runs_the_batched_passes() {
         let batch = Batch::random(&spec, 100, 41);
         let (w, w2) = (spec.init(8), spec.init(9));
         let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-        let got = cpu::loss_and_grad(&spec, &w, &batch.s, &batch.a, &batch.r, LossKind::Mse, None);
-        let want = batched::loss_and_grad(&spec, &w, &batch.s, &batch.a, &batch.r, LossKind::Mse, None);
+        let got = cpu::loss_and_grad(&spec, &w, &batch.s, &batch.a, &batch.r, LossKind::Mse.into(), None);
+        let want = batched::loss_and_grad(&spec, &w, &batch.s, &batch.a, &batch.r, LossKind::Mse.into(), None);
         assert_eq!(got.0.to_bits(), want.0.to_bits(), "{}: loss", name(&spec, 100));
         assert_eq!(bits(&got.1), bits(&want.1), "{}: gradient", name(&spec, 100));
         assert_eq!(
@@ -154,5 +160,45 @@ fn cpu_backend_runs_the_batched_passes() {
         let (qa, qb) = cpu::forward2(&spec, &w, &w2, &batch.s);
         let (ra, rb) = batched::forward2(&spec, &w, &w2, &batch.s);
         assert_eq!((bits(&qa), bits(&qb)), (bits(&ra), bits(&rb)), "{}: Q of two nets", name(&spec, 100));
+    }
+}
+
+/// Advantage learning is the plain loss against targets shifted by the net's own action gaps:
+/// the reference with action_gap 0.5 equals the reference without it against
+/// y - 0.5 (max_b Q(s, b) - Q(s, a)) from a separate forward (loss and every gradient entry), on
+/// a GRU and an mlp, MSE and Huber, and the shift is not nothing (random actions are mostly not
+/// the greedy ones).
+#[test]
+fn advantage_learning_is_the_loss_against_gap_shifted_targets() {
+    for spec in [NetSpec::paper(), NetSpec::mlp(11, 8)] {
+        for kind in [LossKind::Mse, LossKind::Huber] {
+            let b = 90;
+            let batch = Batch::random(&spec, b, 21);
+            let (w, s) = (f64s(&spec.init(2)), f64s(&batch.s));
+            let q = reference::forward(&spec, &w, &s, None);
+            let na = spec.actions;
+            // targets near Q(s, a), so that residuals and action gaps are of one size
+            let y: Vec<f64> = (0..b).map(|i| q[i * na + batch.a[i] as usize] + 0.01 * batch.r[i] as f64).collect();
+            let gaps: Vec<f64> = (0..b)
+                .map(|i| {
+                    let row = &q[i * na..(i + 1) * na];
+                    row.iter().cloned().fold(f64::MIN, f64::max) - row[batch.a[i] as usize]
+                })
+                .collect();
+            assert!(gaps.iter().filter(|g| **g > 1e-3).count() > b / 2, "{gaps:?}");
+            let shifted: Vec<f64> = y.iter().zip(&gaps).map(|(y, g)| y - 0.5 * g).collect();
+            let with = reference::loss_and_grad(&spec, &w, &s, &batch.a, &y, Loss { kind, action_gap: 0.5 }, None);
+            let plain = reference::loss_and_grad(&spec, &w, &s, &batch.a, &shifted, kind.into(), None);
+            let what = format!("{:?} {kind:?}", spec.model);
+            assert_close(&format!("{what}: loss"), &[with.0], &[plain.0], 1e-12);
+            assert_close(&format!("{what}: gradient"), &with.1, &plain.1, 1e-12);
+            let unshifted = reference::loss_and_grad(&spec, &w, &s, &batch.a, &y, kind.into(), None);
+            assert!(
+                (unshifted.0 - with.0).abs() > 0.1 * unshifted.0.abs(),
+                "{what}: the gap term changes the loss: {} against {}",
+                with.0,
+                unshifted.0
+            );
+        }
     }
 }

@@ -12,7 +12,7 @@ use common::assert_close;
 use common::test_adapter;
 use gridnav::gpu;
 use gridnav::gpu::nn::{GpuUpdater, UpdatePlan, UpdaterOptions, WeightAccess, WeightFetch};
-use gridnav::nn::{cpu, loss, Batch, CpuUpdater, LossKind, NetSpec, OptimKind, UpdateConfig};
+use gridnav::nn::{cpu, loss, Batch, CpuUpdater, Loss, LossKind, NetSpec, OptimKind, UpdateConfig};
 
 fn case(spec: NetSpec, cfg: UpdateConfig, b: usize, max_rows: Option<usize>, access: WeightAccess) {
     case_with(spec, cfg, b, UpdaterOptions { max_rows, fetch: None }, access, 2);
@@ -61,8 +61,8 @@ fn case_with(spec: NetSpec, cfg: UpdateConfig, b: usize, opts: UpdaterOptions, a
     g.plan
 }
 
-fn adam(loss: LossKind) -> UpdateConfig {
-    UpdateConfig { loss, ..Default::default() }
+fn adam(loss: impl Into<Loss>) -> UpdateConfig {
+    UpdateConfig { loss: loss.into(), ..Default::default() }
 }
 
 #[test]
@@ -81,6 +81,15 @@ fn paper_net_with_the_plain_weight_fetch() {
 #[test]
 fn gru_h32_l1_n8_huber() {
     case(NetSpec::gru(11, 8, 1, 32), adam(LossKind::Huber), 320, None, WeightAccess::Uniform);
+}
+
+/// Advantage-learning targets (y less action_gap x the main net's action gap) in the train
+/// kernel against the CPU's, on the paper net and an mlp.
+#[test]
+fn advantage_learning_targets() {
+    let gap = |kind| Loss { kind, action_gap: 0.6 };
+    case(NetSpec::paper(), adam(gap(LossKind::Huber)), 300, None, WeightAccess::Uniform);
+    case(NetSpec::mlp(11, 8), adam(gap(LossKind::Mse)), 300, None, WeightAccess::Uniform);
 }
 
 /// 19624 parameters: too large for a 64 KiB uniform binding, so the weights are read from

@@ -266,13 +266,14 @@ fn worst(got: &[f32], want: &[f32]) -> f64 {
 }
 
 /// (b) through `agent::train` and `make_backend` (the real loop): Polyak averaging (tau = 0.05
-/// after every update), MSE loss, dropout 0.1, epsilon 1. Deterministic; should a future change
+/// after every update), MSE loss, advantage learning (action_gap 0.5), dropout 0.1, epsilon 1.
+/// Deterministic; should a future change
 /// of summation order make a TD-target argmax near-tie flip here, the lockstep tests below say
 /// whether that is what happened.
 #[test]
 fn training_with_polyak_and_dropout_reproduces_the_cpu_backend() {
-    let cfg = TrainConfig { tau: 0.05, dropout: 0.1, loss: gridnav::nn::LossKind::Mse, ..small(1.0) };
-    compare("epsilon 1, polyak, dropout", &cfg);
+    let cfg = TrainConfig { tau: 0.05, dropout: 0.1, loss: gridnav::nn::LossKind::Mse, action_gap: 0.5, ..small(1.0) };
+    compare("epsilon 1, polyak, advantage learning, dropout", &cfg);
 }
 
 /// Resume: the CPU backend's learner state after 100 of 200 iterations (Adam moments and step

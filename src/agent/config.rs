@@ -81,6 +81,11 @@ pub struct TrainConfig {
     /// Regression loss: mse (the paper) or huber.
     #[arg(long, default_value = "huber", value_enum)]
     pub loss: LossKind,
+    /// Advantage learning: the target of (s, a) less action_gap x (max_b Q(s, b) - Q(s, a)) of
+    /// the main net, which widens the gaps between the greedy and the other actions so that
+    /// small Q errors do not flip the greedy choice (0 = plain double DQN; 0..1).
+    #[arg(long, default_value_t = 0.0)]
+    pub action_gap: f32,
     /// Rewards are multiplied by this in the TD target, so Q-values stay near 1 (the greedy
     /// policy does not depend on it; logged Q-values are divided back).
     #[arg(long, default_value_t = 0.01)]
@@ -344,6 +349,9 @@ impl TrainConfig {
         if !(self.lr.is_finite() && self.lr > 0.0) {
             return bad(format!("lr = {} must be a positive number", self.lr));
         }
+        if !(self.action_gap >= 0.0 && self.action_gap < 1.0) {
+            return bad(format!("action_gap = {} is outside [0, 1)", self.action_gap));
+        }
         if !(self.lr_end > 0.0 && self.lr_end <= 1.0) {
             return bad(format!("lr_end = {} is outside (0, 1]", self.lr_end));
         }
@@ -544,7 +552,7 @@ impl TrainConfig {
     /// The learner's update settings (dropout seed derived from `seed`).
     pub fn update_config(&self) -> crate::nn::UpdateConfig {
         crate::nn::UpdateConfig {
-            loss: self.loss,
+            loss: crate::nn::Loss { kind: self.loss, action_gap: self.action_gap },
             optim: crate::nn::OptimConfig { kind: self.optimizer, lr: self.lr, clip: self.clip, ..Default::default() },
             dropout_seed: self.seed as u32 ^ 0x5eed,
         }
@@ -640,6 +648,8 @@ mod tests {
                 &format!("visits = {bad} must be 0 (off) or the odd side 3, 5 or 7 of the k x k window of visit marks"),
             );
         }
+        check(&|c| c.action_gap = 1.0, "action_gap = 1 is outside [0, 1)");
+        check(&|c| c.action_gap = f32::NAN, "action_gap = NaN is outside [0, 1)");
         check(&|c| c.her_fraction = 1.5, "her_fraction = 1.5 is outside [0, 1]");
         check(&|c| c.her_fraction = f32::NAN, "her_fraction = NaN is outside [0, 1]");
         check(&|c| c.her_fraction = 0.5, "her_fraction = 0.5 needs goal_scale > 0");

@@ -504,6 +504,9 @@ pub struct UpdateParams {
     pub clip: f32,
     /// 0 = SGD, 1 = Adam.
     pub optim: u32,
+    /// Advantage-learning coefficient (nn::Loss::action_gap).
+    pub action_gap: f32,
+    pub _pad: [u32; 3],
 }
 
 /// The WGSL constants of one spec, generated for every network kernel.
@@ -924,7 +927,7 @@ impl GpuUpdater {
         UpdateParams {
             iteration: self.updates,
             seed: self.cfg.dropout_seed,
-            loss_kind: self.cfg.loss.code(),
+            loss_kind: self.cfg.loss.kind.code(),
             batch: self.batch as u32,
             lr: o.lr,
             beta1: o.beta1,
@@ -934,6 +937,8 @@ impl GpuUpdater {
             bc2_sqrt,
             clip: o.clip,
             optim: (o.kind == OptimKind::Adam) as u32,
+            action_gap: self.cfg.loss.action_gap,
+            _pad: [0; 3],
         }
     }
 

@@ -30,7 +30,7 @@
 //! path to the bounds the lane-wise path it replaced was held to (Q and loss 1e-5, gradients
 //! 1e-4 relative).
 
-use super::shared::{exp_approx, loss_term, Dropout, LossKind};
+use super::shared::{exp_approx, Dropout, Loss};
 use super::spec::{Model, NetSpec};
 use rayon::prelude::*;
 
@@ -302,7 +302,7 @@ pub fn loss_and_grad(
     s: &[f32],
     actions: &[u32],
     y: &[f32],
-    kind: LossKind,
+    loss_fn: Loss,
     drop: Option<Dropout>,
 ) -> (f32, Vec<f32>) {
     let b = actions.len();
@@ -325,7 +325,7 @@ pub fn loss_and_grad(
                     let cn = c.min(b - b0);
                     gather(spec, &s[b0 * wl..(b0 + cn) * wl], cn, work);
                     run_chunk(spec, w, cn, b0, drop, true, work);
-                    loss += backward_chunk(spec, w, cn, &actions[b0..b0 + cn], &y[b0..b0 + cn], b, kind, work, &mut grad);
+                    loss += backward_chunk(spec, w, cn, &actions[b0..b0 + cn], &y[b0..b0 + cn], b, loss_fn, work, &mut grad);
                 }
                 (loss, grad)
             })
@@ -620,7 +620,7 @@ multiversion! {
         actions: &[u32],
         y: &[f32],
         batch: usize,
-        kind: LossKind,
+        loss_fn: Loss,
         work: &mut Work,
         grad: &mut [f32],
     ) -> f32 => backward_chunk_impl
@@ -635,7 +635,7 @@ fn backward_chunk_impl(
     actions: &[u32],
     y: &[f32],
     batch: usize,
-    kind: LossKind,
+    loss_fn: Loss,
     work: &mut Work,
     grad: &mut [f32],
 ) -> f32 {
@@ -650,7 +650,9 @@ fn backward_chunk_impl(
         dq[..na * cn].fill(0.0);
         for k in 0..cn {
             let a = actions[k] as usize;
-            let (l, g) = loss_term(kind, q[a * cn + k], y[k], batch);
+            // max_b Q(s, b), first maximum as argmax (the value is what counts)
+            let q_max = (1..na).fold(q[k], |m, b| if q[b * cn + k] > m { q[b * cn + k] } else { m });
+            let (l, g) = loss_fn.term(q[a * cn + k], q_max, y[k], batch);
             loss += l;
             dq[a * cn + k] = g;
         }

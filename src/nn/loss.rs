@@ -3,6 +3,7 @@
 //! ```text
 //! a* = argmax_a Q_main(s', a);  y = r + gamma * (1 - terminal) * Q_target(s', a*)
 //! L  = mean over the batch of (y - Q_main(s, a))^2      (option: Huber, delta 1)
+//! (option: advantage learning, y - alpha (max_b Q_main(s, b) - Q_main(s, a)), [`Loss`])
 //! ```
 //!
 //! [`td_target`] runs on the CPU backend's passes ([`cpu`]); the loss kind and the loss of one
@@ -12,7 +13,7 @@
 use super::cpu;
 use super::spec::NetSpec;
 
-pub use super::shared::{loss_term, LossKind};
+pub use super::shared::{loss_term, Loss, LossKind};
 
 /// TD targets y `[B]` for next windows `s2` [B, n, D], rewards `r`, discounts `gamma` and
 /// terminal flags `done` (1.0 = terminal, no bootstrap), both nets in eval mode.

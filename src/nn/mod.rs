@@ -18,7 +18,7 @@ pub mod shared;
 pub mod spec;
 
 pub use optim::{OptimConfig, OptimKind, Optimizer};
-pub use shared::LossKind;
+pub use shared::{Loss, LossKind};
 pub use spec::{Model, NetSpec, TensorInfo};
 
 use rand::{RngExt, SeedableRng};
@@ -70,7 +70,7 @@ impl Batch {
 /// Settings of one double-DQN update.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct UpdateConfig {
-    pub loss: LossKind,
+    pub loss: Loss,
     pub optim: OptimConfig,
     /// Seed of the dropout masks (the iteration is the update counter).
     pub dropout_seed: u32,
@@ -78,7 +78,7 @@ pub struct UpdateConfig {
 
 impl Default for UpdateConfig {
     fn default() -> Self {
-        UpdateConfig { loss: LossKind::Mse, optim: OptimConfig::default(), dropout_seed: 0x5eed }
+        UpdateConfig { loss: LossKind::Mse.into(), optim: OptimConfig::default(), dropout_seed: 0x5eed }
     }
 }
 

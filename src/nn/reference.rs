@@ -14,7 +14,7 @@
 //! h' = (1 - z) * nn + z * h
 //! ```
 
-use super::shared::{loss_term, Dropout, LossKind, Net, Real};
+use super::shared::{argmax, Dropout, Loss, Net, Real};
 use super::spec::{Model, NetSpec};
 use rayon::prelude::*;
 
@@ -324,7 +324,7 @@ pub fn loss_and_grad<T: Real>(
     s: &[T],
     actions: &[u32],
     y: &[T],
-    kind: LossKind,
+    loss_fn: Loss,
     drop: Option<Dropout>,
 ) -> (T, Vec<T>) {
     let wl = spec.window_len();
@@ -341,8 +341,9 @@ pub fn loss_and_grad<T: Real>(
             for i in c * CHUNK..((c + 1) * CHUNK).min(b) {
                 let sd = drop.map(|dropout| SampleDropout { dropout, sample: i });
                 let a = actions[i] as usize;
-                let q_a = forward_sample(&net, &s[i * wl..(i + 1) * wl], sd, &mut tape)[a];
-                let (l, dqa) = loss_term(kind, q_a, y[i], b);
+                let q = forward_sample(&net, &s[i * wl..(i + 1) * wl], sd, &mut tape);
+                let q_max = q[argmax(&q)];
+                let (l, dqa) = loss_fn.term(q[a], q_max, y[i], b);
                 loss += l;
                 dq.fill(zero());
                 dq[a] = dqa;

@@ -168,6 +168,32 @@ impl LossKind {
     }
 }
 
+/// The regression loss of an update: its kind and the advantage-learning coefficient.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct Loss {
+    pub kind: LossKind,
+    /// Advantage learning (Bellemare et al. 2016, "Increasing the action gap"): the target of a
+    /// sample (s, a) is y - action_gap * (max_b Q(s, b) - Q(s, a)), with the main net's Q(s, .)
+    /// of the same train forward, not differentiated; 0 = the plain double-DQN target. The
+    /// greedy action's target is unchanged; the others' gaps grow by 1 / (1 - action_gap).
+    pub action_gap: f32,
+}
+
+impl From<LossKind> for Loss {
+    fn from(kind: LossKind) -> Loss {
+        Loss { kind, action_gap: 0.0 }
+    }
+}
+
+impl Loss {
+    /// Loss value and dL/dQ(s, a) of one sample with Q(s, a) = `q_a`, max_b Q(s, b) = `q_max` and
+    /// TD target `y`, for the mean over a batch of `batch` samples ([`loss_term`] against the
+    /// advantage-learning target).
+    pub fn term<T: Real>(self, q_a: T, q_max: T, y: T, batch: usize) -> (T, T) {
+        loss_term(self.kind, q_a, y - T::of(self.action_gap) * (q_max - q_a), batch)
+    }
+}
+
 /// Loss value of one sample with Q(s, a) = `q_a` and target `y`, and its dL/dQ(s, a) for the
 /// mean over a batch of `batch` samples (the loss values are summed, then divided by `batch`).
 pub fn loss_term<T: Real>(kind: LossKind, q_a: T, y: T, batch: usize) -> (T, T) {
