@@ -342,7 +342,7 @@ pub fn loss_and_grad<T: Real>(
                 let sd = drop.map(|dropout| SampleDropout { dropout, sample: i });
                 let a = actions[i] as usize;
                 let q = forward_sample(&net, &s[i * wl..(i + 1) * wl], sd, &mut tape);
-                let q_max = q[argmax(&q)];
+                let q_max = q[argmax(q)];
                 let (l, dqa) = loss_fn.term(q[a], q_max, y[i], b);
                 loss += l;
                 dq.fill(zero());
