@@ -273,6 +273,12 @@ fn maps_without_a_scen_train_on_ranged_pair_tables() {
         assert_eq!(pairs.len(), 20);
         assert!(pairs.iter().all(|p| (3.0..=6.0).contains(&p["optimal"].as_f64().unwrap())), "{pairs:?}");
     }
+    // two maps: validation queries on them rank the nets (the eval query first)
     let csv = std::fs::read_to_string(Path::new(&out).join("metrics.csv")).unwrap();
-    assert!(!csv.contains("validation"), "only generated maps have validation columns: {csv}");
+    let rates = csv_column(&csv, "validation_success_rate");
+    assert_eq!(rates.len(), 1, "{csv}");
+    assert!((0.0..=1.0).contains(&rates[0]), "{csv}");
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(Path::new(&out).join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["validation_queries"], 64);
+    assert!(s["map"].as_str().unwrap().ends_with("paper-10x10-10.map"), "{}", s["map"]);
 }

@@ -151,7 +151,7 @@ pub struct TrainConfig {
     #[arg(long, default_value_t = 3)]
     pub stop_after_optimal: u32,
     /// The run's result (summary.json, checkpoint.safetensors, path.png) is the net whose greedy
-    /// rollout had the highest discounted return at a log (with generated maps: the highest
+    /// rollout had the highest discounted return at a log (with validation queries: the highest
     /// validation success rate, then the lowest length ratio), later logs winning ties; false:
     /// the net at the last log. resume.safetensors always holds the latest state.
     #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
@@ -170,8 +170,9 @@ pub struct TrainConfig {
     /// on with generated maps.
     #[arg(long, default_value_t = false, action = clap::ArgAction::Set)]
     pub draw_maps: bool,
-    /// Held-out queries scored by greedy rollouts at every log with generated maps, one per map
-    /// from the `eval` seed stream (metrics.csv's validation columns).
+    /// Validation queries scored by greedy rollouts at every log (metrics.csv's validation
+    /// columns): with generated maps one per held-out map of the `eval` seed stream; with
+    /// several maps without movers the eval query and new pairs on those maps in turn.
     #[arg(long, default_value_t = 64)]
     pub validation_queries: usize,
     /// Procedural training maps (the `[generate]` table; off while count = 0).

@@ -185,9 +185,11 @@ impl Generation {
     }
 }
 
-/// The held-out validation set of a run on generated maps: `validation_queries` maps from the
-/// `eval` seed stream (map i: `stream_seed(seed, Eval, 0, i)`, the generate ranges), one query
-/// each in the pair distance range, with their references (A* and value iteration).
+/// The held-out validation set of a run, with each query's references (A* and value iteration):
+/// on generated maps, `validation_queries` maps from the `eval` seed stream (map i:
+/// `stream_seed(seed, Eval, 0, i)`, the generate ranges), one query each in the pair distance
+/// range ([`Validation::new`]); on a task of several static maps, queries on the task's own
+/// maps ([`Validation::on_task`]). The first query is the run's eval query.
 pub struct Validation {
     /// (name, map, query) per validation query.
     pub maps: Vec<(String, Grid, Pair)>,
@@ -233,11 +235,42 @@ impl Validation {
 
     /// The validation set of `cfg` (maps and references made in parallel).
     pub fn new(cfg: &TrainConfig) -> Result<Validation, AgentError> {
-        let made: Vec<Result<_, AgentError>> = (0..cfg.validation_queries as u64)
-            .into_par_iter()
-            .map(|i| {
-                let (name, grid, pair) = Self::query(cfg, i)?;
+        Self::with_references((0..cfg.validation_queries as u64).into_par_iter().map(|i| Self::query(cfg, i)), cfg)
+    }
+
+    /// The validation set of a task of several maps without movers: its eval query, then
+    /// `validation_queries - 1` queries on its maps in turn (query i on map i mod M), each one
+    /// pair in the pair distance range drawn from the `eval` seed stream (pair seed
+    /// `stream_seed(seed, Eval, 0, i)`), so that the nets are ranked on more than one query.
+    /// These pairs are new draws, not held out from training: on a map with few free cells
+    /// some are training pairs.
+    pub fn on_task(task: &TrainTask, cfg: &TrainConfig) -> Result<Validation, AgentError> {
+        let eval = &task.maps[task.eval_map];
+        let first = (eval.0.clone(), eval.1.clone(), Pair { start: task.eval_start, goal: task.eval_goal, optimal: 0.0 });
+        let query = |i: u64| -> Result<(String, Grid, Pair), AgentError> {
+            if i == 0 {
+                return Ok(first.clone());
+            }
+            let (name, grid, _) = &task.maps[i as usize % task.maps.len()];
+            let pairs = crate::map::pairs::PairRange { count: 1, ..cfg.pair_range() };
+            let seed = stream_seed(cfg.seed, SeedStream::Eval, 0, i);
+            let (table, _) =
+                PairTable::in_range(grid, pairs, seed).map_err(|e| AgentError::BadInput(format!("validation query {i} on {name}: {e}")))?;
+            Ok((format!("{name}#validation-{i}"), grid.clone(), table.pairs[0]))
+        };
+        Self::with_references((0..cfg.validation_queries as u64).into_par_iter().map(query), cfg)
+    }
+
+    /// The validation set of `queries` (name, map, query), with their references.
+    fn with_references(
+        queries: impl ParallelIterator<Item = Result<(String, Grid, Pair), AgentError>>,
+        cfg: &TrainConfig,
+    ) -> Result<Validation, AgentError> {
+        let made: Vec<Result<_, AgentError>> = queries
+            .map(|q| {
+                let (name, grid, mut pair) = q?;
                 let reference = Reference::new(&Query::new(&grid, pair.start, pair.goal, cfg))?;
+                pair.optimal = reference.optimal_length as f32;
                 Ok(((name, grid, pair), reference))
             })
             .collect();
@@ -511,6 +544,31 @@ mod tests {
         let s = ValidationScore::of(&[r(true, 1.0), r(false, 0.0), r(true, 1.5), r(false, 0.0)]);
         assert_eq!((s.success_rate, s.length_ratio), (0.5, 1.25));
         assert!(ValidationScore::of(&[r(false, 0.0)]).length_ratio.is_nan());
+    }
+
+    #[test]
+    fn validation_on_a_task_of_several_maps_starts_with_its_eval_query_and_takes_the_maps_in_turn() {
+        let cfg = TrainConfig { validation_queries: 7, pair_distance_min: 3.0, pair_distance_max: 6.0, ..TrainConfig::default() };
+        let range = crate::map::generate::MapRange { size_min: 12, size_max: 12, coverage_min: 0.2, coverage_max: 0.2 };
+        let maps: TaskMaps = (0..2)
+            .map(|i| {
+                let grid = generate_in(&range, None, 40 + i).unwrap();
+                let table = PairTable::in_range(&grid, cfg.pair_range(), i).unwrap().0;
+                (format!("map-{i}"), grid, table)
+            })
+            .collect();
+        let task = TrainTask::new(maps, &TrainConfig { exploring_starts: false, ..cfg.clone() }).unwrap();
+        let v = Validation::on_task(&task, &cfg).unwrap();
+        assert_eq!((v.maps.len(), v.references.len()), (7, 7));
+        let (name, grid, pair) = &v.maps[0];
+        assert_eq!((name.as_str(), grid, pair.start, pair.goal), ("map-0", &task.maps[0].1, task.eval_start, task.eval_goal));
+        for (i, ((name, grid, pair), r)) in v.maps.iter().zip(&v.references).enumerate().skip(1) {
+            assert_eq!((name.clone(), grid), (format!("map-{}#validation-{i}", i % 2), &task.maps[i % 2].1));
+            assert!((3.0..=6.0).contains(&pair.optimal), "query {i}: {pair:?}");
+            assert!((r.optimal_length - pair.optimal as f64).abs() < 1e-4, "query {i}: A* {} against {pair:?}", r.optimal_length);
+        }
+        let goals: std::collections::BTreeSet<_> = v.maps.iter().map(|q| (q.2.start, q.2.goal)).collect();
+        assert!(goals.len() >= 6, "the queries are distinct draws: {goals:?}");
     }
 
     #[test]

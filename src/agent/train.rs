@@ -41,9 +41,10 @@ pub struct MetricsRow {
     pub greedy_length: f64,
     pub greedy_return: f64,
     pub greedy_return_regret: f64,
-    /// With generated maps (else absent, and metrics.csv has no such columns): the greedy
-    /// rollouts of the held-out validation queries at this log, the share reaching the goal and
-    /// the mean length ratio (path / A*) over those that do (NaN with none).
+    /// With validation queries (generated maps, or several maps without movers; else absent,
+    /// and metrics.csv has no such columns; [`Validation`]): their greedy rollouts at this log,
+    /// the share reaching the goal and the mean length ratio (path / A*) over those that do (NaN
+    /// with none).
     pub validation_success_rate: Option<f64>,
     pub validation_length_ratio: Option<f64>,
 }
@@ -73,8 +74,8 @@ pub struct Summary {
     pub episodes_to_optimal: Option<u64>,
     pub env_steps_to_optimal: Option<u64>,
     pub stopped_early: bool,
-    /// The log whose net the result above is (the best greedy return, or validation score with
-    /// generated maps, with `keep_best`; else the last log).
+    /// The log whose net the result above is (the best greedy return, or the best validation
+    /// score with validation queries, with `keep_best`; else the last log).
     pub result_iteration: u64,
     pub device: String,
     pub adapter: String,
@@ -84,7 +85,7 @@ pub struct Summary {
     pub start: [u32; 2],
     pub goal: [u32; 2],
     pub seed: u64,
-    /// With generated maps (else absent from summary.json): the validation score of the result
+    /// With validation queries (else absent from summary.json): the validation score of the result
     /// net (success share, mean length ratio over successes) over `validation_queries` queries;
     /// the greedy fields above are its first query (the `map` named here).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -197,8 +198,7 @@ impl RunDir {
 
     /// The rows of metrics.csv up to and including iteration `upto` (a resumed run drops the
     /// rows logged after its checkpoint, which it will log again).
-    /// `validation`: the run scores validation queries (generated maps), so the file has those
-    /// columns.
+    /// `validation`: the run scores validation queries, so the file has those columns.
     pub fn read_metrics(&self, upto: u64, validation: bool) -> Result<Vec<MetricsRow>, AgentError> {
         let p = self.path("metrics.csv");
         let text = match std::fs::read_to_string(&p) {
@@ -327,7 +327,7 @@ fn io_err(p: &Path, e: std::io::Error) -> AgentError {
     AgentError::Io { file: p.display().to_string(), error: e }
 }
 
-/// The metrics.csv header; runs on generated maps add `validation_success_rate` and
+/// The metrics.csv header; runs with validation queries add `validation_success_rate` and
 /// `validation_length_ratio` (see [`MetricsRow`]).
 fn csv_header(validation: bool) -> String {
     let base = "iteration,env_steps,updates,wall_s,env_steps_per_s,epsilon,episodes,episodes_total,success_rate,mean_length,mean_return,mean_optimality_ratio,loss,mean_q,greedy_success,greedy_length,greedy_return,greedy_return_regret";
@@ -413,8 +413,15 @@ pub fn train(
 ) -> Result<Summary, AgentError> {
     cfg.validate()?;
     let spec = cfg.net_spec();
-    // generated maps: held-out validation queries, the first of them is the eval query
-    let validation = if cfg.generated() { Some(Validation::new(cfg)?) } else { None };
+    // validation queries rank the nets (the first of them is the eval query): held-out maps with
+    // generated maps, other pairs of the task's maps on a task of several maps without movers
+    let validation = if cfg.generated() {
+        Some(Validation::new(cfg)?)
+    } else if task.maps.len() > 1 && task.movers.is_empty() {
+        Some(Validation::on_task(task, cfg)?)
+    } else {
+        None
+    };
     let (map_name, grid, start, goal) = match &validation {
         Some(v) => (&v.maps[0].0, &v.maps[0].1, v.maps[0].2.start, v.maps[0].2.goal),
         None => (&task.maps[task.eval_map].0, &task.maps[task.eval_map].1, task.eval_start, task.eval_goal),
@@ -426,7 +433,7 @@ pub fn train(
         Some(v) => v.references[0].clone(),
         None => Reference::new(&query)?,
     };
-    // the greedy rollout on the eval query and, with generated maps, the validation score
+    // the greedy rollout on the eval query and the validation score
     let evaluate = |params: &[f32]| -> Result<(EvalResult, Option<ValidationScore>), AgentError> {
         match &validation {
             None => Ok((greedy_rollout(&spec, params, &query, &reference, false)?, None)),
@@ -476,7 +483,7 @@ pub fn train(
     let mut steps_this_run = 0u64; // ring steps since this (re)start: what the ring holds
     let (mut optimal_streak, mut first_optimal, mut stopped_early) = (0u32, None, false);
     for row in &history {
-        if validation.is_none() && row.greedy_return_regret <= OPTIMAL_REGRET {
+        if !cfg.generated() && row.greedy_return_regret <= OPTIMAL_REGRET {
             optimal_streak += 1;
             first_optimal.get_or_insert((row.wall_s, row.episodes_total, row.env_steps));
         } else {
@@ -567,7 +574,7 @@ pub fn train(
                 validation_length_ratio: score.map(|s| s.length_ratio),
             };
             // (the time to an optimal greedy path is a single-query measure)
-            if validation.is_none() && greedy.return_regret <= OPTIMAL_REGRET {
+            if !cfg.generated() && greedy.return_regret <= OPTIMAL_REGRET {
                 optimal_streak += 1;
                 first_optimal.get_or_insert((wall_s, episodes_total, it * cfg.envs as u64));
             } else {
@@ -603,7 +610,7 @@ pub fn train(
                 result = Some((greedy, score, it));
             }
             // early stop on the eval query (not with generated maps: it is one of many queries)
-            if validation.is_none() && cfg.stop_after_optimal > 0 && optimal_streak >= cfg.stop_after_optimal {
+            if !cfg.generated() && cfg.stop_after_optimal > 0 && optimal_streak >= cfg.stop_after_optimal {
                 stopped_early = it < cfg.iterations;
                 break;
             }

@@ -430,7 +430,7 @@ fn print_summary(s: &agent::Summary, dir: &Path) {
         format!(" (best greedy return, the net of iteration {})", s.result_iteration)
     };
     if let (Some(rate), Some(ratio), Some(n)) = (s.validation_success_rate, s.validation_length_ratio, s.validation_queries) {
-        println!("validation: {:.1}% of {n} held-out queries reach the goal, mean length ratio {ratio:.3}{which}", 100.0 * rate);
+        println!("validation: {:.1}% of {n} validation queries reach the goal, mean length ratio {ratio:.3}{which}", 100.0 * rate);
         println!("first validation query ({}):", s.map);
     }
     println!("greedy policy{which} {greedy}");
