@@ -9,7 +9,9 @@
 //       tape[b, d0 + r * dstep + i + (i >= gap_at ? gap : 0)] * (cols == 0 ? 1 : tape[b, x0 + r * xstep + j])
 // (per_sample: the window's steps for a GRU tensor, 1 for a dense one; n: the tile's samples),
 // summed in that order, samples b = 4c + m into four running sums by m, added pairwise at the
-// end. Tape field k of local sample b is at float (y * REC + k) * TILE + b.
+// end. Tape field k of local sample b is at float (y * REC + k) * TILE + b. The slots of a short
+// last tile past its n samples hold invocations past the batch, whose deltas are all 0
+// (train.wgsl): they are read with the last vec4 of samples and add nothing, so no mask.
 struct Desc {
     offset: u32, rows: u32, cols: u32, per_sample: u32,
     d0: u32, dstep: u32, gap_at: u32, gap: u32,
@@ -53,24 +55,19 @@ fn block_grad(q: u32, n: u32, y: u32) {
     let di0 = ds.d0 + i0 + select(0u, ds.gap, i0 >= ds.gap_at);
     let di1 = ds.d0 + i0 + 1u + select(0u, ds.gap, i0 + 1u >= ds.gap_at);
     let xj = ds.x0 + j0;
-    // vec4 index of tape field 0 of the row's tile; the last vec4 of a short tile is masked
+    // vec4 index of tape field 0 of the row's tile; vec4s of samples in the tile
     let t4 = TILE / 4u;
     let base = y * REC * t4;
-    let n4 = n / 4u;
-    let rest = n % 4u;
-    let mask = vec4<f32>(vec4<u32>(0u, 1u, 2u, 3u) < vec4<u32>(rest));
+    let n4 = (n + 3u) / 4u;
     var a00 = vec4<f32>(0.0); var a01 = vec4<f32>(0.0); var a02 = vec4<f32>(0.0); var a03 = vec4<f32>(0.0);
     var a10 = vec4<f32>(0.0); var a11 = vec4<f32>(0.0); var a12 = vec4<f32>(0.0); var a13 = vec4<f32>(0.0);
-    let one = vec4<f32>(1.0);
     for (var r = 0u; r < ds.per_sample; r++) {
         let d0b = base + (di0 + r * ds.dstep) * t4;
         let d1b = base + (di1 + r * ds.dstep) * t4;
         let xb = base + (xj + r * ds.xstep) * t4;
-        for (var b = 0u; b <= n4; b++) {
-            if (b == n4 && rest == 0u) { break; }
-            let m = select(one, mask, b == n4);
-            let d0 = rec[d0b + b] * m;
-            let d1 = rec[d1b + b] * m;
+        for (var b = 0u; b < n4; b++) {
+            let d0 = rec[d0b + b];
+            let d1 = rec[d1b + b];
             if (bias) {
                 a00 += d0;
                 a10 += d1;

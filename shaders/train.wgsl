@@ -1,7 +1,8 @@
 // One double-DQN update's per-sample training passes over one wave of tiles (src/gpu/nn.rs):
 // one invocation per sample of the wave (sample ps.first * TILE + i, in tile i / TILE of the
 // tape), steps ps.t0 .. ps.t1 - 1 in this dispatch. Invocations past the batch run on its last
-// sample (no early return, see gru.wgsl) in tape slots of their own and write no loss.
+// sample (no early return, see gru.wgsl) in tape slots of their own, write no loss and take
+// dL/dQ = 0, so that all their deltas are 0.
 //  - `train`: the train forward of the main net on s, recording the tape; after the last step
 //    the head, the loss term and dL/dQ (nn::Loss::term: MSE or Huber, mean over the whole
 //    batch, against the TD targets y of td_target.wgsl less the advantage-learning term), and
@@ -60,7 +61,9 @@ fn train(
         }
     }
     if (valid) { loss[bg] = l; }
-    for (var k = 0u; k < A; k++) { rec[ri(bl, DQ + k)] = select(0.0, g, k == a); }
+    // dL/dQ: 0 for an invocation past the batch, so that all its deltas are 0 and its tape
+    // slots add nothing in grad_partial.wgsl
+    for (var k = 0u; k < A; k++) { rec[ri(bl, DQ + k)] = select(0.0, g, valid && k == a); }
     head_backward(bl, bg);
 }
 
