@@ -208,7 +208,7 @@ fn generalise_config_smoke_run_writes_validation_columns_and_resume_continues() 
 }
 
 #[test]
-fn bad_generate_settings_are_refused_before_any_work() {
+fn bad_generate_and_validation_settings_are_refused_before_any_work() {
     let out = tmp("bad");
     for (flags, needle) in [
         (vec!["--generate-count", "4", "--generate-size-min", "40"], "generate.size_min = 40 is above generate.size_max = 32"),
@@ -219,6 +219,8 @@ fn bad_generate_settings_are_refused_before_any_work() {
             vec!["--generate-count", "4", "--generate-size-max", "4", "--generate-size-min", "4", "--pair-distance-min", "30"],
             "widen the pair distance range",
         ),
+        // several maps with scenarios train on those, but their validation pairs must be in range
+        (vec!["--maps", "maps/paper-10x10-*.map", "--pair-distance-min", "30"], "validation query 1 on maps/paper-10x10-"),
     ] {
         let mut args = vec!["train", "--device", "cpu", "--iterations", "10", "--out", &out];
         args.extend(flags);

@@ -54,6 +54,12 @@ impl TrainTask {
         Ok(TrainTask { maps, eval_map: 0, eval_start: first.start, eval_goal: first.goal, movers: Vec::new() })
     }
 
+    /// Whether a run on this task (not on generated maps) ranks its nets by validation queries on
+    /// its maps ([`Validation::on_task`]): several maps, none with movers.
+    pub fn has_validation(&self) -> bool {
+        self.maps.len() > 1 && self.movers.is_empty()
+    }
+
     /// [`TrainTask::new`] with each map's movers (`movers[i]` for map i; all empty: none). On a
     /// map with movers a pair trains only where the env can play it: its start is no mover's
     /// cell at step 0 (every episode starts at step 0) and space-time A* reaches its goal within
@@ -245,20 +251,22 @@ impl Validation {
     /// These pairs are new draws, not held out from training: on a map with few free cells
     /// some are training pairs.
     pub fn on_task(task: &TrainTask, cfg: &TrainConfig) -> Result<Validation, AgentError> {
-        let eval = &task.maps[task.eval_map];
-        let first = (eval.0.clone(), eval.1.clone(), Pair { start: task.eval_start, goal: task.eval_goal, optimal: 0.0 });
-        let query = |i: u64| -> Result<(String, Grid, Pair), AgentError> {
-            if i == 0 {
-                return Ok(first.clone());
-            }
-            let (name, grid, _) = &task.maps[i as usize % task.maps.len()];
-            let pairs = crate::map::pairs::PairRange { count: 1, ..cfg.pair_range() };
-            let seed = stream_seed(cfg.seed, SeedStream::Eval, 0, i);
-            let (table, _) =
-                PairTable::in_range(grid, pairs, seed).map_err(|e| AgentError::BadInput(format!("validation query {i} on {name}: {e}")))?;
-            Ok((format!("{name}#validation-{i}"), grid.clone(), table.pairs[0]))
-        };
-        Self::with_references((0..cfg.validation_queries as u64).into_par_iter().map(query), cfg)
+        Self::with_references((0..cfg.validation_queries as u64).into_par_iter().map(|i| Self::task_query(task, cfg, i)), cfg)
+    }
+
+    /// Validation query `i` of `task` ([`Validation::on_task`]): (name, map, query; the eval
+    /// query's optimum is not filled in).
+    pub fn task_query(task: &TrainTask, cfg: &TrainConfig, i: u64) -> Result<(String, Grid, Pair), AgentError> {
+        if i == 0 {
+            let (name, grid, _) = &task.maps[task.eval_map];
+            return Ok((name.clone(), grid.clone(), Pair { start: task.eval_start, goal: task.eval_goal, optimal: 0.0 }));
+        }
+        let (name, grid, _) = &task.maps[i as usize % task.maps.len()];
+        let pairs = crate::map::pairs::PairRange { count: 1, ..cfg.pair_range() };
+        let seed = stream_seed(cfg.seed, SeedStream::Eval, 0, i);
+        let (table, _) =
+            PairTable::in_range(grid, pairs, seed).map_err(|e| AgentError::BadInput(format!("validation query {i} on {name}: {e}")))?;
+        Ok((format!("{name}#validation-{i}"), grid.clone(), table.pairs[0]))
     }
 
     /// The validation set of `queries` (name, map, query), with their references.

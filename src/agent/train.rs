@@ -417,7 +417,7 @@ pub fn train(
     // generated maps, other pairs of the task's maps on a task of several maps without movers
     let validation = if cfg.generated() {
         Some(Validation::new(cfg)?)
-    } else if task.maps.len() > 1 && task.movers.is_empty() {
+    } else if task.has_validation() {
         Some(Validation::on_task(task, cfg)?)
     } else {
         None

@@ -353,10 +353,12 @@ pub fn run(args: TrainArgs, matches: &ArgMatches) -> Result<()> {
     };
     // the map path.png shows: the eval query's (with generated maps, the first validation query's)
     let eval_map = if cfg.generated() { Some(Validation::query(&cfg, 0)?) } else { None };
-    if cfg.generated() {
-        // every validation map has a query in range (checked before a run folder is made)
-        for i in 1..cfg.validation_queries as u64 {
+    // every validation query can be drawn (checked before a run folder is made)
+    for i in 1..cfg.validation_queries as u64 {
+        if cfg.generated() {
             Validation::query(&cfg, i)?;
+        } else if task.has_validation() {
+            Validation::task_query(&task, &cfg, i)?;
         }
     }
     // the backend (and its memory check) before a new run folder is created
