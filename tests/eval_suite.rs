@@ -12,7 +12,7 @@ use gridnav::env::{Collision, OBS_DIM};
 use gridnav::map::pairs::PairTable;
 use gridnav::map::{self, Grid, ScenRow};
 use gridnav::nn::{cpu, NetSpec};
-use gridnav::plan::freespace::Sensing;
+use gridnav::plan::freespace::{Memory, Sensing};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 
@@ -95,7 +95,8 @@ fn a_walk_is_scored_like_a_rollout_and_the_optimum_scores_v_star() {
                 assert!(opt.return_regret.abs() < 1e-9 && opt.success == r.optimum_reaches_goal);
                 assert!((opt.length - r.optimum_length).abs() < 1e-9);
                 // the free-space replanner's walk: scored like any walk, never better than V*
-                let walk = gridnav::plan::freespace::navigate(g, p.start, p.goal, Sensing::of_observation(3), 400).unwrap();
+                let walk =
+                    gridnav::plan::freespace::navigate(g, p.start, p.goal, Sensing::of_observation(3), Memory::Perfect, 400).unwrap();
                 let w = score_walk(&q, &r, &walk.path, walk.success).unwrap();
                 assert!(w.success && !w.timed_out && !w.collided, "{preset}: a walk that reached the goal");
                 assert!(w.return_regret >= -1e-9, "{preset}: the walk's return {} beats V* {}", w.ret, r.optimal_return);
@@ -341,7 +342,13 @@ fn the_suite_writes_a_line_per_query_and_a_summary_of_them() {
         assert_eq!(&same, net, "the net's fields do not change");
         let grid = map::read_map(Path::new(l["map"].as_str().unwrap())).unwrap();
         let at = |p: &Value| map::Pos::new(p["x"].as_u64().unwrap() as u32, p["y"].as_u64().unwrap() as u32);
-        let walk = gridnav::plan::freespace::navigate(&grid, at(&l["start"]), at(&l["goal"]), Sensing::of_observation(0), 96).unwrap();
+        let walk =
+            gridnav::plan::freespace::navigate(&grid, at(&l["start"]), at(&l["goal"]), Sensing::of_observation(0), Memory::Perfect, 96)
+                .unwrap();
+        let forgetful =
+            gridnav::plan::freespace::navigate(&grid, at(&l["start"]), at(&l["goal"]), Sensing::of_observation(0), Memory::None, 96)
+                .unwrap();
+        assert_eq!(l["freespace_memoryless_success"].as_bool(), Some(forgetful.success), "{l}");
         assert_eq!(l["freespace_success"].as_bool(), Some(true), "the replanner reaches every reachable goal: {l}");
         assert!(close(f(l, "freespace_length"), walk.length()), "{l}: library walk {}", walk.length());
         assert!(f(l, "freespace_length") >= f(l, "optimal") - 1e-9, "{l}");
@@ -354,6 +361,24 @@ fn the_suite_writes_a_line_per_query_and_a_summary_of_them() {
     assert!(close(f(fs, "success_rate"), 1.0) && close(f(fs, "length_ratio"), ratios.iter().sum::<f64>() / 36.0), "{fs}");
     for row in fs_summary["maps"].as_array().unwrap().iter().chain(fs_summary["buckets"].as_array().unwrap()) {
         assert_eq!(row["freespace"]["queries"], row["queries"], "{row}");
+    }
+    // the split by the memoryless replanner: each part's scores are those of its query lines
+    let solved = |l: &&Value| l["freespace_memoryless_success"].as_bool().unwrap();
+    let reactive: Vec<&Value> = fs_lines.iter().filter(solved).collect();
+    assert_eq!(fs_summary["freespace_memoryless"]["successes"].as_u64(), Some(reactive.len() as u64));
+    // (these maps and rays of 8: the memoryless replanner solves 32 of the 36)
+    assert!(!reactive.is_empty() && reactive.len() < fs_lines.len(), "both parts have queries: {} of {}", reactive.len(), fs_lines.len());
+    let split = &fs_summary["freespace_split"];
+    for (part, want) in [("reactive", reactive.clone()), ("memory", fs_lines.iter().filter(|l| !solved(l)).collect())] {
+        let (net, fs) = (&split[part]["net"], &split[part]["freespace"]);
+        assert_eq!((net["queries"].as_u64(), fs["queries"].as_u64()), (Some(want.len() as u64), Some(want.len() as u64)), "{part}");
+        let wins: Vec<f64> = want.iter().filter(|l| l["success"].as_bool().unwrap()).map(|l| f(l, "ratio")).collect();
+        assert_eq!(net["successes"].as_u64(), Some(wins.len() as u64), "{part}");
+        if !wins.is_empty() {
+            assert!(close(f(net, "length_ratio"), wins.iter().sum::<f64>() / wins.len() as f64), "{part}: {net}");
+        }
+        let fs_mean = want.iter().map(|l| f(l, "freespace_length") / f(l, "optimal")).sum::<f64>() / want.len().max(1) as f64;
+        assert!(want.is_empty() || close(f(fs, "length_ratio"), fs_mean), "{part}: {fs}");
     }
 
     // one PNG per map with its first 2 queries side by side

@@ -6,7 +6,9 @@
 //! cell ([`sense`]) what the learned planner's observation covers, remembers every cell it has
 //! ever sensed, plans octile A* from its cell to the goal on its belief (the cells it has
 //! sensed as obstacles are blocked, every other cell counts as free) and takes the plan's first
-//! move. It stops at the goal or at the step limit.
+//! move. It stops at the goal or at the step limit. With [`Memory::None`] it forgets between
+//! steps (each plan sees only that step's sensing): the reactive planner the same sensor allows
+//! without a map memory, which cycles where a query needs one.
 //!
 //! The sensing, for a patch side k and a ray range R ([`Sensing`]):
 //! - the k x k cells around the robot (the occupancy patch of the observation);
@@ -44,6 +46,16 @@ impl Sensing {
     pub fn of_observation(patch: u32) -> Self {
         Sensing { patch, ray_range: RAY_RANGE }
     }
+}
+
+/// What the robot remembers between steps.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Memory {
+    /// Every obstacle it has ever sensed (the replanner of the module docs).
+    Perfect,
+    /// Nothing: each plan sees only this step's sensing (a reactive planner, which can cycle
+    /// between two views and then runs to the step limit).
+    None,
 }
 
 /// One rollout of the replanner.
@@ -101,10 +113,17 @@ pub fn sense(grid: &Grid, belief: &mut Grid, p: Pos, sensing: Sensing) {
     }
 }
 
-/// Navigate from `start` to `goal` on `grid`, unseen, for at most `step_limit` moves (module
-/// docs). Errors on a start or goal that is off the map or on an obstacle, and on a goal that is
-/// unreachable on the true map.
-pub fn navigate(grid: &Grid, start: Pos, goal: Pos, sensing: Sensing, step_limit: u32) -> Result<FreespaceResult, PlanError> {
+/// Navigate from `start` to `goal` on `grid`, unseen, for at most `step_limit` moves, with the
+/// memory `memory` (module docs). Errors on a start or goal that is off the map or on an
+/// obstacle, and on a goal that is unreachable on the true map.
+pub fn navigate(
+    grid: &Grid,
+    start: Pos,
+    goal: Pos,
+    sensing: Sensing,
+    memory: Memory,
+    step_limit: u32,
+) -> Result<FreespaceResult, PlanError> {
     check_query(grid, start, goal)?;
     if sensing.patch.is_multiple_of(2) && sensing.patch != 0 {
         return Err(PlanError::BadParam(format!("patch = {}: the sensed square needs an odd side (or 0)", sensing.patch)));
@@ -117,6 +136,9 @@ pub fn navigate(grid: &Grid, start: Pos, goal: Pos, sensing: Sensing, step_limit
     let mut path = vec![start];
     let mut p = start;
     while p != goal && path.len() <= step_limit as usize {
+        if memory == Memory::None {
+            belief = Grid::new(grid.width(), grid.height());
+        }
         sense(grid, &mut belief, p, sensing);
         let plan = astar.search(&belief, p, goal, false).path.expect("the belief blocks only true obstacles, so the goal stays reachable");
         let next = plan[1];
@@ -197,7 +219,7 @@ mod tests {
     #[test]
     fn on_an_empty_map_the_path_is_the_octile_optimum() {
         let g = Grid::new(16, 9);
-        let r = navigate(&g, Pos::new(1, 7), Pos::new(14, 2), Sensing::of_observation(5), 100).unwrap();
+        let r = navigate(&g, Pos::new(1, 7), Pos::new(14, 2), Sensing::of_observation(5), Memory::Perfect, 100).unwrap();
         assert!(r.success);
         assert_eq!(r.steps(), 13);
         assert!((r.length() - octile(Pos::new(1, 7), Pos::new(14, 2))).abs() < 1e-12);
@@ -220,12 +242,23 @@ mod tests {
         let g = grid(&rows);
         let (s, t) = (Pos::new(1, 3), Pos::new(14, 3));
         let optimal = AStar::new().search(&g, s, t, false).length.unwrap();
-        let rays_only = navigate(&g, s, t, Sensing { patch: 0, ray_range: 8 }, 200).unwrap();
+        let rays_only = navigate(&g, s, t, Sensing { patch: 0, ray_range: 8 }, Memory::Perfect, 200).unwrap();
         assert!(rays_only.success);
         assert!(rays_only.length() > optimal + 6.0, "rays only: {} against optimal {optimal}", rays_only.length());
         // a sensed square that covers the whole map from the start: the first plan is the optimum
-        let full = navigate(&g, s, t, Sensing { patch: 31, ray_range: 8 }, 200).unwrap();
+        let full = navigate(&g, s, t, Sensing { patch: 31, ray_range: 8 }, Memory::Perfect, 200).unwrap();
         assert!((full.length() - optimal).abs() < 1e-9, "full sensing {} against optimal {optimal}", full.length());
+        // without memory the robot forgets the back wall once it is out of range again and
+        // walks back in: it cycles and never arrives
+        let forgetful = navigate(&g, s, t, Sensing { patch: 0, ray_range: 8 }, Memory::None, 200).unwrap();
+        assert!(!forgetful.success && forgetful.steps() == 200, "{:?}", forgetful.path);
+        let cycle = &forgetful.path[100..];
+        assert!(cycle.iter().any(|p| cycle.iter().filter(|q| *q == p).count() >= 3), "a cell visited again and again");
+        // on an empty map memory changes nothing
+        let g = Grid::new(16, 9);
+        let (a, b) = (Pos::new(1, 7), Pos::new(14, 2));
+        let with = navigate(&g, a, b, Sensing::of_observation(5), Memory::Perfect, 100).unwrap();
+        assert_eq!(navigate(&g, a, b, Sensing::of_observation(5), Memory::None, 100).unwrap(), with);
     }
 
     #[test]
@@ -237,10 +270,13 @@ mod tests {
             let free: Vec<Pos> = (0..g.len()).map(|c| g.pos(c)).filter(|&c| g.is_free(c)).collect();
             let (s, t) = (free[rng.random_range(0..free.len())], free[rng.random_range(0..free.len())]);
             let Some(optimal) = astar.search(&g, s, t, false).length else {
-                assert_eq!(navigate(&g, s, t, Sensing::of_observation(5), 256), Err(PlanError::Unreachable { start: s, goal: t }));
+                assert_eq!(
+                    navigate(&g, s, t, Sensing::of_observation(5), Memory::Perfect, 256),
+                    Err(PlanError::Unreachable { start: s, goal: t })
+                );
                 continue;
             };
-            let r = navigate(&g, s, t, Sensing::of_observation(5), 10_000).unwrap();
+            let r = navigate(&g, s, t, Sensing::of_observation(5), Memory::Perfect, 10_000).unwrap();
             assert!(r.success, "map {i}: {s} -> {t}");
             assert!(r.path.windows(2).all(|w| (0..NUM_ACTIONS).any(|a| g.apply(w[0], a, false) == Move::To(w[1]))));
             assert!(r.length() >= optimal - 1e-9, "map {i}: {} < A* {optimal}", r.length());
@@ -251,9 +287,17 @@ mod tests {
     fn bad_queries_are_errors() {
         let g = grid(&["..@", "...", "@.."]);
         let s = Sensing::of_observation(3);
-        assert_eq!(navigate(&g, Pos::new(2, 0), Pos::new(0, 1), s, 9), Err(PlanError::OnObstacle { what: "start", pos: Pos::new(2, 0) }));
-        assert!(matches!(navigate(&g, Pos::new(0, 0), Pos::new(5, 1), s, 9), Err(PlanError::OutOfBounds { what: "goal", .. })));
+        assert_eq!(
+            navigate(&g, Pos::new(2, 0), Pos::new(0, 1), s, Memory::Perfect, 9),
+            Err(PlanError::OnObstacle { what: "start", pos: Pos::new(2, 0) })
+        );
+        assert!(matches!(
+            navigate(&g, Pos::new(0, 0), Pos::new(5, 1), s, Memory::None, 9),
+            Err(PlanError::OutOfBounds { what: "goal", .. })
+        ));
         let bad = Sensing { patch: 4, ray_range: 8 };
-        assert!(matches!(navigate(&g, Pos::new(0, 0), Pos::new(1, 1), bad, 9), Err(PlanError::BadParam(m)) if m.contains("patch = 4")));
+        assert!(
+            matches!(navigate(&g, Pos::new(0, 0), Pos::new(1, 1), bad, Memory::Perfect, 9), Err(PlanError::BadParam(m)) if m.contains("patch = 4"))
+        );
     }
 }

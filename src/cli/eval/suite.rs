@@ -11,7 +11,7 @@ use gridnav::agent::task::fits_movers;
 use gridnav::agent::TrainConfig;
 use gridnav::map::pairs::PairTable;
 use gridnav::map::{self, Grid, Movers, Pos};
-use gridnav::plan::freespace::{self, Sensing};
+use gridnav::plan::freespace::{self, Memory, Sensing};
 use gridnav::plan::AStar;
 use gridnav::render::{self, Style, StyledPath};
 use rayon::prelude::*;
@@ -72,6 +72,9 @@ struct QueryLine<'a> {
     freespace_success: Option<bool>,
     #[serde(skip_serializing_if = "Option::is_none")]
     freespace_length: Option<f64>,
+    /// With --freespace: whether the replanner without memory reached the goal.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    freespace_memoryless_success: Option<bool>,
 }
 
 /// The scores of one map.
@@ -121,6 +124,28 @@ struct Summary {
     /// The replanner's sensed square side (the run's `patch`) and ray range.
     #[serde(skip_serializing_if = "Option::is_none")]
     freespace_sensing: Option<SensingLine>,
+    /// With --freespace: the replanner without memory (each plan sees only that step's
+    /// sensing), which cycles where a query needs a memory of the map.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    freespace_memoryless: Option<Scores>,
+    /// With --freespace: the queries split by whether the memoryless replanner solves them.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    freespace_split: Option<Split>,
+}
+
+/// The net's and the replanner's (with memory) scores on two parts of the queries.
+#[derive(Serialize)]
+struct Split {
+    /// The queries the memoryless replanner solves: they need no memory of the map.
+    reactive: SplitPart,
+    /// The others.
+    memory: SplitPart,
+}
+
+#[derive(Serialize)]
+struct SplitPart {
+    net: Scores,
+    freespace: Scores,
 }
 
 #[derive(Serialize)]
@@ -161,18 +186,17 @@ pub fn run(args: &EvalArgs, net: &Net, pattern: &str) -> Result<()> {
     let pairs: Vec<(Query, &Reference)> = qs.iter().copied().zip(references.iter()).collect();
     let results = rollouts(&args.device, net, &pairs, false)?;
     let sensing = Sensing::of_observation(cfg.patch);
-    let walks: Option<Vec<EvalResult>> = args
-        .freespace
-        .then(|| {
-            pairs
-                .par_iter()
-                .map(|(q, r)| {
-                    let walk = freespace::navigate(q.grid, q.start, q.goal, sensing, q.effective_limit())?;
-                    Ok(score_walk(q, r, &walk.path, walk.success)?)
-                })
-                .collect::<Result<Vec<_>>>()
-        })
-        .transpose()?;
+    let walk_all = |memory: Memory| {
+        pairs
+            .par_iter()
+            .map(|(q, r)| {
+                let walk = freespace::navigate(q.grid, q.start, q.goal, sensing, memory, q.effective_limit())?;
+                Ok(score_walk(q, r, &walk.path, walk.success)?)
+            })
+            .collect::<Result<Vec<_>>>()
+    };
+    let walks: Option<Vec<EvalResult>> = args.freespace.then(|| walk_all(Memory::Perfect)).transpose()?;
+    let forgetful: Option<Vec<EvalResult>> = args.freespace.then(|| walk_all(Memory::None)).transpose()?;
 
     let lines: Vec<QueryLine> = queries
         .iter()
@@ -194,6 +218,7 @@ pub fn run(args: &EvalArgs, net: &Net, pattern: &str) -> Result<()> {
             looped: r.looped,
             freespace_success: walks.as_ref().map(|w| w[i].success),
             freespace_length: walks.as_ref().map(|w| w[i].length),
+            freespace_memoryless_success: forgetful.as_ref().map(|w| w[i].success),
         })
         .collect();
     // the scores of the net and of the replanner over the queries with indices `of`
@@ -240,6 +265,14 @@ pub fn run(args: &EvalArgs, net: &Net, pattern: &str) -> Result<()> {
             .collect(),
         freespace: freespace_scores(&all),
         freespace_sensing: walks.is_some().then_some(SensingLine { patch: sensing.patch, ray_range: sensing.ray_range }),
+        freespace_memoryless: forgetful.as_ref().map(|w| Scores::of(w.iter())),
+        freespace_split: forgetful.as_ref().zip(walks.as_ref()).map(|(forgetful, walks)| {
+            let part = |reactive: bool| {
+                let of: Vec<usize> = all.iter().copied().filter(|&i| forgetful[i].success == reactive).collect();
+                SplitPart { net: scores(&of), freespace: Scores::of(of.iter().map(|&i| &walks[i])) }
+            };
+            Split { reactive: part(true), memory: part(false) }
+        }),
     };
 
     if let Some(dir) = &args.out {
@@ -451,6 +484,21 @@ fn print(s: &Summary, model: &str, out: Option<&Path>) {
             opt(f.length_ratio, 3),
             opt(f.ratio_p50, 3),
             opt(f.ratio_p95, 3)
+        );
+    }
+    if let (Some(m), Some(split)) = (&s.freespace_memoryless, &s.freespace_split) {
+        println!(
+            "without memory: success rate {}, length ratio {}; on the {} queries it solves the net {} at {}, with memory {}; on the other {} the net {} at {}, with memory {}",
+            opt(m.success_rate, 3),
+            opt(m.length_ratio, 3),
+            split.reactive.net.queries,
+            opt(split.reactive.net.success_rate, 3),
+            opt(split.reactive.net.length_ratio, 3),
+            opt(split.reactive.freespace.length_ratio, 3),
+            split.memory.net.queries,
+            opt(split.memory.net.success_rate, 3),
+            opt(split.memory.net.length_ratio, 3),
+            opt(split.memory.freespace.length_ratio, 3)
         );
     }
     let header = |first: &str| {
