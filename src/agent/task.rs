@@ -244,6 +244,31 @@ impl Validation {
         Self::with_references((0..cfg.validation_queries as u64).into_par_iter().map(|i| Self::query(cfg, i)), cfg)
     }
 
+    /// The validation set of a run on `task` under `cfg`, if it has one: [`Validation::new`] on
+    /// generated maps, [`Validation::on_task`] on a task of several maps without movers
+    /// ([`TrainTask::has_validation`]), else None (the run ranks its nets by the eval query).
+    pub fn of_run(cfg: &TrainConfig, task: &TrainTask) -> Result<Option<Validation>, AgentError> {
+        if cfg.generated() {
+            Ok(Some(Self::new(cfg)?))
+        } else if task.has_validation() {
+            Ok(Some(Self::on_task(task, cfg)?))
+        } else {
+            Ok(None)
+        }
+    }
+
+    /// Validation query `i` of a run on `task` under `cfg`, without its references (None: the
+    /// run has no validation queries; [`Validation::of_run`]): drawing it is what can fail.
+    pub fn run_query(cfg: &TrainConfig, task: &TrainTask, i: u64) -> Option<Result<(String, Grid, Pair), AgentError>> {
+        if cfg.generated() {
+            Some(Self::query(cfg, i))
+        } else if task.has_validation() {
+            Some(Self::task_query(task, cfg, i))
+        } else {
+            None
+        }
+    }
+
     /// The validation set of a task of several maps without movers: its eval query, then
     /// `validation_queries - 1` queries on its maps in turn (query i on map i mod M), each one
     /// pair in the pair distance range drawn from the `eval` seed stream (pair seed
@@ -254,12 +279,16 @@ impl Validation {
         Self::with_references((0..cfg.validation_queries as u64).into_par_iter().map(|i| Self::task_query(task, cfg, i)), cfg)
     }
 
-    /// Validation query `i` of `task` ([`Validation::on_task`]): (name, map, query; the eval
-    /// query's optimum is not filled in).
+    /// Validation query `i` of `task` ([`Validation::on_task`]): (name, map, query).
     pub fn task_query(task: &TrainTask, cfg: &TrainConfig, i: u64) -> Result<(String, Grid, Pair), AgentError> {
         if i == 0 {
             let (name, grid, _) = &task.maps[task.eval_map];
-            return Ok((name.clone(), grid.clone(), Pair { start: task.eval_start, goal: task.eval_goal, optimal: 0.0 }));
+            let (start, goal) = (task.eval_start, task.eval_goal);
+            let optimal = crate::plan::AStar::new()
+                .search(grid, start, goal, false)
+                .length
+                .ok_or_else(|| AgentError::BadInput(format!("the eval query {start} -> {goal} on {name} is unreachable")))?;
+            return Ok((name.clone(), grid.clone(), Pair { start, goal, optimal: optimal as f32 }));
         }
         let (name, grid, _) = &task.maps[i as usize % task.maps.len()];
         let pairs = crate::map::pairs::PairRange { count: 1, ..cfg.pair_range() };
@@ -276,9 +305,8 @@ impl Validation {
     ) -> Result<Validation, AgentError> {
         let made: Vec<Result<_, AgentError>> = queries
             .map(|q| {
-                let (name, grid, mut pair) = q?;
+                let (name, grid, pair) = q?;
                 let reference = Reference::new(&Query::new(&grid, pair.start, pair.goal, cfg))?;
-                pair.optimal = reference.optimal_length as f32;
                 Ok(((name, grid, pair), reference))
             })
             .collect();
@@ -570,10 +598,12 @@ mod tests {
         assert_eq!((v.maps.len(), v.references.len()), (7, 7));
         let (name, grid, pair) = &v.maps[0];
         assert_eq!((name.as_str(), grid, pair.start, pair.goal), ("map-0", &task.maps[0].1, task.eval_start, task.eval_goal));
-        for (i, ((name, grid, pair), r)) in v.maps.iter().zip(&v.references).enumerate().skip(1) {
-            assert_eq!((name.clone(), grid), (format!("map-{}#validation-{i}", i % 2), &task.maps[i % 2].1));
-            assert!((3.0..=6.0).contains(&pair.optimal), "query {i}: {pair:?}");
+        for (i, ((name, grid, pair), r)) in v.maps.iter().zip(&v.references).enumerate() {
             assert!((r.optimal_length - pair.optimal as f64).abs() < 1e-4, "query {i}: A* {} against {pair:?}", r.optimal_length);
+            if i > 0 {
+                assert_eq!((name.clone(), grid), (format!("map-{}#validation-{i}", i % 2), &task.maps[i % 2].1));
+                assert!((3.0..=6.0).contains(&pair.optimal), "query {i}: {pair:?}");
+            }
         }
         let goals: std::collections::BTreeSet<_> = v.maps.iter().map(|q| (q.2.start, q.2.goal)).collect();
         assert!(goals.len() >= 6, "the queries are distinct draws: {goals:?}");

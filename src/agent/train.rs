@@ -413,15 +413,8 @@ pub fn train(
 ) -> Result<Summary, AgentError> {
     cfg.validate()?;
     let spec = cfg.net_spec();
-    // validation queries rank the nets (the first of them is the eval query): held-out maps with
-    // generated maps, other pairs of the task's maps on a task of several maps without movers
-    let validation = if cfg.generated() {
-        Some(Validation::new(cfg)?)
-    } else if task.has_validation() {
-        Some(Validation::on_task(task, cfg)?)
-    } else {
-        None
-    };
+    // validation queries, if the run has them, rank the nets (the first is the eval query)
+    let validation = Validation::of_run(cfg, task)?;
     let (map_name, grid, start, goal) = match &validation {
         Some(v) => (&v.maps[0].0, &v.maps[0].1, v.maps[0].2.start, v.maps[0].2.goal),
         None => (&task.maps[task.eval_map].0, &task.maps[task.eval_map].1, task.eval_start, task.eval_goal),
@@ -491,7 +484,7 @@ pub fn train(
         }
     }
     // the result: (greedy rollout, validation score, iteration) of the best net so far
-    // (keep_best: the best greedy return, or with generated maps the best validation score) or
+    // (keep_best: the best greedy return, or with validation queries the best validation score) or
     // the last
     let mut result: Option<(EvalResult, Option<ValidationScore>, u64)> = None;
     if let (Some(rd), true) = (run, first_it > 0 && cfg.keep_best) {

@@ -355,11 +355,7 @@ pub fn run(args: TrainArgs, matches: &ArgMatches) -> Result<()> {
     let eval_map = if cfg.generated() { Some(Validation::query(&cfg, 0)?) } else { None };
     // every validation query can be drawn (checked before a run folder is made)
     for i in 1..cfg.validation_queries as u64 {
-        if cfg.generated() {
-            Validation::query(&cfg, i)?;
-        } else if task.has_validation() {
-            Validation::task_query(&task, &cfg, i)?;
-        }
+        Validation::run_query(&cfg, &task, i).transpose()?;
     }
     // the backend (and its memory check) before a new run folder is created
     let device = resolve_device(&args.device)?;

@@ -650,7 +650,7 @@ fn backward_chunk_impl(
         dq[..na * cn].fill(0.0);
         for k in 0..cn {
             let a = actions[k] as usize;
-            // max_b Q(s, b), first maximum as argmax (the value is what counts)
+            // max_b Q(s, b)
             let q_max = (1..na).fold(q[k], |m, b| if q[b * cn + k] > m { q[b * cn + k] } else { m });
             let (l, g) = loss_fn.term(q[a * cn + k], q_max, y[k], batch);
             loss += l;
