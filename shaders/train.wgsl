@@ -5,8 +5,8 @@
 // dL/dQ = 0, so that all their deltas are 0.
 //  - `train`: the train forward of the main net on s, recording the tape; after the last step
 //    the head, the loss term and dL/dQ (nn::Loss::term: MSE or Huber, mean over the whole
-//    batch, against the TD targets y of td_target.wgsl less the advantage-learning term), and
-//    the head's backward;
+//    batch, against the TD targets y of td_target.wgsl less the advantage-learning term; dL/dQ
+//    times the sample's importance weight), and the head's backward;
 //  - `backward`: the backward (BPTT) steps ps.t1 - 1 down to ps.t0.
 // grad_partial.wgsl then sums each tile's gradient from its tapes. Binding 0 (WM) is declared
 // by nn_wm_*.wgsl.
@@ -18,6 +18,8 @@
 @group(0) @binding(6) var<storage, read_write> loss: array<f32>;
 // the tapes of one wave [rows][REC][TILE]
 @group(0) @binding(7) var<storage, read_write> rec: array<f32>;
+// importance weights of prioritised replay [B] (1 each without)
+@group(0) @binding(8) var<storage, read> weight: array<f32>;
 
 var<private> tape_base: u32;
 
@@ -61,8 +63,9 @@ fn train(
         }
     }
     if (valid) { loss[bg] = l; }
-    // dL/dQ: 0 for an invocation past the batch, so that all its deltas are 0 and its tape
-    // slots add nothing in grad_partial.wgsl
+    // dL/dQ of the weighted mean (the loss above is unweighted); 0 for an invocation past the
+    // batch, so that all its deltas are 0 and its tape slots add nothing in grad_partial.wgsl
+    g = g * weight[bg];
     for (var k = 0u; k < A; k++) { rec[ri(bl, DQ + k)] = select(0.0, g, valid && k == a); }
     head_backward(bl, bg);
 }

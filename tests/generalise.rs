@@ -5,12 +5,12 @@
 //! generate settings are refused before any work starts.
 
 use gridnav::agent::task::{Generation, Validation};
-use gridnav::agent::{self, AgentError, Backend, LearnerState, LogCounters, TrainConfig, TrainTask};
+use gridnav::agent::{self, TrainConfig, TrainTask};
 use gridnav::env::MapBank;
 use std::path::Path;
 
 mod common;
-use common::gridnav;
+use common::{gridnav, Recorder};
 
 fn tmp(name: &str) -> String {
     common::scratch(&format!("generalise-{name}")).display().to_string()
@@ -69,54 +69,12 @@ fn generations_are_deterministic_distinct_and_disjoint_from_validation() {
     assert_eq!(MapBank::new(&refs, &env).unwrap(), b1);
 }
 
-/// The CPU backend, recording the banks swapped in and the iteration of each swap.
-struct Recorder {
-    inner: Box<dyn Backend>,
-    steps: u64,
-    swaps: Vec<(u64, MapBank)>,
-}
-
-impl Backend for Recorder {
-    fn act(&mut self, epsilon: f32) -> Result<(), AgentError> {
-        self.inner.act(epsilon)
-    }
-    fn step(&mut self) -> Result<(), AgentError> {
-        self.steps += 1;
-        self.inner.step()
-    }
-    fn learn(&mut self, slots: &[u32], relabel: &[u32]) -> Result<(), AgentError> {
-        self.inner.learn(slots, relabel)
-    }
-    fn set_lr(&mut self, lr: f32) {
-        self.inner.set_lr(lr)
-    }
-    fn sync_target(&mut self, tau: Option<f32>) -> Result<(), AgentError> {
-        self.inner.sync_target(tau)
-    }
-    fn read_log(&mut self) -> Result<LogCounters, AgentError> {
-        self.inner.read_log()
-    }
-    fn learner_state(&mut self) -> Result<LearnerState, AgentError> {
-        self.inner.learner_state()
-    }
-    fn load_learner_state(&mut self, s: &LearnerState) -> Result<(), AgentError> {
-        self.inner.load_learner_state(s)
-    }
-    fn device(&self) -> (String, String) {
-        self.inner.device()
-    }
-    fn replace_bank(&mut self, bank: MapBank) -> Result<(), AgentError> {
-        self.swaps.push((self.steps, bank.clone()));
-        self.inner.replace_bank(bank)
-    }
-}
-
 #[test]
 fn the_loop_swaps_in_generation_it_over_refresh_every_refresh_iterations() {
     let cfg = small();
     let task = TrainTask::generated(&cfg, 0).unwrap();
     let inner = agent::make_backend(gridnav::gpu::Selected::Cpu, &cfg, &task).unwrap();
-    let mut b = Recorder { inner, steps: 0, swaps: Vec::new() };
+    let mut b = Recorder::new(inner);
     let s = agent::train(&cfg, &task, &mut b, None, None, &mut |_| {}).unwrap();
     let at: Vec<u64> = b.swaps.iter().map(|(it, _)| *it).collect();
     assert_eq!(at, [50, 100, 150]);

@@ -415,6 +415,7 @@ fn read_batch(b: &GpuBackend, n: usize, wl: usize) -> Batch {
         r: rgd.iter().map(|v| v[0]).collect(),
         gamma: rgd.iter().map(|v| v[1]).collect(),
         done: rgd.iter().map(|v| v[2]).collect(),
+        weight: Vec::new(),
     }
 }
 

@@ -202,3 +202,45 @@ fn advantage_learning_is_the_loss_against_gap_shifted_targets() {
         }
     }
 }
+
+/// Importance weights (prioritised replay), brute force: the reference's weighted gradient is
+/// (1 / B) sum_i w_i grad_i with grad_i the unweighted gradient of sample i alone (a batch of
+/// one), its per-sample losses are those single-sample losses and its mean loss their
+/// unweighted mean; the batched path's weighted gradient and per-sample losses equal the
+/// reference's (f64) at the usual bounds, also with dropout. GRU with Huber, mlp with MSE,
+/// B = 150 (a partial chunk); weights in [0, 1) with some exactly 0.
+#[test]
+fn importance_weights_scale_each_samples_gradient() {
+    for (spec, kind) in [(NetSpec::paper(), LossKind::Huber), (NetSpec::mlp(11, 8), LossKind::Mse)] {
+        let b = 150;
+        let batch = Batch::random(&spec, b, 33);
+        let w32 = spec.init(4);
+        let (w, s) = (f64s(&w32), f64s(&batch.s));
+        let y: Vec<f64> = batch.r.iter().map(|r| *r as f64).collect();
+        let weight: Vec<f32> = (0..b).map(|i| ((i * 13) % 10) as f32 / 10.0).collect();
+        let what = format!("{:?} {kind:?}", spec.model);
+        let got = reference::weighted_loss_and_grad(&spec, &w, &s, &batch.a, &y, &f64s(&weight), kind.into(), None);
+        let wl = spec.window_len();
+        let (mut want, mut losses) = (vec![0.0f64; spec.num_params()], Vec::new());
+        for i in 0..b {
+            let (l, g) = reference::loss_and_grad(&spec, &w, &s[i * wl..(i + 1) * wl], &batch.a[i..=i], &y[i..=i], kind.into(), None);
+            losses.push(l);
+            for (acc, g) in want.iter_mut().zip(&g) {
+                *acc += weight[i] as f64 * g / b as f64;
+            }
+        }
+        assert_close(&format!("{what}: weighted gradient"), &got.grad, &want, 1e-10);
+        assert_close(&format!("{what}: per-sample losses"), &got.per_sample, &losses, 1e-12);
+        let mean = losses.iter().sum::<f64>() / b as f64;
+        assert_close(&format!("{what}: mean loss"), &[got.loss], &[mean], 1e-12);
+        for spec in [spec.clone(), spec.clone().with_dropout(0.1)] {
+            let drop = dropout_of(&spec, 9);
+            let want = reference::weighted_loss_and_grad(&spec, &w, &s, &batch.a, &y, &f64s(&weight), kind.into(), drop);
+            let fast = batched::weighted_loss_and_grad(&spec, &w32, &batch.s, &batch.a, &batch.r, &weight, kind.into(), drop);
+            let what = format!("{what} p{}", spec.dropout);
+            assert_close(&format!("{what}: batched weighted gradient"), &fast.grad, &want.grad, 1e-4);
+            assert_close(&format!("{what}: batched per-sample losses"), &fast.per_sample, &want.per_sample, 1e-5);
+            assert_close(&format!("{what}: batched mean loss"), &[fast.loss], &[want.loss], 1e-5);
+        }
+    }
+}

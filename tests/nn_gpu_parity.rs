@@ -92,6 +92,37 @@ fn advantage_learning_targets() {
     case(NetSpec::mlp(11, 8), adam(gap(LossKind::Mse)), 300, None, WeightAccess::Uniform);
 }
 
+/// Importance weights of prioritised replay: the train kernel's gradient of the weighted mean
+/// and its unweighted per-sample losses against the CPU's, on the paper net (Huber) and an mlp
+/// (MSE) at B = 300; the weights are checked to change the gradient, and an empty weight list
+/// to put the device back on weights of 1.
+#[test]
+fn importance_weighted_updates() {
+    let ctx = gpu::open(test_adapter()).expect("software adapter (run scripts/setup.sh)");
+    for (spec, kind) in [(NetSpec::paper(), LossKind::Huber), (NetSpec::mlp(11, 8), LossKind::Mse)] {
+        let name = format!("{:?}", spec.model);
+        let mut c = CpuUpdater::new(&spec, adam(kind), 17);
+        let mut g = GpuUpdater::new(&ctx, &spec, adam(kind), 300, &c.main).unwrap();
+        let mut batch = Batch::random(&spec, 300, 5);
+        let (_, plain) = c.loss_and_grad(&batch);
+        batch.weight = (0..300).map(|i| ((i * 37) % 101) as f32 / 100.0).collect();
+        g.upload_batch(&ctx, &batch).unwrap();
+        g.update(&ctx);
+        let (_, weighted) = c.loss_and_grad(&batch);
+        assert_close(&format!("{name}: weighted gradient"), &g.grad(&ctx).unwrap(), &weighted, 1e-4);
+        c.update(&batch);
+        assert_close(&format!("{name}: per-sample losses"), &g.losses(&ctx).unwrap(), &c.losses, 1e-5);
+        let moved = plain.iter().zip(&weighted).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+        let scale = plain.iter().map(|a| a.abs()).fold(0.0f32, f32::max);
+        assert!(moved > 0.1 * scale, "{name}: the weights barely changed the gradient ({moved} of {scale})");
+        batch.weight.clear();
+        g.upload_batch(&ctx, &batch).unwrap();
+        g.update(&ctx);
+        let (_, unweighted) = c.loss_and_grad(&batch);
+        assert_close(&format!("{name}: gradient after the weights are cleared"), &g.grad(&ctx).unwrap(), &unweighted, 1e-4);
+    }
+}
+
 /// 19624 parameters: too large for a 64 KiB uniform binding, so the weights are read from
 /// storage; 5 tiles in 3 waves of at most 2.
 #[test]

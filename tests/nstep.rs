@@ -253,8 +253,15 @@ fn one_step_gather_before_n_step(ring: &Ring, tr: &[Transition], slots: &[u32], 
     let n = ring.window;
     let wl = n * OBS_DIM;
     let cap = ring.rows * ring.envs;
-    let mut batch =
-        Batch { s: vec![0.0; slots.len() * wl], a: vec![], r: vec![], gamma: vec![], done: vec![], s2: vec![0.0; slots.len() * wl] };
+    let mut batch = Batch {
+        s: vec![0.0; slots.len() * wl],
+        a: vec![],
+        r: vec![],
+        gamma: vec![],
+        done: vec![],
+        s2: vec![0.0; slots.len() * wl],
+        weight: vec![],
+    };
     for (b, &slot) in slots.iter().enumerate() {
         let slot = slot as usize;
         let back = |i: usize| (slot + cap - (i % ring.rows) * ring.envs) % cap;
@@ -404,6 +411,7 @@ fn gpu_gather_equals_the_ring_gather_for_n_step_targets() {
                 r: rgd.iter().map(|v| v[0]).collect(),
                 gamma: rgd.iter().map(|v| v[1]).collect(),
                 done: rgd.iter().map(|v| v[2]).collect(),
+                weight: Vec::new(),
             };
             assert!(rgd.iter().all(|v| v[3] == 0.0), "{what}: rgd[3]");
             assert_same_batch(&what, &got, &want);

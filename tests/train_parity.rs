@@ -33,6 +33,7 @@ use common::{bits, shipped_map, software, test_adapter};
 
 use common::assert_close;
 use gridnav::agent::gpu_backend::{GpuBackend, Layout};
+use gridnav::agent::priority::Priorities;
 use gridnav::agent::replay::Ring;
 use gridnav::agent::train::ResumePoint;
 use gridnav::agent::{self, make_backend, Backend, LearnerState, TrainConfig, TrainTask};
@@ -152,11 +153,11 @@ fn act_window_and_gather(patch: u32, visits: u32) {
     }
 
     // bad slots are errors, not panics or out-of-bounds reads on the device
-    let e = b.learn(&slots[..3], &[]).unwrap_err().to_string();
+    let e = b.learn(&slots[..3], &[], &[]).unwrap_err().to_string();
     assert!(e.contains("3 slots for a batch of 1024"), "{e}");
     let mut bad = slots.clone();
     bad[7] = (ring.rows * ring.envs) as u32;
-    let e = b.learn(&bad, &[]).unwrap_err().to_string();
+    let e = b.learn(&bad, &[], &[]).unwrap_err().to_string();
     assert!(e.contains("ring slot 3840 is outside the ring of 3840 slots"), "{e}");
 }
 
@@ -319,6 +320,9 @@ struct Lockstep {
     act_flips: Vec<(u64, usize, f32)>,
     /// (update, sample, relative top-2 margin of the CPU's Q_main(s')) of TD-target flips.
     td_flips: Vec<(u64, usize, f32)>,
+    /// Prioritised replay: the smallest importance weight given and the priority updates made.
+    min_weight: f32,
+    priority_updates: u64,
 }
 
 /// Relative margin between the best and the second best of `q`.
@@ -356,9 +360,16 @@ fn lockstep(name: &str, cfg: &TrainConfig) -> Lockstep {
         cfg.reward_scale,
         cfg.n_step,
     );
+    if cfg.priority_alpha > 0.0 {
+        c = c.keep_losses();
+    }
     let ring = g.ring();
     let mut rng = rand::rngs::StdRng::seed_from_u64(cfg.seed);
-    let mut out = Lockstep::default();
+    let mut out = Lockstep { min_weight: f32::INFINITY, ..Lockstep::default() };
+    // prioritised replay: one set of priorities for both, from the CPU's per-sample losses
+    // (which the GPU's must equal); the slots of the last update and whether it flipped
+    let mut prio = (cfg.priority_alpha > 0.0).then(|| Priorities::new(ring.rows * ring.envs, cfg.priority_alpha, cfg.priority_eps));
+    let mut previous: Option<(Vec<u32>, bool)> = None;
     let (mut updates, a) = (0u64, spec.actions);
     for it in 1..=cfg.iterations {
         let eps = cfg.epsilon(it - 1);
@@ -383,17 +394,28 @@ fn lockstep(name: &str, cfg: &TrainConfig) -> Lockstep {
         }
         g.step().unwrap();
         c.step().unwrap();
+        if let Some(p) = prio.as_mut() {
+            p.advance(&ring, it);
+        }
         if it >= cfg.learning_starts && it % cfg.train_every == 0 {
             g.set_lr(cfg.lr_at(it));
             c.set_lr(cfg.lr_at(it));
             for _ in 0..cfg.updates {
-                let slots = ring.draw(&mut rng, it, cfg.batch);
+                let (slots, weight) = match prio.as_ref() {
+                    Some(p) => {
+                        let slots = p.draw(&mut rng, cfg.batch).unwrap();
+                        let weight = p.weights(&slots, ring.valid_count(it), cfg.priority_beta_at(it));
+                        (slots, weight)
+                    }
+                    None => (ring.draw(&mut rng, it, cfg.batch), Vec::new()),
+                };
+                out.min_weight = weight.iter().cloned().fold(out.min_weight, f32::min);
                 let batch = c.ring.gather(&c.env.ring, &slots, cfg.reward_scale);
                 let l = &c.learner;
                 let y = loss::td_target(&spec, &l.main, &l.target, &batch.s2, &batch.r, &batch.gamma, &batch.done);
                 let q2 = cpu::forward(&spec, &l.main, &batch.s2, None);
-                g.learn(&slots, &[]).unwrap();
-                c.learn(&slots, &[]).unwrap();
+                g.learn(&slots, &[], &weight).unwrap();
+                c.learn(&slots, &[], &weight).unwrap();
                 updates += 1;
                 g.flush();
                 let gy = g.learner.targets(&g.ctx).unwrap();
@@ -412,6 +434,23 @@ fn lockstep(name: &str, cfg: &TrainConfig) -> Lockstep {
                 }
                 if flipped {
                     g.load_learner_state(&c.learner_state().unwrap()).unwrap();
+                }
+                if let Some(p) = prio.as_mut() {
+                    let (gl, cl) = (g.previous_losses().unwrap(), c.previous_losses().unwrap());
+                    match (gl, cl, previous.take()) {
+                        (Some(gl), Some(cl), Some((drawn, was_flipped))) => {
+                            if !was_flipped {
+                                assert_close(&format!("{name}: per-sample losses of update {}", updates - 1), &gl, &cl, 1e-4);
+                            }
+                            p.update(&drawn, &cl, cfg.update_config().loss);
+                            out.priority_updates += 1;
+                        }
+                        (None, None, prev) => assert!(prev.is_none(), "{name}: no losses of the update before {updates}"),
+                        (gl, cl, _) => {
+                            panic!("{name}: update {updates}: losses on one device only ({:?} / {:?})", gl.is_some(), cl.is_some())
+                        }
+                    }
+                    previous = Some((slots, flipped));
                 }
                 if cfg.tau > 0.0 {
                     g.sync_target(Some(cfg.tau)).unwrap();
@@ -460,6 +499,17 @@ fn lockstep_training_with_hard_sync_and_greedy_actions_matches_the_cpu_backend()
 #[test]
 fn lockstep_training_with_four_step_targets_matches_the_cpu_backend() {
     lockstep("lockstep, n_step 4", &TrainConfig { n_step: 4, ..small(0.1) });
+}
+
+/// (b) lockstep with prioritised replay (alpha 0.6, beta 0.4 rising to 1, 3-step targets):
+/// both backends learn from the same prioritised draws with importance weights, and the GPU's
+/// per-sample losses, read one update late, equal the CPU's.
+#[test]
+fn lockstep_training_with_prioritised_replay_matches_the_cpu_backend() {
+    let out = lockstep("lockstep, prioritised replay", &TrainConfig { priority_alpha: 0.6, n_step: 3, ..small(0.1) });
+    // 181 updates, the first one's losses come with the second
+    assert_eq!(out.priority_updates, 180);
+    assert!(out.min_weight < 0.5, "the importance weights stayed near 1 (smallest {})", out.min_weight);
 }
 
 /// (b) lockstep, epsilon 1, hard sync: the configuration in which a TD-target argmax near-tie

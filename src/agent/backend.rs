@@ -42,8 +42,15 @@ pub trait Backend {
     /// 2. step: every env steps with its action and writes the transition into the ring.
     fn step(&mut self) -> Result<(), AgentError>;
     /// 3. learn: one double-DQN update on the ring slots `slots` [B], with hindsight relabelling
-    ///    by the words `relabel` [B] ([`Ring::draw_relabel`]; empty: none relabelled).
-    fn learn(&mut self, slots: &[u32], relabel: &[u32]) -> Result<(), AgentError>;
+    ///    by the words `relabel` [B] ([`Ring::draw_relabel`]; empty: none relabelled) and the
+    ///    importance weights `weight` [B] of prioritised replay (empty: 1 each).
+    fn learn(&mut self, slots: &[u32], relabel: &[u32], weight: &[f32]) -> Result<(), AgentError>;
+    /// The per-sample losses `[B]` (unweighted) of the update before the last [`Backend::learn`],
+    /// once (None before the second update, or when taken already). One update behind, so that
+    /// the GPU backend reads a copy that finished while the last update still runs, and the
+    /// host never waits for the update it just submitted. Only kept when the backend was built
+    /// with prioritised replay on (`priority_alpha` > 0); None otherwise.
+    fn previous_losses(&mut self) -> Result<Option<Vec<f32>>, AgentError>;
     /// The learning rate of the next updates (the loop's schedule).
     fn set_lr(&mut self, lr: f32);
     /// 4. target sync: hard copy (`tau` = None) or Polyak with rate `tau`.
@@ -78,6 +85,11 @@ pub struct CpuBackend {
     windows: Vec<f32>,
     loss_sum: f64,
     updates: u64,
+    /// Per-sample losses of the last update and of the one before it ([`Backend::previous_losses`]),
+    /// kept when `keep_losses`.
+    keep_losses: bool,
+    last_losses: Option<Vec<f32>>,
+    previous_losses: Option<Vec<f32>>,
 }
 
 impl CpuBackend {
@@ -98,7 +110,24 @@ impl CpuBackend {
             ring.visits,
             ring.row_len()
         );
-        CpuBackend { windows: vec![0.0; n * window * ring.row_len()], env, learner, ring, reward_scale, loss_sum: 0.0, updates: 0 }
+        CpuBackend {
+            windows: vec![0.0; n * window * ring.row_len()],
+            env,
+            learner,
+            ring,
+            reward_scale,
+            loss_sum: 0.0,
+            updates: 0,
+            keep_losses: false,
+            last_losses: None,
+            previous_losses: None,
+        }
+    }
+
+    /// Keep each update's per-sample losses for [`Backend::previous_losses`] (prioritised replay).
+    pub fn keep_losses(mut self) -> Self {
+        self.keep_losses = true;
+        self
     }
 
     pub fn spec(&self) -> &NetSpec {
@@ -125,15 +154,24 @@ impl Backend for CpuBackend {
         Ok(())
     }
 
-    fn learn(&mut self, slots: &[u32], relabel: &[u32]) -> Result<(), AgentError> {
+    fn learn(&mut self, slots: &[u32], relabel: &[u32], weight: &[f32]) -> Result<(), AgentError> {
         let rule = GoalRule::new(&self.env.params);
         self.ring.check_relabel(relabel, slots.len(), &rule).map_err(AgentError::Invalid)?;
+        check_weights(weight, slots.len())?;
         let relabel = (!relabel.is_empty()).then_some((relabel, &rule));
-        let batch = gather(&self.ring, &self.env.ring, slots, relabel, self.reward_scale);
+        let mut batch = gather(&self.ring, &self.env.ring, slots, relabel, self.reward_scale);
+        batch.weight = weight.to_vec();
         let stats = self.learner.update(&batch);
         self.loss_sum += stats.loss as f64;
         self.updates += 1;
+        if self.keep_losses {
+            self.previous_losses = self.last_losses.replace(self.learner.losses.clone());
+        }
         Ok(())
+    }
+
+    fn previous_losses(&mut self) -> Result<Option<Vec<f32>>, AgentError> {
+        Ok(self.previous_losses.take())
     }
 
     fn set_lr(&mut self, lr: f32) {
@@ -198,6 +236,18 @@ impl Backend for CpuBackend {
     }
 }
 
+/// Importance weights of a batch of `batch` samples: none (empty) or one finite, non-negative
+/// weight per sample.
+pub fn check_weights(weight: &[f32], batch: usize) -> Result<(), AgentError> {
+    if !weight.is_empty() && weight.len() != batch {
+        return Err(AgentError::Invalid(format!("{} importance weights for a batch of {batch}", weight.len())));
+    }
+    match weight.iter().find(|w| !(w.is_finite() && **w >= 0.0)) {
+        Some(w) => Err(AgentError::Invalid(format!("importance weight {w} is not a finite number >= 0"))),
+        None => Ok(()),
+    }
+}
+
 /// [`Ring::gather_relabelled`] with the n-step targets and the windows computed in parallel
 /// over chunks of samples (the same batch, bit for bit); each chunk first touches the ring
 /// transitions its samples read ([`Ring::touch_sample`]), so their cache misses overlap.
@@ -245,6 +295,7 @@ fn gather(
         gamma: targets.iter().map(|t| t.gamma).collect(),
         done: targets.iter().map(|t| t.terminal as f32).collect(),
         s2,
+        weight: Vec::new(),
     }
 }
 
@@ -269,7 +320,8 @@ pub fn make_backend(
         crate::gpu::Selected::Cpu => {
             let env = EnvCpu::new(bank, &env_cfg)?;
             let learner = CpuUpdater::new(&spec, cfg.update_config(), cfg.seed);
-            Ok(Box::new(CpuBackend::new(env, learner, cfg.reward_scale, cfg.n_step)))
+            let backend = CpuBackend::new(env, learner, cfg.reward_scale, cfg.n_step);
+            Ok(Box::new(if cfg.priority_alpha > 0.0 { backend.keep_losses() } else { backend }))
         }
         crate::gpu::Selected::Wgpu(ctx) => Ok(Box::new(super::GpuBackend::new(*ctx, &bank, cfg)?)),
     }

@@ -101,6 +101,17 @@ pub struct TrainConfig {
     /// Most transitions walked forward (from the sample itself) for a relabelled goal.
     #[arg(long, default_value_t = 32)]
     pub her_horizon: u32,
+    /// Prioritised replay (Schaul et al. 2016, proportional): a transition is drawn with
+    /// probability proportional to (|TD error| + priority_eps)^priority_alpha (0 = uniform, off; 0..1).
+    #[arg(long, default_value_t = 0.0)]
+    pub priority_alpha: f32,
+    /// Importance-sampling exponent of prioritised replay at the first iteration, rising
+    /// linearly to 1 at the last (0..1).
+    #[arg(long, default_value_t = 0.4)]
+    pub priority_beta: f32,
+    /// Added to |TD error| (in scaled reward units) so that no drawn transition's priority is 0.
+    #[arg(long, default_value_t = 0.01)]
+    pub priority_eps: f32,
     /// Hard target sync every this many updates (ignored when tau > 0).
     #[arg(long, default_value_t = 50)]
     pub target_sync: u64,
@@ -367,6 +378,14 @@ impl TrainConfig {
         }
         crate::env::check_patch(self.patch).map_err(ConfigError)?;
         crate::env::check_visits(self.visits).map_err(ConfigError)?;
+        for (name, v) in [("priority_alpha", self.priority_alpha), ("priority_beta", self.priority_beta)] {
+            if !(0.0..=1.0).contains(&v) {
+                return bad(format!("{name} = {v} is outside [0, 1]"));
+            }
+        }
+        if !(self.priority_eps.is_finite() && self.priority_eps > 0.0) {
+            return bad(format!("priority_eps = {} must be a positive number", self.priority_eps));
+        }
         if !(0.0..=1.0).contains(&self.her_fraction) {
             return bad(format!("her_fraction = {} is outside [0, 1]", self.her_fraction));
         }
@@ -515,6 +534,13 @@ impl TrainConfig {
         self.lr * (1.0 + f * (self.lr_end - 1.0))
     }
 
+    /// Importance-sampling exponent of prioritised replay at iteration `it`: linear from
+    /// priority_beta to 1.
+    pub fn priority_beta_at(&self, it: u64) -> f32 {
+        let f = (it as f64 / self.iterations.max(1) as f64).min(1.0) as f32;
+        self.priority_beta + f * (1.0 - self.priority_beta)
+    }
+
     /// Steps of each environment the replay ring keeps: replay_steps, or replay_size / envs
     /// (rounded down) when replay_steps is 0.
     pub fn ring_rows(&self) -> usize {
@@ -651,6 +677,9 @@ mod tests {
         }
         check(&|c| c.action_gap = 1.0, "action_gap = 1 is outside [0, 1)");
         check(&|c| c.action_gap = f32::NAN, "action_gap = NaN is outside [0, 1)");
+        check(&|c| c.priority_alpha = 1.5, "priority_alpha = 1.5 is outside [0, 1]");
+        check(&|c| c.priority_beta = f32::NAN, "priority_beta = NaN is outside [0, 1]");
+        check(&|c| c.priority_eps = 0.0, "priority_eps = 0 must be a positive number");
         check(&|c| c.her_fraction = 1.5, "her_fraction = 1.5 is outside [0, 1]");
         check(&|c| c.her_fraction = f32::NAN, "her_fraction = NaN is outside [0, 1]");
         check(&|c| c.her_fraction = 0.5, "her_fraction = 0.5 needs goal_scale > 0");

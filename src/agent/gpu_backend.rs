@@ -6,8 +6,10 @@
 //! the acting windows and the batch gather ([`ReplayGpu`]), the nets, Adam state and batch
 //! buffers ([`GpuUpdater`]). Per iteration the host writes epsilon (16 bytes) and, per update,
 //! the B ring slots it drew (B * 4 bytes, and B * 4 more for the relabel words while hindsight
-//! relabelling is on); it reads back only in [`Backend::read_log`] (episode
-//! statistics, the loss sum, Q [N, 8] for the mean max-Q) and [`Backend::learner_state`].
+//! relabelling is on, B * 4 more for the importance weights with prioritised replay); it reads
+//! back only in [`Backend::read_log`] (episode statistics, the loss sum, Q [N, 8] for the mean
+//! max-Q) and [`Backend::learner_state`], and with prioritised replay each update's B
+//! per-sample losses one update later ([`Backend::previous_losses`]).
 //!
 //! Submits: commands are recorded into one pending encoder and submitted only when the host
 //! must write a buffer that recorded commands read (epsilon, the slots, the Polyak rate), before
@@ -25,7 +27,7 @@ use super::replay::Ring;
 use super::AgentError;
 use crate::env::MapBank;
 use crate::gpu::env::EnvGpu;
-use crate::gpu::kernel::read_back;
+use crate::gpu::kernel::{read_back, LaggedReadback};
 use crate::gpu::nn::{EvalForward, GpuUpdater};
 use crate::gpu::replay::ReplayGpu;
 use crate::gpu::{GpuContext, GpuError};
@@ -56,6 +58,8 @@ pub struct GpuBackend {
     pending_act: bool,
     tau: Option<f32>,
     updates: u64,
+    /// Each update's per-sample losses, read one update later (prioritised replay only).
+    losses: Option<LaggedReadback>,
 }
 
 impl GpuBackend {
@@ -75,7 +79,20 @@ impl GpuBackend {
         let learner = GpuUpdater::with_max_rows(&ctx, spec, update, batch, &spec.init(seed), layout.max_rows)?;
         let replay = ReplayGpu::new(&ctx, &env, &learner, reward_scale, cfg.n_step)?;
         let act_forward = learner.eval_forward(&ctx, &replay.windows, &env.q, env.n)?;
-        Ok(GpuBackend { ctx, env, learner, replay, reward_scale, act_forward, pending: None, pending_act: false, tau: None, updates: 0 })
+        let losses = (cfg.priority_alpha > 0.0).then(|| LaggedReadback::new(&ctx, "per-sample losses", batch as u64 * 4));
+        Ok(GpuBackend {
+            ctx,
+            env,
+            learner,
+            replay,
+            reward_scale,
+            act_forward,
+            pending: None,
+            pending_act: false,
+            tau: None,
+            updates: 0,
+            losses,
+        })
     }
 
     pub fn spec(&self) -> &NetSpec {
@@ -138,16 +155,28 @@ impl Backend for GpuBackend {
         Ok(())
     }
 
-    fn learn(&mut self, slots: &[u32], relabel: &[u32]) -> Result<(), AgentError> {
+    fn learn(&mut self, slots: &[u32], relabel: &[u32], weight: &[f32]) -> Result<(), AgentError> {
+        super::backend::check_weights(weight, slots.len())?;
         // every gather recorded before has been submitted (below), so the slots may be replaced
         self.replay.write_slots(&self.ctx, slots)?;
         self.replay.write_relabel(&self.ctx, relabel)?;
         self.record("gather", |b, pass| b.replay.encode_gather(pass));
         self.flush();
+        self.learner.set_weights(&self.ctx, weight)?;
         self.learner.update(&self.ctx);
+        if let Some(l) = self.losses.as_mut() {
+            l.push(&self.ctx, self.learner.loss_buffer());
+        }
         self.record("loss", |b, pass| b.replay.encode_loss_add(pass));
         self.updates += 1;
         Ok(())
+    }
+
+    fn previous_losses(&mut self) -> Result<Option<Vec<f32>>, AgentError> {
+        match self.losses.as_mut() {
+            Some(l) => Ok(l.take_previous(&self.ctx)?),
+            None => Ok(None),
+        }
     }
 
     fn sync_target(&mut self, tau: Option<f32>) -> Result<(), AgentError> {

@@ -1,5 +1,5 @@
 //! The DDQN trainer (DESIGN section 5): configuration ([`config`]), replay windows
-//! ([`replay`]), the device abstraction ([`backend`]), the training loop ([`train`]), greedy
+//! ([`replay`]) and their prioritised draws ([`priority`]), the device abstraction ([`backend`]), the training loop ([`train`]), greedy
 //! evaluation ([`eval`]) and checkpoints ([`checkpoint`]).
 
 pub mod backend;
@@ -8,6 +8,7 @@ pub mod config;
 pub mod eval;
 pub mod gpu_backend;
 pub mod memory;
+pub mod priority;
 pub mod replay;
 pub mod task;
 pub mod train;

@@ -431,6 +431,7 @@ impl Ring {
             gamma: Vec::with_capacity(b),
             done: Vec::with_capacity(b),
             s2: vec![0.0; b * wl],
+            weight: Vec::new(),
         };
         for (i, &slot) in slots.iter().enumerate() {
             let slot = slot as usize;

@@ -6,6 +6,7 @@ use super::backend::{Backend, LearnerState};
 use super::checkpoint::{self, CheckpointError, Tensor};
 use super::config::TrainConfig;
 use super::eval::{greedy_rollout, EvalResult, Query, Reference};
+use super::priority::Priorities;
 use super::replay::Ring;
 pub use super::task::TrainTask;
 use super::task::{Generation, Validation, ValidationScore};
@@ -495,6 +496,10 @@ pub fn train(
     }
     let mut last_checkpoint: Option<u64> = (first_it > 0).then_some(first_it);
     let env_cfg = cfg.env_config();
+    // prioritised replay: the ring's priorities (a resumed run starts from an empty ring, so
+    // from fresh ones) and the slots of the last update, whose losses come one update later
+    let mut priorities = (cfg.priority_alpha > 0.0).then(|| Priorities::new(ring.rows * ring.envs, cfg.priority_alpha, cfg.priority_eps));
+    let mut previous_slots: Option<Vec<u32>> = None;
     let (mut refreshes, mut refresh_s) = (0u64, 0.0f64);
     let mut it = first_it;
     while it < cfg.iterations {
@@ -512,14 +517,32 @@ pub fn train(
         backend.step()?;
         steps_this_run += 1;
         it += 1;
+        if let Some(p) = priorities.as_mut() {
+            p.advance(&ring, steps_this_run);
+        }
 
-        // 3. learn: the host draws B valid ring slots, the device gathers and updates
+        // 3. learn: the host draws B valid ring slots (uniform, or by priority with importance
+        // weights), the device gathers and updates; the priorities of the update before take
+        // its per-sample losses
         if steps_this_run >= cfg.learning_starts && it % cfg.train_every == 0 {
             backend.set_lr(cfg.lr_at(it));
             for _ in 0..cfg.updates {
-                let slots = ring.draw(&mut rng, steps_this_run, cfg.batch);
+                let (slots, weight) = match priorities.as_ref() {
+                    Some(p) => {
+                        let slots = p.draw(&mut rng, cfg.batch).expect("drawable slots once learning starts");
+                        let weight = p.weights(&slots, ring.valid_count(steps_this_run), cfg.priority_beta_at(it));
+                        (slots, weight)
+                    }
+                    None => (ring.draw(&mut rng, steps_this_run, cfg.batch), Vec::new()),
+                };
                 let relabel = ring.draw_relabel(&mut rng, steps_this_run, &slots, cfg.her_fraction, cfg.her_horizon);
-                backend.learn(&slots, &relabel)?;
+                backend.learn(&slots, &relabel, &weight)?;
+                if let Some(p) = priorities.as_mut() {
+                    if let (Some(losses), Some(drawn)) = (backend.previous_losses()?, previous_slots.take()) {
+                        p.update(&drawn, &losses, cfg.update_config().loss);
+                    }
+                    previous_slots = Some(slots);
+                }
                 updates += 1;
                 // 4. target sync (hard every K updates, or Polyak after every update)
                 if cfg.tau > 0.0 {

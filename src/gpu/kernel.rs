@@ -193,6 +193,61 @@ pub fn uniform_from<T: bytemuck::Pod>(ctx: &GpuContext, label: &str, data: &[T])
 
 /// Copy `buffer` (or its first `bytes` bytes) back to the host and wait. For tests, benchmarks
 /// and log intervals only: never inside a step loop.
+/// A readback one step behind: each [`LaggedReadback::push`] copies a buffer into the next of
+/// two staging buffers in a submit of its own, and [`LaggedReadback::take_previous`] maps the
+/// copy pushed before the last, which the device has usually finished while it still runs the
+/// work submitted after it. So the host never waits for its newest submit.
+pub struct LaggedReadback {
+    staging: [wgpu::Buffer; 2],
+    submitted: [Option<wgpu::SubmissionIndex>; 2],
+    next: usize,
+    bytes: u64,
+}
+
+impl LaggedReadback {
+    /// Staging for copies of `bytes` bytes.
+    pub fn new(ctx: &GpuContext, label: &str, bytes: u64) -> Self {
+        let make = || {
+            ctx.device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size: bytes.max(4),
+                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            })
+        };
+        LaggedReadback { staging: [make(), make()], submitted: [None, None], next: 0, bytes }
+    }
+
+    /// Copy the first bytes of `src` into the next staging buffer (submitted now, after
+    /// everything submitted before).
+    pub fn push(&mut self, ctx: &GpuContext, src: &wgpu::Buffer) {
+        let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("lagged readback") });
+        enc.copy_buffer_to_buffer(src, 0, &self.staging[self.next], 0, self.bytes);
+        self.submitted[self.next] = Some(ctx.queue.submit([enc.finish()]));
+        self.next = 1 - self.next;
+    }
+
+    /// The copy pushed before the last one, once (None if there is none), waiting for it only.
+    pub fn take_previous<T: bytemuck::Pod>(&mut self, ctx: &GpuContext) -> Result<Option<Vec<T>>, GpuError> {
+        // the older copy is in the buffer the next push will use
+        let Some(idx) = self.submitted[self.next].take() else { return Ok(None) };
+        let slice = self.staging[self.next].slice(..self.bytes);
+        let (tx, rx) = std::sync::mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        ctx.device
+            .poll(wgpu::PollType::Wait { submission_index: Some(idx), timeout: None })
+            .map_err(|e| GpuError::Device(e.to_string()))?;
+        rx.recv().map_err(|e| GpuError::Device(e.to_string()))?.map_err(|e| GpuError::Device(e.to_string()))?;
+        let data = slice.get_mapped_range().map_err(|e| GpuError::Device(e.to_string()))?;
+        let out = bytemuck::cast_slice::<u8, T>(&data).to_vec();
+        drop(data);
+        self.staging[self.next].unmap();
+        Ok(Some(out))
+    }
+}
+
 pub fn read_back<T: bytemuck::Pod>(ctx: &GpuContext, buffer: &wgpu::Buffer, count: usize) -> Result<Vec<T>, GpuError> {
     let bytes = (count * std::mem::size_of::<T>()) as u64;
     if bytes == 0 {

@@ -642,7 +642,7 @@ impl NetKernels {
         let forward = Kernel::new(ctx, "nn forward", &src.forward, "forward", &[w, U, R, RW, RW])?;
         let t = tile as u32;
         let td_target = Kernel::sized(ctx, "nn td_target", &src.td_target, "td_target", &[w, w, U, R, R, RW, RW], t)?;
-        let train_layout = [w, U, U, R, R, R, RW, RW];
+        let train_layout = [w, U, U, R, R, R, RW, RW, R];
         let train = Kernel::sized(ctx, "nn train", &src.train, "train", &train_layout, t)?;
         let backward = Kernel::sized(ctx, "nn backward", &src.train, "backward", &train_layout, t)?;
         let grad_partial = Kernel::new(ctx, "nn grad_partial", &src.grad_partial, "grad_partial", &[U, U, R, RW])?;
@@ -752,7 +752,12 @@ pub struct GpuUpdater {
     actions: wgpu::Buffer,
     rgd: wgpu::Buffer,
     y: wgpu::Buffer,
+    /// Per-sample loss terms [B] (unweighted).
     loss: wgpu::Buffer,
+    /// Importance weights [B] of the dL/dQ (prioritised replay; 1 each until set).
+    weight: wgpu::Buffer,
+    /// Whether `weight` holds other values than 1.
+    weighted: bool,
     stats: wgpu::Buffer,
     up: wgpu::Buffer,
     /// Every dispatch of an update in order.
@@ -822,6 +827,7 @@ impl GpuUpdater {
         let rgd = kernel::storage_zeroed(ctx, "nn r gamma done", batch as u64 * 16)?;
         let y = kernel::storage_zeroed(ctx, "nn y", batch as u64 * f4)?;
         let loss = kernel::storage_zeroed(ctx, "nn loss", batch as u64 * f4)?;
+        let weight = kernel::storage_from(ctx, "nn importance weights", &vec![1.0f32; batch])?;
         let state = kernel::storage_zeroed(ctx, "nn td state", plan.state_bytes)?;
         let tape = kernel::storage_zeroed(ctx, "nn training tape", plan.tape_bytes)?;
         let partials = kernel::storage_zeroed(ctx, "nn partial gradients", plan.partial_bytes)?;
@@ -841,8 +847,8 @@ impl GpuUpdater {
                 let invocations = pp.rows * plan.tile as u32;
                 let (group, size) = match stage {
                     0 => (k.td_target.bind(ctx, &[wm_view, wt_view, &ub, &s2, &rgd, &state, &y]), (invocations, 1)),
-                    1 => (k.train.bind(ctx, &[wm_view, &ub, &up, &s, &actions, &y, &loss, &tape]), (invocations, 1)),
-                    2 => (k.backward.bind(ctx, &[wm_view, &ub, &up, &s, &actions, &y, &loss, &tape]), (invocations, 1)),
+                    1 => (k.train.bind(ctx, &[wm_view, &ub, &up, &s, &actions, &y, &loss, &tape, &weight]), (invocations, 1)),
+                    2 => (k.backward.bind(ctx, &[wm_view, &ub, &up, &s, &actions, &y, &loss, &tape, &weight]), (invocations, 1)),
                     _ => (k.grad_partial.bind(ctx, &[&ub, &descs, &tape, &partials]), (param_blocks, pp.rows)),
                 };
                 dispatches.push(Dispatch { stage, group, size });
@@ -885,6 +891,8 @@ impl GpuUpdater {
             rgd,
             y,
             loss,
+            weight,
+            weighted: false,
             stats,
             up,
             dispatches,
@@ -903,8 +911,8 @@ impl GpuUpdater {
         self.plan.dispatches()
     }
 
-    /// Upload a batch of exactly `self.batch` transitions.
-    pub fn upload_batch(&self, ctx: &GpuContext, b: &Batch) -> Result<(), GpuError> {
+    /// Upload a batch of exactly `self.batch` transitions (with its importance weights).
+    pub fn upload_batch(&mut self, ctx: &GpuContext, b: &Batch) -> Result<(), GpuError> {
         let wl = self.spec().window_len();
         if b.len() != self.batch || b.s.len() != self.batch * wl || b.s2.len() != self.batch * wl {
             return Err(GpuError::Invalid(format!("batch of {} transitions, the updater was built for {}", b.len(), self.batch)));
@@ -917,7 +925,30 @@ impl GpuUpdater {
         ctx.queue.write_buffer(&self.s2, 0, bytemuck::cast_slice(&b.s2));
         ctx.queue.write_buffer(&self.actions, 0, bytemuck::cast_slice(&b.a));
         ctx.queue.write_buffer(&self.rgd, 0, bytemuck::cast_slice(&rgd));
+        self.set_weights(ctx, &b.weight)
+    }
+
+    /// Importance weights [B] of the next updates' samples (empty: 1 each); the caller checks
+    /// them ([`crate::agent::backend::check_weights`]).
+    pub fn set_weights(&mut self, ctx: &GpuContext, weight: &[f32]) -> Result<(), GpuError> {
+        if weight.is_empty() {
+            if self.weighted {
+                ctx.queue.write_buffer(&self.weight, 0, bytemuck::cast_slice(&vec![1.0f32; self.batch]));
+                self.weighted = false;
+            }
+            return Ok(());
+        }
+        if weight.len() != self.batch {
+            return Err(GpuError::Invalid(format!("{} importance weights, the updater was built for {}", weight.len(), self.batch)));
+        }
+        ctx.queue.write_buffer(&self.weight, 0, bytemuck::cast_slice(weight));
+        self.weighted = true;
         Ok(())
+    }
+
+    /// The per-sample loss buffer `[B]` (unweighted) the update writes.
+    pub fn loss_buffer(&self) -> &wgpu::Buffer {
+        &self.loss
     }
 
     /// The uniform block of the next update.

@@ -30,7 +30,7 @@
 //! path to the bounds the lane-wise path it replaced was held to (Q and loss 1e-5, gradients
 //! 1e-4 relative).
 
-use super::shared::{exp_approx, Dropout, Loss};
+use super::shared::{exp_approx, Dropout, Loss, LossGrad};
 use super::spec::{Model, NetSpec};
 use rayon::prelude::*;
 
@@ -305,27 +305,59 @@ pub fn loss_and_grad(
     loss_fn: Loss,
     drop: Option<Dropout>,
 ) -> (f32, Vec<f32>) {
+    let out = weighted_loss_and_grad(spec, w, s, actions, y, &[], loss_fn, drop);
+    (out.loss, out.grad)
+}
+
+/// [`loss_and_grad`] with importance weights `weight` [B] (empty = 1 each), as
+/// [`super::reference::weighted_loss_and_grad`]: the gradient of the weighted mean, the
+/// unweighted mean loss and per-sample losses `[B]`.
+#[allow(clippy::too_many_arguments)]
+pub fn weighted_loss_and_grad(
+    spec: &NetSpec,
+    w: &[f32],
+    s: &[f32],
+    actions: &[u32],
+    y: &[f32],
+    weight: &[f32],
+    loss_fn: Loss,
+    drop: Option<Dropout>,
+) -> LossGrad<f32> {
     let b = actions.len();
     let p = spec.num_params();
     if b == 0 {
-        return (f32::NAN, vec![0.0; p]);
+        return LossGrad { loss: f32::NAN, per_sample: Vec::new(), grad: vec![0.0; p] };
     }
     let wl = spec.window_len();
     let c = chunk_size(spec, b);
     let chunks = b.div_ceil(c);
     let groups = chunks.min(GROUPS);
-    let parts: Vec<(f32, Vec<f32>)> = (0..groups)
+    let mut per_sample = vec![0.0f32; b];
+    // group g's chunks are contiguous: samples g * chunks / groups * c .. of the batch
+    let mut rest = &mut per_sample[..];
+    let mut outs = Vec::with_capacity(groups);
+    for g in 0..groups {
+        let (lo, hi) = (g * chunks / groups * c, ((g + 1) * chunks / groups * c).min(b));
+        let (mine, tail) = std::mem::take(&mut rest).split_at_mut(hi - lo);
+        outs.push(mine);
+        rest = tail;
+    }
+    let parts: Vec<(f32, Vec<f32>)> = outs
         .into_par_iter()
-        .map(|g| {
+        .enumerate()
+        .map(|(g, out)| {
             with_work(spec, c, true, drop.is_some(), |work| {
                 let mut grad = vec![0.0f32; p];
                 let mut loss = 0.0f32;
+                let first = g * chunks / groups * c;
                 for ci in g * chunks / groups..(g + 1) * chunks / groups {
                     let b0 = ci * c;
                     let cn = c.min(b - b0);
                     gather(spec, &s[b0 * wl..(b0 + cn) * wl], cn, work);
                     run_chunk(spec, w, cn, b0, drop, true, work);
-                    loss += backward_chunk(spec, w, cn, &actions[b0..b0 + cn], &y[b0..b0 + cn], b, loss_fn, work, &mut grad);
+                    let wc = if weight.is_empty() { &[][..] } else { &weight[b0..b0 + cn] };
+                    let oc = &mut out[b0 - first..b0 - first + cn];
+                    loss += backward_chunk(spec, w, cn, &actions[b0..b0 + cn], &y[b0..b0 + cn], wc, b, loss_fn, oc, work, &mut grad);
                 }
                 (loss, grad)
             })
@@ -339,7 +371,7 @@ pub fn loss_and_grad(
             *a += *b;
         }
     }
-    (loss / b as f32, grad)
+    LossGrad { loss: loss / b as f32, per_sample, grad }
 }
 
 /// The chunk's windows `x` [cn, n, D] into the layer-0 input `[D, n cn]` (the mlp: the newest
@@ -619,8 +651,10 @@ multiversion! {
         cn: usize,
         actions: &[u32],
         y: &[f32],
+    weight: &[f32],
         batch: usize,
         loss_fn: Loss,
+    losses: &mut [f32],
         work: &mut Work,
         grad: &mut [f32],
     ) -> f32 => backward_chunk_impl
@@ -634,8 +668,10 @@ fn backward_chunk_impl(
     cn: usize,
     actions: &[u32],
     y: &[f32],
+    weight: &[f32],
     batch: usize,
     loss_fn: Loss,
+    losses: &mut [f32],
     work: &mut Work,
     grad: &mut [f32],
 ) -> f32 {
@@ -654,7 +690,8 @@ fn backward_chunk_impl(
             let q_max = (1..na).fold(q[k], |m, b| if q[b * cn + k] > m { q[b * cn + k] } else { m });
             let (l, g) = loss_fn.term(q[a * cn + k], q_max, y[k], batch);
             loss += l;
-            dq[a * cn + k] = g;
+            losses[k] = l;
+            dq[a * cn + k] = weight.get(k).map_or(g, |&wk| g * wk);
         }
     }
     let n = spec.window;

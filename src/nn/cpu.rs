@@ -6,5 +6,5 @@
 //! (docs/BENCHMARKS_NN.md). This module only names them for the backend; shapes and modes are
 //! documented on the functions in [`super::batched`].
 
-pub use super::batched::{forward, forward2, loss_and_grad};
+pub use super::batched::{forward, forward2, loss_and_grad, weighted_loss_and_grad};
 pub use super::shared::{argmax, Dropout};

@@ -18,13 +18,14 @@ pub mod shared;
 pub mod spec;
 
 pub use optim::{OptimConfig, OptimKind, Optimizer};
-pub use shared::{Loss, LossKind};
+pub use shared::{Loss, LossGrad, LossKind};
 pub use spec::{Model, NetSpec, TensorInfo};
 
 use rand::{RngExt, SeedableRng};
 
 /// A batch of replay transitions: windows s and s' [B, n, D], actions `[B]`, rewards `[B]`,
-/// discounts `[B]` and terminal flags `[B]` (1.0 = terminal).
+/// discounts `[B]`, terminal flags `[B]` (1.0 = terminal) and importance weights `[B]` of
+/// prioritised replay (empty = 1 each).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Batch {
     pub s: Vec<f32>,
@@ -33,6 +34,7 @@ pub struct Batch {
     pub gamma: Vec<f32>,
     pub done: Vec<f32>,
     pub s2: Vec<f32>,
+    pub weight: Vec<f32>,
 }
 
 impl Batch {
@@ -63,6 +65,7 @@ impl Batch {
             gamma: vec![0.99; b],
             done: (0..b).map(|_| if rng.random_range(0.0..1.0) < 0.05 { 1.0 } else { 0.0 }).collect(),
             s2,
+            weight: Vec::new(),
         }
     }
 }
@@ -99,13 +102,23 @@ pub struct CpuUpdater {
     pub opt: Optimizer,
     /// Updates done so far (the dropout iteration of the next one).
     pub updates: u32,
+    /// The last update's per-sample losses `[B]` (unweighted).
+    pub losses: Vec<f32>,
 }
 
 impl CpuUpdater {
     /// Main net from `spec.init(seed)`, target = main.
     pub fn new(spec: &NetSpec, cfg: UpdateConfig, seed: u64) -> Self {
         let main = spec.init(seed);
-        CpuUpdater { spec: spec.clone(), cfg, target: main.clone(), opt: Optimizer::new(cfg.optim, main.len()), main, updates: 0 }
+        CpuUpdater {
+            spec: spec.clone(),
+            cfg,
+            target: main.clone(),
+            opt: Optimizer::new(cfg.optim, main.len()),
+            main,
+            updates: 0,
+            losses: Vec::new(),
+        }
     }
 
     /// The dropout of the next update's train forward (None when p = 0).
@@ -115,17 +128,24 @@ impl CpuUpdater {
 
     /// The gradient (before clipping) and loss the next update would use.
     pub fn loss_and_grad(&self, b: &Batch) -> (f32, Vec<f32>) {
+        let out = self.weighted_loss_and_grad(b);
+        (out.loss, out.grad)
+    }
+
+    /// The next update's losses and gradient, weighted by the batch's importance weights.
+    fn weighted_loss_and_grad(&self, b: &Batch) -> LossGrad<f32> {
         let y = loss::td_target(&self.spec, &self.main, &self.target, &b.s2, &b.r, &b.gamma, &b.done);
-        cpu::loss_and_grad(&self.spec, &self.main, &b.s, &b.a, &y, self.cfg.loss, self.dropout())
+        cpu::weighted_loss_and_grad(&self.spec, &self.main, &b.s, &b.a, &y, &b.weight, self.cfg.loss, self.dropout())
     }
 
     /// One update: TD target, loss and gradient, clipping, optimiser step.
     pub fn update(&mut self, b: &Batch) -> UpdateStats {
-        let (loss, grad) = self.loss_and_grad(b);
+        let LossGrad { loss, per_sample, grad } = self.weighted_loss_and_grad(b);
         let norm = optim::grad_norm(&grad);
         let scale = optim::clip_scale(norm, self.cfg.optim.clip);
         self.opt.step(&mut self.main, &grad, scale);
         self.updates += 1;
+        self.losses = per_sample;
         UpdateStats { loss, grad_norm: norm }
     }
 

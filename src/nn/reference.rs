@@ -14,7 +14,7 @@
 //! h' = (1 - z) * nn + z * h
 //! ```
 
-use super::shared::{argmax, Dropout, Loss, Net, Real};
+use super::shared::{argmax, Dropout, Loss, LossGrad, Net, Real};
 use super::spec::{Model, NetSpec};
 use rayon::prelude::*;
 
@@ -327,15 +327,33 @@ pub fn loss_and_grad<T: Real>(
     loss_fn: Loss,
     drop: Option<Dropout>,
 ) -> (T, Vec<T>) {
+    let out = weighted_loss_and_grad(spec, w, s, actions, y, &[], loss_fn, drop);
+    (out.loss, out.grad)
+}
+
+/// [`loss_and_grad`] with importance weights `weight` [B] (prioritised replay; empty = 1 each):
+/// the gradient is that of (1 / B) sum_i weight_i loss_i; the mean loss and the per-sample
+/// losses [B] are unweighted.
+#[allow(clippy::too_many_arguments)]
+pub fn weighted_loss_and_grad<T: Real>(
+    spec: &NetSpec,
+    w: &[T],
+    s: &[T],
+    actions: &[u32],
+    y: &[T],
+    weight: &[T],
+    loss_fn: Loss,
+    drop: Option<Dropout>,
+) -> LossGrad<T> {
     let wl = spec.window_len();
     let b = actions.len();
     let p = spec.num_params();
     let net = Net::new(spec, w);
-    let chunks: Vec<(T, Vec<T>)> = (0..b.div_ceil(CHUNK))
+    let chunks: Vec<(Vec<T>, Vec<T>)> = (0..b.div_ceil(CHUNK))
         .into_par_iter()
         .map(|c| {
             let mut g = vec![zero::<T>(); p];
-            let mut loss = zero::<T>();
+            let mut losses = Vec::with_capacity(CHUNK);
             let mut tape = Tape::new(spec);
             let mut dq = vec![zero::<T>(); spec.actions];
             for i in c * CHUNK..((c + 1) * CHUNK).min(b) {
@@ -344,21 +362,28 @@ pub fn loss_and_grad<T: Real>(
                 let q = forward_sample(&net, &s[i * wl..(i + 1) * wl], sd, &mut tape);
                 let q_max = q[argmax(q)];
                 let (l, dqa) = loss_fn.term(q[a], q_max, y[i], b);
-                loss += l;
+                losses.push(l);
                 dq.fill(zero());
-                dq[a] = dqa;
+                dq[a] = weight.get(i).map_or(dqa, |&wi| dqa * wi);
                 backward_sample(&net, &mut tape, &dq, &mut g);
             }
-            (loss, g)
+            (losses, g)
         })
         .collect();
     let mut grad = vec![zero::<T>(); p];
     let mut loss = zero::<T>();
+    let mut per_sample = Vec::with_capacity(b);
     for (l, g) in chunks {
-        loss += l;
+        // the chunk's sum first, as the chunk sums of the gradient
+        let mut chunk_loss = zero::<T>();
+        for v in l {
+            chunk_loss += v;
+            per_sample.push(v);
+        }
+        loss += chunk_loss;
         for (a, b) in grad.iter_mut().zip(&g) {
             *a += *b;
         }
     }
-    (loss / T::of(b as f32), grad)
+    LossGrad { loss: loss / T::of(b as f32), per_sample, grad }
 }

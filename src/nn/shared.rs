@@ -192,6 +192,27 @@ impl Loss {
     pub fn term<T: Real>(self, q_a: T, q_max: T, y: T, batch: usize) -> (T, T) {
         loss_term(self.kind, q_a, y - T::of(self.action_gap) * (q_max - q_a), batch)
     }
+
+    /// |d|, the absolute error against the (advantage-learning) target, of a sample whose loss
+    /// value is `l` (the inverse of [`loss_term`]'s loss on d >= 0): the priority of prioritised
+    /// replay.
+    pub fn td_error_of(self, l: f32) -> f32 {
+        let l = l.max(0.0);
+        match self.kind {
+            LossKind::Mse => l.sqrt(),
+            LossKind::Huber if l < 0.5 => (2.0 * l).sqrt(),
+            LossKind::Huber => l + 0.5,
+        }
+    }
+}
+
+/// What a weighted loss pass returns: the mean loss over the batch and the per-sample losses
+/// `[B]` (both unweighted), and the gradient of the importance-weighted mean (length P).
+#[derive(Clone, Debug, PartialEq)]
+pub struct LossGrad<T> {
+    pub loss: T,
+    pub per_sample: Vec<T>,
+    pub grad: Vec<T>,
 }
 
 /// Loss value of one sample with Q(s, a) = `q_a` and target `y`, and its dL/dQ(s, a) for the

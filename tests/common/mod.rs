@@ -129,3 +129,57 @@ pub fn window_of<const D: usize>(obs: &[[f32; D]], window: usize) -> Vec<f32> {
     }
     w
 }
+
+/// A backend that passes every call to `inner` and records the iteration of each bank swap with
+/// the bank, and the slots and importance weights of each update.
+pub struct Recorder {
+    pub inner: Box<dyn gridnav::agent::Backend>,
+    pub steps: u64,
+    pub swaps: Vec<(u64, gridnav::env::MapBank)>,
+    pub learns: Vec<(Vec<u32>, Vec<f32>)>,
+}
+
+impl Recorder {
+    pub fn new(inner: Box<dyn gridnav::agent::Backend>) -> Self {
+        Recorder { inner, steps: 0, swaps: Vec::new(), learns: Vec::new() }
+    }
+}
+
+impl gridnav::agent::Backend for Recorder {
+    fn act(&mut self, epsilon: f32) -> Result<(), gridnav::agent::AgentError> {
+        self.inner.act(epsilon)
+    }
+    fn step(&mut self) -> Result<(), gridnav::agent::AgentError> {
+        self.steps += 1;
+        self.inner.step()
+    }
+    fn learn(&mut self, slots: &[u32], relabel: &[u32], weight: &[f32]) -> Result<(), gridnav::agent::AgentError> {
+        self.learns.push((slots.to_vec(), weight.to_vec()));
+        self.inner.learn(slots, relabel, weight)
+    }
+    fn previous_losses(&mut self) -> Result<Option<Vec<f32>>, gridnav::agent::AgentError> {
+        self.inner.previous_losses()
+    }
+    fn set_lr(&mut self, lr: f32) {
+        self.inner.set_lr(lr)
+    }
+    fn sync_target(&mut self, tau: Option<f32>) -> Result<(), gridnav::agent::AgentError> {
+        self.inner.sync_target(tau)
+    }
+    fn read_log(&mut self) -> Result<gridnav::agent::LogCounters, gridnav::agent::AgentError> {
+        self.inner.read_log()
+    }
+    fn learner_state(&mut self) -> Result<gridnav::agent::LearnerState, gridnav::agent::AgentError> {
+        self.inner.learner_state()
+    }
+    fn load_learner_state(&mut self, s: &gridnav::agent::LearnerState) -> Result<(), gridnav::agent::AgentError> {
+        self.inner.load_learner_state(s)
+    }
+    fn device(&self) -> (String, String) {
+        self.inner.device()
+    }
+    fn replace_bank(&mut self, bank: gridnav::env::MapBank) -> Result<(), gridnav::agent::AgentError> {
+        self.swaps.push((self.steps, bank.clone()));
+        self.inner.replace_bank(bank)
+    }
+}
