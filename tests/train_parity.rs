@@ -402,11 +402,7 @@ fn lockstep(name: &str, cfg: &TrainConfig) -> Lockstep {
             c.set_lr(cfg.lr_at(it));
             for _ in 0..cfg.updates {
                 let (slots, weight) = match prio.as_ref() {
-                    Some(p) => {
-                        let slots = p.draw(&mut rng, cfg.batch).unwrap();
-                        let weight = p.weights(&slots, ring.valid_count(it), cfg.priority_beta_at(it));
-                        (slots, weight)
-                    }
+                    Some(p) => p.draw_weighted(&mut rng, cfg.batch, ring.valid_count(it), cfg.priority_beta_at(it)).unwrap(),
                     None => (ring.draw(&mut rng, it, cfg.batch), Vec::new()),
                 };
                 out.min_weight = weight.iter().cloned().fold(out.min_weight, f32::min);

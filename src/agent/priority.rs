@@ -112,6 +112,14 @@ impl Priorities {
         Some((0..b).map(|i| self.find((i as f64 + rng.random::<f64>()) * slice) as u32).collect())
     }
 
+    /// [`Priorities::draw`] with the batch's [`Priorities::weights`]: `b` slots and their
+    /// importance weights at exponent `beta` with `drawable` slots in the ring.
+    pub fn draw_weighted(&self, rng: &mut impl rand::Rng, b: usize, drawable: u64, beta: f32) -> Option<(Vec<u32>, Vec<f32>)> {
+        let slots = self.draw(rng, b)?;
+        let weight = self.weights(&slots, drawable, beta);
+        Some((slots, weight))
+    }
+
     /// Importance weights [B] of the drawn `slots` at exponent `beta`: (V P(slot))^-beta over
     /// the largest of the batch, V = `drawable` slots.
     pub fn weights(&self, slots: &[u32], drawable: u64, beta: f32) -> Vec<f32> {

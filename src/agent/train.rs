@@ -528,11 +528,9 @@ pub fn train(
             backend.set_lr(cfg.lr_at(it));
             for _ in 0..cfg.updates {
                 let (slots, weight) = match priorities.as_ref() {
-                    Some(p) => {
-                        let slots = p.draw(&mut rng, cfg.batch).expect("drawable slots once learning starts");
-                        let weight = p.weights(&slots, ring.valid_count(steps_this_run), cfg.priority_beta_at(it));
-                        (slots, weight)
-                    }
+                    Some(p) => p
+                        .draw_weighted(&mut rng, cfg.batch, ring.valid_count(steps_this_run), cfg.priority_beta_at(it))
+                        .expect("drawable slots once learning starts"),
                     None => (ring.draw(&mut rng, steps_this_run, cfg.batch), Vec::new()),
                 };
                 let relabel = ring.draw_relabel(&mut rng, steps_this_run, &slots, cfg.her_fraction, cfg.her_horizon);
