@@ -375,33 +375,36 @@ pub fn weighted_loss_and_grad(
 }
 
 /// The chunk's windows `x` [cn, n, D] into the layer-0 input `[D, n cn]` (the mlp: the newest
-/// observation into the first dense input `[D, cn]`).
+/// observation into the first dense input `[D, cn]`). A transpose, done in blocks of
+/// [`GATHER_BLOCK`] samples: each destination row segment is written contiguously from the
+/// block's source rows, which stay in L1 (writing one sample at a time down the columns was 16%
+/// of a training iteration of configs/generalise-gru.toml).
 fn gather(spec: &NetSpec, x: &[f32], cn: usize, work: &mut Work) {
     let (n, d) = (spec.window, spec.obs);
-    let s = n * cn;
-    match spec.model {
-        Model::Mlp => {
-            let dst = &mut work.dense_in[0];
-            for k in 0..cn {
-                let src = &x[k * n * d + (n - 1) * d..][..d];
-                for (j, v) in src.iter().enumerate() {
-                    dst[j * cn + k] = *v;
-                }
-            }
-        }
-        Model::Gru => {
-            let dst = &mut work.x[0];
-            for k in 0..cn {
-                for t in 0..n {
-                    let src = &x[(k * n + t) * d..][..d];
-                    for (j, v) in src.iter().enumerate() {
-                        dst[j * s + t * cn + k] = *v;
-                    }
+    let (dst, cols, steps) = match spec.model {
+        Model::Mlp => (&mut work.dense_in[0], cn, n - 1..n),
+        Model::Gru => (&mut work.x[0], n * cn, 0..n),
+    };
+    for k0 in (0..cn).step_by(GATHER_BLOCK) {
+        let kb = GATHER_BLOCK.min(cn - k0);
+        for (tc, t) in steps.clone().enumerate() {
+            // the block's observations at step t, [kb][D]
+            let rows: [&[f32]; GATHER_BLOCK] = std::array::from_fn(|kk| {
+                let k = k0 + kk.min(kb - 1);
+                &x[(k * n + t) * d..][..d]
+            });
+            for j in 0..d {
+                let out = &mut dst[j * cols + tc * cn + k0..][..kb];
+                for (kk, v) in out.iter_mut().enumerate() {
+                    *v = rows[kk][j];
                 }
             }
         }
     }
 }
+
+/// Samples per block of [`gather`]'s transpose.
+const GATHER_BLOCK: usize = 16;
 
 /// Define `fn $name(args) -> ret` that runs `$body` (an `#[inline(always)]` function) compiled
 /// for AVX-512, for AVX2 + FMA, or for the baseline target, whichever the CPU has: the
