@@ -85,10 +85,9 @@ pub struct CpuBackend {
     windows: Vec<f32>,
     loss_sum: f64,
     updates: u64,
-    /// Per-sample losses of the last update and of the one before it ([`Backend::previous_losses`]),
-    /// kept when `keep_losses`.
+    /// With `keep_losses`, the per-sample losses of the update before the last one
+    /// ([`Backend::previous_losses`]; the last one's are the learner's `losses`).
     keep_losses: bool,
-    last_losses: Option<Vec<f32>>,
     previous_losses: Option<Vec<f32>>,
 }
 
@@ -119,7 +118,6 @@ impl CpuBackend {
             loss_sum: 0.0,
             updates: 0,
             keep_losses: false,
-            last_losses: None,
             previous_losses: None,
         }
     }
@@ -161,12 +159,13 @@ impl Backend for CpuBackend {
         let relabel = (!relabel.is_empty()).then_some((relabel, &rule));
         let mut batch = gather(&self.ring, &self.env.ring, slots, relabel, self.reward_scale);
         batch.weight = weight.to_vec();
+        if self.keep_losses && !self.learner.losses.is_empty() {
+            // the losses of the update before this one (none before the first)
+            self.previous_losses = Some(std::mem::take(&mut self.learner.losses));
+        }
         let stats = self.learner.update(&batch);
         self.loss_sum += stats.loss as f64;
         self.updates += 1;
-        if self.keep_losses {
-            self.previous_losses = self.last_losses.replace(self.learner.losses.clone());
-        }
         Ok(())
     }
 

@@ -191,8 +191,38 @@ pub fn uniform_from<T: bytemuck::Pod>(ctx: &GpuContext, label: &str, data: &[T])
     }))
 }
 
-/// Copy `buffer` (or its first `bytes` bytes) back to the host and wait. For tests, benchmarks
-/// and log intervals only: never inside a step loop.
+/// A host-mappable buffer of `bytes` bytes that copies land in.
+fn staging_buffer(ctx: &GpuContext, label: &str, bytes: u64) -> wgpu::Buffer {
+    ctx.device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some(label),
+        size: bytes,
+        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    })
+}
+
+/// Map the first `bytes` bytes of the staging buffer `staging` once submission `idx` (which
+/// copies into it) has finished, read them and unmap.
+fn map_read<T: bytemuck::Pod>(
+    ctx: &GpuContext,
+    staging: &wgpu::Buffer,
+    bytes: u64,
+    idx: wgpu::SubmissionIndex,
+) -> Result<Vec<T>, GpuError> {
+    let slice = staging.slice(..bytes);
+    let (tx, rx) = std::sync::mpsc::channel();
+    slice.map_async(wgpu::MapMode::Read, move |r| {
+        let _ = tx.send(r);
+    });
+    ctx.device.poll(wgpu::PollType::Wait { submission_index: Some(idx), timeout: None }).map_err(|e| GpuError::Device(e.to_string()))?;
+    rx.recv().map_err(|e| GpuError::Device(e.to_string()))?.map_err(|e| GpuError::Device(e.to_string()))?;
+    let data = slice.get_mapped_range().map_err(|e| GpuError::Device(e.to_string()))?;
+    let out = bytemuck::cast_slice::<u8, T>(&data).to_vec();
+    drop(data);
+    staging.unmap();
+    Ok(out)
+}
+
 /// A readback one step behind: each [`LaggedReadback::push`] copies a buffer into the next of
 /// two staging buffers in a submit of its own, and [`LaggedReadback::take_previous`] maps the
 /// copy pushed before the last, which the device has usually finished while it still runs the
@@ -207,15 +237,8 @@ pub struct LaggedReadback {
 impl LaggedReadback {
     /// Staging for copies of `bytes` bytes.
     pub fn new(ctx: &GpuContext, label: &str, bytes: u64) -> Self {
-        let make = || {
-            ctx.device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some(label),
-                size: bytes.max(4),
-                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-                mapped_at_creation: false,
-            })
-        };
-        LaggedReadback { staging: [make(), make()], submitted: [None, None], next: 0, bytes }
+        let staging = [staging_buffer(ctx, label, bytes.max(4)), staging_buffer(ctx, label, bytes.max(4))];
+        LaggedReadback { staging, submitted: [None, None], next: 0, bytes }
     }
 
     /// Copy the first bytes of `src` into the next staging buffer (submitted now, after
@@ -231,49 +254,23 @@ impl LaggedReadback {
     pub fn take_previous<T: bytemuck::Pod>(&mut self, ctx: &GpuContext) -> Result<Option<Vec<T>>, GpuError> {
         // the older copy is in the buffer the next push will use
         let Some(idx) = self.submitted[self.next].take() else { return Ok(None) };
-        let slice = self.staging[self.next].slice(..self.bytes);
-        let (tx, rx) = std::sync::mpsc::channel();
-        slice.map_async(wgpu::MapMode::Read, move |r| {
-            let _ = tx.send(r);
-        });
-        ctx.device
-            .poll(wgpu::PollType::Wait { submission_index: Some(idx), timeout: None })
-            .map_err(|e| GpuError::Device(e.to_string()))?;
-        rx.recv().map_err(|e| GpuError::Device(e.to_string()))?.map_err(|e| GpuError::Device(e.to_string()))?;
-        let data = slice.get_mapped_range().map_err(|e| GpuError::Device(e.to_string()))?;
-        let out = bytemuck::cast_slice::<u8, T>(&data).to_vec();
-        drop(data);
-        self.staging[self.next].unmap();
-        Ok(Some(out))
+        Ok(Some(map_read(ctx, &self.staging[self.next], self.bytes, idx)?))
     }
 }
 
+/// Copy the first `count` values of `buffer` back to the host and wait. For tests, benchmarks
+/// and log intervals only: never inside a step loop ([`LaggedReadback`] is the one that runs
+/// per update, one update behind).
 pub fn read_back<T: bytemuck::Pod>(ctx: &GpuContext, buffer: &wgpu::Buffer, count: usize) -> Result<Vec<T>, GpuError> {
     let bytes = (count * std::mem::size_of::<T>()) as u64;
     if bytes == 0 {
         return Ok(Vec::new());
     }
-    let staging = ctx.device.create_buffer(&wgpu::BufferDescriptor {
-        label: Some("readback"),
-        size: bytes,
-        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-        mapped_at_creation: false,
-    });
+    let staging = staging_buffer(ctx, "readback", bytes);
     let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("readback") });
     enc.copy_buffer_to_buffer(buffer, 0, &staging, 0, bytes);
     let idx = ctx.queue.submit([enc.finish()]);
-    let slice = staging.slice(..);
-    let (tx, rx) = std::sync::mpsc::channel();
-    slice.map_async(wgpu::MapMode::Read, move |r| {
-        let _ = tx.send(r);
-    });
-    ctx.device.poll(wgpu::PollType::Wait { submission_index: Some(idx), timeout: None }).map_err(|e| GpuError::Device(e.to_string()))?;
-    rx.recv().map_err(|e| GpuError::Device(e.to_string()))?.map_err(|e| GpuError::Device(e.to_string()))?;
-    let data = slice.get_mapped_range().map_err(|e| GpuError::Device(e.to_string()))?;
-    let out = bytemuck::cast_slice::<u8, T>(&data).to_vec();
-    drop(data);
-    staging.unmap();
-    Ok(out)
+    map_read(ctx, &staging, bytes, idx)
 }
 
 /// Submit nothing new and wait until the queue is idle.

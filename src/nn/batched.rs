@@ -332,41 +332,36 @@ pub fn weighted_loss_and_grad(
     let c = chunk_size(spec, b);
     let chunks = b.div_ceil(c);
     let groups = chunks.min(GROUPS);
-    let mut per_sample = vec![0.0f32; b];
-    // group g's chunks are contiguous: samples g * chunks / groups * c .. of the batch
-    let mut rest = &mut per_sample[..];
-    let mut outs = Vec::with_capacity(groups);
-    for g in 0..groups {
-        let (lo, hi) = (g * chunks / groups * c, ((g + 1) * chunks / groups * c).min(b));
-        let (mine, tail) = std::mem::take(&mut rest).split_at_mut(hi - lo);
-        outs.push(mine);
-        rest = tail;
-    }
-    let parts: Vec<(f32, Vec<f32>)> = outs
+    // each group's chunks are contiguous in the batch, so the groups' per-sample losses in
+    // group order are the batch's
+    let parts: Vec<(f32, Vec<f32>, Vec<f32>)> = (0..groups)
         .into_par_iter()
-        .enumerate()
-        .map(|(g, out)| {
+        .map(|g| {
             with_work(spec, c, true, drop.is_some(), |work| {
                 let mut grad = vec![0.0f32; p];
                 let mut loss = 0.0f32;
-                let first = g * chunks / groups * c;
+                let mut losses = Vec::new();
                 for ci in g * chunks / groups..(g + 1) * chunks / groups {
                     let b0 = ci * c;
                     let cn = c.min(b - b0);
                     gather(spec, &s[b0 * wl..(b0 + cn) * wl], cn, work);
                     run_chunk(spec, w, cn, b0, drop, true, work);
                     let wc = if weight.is_empty() { &[][..] } else { &weight[b0..b0 + cn] };
-                    let oc = &mut out[b0 - first..b0 - first + cn];
+                    let first = losses.len();
+                    losses.resize(first + cn, 0.0);
+                    let oc = &mut losses[first..];
                     loss += backward_chunk(spec, w, cn, &actions[b0..b0 + cn], &y[b0..b0 + cn], wc, b, loss_fn, oc, work, &mut grad);
                 }
-                (loss, grad)
+                (loss, grad, losses)
             })
         })
         .collect();
     let mut grad = vec![0.0f32; p];
     let mut loss = 0.0f32;
-    for (l, g) in parts {
+    let mut per_sample = Vec::with_capacity(b);
+    for (l, g, ls) in parts {
         loss += l;
+        per_sample.extend(ls);
         for (a, b) in grad.iter_mut().zip(&g) {
             *a += *b;
         }
@@ -654,10 +649,10 @@ multiversion! {
         cn: usize,
         actions: &[u32],
         y: &[f32],
-    weight: &[f32],
+        weight: &[f32],
         batch: usize,
         loss_fn: Loss,
-    losses: &mut [f32],
+        losses: &mut [f32],
         work: &mut Work,
         grad: &mut [f32],
     ) -> f32 => backward_chunk_impl
