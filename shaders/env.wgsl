@@ -4,9 +4,9 @@
 // after hash.wgsl; the host generates OBS_DIM, STATS_CHUNK and AREA_CRITICAL (src/gpu/env.rs).
 // Buffers: maps [M], cells [M * stride * max_height], pairs [P], actions [N], q [N, 8],
 // state [N], stats [N], obs [N, 11], ring [capacity], partials [ceil(N / 256)], total [1];
-// with the occupancy patch on, cell_occupancy [M * stride * max_height] (vec2<u32>: the patch
-// bits of every cell); occupancy [N] (vec4<u32>: the patch words and the visit words of every
-// env's current observation); with visit marks on, visited [N * visit_words] (every env's
+// with the occupancy patch on, cell_occupancy [M * stride * max_height] (vec4<u32>: the patch
+// bits of every cell); occupancy [N] (array<u32, 6>: the 4 patch words and the 2 visit words of
+// every env's current observation); with visit marks on, visited [N * visit_words] (every env's
 // visited-cells bitset, bit y * stride + x).
 
 struct StepParams {
@@ -107,12 +107,16 @@ struct Transition {
     step: u32,
     pos: u32,
     next_pos: u32,
-    // occupancy words 0..2 (the patch) and 2..4 (the visit marks) of o_t, then of the true
-    // o_{t+1} (Rust `occupancy: [u32; 4]`, `next_occupancy: [u32; 4]`)
-    occupancy: vec2<u32>,
-    visits: vec2<u32>,
-    next_occupancy: vec2<u32>,
-    next_visits: vec2<u32>,
+    // occupancy words 0..4 (the patch) and 4..6 (the visit marks) of o_t, then of the true
+    // o_{t+1} (Rust `occupancy: [u32; 6]`, `next_occupancy: [u32; 6]`, see occupancy_words)
+    occupancy: array<u32, 6>,
+    next_occupancy: array<u32, 6>,
+}
+
+// The occupancy words of an observation (src/env/cpu.rs `occupancy_words`): its patch words,
+// then its visit words.
+fn occupancy_words(patch_bits: vec4<u32>, marks: vec2<u32>) -> array<u32, 6> {
+    return array<u32, 6>(patch_bits.x, patch_bits.y, patch_bits.z, patch_bits.w, marks.x, marks.y);
 }
 
 const SQRT2: f32 = 1.41421356237309504880;

@@ -13,8 +13,8 @@
 @group(0) @binding(7) var<storage, read_write> obs: array<f32>;
 // the patch bits of every bank cell (one dummy entry when the patch is off), and the patch and
 // visit words of every env's current observation
-@group(0) @binding(8) var<storage, read> cell_occupancy: array<vec2<u32>>;
-@group(0) @binding(9) var<storage, read_write> occupancy: array<vec4<u32>>;
+@group(0) @binding(8) var<storage, read> cell_occupancy: array<vec4<u32>>;
+@group(0) @binding(9) var<storage, read_write> occupancy: array<array<u32, 6>>;
 // the movers of the bank (one dummy entry each when no map has movers) and the movers' part of
 // the reward field, [(dy + 2) * 5 + dx + 2] for a mover at offset (dx, dy) from the cell
 @group(0) @binding(10) var<storage, read> mover_ranges: array<vec2<u32>>;
@@ -109,9 +109,9 @@ fn cell_at_step(m: MapInfo, map: u32, x: u32, y: u32, t: u32) -> Cell {
 
 // The occupancy words of a robot at (x, y) of map `map` at step t (src/env/bank.rs
 // `MapBank::occupancy_at_step`): the static bits and the movers' cells at t, the own cell free.
-fn occupancy_at_step(m: MapInfo, map: u32, x: u32, y: u32, t: u32) -> vec2<u32> {
+fn occupancy_at_step(m: MapInfo, map: u32, x: u32, y: u32, t: u32) -> vec4<u32> {
     if (p.patch_side == 0u) {
-        return vec2<u32>(0u, 0u);
+        return vec4<u32>(0u);
     }
     var w = cell_occupancy[m.cell_base + y * p.stride + x];
     let k = i32(p.patch_side);
@@ -123,11 +123,7 @@ fn occupancy_at_step(m: MapInfo, map: u32, x: u32, y: u32, t: u32) -> vec2<u32> 
         let j = i32(q >> 16u) - i32(y) + r;
         if (i >= 0 && i < k && j >= 0 && j < k && !(i == r && j == r)) {
             let bit = u32(j * k + i);
-            if (bit < 32u) {
-                w.x |= 1u << bit;
-            } else {
-                w.y |= 1u << (bit - 32u);
-            }
+            w[bit / 32u] |= 1u << (bit % 32u);
         }
     }
     return w;
@@ -216,19 +212,16 @@ fn step_one(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
     tr.step = s.step;
     tr.pos = x0 | (y0 << 16u);
     tr.next_pos = nx | (ny << 16u);
-    let occ = occupancy[e];
-    tr.occupancy = occ.xy;
-    tr.visits = occ.zw;
+    tr.occupancy = occupancy[e];
     if (p.visits != 0u) {
         mark_visited(e, nx, ny);
     }
-    tr.next_occupancy = occupancy_at_step(m, s.map, nx, ny, t1);
-    tr.next_visits = visit_marks(e, m, nx, ny);
+    tr.next_occupancy = occupancy_words(occupancy_at_step(m, s.map, nx, ny, t1), visit_marks(e, m, nx, ny));
     ring_store(slot, tr);
 
     let k1 = s.iteration + 1u;
     var o_now = o_next;
-    var occ_now = vec4<u32>(tr.next_occupancy, tr.next_visits);
+    var occ_now = tr.next_occupancy;
     if (terminal || truncated) {
         st.episodes += 1u;
         st.length_sum += t1;
@@ -244,7 +237,7 @@ fn step_one(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
         let m1 = maps[s.map];
         o_now = observe(cell_at_step(m1, s.map, s.x, s.y, 0u), s.x, s.y, s.gx, s.gy, m1, p.goal_inv_scale);
         start_visits(e, s);
-        occ_now = vec4<u32>(occupancy_at_step(m1, s.map, s.x, s.y, 0u), visit_marks(e, m1, s.x, s.y));
+        occ_now = occupancy_words(occupancy_at_step(m1, s.map, s.x, s.y, 0u), visit_marks(e, m1, s.x, s.y));
     } else {
         s.step = t1;
         s.iteration = k1;
@@ -266,6 +259,6 @@ fn restart(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroup
     let m = maps[s.map];
     write_obs(e, observe(cell_at_step(m, s.map, s.x, s.y, 0u), s.x, s.y, s.gx, s.gy, m, p.goal_inv_scale));
     start_visits(e, s);
-    occupancy[e] = vec4<u32>(occupancy_at_step(m, s.map, s.x, s.y, 0u), visit_marks(e, m, s.x, s.y));
+    occupancy[e] = occupancy_words(occupancy_at_step(m, s.map, s.x, s.y, 0u), visit_marks(e, m, s.x, s.y));
     state[e] = s;
 }

@@ -5,7 +5,8 @@
 // (src/gpu/replay.rs, `consts`):
 //   D (floats per window row: OBS + PATCH_FLOATS + VISIT_FLOATS), OBS (observation floats, 11),
 //   PATCH_FLOATS (k^2 of a k x k occupancy patch, 0 = off), VISIT_FLOATS (v^2 of a v x v window
-//   of visit marks, 0 = off; their words follow the patch words, T_OCC + 2), TW (words per Transition), T_OBS, T_NEXT, T_OCC,
+//   of visit marks, 0 = off; their words follow the PATCH_WORDS patch words), TW (words per
+//   Transition), T_OBS, T_NEXT, T_OCC,
 //   T_NEXT_OCC, T_ACTION, T_REWARD, T_GAMMA, T_TERMINAL, T_TRUNCATED, T_STEP, T_POS, T_NEXT_POS
 //   (word offsets in a Transition), SW (words per EnvState), S_STEP, S_ITER, GOAL_OBS (the goal
 //   features' offset in an observation) and NO_RELABEL (the relabel word of a sample that keeps
@@ -29,7 +30,8 @@ struct Replay {
     one: f32,
 }
 
-// Patch float c of occupancy words `occ` (src/agent/replay.rs `patch_floats`): bit c, 0.0 or 1.0.
-fn patch_float(occ: vec2<u32>, c: u32) -> f32 {
-    return f32((occ[c / 32u] >> (c % 32u)) & 1u);
+// Float c of a field of bits (src/agent/replay.rs `patch_floats`) from `word`, the field's word
+// c / 32 that holds bit c: 0.0 or 1.0.
+fn bit_float(word: u32, c: u32) -> f32 {
+    return f32((word >> (c % 32u)) & 1u);
 }

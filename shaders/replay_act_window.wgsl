@@ -6,8 +6,9 @@
 @group(0) @binding(1) var<storage, read> state: array<u32>;
 @group(0) @binding(2) var<storage, read> obs: array<f32>;
 @group(0) @binding(3) var<storage, read_write> windows: array<f32>;
-// the patch words (xy) and visit words (zw) of every env's current observation
-@group(0) @binding(4) var<storage, read> occupancy: array<vec4<u32>>;
+// the occupancy words of every env's current observation: PATCH_WORDS patch words, then the
+// visit words (Rust `Occupancy`)
+@group(0) @binding(4) var<storage, read> occupancy: array<array<u32, 6>>;
 // the ring's parts: bindings 5, ... (generated)
 
 @compute @workgroup_size(WG)
@@ -22,16 +23,15 @@ fn act_window(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgr
     let dst = idx * D;
     if (i == 0u) {
         for (var c = 0u; c < OBS; c++) { windows[dst + c] = obs[e * OBS + c]; }
-        let occ = occupancy[e];
-        for (var c = 0u; c < PATCH_FLOATS; c++) { windows[dst + OBS + c] = patch_float(occ.xy, c); }
-        for (var c = 0u; c < VISIT_FLOATS; c++) { windows[dst + OBS + PATCH_FLOATS + c] = patch_float(occ.zw, c); }
+        for (var c = 0u; c < PATCH_FLOATS; c++) { windows[dst + OBS + c] = bit_float(occupancy[e][c / 32u], c); }
+        for (var c = 0u; c < VISIT_FLOATS; c++) {
+            windows[dst + OBS + PATCH_FLOATS + c] = bit_float(occupancy[e][PATCH_WORDS + c / 32u], c);
+        }
     } else if (i <= t) {
         let src = ((k - i) % rp.rows) * rp.envs + e;
         for (var c = 0u; c < OBS; c++) { windows[dst + c] = bitcast<f32>(ring_word(src, T_OBS + c)); }
-        let occ = ring_occupancy(src, T_OCC);
-        for (var c = 0u; c < PATCH_FLOATS; c++) { windows[dst + OBS + c] = patch_float(occ, c); }
-        let marks = ring_occupancy(src, T_OCC + 2u);
-        for (var c = 0u; c < VISIT_FLOATS; c++) { windows[dst + OBS + PATCH_FLOATS + c] = patch_float(marks, c); }
+        for (var c = 0u; c < PATCH_FLOATS; c++) { windows[dst + OBS + c] = ring_bit(src, T_OCC, c); }
+        for (var c = 0u; c < VISIT_FLOATS; c++) { windows[dst + OBS + PATCH_FLOATS + c] = ring_bit(src, T_OCC + PATCH_WORDS, c); }
     } else {
         for (var c = 0u; c < D; c++) { windows[dst + c] = 0.0; }
     }

@@ -129,15 +129,15 @@ fn n_step_target(slot: u32, goal: u32) -> NStep {
 
 // Float c of the window row of one observation of ring slot `src`: its OBS floats from word
 // `obs_w`, then the PATCH_FLOATS patch floats of its occupancy words at `occ_w`, then the
-// VISIT_FLOATS visit floats of its visit words at `occ_w + 2` (the marks do not depend on the
+// VISIT_FLOATS visit floats of its visit words at `occ_w + PATCH_WORDS` (the marks do not depend on the
 // goal); with a hindsight goal (goal != NO_RELABEL) the goal features recomputed for it from its
 // cell at word `pos_w`.
 fn row_float(src: u32, obs_w: u32, occ_w: u32, pos_w: u32, goal: u32, c: u32) -> f32 {
     if (c >= OBS + PATCH_FLOATS) {
-        return patch_float(ring_occupancy(src, occ_w + 2u), c - OBS - PATCH_FLOATS);
+        return ring_bit(src, occ_w + PATCH_WORDS, c - OBS - PATCH_FLOATS);
     }
     if (c >= OBS) {
-        return patch_float(ring_occupancy(src, occ_w), c - OBS);
+        return ring_bit(src, occ_w, c - OBS);
     }
     if (goal != NO_RELABEL && c >= GOAL_OBS && c < GOAL_OBS + 3u) {
         return goal_features(ring_word(src, pos_w), goal)[c - GOAL_OBS];

@@ -10,8 +10,8 @@ fn back(slot: u32, i: u32) -> u32 {
     return (slot + cap - (i % rp.rows) * rp.envs) % cap;
 }
 
-// The two occupancy words at word w of ring slot `slot` (the patch words at T_OCC or
-// T_NEXT_OCC, the visit words 2 words later).
-fn ring_occupancy(slot: u32, w: u32) -> vec2<u32> {
-    return vec2<u32>(ring_word(slot, w), ring_word(slot, w + 1u));
+// Float c of the field of bits that starts at word w of ring slot `slot` (the patch words at
+// T_OCC or T_NEXT_OCC, the visit words PATCH_WORDS words later): bit c, 0.0 or 1.0.
+fn ring_bit(slot: u32, w: u32, c: u32) -> f32 {
+    return bit_float(ring_word(slot, w + c / 32u), c);
 }

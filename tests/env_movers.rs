@@ -7,7 +7,7 @@
 //! the env, with the env's return equal to the reference's.
 
 use gridnav::env::bench::random_grid;
-use gridnav::env::{unpack_pos, Collision, EnvConfig, EnvCpu, EnvState, MapBank, Transition, OBS_DIM};
+use gridnav::env::{unpack_pos, Collision, EnvConfig, EnvCpu, EnvState, MapBank, PatchWords, Transition, OBS_DIM, PATCH_WORDS};
 use gridnav::gpu::{self, env::EnvGpu, DeviceKind};
 use gridnav::map::movers::MoverCritical;
 use gridnav::map::pairs::{Pair, PairTable};
@@ -35,7 +35,7 @@ struct Run {
     /// The observation before every step.
     obs: Vec<[f32; OBS_DIM]>,
     /// The patch words before every step.
-    occupancy: Vec<[u32; 2]>,
+    occupancy: Vec<PatchWords>,
 }
 
 /// One env from `start` to `goal` on `grid` among `movers`, stepped with `actions` on the CPU and
@@ -49,7 +49,7 @@ fn run(grid: &Grid, movers: &Movers, start: Pos, goal: Pos, cfg: &EnvConfig, act
     let mut out = Run { ring: Vec::new(), states: vec![cpu.state[0]], obs: Vec::new(), occupancy: Vec::new() };
     for &a in actions {
         out.obs.push(cpu.obs[..OBS_DIM].try_into().unwrap());
-        out.occupancy.push([cpu.occupancy[0][0], cpu.occupancy[0][1]]);
+        out.occupancy.push(cpu.occupancy[0][..PATCH_WORDS].try_into().unwrap());
         cpu.actions[0] = a;
         cpu.step();
         g.write_actions(&ctx, &[a]).unwrap();
@@ -156,7 +156,7 @@ fn rays_and_the_patch_see_the_movers_at_t() {
     let near = movers(&g, &[(Mode::Bounce, 0, &[(2, 2), (2, 3)])]);
     let r = run(&g, &near, p, goal, &cfg(Collision::End, 5), &[act("N")]);
     let base = gridnav::env::patch_bits(&g, p, 5);
-    assert_eq!(r.occupancy[0], [base[0] | 1 << 14, base[1]]);
+    assert_eq!(r.occupancy[0], [base[0] | 1 << 14, base[1], base[2], base[3]]);
     assert_eq!(r.occupancy[0][0] >> 12 & 1, 0, "own cell");
 }
 

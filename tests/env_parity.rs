@@ -141,9 +141,9 @@ fn gpu_env_matches_cpu_reference_collision_end() {
 
 #[test]
 fn gpu_env_matches_cpu_reference_collision_stay_with_step_cost_given_actions_and_a_split_ring() {
-    // 16000 transitions of 152 bytes in parts of 3289 (500000 / 152): 5 parts
+    // 16000 transitions of 168 bytes in parts of 2976 (500000 / 168): 6 parts
     let (ctx, g, mut c) = setup(Collision::Stay, Preset::Shortest, Some(24), Some(500_000));
-    assert_eq!((g.ring.parts.len(), g.ring.layout.part_len), (5, 3289));
+    assert_eq!((g.ring.parts.len(), g.ring.layout.part_len), (6, 2976));
     let mut rng = rand::rngs::StdRng::seed_from_u64(5);
     let mut step = 0;
     for _ in 0..8 {
@@ -376,7 +376,7 @@ fn around_a_replacement(
     step
 }
 
-/// The occupancy patch (k = 7: both occupancy words in use; and k = 3 with 7x7 visit marks, both
+/// The occupancy patch (k = 11: all four patch words in use; and k = 3 with 7x7 visit marks, both
 /// visit words in use) on N = 1000 envs, every episode drawing one of 3 maps of different sizes
 /// in a padded bank, epsilon-greedy from random Q, and the bank replaced by 3 other maps at step
 /// 519: the GPU equals the CPU in every state, observation, action and statistic, the current
@@ -385,7 +385,7 @@ fn around_a_replacement(
 #[test]
 fn gpu_env_matches_cpu_with_the_occupancy_patch() {
     let ctx = gpu::open(test_adapter()).expect("software adapter (run scripts/setup.sh)");
-    for (patch, visits) in [(7u32, 0u32), (3, 7)] {
+    for (patch, visits) in [(11u32, 0u32), (3, 7)] {
         let mut cfg = EnvConfig::new(1000, Preset::Clearance);
         cfg.capacity = cfg.n * ROWS;
         cfg.seed = 31;
@@ -400,7 +400,7 @@ fn gpu_env_matches_cpu_with_the_occupancy_patch() {
         let mut rng = rand::rngs::StdRng::seed_from_u64(41);
         g.set_epsilon(&ctx, 0.5);
         c.set_epsilon(0.5);
-        let (mut word1, mut blocked, mut visit_word1) = (0usize, 0u64, 0usize);
+        let (mut word3, mut blocked, mut visit_word1) = (0usize, 0u64, 0usize);
         let mut exact = |step: usize, g: &EnvGpu, c: &EnvCpu| {
             compare_all(step, &ctx, g, c);
             let what = format!("patch {patch} visits {visits} step {step}");
@@ -411,16 +411,16 @@ fn gpu_env_matches_cpu_with_the_occupancy_patch() {
             for (i, (a, b)) in ring.iter().zip(&c.ring).enumerate() {
                 assert_eq!(bytemuck::bytes_of(a), bytemuck::bytes_of(b), "{what}: ring slot {i}");
             }
-            word1 += c.ring.iter().filter(|t| t.occupancy[1] != 0 || t.next_occupancy[1] != 0).count();
-            visit_word1 += c.ring.iter().filter(|t| t.occupancy[3] != 0 || t.next_occupancy[3] != 0).count();
-            blocked += c.occupancy.iter().map(|o| (o[0].count_ones() + o[1].count_ones()) as u64).sum::<u64>();
+            word3 += c.ring.iter().filter(|t| t.occupancy[3] != 0 || t.next_occupancy[3] != 0).count();
+            visit_word1 += c.ring.iter().filter(|t| t.occupancy[5] != 0 || t.next_occupancy[5] != 0).count();
+            blocked += c.occupancy.iter().map(|o| o[..4].iter().map(|w| w.count_ones() as u64).sum::<u64>()).sum::<u64>();
         };
         assert_eq!(around_a_replacement(&ctx, &mut rng, &g, &mut c, &bank_b, (32, 32), &mut exact), 1040);
         compare_stats(&ctx, &g, &c);
-        // about a fifth of a patch is blocked (20% coverage and the borders); bits 32..49 are used
+        // about a fifth of a patch is blocked (20% coverage and the borders); bits 96..121 are used
         let per_obs = blocked as f64 / (66.0 * 1000.0);
         assert!(per_obs > 0.15 * (patch * patch) as f64, "patch {patch}: {per_obs} blocked cells per observation");
-        assert!((patch == 7) == (word1 > 1000), "patch {patch}: {word1} ring slots use occupancy word 1");
+        assert!((patch == 11) == (word3 > 1000), "patch {patch}: {word3} ring slots use occupancy word 3");
         assert!((visits == 7) == (visit_word1 > 1000), "visits {visits}: {visit_word1} ring slots use visit word 1");
         assert_eq!(c.visited.len(), if visits > 0 { 1000 * 20 } else { 0 }, "32 x 20 padded cells: 20 words per env");
     }

@@ -101,7 +101,7 @@ fn world(collision: Collision) -> World {
             let before = s;
             let mut tr = Transition::default();
             let a = scripted_action(&bank, &before, k, e);
-            step_one(&bank, &p, e as u32, &mut s, &mut st, a, &mut obs, &mut [0; 4], &mut visited, &mut tr);
+            step_one(&bank, &p, e as u32, &mut s, &mut st, a, &mut obs, &mut [0; gridnav::env::OCC_WORDS], &mut visited, &mut tr);
             steps.push(Step { before, tr, episode });
             if tr.terminal == 1 || tr.truncated == 1 {
                 episode += 1;
@@ -150,7 +150,7 @@ fn expected(w: &World, hist: &[Step], e: usize, k: usize, j: usize, n_step: usiz
         let (mut st, mut obs, mut tr) = (EnvStats::default(), [0.0; OBS_DIM], Transition::default());
         // a scratch bitset: the re-simulation's visit marks are not used (`row` below)
         let scratch = &mut vec![0; visit_words(&w.bank)];
-        step_one(&w.bank, &w.p, e as u32, &mut s, &mut st, hist[h].tr.action, &mut obs, &mut [0; 4], scratch, &mut tr);
+        step_one(&w.bank, &w.p, e as u32, &mut s, &mut st, hist[h].tr.action, &mut obs, &mut [0; gridnav::env::OCC_WORDS], scratch, &mut tr);
         assert_eq!((tr.pos, tr.next_pos), (hist[h].tr.pos, hist[h].tr.next_pos), "env {e} step {h}: the re-simulated move");
         tr
     };

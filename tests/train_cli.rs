@@ -294,16 +294,10 @@ fn the_occupancy_patch_is_trained_saved_and_read_back_by_eval() {
             );
         }
     }
-    for bad in ["1", "4", "9"] {
-        for field in ["patch", "visits"] {
-            let (code, _, err) =
-                gridnav(&["train", "--device", "cpu", &format!("--{field}"), bad, "--out", "/nonexistent/should-not-be-created"]);
-            assert_eq!(code, 2, "{err}");
-            assert!(
-                err.contains(&format!("{field} = {bad} must be 0 (off) or the odd side 3, 5 or 7")) && err.lines().count() == 1,
-                "{err}"
-            );
-        }
+    for (field, bad, max) in [("patch", "1", 11), ("patch", "4", 11), ("patch", "13", 11), ("visits", "1", 7), ("visits", "4", 7), ("visits", "9", 7)] {
+        let (code, _, err) = gridnav(&["train", "--device", "cpu", &format!("--{field}"), bad, "--out", "/nonexistent/should-not-be-created"]);
+        assert_eq!(code, 2, "{err}");
+        assert!(err.contains(&format!("{field} = {bad} must be 0 (off) or an odd side 3 ..= {max}")) && err.lines().count() == 1, "{err}");
     }
     let dir = tmp("patch-cfg");
     std::fs::create_dir_all(&dir).unwrap();
@@ -312,6 +306,6 @@ fn the_occupancy_patch_is_trained_saved_and_read_back_by_eval() {
         std::fs::write(&f, format!("{line}\n")).unwrap();
         let (code, _, err) = gridnav(&["train", "--device", "cpu", "--config", &f, "--out", &dir]);
         assert_eq!(code, 2, "{err}");
-        assert!(err.contains("c.toml") && err.contains(&format!("{line} must be 0 (off) or the odd side 3, 5 or 7")), "{err}");
+        assert!(err.contains("c.toml") && err.contains(&format!("{line} must be 0 (off) or an odd side 3 ..=")), "{err}");
     }
 }

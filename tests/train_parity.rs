@@ -37,7 +37,7 @@ use gridnav::agent::priority::Priorities;
 use gridnav::agent::replay::Ring;
 use gridnav::agent::train::ResumePoint;
 use gridnav::agent::{self, make_backend, Backend, LearnerState, TrainConfig, TrainTask};
-use gridnav::env::{EnvState, MapBank, Transition, OBS_DIM};
+use gridnav::env::{EnvState, MapBank, Occupancy, Transition, OBS_DIM, PATCH_WORDS, VISIT_WORDS};
 use gridnav::gpu::{kernel::read_back, DeviceKind, Selected};
 use gridnav::map::pairs::PairTable;
 use rand::SeedableRng;
@@ -51,10 +51,10 @@ fn act_window_and_gather_kernels_equal_the_ring_functions() {
     act_window_and_gather(0, 0);
 }
 
-/// (a) with a 7x7 occupancy patch (rows of 11 + 49 floats, both occupancy words in use).
+/// (a) with an 11x11 occupancy patch (rows of 11 + 121 floats, all four patch words in use).
 #[test]
 fn act_window_and_gather_kernels_equal_the_ring_functions_with_the_occupancy_patch() {
-    act_window_and_gather(7, 0);
+    act_window_and_gather(11, 0);
 }
 
 /// (a) with a 3x3 occupancy patch and 7x7 visit marks (rows of 11 + 9 + 49 floats, both visit
@@ -75,7 +75,7 @@ fn act_window_and_gather(patch: u32, visits: u32) {
     let mut b = GpuBackend::with_layout(software(), &bank, &cfg, &layout).unwrap();
     let ring: Ring = b.ring();
     assert_eq!((ring.envs, ring.rows, ring.window), (320, 12, 8));
-    assert_eq!((b.env.ring.parts.len(), b.env.ring.layout.part_len), (6, 657));
+    assert_eq!((b.env.ring.parts.len(), b.env.ring.layout.part_len), (7, 595));
     let steps = 41u64;
     for _ in 0..steps {
         b.act(1.0).unwrap();
@@ -95,20 +95,20 @@ fn act_window_and_gather(patch: u32, visits: u32) {
     assert_eq!((ring.patch, ring.visits, ring.row_len(), b.spec().obs), (patch as usize, visits as usize, d, d));
     let wl = ring.window * d;
     let row_bits = |w: &[f32], floats: std::ops::Range<usize>| w.chunks(d).map(|r| r[floats.clone()].iter().sum::<f32>()).sum::<f32>();
-    if patch == 7 {
-        // the patch floats see obstacles and borders, in both occupancy words
+    if patch == 11 {
+        // the patch floats see obstacles and borders, in all four patch words
         let set = row_bits(&got, OBS_DIM..p);
         assert!(set > (ring.envs * ring.window) as f32, "acting windows: {set} patch floats set");
-        assert!(tr.iter().filter(|t| t.occupancy[1] != 0 && t.next_occupancy[0] != 0).count() > 500, "few occupancy words set");
+        assert!(tr.iter().filter(|t| t.occupancy[3] != 0 && t.next_occupancy[1] != 0).count() > 500, "few occupancy words set");
     }
     if visits > 0 {
         // every observation marks its own cell, and the walk more, in both visit words
         let set = row_bits(&got, p..d);
         assert!(set > 1.5 * (ring.envs * ring.window) as f32, "acting windows: {set} visit floats set");
-        assert!(tr.iter().filter(|t| t.occupancy[3] != 0 && t.next_occupancy[2] != 0).count() > 100, "few visit words set");
+        assert!(tr.iter().filter(|t| t.occupancy[5] != 0 && t.next_occupancy[4] != 0).count() > 100, "few visit words set");
     }
     // patch words only with the patch on, visit words only with visit marks on
-    let allowed = |o: &[u32; 4]| (patch > 0 || o[..2] == [0, 0]) && (visits > 0 || o[2..] == [0, 0]);
+    let allowed = |o: &Occupancy| (patch > 0 || o[..PATCH_WORDS] == [0; PATCH_WORDS]) && (visits > 0 || o[PATCH_WORDS..] == [0; VISIT_WORDS]);
     assert!(occupancy.iter().chain(tr.iter().map(|t| &t.occupancy)).all(allowed));
     let mut want = vec![0.0f32; ring.envs * wl];
     for e in 0..ring.envs {

@@ -138,12 +138,12 @@ pub struct TrainConfig {
     #[arg(long, default_value_t = 0.0)]
     pub goal_scale: f32,
     /// Side k of a local occupancy patch around the robot added to the observation (k x k
-    /// blocked/free cells as k^2 more inputs; 0 = off, else 3, 5 or 7).
+    /// blocked/free cells as k^2 more inputs; 0 = off, else odd 3 ..= 11).
     #[arg(long, default_value_t = 0)]
     pub patch: u32,
     /// Side k of a window of visit marks around the robot added to the observation (k x k cells,
     /// 1 where the robot has been in this episode, as k^2 more inputs after the patch; 0 = off,
-    /// else 3, 5 or 7).
+    /// else odd 3 ..= 7).
     #[arg(long, default_value_t = 0)]
     pub visits: u32,
     /// Log (metrics row, greedy evaluation, checkpoint) every this many iterations.
@@ -668,12 +668,11 @@ mod tests {
         );
         check(&|c| c.goal_scale = -1.0, "goal_scale = -1 is outside 0..=4096");
         check(&|c| c.goal_scale = f32::NAN, "goal_scale = NaN is outside");
+        for bad in [1, 2, 4, 8, 13] {
+            check(&|c| c.patch = bad, &format!("patch = {bad} must be 0 (off) or an odd side 3 ..= 11"));
+        }
         for bad in [1, 2, 4, 8, 9] {
-            check(&|c| c.patch = bad, &format!("patch = {bad} must be 0 (off) or the odd side 3, 5 or 7"));
-            check(
-                &|c| c.visits = bad,
-                &format!("visits = {bad} must be 0 (off) or the odd side 3, 5 or 7 of the k x k window of visit marks"),
-            );
+            check(&|c| c.visits = bad, &format!("visits = {bad} must be 0 (off) or an odd side 3 ..= 7 of the k x k window of visit marks"));
         }
         check(&|c| c.action_gap = 1.0, "action_gap = 1 is outside [0, 1)");
         check(&|c| c.action_gap = f32::NAN, "action_gap = NaN is outside [0, 1)");

@@ -52,8 +52,8 @@ impl MemoryEstimate {
             * task.maps.iter().map(|(_, g, _)| g.height() as u64).max().unwrap_or(0);
         let visited = if cfg.visits > 0 { envs * padded.div_ceil(32) * f } else { 0 };
         let acting = envs * (2 * n * spec.obs as u64 + 8) * f + visited;
-        // cells of 3 words, and 2 occupancy words per cell with the patch on
-        let cell_words = if cfg.patch > 0 { 5 } else { 3 };
+        // cells of 3 words, and PATCH_WORDS occupancy words per cell with the patch on
+        let cell_words = if cfg.patch > 0 { 3 + crate::env::PATCH_WORDS as u64 } else { 3 };
         let bank = task.maps.iter().map(|(_, g, t)| g.len() as u64 * cell_words * f + t.pairs.len() as u64 * 6 * f).sum();
         MemoryEstimate { ring, nets: 5 * p * f, update, acting, bank }
     }

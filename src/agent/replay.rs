@@ -59,7 +59,7 @@
 //! The rays, the patch and visit marks (they do not depend on the goal), the action and the
 //! windows' rows are those of the unrelabelled sample.
 
-use crate::env::{scaled_goal_features, unpack_pos, StepParams, Transition, OBS_DIM};
+use crate::env::{scaled_goal_features, unpack_pos, Occupancy, StepParams, Transition, OBS_DIM, PATCH_WORDS};
 use crate::map::NUM_ACTIONS;
 use crate::nn::Batch;
 use rand::RngExt;
@@ -138,7 +138,7 @@ pub struct Ring {
 
 /// The k^2 patch floats of occupancy words `occupancy` into `out` (`out.len()` = k^2): float c
 /// is bit c (word c / 32, bit c % 32), 1.0 when that cell is blocked, else 0.0.
-pub fn patch_floats(occupancy: [u32; 2], out: &mut [f32]) {
+pub fn patch_floats(occupancy: &[u32], out: &mut [f32]) {
     for (c, v) in out.iter_mut().enumerate() {
         *v = ((occupancy[c / 32] >> (c % 32)) & 1) as f32;
     }
@@ -166,12 +166,12 @@ impl Ring {
     }
 
     /// Window row `out` [D] of an observation: its 11 floats `obs`, then its patch floats (from
-    /// occupancy words 0..2), then its visit floats (from words 2..4).
-    fn put_row(&self, out: &mut [f32], obs: &[f32], occupancy: [u32; 4]) {
+    /// occupancy words 0..PATCH_WORDS), then its visit floats (from the VISIT_WORDS after them).
+    fn put_row(&self, out: &mut [f32], obs: &[f32], occupancy: Occupancy) {
         let p = OBS_DIM + self.patch * self.patch;
         out[..OBS_DIM].copy_from_slice(obs);
-        patch_floats([occupancy[0], occupancy[1]], &mut out[OBS_DIM..p]);
-        patch_floats([occupancy[2], occupancy[3]], &mut out[p..]);
+        patch_floats(&occupancy[..PATCH_WORDS], &mut out[OBS_DIM..p]);
+        patch_floats(&occupancy[PATCH_WORDS..], &mut out[p..]);
     }
 
     /// Slot of step `k` of env `e`.
@@ -219,7 +219,7 @@ impl Ring {
     /// The acting window `[n, D]` of env `e` at iteration `k_now` with step-in-episode `t` and
     /// current observation `obs` (11 floats) with occupancy words `occupancy` (patch, visit marks).
     #[allow(clippy::too_many_arguments)]
-    pub fn act_window(&self, ring: &[Transition], k_now: u64, e: usize, t: u32, obs: &[f32], occupancy: [u32; 4], out: &mut [f32]) {
+    pub fn act_window(&self, ring: &[Transition], k_now: u64, e: usize, t: u32, obs: &[f32], occupancy: Occupancy, out: &mut [f32]) {
         let (n, d) = (self.window, self.row_len());
         out.fill(0.0);
         self.put_row(&mut out[(n - 1) * d..], obs, occupancy);
@@ -500,9 +500,9 @@ mod tests {
         assert_eq!(firsts(&s2), vec![0.0, 30.0, 30.5]);
         // acting at K = 7 for env 0 (t = 4): o5 o6 then the current observation
         let mut w = vec![0.0; 3 * OBS_DIM];
-        r.act_window(&ring, 7, 0, 4, &[99.0; OBS_DIM], [0; 4], &mut w);
+        r.act_window(&ring, 7, 0, 4, &[99.0; OBS_DIM], [0; 6], &mut w);
         assert_eq!(firsts(&w), vec![50.0, 60.0, 99.0]);
-        r.act_window(&ring, 7, 0, 0, &[99.0; OBS_DIM], [0; 4], &mut w);
+        r.act_window(&ring, 7, 0, 0, &[99.0; OBS_DIM], [0; 6], &mut w);
         assert_eq!(firsts(&w), vec![0.0, 0.0, 99.0]);
     }
 
@@ -514,8 +514,8 @@ mod tests {
         let (r, mut ring) = ring_after(7);
         for (i, t) in ring.iter_mut().enumerate() {
             let (k, e) = (t.obs[0] as u32 / 10, i as u32 % 2);
-            t.occupancy = [k + 16 * e, 0, 0, 0];
-            t.next_occupancy = [1 << 8 | k, 0, 0, 0];
+            t.occupancy = [k + 16 * e, 0, 0, 0, 0, 0];
+            t.next_occupancy = [1 << 8 | k, 0, 0, 0, 0, 0];
         }
         let r = Ring { patch: 3, ..r };
         assert_eq!(r.row_len(), 20);
@@ -533,22 +533,25 @@ mod tests {
         assert!(s[..40].iter().all(|v| *v == 0.0) && s2[..20].iter().all(|v| *v == 0.0));
         assert_eq!((bits(&s, 2), bits(&s2, 1), bits(&s2, 2)), (of(3), of(3), of(259)));
         let mut w = vec![1.0; 60];
-        r.act_window(&ring, 7, 0, 4, &[99.0; OBS_DIM], [0b101, 0, 0, 0], &mut w);
+        r.act_window(&ring, 7, 0, 4, &[99.0; OBS_DIM], [0b101, 0, 0, 0, 0, 0], &mut w);
         assert_eq!((bits(&w, 0), bits(&w, 1), bits(&w, 2)), (of(5), of(6), of(5)));
         assert_eq!(w[40..51], [99.0; 11]);
         let b = r.gather(&ring, &[r.slot(6, 1) as u32], 1.0);
         assert_eq!((b.s.len(), &b.s2[51..60]), (60, &of(262)[..]));
-        // a word-1 bit: float 32 + c of a 7x7 patch
+        // a word-1 bit: float 32 + c of a 7x7 patch; word 3 bit 24: float 120 of an 11x11 patch
         let mut f = vec![0.0; 49];
-        patch_floats([1 << 31, 1 << 16], &mut f);
+        patch_floats(&[1 << 31, 1 << 16, 0, 0], &mut f);
         assert_eq!((f[31], f[48], f.iter().sum::<f32>()), (1.0, 1.0, 2.0));
+        let mut f = vec![0.0; 121];
+        patch_floats(&[1, 1 << 31, 1 << 5, 1 << 24], &mut f);
+        assert_eq!((f[0], f[63], f[69], f[120], f.iter().sum::<f32>()), (1.0, 1.0, 1.0, 1.0, 4.0));
         // visit marks of side 5 after the 3x3 patch: rows of 11 + 9 + 25 floats, the visit bits
-        // from occupancy words 2..4 (here o_t word 2 = k, word 3 = 1 << 24 (float 56); the current
+        // from occupancy words 4..6 (here o_t word 4 = k, word 5 = 1 << 24 (float 56); the current
         // observation 0b110)
         for (i, t) in ring.iter_mut().enumerate() {
             let k = t.obs[0] as u32 / 10;
-            t.occupancy[2..].copy_from_slice(&[k, 1 << 24]);
-            t.next_occupancy[2..].copy_from_slice(&[1 << 3 | k, i as u32 % 2]);
+            t.occupancy[4..].copy_from_slice(&[k, 1 << 24]);
+            t.next_occupancy[4..].copy_from_slice(&[1 << 3 | k, i as u32 % 2]);
         }
         let r = Ring { visits: 5, ..r };
         assert_eq!(r.row_len(), 45);
@@ -561,7 +564,7 @@ mod tests {
         assert_eq!((visit(&s, 0), visit(&s, 2), visit(&s2, 2)), (of5(4, 0), of5(6, 0), of5(14, 0)));
         assert_eq!(s[2 * 45 + 11..2 * 45 + 20], of(22)[..], "the patch floats stay before the visit floats");
         let mut w = vec![1.0; 135];
-        r.act_window(&ring, 7, 0, 4, &[99.0; OBS_DIM], [0b101, 0, 0b110, 0], &mut w);
+        r.act_window(&ring, 7, 0, 4, &[99.0; OBS_DIM], [0b101, 0, 0, 0, 0b110, 0], &mut w);
         assert_eq!((visit(&w, 0), visit(&w, 2)), (of5(5, 0), of5(6, 0)));
         assert_eq!(w[90 + 11..90 + 20], of(5)[..]);
     }

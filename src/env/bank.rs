@@ -23,7 +23,7 @@
 //! A map without movers gives the static numbers, bit for bit.
 
 use super::cpu::pack_pos;
-use super::params::{check_patch, EnvConfig, RAY_RANGE};
+use super::params::{check_patch, EnvConfig, PatchWords, PATCH_WORDS, RAY_RANGE};
 use super::EnvError;
 use crate::map::movers::MoverCritical;
 use crate::map::pairs::PairTable;
@@ -134,25 +134,25 @@ pub fn packed_rays(grid: &Grid, p: Pos) -> u32 {
     (0..NUM_ACTIONS).map(|a| ray(grid, p, a) << (4 * a)).fold(0, |acc, r| acc | r)
 }
 
-/// The local occupancy patch of side `k` (odd, 3 ..= 7) at cell `p` = (x, y) of `grid`, as two
-/// words: with r = (k - 1) / 2, bit (j * k + i) is 1 when the cell (x - r + i, y - r + j) is
-/// blocked (an obstacle or outside the map), for i, j in 0..k; word 0 holds bits 0..32, word 1
-/// bits 32..49 (the rest are 0). The robot's own cell (bit r * k + r) is free wherever a robot
+/// The local occupancy patch of side `k` (odd, 3 ..= [`MAX_PATCH`]) at cell `p` = (x, y) of
+/// `grid`, as [`PATCH_WORDS`] words: with r = (k - 1) / 2, bit (j * k + i) is 1 when the cell
+/// (x - r + i, y - r + j) is blocked (an obstacle or outside the map), for i, j in 0..k; bit c
+/// is bit c % 32 of word c / 32 (the bits from k^2 on are 0). The robot's own cell (bit r * k + r) is free wherever a robot
 /// stands; the bank stores the bits of free cells only (0 for obstacles). The network sees bit c
 /// as float c of the k^2 patch floats after the 11 observation floats (0.0 or 1.0).
-pub fn patch_bits(grid: &Grid, p: Pos, k: u32) -> [u32; 2] {
+pub fn patch_bits(grid: &Grid, p: Pos, k: u32) -> PatchWords {
     let (w, h) = (grid.width() as i64, grid.height() as i64);
     window_bits(p.x, p.y, k, |x, y| x < 0 || y < 0 || x >= w || y >= h || grid.is_blocked(Pos::new(x as u32, y as u32)))
 }
 
-/// The bits of the k x k window (odd k <= 7) around cell (x, y) as two words: with
-/// r = (k - 1) / 2, bit (j * k + i) is `cell(x - r + i, y - r + j)` for i, j in 0..k (word 0
-/// bits 0..32, word 1 bits 32..49). The one bit order of the occupancy patch ([`patch_bits`])
-/// and the visit marks ([`super::cpu::visit_marks`]).
+/// The bits of the k x k window (odd k, k^2 <= 32 W) around cell (x, y) as W words: with
+/// r = (k - 1) / 2, bit (j * k + i) is `cell(x - r + i, y - r + j)` for i, j in 0..k (bit c in
+/// bit c % 32 of word c / 32). The one bit order of the occupancy patch ([`patch_bits`]) and
+/// the visit marks ([`super::cpu::visit_marks`]).
 #[inline(always)]
-pub fn window_bits(x: u32, y: u32, k: u32, cell: impl Fn(i64, i64) -> bool) -> [u32; 2] {
+pub fn window_bits<const W: usize>(x: u32, y: u32, k: u32, cell: impl Fn(i64, i64) -> bool) -> [u32; W] {
     let r = (k as i64 - 1) / 2;
-    let mut words = [0u32; 2];
+    let mut words = [0u32; W];
     for j in 0..k as i64 {
         for i in 0..k as i64 {
             let bit = (j * k as i64 + i) as usize;
@@ -229,7 +229,7 @@ pub struct MapBank {
     pub patch: u32,
     /// `[num_maps * stride * max_height]` the [`patch_bits`] of every free cell (0 for blocked
     /// and padding cells), indexed like `cells`; empty when `patch` is 0.
-    pub occupancy: Vec<[u32; 2]>,
+    pub occupancy: Vec<PatchWords>,
     /// `[num_maps]` (first mover, count) of every map's movers in `movers` ((0, 0): none).
     pub mover_ranges: Vec<[u32; 2]>,
     /// `[total movers]` the movers of all maps, in map order and each map's file order.
@@ -390,7 +390,7 @@ impl MapBank {
         let (mut mover_ranges, mut mover_recs, mut mover_cells) = (Vec::with_capacity(maps.len()), Vec::new(), Vec::new());
         let per_map = stride * max_height;
         let total = check_cells(maps.len(), stride, max_height)?;
-        let mut occupancy = vec![[0u32; 2]; if cfg.patch > 0 { total } else { 0 }];
+        let mut occupancy = vec![[0u32; PATCH_WORDS]; if cfg.patch > 0 { total } else { 0 }];
         let blocked = Cell { rays: 0, area: AreaType::Obstacle as u32, reward: cfg.reward.r_obstacle };
         let mut cells = vec![blocked; total];
         let mut infos = Vec::with_capacity(maps.len());
@@ -506,11 +506,11 @@ impl MapBank {
         &self.cells[(self.maps[m as usize].cell_base + y * self.stride + x) as usize]
     }
 
-    /// The occupancy words of a robot at (x, y) of map `m` ([`patch_bits`]; [0, 0] when the
-    /// patch is off).
-    pub fn occupancy_at(&self, m: u32, x: u32, y: u32) -> [u32; 2] {
+    /// The patch words of a robot at (x, y) of map `m` ([`patch_bits`]; 0s when the patch is
+    /// off).
+    pub fn occupancy_at(&self, m: u32, x: u32, y: u32) -> PatchWords {
         if self.patch == 0 {
-            return [0; 2];
+            return [0; PATCH_WORDS];
         }
         self.occupancy[(self.maps[m as usize].cell_base + y * self.stride + x) as usize]
     }
@@ -597,9 +597,9 @@ impl MapBank {
 
     /// The occupancy words of a robot at (x, y) of map `m` at step t: [`MapBank::occupancy_at`]
     /// with the movers' cells at t inside the k x k patch set as blocked, the robot's own cell
-    /// left free. [0, 0] when the patch is off.
+    /// left free. 0s when the patch is off.
     #[inline(always)]
-    pub fn occupancy_at_step(&self, m: u32, x: u32, y: u32, t: u32) -> [u32; 2] {
+    pub fn occupancy_at_step(&self, m: u32, x: u32, y: u32, t: u32) -> PatchWords {
         let mut words = self.occupancy_at(m, x, y);
         if self.patch == 0 {
             return words;
@@ -805,7 +805,7 @@ mod shape_tests {
     }
 
     /// The occupancy patch of every cell of a bank of 3 maps of different sizes padded to 16x16
-    /// (k = 3, 5, 7) equals a reading of the grid through a padded copy (borders and the bank's
+    /// (k = 3, 5, 7, 9, 11) equals a reading of the grid through a padded copy (borders and the bank's
     /// padding are blocked); obstacle and padding cells hold 0; a hand-checked corner; the bank
     /// refuses a bad k and a replacement with another patch.
     #[test]
@@ -815,8 +815,8 @@ mod shape_tests {
         let maps: Vec<(&Grid, &PairTable)> = grids.iter().zip(&tables).collect();
         let mut cfg = EnvConfig::new(1, Preset::Clearance);
         let off = MapBank::new(&maps, &cfg).unwrap();
-        assert!(off.patch == 0 && off.occupancy.is_empty() && off.occupancy_at(1, 3, 3) == [0, 0]);
-        for k in [3u32, 5, 7] {
+        assert!(off.patch == 0 && off.occupancy.is_empty() && off.occupancy_at(1, 3, 3) == [0; PATCH_WORDS]);
+        for k in [3u32, 5, 7, 9, 11] {
             cfg.patch = k;
             let bank = MapBank::new(&maps, &cfg).unwrap();
             assert_eq!((bank.stride, bank.max_height, bank.occupancy.len()), (16, 16, 3 * 256));
@@ -834,10 +834,10 @@ mod shape_tests {
                     for x in 0..16u32 {
                         let got = bank.occupancy[(bank.maps[m].cell_base + y * 16 + x) as usize];
                         if (x as i64) >= w || (y as i64) >= h || g.is_blocked(Pos::new(x, y)) {
-                            assert_eq!(got, [0, 0], "map {m} k {k}: blocked or padding cell ({x}, {y})");
+                            assert_eq!(got, [0; PATCH_WORDS], "map {m} k {k}: blocked or padding cell ({x}, {y})");
                             continue;
                         }
-                        let mut want = [0u32; 2];
+                        let mut want = [0u32; PATCH_WORDS];
                         for j in 0..k as usize {
                             for i in 0..k as usize {
                                 if rows[y as usize + j][x as usize + i] {
@@ -848,13 +848,15 @@ mod shape_tests {
                         }
                         assert_eq!(got, want, "map {m} k {k}: cell ({x}, {y})");
                         assert_eq!(bank.occupancy_at(m as u32, x, y), want);
-                        assert_eq!(got[0] >> (r * k as i64 + r) as u32 & 1, 0, "the robot's own cell is free");
-                        if k < 7 {
-                            assert!(got[1] == 0 && got[0] >> (k * k) == 0, "bits beyond k^2");
-                        } else {
-                            assert_eq!(got[1] >> 17, 0, "bits beyond 49");
+                        let own = (r * k as i64 + r) as usize;
+                        assert_eq!(got[own / 32] >> (own % 32) & 1, 0, "the robot's own cell is free");
+                        let bits = (k * k) as usize;
+                        for (w, word) in got.iter().enumerate() {
+                            let valid = bits.saturating_sub(32 * w).min(32);
+                            let mask = if valid == 32 { u32::MAX } else { (1u32 << valid) - 1 };
+                            assert_eq!(word & !mask, 0, "map {m} k {k}: bits beyond k^2 = {bits} in word {w}");
                         }
-                        blocked_bits += got[0].count_ones() + got[1].count_ones();
+                        blocked_bits += got.iter().map(|w| w.count_ones()).sum::<u32>();
                     }
                 }
             }
@@ -863,19 +865,25 @@ mod shape_tests {
         // a 4x3 open map, k = 3: at (0, 0) the row above and the column left are off the map:
         // bits 0, 1, 2 (row j = 0), 3 (j = 1, i = 0), 6 (j = 2, i = 0)
         let open = Grid::new(4, 3);
-        assert_eq!(patch_bits(&open, Pos::new(0, 0), 3), [0b100_1111, 0]);
+        assert_eq!(patch_bits(&open, Pos::new(0, 0), 3), [0b100_1111, 0, 0, 0]);
         // at (3, 1): the column right of the map, bits 2, 5, 8
-        assert_eq!(patch_bits(&open, Pos::new(3, 1), 3), [0b1_0010_0100, 0]);
+        assert_eq!(patch_bits(&open, Pos::new(3, 1), 3), [0b1_0010_0100, 0, 0, 0]);
         // k = 7 at (1, 1) of the 4x3 map: rows j = 0, 1 (y = -2, -1) and j = 5, 6 (y = 3, 4) are
         // off the map (28 bits), and in rows j = 2, 3, 4 the columns i = 0, 1 (x = -2, -1) and
         // i = 6 (x = 4): 3 x 3 more
         let w7 = patch_bits(&open, Pos::new(1, 1), 7);
         assert_eq!(w7[0].count_ones() + w7[1].count_ones(), 28 + 9);
-        assert_eq!(w7[1] >> 17, 0);
-        for bad in [1u32, 2, 4, 9] {
+        assert_eq!((w7[1] >> 17, w7[2], w7[3]), (0, 0, 0));
+        // k = 11 at (1, 1): rows j = 0..4 (y = -4..=-1) and j = 7..11 (y = 3..=6) are off the map
+        // (8 x 11 = 88 bits), and in rows j = 4..7 the columns i = 0..4 (x = -4..=-1) and
+        // i = 8..11 (x = 4..=6): 3 x 7 more; bit 120 is cell (6, 6), word 3 bit 24
+        let w11 = patch_bits(&open, Pos::new(1, 1), 11);
+        assert_eq!(w11.iter().map(|w| w.count_ones()).sum::<u32>(), 88 + 21);
+        assert_eq!((w11[3] >> 24, w11[3] >> 25), (1, 0));
+        for bad in [1u32, 2, 4, 13] {
             cfg.patch = bad;
             let e = err(MapBank::new(&maps, &cfg));
-            assert!(e.contains(&format!("patch = {bad} must be 0 (off) or the odd side 3, 5 or 7")), "{e}");
+            assert!(e.contains(&format!("patch = {bad} must be 0 (off) or an odd side 3 ..= 11")), "{e}");
         }
         cfg.patch = 5;
         let five = MapBank::new(&maps, &cfg).unwrap();

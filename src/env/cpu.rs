@@ -16,7 +16,10 @@
 //! - the loops are compiled for AVX2 as well and pick it at run time.
 
 use super::bank::{path_cost, Cell, MapBank, MapInfo};
-use super::params::{check_patch, check_visits, ActParams, EnvConfig, StepParams, MAX_ENVS, OBS_DIM, RAY_RANGE};
+use super::params::{
+    check_patch, check_visits, ActParams, EnvConfig, Occupancy, PatchWords, StepParams, VisitWords, MAX_ENVS, OBS_DIM, OCC_WORDS, PATCH_WORDS,
+    RAY_RANGE, VISIT_WORDS,
+};
 use super::stats::{self, EnvStats, EpisodeSummary};
 use super::EnvError;
 use crate::hash::{hash4, pcg, purpose, unit_f32};
@@ -47,7 +50,7 @@ pub struct EnvState {
     pub ret: f32,
 }
 
-/// One replay ring slot (WGSL `Transition`, 38 words = 152 bytes).
+/// One replay ring slot (WGSL `Transition`, 42 words = 168 bytes).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct Transition {
@@ -69,11 +72,11 @@ pub struct Transition {
     pub pos: u32,
     /// The robot's cell at the true o_{t+1}, packed like `pos`.
     pub next_pos: u32,
-    /// The occupancy words of o_t: words 0..2 the local occupancy patch as bits (k x k, k <= 7;
-    /// 0 when the patch is off), words 2..4 the visit marks ([`visit_marks`]; 0 when off).
-    pub occupancy: [u32; 4],
+    /// The occupancy words of o_t: words 0..4 the local occupancy patch as bits (k x k, k <= 11;
+    /// 0 when the patch is off), words 4..6 the visit marks ([`visit_marks`]; 0 when off).
+    pub occupancy: Occupancy,
     /// The occupancy words of the true o_{t+1}, like `occupancy`.
-    pub next_occupancy: [u32; 4],
+    pub next_occupancy: Occupancy,
 }
 
 /// A cell packed into one word, x | y << 16 (maps are at most 65535 cells a side).
@@ -89,16 +92,19 @@ pub fn unpack_pos(p: u32) -> (u32, u32) {
 }
 
 /// Words (4 bytes) per [`Transition`]: obs at 0..11, next_obs at 11..22, then action 22,
-/// reward 23, gamma 24, terminal 25, truncated 26, step 27, pos 28, next_pos 29, occupancy 30..34
-/// (patch 30..32, visit marks 32..34), next_occupancy 34..38 (patch 34..36, visit marks 36..38);
+/// reward 23, gamma 24, terminal 25, truncated 26, step 27, pos 28, next_pos 29, occupancy 30..36
+/// (patch 30..34, visit marks 34..36), next_occupancy 36..42 (patch 36..40, visit marks 40..42);
 /// a gather kernel may read the ring as `array<u32>` with this stride.
-pub const TRANSITION_WORDS: usize = 38;
+pub const TRANSITION_WORDS: usize = 42;
 
-/// The four occupancy words of an observation: its patch words `patch`, then its visit marks
-/// `visits`.
+/// The [`OCC_WORDS`] occupancy words of an observation: its patch words `patch`, then its visit
+/// marks `visits`.
 #[inline(always)]
-pub fn occupancy_words(patch: [u32; 2], visits: [u32; 2]) -> [u32; 4] {
-    [patch[0], patch[1], visits[0], visits[1]]
+pub fn occupancy_words(patch: PatchWords, visits: VisitWords) -> Occupancy {
+    let mut words = [0; OCC_WORDS];
+    words[..PATCH_WORDS].copy_from_slice(&patch);
+    words[PATCH_WORDS..].copy_from_slice(&visits);
+    words
 }
 
 /// Words per env of the visited-cells bitset of envs on `bank`: one bit per padded cell, bit
@@ -123,14 +129,14 @@ pub fn start_visits(visited: &mut [u32], stride: u32, s: &EnvState) {
 }
 
 /// The visit marks of a robot at (x, y) of map `m` with a k x k window (odd k <= 7, 0 = off:
-/// [0, 0]), from the env's bitset `visited`: with r = (k - 1) / 2, bit (j * k + i) is 1 when
+/// 0s), from the env's bitset `visited`: with r = (k - 1) / 2, bit (j * k + i) is 1 when
 /// the cell (x - r + i, y - r + j) is inside the map and visited in this episode, for i, j in
 /// 0..k (the bit order of [`super::bank::patch_bits`]; the robot's own cell, bit r * k + r, is
 /// always visited). Word 0 holds bits 0..32, word 1 bits 32..49.
 #[inline(always)]
-pub fn visit_marks(bank: &MapBank, visited: &[u32], m: u32, x: u32, y: u32, k: u32) -> [u32; 2] {
+pub fn visit_marks(bank: &MapBank, visited: &[u32], m: u32, x: u32, y: u32, k: u32) -> VisitWords {
     if k == 0 {
-        return [0; 2];
+        return [0; VISIT_WORDS];
     }
     let info = &bank.maps[m as usize];
     let (w, h) = (info.width as i64, info.height as i64);
@@ -310,7 +316,7 @@ pub fn step_one(
     st: &mut EnvStats,
     action: u32,
     obs: &mut [f32],
-    occupancy: &mut [u32; 4],
+    occupancy: &mut Occupancy,
     visited: &mut [u32],
     tr: &mut Transition,
 ) {
@@ -475,7 +481,7 @@ fn step_env(
     st: &mut EnvStats,
     action: u32,
     obs: &mut [f32],
-    occupancy: &mut [u32; 4],
+    occupancy: &mut Occupancy,
     visited: &mut [u32],
     tr: &mut Transition,
 ) {
@@ -526,7 +532,7 @@ fn step_env(
     tr.next_pos = pack_pos(nx, ny);
     let patch = p.patch != 0;
     let next_patch = match (patch, movers) {
-        (false, _) => [0; 2],
+        (false, _) => [0; PATCH_WORDS],
         (true, false) => bank.occupancy[next_at],
         (true, true) => bank.occupancy_at_step(s.map, nx, ny, t1),
     };
@@ -535,7 +541,7 @@ fn step_env(
         mark_visited(visited, bank.stride, nx, ny);
         visit_marks(bank, visited, s.map, nx, ny, p.visits)
     } else {
-        [0; 2]
+        [0; VISIT_WORDS]
     };
     let next_occupancy = occupancy_words(next_patch, next_marks);
     tr.occupancy = *occupancy;
@@ -568,7 +574,7 @@ fn step_env(
             if patch {
                 bank.occupancy[start]
             } else {
-                [0; 2]
+                [0; PATCH_WORDS]
             }
         } else {
             obs.copy_from_slice(&observe(&bank.cell_at_step(map, s.x, s.y, 0), s.x, s.y, s.gx, s.gy, m, p.goal_inv_scale));
@@ -578,7 +584,7 @@ fn step_env(
             start_visits(visited, bank.stride, s);
             visit_marks(bank, visited, map, s.x, s.y, p.visits)
         } else {
-            [0; 2]
+            [0; VISIT_WORDS]
         };
         *occupancy = occupancy_words(start_patch, start_marks);
     } else {
@@ -660,7 +666,7 @@ pub fn initial_visits(bank: &MapBank, p: &StepParams, state: &[EnvState]) -> Vec
 /// The occupancy words `[N]` of the envs in `state` at their current cells and steps: the patch
 /// ([`MapBank::occupancy_at_step`]) and the visit marks of their bitsets `visited`
 /// `[N, p.visit_words]` ([`visit_marks`]).
-pub fn occupancy_of(bank: &MapBank, p: &StepParams, state: &[EnvState], visited: &[u32]) -> Vec<[u32; 4]> {
+pub fn occupancy_of(bank: &MapBank, p: &StepParams, state: &[EnvState], visited: &[u32]) -> Vec<Occupancy> {
     let w = p.visit_words as usize;
     state
         .iter()
@@ -689,7 +695,7 @@ pub struct EnvCpu {
     /// The occupancy words of every env's current observation: the patch
     /// ([`MapBank::occupancy_at`]; 0 when the patch is off), then the visit marks
     /// ([`visit_marks`]; 0 when visits are off).
-    pub occupancy: Vec<[u32; 4]>,
+    pub occupancy: Vec<Occupancy>,
     /// `[N, params.visit_words]` every env's visited cells in its episode (empty when visits are
     /// off).
     pub visited: Vec<u32>,
@@ -708,7 +714,7 @@ struct Block<'a> {
     state: &'a mut [EnvState],
     stats: &'a mut [EnvStats],
     obs: &'a mut [f32],
-    occupancy: &'a mut [[u32; 4]],
+    occupancy: &'a mut [Occupancy],
     /// The blocks' visited-cells bitsets (empty when visits are off).
     visited: &'a mut [u32],
     actions: &'a mut [u32],
@@ -889,7 +895,7 @@ mod tests {
         use std::mem::size_of;
         assert_eq!(size_of::<Transition>(), TRANSITION_WORDS * 4);
         assert_eq!(std::mem::offset_of!(Transition, occupancy), 30 * 4);
-        assert_eq!(std::mem::offset_of!(Transition, next_occupancy), 34 * 4);
+        assert_eq!(std::mem::offset_of!(Transition, next_occupancy), 36 * 4);
         assert_eq!(size_of::<EnvState>(), 48);
         assert_eq!(size_of::<EnvStats>(), 32);
         assert_eq!(size_of::<MapInfo>(), 32);
@@ -904,7 +910,7 @@ mod tests {
         state: Vec<EnvState>,
         stats: Vec<EnvStats>,
         obs: Vec<f32>,
-        occupancy: Vec<[u32; 4]>,
+        occupancy: Vec<Occupancy>,
         visited: Vec<u32>,
         actions: Vec<u32>,
         ring: Vec<Transition>,
@@ -931,7 +937,7 @@ mod tests {
 
     /// The visits of env `e` in state `s` begin anew (after a bank replacement) in the bitsets
     /// `visited`; its occupancy words.
-    fn restart_visits(env: &EnvCpu, visited: &mut [u32], e: usize, s: &EnvState) -> [u32; 4] {
+    fn restart_visits(env: &EnvCpu, visited: &mut [u32], e: usize, s: &EnvState) -> Occupancy {
         let w = env.params.visit_words as usize;
         let v = &mut visited[e * w..(e + 1) * w];
         if w > 0 {
@@ -942,9 +948,9 @@ mod tests {
 
     /// The visit marks of a k x k window at (x, y) on a `w` x `h` map whose visited cells in the
     /// episode are `seen`, by definition: bit j k + i for the cell (x - r + i, y - r + j) in `seen`.
-    fn marks_by_definition(seen: &std::collections::HashSet<(i64, i64)>, x: u32, y: u32, k: u32) -> [u32; 2] {
+    fn marks_by_definition(seen: &std::collections::HashSet<(i64, i64)>, x: u32, y: u32, k: u32) -> VisitWords {
         let r = (k as i64 - 1) / 2;
-        let mut words = [0u32; 2];
+        let mut words = [0u32; VISIT_WORDS];
         for j in 0..k as i64 {
             for i in 0..k as i64 {
                 if seen.contains(&(x as i64 - r + i, y as i64 - r + j)) {
@@ -982,16 +988,16 @@ mod tests {
                 let tr = &env.ring[row * env.n() + e];
                 let ((x0, y0), (x1, y1)) = (unpack_pos(tr.pos), unpack_pos(tr.next_pos));
                 let seen = &mut self.seen[e];
-                let want_t = if k == 0 { [0; 2] } else { marks_by_definition(seen, x0, y0, k) };
-                assert_eq!(tr.occupancy[2..], want_t, "{what}: visit marks of o_t of env {e} at ({x0}, {y0})");
+                let want_t = if k == 0 { [0; VISIT_WORDS] } else { marks_by_definition(seen, x0, y0, k) };
+                assert_eq!(tr.occupancy[PATCH_WORDS..], want_t, "{what}: visit marks of o_t of env {e} at ({x0}, {y0})");
                 seen.insert((x1 as i64, y1 as i64));
-                let want_next = if k == 0 { [0; 2] } else { marks_by_definition(seen, x1, y1, k) };
-                assert_eq!(tr.next_occupancy[2..], want_next, "{what}: visit marks of o_t+1 of env {e} at ({x1}, {y1})");
+                let want_next = if k == 0 { [0; VISIT_WORDS] } else { marks_by_definition(seen, x1, y1, k) };
+                assert_eq!(tr.next_occupancy[PATCH_WORDS..], want_next, "{what}: visit marks of o_t+1 of env {e} at ({x1}, {y1})");
                 if s.step == 0 {
                     *seen = [(s.x as i64, s.y as i64)].into();
                 }
-                let want = if k == 0 { [0; 2] } else { marks_by_definition(seen, s.x, s.y, k) };
-                assert_eq!(env.occupancy[e][2..], want, "{what}: visit marks of env {e} at ({}, {})", s.x, s.y);
+                let want = if k == 0 { [0; VISIT_WORDS] } else { marks_by_definition(seen, s.x, s.y, k) };
+                assert_eq!(env.occupancy[e][PATCH_WORDS..], want, "{what}: visit marks of env {e} at ({}, {})", s.x, s.y);
                 set += (want[0].count_ones() + want[1].count_ones()) as u64;
             }
             set
@@ -1019,7 +1025,7 @@ mod tests {
     /// The occupancy words of a robot at (x, y) of `grid` with a k x k patch, read from a copy of
     /// the grid padded by r = (k - 1) / 2 blocked cells on every side: the k x k block whose
     /// top-left corner is (x, y) in the padded copy, row by row, bit j * k + i.
-    fn patch_by_reading(grid: &crate::map::Grid, x: u32, y: u32, k: u32) -> [u32; 2] {
+    fn patch_by_reading(grid: &crate::map::Grid, x: u32, y: u32, k: u32) -> PatchWords {
         let r = ((k - 1) / 2) as usize;
         let (w, h) = (grid.width(), grid.height());
         let mut padded = vec![vec![true; w + 2 * r]; h + 2 * r];
@@ -1029,7 +1035,7 @@ mod tests {
             }
         }
         let cells: Vec<bool> = (0..k as usize).flat_map(|j| padded[y as usize + j][x as usize..x as usize + k as usize].to_vec()).collect();
-        let mut words = [0u32; 2];
+        let mut words = [0u32; PATCH_WORDS];
         for (c, b) in cells.iter().enumerate() {
             if *b {
                 words[c / 32] |= 1 << (c % 32);
@@ -1058,8 +1064,8 @@ mod tests {
     /// goal features over the map's size and over a scale (6: not a power of two, 8),
     /// fixed and drawn maps, epsilon-greedy over random Q and host-set actions above 7, 600
     /// iterations (many episodes end and reset), the map bank replaced by 3 other maps at
-    /// iteration 301 (restart_env env by env). The goal features follow their definition. Three
-    /// more cases with the occupancy patch on (k = 3, 5, 7): the occupancy words of the current
+    /// iteration 301 (restart_env env by env). The goal features follow their definition. Five
+    /// more cases with the occupancy patch on (k = 3, 5, 7, 9, 11): the occupancy words of the current
     /// observations and of the ring follow too, and equal a brute-force reading of the grids.
     /// With visit marks on (k = 3, 5, 7, with and without the patch) the marks of the current
     /// observations and of the ring equal the visited cells recomputed from every env's
@@ -1079,6 +1085,8 @@ mod tests {
             (Collision::End, true, 0.0, false, 3, 5),
             (Collision::Stay, false, 6.0, true, 5, 0),
             (Collision::End, false, 8.0, true, 7, 7),
+            (Collision::Stay, true, 8.0, true, 9, 0),
+            (Collision::End, true, 8.0, true, 11, 5),
         ] {
             let mut cfg = EnvConfig::new(777, crate::map::Preset::Clearance);
             cfg.patch = patch;
@@ -1159,13 +1167,13 @@ mod tests {
                 marks_set += walks.check_step(&env, row, &what);
                 let grids = if it >= 301 { &grids_b } else { &grids_a };
                 for (e, s) in env.state.iter().enumerate() {
-                    let want = if patch == 0 { [0; 2] } else { patch_by_reading(&grids[s.map as usize], s.x, s.y, patch) };
-                    assert_eq!(env.occupancy[e][..2], want, "{what}: occupancy of env {e} at ({}, {})", s.x, s.y);
-                    patch_bits_set += (want[0].count_ones() + want[1].count_ones()) as u64;
+                    let want = if patch == 0 { [0; PATCH_WORDS] } else { patch_by_reading(&grids[s.map as usize], s.x, s.y, patch) };
+                    assert_eq!(env.occupancy[e][..PATCH_WORDS], want, "{what}: occupancy of env {e} at ({}, {})", s.x, s.y);
+                    patch_bits_set += want.iter().map(|w| w.count_ones()).sum::<u32>() as u64;
                 }
                 for t in &env.ring {
                     assert!(
-                        patch > 0 || (t.occupancy[..2] == [0; 2] && t.next_occupancy[..2] == [0; 2]),
+                        patch > 0 || (t.occupancy[..PATCH_WORDS] == [0; PATCH_WORDS] && t.next_occupancy[..PATCH_WORDS] == [0; PATCH_WORDS]),
                         "{what}: occupancy words with the patch off"
                     );
                 }

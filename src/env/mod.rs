@@ -25,11 +25,11 @@
 //!   size: clamp(dx / S, -1, 1), clamp(dy / S, -1, 1), min(dist / S, 1) (1/S rounded once on the
 //!   host, then multiplied). The rays are a static property of a cell and are precomputed into
 //!   the map bank.
-//! - Occupancy patch ([`EnvConfig::patch`] = k, odd 3 ..= 7; 0 = off): every observation also
-//!   has two occupancy words, with r = (k - 1) / 2 bit (j k + i) = 1 when the cell
-//!   (x - r + i, y - r + j) is blocked (an obstacle or outside the map), i, j in 0..k; word 0
-//!   holds bits 0..32, word 1 bits 32..49 ([`bank::patch_bits`], precomputed per free cell into
-//!   the bank). The robot's own cell is free. The env keeps them beside the 11 floats (`obs`
+//! - Occupancy patch ([`EnvConfig::patch`] = k, odd 3 ..= 11; 0 = off): every observation also
+//!   has [`PATCH_WORDS`] = 4 patch words, with r = (k - 1) / 2 bit (j k + i) = 1 when the cell
+//!   (x - r + i, y - r + j) is blocked (an obstacle or outside the map), i, j in 0..k; bit c is
+//!   bit c % 32 of word c / 32, up to bit 120 ([`bank::patch_bits`], precomputed per free cell
+//!   into the bank). The robot's own cell is free. The env keeps them beside the 11 floats (`obs`
 //!   [N, 11] and `occupancy` [N], the ring's `occupancy` / `next_occupancy`); the network
 //!   windows expand them to k^2 floats 0.0 / 1.0 after the 11 (`agent::replay`). Off: both
 //!   words are 0 and the network sees 11 floats.
@@ -38,7 +38,7 @@
 //!   (`visited` [N, words], bit y * stride + x, [`visit_words`]): cleared at every episode start
 //!   (the initial ones, an auto-reset, a bank replacement) and the start cell marked; after every
 //!   step the robot's cell is marked (a collision marks nothing new). Every observation carries
-//!   two visit words beside its patch words (occupancy words 2..4 of `occupancy` [N] and of the
+//!   two visit words after its patch words (occupancy words 4..6 of `occupancy` [N] and of the
 //!   ring's `occupancy` / `next_occupancy`): with r = (v - 1) / 2, bit (j v + i) = 1 when cell
 //!   (x - r + i, y - r + j) is inside the map and visited ([`visit_marks`]; the own cell always
 //!   is). The true o_{t+1} of a transition includes the cell it moved to. The network windows
@@ -83,7 +83,8 @@ pub use cpu::{
     Transition, TRANSITION_WORDS,
 };
 pub use params::{
-    check_patch, check_visits, input_dim, ActParams, Collision, EnvConfig, StepParams, MAX_ENVS, MAX_PATCH, MAX_VISITS, OBS_DIM, RAY_RANGE,
+    check_patch, check_visits, input_dim, ActParams, Collision, EnvConfig, Occupancy, PatchWords, StepParams, VisitWords, MAX_ENVS, MAX_PATCH,
+    MAX_VISITS, OBS_DIM, OCC_WORDS, PATCH_WORDS, RAY_RANGE, VISIT_WORDS,
 };
 pub use stats::{EnvStats, EpisodeSummary};
 

@@ -11,13 +11,32 @@ pub const OBS_DIM: usize = 11;
 /// Ray range R: a ray counts at most this many cells; the observation holds count / R.
 pub const RAY_RANGE: u32 = 8;
 
-/// Largest side k of the local occupancy patch ([`EnvConfig::patch`]): k^2 <= 49 bits fit the
-/// two occupancy words of a [`super::Transition`].
-pub const MAX_PATCH: u32 = 7;
+/// Largest side k of the local occupancy patch ([`EnvConfig::patch`]): k^2 <= 121 bits fit the
+/// [`PATCH_WORDS`] patch words of an observation's occupancy words.
+pub const MAX_PATCH: u32 = 11;
 
 /// Largest side k of the window of visit marks ([`EnvConfig::visits`]): k^2 <= 49 bits fit the
-/// two visit words of a [`super::Transition`]'s occupancy.
+/// [`VISIT_WORDS`] visit words of an observation's occupancy words.
 pub const MAX_VISITS: u32 = 7;
+
+/// Words of the occupancy patch's bits in an observation's occupancy words (bit c in word c / 32).
+pub const PATCH_WORDS: usize = 4;
+
+/// Words of the visit marks' bits in an observation's occupancy words, after the patch words.
+pub const VISIT_WORDS: usize = 2;
+
+/// Occupancy words of one observation: [`PATCH_WORDS`] patch words, then [`VISIT_WORDS`] visit
+/// words (the env's `occupancy` [N] and a [`super::Transition`]'s `occupancy` / `next_occupancy`).
+pub const OCC_WORDS: usize = PATCH_WORDS + VISIT_WORDS;
+
+/// The bits of an occupancy patch (k x k, k <= [`MAX_PATCH`]).
+pub type PatchWords = [u32; PATCH_WORDS];
+
+/// The bits of a window of visit marks (k x k, k <= [`MAX_VISITS`]).
+pub type VisitWords = [u32; VISIT_WORDS];
+
+/// The occupancy words of one observation ([`OCC_WORDS`]).
+pub type Occupancy = [u32; OCC_WORDS];
 
 /// Ok when `k` is a side of the window `field` names (`what`: what the k x k window holds) that
 /// the env supports: 0 (off) or odd 3 ..= `max`.
@@ -25,7 +44,7 @@ fn check_window_side(field: &str, what: &str, k: u32, max: u32) -> Result<(), St
     if k == 0 || (k % 2 == 1 && (3..=max).contains(&k)) {
         Ok(())
     } else {
-        Err(format!("{field} = {k} must be 0 (off) or the odd side 3, 5 or 7 of the k x k {what} around the robot"))
+        Err(format!("{field} = {k} must be 0 (off) or an odd side 3 ..= {max} of the k x k {what} around the robot"))
     }
 }
 

@@ -5,10 +5,10 @@
 //!
 //! - `maps [M]` MapInfo, `cells [M * stride * max_height]` Cell, `pairs [P]` PairRec (the map bank)
 //! - `q [N, 8]` f32 (input of `act`), `actions [N]` u32
-//! - `cell_occupancy [M * stride * max_height]` vec2<u32> (the bank's patch bits; one zero
+//! - `cell_occupancy [M * stride * max_height]` vec4<u32> (the bank's patch words; one zero
 //!   entry when the patch is off)
 //! - `state [N]` EnvState, `stats [N]` EnvStats, `obs [N, 11]` f32 and `occupancy [N]`
-//!   vec4<u32> (the current observations: patch words, visit words)
+//!   array<u32, 6> (the current observations' occupancy words: 4 patch words, 2 visit words)
 //! - `visited [N * visit_words]` u32 (every env's visited-cells bitset; one zero word when visit
 //!   marks are off)
 //! - `mover_ranges [M]` vec2<u32>, `movers [K]` MoverRec, `mover_cells [C]` u32 and
@@ -26,7 +26,10 @@ use crate::env::bank::{MoverRec, DIR_ACTIONS};
 use crate::env::cpu::{initial_state, initial_visits, occupancy_of};
 use crate::env::params::STATS_CHUNK;
 use crate::env::stats::EpisodeSummary;
-use crate::env::{ActParams, BankSize, EnvConfig, EnvError, EnvState, EnvStats, MapBank, StepParams, Transition, OBS_DIM};
+use crate::env::{ActParams, BankSize, EnvConfig, EnvError, EnvState, EnvStats, MapBank, Occupancy, StepParams, Transition, OBS_DIM, OCC_WORDS, PATCH_WORDS};
+
+// shaders/env.wgsl spells the occupancy words as array<u32, 6> (4 patch words, 2 visit words).
+const _: () = assert!(OCC_WORDS == 6 && PATCH_WORDS == 4);
 use crate::map::field::CRITICAL_RADIUS;
 use crate::map::{AreaType, NUM_ACTIONS};
 
@@ -95,7 +98,7 @@ pub struct EnvGpu {
     pub state: wgpu::Buffer,
     pub stats: wgpu::Buffer,
     pub obs: wgpu::Buffer,
-    /// The occupancy words of every env's current observation [N] vec4<u32>: the patch words
+    /// The occupancy words of every env's current observation [N] array<u32, 6>: the patch words
     /// (zeros with the patch off), then the visit words (zeros with visit marks off).
     pub occupancy: wgpu::Buffer,
     /// Every env's visited-cells bitset [N * visit_words] (one zero word with visit marks off).
@@ -137,7 +140,7 @@ impl EnvGpu {
         let cells = storage_from(ctx, "env map bank: cells", &bank.cells)?;
         let pairs = storage_from(ctx, "env map bank: pairs", &bank.pairs)?;
         let cell_occupancy = if bank.occupancy.is_empty() {
-            storage_from(ctx, "env map bank: occupancy (patch off)", &[[0u32; 2]])?
+            storage_from(ctx, "env map bank: occupancy (patch off)", &[[0u32; PATCH_WORDS]])?
         } else {
             storage_from(ctx, "env map bank: occupancy", &bank.occupancy)?
         };
@@ -368,7 +371,7 @@ impl EnvGpu {
     pub fn read_obs(&self, ctx: &GpuContext) -> Result<Vec<f32>, GpuError> {
         read_back(ctx, &self.obs, self.n * OBS_DIM)
     }
-    pub fn read_occupancy(&self, ctx: &GpuContext) -> Result<Vec<[u32; 4]>, GpuError> {
+    pub fn read_occupancy(&self, ctx: &GpuContext) -> Result<Vec<Occupancy>, GpuError> {
         read_back(ctx, &self.occupancy, self.n)
     }
     /// The visited-cells bitsets [N * visit_words] (empty with visit marks off).

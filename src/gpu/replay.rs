@@ -25,7 +25,7 @@ use super::shader::{self, compose_with, Const, Generated, Module, WORKGROUP_SIZE
 use super::split::{SplitArray, SplitLayout};
 use super::{GpuContext, GpuError};
 use crate::agent::replay::{GoalRule, Ring, GOAL_OBS, MAX_N_STEP, NO_RELABEL};
-use crate::env::{EnvState, Transition, OBS_DIM};
+use crate::env::{EnvState, Transition, OBS_DIM, PATCH_WORDS};
 use bytemuck::{Pod, Zeroable};
 use std::mem::{offset_of, size_of};
 
@@ -82,6 +82,7 @@ pub fn consts(patch: usize, visits: usize) -> Vec<Const> {
         Const::u32("OBS", OBS_DIM),
         Const::u32("PATCH_FLOATS", patch * patch),
         Const::u32("VISIT_FLOATS", visits * visits),
+        Const::u32("PATCH_WORDS", PATCH_WORDS),
         Const::u32("T_OCC", w(offset_of!(Transition, occupancy))),
         Const::u32("T_NEXT_OCC", w(offset_of!(Transition, next_occupancy))),
         Const::u32("TW", w(size_of::<Transition>())),
@@ -385,8 +386,9 @@ mod tests {
             let s = super::kernel_source(entry, &modules, parts, patch, visits);
             let d = 11 + patch * patch + visits * visits;
             assert!(s.contains(&format!("const D: u32 = {d}u;")) && s.contains("const T_OCC: u32 = 30u;"), "{entry}");
-            // 38 words per transition: the occupancy words of o_t at 30..34, of o_t+1 at 34..38
-            assert!(s.contains("const TW: u32 = 38u;") && s.contains("const T_NEXT_OCC: u32 = 34u;"), "{entry}");
+            // 42 words per transition: the occupancy words of o_t at 30..36, of o_t+1 at 36..42
+            assert!(s.contains("const TW: u32 = 42u;") && s.contains("const T_NEXT_OCC: u32 = 36u;"), "{entry}");
+            assert!(s.contains("const PATCH_WORDS: u32 = 4u;"), "{entry}");
             let m = validate(entry, &s);
             assert!(m.entry_points.iter().any(|e| e.name == entry), "no entry point {entry}");
         }

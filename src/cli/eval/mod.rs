@@ -11,7 +11,7 @@ use clap::Args;
 use gridnav::agent::checkpoint::{self, Tensor};
 use gridnav::agent::eval::{greedy_rollouts, EvalResult, Query, Reference, Scores};
 use gridnav::agent::{TaskRecord, TrainConfig};
-use gridnav::env::input_dim;
+use gridnav::env::{check_patch, input_dim, MAX_PATCH};
 use gridnav::gpu::{self, nn::GpuUpdater, DeviceKind};
 use gridnav::map::pairs::PairTable;
 use gridnav::map::{self, Grid, Movers, Pos};
@@ -335,7 +335,7 @@ fn input_width(tensors: &[Tensor]) -> Option<usize> {
 /// The patch side k of an input of `d` = 11 + k^2 + v^2 floats with visit marks of side `v`,
 /// when k is one the env supports.
 fn patch_of_width(d: usize, visits: u32) -> Option<u32> {
-    [0u32, 3, 5, 7].into_iter().find(|&k| input_dim(k, visits) == d)
+    (0..=MAX_PATCH).filter(|&k| check_patch(k).is_ok()).find(|&k| input_dim(k, visits) == d)
 }
 
 /// The side of the visit marks a checkpoint's metadata records (`visits`; none: 0, the
@@ -345,7 +345,7 @@ fn meta_visits(meta: &BTreeMap<String, String>, file: &str) -> Result<u32> {
         None => Ok(0),
         Some(m) => match m.parse::<u32>().ok().filter(|v| gridnav::env::check_visits(*v).is_ok()) {
             Some(v) => Ok(v),
-            None => bail!(bad(format!("{file}: the metadata says visits = {m}, which is not 0, 3, 5 or 7"))),
+            None => bail!(bad(format!("{file}: the metadata says visits = {m}, which is not 0 or an odd side 3 ..= {}", gridnav::env::MAX_VISITS))),
         },
     }
 }
@@ -359,8 +359,8 @@ fn describe_width(d: usize, visits: u32) -> String {
         Some(0) if visits == 0 => "11 floats, no occupancy patch".to_string(),
         Some(0) => format!("11 floats{marks}"),
         Some(k) => format!("11 floats and a {k}x{k} occupancy patch{marks}"),
-        None if visits == 0 => "not 11 + k^2 for a patch side k of 0, 3, 5 or 7".to_string(),
-        None => format!("not 11 + k^2 + {} for a patch side k of 0, 3, 5 or 7 and visits = {visits}", visits * visits),
+        None if visits == 0 => format!("not 11 + k^2 for a patch side k of 0 or odd 3 ..= {MAX_PATCH}"),
+        None => format!("not 11 + k^2 + {} for a patch side k of 0 or odd 3 ..= {MAX_PATCH} and visits = {visits}", visits * visits),
     }
 }
 
