@@ -381,6 +381,24 @@ fn the_suite_writes_a_line_per_query_and_a_summary_of_them() {
         assert!(want.is_empty() || close(f(fs, "length_ratio"), fs_mean), "{part}: {fs}");
     }
 
+    // --freespace-patch 5: the replanner senses a 5x5 patch besides the rays (the net has none)
+    let (p5_lines, p5_summary) = eval(&run, &glob, &dir.join("freespace-p5"), &["--scen", "--freespace", "--freespace-patch", "5"]);
+    assert_eq!(p5_summary["freespace_sensing"], serde_json::json!({"patch": 5, "ray_range": 8}));
+    for l in &p5_lines {
+        let grid = map::read_map(Path::new(l["map"].as_str().unwrap())).unwrap();
+        let at = |p: &Value| map::Pos::new(p["x"].as_u64().unwrap() as u32, p["y"].as_u64().unwrap() as u32);
+        let walk =
+            gridnav::plan::freespace::navigate(&grid, at(&l["start"]), at(&l["goal"]), Sensing::of_observation(5), Memory::Perfect, 96)
+                .unwrap();
+        assert!(close(f(l, "freespace_length"), walk.length()), "{l}: library walk {}", walk.length());
+    }
+    assert!(f(&p5_summary["freespace"], "length_ratio") <= f(fs, "length_ratio"), "a 5x5 patch sees more than the rays alone");
+    for bad in ["4", "33"] {
+        let a = ["eval", "--run", &run, "--maps", &glob, "--scen", "--freespace", "--freespace-patch", bad];
+        let (code, _, err) = gridnav(&a);
+        assert!(code == 2 && err.contains(&format!("--freespace-patch {bad}: the sensed square needs an odd side")), "{code} {err}");
+    }
+
     // one PNG per map with its first 2 queries side by side
     let png = dir.join("png");
     let a = ["eval", "--run", &run, "--maps", &glob, "--queries", "3", "--png-dir", &png.display().to_string(), "--png-per-map", "2"];

@@ -150,7 +150,18 @@ fn expected(w: &World, hist: &[Step], e: usize, k: usize, j: usize, n_step: usiz
         let (mut st, mut obs, mut tr) = (EnvStats::default(), [0.0; OBS_DIM], Transition::default());
         // a scratch bitset: the re-simulation's visit marks are not used (`row` below)
         let scratch = &mut vec![0; visit_words(&w.bank)];
-        step_one(&w.bank, &w.p, e as u32, &mut s, &mut st, hist[h].tr.action, &mut obs, &mut [0; gridnav::env::OCC_WORDS], scratch, &mut tr);
+        step_one(
+            &w.bank,
+            &w.p,
+            e as u32,
+            &mut s,
+            &mut st,
+            hist[h].tr.action,
+            &mut obs,
+            &mut [0; gridnav::env::OCC_WORDS],
+            scratch,
+            &mut tr,
+        );
         assert_eq!((tr.pos, tr.next_pos), (hist[h].tr.pos, hist[h].tr.next_pos), "env {e} step {h}: the re-simulated move");
         tr
     };

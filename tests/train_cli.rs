@@ -294,8 +294,11 @@ fn the_occupancy_patch_is_trained_saved_and_read_back_by_eval() {
             );
         }
     }
-    for (field, bad, max) in [("patch", "1", 11), ("patch", "4", 11), ("patch", "13", 11), ("visits", "1", 7), ("visits", "4", 7), ("visits", "9", 7)] {
-        let (code, _, err) = gridnav(&["train", "--device", "cpu", &format!("--{field}"), bad, "--out", "/nonexistent/should-not-be-created"]);
+    for (field, bad, max) in
+        [("patch", "1", 11), ("patch", "4", 11), ("patch", "13", 11), ("visits", "1", 7), ("visits", "4", 7), ("visits", "9", 7)]
+    {
+        let (code, _, err) =
+            gridnav(&["train", "--device", "cpu", &format!("--{field}"), bad, "--out", "/nonexistent/should-not-be-created"]);
         assert_eq!(code, 2, "{err}");
         assert!(err.contains(&format!("{field} = {bad} must be 0 (off) or an odd side 3 ..= {max}")) && err.lines().count() == 1, "{err}");
     }

@@ -108,7 +108,8 @@ fn act_window_and_gather(patch: u32, visits: u32) {
         assert!(tr.iter().filter(|t| t.occupancy[5] != 0 && t.next_occupancy[4] != 0).count() > 100, "few visit words set");
     }
     // patch words only with the patch on, visit words only with visit marks on
-    let allowed = |o: &Occupancy| (patch > 0 || o[..PATCH_WORDS] == [0; PATCH_WORDS]) && (visits > 0 || o[PATCH_WORDS..] == [0; VISIT_WORDS]);
+    let allowed =
+        |o: &Occupancy| (patch > 0 || o[..PATCH_WORDS] == [0; PATCH_WORDS]) && (visits > 0 || o[PATCH_WORDS..] == [0; VISIT_WORDS]);
     assert!(occupancy.iter().chain(tr.iter().map(|t| &t.occupancy)).all(allowed));
     let mut want = vec![0.0f32; ring.envs * wl];
     for e in 0..ring.envs {

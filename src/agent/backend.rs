@@ -83,6 +83,9 @@ pub struct CpuBackend {
     pub reward_scale: f32,
     /// Acting windows [N, n, D].
     windows: Vec<f32>,
+    /// The learning batch, its buffers reused from update to update (s and s' are megabytes at
+    /// B = 512 with a patch: allocating them afresh cost page faults and zeroing every update).
+    batch: Batch,
     loss_sum: f64,
     updates: u64,
     /// With `keep_losses`, the per-sample losses of the update before the last one
@@ -111,6 +114,7 @@ impl CpuBackend {
         );
         CpuBackend {
             windows: vec![0.0; n * window * ring.row_len()],
+            batch: Batch::default(),
             env,
             learner,
             ring,
@@ -157,13 +161,14 @@ impl Backend for CpuBackend {
         self.ring.check_relabel(relabel, slots.len(), &rule).map_err(AgentError::Invalid)?;
         check_weights(weight, slots.len())?;
         let relabel = (!relabel.is_empty()).then_some((relabel, &rule));
-        let mut batch = gather(&self.ring, &self.env.ring, slots, relabel, self.reward_scale);
-        batch.weight = weight.to_vec();
+        gather_into(&self.ring, &self.env.ring, slots, relabel, self.reward_scale, &mut self.batch);
+        self.batch.weight.clear();
+        self.batch.weight.extend_from_slice(weight);
         if self.keep_losses && !self.learner.losses.is_empty() {
             // the losses of the update before this one (none before the first)
             self.previous_losses = Some(std::mem::take(&mut self.learner.losses));
         }
-        let stats = self.learner.update(&batch);
+        let stats = self.learner.update(&self.batch);
         self.loss_sum += stats.loss as f64;
         self.updates += 1;
         Ok(())
@@ -247,24 +252,29 @@ pub fn check_weights(weight: &[f32], batch: usize) -> Result<(), AgentError> {
     }
 }
 
-/// [`Ring::gather_relabelled`] with the n-step targets and the windows computed in parallel
-/// over chunks of samples (the same batch, bit for bit); each chunk first touches the ring
-/// transitions its samples read ([`Ring::touch_sample`]), so their cache misses overlap.
-fn gather(
+/// [`Ring::gather_relabelled`] into `batch` (its buffers reused; the importance weights left
+/// as they are), with the n-step targets and the windows computed in parallel over chunks of
+/// samples (the same batch, bit for bit); each chunk first touches the ring transitions its
+/// samples read ([`Ring::touch_sample`]), so their cache misses overlap.
+fn gather_into(
     ring: &Ring,
     slots_ring: &[crate::env::Transition],
     slots: &[u32],
     relabel: Option<(&[u32], &GoalRule)>,
     reward_scale: f32,
-) -> Batch {
+    batch: &mut Batch,
+) {
     const CHUNK: usize = 32;
     let wl = ring.window * ring.row_len();
     let b = slots.len();
     let word = |i: usize| relabel.map_or(super::replay::NO_RELABEL, |(w, _)| w[i]);
-    let (mut s, mut s2) = (vec![0.0; b * wl], vec![0.0; b * wl]);
-    let targets: Vec<NStep> = s
+    // every float of a window is written (Ring::state_window, Ring::next_window)
+    batch.s.resize(b * wl, 0.0);
+    batch.s2.resize(b * wl, 0.0);
+    let targets: Vec<NStep> = batch
+        .s
         .par_chunks_mut(CHUNK * wl)
-        .zip(s2.par_chunks_mut(CHUNK * wl))
+        .zip(batch.s2.par_chunks_mut(CHUNK * wl))
         .zip(slots.par_chunks(CHUNK))
         .enumerate()
         .flat_map_iter(|(c, ((w, w2), chunk))| {
@@ -287,15 +297,14 @@ fn gather(
             out
         })
         .collect();
-    Batch {
-        s,
-        a: slots.iter().map(|&slot| slots_ring[slot as usize].action).collect(),
-        r: targets.iter().map(|t| t.ret * reward_scale).collect(),
-        gamma: targets.iter().map(|t| t.gamma).collect(),
-        done: targets.iter().map(|t| t.terminal as f32).collect(),
-        s2,
-        weight: Vec::new(),
-    }
+    batch.a.clear();
+    batch.a.extend(slots.iter().map(|&slot| slots_ring[slot as usize].action));
+    batch.r.clear();
+    batch.r.extend(targets.iter().map(|t| t.ret * reward_scale));
+    batch.gamma.clear();
+    batch.gamma.extend(targets.iter().map(|t| t.gamma));
+    batch.done.clear();
+    batch.done.extend(targets.iter().map(|t| t.terminal as f32));
 }
 
 /// The backend of a run: the native CPU backend, or the GPU-resident one on a wgpu device
@@ -330,8 +339,29 @@ pub fn make_backend(
 mod tests {
     use super::*;
 
+    /// [`gather_into`] a batch whose buffers held other values: s held a larger batch of NaNs
+    /// (every float must be overwritten), s' nothing, the rest a batch of 7.
+    fn gather(
+        ring: &Ring,
+        slots_ring: &[crate::env::Transition],
+        slots: &[u32],
+        relabel: Option<(&[u32], &GoalRule)>,
+        reward_scale: f32,
+    ) -> Batch {
+        let wl = ring.window * ring.row_len();
+        let mut batch = Batch {
+            s: vec![f32::NAN; 2 * slots.len() * wl],
+            a: vec![u32::MAX; 7],
+            r: vec![f32::NAN; 7],
+            done: vec![2.0; 7],
+            ..Batch::default()
+        };
+        gather_into(ring, slots_ring, slots, relabel, reward_scale, &mut batch);
+        batch
+    }
+
     /// The parallel gather of the CPU backend gives the batch of `Ring::gather` (and of
-    /// `Ring::gather_relabelled` with half the samples relabelled).
+    /// `Ring::gather_relabelled` with half the samples relabelled), also into reused buffers.
     #[test]
     fn parallel_gather_equals_the_ring_gather() {
         use rand::SeedableRng;

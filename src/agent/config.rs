@@ -672,7 +672,10 @@ mod tests {
             check(&|c| c.patch = bad, &format!("patch = {bad} must be 0 (off) or an odd side 3 ..= 11"));
         }
         for bad in [1, 2, 4, 8, 9] {
-            check(&|c| c.visits = bad, &format!("visits = {bad} must be 0 (off) or an odd side 3 ..= 7 of the k x k window of visit marks"));
+            check(
+                &|c| c.visits = bad,
+                &format!("visits = {bad} must be 0 (off) or an odd side 3 ..= 7 of the k x k window of visit marks"),
+            );
         }
         check(&|c| c.action_gap = 1.0, "action_gap = 1 is outside [0, 1)");
         check(&|c| c.action_gap = f32::NAN, "action_gap = NaN is outside [0, 1)");

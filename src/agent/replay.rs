@@ -59,7 +59,7 @@
 //! The rays, the patch and visit marks (they do not depend on the goal), the action and the
 //! windows' rows are those of the unrelabelled sample.
 
-use crate::env::{scaled_goal_features, unpack_pos, Occupancy, StepParams, Transition, OBS_DIM, PATCH_WORDS};
+use crate::env::{scaled_goal_features, unpack_pos, Occupancy, StepParams, Transition, OBS_DIM, PATCH_WORDS, TRANSITION_WORDS};
 use crate::map::NUM_ACTIONS;
 use crate::nn::Batch;
 use rand::RngExt;
@@ -396,8 +396,8 @@ impl Ring {
     /// one sample at a time, every row waits for memory). Returns the words' xor, for the caller
     /// to keep the reads from being optimised away.
     pub fn touch_sample(&self, ring: &[Transition], slot: usize, relabel: u32) -> u32 {
-        // a 152-byte transition spans at most 4 lines of 64 bytes: words 0, 16, 32 and 37 hit each
-        const LINE_WORDS: [usize; 4] = [0, 16, 32, 37];
+        // a 168-byte transition spans at most 4 lines of 64 bytes: words 0, 16, 32 and 41 hit each
+        const LINE_WORDS: [usize; 4] = [0, 16, 32, TRANSITION_WORDS - 1];
         let words: &[u32] = bytemuck::cast_slice(ring);
         let tw = std::mem::size_of::<Transition>() / 4;
         let ahead = (self.n_step - 1).max(if relabel == NO_RELABEL { 0 } else { relabel as usize }).min(self.rows - 1);

@@ -17,8 +17,8 @@
 
 use super::bank::{path_cost, Cell, MapBank, MapInfo};
 use super::params::{
-    check_patch, check_visits, ActParams, EnvConfig, Occupancy, PatchWords, StepParams, VisitWords, MAX_ENVS, OBS_DIM, OCC_WORDS, PATCH_WORDS,
-    RAY_RANGE, VISIT_WORDS,
+    check_patch, check_visits, ActParams, EnvConfig, Occupancy, PatchWords, StepParams, VisitWords, MAX_ENVS, OBS_DIM, OCC_WORDS,
+    PATCH_WORDS, RAY_RANGE, VISIT_WORDS,
 };
 use super::stats::{self, EnvStats, EpisodeSummary};
 use super::EnvError;
@@ -1173,7 +1173,8 @@ mod tests {
                 }
                 for t in &env.ring {
                     assert!(
-                        patch > 0 || (t.occupancy[..PATCH_WORDS] == [0; PATCH_WORDS] && t.next_occupancy[..PATCH_WORDS] == [0; PATCH_WORDS]),
+                        patch > 0
+                            || (t.occupancy[..PATCH_WORDS] == [0; PATCH_WORDS] && t.next_occupancy[..PATCH_WORDS] == [0; PATCH_WORDS]),
                         "{what}: occupancy words with the patch off"
                     );
                 }

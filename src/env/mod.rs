@@ -83,8 +83,8 @@ pub use cpu::{
     Transition, TRANSITION_WORDS,
 };
 pub use params::{
-    check_patch, check_visits, input_dim, ActParams, Collision, EnvConfig, Occupancy, PatchWords, StepParams, VisitWords, MAX_ENVS, MAX_PATCH,
-    MAX_VISITS, OBS_DIM, OCC_WORDS, PATCH_WORDS, RAY_RANGE, VISIT_WORDS,
+    check_patch, check_visits, input_dim, ActParams, Collision, EnvConfig, Occupancy, PatchWords, StepParams, VisitWords, MAX_ENVS,
+    MAX_PATCH, MAX_VISITS, OBS_DIM, OCC_WORDS, PATCH_WORDS, RAY_RANGE, VISIT_WORDS,
 };
 pub use stats::{EnvStats, EpisodeSummary};
 

@@ -26,7 +26,10 @@ use crate::env::bank::{MoverRec, DIR_ACTIONS};
 use crate::env::cpu::{initial_state, initial_visits, occupancy_of};
 use crate::env::params::STATS_CHUNK;
 use crate::env::stats::EpisodeSummary;
-use crate::env::{ActParams, BankSize, EnvConfig, EnvError, EnvState, EnvStats, MapBank, Occupancy, StepParams, Transition, OBS_DIM, OCC_WORDS, PATCH_WORDS};
+use crate::env::{
+    ActParams, BankSize, EnvConfig, EnvError, EnvState, EnvStats, MapBank, Occupancy, StepParams, Transition, OBS_DIM, OCC_WORDS,
+    PATCH_WORDS,
+};
 
 // shaders/env.wgsl spells the occupancy words as array<u32, 6> (4 patch words, 2 visit words).
 const _: () = assert!(OCC_WORDS == 6 && PATCH_WORDS == 4);

@@ -26,7 +26,7 @@ use rand::{RngExt, SeedableRng};
 /// A batch of replay transitions: windows s and s' [B, n, D], actions `[B]`, rewards `[B]`,
 /// discounts `[B]`, terminal flags `[B]` (1.0 = terminal) and importance weights `[B]` of
 /// prioritised replay (empty = 1 each).
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct Batch {
     pub s: Vec<f32>,
     pub a: Vec<u32>,

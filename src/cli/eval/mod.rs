@@ -90,6 +90,10 @@ pub struct EvalArgs {
     /// summary.json under `freespace` (all, per map, per bucket). Static maps only.
     #[arg(long, requires = "maps")]
     pub freespace: bool,
+    /// With --freespace: the replanner senses a K x K patch (0 or odd, at most 31) besides the
+    /// rays in place of the net's: what another view would allow on the same queries.
+    #[arg(long, value_name = "K", requires = "freespace")]
+    pub freespace_patch: Option<u32>,
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
@@ -345,7 +349,10 @@ fn meta_visits(meta: &BTreeMap<String, String>, file: &str) -> Result<u32> {
         None => Ok(0),
         Some(m) => match m.parse::<u32>().ok().filter(|v| gridnav::env::check_visits(*v).is_ok()) {
             Some(v) => Ok(v),
-            None => bail!(bad(format!("{file}: the metadata says visits = {m}, which is not 0 or an odd side 3 ..= {}", gridnav::env::MAX_VISITS))),
+            None => bail!(bad(format!(
+                "{file}: the metadata says visits = {m}, which is not 0 or an odd side 3 ..= {}",
+                gridnav::env::MAX_VISITS
+            ))),
         },
     }
 }

@@ -174,6 +174,9 @@ pub fn run(args: &EvalArgs, net: &Net, pattern: &str) -> Result<()> {
     }
     let cfg = &net.cfg;
     let maps = load_maps(pattern, &source, args.max_optimal, cfg)?;
+    if let Some(k) = args.freespace_patch.filter(|&k| k > 31 || (k != 0 && k % 2 == 0)) {
+        bail!(bad(format!("--freespace-patch {k}: the sensed square needs an odd side up to 31, or 0 (rays only)")));
+    }
     if let Some(m) = maps.iter().find(|m| args.freespace && !m.movers.is_empty()) {
         bail!(bad(format!("--freespace: {} has moving obstacles; the free-space replanner plans among static obstacles only", m.name)));
     }
@@ -185,7 +188,7 @@ pub fn run(args: &EvalArgs, net: &Net, pattern: &str) -> Result<()> {
     let references = qs.par_iter().map(Reference::new).collect::<Result<Vec<_>, _>>()?;
     let pairs: Vec<(Query, &Reference)> = qs.iter().copied().zip(references.iter()).collect();
     let results = rollouts(&args.device, net, &pairs, false)?;
-    let sensing = Sensing::of_observation(cfg.patch);
+    let sensing = Sensing::of_observation(args.freespace_patch.unwrap_or(cfg.patch));
     let walk_all = |memory: Memory| {
         pairs
             .par_iter()
