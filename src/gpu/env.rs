@@ -30,11 +30,11 @@ use crate::env::{
     ActParams, BankSize, EnvConfig, EnvError, EnvState, EnvStats, MapBank, Occupancy, StepParams, Transition, OBS_DIM, OCC_WORDS,
     PATCH_WORDS,
 };
+use crate::map::field::CRITICAL_RADIUS;
+use crate::map::{AreaType, NUM_ACTIONS};
 
 // shaders/env.wgsl spells the occupancy words as array<u32, 6> (4 patch words, 2 visit words).
 const _: () = assert!(OCC_WORDS == 6 && PATCH_WORDS == 4);
-use crate::map::field::CRITICAL_RADIUS;
-use crate::map::{AreaType, NUM_ACTIONS};
 
 /// Iterations recorded per submit by [`EnvGpu::run`] (several dispatches per submit: wgpu30.md).
 pub const ITERATIONS_PER_SUBMIT: usize = 16;

@@ -40,6 +40,10 @@ pub struct Sensing {
     pub ray_range: u32,
 }
 
+/// Largest side of the sensed patch a command line may ask for (`eval --freespace-patch`): a
+/// 31 x 31 square already covers most of a 32 x 32 map from its middle.
+pub const MAX_SENSED_PATCH: u32 = 31;
+
 impl Sensing {
     /// The sensing of a net's observation: its occupancy patch side (0 = none) and the
     /// environment's rays of range [`RAY_RANGE`].

@@ -11,7 +11,7 @@ use gridnav::agent::task::fits_movers;
 use gridnav::agent::TrainConfig;
 use gridnav::map::pairs::PairTable;
 use gridnav::map::{self, Grid, Movers, Pos};
-use gridnav::plan::freespace::{self, Memory, Sensing};
+use gridnav::plan::freespace::{self, Memory, Sensing, MAX_SENSED_PATCH};
 use gridnav::plan::AStar;
 use gridnav::render::{self, Style, StyledPath};
 use rayon::prelude::*;
@@ -172,11 +172,11 @@ pub fn run(args: &EvalArgs, net: &Net, pattern: &str) -> Result<()> {
             bail!(bad(format!("--max-optimal {l}: must be a positive length")));
         }
     }
+    if let Some(k) = args.freespace_patch.filter(|&k| k > MAX_SENSED_PATCH || (k != 0 && k % 2 == 0)) {
+        bail!(bad(format!("--freespace-patch {k}: the sensed square needs an odd side up to {MAX_SENSED_PATCH}, or 0 (rays only)")));
+    }
     let cfg = &net.cfg;
     let maps = load_maps(pattern, &source, args.max_optimal, cfg)?;
-    if let Some(k) = args.freespace_patch.filter(|&k| k > 31 || (k != 0 && k % 2 == 0)) {
-        bail!(bad(format!("--freespace-patch {k}: the sensed square needs an odd side up to 31, or 0 (rays only)")));
-    }
     if let Some(m) = maps.iter().find(|m| args.freespace && !m.movers.is_empty()) {
         bail!(bad(format!("--freespace: {} has moving obstacles; the free-space replanner plans among static obstacles only", m.name)));
     }
