@@ -5,8 +5,8 @@
 // Buffers: maps [M], cells [M * stride * max_height], pairs [P], actions [N], q [N, 8],
 // state [N], stats [N], obs [N, 11], ring [capacity], partials [ceil(N / 256)], total [1];
 // with the occupancy patch on, cell_occupancy [M * stride * max_height] (vec4<u32>: the patch
-// bits of every cell); occupancy [N] (array<u32, 6>: the 4 patch words and the 2 visit words of
-// every env's current observation); with visit marks on, visited [N * visit_words] (every env's
+// bits of every cell); occupancy [N] (array<u32, 7>: the 4 patch words, the 2 visit words and the
+// route word of every env's current observation); with visit marks on, visited [N * visit_words] (every env's
 // visited-cells bitset, bit y * stride + x).
 
 struct StepParams {
@@ -34,7 +34,8 @@ struct StepParams {
     visits: u32,
     // words per env of the visited-cells bitset (0 when visit marks are off)
     visit_words: u32,
-    _pad0: u32,
+    // 1: the occupancy words' route word is computed (route.wgsl), 0: it is 0
+    route: u32,
 }
 
 struct ActParams {
@@ -107,16 +108,17 @@ struct Transition {
     step: u32,
     pos: u32,
     next_pos: u32,
-    // occupancy words 0..4 (the patch) and 4..6 (the visit marks) of o_t, then of the true
-    // o_{t+1} (Rust `occupancy: [u32; 6]`, `next_occupancy: [u32; 6]`, see occupancy_words)
-    occupancy: array<u32, 6>,
-    next_occupancy: array<u32, 6>,
+    // occupancy words 0..4 (the patch), 4..6 (the visit marks) and 6 (the route) of o_t, then
+    // of the true o_{t+1} (Rust `occupancy: [u32; 7]`, `next_occupancy: [u32; 7]`, see
+    // occupancy_words)
+    occupancy: array<u32, 7>,
+    next_occupancy: array<u32, 7>,
 }
 
 // The occupancy words of an observation (src/env/cpu.rs `occupancy_words`): its patch words,
-// then its visit words.
-fn occupancy_words(patch_bits: vec4<u32>, marks: vec2<u32>) -> array<u32, 6> {
-    return array<u32, 6>(patch_bits.x, patch_bits.y, patch_bits.z, patch_bits.w, marks.x, marks.y);
+// then its visit words, then its route word.
+fn occupancy_words(patch_bits: vec4<u32>, marks: vec2<u32>, route: u32) -> array<u32, 7> {
+    return array<u32, 7>(patch_bits.x, patch_bits.y, patch_bits.z, patch_bits.w, marks.x, marks.y, route);
 }
 
 const SQRT2: f32 = 1.41421356237309504880;

@@ -14,7 +14,7 @@
 // the patch bits of every bank cell (one dummy entry when the patch is off), and the patch and
 // visit words of every env's current observation
 @group(0) @binding(8) var<storage, read> cell_occupancy: array<vec4<u32>>;
-@group(0) @binding(9) var<storage, read_write> occupancy: array<array<u32, 6>>;
+@group(0) @binding(9) var<storage, read_write> occupancy: array<array<u32, 7>>;
 // the movers of the bank (one dummy entry each when no map has movers) and the movers' part of
 // the reward field, [(dy + 2) * 5 + dx + 2] for a mover at offset (dx, dy) from the cell
 @group(0) @binding(10) var<storage, read> mover_ranges: array<vec2<u32>>;
@@ -130,6 +130,18 @@ fn occupancy_at_step(m: MapInfo, map: u32, x: u32, y: u32, t: u32) -> vec4<u32> 
 }
 
 // The map of the episode env e begins at `iteration` (src/env/cpu.rs `episode_map`).
+// The occupancy words of env e's observation at (x, y) of map `map` at step t with the goal at
+// (gx, gy) (src/env/cpu.rs `occupancy_words`): the patch, the visit marks of its bitset (the
+// cell already marked) and the route over the patch (0 when off).
+fn observed_occupancy(e: u32, m: MapInfo, map: u32, x: u32, y: u32, t: u32, gx: u32, gy: u32) -> array<u32, 7> {
+    let patch_bits = occupancy_at_step(m, map, x, y, t);
+    var route = 0u;
+    if (p.route != 0u) {
+        route = route_word(patch_bits, p.patch_side, i32(gx) - i32(x), i32(gy) - i32(y));
+    }
+    return occupancy_words(patch_bits, visit_marks(e, m, x, y), route);
+}
+
 fn episode_map(e: u32, iteration: u32, map: u32) -> u32 {
     if (p.draw_maps != 0u) {
         return hash4(p.seed, iteration, e, PURPOSE_MAP) % p.num_maps;
@@ -216,7 +228,7 @@ fn step_one(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
     if (p.visits != 0u) {
         mark_visited(e, nx, ny);
     }
-    tr.next_occupancy = occupancy_words(occupancy_at_step(m, s.map, nx, ny, t1), visit_marks(e, m, nx, ny));
+    tr.next_occupancy = observed_occupancy(e, m, s.map, nx, ny, t1, s.gx, s.gy);
     ring_store(slot, tr);
 
     let k1 = s.iteration + 1u;
@@ -237,7 +249,7 @@ fn step_one(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
         let m1 = maps[s.map];
         o_now = observe(cell_at_step(m1, s.map, s.x, s.y, 0u), s.x, s.y, s.gx, s.gy, m1, p.goal_inv_scale);
         start_visits(e, s);
-        occ_now = occupancy_words(occupancy_at_step(m1, s.map, s.x, s.y, 0u), visit_marks(e, m1, s.x, s.y));
+        occ_now = observed_occupancy(e, m1, s.map, s.x, s.y, 0u, s.gx, s.gy);
     } else {
         s.step = t1;
         s.iteration = k1;
@@ -259,6 +271,6 @@ fn restart(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroup
     let m = maps[s.map];
     write_obs(e, observe(cell_at_step(m, s.map, s.x, s.y, 0u), s.x, s.y, s.gx, s.gy, m, p.goal_inv_scale));
     start_visits(e, s);
-    occupancy[e] = occupancy_words(occupancy_at_step(m, s.map, s.x, s.y, 0u), visit_marks(e, m, s.x, s.y));
+    occupancy[e] = observed_occupancy(e, m, s.map, s.x, s.y, 0u, s.gx, s.gy);
     state[e] = s;
 }

@@ -3,9 +3,11 @@
 // the replay kernels (replay_act_window, replay_gather, replay_loss_add, replay_polyak.wgsl;
 // the first two also get replay_ring.wgsl). The host generates the layout constants
 // (src/gpu/replay.rs, `consts`):
-//   D (floats per window row: OBS + PATCH_FLOATS + VISIT_FLOATS), OBS (observation floats, 11),
-//   PATCH_FLOATS (k^2 of a k x k occupancy patch, 0 = off), VISIT_FLOATS (v^2 of a v x v window
-//   of visit marks, 0 = off; their words follow the PATCH_WORDS patch words), TW (words per
+//   D (floats per window row: OBS + PATCH_FLOATS + VISIT_FLOATS + ROUTE_FLOATS), OBS
+//   (observation floats, 11), PATCH_FLOATS (k^2 of a k x k occupancy patch, 0 = off; PATCH_SIDE
+//   = k), VISIT_FLOATS (v^2 of a v x v window of visit marks, 0 = off; their words follow the
+//   PATCH_WORDS patch words), ROUTE_FLOATS (8 with the route, else 0; its word is occupancy word
+//   ROUTE_WORD), TW (words per
 //   Transition), T_OBS, T_NEXT, T_OCC,
 //   T_NEXT_OCC, T_ACTION, T_REWARD, T_GAMMA, T_TERMINAL, T_TRUNCATED, T_STEP, T_POS, T_NEXT_POS
 //   (word offsets in a Transition), SW (words per EnvState), S_STEP, S_ITER, GOAL_OBS (the goal
@@ -34,4 +36,9 @@ struct Replay {
 // c / 32 that holds bit c: 0.0 or 1.0.
 fn bit_float(word: u32, c: u32) -> f32 {
     return f32((word >> (c % 32u)) & 1u);
+}
+
+// Route float a of a route word (src/env/route.rs `route_floats`): nibble a / 15.
+fn route_float(word: u32, a: u32) -> f32 {
+    return f32((word >> (4u * a)) & 15u) * (1.0 / 15.0);
 }

@@ -127,12 +127,29 @@ fn n_step_target(slot: u32, goal: u32) -> NStep {
     return out;
 }
 
+// The route word of the window row of one observation of ring slot `src` whose occupancy words
+// start at word `occ_w` (0 when the route is off): the stored one, or with a hindsight goal
+// (goal != NO_RELABEL) the route over its patch to that goal from its cell at word `pos_w`
+// (src/agent/replay.rs `Ring::route_word`).
+fn row_route(src: u32, occ_w: u32, pos_w: u32, goal: u32) -> u32 {
+    if (ROUTE_FLOATS == 0u) { return 0u; }
+    if (goal == NO_RELABEL) { return ring_word(src, occ_w + ROUTE_WORD); }
+    let pos = ring_word(src, pos_w);
+    let patch_bits = vec4<u32>(ring_word(src, occ_w), ring_word(src, occ_w + 1u), ring_word(src, occ_w + 2u), ring_word(src, occ_w + 3u));
+    let dx = i32(goal & 0xFFFFu) - i32(pos & 0xFFFFu);
+    let dy = i32(goal >> 16u) - i32(pos >> 16u);
+    return route_word(patch_bits, PATCH_SIDE, dx, dy);
+}
+
 // Float c of the window row of one observation of ring slot `src`: its OBS floats from word
 // `obs_w`, then the PATCH_FLOATS patch floats of its occupancy words at `occ_w`, then the
 // VISIT_FLOATS visit floats of its visit words at `occ_w + PATCH_WORDS` (the marks do not depend on the
-// goal); with a hindsight goal (goal != NO_RELABEL) the goal features recomputed for it from its
-// cell at word `pos_w`.
-fn row_float(src: u32, obs_w: u32, occ_w: u32, pos_w: u32, goal: u32, c: u32) -> f32 {
+// goal), then the ROUTE_FLOATS floats of its route word `route` (row_route); with a hindsight
+// goal (goal != NO_RELABEL) the goal features recomputed for it from its cell at word `pos_w`.
+fn row_float(src: u32, obs_w: u32, occ_w: u32, pos_w: u32, goal: u32, route: u32, c: u32) -> f32 {
+    if (c >= OBS + PATCH_FLOATS + VISIT_FLOATS) {
+        return route_float(route, c - OBS - PATCH_FLOATS - VISIT_FLOATS);
+    }
     if (c >= OBS + PATCH_FLOATS) {
         return ring_bit(src, occ_w + PATCH_WORDS, c - OBS - PATCH_FLOATS);
     }
@@ -161,17 +178,20 @@ fn gather(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
     let dst = idx * D;
     if (i <= t) {
         let src = back(slot, i);
-        for (var c = 0u; c < D; c++) { s[dst + c] = row_float(src, T_OBS, T_OCC, T_POS, goal, c); }
+        let route = row_route(src, T_OCC, T_POS, goal);
+        for (var c = 0u; c < D; c++) { s[dst + c] = row_float(src, T_OBS, T_OCC, T_POS, goal, route, c); }
     } else {
         for (var c = 0u; c < D; c++) { s[dst + c] = 0.0; }
     }
     let last = nst.last;
     let ta = ring_word(last, T_STEP);
     if (i == 0u) {
-        for (var c = 0u; c < D; c++) { s2[dst + c] = row_float(last, T_NEXT, T_NEXT_OCC, T_NEXT_POS, goal, c); }
+        let route = row_route(last, T_NEXT_OCC, T_NEXT_POS, goal);
+        for (var c = 0u; c < D; c++) { s2[dst + c] = row_float(last, T_NEXT, T_NEXT_OCC, T_NEXT_POS, goal, route, c); }
     } else if (i <= ta + 1u) {
         let src = back(last, i - 1u);
-        for (var c = 0u; c < D; c++) { s2[dst + c] = row_float(src, T_OBS, T_OCC, T_POS, goal, c); }
+        let route = row_route(src, T_OCC, T_POS, goal);
+        for (var c = 0u; c < D; c++) { s2[dst + c] = row_float(src, T_OBS, T_OCC, T_POS, goal, route, c); }
     } else {
         for (var c = 0u; c < D; c++) { s2[dst + c] = 0.0; }
     }

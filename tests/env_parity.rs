@@ -11,7 +11,7 @@ mod common;
 use common::test_adapter;
 use gridnav::agent::{Backend, CpuBackend, GpuBackend, TrainConfig};
 use gridnav::env::bench::{random_grid, random_shaped_bank};
-use gridnav::env::{BankShape, Collision, EnvConfig, EnvCpu, EnvState, MapBank, Transition, OBS_DIM};
+use gridnav::env::{BankShape, Collision, EnvConfig, EnvCpu, EnvState, MapBank, Transition, OBS_DIM, ROUTE_WORD};
 use gridnav::gpu::{self, env::EnvGpu, GpuContext};
 use gridnav::map::pairs::PairTable;
 use gridnav::map::{Grid, Preset};
@@ -141,9 +141,9 @@ fn gpu_env_matches_cpu_reference_collision_end() {
 
 #[test]
 fn gpu_env_matches_cpu_reference_collision_stay_with_step_cost_given_actions_and_a_split_ring() {
-    // 16000 transitions of 168 bytes in parts of 2976 (500000 / 168): 6 parts
+    // 16000 transitions of 176 bytes in parts of 2840 (500000 / 176): 6 parts
     let (ctx, g, mut c) = setup(Collision::Stay, Preset::Shortest, Some(24), Some(500_000));
-    assert_eq!((g.ring.parts.len(), g.ring.layout.part_len), (6, 2976));
+    assert_eq!((g.ring.parts.len(), g.ring.layout.part_len), (6, 2840));
     let mut rng = rand::rngs::StdRng::seed_from_u64(5);
     let mut step = 0;
     for _ in 0..8 {
@@ -376,8 +376,8 @@ fn around_a_replacement(
     step
 }
 
-/// The occupancy patch (k = 11: all four patch words in use; and k = 3 with 7x7 visit marks, both
-/// visit words in use) on N = 1000 envs, every episode drawing one of 3 maps of different sizes
+/// The occupancy patch (k = 11: all four patch words in use, with the route over it; and k = 3
+/// with 7x7 visit marks, both visit words in use) on N = 1000 envs, every episode drawing one of 3 maps of different sizes
 /// in a padded bank, epsilon-greedy from random Q, and the bank replaced by 3 other maps at step
 /// 519: the GPU equals the CPU in every state, observation, action and statistic, the current
 /// occupancy words, the visited-cells bitsets and every ring slot bit for bit (the occupancy
@@ -385,13 +385,14 @@ fn around_a_replacement(
 #[test]
 fn gpu_env_matches_cpu_with_the_occupancy_patch() {
     let ctx = gpu::open(test_adapter()).expect("software adapter (run scripts/setup.sh)");
-    for (patch, visits) in [(11u32, 0u32), (3, 7)] {
+    for (patch, visits, route) in [(11u32, 0u32, true), (3, 7, false)] {
         let mut cfg = EnvConfig::new(1000, Preset::Clearance);
         cfg.capacity = cfg.n * ROWS;
         cfg.seed = 31;
         cfg.draw_maps = true;
         cfg.patch = patch;
         cfg.visits = visits;
+        cfg.route = route;
         let bank_a = random_shaped_bank(&MAPS_A, SHAPE, &cfg).unwrap();
         let bank_b = random_shaped_bank(&MAPS_B, SHAPE, &cfg).unwrap();
         assert_eq!((bank_a.patch, bank_a.occupancy.len()), (patch, 3 * 32 * 20));
@@ -400,7 +401,7 @@ fn gpu_env_matches_cpu_with_the_occupancy_patch() {
         let mut rng = rand::rngs::StdRng::seed_from_u64(41);
         g.set_epsilon(&ctx, 0.5);
         c.set_epsilon(0.5);
-        let (mut word3, mut blocked, mut visit_word1) = (0usize, 0u64, 0usize);
+        let (mut word3, mut blocked, mut visit_word1, mut routes) = (0usize, 0u64, 0usize, 0usize);
         let mut exact = |step: usize, g: &EnvGpu, c: &EnvCpu| {
             compare_all(step, &ctx, g, c);
             let what = format!("patch {patch} visits {visits} step {step}");
@@ -413,6 +414,7 @@ fn gpu_env_matches_cpu_with_the_occupancy_patch() {
             }
             word3 += c.ring.iter().filter(|t| t.occupancy[3] != 0 || t.next_occupancy[3] != 0).count();
             visit_word1 += c.ring.iter().filter(|t| t.occupancy[5] != 0 || t.next_occupancy[5] != 0).count();
+            routes += c.ring.iter().filter(|t| t.occupancy[ROUTE_WORD] != 0 && t.next_occupancy[ROUTE_WORD] != 0).count();
             blocked += c.occupancy.iter().map(|o| o[..4].iter().map(|w| w.count_ones() as u64).sum::<u64>()).sum::<u64>();
         };
         assert_eq!(around_a_replacement(&ctx, &mut rng, &g, &mut c, &bank_b, (32, 32), &mut exact), 1040);
@@ -422,12 +424,13 @@ fn gpu_env_matches_cpu_with_the_occupancy_patch() {
         assert!(per_obs > 0.15 * (patch * patch) as f64, "patch {patch}: {per_obs} blocked cells per observation");
         assert!((patch == 11) == (word3 > 1000), "patch {patch}: {word3} ring slots use occupancy word 3");
         assert!((visits == 7) == (visit_word1 > 1000), "visits {visits}: {visit_word1} ring slots use visit word 1");
+        assert!(route == (routes > 1000), "route {route}: {routes} ring slots hold routes");
         assert_eq!(c.visited.len(), if visits > 0 { 1000 * 20 } else { 0 }, "32 x 20 padded cells: 20 words per env");
     }
 }
 
 /// Moving obstacles (8 on each of 3 maps of different sizes) on N = 1000 envs, in both
-/// collision modes (with safe exploration, a 7x7 occupancy patch and 5x5 visit marks in one,
+/// collision modes (with safe exploration, a 7x7 occupancy patch, the route and 5x5 visit marks in one,
 /// plain exploration and neither in the other), epsilon-greedy from random Q, and the bank replaced at step 263
 /// by the same maps with the movers' phases shifted: the GPU equals the CPU bit for bit in every
 /// state, observation, occupancy word, action and ring slot, and in the statistics, over 512
@@ -441,6 +444,8 @@ fn gpu_env_matches_cpu_with_movers() {
         let mut cfg = EnvConfig::new(1000, Preset::Clearance);
         (cfg.capacity, cfg.seed, cfg.collision, cfg.safe_exploration, cfg.patch) = (1000 * ROWS, 23, collision, safe, patch);
         cfg.visits = visits;
+        // the route plans over the patch as sensed, the movers' cells at t included
+        cfg.route = patch > 0;
         let (bank_a, _, _) = random_mover_bank(&maps, 8, &cfg).unwrap();
         let bank_b = shifted_mover_bank(&maps, 8, 7, &cfg).unwrap().expect("pairs among the shifted movers");
         let mut g = EnvGpu::new(&ctx, &bank_a, &cfg).unwrap();

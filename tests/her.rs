@@ -21,9 +21,10 @@ use common::{assert_same_batch, bits, ring_of, shipped_map, software, window_of}
 use gridnav::agent::gpu_backend::{GpuBackend, Layout};
 use gridnav::agent::replay::{GoalRule, Ring, GOAL_OBS, NO_RELABEL};
 use gridnav::agent::{self, make_backend, Backend, TrainConfig, TrainTask};
+use gridnav::env::route::route_floats;
 use gridnav::env::{
     pack_pos, reset_env, start_visits, step_one, unpack_pos, visit_words, Collision, EnvConfig, EnvCpu, EnvState, EnvStats, MapBank,
-    StepParams, Transition, OBS_DIM,
+    StepParams, Transition, OBS_DIM, ROUTE_WORD,
 };
 use gridnav::gpu::{kernel::read_back, replay::ReplayGpu, Selected};
 use gridnav::map::pairs::PairTable;
@@ -235,7 +236,7 @@ fn relabelled_samples_equal_a_brute_force_re_simulation() {
         );
         let mut own_goal = 0;
         for n_step in [1, 2, 3, 5, 8] {
-            let ring = Ring { envs: ENVS, rows: ROWS, window: WINDOW, n_step, patch: 0, visits: VISITS as usize };
+            let ring = Ring { envs: ENVS, rows: ROWS, window: WINDOW, n_step, patch: 0, visits: VISITS as usize, route: false };
             let (lo, hi) = (K + WINDOW - 1 - ROWS, K - n_step);
             assert_eq!(ring.valid_steps(K as u64), Some((lo as u64, hi as u64)));
             // every (k, e) and every offset j <= min(HORIZON - 1, K - 1 - k), plus NO_RELABEL
@@ -317,7 +318,7 @@ fn an_offset_of_zero_relabels_a_move_to_its_own_next_cell() {
     let w = world(Collision::End);
     let tr = ring_of(&w.hist, ROWS, |s| s.tr);
     let rule = GoalRule::new(&w.p);
-    let ring = Ring { envs: ENVS, rows: ROWS, window: WINDOW, n_step: 3, patch: 0, visits: 0 };
+    let ring = Ring { envs: ENVS, rows: ROWS, window: WINDOW, n_step: 3, patch: 0, visits: 0, route: false };
     let inv = 1.0f32 / 6.0;
     let mut checked = 0;
     for k in 40..=57 {
@@ -351,7 +352,7 @@ fn an_offset_of_zero_relabels_a_move_to_its_own_next_cell() {
 /// 0..=min(horizon - 1, K - 1 - k) (never past the ring head), fraction 0 draws nothing.
 #[test]
 fn the_host_draws_fraction_and_offsets_within_the_written_steps() {
-    let ring = Ring { envs: 16, rows: 40, window: 4, n_step: 2, patch: 0, visits: 0 };
+    let ring = Ring { envs: 16, rows: 40, window: 4, n_step: 2, patch: 0, visits: 0, route: false };
     let mut rng = rand::rngs::StdRng::seed_from_u64(3);
     let steps = 100u64;
     let slots = ring.draw(&mut rng, steps, 20000);
@@ -395,7 +396,7 @@ fn relabelling_off_is_todays_batch_bit_for_bit() {
     let rule = GoalRule::new(&env.params);
     let slots: Vec<u32> = (0..(256 * 20) as u32).collect();
     for n_step in [1, 4] {
-        let ring = Ring { envs: 256, rows: 20, window: 8, n_step, patch: 0, visits: 0 };
+        let ring = Ring { envs: 256, rows: 20, window: 8, n_step, patch: 0, visits: 0, route: false };
         let want = ring.gather(&env.ring, &slots, 0.01);
         assert_same_batch("no words", &ring.gather_relabelled(&env.ring, &slots, Some((&[], &rule)), 0.01), &want);
         let none = vec![NO_RELABEL; slots.len()];
@@ -403,7 +404,7 @@ fn relabelling_off_is_todays_batch_bit_for_bit() {
         let some: Vec<u32> = (0..slots.len() as u32).map(|i| if i % 2 == 0 { i % 5 } else { NO_RELABEL }).collect();
         assert_ne!(ring.gather_relabelled(&env.ring, &slots, Some((&some, &rule)), 0.01), want);
     }
-    let ring = Ring { envs: 256, rows: 20, window: 8, n_step: 1, patch: 0, visits: 0 };
+    let ring = Ring { envs: 256, rows: 20, window: 8, n_step: 1, patch: 0, visits: 0, route: false };
     let e = ring.check_relabel(&[0, 1], 3, &rule).unwrap_err();
     assert!(e.contains("2 relabel words for a batch of 3"), "{e}");
     let e = ring.check_relabel(&[20], 1, &rule).unwrap_err();
@@ -434,7 +435,8 @@ fn read_batch(b: &GpuBackend, n: usize, wl: usize) -> Batch {
 /// with random actions (no safe exploration, step limit 12, goal scale 6); B = 1024 draws with
 /// 70% relabelled over a horizon of 16, n_step 1, 3 and 8, both collision rules; then relabelling
 /// off again (the device's words reset to NO_RELABEL): the plain gather. With `stay` the rows
-/// carry a 5 x 5 occupancy patch and 3 x 3 visit marks.
+/// carry a 5 x 5 occupancy patch, 3 x 3 visit marks and the route (recomputed over the patch for
+/// a relabelled goal: the last row of s holds the route from the sample's own cell to its goal).
 #[test]
 fn gpu_gather_equals_the_ring_gather_with_relabelling() {
     let grid = shipped_map();
@@ -452,6 +454,7 @@ fn gpu_gather_equals_the_ring_gather_with_relabelling() {
             // rows of 11 + 25 + 9 floats: relabelling writes the goal features at the row stride
             patch: if collision == Collision::Stay { 5 } else { 0 },
             visits: if collision == Collision::Stay { 3 } else { 0 },
+            route: collision == Collision::Stay,
             ..TrainConfig::default()
         };
         let bank = MapBank::new(&[(&grid, &table)], &cfg.env_config()).unwrap();
@@ -488,8 +491,23 @@ fn gpu_gather_equals_the_ring_gather_with_relabelling() {
                 assert!(skipped > 0, "{what}");
             }
             replay.run_gather_relabelled(&b.ctx, &slots, &words).unwrap();
-            assert_eq!(ring.row_len(), 11 + (cfg.patch * cfg.patch + cfg.visits * cfg.visits) as usize);
+            let route_len = if cfg.route { 8 } else { 0 };
+            assert_eq!(ring.row_len(), 11 + (cfg.patch * cfg.patch + cfg.visits * cfg.visits) as usize + route_len);
             let wl = ring.window * ring.row_len();
+            if cfg.route {
+                // the sample's own o_t (the last row of s): the stored route, or the one to the new goal
+                let (d, mut changed) = (ring.row_len(), 0);
+                for (i, &slot) in slots.iter().enumerate() {
+                    let t = &tr[slot as usize];
+                    let word = goals[i].map_or(t.occupancy[ROUTE_WORD], |g| ring.route_word(&t.occupancy, t.pos, g));
+                    changed += (word != t.occupancy[ROUTE_WORD]) as usize;
+                    let mut floats = [0.0; 8];
+                    route_floats(word, &mut floats);
+                    let row = (i + 1) * wl - d;
+                    assert_eq!(want.s[row + d - 8..row + d], floats, "{what}: the route of sample {i}");
+                }
+                assert!(changed > 300, "{what}: {changed} relabelled routes differ from the episode's");
+            }
             assert_same_batch(&what, &read_batch(&b, cfg.batch, wl), &want);
             replay.run_gather(&b.ctx, &slots).unwrap();
             assert_same_batch(&format!("{what}, relabelling off again"), &read_batch(&b, cfg.batch, wl), &plain);

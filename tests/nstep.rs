@@ -186,7 +186,7 @@ fn n_step_targets_equal_a_brute_force_walk_over_the_history() {
     let scale = 0.01;
     let mut seen = std::collections::HashMap::new();
     for n_step in 1..=16 {
-        let ring = Ring { envs: ENVS, rows: ROWS, window: WINDOW, n_step, patch: 0, visits: 0 };
+        let ring = Ring { envs: ENVS, rows: ROWS, window: WINDOW, n_step, patch: 0, visits: 0, route: false };
         // drawable: the window of s still in the ring (k - (WINDOW - 1) >= K - ROWS) and the
         // n_step transitions from k written (k + n_step - 1 <= K - 1)
         let (lo, hi) = (K + WINDOW - 1 - ROWS, K - n_step);
@@ -217,7 +217,7 @@ fn n_step_targets_equal_a_brute_force_walk_over_the_history() {
 
     // a few by hand, n_step = 3, scale 0.01 (rewards r(k, e) = ((7 k + 3 e) mod 11) 0.37 - 1.5,
     // gammas g(k, e) = [0.99, 0.9, 0.5, 0.975][(k + e) mod 4])
-    let ring = Ring { envs: ENVS, rows: ROWS, window: WINDOW, n_step: 3, patch: 0, visits: 0 };
+    let ring = Ring { envs: ENVS, rows: ROWS, window: WINDOW, n_step: 3, patch: 0, visits: 0, route: false };
     let r = |k: usize, e: usize| ((k * 7 + e * 3) % 11) as f32 * 0.37 - 1.5;
     let g = |k: usize, e: usize| [0.99f32, 0.9, 0.5, 0.975][(k + e) % 4];
     let one = |k: usize, e: usize| ring.gather(&tr, &[ring.slot(k as u64, e) as u32], scale);
@@ -307,7 +307,7 @@ fn one_step_targets_are_todays_batches_bit_for_bit() {
             Collision::End => assert!(terminal > 100 && truncated > 100, "{what}"),
             Collision::Stay => assert!(truncated > 100 && stayed > 100, "{what}"),
         }
-        let ring = Ring { envs: 256, rows: 20, window: 8, n_step: 1, patch: 0, visits: 0 };
+        let ring = Ring { envs: 256, rows: 20, window: 8, n_step: 1, patch: 0, visits: 0, route: false };
         let slots: Vec<u32> = (0..(256 * 20) as u32).collect();
         for scale in [0.01, 1.0, 0.37] {
             let what = format!("{collision:?}, reward scale {scale}");
@@ -320,7 +320,7 @@ fn one_step_targets_are_todays_batches_bit_for_bit() {
     }
     // and on the hand-built ring
     let tr = ring_of(&history(), ROWS, |s| s.tr);
-    let ring = Ring { envs: ENVS, rows: ROWS, window: WINDOW, n_step: 1, patch: 0, visits: 0 };
+    let ring = Ring { envs: ENVS, rows: ROWS, window: WINDOW, n_step: 1, patch: 0, visits: 0, route: false };
     let slots: Vec<u32> = (0..(ENVS * ROWS) as u32).collect();
     assert_same_batch("hand-built ring", &ring.gather(&tr, &slots, 0.01), &one_step_gather_before_n_step(&ring, &tr, &slots, 0.01));
 }

@@ -101,15 +101,16 @@ impl CpuBackend {
     pub fn new(env: EnvCpu, learner: CpuUpdater, reward_scale: f32, n_step: usize) -> Self {
         let n = env.n();
         let window = learner.spec.window;
-        let (patch, visits) = (env.cfg.patch as usize, env.cfg.visits as usize);
-        let ring = Ring { envs: n, rows: env.cfg.capacity / n, window, n_step, patch, visits };
+        let (patch, visits, route) = (env.cfg.patch as usize, env.cfg.visits as usize, env.cfg.route);
+        let ring = Ring { envs: n, rows: env.cfg.capacity / n, window, n_step, patch, visits, route };
         assert_eq!(
             learner.spec.obs,
             ring.row_len(),
-            "the net reads {} floats per observation, the env with patch = {} and visits = {} gives {}",
+            "the net reads {} floats per observation, the env with patch = {}, visits = {} and route = {} gives {}",
             learner.spec.obs,
             ring.patch,
             ring.visits,
+            ring.route,
             ring.row_len()
         );
         CpuBackend {
@@ -373,7 +374,7 @@ mod tests {
         env.run(30, true);
         let slots: Vec<u32> = (0..300u32).map(|i| (i * 7919) % (64 * 20)).collect();
         for n_step in [1, 3, 8] {
-            let ring = Ring { envs: 64, rows: 20, window: 8, n_step, patch: 0, visits: 0 };
+            let ring = Ring { envs: 64, rows: 20, window: 8, n_step, patch: 0, visits: 0, route: false };
             assert_eq!(gather(&ring, &env.ring, &slots, None, 0.01), ring.gather(&env.ring, &slots, 0.01), "n_step = {n_step}");
             let words = ring.draw_relabel(&mut rand::rngs::StdRng::seed_from_u64(5), 30, &slots, 0.5, 8);
             let relabel = Some((&words[..], &GoalRule::new(&env.params)));
@@ -390,7 +391,7 @@ mod tests {
         env.q.copy_from_slice(&q);
         env.set_epsilon(0.5);
         env.run(30, true);
-        let ring = Ring { envs: 64, rows: 20, window: 8, n_step: 3, patch: 5, visits: 3 };
+        let ring = Ring { envs: 64, rows: 20, window: 8, n_step: 3, patch: 5, visits: 3, route: false };
         let b = gather(&ring, &env.ring, &slots, None, 0.01);
         assert_eq!(b, ring.gather(&env.ring, &slots, 0.01));
         assert_eq!(b.s.len(), 300 * 8 * 45);

@@ -146,6 +146,11 @@ pub struct TrainConfig {
     /// else odd 3 ..= 7).
     #[arg(long, default_value_t = 0)]
     pub visits: u32,
+    /// Add the window route to the observation: per action, how much longer the way to the goal
+    /// is through that move, planned over the occupancy patch with every cell outside it free (8
+    /// more inputs after the visit marks; needs patch > 0; issue 11).
+    #[arg(long, default_value_t = false, action = clap::ArgAction::Set)]
+    pub route: bool,
     /// Log (metrics row, greedy evaluation, checkpoint) every this many iterations.
     #[arg(long, default_value_t = 250)]
     pub log_every: u64,
@@ -378,6 +383,7 @@ impl TrainConfig {
         }
         crate::env::check_patch(self.patch).map_err(ConfigError)?;
         crate::env::check_visits(self.visits).map_err(ConfigError)?;
+        crate::env::check_route(self.route, self.patch).map_err(ConfigError)?;
         for (name, v) in [("priority_alpha", self.priority_alpha), ("priority_beta", self.priority_beta)] {
             if !(0.0..=1.0).contains(&v) {
                 return bad(format!("{name} = {v} is outside [0, 1]"));
@@ -551,9 +557,10 @@ impl TrainConfig {
         }
     }
 
-    /// The network this config trains: 11 + patch^2 + visits^2 input floats per observation.
+    /// The network this config trains: 11 + patch^2 + visits^2 (+ 8 with the route) input floats
+    /// per observation.
     pub fn net_spec(&self) -> crate::nn::NetSpec {
-        let d = crate::env::input_dim(self.patch, self.visits);
+        let d = crate::env::input_dim(self.patch, self.visits, self.route);
         let spec = match self.model {
             Model::Gru => crate::nn::NetSpec::gru(d, self.window, self.layers, self.hidden),
             Model::Mlp => crate::nn::NetSpec::mlp(d, self.window),
@@ -573,6 +580,7 @@ impl TrainConfig {
         e.draw_maps = self.draw_maps || self.generated();
         e.patch = self.patch;
         e.visits = self.visits;
+        e.route = self.route;
         e
     }
 

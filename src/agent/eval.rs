@@ -416,12 +416,12 @@ impl Lockstep {
             tables[m].pairs.push(Pair { start: q.start, goal: q.goal, optimal: reference.optimal_length as f32 });
         }
         let n = members.len();
-        let (patch, visits) = (config.patch as usize, config.visits as usize);
-        if spec.obs != crate::env::input_dim(config.patch, config.visits) {
+        let (patch, visits, route) = (config.patch as usize, config.visits as usize, config.route);
+        let d = crate::env::input_dim(config.patch, config.visits, route);
+        if spec.obs != d {
             return Err(AgentError::Invalid(format!(
-                "the net reads {} floats per observation, the run's observation with patch = {patch} and visits = {visits} has {} (11 + patch^2 + visits^2)",
-                spec.obs,
-                crate::env::input_dim(config.patch, config.visits)
+                "the net reads {} floats per observation, the run's observation with patch = {patch}, visits = {visits} and route = {route} has {d} (11 + patch^2 + visits^2, + 8 with the route)",
+                spec.obs
             )));
         }
         let mut cfg = config.env_config();
@@ -436,7 +436,11 @@ impl Lockstep {
         bank.mover_ranges = which.iter().map(|&(m, _)| bank.mover_ranges[m]).collect();
         let mut env = EnvCpu::new(bank, &cfg)?;
         env.set_epsilon(0.0);
-        Ok(Lockstep { env, ring: Ring { envs: n, rows: spec.window.max(1), window: spec.window, n_step: 1, patch, visits }, members })
+        Ok(Lockstep {
+            env,
+            ring: Ring { envs: n, rows: spec.window.max(1), window: spec.window, n_step: 1, patch, visits, route },
+            members,
+        })
     }
 
     /// The observation window `[n, D]` env `e` acts on next, into `out`.

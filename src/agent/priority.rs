@@ -157,7 +157,7 @@ mod tests {
     use rand::SeedableRng;
 
     fn ring() -> Ring {
-        Ring { envs: 3, rows: 10, window: 2, n_step: 3, patch: 0, visits: 0 }
+        Ring { envs: 3, rows: 10, window: 2, n_step: 3, patch: 0, visits: 0, route: false }
     }
 
     /// The drawable slots of the ring after `steps` steps, brute force.

@@ -59,7 +59,10 @@
 //! The rays, the patch and visit marks (they do not depend on the goal), the action and the
 //! windows' rows are those of the unrelabelled sample.
 
-use crate::env::{scaled_goal_features, unpack_pos, Occupancy, StepParams, Transition, OBS_DIM, PATCH_WORDS, TRANSITION_WORDS};
+use crate::env::route::route_floats;
+use crate::env::{
+    scaled_goal_features, unpack_pos, Occupancy, StepParams, Transition, OBS_DIM, PATCH_WORDS, ROUTE_FLOATS, ROUTE_WORD, TRANSITION_WORDS,
+};
 use crate::map::NUM_ACTIONS;
 use crate::nn::Batch;
 use rand::RngExt;
@@ -134,6 +137,8 @@ pub struct Ring {
     pub patch: usize,
     /// Side v of the window of visit marks the window rows expand after the patch (0 = off).
     pub visits: usize,
+    /// The window rows end with the route's 8 floats ([`crate::env::route`]).
+    pub route: bool,
 }
 
 /// The k^2 patch floats of occupancy words `occupancy` into `out` (`out.len()` = k^2): float c
@@ -160,18 +165,33 @@ pub struct NStep {
 }
 
 impl Ring {
-    /// Floats per window row D: 11 + k^2 + v^2.
+    /// Floats per window row D: 11 + k^2 + v^2, + 8 with the route.
     pub fn row_len(&self) -> usize {
+        self.route_at() + if self.route { ROUTE_FLOATS } else { 0 }
+    }
+
+    /// Where a window row's route floats begin: 11 + k^2 + v^2.
+    fn route_at(&self) -> usize {
         OBS_DIM + self.patch * self.patch + self.visits * self.visits
     }
 
+    /// The route word ([`crate::env::route`]) of an observation with occupancy words `occupancy`
+    /// at the packed cell `pos` with the goal at the packed cell `goal` (for a relabelled goal:
+    /// the patch does not depend on the goal, the route does).
+    pub fn route_word(&self, occupancy: &Occupancy, pos: u32, goal: u32) -> u32 {
+        let ((x, y), (gx, gy)) = (unpack_pos(pos), unpack_pos(goal));
+        crate::env::route::route_word(&occupancy[..PATCH_WORDS], self.patch as u32, gx as i32 - x as i32, gy as i32 - y as i32)
+    }
+
     /// Window row `out` [D] of an observation: its 11 floats `obs`, then its patch floats (from
-    /// occupancy words 0..PATCH_WORDS), then its visit floats (from the VISIT_WORDS after them).
+    /// occupancy words 0..PATCH_WORDS), then its visit floats (from the VISIT_WORDS after them),
+    /// then with the route its route floats (from the route word).
     fn put_row(&self, out: &mut [f32], obs: &[f32], occupancy: Occupancy) {
-        let p = OBS_DIM + self.patch * self.patch;
+        let (p, r) = (OBS_DIM + self.patch * self.patch, self.route_at());
         out[..OBS_DIM].copy_from_slice(obs);
         patch_floats(&occupancy[..PATCH_WORDS], &mut out[OBS_DIM..p]);
-        patch_floats(&occupancy[PATCH_WORDS..], &mut out[p..]);
+        patch_floats(&occupancy[PATCH_WORDS..ROUTE_WORD], &mut out[p..r]);
+        route_floats(occupancy[ROUTE_WORD], &mut out[r..]);
     }
 
     /// Slot of step `k` of env `e`.
@@ -350,18 +370,25 @@ impl Ring {
         s: &mut [f32],
         s2: &mut [f32],
     ) {
-        let (n, d) = (self.window, self.row_len());
-        let set = |w: &mut [f32], row: usize, pos: u32| {
-            w[row * d + GOAL_OBS..row * d + GOAL_OBS + 3].copy_from_slice(&rule.goal_features(pos, goal));
+        let (n, d, r) = (self.window, self.row_len(), self.route_at());
+        // the goal features and, with the route, the route floats of the row for the new goal
+        let set = |w: &mut [f32], row: usize, pos: u32, occupancy: &Occupancy| {
+            let w = &mut w[row * d..(row + 1) * d];
+            w[GOAL_OBS..GOAL_OBS + 3].copy_from_slice(&rule.goal_features(pos, goal));
+            if self.route {
+                route_floats(self.route_word(occupancy, pos, goal), &mut w[r..]);
+            }
         };
         let t = ring[slot].step as usize;
         for i in 0..n.min(t + 1) {
-            set(s, n - 1 - i, ring[self.back(slot, i)].pos);
+            let tr = &ring[self.back(slot, i)];
+            set(s, n - 1 - i, tr.pos, &tr.occupancy);
         }
         let ta = ring[last].step as usize;
-        set(s2, n - 1, ring[last].next_pos);
+        set(s2, n - 1, ring[last].next_pos, &ring[last].next_occupancy);
         for i in 1..n.min(ta + 2) {
-            set(s2, n - 1 - i, ring[self.back(last, i - 1)].pos);
+            let tr = &ring[self.back(last, i - 1)];
+            set(s2, n - 1 - i, tr.pos, &tr.occupancy);
         }
     }
 
@@ -396,7 +423,7 @@ impl Ring {
     /// one sample at a time, every row waits for memory). Returns the words' xor, for the caller
     /// to keep the reads from being optimised away.
     pub fn touch_sample(&self, ring: &[Transition], slot: usize, relabel: u32) -> u32 {
-        // a 168-byte transition spans at most 4 lines of 64 bytes: words 0, 16, 32 and 41 hit each
+        // a 176-byte transition spans at most 4 lines of 64 bytes: words 0, 16, 32 and 43 hit each
         const LINE_WORDS: [usize; 4] = [0, 16, 32, TRANSITION_WORDS - 1];
         let words: &[u32] = bytemuck::cast_slice(ring);
         let tw = std::mem::size_of::<Transition>() / 4;
@@ -459,7 +486,7 @@ mod tests {
     /// A ring of 2 envs x 5 rows where o_t of step k, env e is filled with 10 k + e, next_obs
     /// with 10 k + e + 0.5; env 0's episode began at step 3, env 1's at step 0.
     fn ring_after(steps: u64) -> (Ring, Vec<Transition>) {
-        let r = Ring { envs: 2, rows: 5, window: 3, n_step: 1, patch: 0, visits: 0 };
+        let r = Ring { envs: 2, rows: 5, window: 3, n_step: 1, patch: 0, visits: 0, route: false };
         let mut ring = vec![Transition::default(); 10];
         for k in 0..steps {
             for e in 0..2 {
@@ -500,9 +527,9 @@ mod tests {
         assert_eq!(firsts(&s2), vec![0.0, 30.0, 30.5]);
         // acting at K = 7 for env 0 (t = 4): o5 o6 then the current observation
         let mut w = vec![0.0; 3 * OBS_DIM];
-        r.act_window(&ring, 7, 0, 4, &[99.0; OBS_DIM], [0; 6], &mut w);
+        r.act_window(&ring, 7, 0, 4, &[99.0; OBS_DIM], [0; 7], &mut w);
         assert_eq!(firsts(&w), vec![50.0, 60.0, 99.0]);
-        r.act_window(&ring, 7, 0, 0, &[99.0; OBS_DIM], [0; 6], &mut w);
+        r.act_window(&ring, 7, 0, 0, &[99.0; OBS_DIM], [0; 7], &mut w);
         assert_eq!(firsts(&w), vec![0.0, 0.0, 99.0]);
     }
 
@@ -514,8 +541,8 @@ mod tests {
         let (r, mut ring) = ring_after(7);
         for (i, t) in ring.iter_mut().enumerate() {
             let (k, e) = (t.obs[0] as u32 / 10, i as u32 % 2);
-            t.occupancy = [k + 16 * e, 0, 0, 0, 0, 0];
-            t.next_occupancy = [1 << 8 | k, 0, 0, 0, 0, 0];
+            t.occupancy = [k + 16 * e, 0, 0, 0, 0, 0, 0];
+            t.next_occupancy = [1 << 8 | k, 0, 0, 0, 0, 0, 0];
         }
         let r = Ring { patch: 3, ..r };
         assert_eq!(r.row_len(), 20);
@@ -533,7 +560,7 @@ mod tests {
         assert!(s[..40].iter().all(|v| *v == 0.0) && s2[..20].iter().all(|v| *v == 0.0));
         assert_eq!((bits(&s, 2), bits(&s2, 1), bits(&s2, 2)), (of(3), of(3), of(259)));
         let mut w = vec![1.0; 60];
-        r.act_window(&ring, 7, 0, 4, &[99.0; OBS_DIM], [0b101, 0, 0, 0, 0, 0], &mut w);
+        r.act_window(&ring, 7, 0, 4, &[99.0; OBS_DIM], [0b101, 0, 0, 0, 0, 0, 0], &mut w);
         assert_eq!((bits(&w, 0), bits(&w, 1), bits(&w, 2)), (of(5), of(6), of(5)));
         assert_eq!(w[40..51], [99.0; 11]);
         let b = r.gather(&ring, &[r.slot(6, 1) as u32], 1.0);
@@ -550,8 +577,8 @@ mod tests {
         // observation 0b110)
         for (i, t) in ring.iter_mut().enumerate() {
             let k = t.obs[0] as u32 / 10;
-            t.occupancy[4..].copy_from_slice(&[k, 1 << 24]);
-            t.next_occupancy[4..].copy_from_slice(&[1 << 3 | k, i as u32 % 2]);
+            t.occupancy[4..6].copy_from_slice(&[k, 1 << 24]);
+            t.next_occupancy[4..6].copy_from_slice(&[1 << 3 | k, i as u32 % 2]);
         }
         let r = Ring { visits: 5, ..r };
         assert_eq!(r.row_len(), 45);
@@ -564,14 +591,31 @@ mod tests {
         assert_eq!((visit(&s, 0), visit(&s, 2), visit(&s2, 2)), (of5(4, 0), of5(6, 0), of5(14, 0)));
         assert_eq!(s[2 * 45 + 11..2 * 45 + 20], of(22)[..], "the patch floats stay before the visit floats");
         let mut w = vec![1.0; 135];
-        r.act_window(&ring, 7, 0, 4, &[99.0; OBS_DIM], [0b101, 0, 0, 0, 0b110, 0], &mut w);
+        r.act_window(&ring, 7, 0, 4, &[99.0; OBS_DIM], [0b101, 0, 0, 0, 0b110, 0, 0], &mut w);
         assert_eq!((visit(&w, 0), visit(&w, 2)), (of5(5, 0), of5(6, 0)));
         assert_eq!(w[90 + 11..90 + 20], of(5)[..]);
+        // the route's 8 floats after the visit floats: nibble a of occupancy word 6, over 15
+        for t in ring.iter_mut() {
+            let k = t.obs[0] as u32 / 10;
+            (t.occupancy[6], t.next_occupancy[6]) = (0xF000_0000 | k, 0x0E00_0000 | k << 4);
+        }
+        let r = Ring { route: true, ..r };
+        assert_eq!(r.row_len(), 53);
+        let nibbles = |w: u32| -> Vec<f32> { (0..8).map(|a| ((w >> (4 * a)) & 15) as f32 * (1.0 / 15.0)).collect() };
+        let route = |w: &[f32], row: usize| -> Vec<f32> { w[row * 53 + 45..(row + 1) * 53].to_vec() };
+        let (mut s, mut s2) = (vec![0.0; 159], vec![0.0; 159]);
+        r.sample_windows(&ring, r.slot(6, 1), &mut s, &mut s2);
+        assert_eq!((route(&s, 0), route(&s, 2)), (nibbles(0xF000_0004), nibbles(0xF000_0006)));
+        assert_eq!(route(&s2, 2), nibbles(0x0E00_0060), "s' ends with the true o_t+1's route");
+        assert_eq!(visit(&s, 2).len(), 25);
+        let mut w = vec![1.0; 159];
+        r.act_window(&ring, 7, 0, 4, &[99.0; OBS_DIM], [0b101, 0, 0, 0, 0b110, 0, 0x1234_5678], &mut w);
+        assert_eq!((route(&w, 2), route(&w, 1)), (nibbles(0x1234_5678), nibbles(0xF000_0006)));
     }
 
     #[test]
     fn draws_stay_in_the_valid_steps() {
-        let r = Ring { envs: 4, rows: 10, window: 8, n_step: 1, patch: 0, visits: 0 };
+        let r = Ring { envs: 4, rows: 10, window: 8, n_step: 1, patch: 0, visits: 0, route: false };
         assert_eq!(r.valid_steps(0), None);
         assert_eq!(r.valid_steps(3), Some((0, 2)));
         assert_eq!(r.valid_steps(100), Some((97, 99)));

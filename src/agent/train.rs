@@ -445,6 +445,7 @@ pub fn train(
         n_step: cfg.n_step,
         patch: cfg.patch as usize,
         visits: cfg.visits as usize,
+        route: cfg.route,
     };
     let (device, adapter) = backend.device();
 
@@ -611,6 +612,7 @@ pub fn train(
                     ("window".to_string(), cfg.window.to_string()),
                     ("patch".to_string(), cfg.patch.to_string()),
                     ("visits".to_string(), cfg.visits.to_string()),
+                    ("route".to_string(), cfg.route.to_string()),
                 ]);
                 rd.write_resume(&spec, &learner, &meta)?;
                 if is_result {

@@ -310,9 +310,12 @@ pub fn run(args: TrainArgs, matches: &ArgMatches) -> Result<()> {
                     flag.replace(['.', '_'], "-")
                 )));
             }
-            // the net's input is the run's: the occupancy patch and the visit marks cannot change
+            // the net's input is the run's: the occupancy patch, the visit marks and the route cannot change
             let recorded = TrainConfig::from_toml(&dir.join("config.toml")).map_err(|e| bad(e.to_string()))?;
-            for (name, now, then) in [("patch", cfg.patch, recorded.patch), ("visits", cfg.visits, recorded.visits)] {
+            let route = (cfg.route as u32, recorded.route as u32);
+            for (name, now, then) in
+                [("patch", cfg.patch, recorded.patch), ("visits", cfg.visits, recorded.visits), ("route", route.0, route.1)]
+            {
                 if now != then {
                     bail!(bad(format!(
                         "--resume {} continues a net trained with {name} = {then} (its config.toml); --{name} {now} would change its input (start a new run with --out instead)",

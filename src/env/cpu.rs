@@ -17,8 +17,8 @@
 
 use super::bank::{path_cost, Cell, MapBank, MapInfo};
 use super::params::{
-    check_patch, check_visits, ActParams, EnvConfig, Occupancy, PatchWords, StepParams, VisitWords, MAX_ENVS, OBS_DIM, OCC_WORDS,
-    PATCH_WORDS, RAY_RANGE, VISIT_WORDS,
+    check_patch, check_route, check_visits, ActParams, EnvConfig, Occupancy, PatchWords, StepParams, VisitWords, MAX_ENVS, OBS_DIM,
+    OCC_WORDS, PATCH_WORDS, RAY_RANGE, ROUTE_WORD, VISIT_WORDS,
 };
 use super::stats::{self, EnvStats, EpisodeSummary};
 use super::EnvError;
@@ -50,7 +50,7 @@ pub struct EnvState {
     pub ret: f32,
 }
 
-/// One replay ring slot (WGSL `Transition`, 42 words = 168 bytes).
+/// One replay ring slot (WGSL `Transition`, 44 words = 176 bytes).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
 pub struct Transition {
@@ -73,7 +73,8 @@ pub struct Transition {
     /// The robot's cell at the true o_{t+1}, packed like `pos`.
     pub next_pos: u32,
     /// The occupancy words of o_t: words 0..4 the local occupancy patch as bits (k x k, k <= 11;
-    /// 0 when the patch is off), words 4..6 the visit marks ([`visit_marks`]; 0 when off).
+    /// 0 when the patch is off), words 4..6 the visit marks ([`visit_marks`]; 0 when off), word 6
+    /// the route ([`super::route`]; 0 when off).
     pub occupancy: Occupancy,
     /// The occupancy words of the true o_{t+1}, like `occupancy`.
     pub next_occupancy: Occupancy,
@@ -92,19 +93,32 @@ pub fn unpack_pos(p: u32) -> (u32, u32) {
 }
 
 /// Words (4 bytes) per [`Transition`]: obs at 0..11, next_obs at 11..22, then action 22,
-/// reward 23, gamma 24, terminal 25, truncated 26, step 27, pos 28, next_pos 29, occupancy 30..36
-/// (patch 30..34, visit marks 34..36), next_occupancy 36..42 (patch 36..40, visit marks 40..42);
-/// a gather kernel may read the ring as `array<u32>` with this stride.
-pub const TRANSITION_WORDS: usize = 42;
+/// reward 23, gamma 24, terminal 25, truncated 26, step 27, pos 28, next_pos 29, occupancy 30..37
+/// (patch 30..34, visit marks 34..36, route 36), next_occupancy 37..44 (patch 37..41, visit marks
+/// 41..43, route 43); a gather kernel may read the ring as `array<u32>` with this stride.
+pub const TRANSITION_WORDS: usize = 44;
 
-/// The [`OCC_WORDS`] occupancy words of an observation: its patch words `patch`, then its visit
-/// marks `visits`.
+/// The [`OCC_WORDS`] occupancy words of an observation at (x, y) with goal (gx, gy): its patch
+/// words `patch`, then its visit marks `visits`, then its route word (from the patch,
+/// [`route_of`]).
 #[inline(always)]
-pub fn occupancy_words(patch: PatchWords, visits: VisitWords) -> Occupancy {
+pub fn occupancy_words(p: &StepParams, patch: PatchWords, visits: VisitWords, x: u32, y: u32, gx: u32, gy: u32) -> Occupancy {
     let mut words = [0; OCC_WORDS];
     words[..PATCH_WORDS].copy_from_slice(&patch);
-    words[PATCH_WORDS..].copy_from_slice(&visits);
+    words[PATCH_WORDS..ROUTE_WORD].copy_from_slice(&visits);
+    words[ROUTE_WORD] = route_of(p, &patch, x, y, gx, gy);
     words
+}
+
+/// The route word of an observation at (x, y) with goal (gx, gy) and patch words `patch`
+/// ([`super::route::route_word`] over the patch of side [`StepParams::patch`]), 0 when the
+/// route is off.
+#[inline(always)]
+pub fn route_of(p: &StepParams, patch: &PatchWords, x: u32, y: u32, gx: u32, gy: u32) -> u32 {
+    if p.route == 0 {
+        return 0;
+    }
+    super::route::route_word(patch, p.patch, gx as i32 - x as i32, gy as i32 - y as i32)
 }
 
 /// Words per env of the visited-cells bitset of envs on `bank`: one bit per padded cell, bit
@@ -362,8 +376,8 @@ pub fn step_one(
         step: s.step,
         pos: pack_pos(x0, y0),
         next_pos: pack_pos(nx, ny),
-        occupancy: occupancy_words(bank.occupancy_at_step(s.map, x0, y0, t), marks_t),
-        next_occupancy: occupancy_words(bank.occupancy_at_step(s.map, nx, ny, t1), marks_next),
+        occupancy: occupancy_words(p, bank.occupancy_at_step(s.map, x0, y0, t), marks_t, x0, y0, s.gx, s.gy),
+        next_occupancy: occupancy_words(p, bank.occupancy_at_step(s.map, nx, ny, t1), marks_next, nx, ny, s.gx, s.gy),
     };
     let k1 = s.iteration.wrapping_add(1);
     let mut o_now = o_next;
@@ -379,7 +393,8 @@ pub fn step_one(
         s.iteration = k1;
     }
     obs.copy_from_slice(&o_now);
-    *occupancy = occupancy_words(bank.occupancy_at_step(s.map, s.x, s.y, s.step), visit_marks(bank, visited, s.map, s.x, s.y, p.visits));
+    let marks = visit_marks(bank, visited, s.map, s.x, s.y, p.visits);
+    *occupancy = occupancy_words(p, bank.occupancy_at_step(s.map, s.x, s.y, s.step), marks, s.x, s.y, s.gx, s.gy);
 }
 
 /// Env `e` with state `s` begins a new episode at its current iteration k (as if it had
@@ -543,7 +558,7 @@ fn step_env(
     } else {
         [0; VISIT_WORDS]
     };
-    let next_occupancy = occupancy_words(next_patch, next_marks);
+    let next_occupancy = occupancy_words(p, next_patch, next_marks, nx, ny, s.gx, s.gy);
     tr.occupancy = *occupancy;
     tr.next_occupancy = next_occupancy;
     let k1 = s.iteration.wrapping_add(1);
@@ -586,7 +601,7 @@ fn step_env(
         } else {
             [0; VISIT_WORDS]
         };
-        *occupancy = occupancy_words(start_patch, start_marks);
+        *occupancy = occupancy_words(p, start_patch, start_marks, s.x, s.y, s.gx, s.gy);
     } else {
         s.step = t1;
         s.iteration = k1;
@@ -610,6 +625,7 @@ pub fn check_config(bank: &MapBank, cfg: &EnvConfig) -> Result<Vec<u32>, EnvErro
     }
     check_patch(cfg.patch).map_err(EnvError::Invalid)?;
     check_visits(cfg.visits).map_err(EnvError::Invalid)?;
+    check_route(cfg.route, cfg.patch).map_err(EnvError::Invalid)?;
     if bank.patch != cfg.patch {
         return Err(EnvError::Invalid(format!(
             "the map bank was built with patch = {}, the env config asks for patch = {}: build the bank under the same config",
@@ -673,7 +689,8 @@ pub fn occupancy_of(bank: &MapBank, p: &StepParams, state: &[EnvState], visited:
         .enumerate()
         .map(|(e, s)| {
             let v = &visited[e * w..(e + 1) * w];
-            occupancy_words(bank.occupancy_at_step(s.map, s.x, s.y, s.step), visit_marks(bank, v, s.map, s.x, s.y, p.visits))
+            let marks = visit_marks(bank, v, s.map, s.x, s.y, p.visits);
+            occupancy_words(p, bank.occupancy_at_step(s.map, s.x, s.y, s.step), marks, s.x, s.y, s.gx, s.gy)
         })
         .collect()
 }
@@ -895,7 +912,7 @@ mod tests {
         use std::mem::size_of;
         assert_eq!(size_of::<Transition>(), TRANSITION_WORDS * 4);
         assert_eq!(std::mem::offset_of!(Transition, occupancy), 30 * 4);
-        assert_eq!(std::mem::offset_of!(Transition, next_occupancy), 36 * 4);
+        assert_eq!(std::mem::offset_of!(Transition, next_occupancy), 37 * 4);
         assert_eq!(size_of::<EnvState>(), 48);
         assert_eq!(size_of::<EnvStats>(), 32);
         assert_eq!(size_of::<MapInfo>(), 32);
@@ -943,7 +960,8 @@ mod tests {
         if w > 0 {
             start_visits(v, env.bank.stride, s);
         }
-        occupancy_words(env.bank.occupancy_at_step(s.map, s.x, s.y, 0), visit_marks(&env.bank, v, s.map, s.x, s.y, env.params.visits))
+        let marks = visit_marks(&env.bank, v, s.map, s.x, s.y, env.params.visits);
+        occupancy_words(&env.params, env.bank.occupancy_at_step(s.map, s.x, s.y, 0), marks, s.x, s.y, s.gx, s.gy)
     }
 
     /// The visit marks of a k x k window at (x, y) on a `w` x `h` map whose visited cells in the
@@ -989,15 +1007,19 @@ mod tests {
                 let ((x0, y0), (x1, y1)) = (unpack_pos(tr.pos), unpack_pos(tr.next_pos));
                 let seen = &mut self.seen[e];
                 let want_t = if k == 0 { [0; VISIT_WORDS] } else { marks_by_definition(seen, x0, y0, k) };
-                assert_eq!(tr.occupancy[PATCH_WORDS..], want_t, "{what}: visit marks of o_t of env {e} at ({x0}, {y0})");
+                assert_eq!(tr.occupancy[PATCH_WORDS..ROUTE_WORD], want_t, "{what}: visit marks of o_t of env {e} at ({x0}, {y0})");
                 seen.insert((x1 as i64, y1 as i64));
                 let want_next = if k == 0 { [0; VISIT_WORDS] } else { marks_by_definition(seen, x1, y1, k) };
-                assert_eq!(tr.next_occupancy[PATCH_WORDS..], want_next, "{what}: visit marks of o_t+1 of env {e} at ({x1}, {y1})");
+                assert_eq!(
+                    tr.next_occupancy[PATCH_WORDS..ROUTE_WORD],
+                    want_next,
+                    "{what}: visit marks of o_t+1 of env {e} at ({x1}, {y1})"
+                );
                 if s.step == 0 {
                     *seen = [(s.x as i64, s.y as i64)].into();
                 }
                 let want = if k == 0 { [0; VISIT_WORDS] } else { marks_by_definition(seen, s.x, s.y, k) };
-                assert_eq!(env.occupancy[e][PATCH_WORDS..], want, "{what}: visit marks of env {e} at ({}, {})", s.x, s.y);
+                assert_eq!(env.occupancy[e][PATCH_WORDS..ROUTE_WORD], want, "{what}: visit marks of env {e} at ({}, {})", s.x, s.y);
                 set += (want[0].count_ones() + want[1].count_ones()) as u64;
             }
             set
@@ -1078,19 +1100,20 @@ mod tests {
         let shape = BankShape { stride: 32, max_height: 20, pairs_per_map: 64 };
         let maps_a = [(20, 20, 0.2, 1u64), (13, 9, 0.25, 2), (32, 16, 0.15, 3)];
         let maps_b = [(31, 20, 0.1, 11u64), (10, 10, 0.3, 12), (25, 17, 0.2, 13)];
-        for (collision, safe, goal_scale, draw_maps, patch, visits) in [
-            (Collision::End, true, 0.0, false, 0, 0),
-            (Collision::Stay, false, 6.0, true, 0, 3),
-            (Collision::End, false, 8.0, true, 0, 0),
-            (Collision::End, true, 0.0, false, 3, 5),
-            (Collision::Stay, false, 6.0, true, 5, 0),
-            (Collision::End, false, 8.0, true, 7, 7),
-            (Collision::Stay, true, 8.0, true, 9, 0),
-            (Collision::End, true, 8.0, true, 11, 5),
+        for (collision, safe, goal_scale, draw_maps, patch, visits, route) in [
+            (Collision::End, true, 0.0, false, 0, 0, false),
+            (Collision::Stay, false, 6.0, true, 0, 3, false),
+            (Collision::End, false, 8.0, true, 0, 0, false),
+            (Collision::End, true, 0.0, false, 3, 5, true),
+            (Collision::Stay, false, 6.0, true, 5, 0, true),
+            (Collision::End, false, 8.0, true, 7, 7, false),
+            (Collision::Stay, true, 8.0, true, 9, 0, false),
+            (Collision::End, true, 8.0, true, 11, 5, true),
         ] {
             let mut cfg = EnvConfig::new(777, crate::map::Preset::Clearance);
             cfg.patch = patch;
             cfg.visits = visits;
+            cfg.route = route;
             cfg.collision = collision;
             cfg.safe_exploration = safe;
             cfg.capacity = 777 * 4;
@@ -1113,7 +1136,7 @@ mod tests {
                 maps.iter().map(|&(w, h, c, seed)| crate::env::bench::random_grid(w, h, c, seed)).collect()
             };
             let (grids_a, grids_b) = (grids(&maps_a), grids(&maps_b));
-            let mut patch_bits_set = 0u64;
+            let (mut patch_bits_set, mut route_nibbles) = (0u64, [0u64; 16]);
             let (mut walks, mut marks_set) = (Trajectories::new(&env), 0u64);
             assert_eq!(env.visited.len(), if visits > 0 { 777 * 20 } else { 0 }, "32 x 20 cells: 20 words per env");
             let mut rng = rand::rngs::StdRng::seed_from_u64(5);
@@ -1122,7 +1145,7 @@ mod tests {
             env.set_epsilon(0.3);
             for it in 0..600 {
                 let what = format!(
-                    "{collision:?} safe {safe} goal_scale {goal_scale} draw_maps {draw_maps} patch {patch} visits {visits} iteration {it}"
+                    "{collision:?} safe {safe} goal_scale {goal_scale} draw_maps {draw_maps} patch {patch} visits {visits} route {route} iteration {it}"
                 );
                 if it == 301 {
                     let episodes = env.stats();
@@ -1170,6 +1193,11 @@ mod tests {
                     let want = if patch == 0 { [0; PATCH_WORDS] } else { patch_by_reading(&grids[s.map as usize], s.x, s.y, patch) };
                     assert_eq!(env.occupancy[e][..PATCH_WORDS], want, "{what}: occupancy of env {e} at ({}, {})", s.x, s.y);
                     patch_bits_set += want.iter().map(|w| w.count_ones()).sum::<u32>() as u64;
+                    // the route of the current observation: over the patch read from the grid, to its goal
+                    let (dx, dy) = (s.gx as i32 - s.x as i32, s.gy as i32 - s.y as i32);
+                    let route_want = if route { crate::env::route::route_word(&want, patch, dx, dy) } else { 0 };
+                    assert_eq!(env.occupancy[e][ROUTE_WORD], route_want, "{what}: route of env {e} at ({}, {})", s.x, s.y);
+                    (0..8).for_each(|a| route_nibbles[(route_want >> (4 * a) & 15) as usize] += route as u64);
                 }
                 for t in &env.ring {
                     assert!(
@@ -1200,6 +1228,12 @@ mod tests {
             assert!(patch == 0 || per_obs > 0.15 * (patch * patch) as f64, "patch {patch}: {per_obs} blocked cells per observation");
             // the own cell and, along the walk, several more of the window are marked
             let marks_per_obs = marks_set as f64 / (600.0 * 777.0);
+            // with the route: moves on a cheapest route, blocked moves and most extra costs between
+            let extra_costs = (1..15).filter(|&n| route_nibbles[n] > 0).count();
+            assert!(
+                !route || (route_nibbles[0] > 0 && route_nibbles[15] > 0 && extra_costs >= 10),
+                "patch {patch}: route nibbles {route_nibbles:?}"
+            );
             assert!(visits == 0 || marks_per_obs > 2.0, "visits {visits}: {marks_per_obs} cells marked per observation");
             if draw_maps {
                 // fixed maps: each env plays one map; drawn: most play several, each map begins about a

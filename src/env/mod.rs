@@ -74,17 +74,18 @@ pub mod bank;
 pub mod bench;
 pub mod cpu;
 pub mod params;
+pub mod route;
 pub mod stats;
 
 pub use bank::{patch_bits, path_cost, BankShape, BankSize, Cell, MapBank, MapInfo, MoverRec, PairRec};
 pub use cpu::{
     act_one, episode_map, free_moves, initial_state, initial_visits, mark_visited, observe, occupancy_of, occupancy_words, pack_pos,
-    reset_env, restart_env, scaled_goal_features, start_visits, step_one, unpack_pos, visit_marks, visit_words, EnvCpu, EnvState,
+    reset_env, restart_env, route_of, scaled_goal_features, start_visits, step_one, unpack_pos, visit_marks, visit_words, EnvCpu, EnvState,
     Transition, TRANSITION_WORDS,
 };
 pub use params::{
-    check_patch, check_visits, input_dim, ActParams, Collision, EnvConfig, Occupancy, PatchWords, StepParams, VisitWords, MAX_ENVS,
-    MAX_PATCH, MAX_VISITS, OBS_DIM, OCC_WORDS, PATCH_WORDS, RAY_RANGE, VISIT_WORDS,
+    check_patch, check_route, check_visits, input_dim, ActParams, Collision, EnvConfig, Occupancy, PatchWords, StepParams, VisitWords,
+    MAX_ENVS, MAX_PATCH, MAX_VISITS, OBS_DIM, OCC_WORDS, PATCH_WORDS, RAY_RANGE, ROUTE_FLOATS, ROUTE_WORD, VISIT_WORDS,
 };
 pub use stats::{EnvStats, EpisodeSummary};
 

@@ -25,9 +25,17 @@ pub const PATCH_WORDS: usize = 4;
 /// Words of the visit marks' bits in an observation's occupancy words, after the patch words.
 pub const VISIT_WORDS: usize = 2;
 
+/// Index of the route word in an observation's occupancy words, after the patch and visit words
+/// ([`super::route`]; 0 when the route is off).
+pub const ROUTE_WORD: usize = PATCH_WORDS + VISIT_WORDS;
+
+/// Floats of the route in a network input row (one per action).
+pub const ROUTE_FLOATS: usize = 8;
+
 /// Occupancy words of one observation: [`PATCH_WORDS`] patch words, then [`VISIT_WORDS`] visit
-/// words (the env's `occupancy` [N] and a [`super::Transition`]'s `occupancy` / `next_occupancy`).
-pub const OCC_WORDS: usize = PATCH_WORDS + VISIT_WORDS;
+/// words, then the route word (the env's `occupancy` [N] and a [`super::Transition`]'s
+/// `occupancy` / `next_occupancy`).
+pub const OCC_WORDS: usize = ROUTE_WORD + 1;
 
 /// The bits of an occupancy patch (k x k, k <= [`MAX_PATCH`]).
 pub type PatchWords = [u32; PATCH_WORDS];
@@ -59,11 +67,22 @@ pub fn check_visits(k: u32) -> Result<(), String> {
     check_window_side("visits", "window of visit marks", k, MAX_VISITS)
 }
 
-/// Network input floats per window row with a patch of side `patch` and visit marks of side
-/// `visits`: the [`OBS_DIM`] observation floats, then the patch^2 patch floats, then the
-/// visits^2 visit floats (each 0 when off).
-pub fn input_dim(patch: u32, visits: u32) -> usize {
-    OBS_DIM + (patch * patch) as usize + (visits * visits) as usize
+/// Network input floats per window row with a patch of side `patch`, visit marks of side
+/// `visits` and the route on or off: the [`OBS_DIM`] observation floats, then the patch^2 patch
+/// floats, then the visits^2 visit floats, then the [`ROUTE_FLOATS`] route floats (each 0 when
+/// off).
+pub fn input_dim(patch: u32, visits: u32, route: bool) -> usize {
+    OBS_DIM + (patch * patch) as usize + (visits * visits) as usize + if route { ROUTE_FLOATS } else { 0 }
+}
+
+/// Ok when the route (`route`) can be computed with a patch of side `patch`: it plans over the
+/// patch, so it needs one.
+pub fn check_route(route: bool, patch: u32) -> Result<(), String> {
+    if route && patch == 0 {
+        Err("route = true plans over the occupancy patch: it needs patch > 0 (an odd side 3 ..= 11)".into())
+    } else {
+        Ok(())
+    }
 }
 
 /// Largest number of environments stepped in one dispatch.
@@ -125,6 +144,9 @@ pub struct EnvConfig {
     /// words of every observation hold, for the k x k cells around the robot, whether the robot
     /// has been on that cell in this episode ([`super::cpu::visit_marks`]).
     pub visits: u32,
+    /// The window route ([`super::route`]): every observation also holds, per action, what a
+    /// free-space planner over its occupancy patch says of that move (needs `patch` > 0).
+    pub route: bool,
 }
 
 impl EnvConfig {
@@ -146,6 +168,7 @@ impl EnvConfig {
             draw_maps: false,
             patch: 0,
             visits: 0,
+            route: false,
         }
     }
 }
@@ -190,8 +213,8 @@ pub struct StepParams {
     /// Words per env of the visited-cells bitset ([`super::cpu::visit_words`]; 0 when visits are
     /// off). Set by [`StepParams::of_bank`].
     pub visit_words: u32,
-    /// Padding to a multiple of 16 bytes.
-    pub _pad: u32,
+    /// 1: the occupancy words' route word is computed ([`EnvConfig::route`]); 0: it is 0.
+    pub route: u32,
 }
 
 impl StepParams {
@@ -217,7 +240,7 @@ impl StepParams {
             patch: cfg.patch,
             visits: cfg.visits,
             visit_words: 0,
-            _pad: 0,
+            route: cfg.route as u32,
         }
     }
 

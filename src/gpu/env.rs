@@ -8,7 +8,8 @@
 //! - `cell_occupancy [M * stride * max_height]` vec4<u32> (the bank's patch words; one zero
 //!   entry when the patch is off)
 //! - `state [N]` EnvState, `stats [N]` EnvStats, `obs [N, 11]` f32 and `occupancy [N]`
-//!   array<u32, 6> (the current observations' occupancy words: 4 patch words, 2 visit words)
+//!   array<u32, 7> (the current observations' occupancy words: 4 patch words, 2 visit words, the
+//!   route word)
 //! - `visited [N * visit_words]` u32 (every env's visited-cells bitset; one zero word when visit
 //!   marks are off)
 //! - `mover_ranges [M]` vec2<u32>, `movers [K]` MoverRec, `mover_cells [C]` u32 and
@@ -28,13 +29,14 @@ use crate::env::params::STATS_CHUNK;
 use crate::env::stats::EpisodeSummary;
 use crate::env::{
     ActParams, BankSize, EnvConfig, EnvError, EnvState, EnvStats, MapBank, Occupancy, StepParams, Transition, OBS_DIM, OCC_WORDS,
-    PATCH_WORDS,
+    PATCH_WORDS, ROUTE_WORD,
 };
 use crate::map::field::CRITICAL_RADIUS;
 use crate::map::{AreaType, NUM_ACTIONS};
 
-// shaders/env.wgsl spells the occupancy words as array<u32, 6> (4 patch words, 2 visit words).
-const _: () = assert!(OCC_WORDS == 6 && PATCH_WORDS == 4);
+// shaders/env.wgsl spells the occupancy words as array<u32, 7> (4 patch words, 2 visit words, the
+// route word).
+const _: () = assert!(OCC_WORDS == 7 && PATCH_WORDS == 4 && ROUTE_WORD == 6);
 
 /// Iterations recorded per submit by [`EnvGpu::run`] (several dispatches per submit: wgpu30.md).
 pub const ITERATIONS_PER_SUBMIT: usize = 16;
@@ -65,8 +67,14 @@ pub(crate) fn kernel_source(label: &str, kernel: Module, ring: Option<&SplitLayo
         consts.push(Const::u32("DIR_ACTIONS", DIR_ACTIONS as usize));
         consts.push(Const::u32("CRITICAL_RADIUS", CRITICAL_RADIUS as usize));
     }
-    let files: &[Module] =
-        if movers { &[shader::HASH, shader::ENV, shader::ENV_MOVERS, kernel] } else { &[shader::HASH, shader::ENV, kernel] };
+    // the step kernel computes the route of every observation
+    let files: &[Module] = if kernel == shader::ENV_STEP {
+        &[shader::HASH, shader::ENV, shader::ENV_MOVERS, shader::ROUTE, kernel]
+    } else if movers {
+        &[shader::HASH, shader::ENV, shader::ENV_MOVERS, kernel]
+    } else {
+        &[shader::HASH, shader::ENV, kernel]
+    };
     compose_with(label, WORKGROUP_SIZE, files, &consts, &generated)
 }
 

@@ -25,7 +25,7 @@ use super::shader::{self, compose_with, Const, Generated, Module, WORKGROUP_SIZE
 use super::split::{SplitArray, SplitLayout};
 use super::{GpuContext, GpuError};
 use crate::agent::replay::{GoalRule, Ring, GOAL_OBS, MAX_N_STEP, NO_RELABEL};
-use crate::env::{EnvState, Transition, OBS_DIM, PATCH_WORDS};
+use crate::env::{EnvState, Transition, OBS_DIM, PATCH_WORDS, ROUTE_FLOATS, ROUTE_WORD};
 use bytemuck::{Pod, Zeroable};
 use std::mem::{offset_of, size_of};
 
@@ -73,16 +73,20 @@ impl HindsightParams {
 }
 
 /// The layout constants of the replay kernels, taken from the Rust structs (word offsets), for
-/// windows with a patch of side `patch` and visit marks of side `visits` (0 = off): D = 11 +
-/// patch^2 + visits^2 floats per window row.
-pub fn consts(patch: usize, visits: usize) -> Vec<Const> {
+/// windows with a patch of side `patch`, visit marks of side `visits` (0 = off) and the route
+/// on or off: D = 11 + patch^2 + visits^2 (+ 8 with the route) floats per window row.
+pub fn consts(patch: usize, visits: usize, route: bool) -> Vec<Const> {
     let w = |bytes: usize| bytes / 4;
+    let route_floats = if route { ROUTE_FLOATS } else { 0 };
     vec![
-        Const::u32("D", OBS_DIM + patch * patch + visits * visits),
+        Const::u32("D", OBS_DIM + patch * patch + visits * visits + route_floats),
         Const::u32("OBS", OBS_DIM),
         Const::u32("PATCH_FLOATS", patch * patch),
         Const::u32("VISIT_FLOATS", visits * visits),
+        Const::u32("ROUTE_FLOATS", route_floats),
+        Const::u32("PATCH_SIDE", patch),
         Const::u32("PATCH_WORDS", PATCH_WORDS),
+        Const::u32("ROUTE_WORD", ROUTE_WORD),
         Const::u32("T_OCC", w(offset_of!(Transition, occupancy))),
         Const::u32("T_NEXT_OCC", w(offset_of!(Transition, next_occupancy))),
         Const::u32("TW", w(size_of::<Transition>())),
@@ -107,10 +111,20 @@ pub fn consts(patch: usize, visits: usize) -> Vec<Const> {
 /// The source of one replay kernel: replay.wgsl (the struct), then `kernels` (the ring helpers
 /// for the kernels that read the ring, and the kernel's bindings and entry point); for a kernel
 /// that reads the ring, its parts (bindings from `ring.1`, read-only) and `ring_word`. Window
-/// rows carry a patch of side `patch` and visit marks of side `visits` (0 = off).
-pub(crate) fn kernel_source(label: &str, kernel: &[Module], ring: Option<(&SplitLayout, u32)>, patch: usize, visits: usize) -> String {
-    let modules: Vec<Module> = std::iter::once(shader::REPLAY).chain(kernel.iter().copied()).collect();
-    let mut consts = consts(patch, visits);
+/// rows carry a patch of side `patch`, visit marks of side `visits` (0 = off) and the route or
+/// not; the gather also gets route.wgsl (a relabelled goal has its own route).
+pub(crate) fn kernel_source(
+    label: &str,
+    kernel: &[Module],
+    ring: Option<(&SplitLayout, u32)>,
+    patch: usize,
+    visits: usize,
+    route: bool,
+) -> String {
+    let gathers = kernel.contains(&shader::REPLAY_GATHER);
+    let modules: Vec<Module> =
+        std::iter::once(shader::REPLAY).chain(gathers.then_some(shader::ROUTE)).chain(kernel.iter().copied()).collect();
+    let mut consts = consts(patch, visits, route);
     let mut generated: Vec<Generated> = Vec::new();
     if let Some((r, first)) = ring {
         consts.push(r.part_const("ring"));
@@ -162,18 +176,18 @@ impl ReplayGpu {
     pub fn new(ctx: &GpuContext, env: &EnvGpu, learner: &GpuUpdater, reward_scale: f32, n_step: usize) -> Result<Self, GpuError> {
         let n = env.n;
         let spec = learner.spec();
-        let (patch, visits) = (env.cfg.patch as usize, env.cfg.visits as usize);
-        if spec.obs != crate::env::input_dim(env.cfg.patch, env.cfg.visits) {
+        let (patch, visits, route) = (env.cfg.patch as usize, env.cfg.visits as usize, env.cfg.route);
+        let d = crate::env::input_dim(env.cfg.patch, env.cfg.visits, route);
+        if spec.obs != d {
             return Err(GpuError::Invalid(format!(
-                "the net reads {} observation floats, the env with patch = {patch} and visits = {visits} gives {} (11 + patch^2 + visits^2)",
-                spec.obs,
-                crate::env::input_dim(env.cfg.patch, env.cfg.visits)
+                "the net reads {} observation floats, the env with patch = {patch}, visits = {visits} and route = {route} gives {d} (11 + patch^2 + visits^2, + 8 with the route)",
+                spec.obs
             )));
         }
         if !(1..=MAX_N_STEP).contains(&n_step) {
             return Err(GpuError::Invalid(format!("n_step = {n_step} is outside 1..={MAX_N_STEP}")));
         }
-        let ring = Ring { envs: n, rows: env.cfg.capacity / n, window: spec.window, n_step, patch, visits };
+        let ring = Ring { envs: n, rows: env.cfg.capacity / n, window: spec.window, n_step, patch, visits, route };
         if ring.rows + 1 < ring.window + n_step {
             return Err(GpuError::Invalid(format!(
                 "the replay ring holds {} steps per env, fewer than window + n_step - 1 = {}",
@@ -206,7 +220,7 @@ impl ReplayGpu {
 
         use Binding::{ReadOnly as R, ReadWrite as W, Uniform as U};
         let build = |label: &'static str, entry: &str, modules: &[Module], bindings: &[Binding], ring: Option<(&SplitLayout, u32)>| {
-            Kernel::new(ctx, label, &kernel_source(label, modules, ring, patch, visits), entry, bindings)
+            Kernel::new(ctx, label, &kernel_source(label, modules, ring, patch, visits, route), entry, bindings)
         };
         let ring_helpers = shader::REPLAY_RING;
         let parts = &env.ring;
@@ -375,19 +389,20 @@ mod tests {
     fn every_kernel_source_validates() {
         let ring = shader::REPLAY_RING;
         let (one, three) = (SplitLayout::new(64, 64), SplitLayout::new(64, 30));
-        for (modules, entry, parts, patch, visits) in [
-            (vec![ring, shader::REPLAY_ACT_WINDOW], "act_window", Some((&one, 5)), 0, 0),
-            (vec![ring, shader::REPLAY_ACT_WINDOW], "act_window", Some((&three, 5)), 5, 3),
-            (vec![ring, shader::REPLAY_GATHER], "gather", Some((&one, 8)), 0, 5),
-            (vec![ring, shader::REPLAY_GATHER], "gather", Some((&three, 8)), 7, 7),
-            (vec![shader::REPLAY_LOSS_ADD], "loss_add", None, 0, 0),
-            (vec![shader::REPLAY_POLYAK], "polyak", None, 0, 0),
+        for (modules, entry, parts, patch, visits, route) in [
+            (vec![ring, shader::REPLAY_ACT_WINDOW], "act_window", Some((&one, 5)), 0, 0, false),
+            (vec![ring, shader::REPLAY_ACT_WINDOW], "act_window", Some((&three, 5)), 5, 3, true),
+            (vec![ring, shader::REPLAY_GATHER], "gather", Some((&one, 8)), 0, 5, false),
+            (vec![ring, shader::REPLAY_GATHER], "gather", Some((&three, 8)), 7, 7, true),
+            (vec![shader::REPLAY_LOSS_ADD], "loss_add", None, 0, 0, false),
+            (vec![shader::REPLAY_POLYAK], "polyak", None, 0, 0, false),
         ] {
-            let s = super::kernel_source(entry, &modules, parts, patch, visits);
-            let d = 11 + patch * patch + visits * visits;
+            let s = super::kernel_source(entry, &modules, parts, patch, visits, route);
+            let d = 11 + patch * patch + visits * visits + if route { 8 } else { 0 };
             assert!(s.contains(&format!("const D: u32 = {d}u;")) && s.contains("const T_OCC: u32 = 30u;"), "{entry}");
-            // 42 words per transition: the occupancy words of o_t at 30..36, of o_t+1 at 36..42
-            assert!(s.contains("const TW: u32 = 42u;") && s.contains("const T_NEXT_OCC: u32 = 36u;"), "{entry}");
+            // 44 words per transition: the occupancy words of o_t at 30..37, of o_t+1 at 37..44
+            assert!(s.contains("const TW: u32 = 44u;") && s.contains("const T_NEXT_OCC: u32 = 37u;"), "{entry}");
+            assert!(s.contains("const ROUTE_WORD: u32 = 6u;"), "{entry}");
             assert!(s.contains("const PATCH_WORDS: u32 = 4u;"), "{entry}");
             let m = validate(entry, &s);
             assert!(m.entry_points.iter().any(|e| e.name == entry), "no entry point {entry}");

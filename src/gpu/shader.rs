@@ -62,6 +62,7 @@ pub const SMOKE: Module = wgsl!("smoke");
 
 pub const ENV: Module = wgsl!("env");
 pub const ENV_MOVERS: Module = wgsl!("env_movers");
+pub const ROUTE: Module = wgsl!("route");
 pub const ENV_ACT: Module = wgsl!("env_act");
 pub const ENV_STEP: Module = wgsl!("env_step");
 pub const ENV_STATS_PARTIAL: Module = wgsl!("env_stats_partial");
@@ -101,6 +102,7 @@ pub const ALL: &[Module] = &[
     SMOKE,
     ENV,
     ENV_MOVERS,
+    ROUTE,
     ENV_ACT,
     ENV_STEP,
     ENV_STATS_PARTIAL,
@@ -307,7 +309,7 @@ pub(crate) mod tests {
         ] {
             assert_eq!(struct_size(&env, name), host, "{name}");
         }
-        let replay = validate("replay", &crate::gpu::replay::kernel_source("replay.polyak", &[REPLAY_POLYAK], None, 0, 0));
+        let replay = validate("replay", &crate::gpu::replay::kernel_source("replay.polyak", &[REPLAY_POLYAK], None, 0, 0, false));
         assert_eq!(struct_size(&replay, "Replay"), size_of::<ReplayParams>(), "Replay");
         let src = crate::gpu::nn::KernelSources::new(
             &crate::nn::NetSpec::paper(),

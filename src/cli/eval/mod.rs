@@ -283,25 +283,26 @@ fn load_net(args: &EvalArgs) -> Result<Net> {
     }
     let (tensors, meta) = checkpoint::read(&ckpt)?;
     let file = ckpt.display().to_string();
-    let (spec, patch, visits) = match (&args.run, ckpt.parent().map(|d| d.join("config.toml")).filter(|p| p.exists())) {
+    let (spec, patch, visits, route) = match (&args.run, ckpt.parent().map(|d| d.join("config.toml")).filter(|p| p.exists())) {
         (None, None) => spec_from_checkpoint(&tensors, &meta, &file)?,
         _ => {
             // the config's observation must be the one the net was trained on
             if let Some(d) = input_width(&tensors) {
-                if d != input_dim(cfg.patch, cfg.visits) {
+                let want = input_dim(cfg.patch, cfg.visits, cfg.route);
+                if d != want {
                     bail!(bad(format!(
-                        "{file}: the net reads {d} observation floats ({}), but its config.toml has patch = {} and visits = {} (11 + patch^2 + visits^2 = {} floats)",
-                        describe_width(d, meta_visits(&meta, &file)?),
+                        "{file}: the net reads {d} observation floats ({}), but its config.toml has patch = {}, visits = {} and route = {} (11 + patch^2 + visits^2, + 8 with the route = {want} floats)",
+                        describe_width(d, meta_visits(&meta, &file)?, meta_route(&meta)),
                         cfg.patch,
                         cfg.visits,
-                        input_dim(cfg.patch, cfg.visits)
+                        cfg.route,
                     )));
                 }
             }
-            (cfg.net_spec(), cfg.patch, cfg.visits)
+            (cfg.net_spec(), cfg.patch, cfg.visits, cfg.route)
         }
     };
-    let cfg = TrainConfig { model: spec.model, window: spec.window, layers: spec.layers, hidden: spec.hidden, patch, visits, ..cfg };
+    let cfg = TrainConfig { model: spec.model, window: spec.window, layers: spec.layers, hidden: spec.hidden, patch, visits, route, ..cfg };
     let params = checkpoint::flat(&spec, &tensors, "", &file)?;
     if let Some(i) = params.iter().position(|v| !v.is_finite()) {
         bail!(bad(format!(
@@ -336,10 +337,16 @@ fn input_width(tensors: &[Tensor]) -> Option<usize> {
     first.shape.get(1).copied()
 }
 
-/// The patch side k of an input of `d` = 11 + k^2 + v^2 floats with visit marks of side `v`,
-/// when k is one the env supports.
-fn patch_of_width(d: usize, visits: u32) -> Option<u32> {
-    (0..=MAX_PATCH).filter(|&k| check_patch(k).is_ok()).find(|&k| input_dim(k, visits) == d)
+/// The patch side k of an input of `d` = 11 + k^2 + v^2 (+ 8 with the route) floats with visit
+/// marks of side `v`, when k is one the env supports (and the route has a patch).
+fn patch_of_width(d: usize, visits: u32, route: bool) -> Option<u32> {
+    (0..=MAX_PATCH).filter(|&k| check_patch(k).is_ok() && (k > 0 || !route)).find(|&k| input_dim(k, visits, route) == d)
+}
+
+/// Whether a checkpoint's metadata says its observation has the route (`route`; none: false,
+/// the checkpoints written before the route existed).
+fn meta_route(meta: &BTreeMap<String, String>) -> bool {
+    meta.get("route").is_some_and(|r| r == "true")
 }
 
 /// The side of the visit marks a checkpoint's metadata records (`visits`; none: 0, the
@@ -360,9 +367,12 @@ fn meta_visits(meta: &BTreeMap<String, String>, file: &str) -> Result<u32> {
 /// What an input width `d` means with visit marks of side `visits`: "11 floats, no occupancy
 /// patch", "11 floats and a 5x5 occupancy patch", "11 floats and 3x3 visit marks", "11 floats
 /// and a 5x5 occupancy patch and 3x3 visit marks", or that it is no supported patch.
-fn describe_width(d: usize, visits: u32) -> String {
-    let marks = if visits > 0 { format!(" and {visits}x{visits} visit marks") } else { String::new() };
-    match patch_of_width(d, visits) {
+fn describe_width(d: usize, visits: u32, route: bool) -> String {
+    let mut marks = if visits > 0 { format!(" and {visits}x{visits} visit marks") } else { String::new() };
+    if route {
+        marks.push_str(" and the route (8 floats)");
+    }
+    match patch_of_width(d, visits, route) {
         Some(0) if visits == 0 => "11 floats, no occupancy patch".to_string(),
         Some(0) => format!("11 floats{marks}"),
         Some(k) => format!("11 floats and a {k}x{k} occupancy patch{marks}"),
@@ -376,7 +386,7 @@ fn describe_width(d: usize, visits: u32) -> String {
 /// fc1's input), the observation width D = 11 + k^2 from the first layer's input (and the
 /// metadata `patch`, when there is one, must agree), less the visit marks' v^2 of the metadata
 /// `visits` (none: 0). Returns the net, its patch side and its visit marks' side.
-fn spec_from_checkpoint(tensors: &[Tensor], meta: &BTreeMap<String, String>, file: &str) -> Result<(NetSpec, u32, u32)> {
+fn spec_from_checkpoint(tensors: &[Tensor], meta: &BTreeMap<String, String>, file: &str) -> Result<(NetSpec, u32, u32, bool)> {
     let shape = |name: &str| tensors.iter().find(|t| t.name == name).map(|t| t.shape.clone());
     let model = match meta.get("model").map(String::as_str) {
         Some("gru") => Model::Gru,
@@ -386,15 +396,15 @@ fn spec_from_checkpoint(tensors: &[Tensor], meta: &BTreeMap<String, String>, fil
         None => Model::Mlp,
     };
     let obs = input_width(tensors).ok_or_else(|| bad(format!("{file}: no gru.weight_ih_l0 or fc1.weight: not a gridnav net")))?;
-    let visits = meta_visits(meta, file)?;
-    let Some(patch) = patch_of_width(obs, visits) else {
-        bail!(bad(format!("{file}: the net reads {obs} observation floats, {}", describe_width(obs, visits))));
+    let (visits, route) = (meta_visits(meta, file)?, meta_route(meta));
+    let Some(patch) = patch_of_width(obs, visits, route) else {
+        bail!(bad(format!("{file}: the net reads {obs} observation floats, {}", describe_width(obs, visits, route))));
     };
     if let Some(m) = meta.get("patch") {
         if m.parse::<u32>().ok() != Some(patch) {
             bail!(bad(format!(
                 "{file}: the metadata says patch = {m}, but the net reads {obs} observation floats ({})",
-                describe_width(obs, visits)
+                describe_width(obs, visits, route)
             )));
         }
     }
@@ -423,5 +433,5 @@ fn spec_from_checkpoint(tensors: &[Tensor], meta: &BTreeMap<String, String>, fil
             NetSpec::gru(obs, window, layers, hidden)
         }
     };
-    Ok((NetSpec { fc, ..spec }, patch, visits))
+    Ok((NetSpec { fc, ..spec }, patch, visits, route))
 }
