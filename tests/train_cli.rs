@@ -223,25 +223,34 @@ fn the_fc_width_is_trained_saved_and_read_back_by_eval() {
 /// and eval runs it from its run folder and as a bare checkpoint (the patch read from the
 /// tensors' width) with the same scores. The same with `--visits 3` (3x3 visit marks: 9 more
 /// floats, recorded as visits = 3; the bare checkpoint's patch is its width less 11 + 9), the
-/// mlp on cpu without a patch and the GRU on the software adapter with the 5x5 patch. Refused
-/// with one clear line: a resume with another patch or visits, a checkpoint beside a config of
-/// another patch or visits, bad patch and visits values (flag and TOML).
+/// mlp on cpu without a patch and the GRU on the software adapter with the 5x5 patch; and the GRU
+/// on cpu with the patch, visit marks and the route (8 more floats, recorded as route = true).
+/// Refused with one clear line: a resume with another patch, visits or route, a checkpoint beside
+/// a config of another patch, visits or route, bad patch and visits values (flag and TOML).
 #[test]
 fn the_occupancy_patch_is_trained_saved_and_read_back_by_eval() {
-    for (device, model, patch, visits) in
-        [("cpu", "gru", 5u32, 0u32), ("cpu", "mlp", 5, 0), ("software", "gru", 5, 0), ("cpu", "mlp", 0, 3), ("software", "gru", 5, 3)]
-    {
-        let what = format!("{device} {model} patch {patch} visits {visits}");
-        let out = tmp(&format!("patch-{device}-{model}-{patch}-{visits}"));
-        let (p, v) = (patch.to_string(), visits.to_string());
-        let args =
-            ["train", "--device", device, "--model", model, "--patch", &p, "--visits", &v, "--map", MAP, "--scen", SCEN, "--envs", "16"];
+    for (device, model, patch, visits, route) in [
+        ("cpu", "gru", 5u32, 0u32, false),
+        ("cpu", "mlp", 5, 0, false),
+        ("software", "gru", 5, 0, false),
+        ("cpu", "mlp", 0, 3, false),
+        ("software", "gru", 5, 3, false),
+        ("cpu", "gru", 5, 3, true),
+    ] {
+        let what = format!("{device} {model} patch {patch} visits {visits} route {route}");
+        let out = tmp(&format!("patch-{device}-{model}-{patch}-{visits}-{route}"));
+        let (p, v, r) = (patch.to_string(), visits.to_string(), route.to_string());
+        let args = [
+            "train", "--device", device, "--model", model, "--patch", &p, "--visits", &v, "--route", &r, "--map", MAP, "--scen", SCEN,
+            "--envs", "16",
+        ];
         let (code, _, err) = gridnav(&[&args[..], &["--batch", "32", "--iterations", "200", "--log-every", "100", "--out", &out]].concat());
         assert_eq!(code, 0, "{what}: {err}");
         let config = std::fs::read_to_string(format!("{out}/config.toml")).unwrap();
         assert!(config.lines().any(|l| l == format!("patch = {patch}")), "{what}: {config}");
         assert!(config.lines().any(|l| l == format!("visits = {visits}")), "{what}: {config}");
-        let width = 11 + patch * patch + visits * visits;
+        assert!(config.lines().any(|l| l == format!("route = {route}")), "{what}: {config}");
+        let width = 11 + patch * patch + visits * visits + if route { 8 } else { 0 };
         let bytes = std::fs::read(format!("{out}/checkpoint.safetensors")).unwrap();
         let n = u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
         let header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + n]).unwrap();
@@ -250,7 +259,8 @@ fn the_occupancy_patch_is_trained_saved_and_read_back_by_eval() {
         assert_eq!(header[first]["shape"], serde_json::json!([rows, width]), "{what}: {}", header[first]);
         assert_eq!(header["__metadata__"]["patch"], p.as_str(), "{what}");
         assert_eq!(header["__metadata__"]["visits"], v.as_str(), "{what}");
-        let bare = tmp(&format!("patch-{device}-{model}-{patch}-{visits}-bare"));
+        assert_eq!(header["__metadata__"]["route"], r.as_str(), "{what}");
+        let bare = tmp(&format!("patch-{device}-{model}-{patch}-{visits}-{route}-bare"));
         std::fs::create_dir_all(&bare).unwrap();
         std::fs::copy(format!("{out}/checkpoint.safetensors"), format!("{bare}/net.safetensors")).unwrap();
         let eval = |how: &[&str]| {
@@ -279,9 +289,18 @@ fn the_occupancy_patch_is_trained_saved_and_read_back_by_eval() {
             refused(
                 "visits-other-config",
                 ("visits = 3", "visits = 0"),
-                "the net reads 20 observation floats (11 floats and 3x3 visit marks), but its config.toml has patch = 0 and visits = 0",
+                "the net reads 20 observation floats (11 floats and 3x3 visit marks), but its config.toml has patch = 0, visits = 0 and route = false",
                 ["--visits", "5"],
                 "continues a net trained with visits = 3 (its config.toml); --visits 5 would change its input",
+            );
+        }
+        if route {
+            refused(
+                "route-other-config",
+                ("route = true", "route = false"),
+                "the net reads 53 observation floats (11 floats and a 5x5 occupancy patch and 3x3 visit marks and the route (8 floats)), but its config.toml has patch = 5, visits = 3 and route = false",
+                ["--route", "false"],
+                "continues a net trained with route = true (its config.toml); --route false would change its input",
             );
         }
         if (device, model, visits) == ("cpu", "gru", 0) {

@@ -37,45 +37,55 @@ use gridnav::agent::priority::Priorities;
 use gridnav::agent::replay::Ring;
 use gridnav::agent::train::ResumePoint;
 use gridnav::agent::{self, make_backend, Backend, LearnerState, TrainConfig, TrainTask};
-use gridnav::env::{EnvState, MapBank, Occupancy, Transition, OBS_DIM, PATCH_WORDS, VISIT_WORDS};
+use gridnav::env::{EnvState, MapBank, Occupancy, Transition, OBS_DIM, PATCH_WORDS, ROUTE_WORD, VISIT_WORDS};
 use gridnav::gpu::{kernel::read_back, DeviceKind, Selected};
 use gridnav::map::pairs::PairTable;
 use rand::SeedableRng;
 
 /// (a) N = 320 envs, window 8, a ring of 12 steps per env stepped 41 times (it wraps 3 times),
 /// collisions end episodes (no safe exploration), so episodes start all over the ring. The ring
-/// is split over 6 bindings of 657 slots (100000 / 152 bytes), as a ring larger than one storage
+/// is split over 7 bindings of 568 slots (100000 / 176 bytes), as a ring larger than one storage
 /// binding is.
 #[test]
 fn act_window_and_gather_kernels_equal_the_ring_functions() {
-    act_window_and_gather(0, 0);
+    act_window_and_gather(0, 0, false);
 }
 
-/// (a) with an 11x11 occupancy patch (rows of 11 + 121 floats, all four patch words in use).
+/// (a) with an 11x11 occupancy patch and the route over it (rows of 11 + 121 + 8 floats, all four
+/// patch words in use).
 #[test]
 fn act_window_and_gather_kernels_equal_the_ring_functions_with_the_occupancy_patch() {
-    act_window_and_gather(11, 0);
+    act_window_and_gather(11, 0, true);
 }
 
 /// (a) with a 3x3 occupancy patch and 7x7 visit marks (rows of 11 + 9 + 49 floats, both visit
 /// words in use).
 #[test]
 fn act_window_and_gather_kernels_equal_the_ring_functions_with_visit_marks() {
-    act_window_and_gather(3, 7);
+    act_window_and_gather(3, 7, false);
 }
 
-fn act_window_and_gather(patch: u32, visits: u32) {
+fn act_window_and_gather(patch: u32, visits: u32, route: bool) {
     let grid = shipped_map();
     let table = PairTable::random(&grid, 64, 3, 7).unwrap();
-    let cfg =
-        TrainConfig { envs: 320, replay_steps: 12, batch: 1024, safe_exploration: false, seed: 3, patch, visits, ..TrainConfig::default() };
+    let cfg = TrainConfig {
+        envs: 320,
+        replay_steps: 12,
+        batch: 1024,
+        safe_exploration: false,
+        seed: 3,
+        patch,
+        visits,
+        route,
+        ..TrainConfig::default()
+    };
     let env_cfg = cfg.env_config();
     let bank = MapBank::new(&[(&grid, &table)], &env_cfg).unwrap();
     let layout = Layout { ring_part_bytes: Some(100_000), ..Layout::default() };
     let mut b = GpuBackend::with_layout(software(), &bank, &cfg, &layout).unwrap();
     let ring: Ring = b.ring();
     assert_eq!((ring.envs, ring.rows, ring.window), (320, 12, 8));
-    assert_eq!((b.env.ring.parts.len(), b.env.ring.layout.part_len), (7, 595));
+    assert_eq!((b.env.ring.parts.len(), b.env.ring.layout.part_len), (7, 568));
     let steps = 41u64;
     for _ in 0..steps {
         b.act(1.0).unwrap();
@@ -91,8 +101,9 @@ fn act_window_and_gather(patch: u32, visits: u32) {
     let tr: Vec<Transition> = b.env.read_ring(ctx).unwrap();
     let got = b.replay.read_windows(ctx).unwrap();
     let p = OBS_DIM + (patch * patch) as usize;
-    let d = p + (visits * visits) as usize;
-    assert_eq!((ring.patch, ring.visits, ring.row_len(), b.spec().obs), (patch as usize, visits as usize, d, d));
+    let v = p + (visits * visits) as usize;
+    let d = v + if route { 8 } else { 0 };
+    assert_eq!((ring.patch, ring.visits, ring.route, ring.row_len(), b.spec().obs), (patch as usize, visits as usize, route, d, d));
     let wl = ring.window * d;
     let row_bits = |w: &[f32], floats: std::ops::Range<usize>| w.chunks(d).map(|r| r[floats.clone()].iter().sum::<f32>()).sum::<f32>();
     if patch == 11 {
@@ -103,13 +114,22 @@ fn act_window_and_gather(patch: u32, visits: u32) {
     }
     if visits > 0 {
         // every observation marks its own cell, and the walk more, in both visit words
-        let set = row_bits(&got, p..d);
+        let set = row_bits(&got, p..v);
         assert!(set > 1.5 * (ring.envs * ring.window) as f32, "acting windows: {set} visit floats set");
         assert!(tr.iter().filter(|t| t.occupancy[5] != 0 && t.next_occupancy[4] != 0).count() > 100, "few visit words set");
     }
-    // patch words only with the patch on, visit words only with visit marks on
-    let allowed =
-        |o: &Occupancy| (patch > 0 || o[..PATCH_WORDS] == [0; PATCH_WORDS]) && (visits > 0 || o[PATCH_WORDS..] == [0; VISIT_WORDS]);
+    if route {
+        // every observation's route has a move on a cheapest route (0) and, near walls, blocked ones (1.0)
+        let zeros = got.chunks(d).filter(|r| r[v..].contains(&0.0) && r.iter().any(|&x| x != 0.0)).count();
+        let blocked = row_bits(&got, v..d);
+        assert!(zeros > 1000 && blocked > 1000.0, "acting windows: {zeros} rows with a route, {blocked} route floats");
+    }
+    // patch words only with the patch on, visit words only with visit marks on, the route only with the route on
+    let allowed = |o: &Occupancy| {
+        (patch > 0 || o[..PATCH_WORDS] == [0; PATCH_WORDS])
+            && (visits > 0 || o[PATCH_WORDS..ROUTE_WORD] == [0; VISIT_WORDS])
+            && (route || o[ROUTE_WORD] == 0)
+    };
     assert!(occupancy.iter().chain(tr.iter().map(|t| &t.occupancy)).all(allowed));
     let mut want = vec![0.0f32; ring.envs * wl];
     for e in 0..ring.envs {

@@ -685,6 +685,7 @@ mod tests {
                 &format!("visits = {bad} must be 0 (off) or an odd side 3 ..= 7 of the k x k window of visit marks"),
             );
         }
+        check(&|c| (c.route, c.patch) = (true, 0), "route = true plans over the occupancy patch: it needs patch > 0");
         check(&|c| c.action_gap = 1.0, "action_gap = 1 is outside [0, 1)");
         check(&|c| c.action_gap = f32::NAN, "action_gap = NaN is outside [0, 1)");
         check(&|c| c.priority_alpha = 1.5, "priority_alpha = 1.5 is outside [0, 1]");

@@ -312,10 +312,8 @@ pub fn run(args: TrainArgs, matches: &ArgMatches) -> Result<()> {
             }
             // the net's input is the run's: the occupancy patch, the visit marks and the route cannot change
             let recorded = TrainConfig::from_toml(&dir.join("config.toml")).map_err(|e| bad(e.to_string()))?;
-            let route = (cfg.route as u32, recorded.route as u32);
-            for (name, now, then) in
-                [("patch", cfg.patch, recorded.patch), ("visits", cfg.visits, recorded.visits), ("route", route.0, route.1)]
-            {
+            let input = |c: &TrainConfig| [c.patch.to_string(), c.visits.to_string(), c.route.to_string()];
+            for ((name, now), then) in ["patch", "visits", "route"].into_iter().zip(input(&cfg)).zip(input(&recorded)) {
                 if now != then {
                     bail!(bad(format!(
                         "--resume {} continues a net trained with {name} = {then} (its config.toml); --{name} {now} would change its input (start a new run with --out instead)",

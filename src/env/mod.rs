@@ -43,6 +43,13 @@
 //!   (x - r + i, y - r + j) is inside the map and visited ([`visit_marks`]; the own cell always
 //!   is). The true o_{t+1} of a transition includes the cell it moved to. The network windows
 //!   expand them to v^2 floats after the patch's. Off: the visit words are 0, no bitset is kept.
+//! - The window route ([`EnvConfig::route`], needs the patch; issue 11): occupancy word 6 of
+//!   every observation ([`ROUTE_WORD`], of `occupancy` [N] and of the ring's `occupancy` /
+//!   `next_occupancy`) holds, per action, the extra cost of the way to the goal through that move
+//!   as a free-space planner over the occupancy patch sees it ([`route`]'s module docs: the patch
+//!   as sensed, every cell outside it free); 0 when off. The network windows expand it to 8
+//!   floats after the visit marks' (nibble / 15). A relabelled goal gets its own route, from the
+//!   stored patch words ([`crate::agent::replay`]).
 //! - Moving obstacles (issue 14; a map's movers are part of the bank, [`bank`]'s module docs):
 //!   the step t of the episode (`EnvState::step`) is their clock. The rays of o_t stop at the
 //!   first cell a mover occupies at t, as at a wall, and the occupancy patch marks the movers'
