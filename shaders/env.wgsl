@@ -123,18 +123,6 @@ fn occupancy_words(patch_bits: vec4<u32>, marks: vec2<u32>, route: u32) -> array
 
 const SQRT2: f32 = 1.41421356237309504880;
 
-// dx + 1 and dy + 1 of the 8 actions [N, S, W, E, NW, NE, SW, SE], 2 bits per action (no
-// dynamically indexed private arrays)
-fn action_dx(a: u32) -> i32 {
-    // dx: N 0, S 0, W -1, E 1, NW -1, NE 1, SW -1, SE 1
-    return i32((0x8885u >> (2u * a)) & 3u) - 1;
-}
-
-fn action_dy(a: u32) -> i32 {
-    // dy: N -1, S 1, W 0, E 0, NW -1, NE -1, SW 1, SE 1
-    return i32((0xA058u >> (2u * a)) & 3u) - 1;
-}
-
 fn path_cost(cardinal: u32, diagonal: u32) -> f32 {
     return f32(cardinal) + f32(diagonal) * SQRT2;
 }

@@ -129,7 +129,6 @@ fn occupancy_at_step(m: MapInfo, map: u32, x: u32, y: u32, t: u32) -> vec4<u32> 
     return w;
 }
 
-// The map of the episode env e begins at `iteration` (src/env/cpu.rs `episode_map`).
 // The occupancy words of env e's observation at (x, y) of map `map` at step t with the goal at
 // (gx, gy) (src/env/cpu.rs `occupancy_words`): the patch, the visit marks of its bitset (the
 // cell already marked) and the route over the patch (0 when off).
@@ -142,6 +141,7 @@ fn observed_occupancy(e: u32, m: MapInfo, map: u32, x: u32, y: u32, t: u32, gx: 
     return occupancy_words(patch_bits, visit_marks(e, m, x, y), route);
 }
 
+// The map of the episode env e begins at `iteration` (src/env/cpu.rs `episode_map`).
 fn episode_map(e: u32, iteration: u32, map: u32) -> u32 {
     if (p.draw_maps != 0u) {
         return hash4(p.seed, iteration, e, PURPOSE_MAP) % p.num_maps;

@@ -24,16 +24,6 @@ fn route_octile(dx: i32, dy: i32) -> u32 {
     return ROUTE_CARDINAL * (hi - lo) + ROUTE_DIAGONAL * lo;
 }
 
-// dx + 1 and dy + 1 of the 8 actions [N, S, W, E, NW, NE, SW, SE], as env.wgsl's action_dx / dy
-// (this file is also composed without env.wgsl)
-fn route_dx(a: u32) -> i32 {
-    return i32((0x8885u >> (2u * a)) & 3u) - 1;
-}
-
-fn route_dy(a: u32) -> i32 {
-    return i32((0xA058u >> (2u * a)) & 3u) - 1;
-}
-
 // The route word of patch words `patch_bits` (side k, odd 3 ..= 11) with the goal at offset
 // (dx, dy) cells from the robot (src/env/route.rs `route_word`).
 fn route_word(patch_bits: vec4<u32>, k: u32, goal_dx: i32, goal_dy: i32) -> u32 {
@@ -95,8 +85,8 @@ fn route_word(patch_bits: vec4<u32>, k: u32, goal_dx: i32, goal_dy: i32) -> u32 
 // Move a from square cell c: its cost plus the target's cost-to-go, ROUTE_INF when the move is
 // blocked on the belief (the target, or on a diagonal a cell beside it) or the target has none.
 fn route_q(blocked: ptr<function, array<u32, 169>>, v: ptr<function, array<u32, 169>>, c: i32, a: u32) -> u32 {
-    let ax = route_dx(a);
-    let ay = route_dy(a);
+    let ax = action_dx(a);
+    let ay = action_dy(a);
     let t = c + ay * ROUTE_SIDE + ax;
     let diagonal = ax != 0 && ay != 0;
     if ((*blocked)[t] != 0u || (diagonal && ((*blocked)[c + ax] != 0u || (*blocked)[c + ay * ROUTE_SIDE] != 0u))) {

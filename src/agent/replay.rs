@@ -165,9 +165,9 @@ pub struct NStep {
 }
 
 impl Ring {
-    /// Floats per window row D: 11 + k^2 + v^2, + 8 with the route.
+    /// Floats per window row D: 11 + k^2 + v^2, + 8 with the route ([`crate::env::input_dim`]).
     pub fn row_len(&self) -> usize {
-        self.route_at() + if self.route { ROUTE_FLOATS } else { 0 }
+        crate::env::input_dim(self.patch as u32, self.visits as u32, self.route)
     }
 
     /// Where a window row's route floats begin: 11 + k^2 + v^2.
@@ -358,7 +358,9 @@ impl Ring {
 
     /// Recompute the goal features of the windows s and s' [n, D] of the sample at `slot` whose
     /// n-step target ends at `last` for the goal `goal` (packed cell): every row that holds an
-    /// observation, from that observation's cell; the zero padding stays zero.
+    /// observation, from that observation's cell; with the route, its route floats too (planned
+    /// once per observation: the rows s' shares with s copy them from s). The zero padding stays
+    /// zero.
     #[allow(clippy::too_many_arguments)]
     pub fn relabel_windows(
         &self,
@@ -371,24 +373,35 @@ impl Ring {
         s2: &mut [f32],
     ) {
         let (n, d, r) = (self.window, self.row_len(), self.route_at());
-        // the goal features and, with the route, the route floats of the row for the new goal
-        let set = |w: &mut [f32], row: usize, pos: u32, occupancy: &Occupancy| {
-            let w = &mut w[row * d..(row + 1) * d];
-            w[GOAL_OBS..GOAL_OBS + 3].copy_from_slice(&rule.goal_features(pos, goal));
+        let set_goal = |w: &mut [f32], row: usize, pos: u32| {
+            w[row * d + GOAL_OBS..row * d + GOAL_OBS + 3].copy_from_slice(&rule.goal_features(pos, goal));
+        };
+        let set_route = |w: &mut [f32], row: usize, pos: u32, occupancy: &Occupancy| {
             if self.route {
-                route_floats(self.route_word(occupancy, pos, goal), &mut w[r..]);
+                route_floats(self.route_word(occupancy, pos, goal), &mut w[row * d + r..(row + 1) * d]);
             }
         };
         let t = ring[slot].step as usize;
         for i in 0..n.min(t + 1) {
             let tr = &ring[self.back(slot, i)];
-            set(s, n - 1 - i, tr.pos, &tr.occupancy);
+            set_goal(s, n - 1 - i, tr.pos);
+            set_route(s, n - 1 - i, tr.pos, &tr.occupancy);
         }
         let ta = ring[last].step as usize;
-        set(s2, n - 1, ring[last].next_pos, &ring[last].next_occupancy);
+        // s' row n - 1 - i (i >= 1) holds the o_t of `last` i - 1 steps back, which is the o_t of
+        // `slot` i - 1 - (ta - t) steps back: s row n - 1 - (i - 1 - (ta - t)) once i > ta - t
+        let walked = ta - t;
+        set_goal(s2, n - 1, ring[last].next_pos);
+        set_route(s2, n - 1, ring[last].next_pos, &ring[last].next_occupancy);
         for i in 1..n.min(ta + 2) {
             let tr = &ring[self.back(last, i - 1)];
-            set(s2, n - 1 - i, tr.pos, &tr.occupancy);
+            set_goal(s2, n - 1 - i, tr.pos);
+            if self.route && i > walked {
+                let from = (n - i + walked) * d + r;
+                s2[(n - 1 - i) * d + r..(n - i) * d].copy_from_slice(&s[from..from + ROUTE_FLOATS]);
+            } else {
+                set_route(s2, n - 1 - i, tr.pos, &tr.occupancy);
+            }
         }
     }
 

@@ -67,15 +67,16 @@ pub(crate) fn kernel_source(label: &str, kernel: Module, ring: Option<&SplitLayo
         consts.push(Const::u32("DIR_ACTIONS", DIR_ACTIONS as usize));
         consts.push(Const::u32("CRITICAL_RADIUS", CRITICAL_RADIUS as usize));
     }
+    let mut files = vec![shader::HASH, shader::ENV];
+    if movers {
+        files.push(shader::ENV_MOVERS);
+    }
     // the step kernel computes the route of every observation
-    let files: &[Module] = if kernel == shader::ENV_STEP {
-        &[shader::HASH, shader::ENV, shader::ENV_MOVERS, shader::ROUTE, kernel]
-    } else if movers {
-        &[shader::HASH, shader::ENV, shader::ENV_MOVERS, kernel]
-    } else {
-        &[shader::HASH, shader::ENV, kernel]
-    };
-    compose_with(label, WORKGROUP_SIZE, files, &consts, &generated)
+    if kernel == shader::ENV_STEP {
+        files.push(shader::ROUTE);
+    }
+    files.push(kernel);
+    compose_with(label, WORKGROUP_SIZE, &files, &consts, &generated)
 }
 
 /// The ring's bindings (from 15, read_write) and `fn ring_store(slot: u32, t: Transition)`.

@@ -79,7 +79,7 @@ pub fn consts(patch: usize, visits: usize, route: bool) -> Vec<Const> {
     let w = |bytes: usize| bytes / 4;
     let route_floats = if route { ROUTE_FLOATS } else { 0 };
     vec![
-        Const::u32("D", OBS_DIM + patch * patch + visits * visits + route_floats),
+        Const::u32("D", crate::env::input_dim(patch as u32, visits as u32, route)),
         Const::u32("OBS", OBS_DIM),
         Const::u32("PATCH_FLOATS", patch * patch),
         Const::u32("VISIT_FLOATS", visits * visits),
