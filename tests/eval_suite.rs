@@ -117,6 +117,38 @@ fn a_walk_is_scored_like_a_rollout_and_the_optimum_scores_v_star() {
     assert!(err.contains("is not a legal move"), "{err}");
 }
 
+/// The exact targets (`exact_targets`) are the value-iteration Q* of the query's goal: at every
+/// cell that reaches the goal the largest of its 8 entries is V*(cell) (on a map that is not
+/// square, so rows and columns cannot be swapped unnoticed), and blocked cells hold zeros.
+#[test]
+fn exact_targets_are_q_star_of_every_cell() {
+    let g = random_grid(14, 11, 0.2, 300);
+    for preset in [map::Preset::Shortest, map::Preset::Clearance] {
+        let cfg = TrainConfig { preset, ..TrainConfig::default() };
+        let p = PairTable::random(&g, 1, 1, 9).unwrap().pairs[0];
+        let q = Query::new(&g, p.start, p.goal, &cfg);
+        let r = Reference::new(&q).unwrap();
+        let t = gridnav::agent::eval::exact_targets(&q, &r);
+        assert_eq!((t.width, t.q_star.len()), (14, 14 * 11 * 8));
+        let dist = gridnav::plan::distance_field(&g, p.goal, false);
+        let mut checked = 0;
+        for (i, row) in t.q_star.chunks(8).enumerate() {
+            if g.blocked_mask()[i] {
+                assert!(row.iter().all(|v| *v == 0.0), "{preset}: blocked cell {} holds {row:?}", g.pos(i));
+                continue;
+            }
+            if g.pos(i) == p.goal || !dist[i].is_finite() {
+                continue;
+            }
+            let best = row.iter().fold(f32::NEG_INFINITY, |m, v| m.max(*v)) as f64;
+            let v = r.v_star[i];
+            assert!((best - v).abs() <= 1e-5 * v.abs().max(1.0), "{preset} cell {}: max Q* {best}, V* {v}", g.pos(i));
+            checked += 1;
+        }
+        assert!(checked > 90, "{preset}: {checked} cells");
+    }
+}
+
 #[test]
 fn percentiles_interpolate_between_order_statistics() {
     assert_eq!(percentile(&[], 0.5), None);

@@ -169,12 +169,27 @@ fn bad_config_values_are_rejected_before_work_starts() {
         (vec!["--window", "0"], "window = 0"),
         (vec!["--batch", "60000", "--envs", "2", "--replay-steps", "100"], "larger than the replay ring"),
         (vec!["--envs", "0"], "envs = 0"),
+        (vec!["--exact-targets", "true", "--action-gap", "0.5"], "does not combine with her_fraction = 0, action_gap = 0.5"),
     ] {
         let mut a = vec!["train", "--device", "cpu", "--out", "/nonexistent/should-not-be-created"];
         a.extend(args);
         let (code, _, err) = gridnav(&a);
         assert_eq!(code, 2, "{a:?}: {err}");
         assert!(err.contains(needle) && err.lines().count() == 1, "{a:?}: {err}");
+    }
+    // exact targets (one goal's Q*) on several maps, or on a wgpu device: refused before a run
+    // folder is made
+    let out = tmp("exact-refused");
+    for (args, needle) in [
+        (vec!["--device", "cpu", "--maps", "maps/paper-10x10-*.map"], "needs a task of one map with one goal and no movers"),
+        (vec!["--device", "software"], "runs on the cpu device only"),
+    ] {
+        let mut a = vec!["train", "--exact-targets", "true", "--iterations", "200", "--out", &out];
+        a.extend(args);
+        let (code, _, err) = gridnav(&a);
+        assert_eq!(code, 2, "{a:?}: {err}");
+        assert!(err.contains(needle) && err.lines().count() == 1, "{a:?}: {err}");
+        assert!(!Path::new(&out).exists(), "{a:?} made {out}");
     }
     // an unknown key in a config file names the file
     let dir = tmp("cfg");

@@ -71,6 +71,22 @@ pub trait Backend {
     /// is not counted in the statistics); the replay ring is kept: its transitions stay valid
     /// and windows never reach back past an episode start.
     fn replace_bank(&mut self, bank: MapBank) -> Result<(), AgentError>;
+    /// From the next update on, regress on `targets` instead of the TD target (`exact_targets`;
+    /// the native CPU backend only, an error elsewhere).
+    fn set_exact_targets(&mut self, targets: ExactTargets) -> Result<(), AgentError>;
+}
+
+/// Why a wgpu backend refuses exact targets.
+pub const EXACT_TARGETS_CPU_ONLY: &str = "exact_targets = true runs on the cpu device only (--device cpu)";
+
+/// Exact learning targets (`exact_targets`, a diagnostic): Q*(cell, a) of the value-iteration
+/// optimum of one map and goal, in reward units.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ExactTargets {
+    /// The map's width.
+    pub width: u32,
+    /// `[height * width * 8]`: Q*(cell, a) at `(y * width + x) * 8 + a` (0 for blocked cells).
+    pub q_star: Vec<f32>,
 }
 
 /// The native CPU backend: [`EnvCpu`] for the envs and the ring, [`CpuUpdater`] for learning,
@@ -92,6 +108,8 @@ pub struct CpuBackend {
     /// ([`Backend::previous_losses`]; the last one's are the learner's `losses`).
     keep_losses: bool,
     previous_losses: Option<Vec<f32>>,
+    /// With `exact_targets`: the targets that replace the TD target.
+    exact: Option<ExactTargets>,
 }
 
 impl CpuBackend {
@@ -116,6 +134,7 @@ impl CpuBackend {
         CpuBackend {
             windows: vec![0.0; n * window * ring.row_len()],
             batch: Batch::default(),
+            exact: None,
             env,
             learner,
             ring,
@@ -165,6 +184,15 @@ impl Backend for CpuBackend {
         gather_into(&self.ring, &self.env.ring, slots, relabel, self.reward_scale, &mut self.batch);
         self.batch.weight.clear();
         self.batch.weight.extend_from_slice(weight);
+        if let Some(t) = &self.exact {
+            // target r + gamma (1 - done) max Q' with done = 1: Q*(cell of o_t, a) itself
+            for (i, &slot) in slots.iter().enumerate() {
+                let tr = &self.env.ring[slot as usize];
+                let (x, y) = crate::env::cpu::unpack_pos(tr.pos);
+                self.batch.r[i] = t.q_star[((y * t.width + x) * 8 + tr.action) as usize] * self.reward_scale;
+                self.batch.done[i] = 1.0;
+            }
+        }
         if self.keep_losses && !self.learner.losses.is_empty() {
             // the losses of the update before this one (none before the first)
             self.previous_losses = Some(std::mem::take(&mut self.learner.losses));
@@ -234,6 +262,11 @@ impl Backend for CpuBackend {
 
     fn device(&self) -> (String, String) {
         ("cpu".into(), "native".into())
+    }
+
+    fn set_exact_targets(&mut self, targets: ExactTargets) -> Result<(), AgentError> {
+        self.exact = Some(targets);
+        Ok(())
     }
 
     fn replace_bank(&mut self, bank: MapBank) -> Result<(), AgentError> {
@@ -401,5 +434,39 @@ mod tests {
         let (rows, marks) = rows.fold((0, 0.0), |(n, m), r| (n + 1, m + r[36..].iter().sum::<f32>()));
         assert!(rows > 500 && marks > 1.5 * rows as f32, "{marks} visit floats set in {rows} observation rows");
         assert!(b.s.chunks(45).all(|r| r[..11].iter().all(|v| *v == 0.0) || r[36 + 4] == 1.0), "a row without its own cell marked");
+    }
+
+    /// With exact targets set, an update's batch holds r = Q*(cell of o_t, a) x reward_scale and
+    /// done = 1 for every sample, so its TD target is Q* itself; the windows and actions are the
+    /// ones the TD update drew.
+    #[test]
+    fn exact_targets_replace_the_td_target() {
+        let (bank, mut cfg, q) = crate::env::bench::setup(64).unwrap();
+        cfg.capacity = 64 * 20;
+        let mut env = EnvCpu::new(bank, &cfg).unwrap();
+        env.q.copy_from_slice(&q);
+        env.set_epsilon(0.5);
+        env.run(30, true);
+        let tc = super::super::TrainConfig::default();
+        let learner = CpuUpdater::new(&tc.net_spec(), tc.update_config(), 0);
+        let mut backend = CpuBackend::new(env, learner, 0.01, 3);
+        let slots: Vec<u32> = (0..200u32).map(|i| (i * 7919) % (64 * 20)).collect();
+        backend.learn(&slots, &[], &[]).unwrap();
+        let td = backend.batch.clone();
+        let q_star: Vec<f32> = (0..20 * 20 * 8).map(|j| j as f32 * 0.25 - 100.0).collect();
+        backend.set_exact_targets(ExactTargets { width: 20, q_star: q_star.clone() }).unwrap();
+        backend.learn(&slots, &[], &[]).unwrap();
+        let b = &backend.batch;
+        assert_eq!((&b.s, &b.s2, &b.a), (&td.s, &td.s2, &td.a));
+        for (i, &slot) in slots.iter().enumerate() {
+            let tr = &backend.env.ring[slot as usize];
+            let (x, y) = crate::env::cpu::unpack_pos(tr.pos);
+            assert_eq!(b.r[i], q_star[((y * 20 + x) * 8 + tr.action) as usize] * 0.01, "sample {i} at ({x}, {y})");
+            assert_eq!(b.done[i], 1.0, "sample {i}");
+        }
+        assert!(b.r.iter().zip(&td.r).filter(|(e, t)| e != t).count() > 190, "the targets did not change");
+        let l = &backend.learner;
+        let y = crate::nn::loss::td_target(&l.spec, &l.main, &l.target, &b.s2, &b.r, &b.gamma, &b.done);
+        assert_eq!(y, b.r);
     }
 }

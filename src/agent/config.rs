@@ -86,6 +86,11 @@ pub struct TrainConfig {
     /// small Q errors do not flip the greedy choice (0 = plain double DQN; 0..1).
     #[arg(long, default_value_t = 0.0)]
     pub action_gap: f32,
+    /// A diagnostic: regress Q(s, a) on the exact value-iteration Q*(cell, a) of the task's goal
+    /// instead of the TD target, to see what the net can fit from the same experience (one map
+    /// with one goal, no movers; cpu device).
+    #[arg(long, default_value_t = false, action = clap::ArgAction::Set)]
+    pub exact_targets: bool,
     /// Rewards are multiplied by this in the TD target, so Q-values stay near 1 (the greedy
     /// policy does not depend on it; logged Q-values are divided back).
     #[arg(long, default_value_t = 0.01)]
@@ -401,6 +406,12 @@ impl TrainConfig {
                 self.her_fraction
             ));
         }
+        if self.exact_targets && (self.her_fraction > 0.0 || self.action_gap > 0.0 || self.generated()) {
+            return bad(format!(
+                "exact_targets = true regresses on Q* of the task's one goal as it is: it does not combine with her_fraction = {}, action_gap = {} or generated maps (generate.count = {})",
+                self.her_fraction, self.action_gap, self.generate.count
+            ));
+        }
         if !(0.0..=1.0).contains(&self.tau) {
             return bad(format!("tau = {} is outside [0, 1]", self.tau));
         }
@@ -686,6 +697,11 @@ mod tests {
             );
         }
         check(&|c| (c.route, c.patch) = (true, 0), "route = true plans over the occupancy patch: it needs patch > 0");
+        check(
+            &|c| (c.exact_targets, c.action_gap) = (true, 0.5),
+            "exact_targets = true regresses on Q* of the task's one goal as it is: it does not combine with her_fraction = 0, action_gap = 0.5",
+        );
+        check(&|c| (c.exact_targets, c.generate.count) = (true, 8), "or generated maps (generate.count = 8)");
         check(&|c| c.action_gap = 1.0, "action_gap = 1 is outside [0, 1)");
         check(&|c| c.action_gap = f32::NAN, "action_gap = NaN is outside [0, 1)");
         check(&|c| c.priority_alpha = 1.5, "priority_alpha = 1.5 is outside [0, 1]");

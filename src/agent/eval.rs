@@ -10,13 +10,14 @@
 //! exact optimum of the env among the movers; success is reaching the goal without a collision
 //! under the same rule.
 
+use super::backend::ExactTargets;
 use super::replay::Ring;
 use super::{AgentError, TrainConfig};
 use crate::env::bank::MAX_BANK_CELLS;
 use crate::env::{Collision, EnvCpu, EnvState, MapBank, MapInfo, Transition, MAX_ENVS, OBS_DIM};
 use crate::map::movers::Trajectories;
 use crate::map::pairs::{Pair, PairTable};
-use crate::map::{action_between, Grid, Move, Movers, Pos};
+use crate::map::{action_between, Grid, Move, Movers, Pos, NUM_ACTIONS};
 use crate::nn::{cpu, NetSpec};
 use crate::plan::spacetime::{self, SpaceTimeConfig, SpaceTimeModel};
 use crate::plan::value_iteration::{self, Model};
@@ -286,6 +287,19 @@ pub fn score_walk(q: &Query, reference: &Reference, path: &[Pos], success: bool)
         optimum_reaches_goal: reference.optimum_reaches_goal,
         trace: Vec::new(),
     })
+}
+
+/// Q*(cell, a) of the value-iteration optimum of a query's map and goal under its reward, for
+/// every cell (`exact_targets`); `reference` is the query's ([`Reference::new`]).
+pub fn exact_targets(q: &Query<'_>, reference: &Reference) -> ExactTargets {
+    let model = vi_model(q);
+    let blocked = q.grid.blocked_mask();
+    let mut q_star = Vec::with_capacity(q.grid.len() * NUM_ACTIONS);
+    for (i, &b) in blocked.iter().enumerate() {
+        let p = q.grid.pos(i);
+        q_star.extend((0..NUM_ACTIONS).map(|a| if b { 0.0 } else { value_iteration::q_value(&model, &reference.v_star, p, a) as f32 }));
+    }
+    ExactTargets { width: q.grid.width() as u32, q_star }
 }
 
 /// The value-iteration model of a query's reward.

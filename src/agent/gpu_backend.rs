@@ -250,6 +250,10 @@ impl Backend for GpuBackend {
         Ok(())
     }
 
+    fn set_exact_targets(&mut self, _targets: super::backend::ExactTargets) -> Result<(), AgentError> {
+        Err(AgentError::BadInput(super::backend::EXACT_TARGETS_CPU_ONLY.into()))
+    }
+
     fn replace_bank(&mut self, bank: MapBank) -> Result<(), AgentError> {
         // recorded steps must run on the old bank
         self.flush();

@@ -13,7 +13,7 @@ pub mod replay;
 pub mod task;
 pub mod train;
 
-pub use backend::{make_backend, Backend, CpuBackend, LearnerState, LogCounters};
+pub use backend::{make_backend, Backend, CpuBackend, ExactTargets, LearnerState, LogCounters};
 pub use config::{ConfigError, TrainConfig};
 pub use gpu_backend::GpuBackend;
 pub use task::{TaskRecord, TrainTask};

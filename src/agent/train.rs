@@ -427,6 +427,10 @@ pub fn train(
         Some(v) => v.references[0].clone(),
         None => Reference::new(&query)?,
     };
+    if cfg.exact_targets {
+        check_exact_targets(task, true)?;
+        backend.set_exact_targets(super::eval::exact_targets(&query, &reference))?;
+    }
     // the greedy rollout on the eval query and the validation score
     let evaluate = |params: &[f32]| -> Result<(EvalResult, Option<ValidationScore>), AgentError> {
         match &validation {
@@ -676,6 +680,21 @@ pub fn train(
         crate::map::movingai::write_atomic(&p, text.as_bytes())?;
     }
     Ok(summary)
+}
+
+/// Whether `exact_targets` can train on `task` on the device: one map with one goal and no
+/// movers (the exact Q* is that goal's), the native CPU backend (`cpu`).
+pub fn check_exact_targets(task: &TrainTask, cpu: bool) -> Result<(), AgentError> {
+    let goal = task.eval_goal;
+    if task.maps.len() != 1 || task.movers.iter().any(|m| !m.is_empty()) || task.maps[0].2.pairs.iter().any(|p| p.goal != goal) {
+        return Err(AgentError::BadInput(
+            "exact_targets = true needs a task of one map with one goal and no movers (the exact Q* is that goal's)".into(),
+        ));
+    }
+    if !cpu {
+        return Err(AgentError::BadInput(super::backend::EXACT_TARGETS_CPU_ONLY.into()));
+    }
+    Ok(())
 }
 
 /// The step limit the env uses on this map.

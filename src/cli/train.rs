@@ -360,6 +360,9 @@ pub fn run(args: TrainArgs, matches: &ArgMatches) -> Result<()> {
     }
     // the backend (and its memory check) before a new run folder is created
     let device = resolve_device(&args.device)?;
+    if cfg.exact_targets {
+        agent::train::check_exact_targets(&task, matches!(device, gpu::Selected::Cpu))?;
+    }
     let memory = agent::memory::MemoryEstimate::new(&cfg, &task, matches!(device, gpu::Selected::Wgpu(_)));
     memory.check(&device, &cfg)?;
     if memory.total() >= 1 << 30 {

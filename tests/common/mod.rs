@@ -182,4 +182,7 @@ impl gridnav::agent::Backend for Recorder {
         self.swaps.push((self.steps, bank.clone()));
         self.inner.replace_bank(bank)
     }
+    fn set_exact_targets(&mut self, targets: gridnav::agent::ExactTargets) -> Result<(), gridnav::agent::AgentError> {
+        self.inner.set_exact_targets(targets)
+    }
 }
