@@ -35,7 +35,8 @@ pub enum BenchWhat {
         quick: bool,
     },
     /// Env-steps/s (epsilon-greedy + step + observation + replay write) on a 20x20 map for
-    /// N = 1024, 4096, 16384, 65536 environments; `auto`: every device available.
+    /// N = 1024, 4096, 16384, 65536 environments, then with an 11x11 patch and the window route
+    /// at N = 4096 (and 65536 without --quick); `auto`: every device available.
     Env {
         /// Print one JSON object per measurement.
         #[arg(long)]

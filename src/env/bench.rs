@@ -151,12 +151,48 @@ pub fn shifted_mover_bank(
 /// Sizes measured.
 pub const SIZES: [usize; 4] = [1024, 4096, 16384, 65536];
 
+/// The observation a bench case steps: the 11 floats, or those with an 11x11 occupancy patch and
+/// the window route (issue 11's configs: the route plans a way to the goal per env and step).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BenchObs {
+    Rays,
+    Route,
+}
+
+impl BenchObs {
+    pub fn name(self) -> &'static str {
+        match self {
+            BenchObs::Rays => "rays",
+            BenchObs::Route => "rays + 11x11 patch + route",
+        }
+    }
+}
+
+/// The cases [`run`] measures: every size of [`SIZES`] with the plain observation, then the
+/// route at N = 4096 (and at 65536 without `quick`).
+pub fn cases(quick: bool) -> Vec<(usize, BenchObs)> {
+    let mut c: Vec<(usize, BenchObs)> = SIZES.iter().map(|&n| (n, BenchObs::Rays)).collect();
+    c.push((4096, BenchObs::Route));
+    if !quick {
+        c.push((65536, BenchObs::Route));
+    }
+    c
+}
+
 /// The bench setup for `n` environments: one 20x20 map at 20% coverage, 256 random pairs,
 /// the default preset, a ring of 8 steps per env, epsilon 0.1 over random Q values.
 pub fn setup(n: usize) -> Result<(MapBank, EnvConfig, Vec<f32>), EnvError> {
+    setup_obs(n, BenchObs::Rays)
+}
+
+/// [`setup`] with the observation `obs`.
+pub fn setup_obs(n: usize, obs: BenchObs) -> Result<(MapBank, EnvConfig, Vec<f32>), EnvError> {
     let grid = random_grid(20, 20, 0.2, 7);
     let table = PairTable::random(&grid, 256, 3, 7)?;
-    let cfg = EnvConfig::new(n, Preset::Clearance);
+    let mut cfg = EnvConfig::new(n, Preset::Clearance);
+    if obs == BenchObs::Route {
+        (cfg.patch, cfg.route) = (11, true);
+    }
     let bank = MapBank::new(&[(&grid, &table)], &cfg)?;
     let mut rng = rand::rngs::StdRng::seed_from_u64(11);
     let q: Vec<f32> = (0..n * 8).map(|_| rng.random::<f32>()).collect();
@@ -239,11 +275,11 @@ fn steps_for(n: usize, rate: f64, target_s: f64) -> usize {
     ((rate * target_s / n as f64) as usize).clamp(16, 100_000).div_ceil(16) * 16
 }
 
-fn bench_cpu(sizes: &[usize], quick: bool) -> Result<Vec<Value>, EnvError> {
+fn bench_cpu(cases: &[(usize, BenchObs)], quick: bool) -> Result<Vec<Value>, EnvError> {
     let mut out = Vec::new();
     let target = if quick { 0.1 } else { 0.5 };
-    for &n in sizes {
-        let (bank, cfg, q) = setup(n)?;
+    for &(n, obs) in cases {
+        let (bank, cfg, q) = setup_obs(n, obs)?;
         let mut env = EnvCpu::new(bank, &cfg)?;
         env.q.copy_from_slice(&q);
         env.set_epsilon(0.1);
@@ -259,7 +295,7 @@ fn bench_cpu(sizes: &[usize], quick: bool) -> Result<Vec<Value>, EnvError> {
         let threads = rayon::current_num_threads();
         out.push(json!({
             "what": "env", "device": "cpu", "adapter": format!("native (rayon, {threads} threads)"),
-            "N": n, "env_steps_per_s": m.rate, "steps_per_repeat": m.steps,
+            "N": n, "observation": obs.name(), "env_steps_per_s": m.rate, "steps_per_repeat": m.steps,
             "rejected_repeats": m.rejected, "max_foreign_cores": m.foreign, "map": "20x20, 20% obstacles",
             "includes": "epsilon-greedy + step + observation + replay write",
         }));
@@ -267,11 +303,11 @@ fn bench_cpu(sizes: &[usize], quick: bool) -> Result<Vec<Value>, EnvError> {
     Ok(out)
 }
 
-fn bench_wgpu(ctx: &GpuContext, kind: DeviceKind, sizes: &[usize], quick: bool) -> Result<Vec<Value>, EnvError> {
+fn bench_wgpu(ctx: &GpuContext, kind: DeviceKind, cases: &[(usize, BenchObs)], quick: bool) -> Result<Vec<Value>, EnvError> {
     let mut out = Vec::new();
     let target = if quick { 0.2 } else { 1.0 };
-    for &n in sizes {
-        let (bank, cfg, q) = setup(n)?;
+    for &(n, obs) in cases {
+        let (bank, cfg, q) = setup_obs(n, obs)?;
         let mut env = gpu::env::EnvGpu::new(ctx, &bank, &cfg)?;
         env.write_q(ctx, &q)?;
         env.set_epsilon(ctx, 0.1);
@@ -297,7 +333,7 @@ fn bench_wgpu(ctx: &GpuContext, kind: DeviceKind, sizes: &[usize], quick: bool) 
         }
         out.push(json!({
             "what": "env", "device": kind.name(), "adapter": ctx.describe(),
-            "N": n, "env_steps_per_s": m.rate, "steps_per_repeat": m.steps,
+            "N": n, "observation": obs.name(), "env_steps_per_s": m.rate, "steps_per_repeat": m.steps,
             "rejected_repeats": m.rejected, "max_foreign_cores": m.foreign, "map": "20x20, 20% obstacles",
             "includes": "epsilon-greedy + step + observation + replay write",
             "iterations_per_submit": gpu::env::ITERATIONS_PER_SUBMIT,
@@ -306,15 +342,15 @@ fn bench_wgpu(ctx: &GpuContext, kind: DeviceKind, sizes: &[usize], quick: bool) 
     Ok(out)
 }
 
-/// One JSON object per (device, N) for N in [`SIZES`]: "what", "device", "adapter", "N",
-/// "env_steps_per_s". `Auto` measures every device available (cpu, and gpu and/or software
-/// when present).
+/// One JSON object per device and case of [`cases`]: "what", "device", "adapter", "N",
+/// "observation", "env_steps_per_s". `Auto` measures every device available (cpu, and gpu
+/// and/or software when present).
 pub fn run(devices: &[DeviceKind], quick: bool) -> Result<Vec<Value>, EnvError> {
-    run_sizes(devices, &SIZES, quick)
+    run_cases(devices, &cases(quick), quick)
 }
 
-/// [`run`] for the given numbers of environments.
-pub fn run_sizes(devices: &[DeviceKind], sizes: &[usize], quick: bool) -> Result<Vec<Value>, EnvError> {
+/// [`run`] for the given (number of environments, observation) cases.
+pub fn run_cases(devices: &[DeviceKind], cases: &[(usize, BenchObs)], quick: bool) -> Result<Vec<Value>, EnvError> {
     let mut kinds: Vec<DeviceKind> = Vec::new();
     for d in devices {
         match d {
@@ -333,10 +369,10 @@ pub fn run_sizes(devices: &[DeviceKind], sizes: &[usize], quick: bool) -> Result
     let mut out = Vec::new();
     for k in kinds {
         match k {
-            DeviceKind::Cpu => out.extend(bench_cpu(sizes, quick)?),
+            DeviceKind::Cpu => out.extend(bench_cpu(cases, quick)?),
             _ => {
                 let ctx = gpu::open(k)?;
-                out.extend(bench_wgpu(&ctx, k, sizes, quick)?);
+                out.extend(bench_wgpu(&ctx, k, cases, quick)?);
             }
         }
     }
@@ -348,11 +384,14 @@ mod tests {
     use super::*;
     #[test]
     fn records_carry_the_required_keys() {
-        let r = run_sizes(&[DeviceKind::Cpu], &[64], true).unwrap();
-        assert_eq!(r.len(), 1);
-        for k in ["what", "device", "adapter", "N", "env_steps_per_s"] {
-            assert!(r[0].get(k).is_some(), "{k} missing in {}", r[0]);
+        let r = run_cases(&[DeviceKind::Cpu], &[(64, BenchObs::Rays), (64, BenchObs::Route)], true).unwrap();
+        assert_eq!(r.len(), 2);
+        for (rec, obs) in r.iter().zip(["rays", "rays + 11x11 patch + route"]) {
+            for k in ["what", "device", "adapter", "N", "observation", "env_steps_per_s"] {
+                assert!(rec.get(k).is_some(), "{k} missing in {rec}");
+            }
+            assert_eq!(rec["observation"], obs);
+            assert!(rec["env_steps_per_s"].as_f64().unwrap() > 0.0);
         }
-        assert!(r[0]["env_steps_per_s"].as_f64().unwrap() > 0.0);
     }
 }
