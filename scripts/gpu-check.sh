@@ -111,8 +111,8 @@ summary() {
     awk '{ printf "%-6s %-9s %-5s %-8s %12.0f\n", $1, $2, $3, $4, $5 }'
   echo "-- bench env (env-steps/s) --"
   grep -h 'steps_per_s' "$OUT/bench-env.log" 2>/dev/null |
-    sed -E 's/.*"device":"([^"]*)".*"N":([0-9]+),"env_steps_per_s":([0-9.e+]+).*/\1 N=\2 \3/' |
-    awk '{ printf "%-9s %-9s %14.0f\n", $1, $2, $3 }'
+    sed -E 's/.*"device":"([^"]*)".*"N":([0-9]+),"observation":"([^"]*)","env_steps_per_s":([0-9.e+]+).*/\1 N=\2 \4 \3/' |
+    awk '{ o = $4; for (i = 5; i <= NF; i++) o = o " " $i; printf "%-9s %-9s %14.0f  %s\n", $1, $2, $3, o }'
   echo "-- train (default config, 2000 iterations) --"
   grep -h '"wall_s"' "$OUT/train.log" 2>/dev/null |
     sed -E 's/.*"wall_s":([0-9.e+]+),"env_steps":([0-9]+),"updates":([0-9]+).*"device":"([^"]*)","adapter":"([^"]*)".*/\1 \2 \3 \4 \5/' |
