@@ -201,6 +201,30 @@ fn bad_config_values_are_rejected_before_work_starts() {
     assert!(err.contains("c.toml") && err.contains("learning_rat"), "{err}");
 }
 
+/// `--exact-targets true` reaches the training loop through the command line: the run is
+/// recorded with it, and from its first update on its losses are not those of the TD run of the
+/// same seed (the targets are Q*, not r + gamma Q').
+#[test]
+fn exact_targets_train_through_the_cli() {
+    let loss_column = |exact: &str| {
+        let out = tmp(&format!("exact-{exact}"));
+        let args = ["train", "--device", "cpu", "--map", MAP, "--scen", SCEN, "--iterations", "300", "--log-every", "100"];
+        let more = ["--envs", "16", "--batch", "32", "--exact-targets", exact, "--out", &out];
+        let (code, _, err) = gridnav(&[&args[..], &more].concat());
+        assert_eq!(code, 0, "{err}");
+        let config = std::fs::read_to_string(format!("{out}/config.toml")).unwrap();
+        assert!(config.lines().any(|l| l == format!("exact_targets = {exact}")), "{config}");
+        let csv = std::fs::read_to_string(format!("{out}/metrics.csv")).unwrap();
+        let col = csv.lines().next().unwrap().split(',').position(|c| c == "loss").unwrap();
+        csv.lines().skip(1).map(|l| l.split(',').nth(col).unwrap().parse::<f64>().unwrap()).collect::<Vec<_>>()
+    };
+    let (td, exact) = (loss_column("false"), loss_column("true"));
+    assert_eq!((td.len(), exact.len()), (3, 3));
+    for (i, (t, e)) in td.iter().zip(&exact).enumerate() {
+        assert!(t.is_finite() && e.is_finite() && t != e, "log {i}: TD loss {t}, exact-target loss {e}");
+    }
+}
+
 /// `--fc` sets the width of the fully connected layers: the checkpoint's fc tensors have it, and a
 /// bare checkpoint (no config.toml beside it) is evaluated with that width, giving the same
 /// scores as its run folder.

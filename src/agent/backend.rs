@@ -72,7 +72,8 @@ pub trait Backend {
     /// and windows never reach back past an episode start.
     fn replace_bank(&mut self, bank: MapBank) -> Result<(), AgentError>;
     /// From the next update on, regress on `targets` instead of the TD target (`exact_targets`;
-    /// the native CPU backend only, an error elsewhere).
+    /// the native CPU backend only, an error elsewhere). The update still runs the target
+    /// forwards on s' (their result is multiplied by 0), so its cost stays that of a TD update.
     fn set_exact_targets(&mut self, targets: ExactTargets) -> Result<(), AgentError>;
 }
 

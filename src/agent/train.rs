@@ -428,7 +428,7 @@ pub fn train(
         None => Reference::new(&query)?,
     };
     if cfg.exact_targets {
-        check_exact_targets(task, true)?;
+        check_exact_targets(task)?;
         backend.set_exact_targets(super::eval::exact_targets(&query, &reference))?;
     }
     // the greedy rollout on the eval query and the validation score
@@ -682,17 +682,14 @@ pub fn train(
     Ok(summary)
 }
 
-/// Whether `exact_targets` can train on `task` on the device: one map with one goal and no
-/// movers (the exact Q* is that goal's), the native CPU backend (`cpu`).
-pub fn check_exact_targets(task: &TrainTask, cpu: bool) -> Result<(), AgentError> {
+/// Whether `exact_targets` can train on `task`: one map with one goal and no movers (the exact
+/// Q* is that goal's). The device is the backend's to check ([`Backend::set_exact_targets`]).
+pub fn check_exact_targets(task: &TrainTask) -> Result<(), AgentError> {
     let goal = task.eval_goal;
     if task.maps.len() != 1 || task.movers.iter().any(|m| !m.is_empty()) || task.maps[0].2.pairs.iter().any(|p| p.goal != goal) {
         return Err(AgentError::BadInput(
             "exact_targets = true needs a task of one map with one goal and no movers (the exact Q* is that goal's)".into(),
         ));
-    }
-    if !cpu {
-        return Err(AgentError::BadInput(super::backend::EXACT_TARGETS_CPU_ONLY.into()));
     }
     Ok(())
 }

@@ -361,7 +361,10 @@ pub fn run(args: TrainArgs, matches: &ArgMatches) -> Result<()> {
     // the backend (and its memory check) before a new run folder is created
     let device = resolve_device(&args.device)?;
     if cfg.exact_targets {
-        agent::train::check_exact_targets(&task, matches!(device, gpu::Selected::Cpu))?;
+        agent::train::check_exact_targets(&task)?;
+        if !matches!(device, gpu::Selected::Cpu) {
+            return Err(agent::AgentError::BadInput(agent::backend::EXACT_TARGETS_CPU_ONLY.into()).into());
+        }
     }
     let memory = agent::memory::MemoryEstimate::new(&cfg, &task, matches!(device, gpu::Selected::Wgpu(_)));
     memory.check(&device, &cfg)?;
