@@ -1,30 +1,36 @@
 // The gru model's eval forward (no dropout), one invocation per sample, time-major: steps
-// t0 .. t1 - 1 of the window, all layers inside each step. The recurrent state lives in the
-// kernel's eval state buffer (hs / hs_set, nn_state.wgsl), in two halves by the parity of the
-// step (step t writes half t & 1 and reads the other), so a forward can be split over several
-// dispatches: lavapipe ends every loop of an invocation after 65535 iterations in all, and a
-// long window of a wide net takes more (src/gpu/nn.rs, `UpdatePlan`). The dot products take 8
+// t0 .. t1 - 1 of the window, all layers inside each step. The recurrent state lives in private
+// arrays and, between the dispatches of a split forward, in the kernel's eval state buffer (hs /
+// hs_set, nn_state.wgsl): lavapipe ends every loop of an invocation after 65535 iterations in
+// all, and a long window of a wide net takes more (src/gpu/nn.rs, `UpdatePlan`). The dot products take 8
 // weights at a time (w8, nn_fetch_*.wgsl), the rest one by one; every invocation runs every
 // loop (no early return: the subgroup fetch needs all lanes).
 // A template (gpu::shader::Module::instance): composed once per weight buffer with every `WGT`
 // replaced by the accessor (WM = main net, WT = target net), so this defines eval_steps_WM /
 // eval_head_WM and eval_steps_WT / eval_head_WT. Input: window xi at win[xi * N * D], [N, D].
 
+// The recurrent state of every layer [LH] during a dispatch, in registers (private memory): a
+// storage access costs lavapipe about 25 times a private one. It goes through the eval state
+// buffer only between the dispatches of a split forward.
+var<private> h_WGT: array<f32, LH>;
+// one layer's new state, written back after all its units (they read the old one)
+var<private> hn_WGT: array<f32, H>;
+
 // Input j of layer l at step t: the window for layer 0, else layer l - 1's new state.
-fn eval_x_WGT(i: u32, xi: u32, l: u32, t: u32, p: u32, j: u32) -> f32 {
+fn eval_x_WGT(xi: u32, l: u32, t: u32, j: u32) -> f32 {
     if (l == 0u) { return win[(xi * N + t) * D + j]; }
-    return hs(NET_WGT, i, p, (l - 1u) * H + j);
+    return h_WGT[(l - 1u) * H + j];
 }
 
 // Steps t0 .. t1 - 1 of state slot i on window xi.
 fn eval_steps_WGT(i: u32, xi: u32, t0: u32, t1: u32) {
+    // the state before the window, or the one the previous dispatch left
     if (t0 == 0u) {
-        // the state before the window (read by step 0 from half 1)
-        for (var k = 0u; k < LH; k++) { hs_set(NET_WGT, i, 1u, k, 0.0); }
+        for (var k = 0u; k < LH; k++) { h_WGT[k] = 0.0; }
+    } else {
+        for (var k = 0u; k < LH; k++) { h_WGT[k] = hs(NET_WGT, i, k); }
     }
     for (var t = t0; t < t1; t++) {
-        let p = t & 1u;
-        let q = 1u - p;
         for (var l = 0u; l < L; l++) {
             let inp = in_size(l);
             let wih = off_wih(l);
@@ -37,7 +43,7 @@ fn eval_steps_WGT(i: u32, xi: u32, t0: u32, t1: u32) {
                 var ar = array<f32, 8>(); var az = array<f32, 8>(); var an = array<f32, 8>();
                 let ri = wih + u0 * inp;
                 for (var j = 0u; j < inp; j++) {
-                    let x = eval_x_WGT(i, xi, l, t, p, j);
+                    let x = eval_x_WGT(xi, l, t, j);
                     ar = axpy8(ar, w8_WGT(ri + j, inp), x);
                     az = axpy8(az, w8_WGT(ri + H * inp + j, inp), x);
                     an = axpy8(an, w8_WGT(ri + 2u * H * inp + j, inp), x);
@@ -45,7 +51,7 @@ fn eval_steps_WGT(i: u32, xi: u32, t0: u32, t1: u32) {
                 var hr = array<f32, 8>(); var hz = array<f32, 8>(); var hh = array<f32, 8>();
                 let rh = whh + u0 * H;
                 for (var j = 0u; j < H; j++) {
-                    let h = hs(NET_WGT, i, q, hb + j);
+                    let h = h_WGT[hb + j];
                     hr = axpy8(hr, w8_WGT(rh + j, H), h);
                     hz = axpy8(hz, w8_WGT(rh + H * H + j, H), h);
                     hh = axpy8(hh, w8_WGT(rh + 2u * H * H + j, H), h);
@@ -55,7 +61,7 @@ fn eval_steps_WGT(i: u32, xi: u32, t0: u32, t1: u32) {
                     let r = sigmoid(WGT(bih + u) + ar[c] + WGT(bhh + u) + hr[c]);
                     let z = sigmoid(WGT(bih + H + u) + az[c] + WGT(bhh + H + u) + hz[c]);
                     let nn = tanh_f(WGT(bih + 2u * H + u) + an[c] + r * (WGT(bhh + 2u * H + u) + hh[c]));
-                    hs_set(NET_WGT, i, p, hb + u, (1.0 - z) * nn + z * hs(NET_WGT, i, q, hb + u));
+                    hn_WGT[u] = (1.0 - z) * nn + z * h_WGT[hb + u];
                 }
             }
             // the units past the last block of 8, one at a time
@@ -65,27 +71,31 @@ fn eval_steps_WGT(i: u32, xi: u32, t0: u32, t1: u32) {
                 let ni = zi + H * inp;
                 var ax = vec3<f32>(0.0);
                 for (var j = 0u; j < inp; j++) {
-                    ax += vec3<f32>(WGT(ri + j), WGT(zi + j), WGT(ni + j)) * eval_x_WGT(i, xi, l, t, p, j);
+                    ax += vec3<f32>(WGT(ri + j), WGT(zi + j), WGT(ni + j)) * eval_x_WGT(xi, l, t, j);
                 }
                 let rh = whh + u * H;
                 let zh = rh + H * H;
                 let nh = zh + H * H;
                 var ah = vec3<f32>(0.0);
                 for (var j = 0u; j < H; j++) {
-                    ah += vec3<f32>(WGT(rh + j), WGT(zh + j), WGT(nh + j)) * hs(NET_WGT, i, q, hb + j);
+                    ah += vec3<f32>(WGT(rh + j), WGT(zh + j), WGT(nh + j)) * h_WGT[hb + j];
                 }
                 let r = sigmoid(WGT(bih + u) + ax.x + WGT(bhh + u) + ah.x);
                 let z = sigmoid(WGT(bih + H + u) + ax.y + WGT(bhh + H + u) + ah.y);
                 let nn = tanh_f(WGT(bih + 2u * H + u) + ax.z + r * (WGT(bhh + 2u * H + u) + ah.z));
-                hs_set(NET_WGT, i, p, hb + u, (1.0 - z) * nn + z * hs(NET_WGT, i, q, hb + u));
+                hn_WGT[u] = (1.0 - z) * nn + z * h_WGT[hb + u];
             }
+            for (var u = 0u; u < H; u++) { h_WGT[hb + u] = hn_WGT[u]; }
         }
+    }
+    // the next dispatch of a split forward goes on from here
+    if (t1 < N) {
+        for (var k = 0u; k < LH; k++) { hs_set(NET_WGT, i, k, h_WGT[k]); }
     }
 }
 
 // Q [A] from the last layer's state after the last step: fc1, ReLU, fc2, one fc1 unit at a time.
 fn eval_head_WGT(i: u32, xi: u32) -> array<f32, A> {
-    let p = (N - 1u) & 1u;
     let hb = (L - 1u) * H;
     var q: array<f32, A>;
     for (var k = 0u; k < F; k++) {
@@ -94,12 +104,12 @@ fn eval_head_WGT(i: u32, xi: u32) -> array<f32, A> {
         var j = 0u;
         for (; j + 8u <= H; j += 8u) {
             let h = array<f32, 8>(
-                hs(NET_WGT, i, p, hb + j), hs(NET_WGT, i, p, hb + j + 1u), hs(NET_WGT, i, p, hb + j + 2u), hs(NET_WGT, i, p, hb + j + 3u),
-                hs(NET_WGT, i, p, hb + j + 4u), hs(NET_WGT, i, p, hb + j + 5u), hs(NET_WGT, i, p, hb + j + 6u), hs(NET_WGT, i, p, hb + j + 7u),
+                h_WGT[hb + j], h_WGT[hb + j + 1u], h_WGT[hb + j + 2u], h_WGT[hb + j + 3u],
+                h_WGT[hb + j + 4u], h_WGT[hb + j + 5u], h_WGT[hb + j + 6u], h_WGT[hb + j + 7u],
             );
             acc += dot8(w8_WGT(row + j, 1u), h);
         }
-        for (; j < H; j++) { acc += WGT(row + j) * hs(NET_WGT, i, p, hb + j); }
+        for (; j < H; j++) { acc += WGT(row + j) * h_WGT[hb + j]; }
         let a = max(WGT(DB0 + k) + acc, 0.0);
         for (var m = 0u; m < A; m++) { q[m] += WGT(DW1 + m * F + k) * a; }
     }

@@ -1,37 +1,59 @@
 // The gru model in train mode, one invocation per sample, on its tape (field k at
-// rec[ri(bl, k)], layout in nn_common.wgsl). The forward records what the backward needs; the
-// state between steps lives in the tape itself (step t's new state is the h_prev of step t + 1
-// and, with dropout applied, the x of layer l + 1), so the steps can be split over several
-// dispatches (see gru.wgsl). The backward (BPTT over the window) turns the recorded gates into
+// rec[ri(bl, k)], layout in nn_common.wgsl). The forward records what the backward needs (step
+// t's new state is the h_prev of step t + 1 and, with dropout applied, the x of layer l + 1); it
+// computes from private copies and reads the tape back only where a dispatch starts, so the steps
+// can be split over several dispatches (see gru.wgsl). The backward (BPTT over the window) turns the recorded gates into
 // deltas in place, carrying dL/dh and dL/dx in the tape's carry fields. The gradient itself is
 // summed from the tapes by grad_partial.wgsl. Dropout: on the inputs of layers l >= 1 and
 // after the ReLU.
 
+// The train forward's working values in private memory (a storage access costs lavapipe about
+// 25 times a private one): the tape is written for the backward but not read back here.
+// tr_h: every layer's state [LH]; tr_x: the current layer's input; tr_xn: the next layer's
+// input (the new state with dropout), tr_hn: the new state, written back after all units.
+const XW: u32 = max(D, H);
+var<private> tr_h: array<f32, LH>;
+var<private> tr_x: array<f32, XW>;
+var<private> tr_xn: array<f32, H>;
+var<private> tr_hn: array<f32, H>;
+
 // Forward steps t0 .. t1 - 1 of local sample bl (global index bg). The dot products take 8
-// weights at a time (w8_WM, nn_fetch_*.wgsl).
+// weights at a time (w8_WM, nn_fetch_*.wgsl). A dispatch that starts later than step 0 takes
+// each layer's state from the tape (step t0's h_prev, which step t0 - 1 recorded).
 fn train_steps(bl: u32, bg: u32, t0: u32, t1: u32) {
+    for (var l = 0u; l < L; l++) {
+        let hp = block(l, t0) + in_size(l);
+        for (var j = 0u; j < H; j++) {
+            if (t0 == 0u) {
+                tr_h[l * H + j] = 0.0;
+                rec[ri(bl, hp + j)] = 0.0;
+            } else {
+                tr_h[l * H + j] = rec[ri(bl, hp + j)];
+            }
+        }
+    }
     for (var t = t0; t < t1; t++) {
         for (var l = 0u; l < L; l++) {
             let blk = block(l, t);
             let inp = in_size(l);
-            let hp = blk + inp;
-            let g = hp + H;
+            let hb = l * H;
             if (l == 0u) {
-                for (var j = 0u; j < D; j++) { rec[ri(bl, blk + j)] = win[(bg * N + t) * D + j]; }
-            }
-            if (t == 0u) {
-                for (var j = 0u; j < H; j++) { rec[ri(bl, hp + j)] = 0.0; }
+                for (var j = 0u; j < D; j++) {
+                    let x = win[(bg * N + t) * D + j];
+                    tr_x[j] = x;
+                    rec[ri(bl, blk + j)] = x;
+                }
+            } else {
+                for (var j = 0u; j < H; j++) { tr_x[j] = tr_xn[j]; }
             }
             let wih = off_wih(l);
             let whh = off_whh(l);
-            let bih = off_bih(l);
-            let bhh = off_bhh(l);
             // 8 units at a time: one read of each input and state value per block of 8
             for (var u0 = 0u; u0 + 8u <= H; u0 += 8u) {
                 var ar = array<f32, 8>(); var az = array<f32, 8>(); var an = array<f32, 8>();
                 let ri_ = wih + u0 * inp;
                 for (var j = 0u; j < inp; j++) {
-                    let x = rec[ri(bl, blk + j)];
+                    let x = tr_x[j];
                     ar = axpy8(ar, w8_WM(ri_ + j, inp), x);
                     az = axpy8(az, w8_WM(ri_ + H * inp + j, inp), x);
                     an = axpy8(an, w8_WM(ri_ + 2u * H * inp + j, inp), x);
@@ -39,7 +61,7 @@ fn train_steps(bl: u32, bg: u32, t0: u32, t1: u32) {
                 var hr = array<f32, 8>(); var hz = array<f32, 8>(); var hh = array<f32, 8>();
                 let rh = whh + u0 * H;
                 for (var j = 0u; j < H; j++) {
-                    let h = rec[ri(bl, hp + j)];
+                    let h = tr_h[hb + j];
                     hr = axpy8(hr, w8_WM(rh + j, H), h);
                     hz = axpy8(hz, w8_WM(rh + H * H + j, H), h);
                     hh = axpy8(hh, w8_WM(rh + 2u * H * H + j, H), h);
@@ -53,15 +75,16 @@ fn train_steps(bl: u32, bg: u32, t0: u32, t1: u32) {
                 let ri_ = wih + u * inp;
                 var ax = vec3<f32>(0.0);
                 for (var j = 0u; j < inp; j++) {
-                    ax += vec3<f32>(WM(ri_ + j), WM(ri_ + H * inp + j), WM(ri_ + 2u * H * inp + j)) * rec[ri(bl, blk + j)];
+                    ax += vec3<f32>(WM(ri_ + j), WM(ri_ + H * inp + j), WM(ri_ + 2u * H * inp + j)) * tr_x[j];
                 }
                 let rh = whh + u * H;
                 var ah = vec3<f32>(0.0);
                 for (var j = 0u; j < H; j++) {
-                    ah += vec3<f32>(WM(rh + j), WM(rh + H * H + j), WM(rh + 2u * H * H + j)) * rec[ri(bl, hp + j)];
+                    ah += vec3<f32>(WM(rh + j), WM(rh + H * H + j), WM(rh + 2u * H * H + j)) * tr_h[hb + j];
                 }
                 train_unit(bl, bg, l, t, u, ax, ah);
             }
+            for (var u = 0u; u < H; u++) { tr_h[hb + u] = tr_hn[u]; }
         }
     }
 }
@@ -72,9 +95,7 @@ fn train_steps(bl: u32, bg: u32, t0: u32, t1: u32) {
 // last step.
 fn train_unit(bl: u32, bg: u32, l: u32, t: u32, u: u32, ax: vec3<f32>, ah: vec3<f32>) {
     let inp = in_size(l);
-    let blk = block(l, t);
-    let hp = blk + inp;
-    let g = hp + H;
+    let g = block(l, t) + inp + H;
     let bih = off_bih(l);
     let bhh = off_bhh(l);
     let r = sigmoid(WM(bih + u) + ax.x + WM(bhh + u) + ah.x);
@@ -85,10 +106,12 @@ fn train_unit(bl: u32, bg: u32, l: u32, t: u32, u: u32, ax: vec3<f32>, ah: vec3<
     rec[ri(bl, g + H + u)] = z;
     rec[ri(bl, g + 2u * H + u)] = nn;
     rec[ri(bl, g + 3u * H + u)] = hnv;
-    let hn = (1.0 - z) * nn + z * rec[ri(bl, hp + u)];
+    let hn = (1.0 - z) * nn + z * tr_h[l * H + u];
+    tr_hn[u] = hn;
     if (t + 1u < N) { rec[ri(bl, block(l, t + 1u) + inp + u)] = hn; }
     if (l + 1u < L) {
         let m = drop_mask(up.seed, up.iteration, bg, (l * N + t) * H + u);
+        tr_xn[u] = hn * m;
         rec[ri(bl, block(l + 1u, t) + u)] = hn * m;
     } else if (t + 1u == N) {
         rec[ri(bl, IN0 + u)] = hn;
@@ -116,9 +139,18 @@ fn head_backward(bl: u32, bg: u32) {
     for (; j < H; j++) { rec[ri(bl, dh + j)] = mv1(bl, DW0, 1u, H, F, DL0, j); }
 }
 
+// The backward's carry in private memory during a dispatch: dL/dh of every layer [LH], dL/dx
+// of the layer above [H]; and one layer's deltas d_r d_z d_n d_hn [4H]. The carry goes through
+// the tape's carry fields between dispatches.
+var<private> bw_dh: array<f32, LH>;
+var<private> bw_dx: array<f32, H>;
+var<private> bw_d: array<f32, H4>;
+
 // Backward steps t1 - 1 down to t0 of local sample bl.
 fn backward_steps(bl: u32, bg: u32, t0: u32, t1: u32) {
     let dx = CARRY + LH;
+    for (var k = 0u; k < LH; k++) { bw_dh[k] = rec[ri(bl, CARRY + k)]; }
+    for (var k = 0u; k < H; k++) { bw_dx[k] = rec[ri(bl, dx + k)]; }
     for (var tt = t0; tt < t1; tt++) {
         let t = t0 + t1 - 1u - tt;
         for (var ll = 0u; ll < L; ll++) {
@@ -127,11 +159,11 @@ fn backward_steps(bl: u32, bg: u32, t0: u32, t1: u32) {
             let inp = in_size(l);
             let hp = blk + inp;
             let g = hp + H;
-            let dh = CARRY + l * H;
+            let dh = l * H;
             if (l + 1u < L) {
                 for (var j = 0u; j < H; j++) {
                     let m = drop_mask(up.seed, up.iteration, bg, (l * N + t) * H + j);
-                    rec[ri(bl, dh + j)] = rec[ri(bl, dh + j)] + rec[ri(bl, dx + j)] * m;
+                    bw_dh[dh + j] += bw_dx[j] * m;
                 }
             }
             for (var u = 0u; u < H; u++) {
@@ -139,18 +171,19 @@ fn backward_steps(bl: u32, bg: u32, t0: u32, t1: u32) {
                 let z = rec[ri(bl, g + H + u)];
                 let nn = rec[ri(bl, g + 2u * H + u)];
                 let hn = rec[ri(bl, g + 3u * H + u)];
-                let d = rec[ri(bl, dh + u)];
+                let d = bw_dh[dh + u];
                 let dnn = d * (1.0 - z);
                 let dz = d * (rec[ri(bl, hp + u)] - nn);
                 let dan = dnn * (1.0 - nn * nn);
                 let dr = dan * hn;
-                rec[ri(bl, g + u)] = dr * r * (1.0 - r);
-                rec[ri(bl, g + H + u)] = dz * z * (1.0 - z);
-                rec[ri(bl, g + 2u * H + u)] = dan;
-                rec[ri(bl, g + 3u * H + u)] = dan * r;
+                bw_d[u] = dr * r * (1.0 - r);
+                bw_d[H + u] = dz * z * (1.0 - z);
+                bw_d[2u * H + u] = dan;
+                bw_d[3u * H + u] = dan * r;
                 // dL/dh_prev through the state path; the gates' part is added below
-                rec[ri(bl, dh + u)] = d * z;
+                bw_dh[dh + u] = d * z;
             }
+            for (var k = 0u; k < H4; k++) { rec[ri(bl, g + k)] = bw_d[k]; }
             // dL/dh_prev += W_hh^T (d_r, d_z, d_hn) (d_hn sits H further on than its gate row);
             // 8 outputs at a time: one read of each delta per block
             let whh = off_whh(l);
@@ -158,27 +191,37 @@ fn backward_steps(bl: u32, bg: u32, t0: u32, t1: u32) {
             for (; j + 8u <= H; j += 8u) {
                 var acc = array<f32, 8>();
                 for (var k = 0u; k < 3u * H; k++) {
-                    acc = axpy8(acc, w8_WM(whh + k * H + j, 1u), rec[ri(bl, g + k + select(0u, H, k >= 2u * H))]);
+                    acc = axpy8(acc, w8_WM(whh + k * H + j, 1u), bw_d[k + select(0u, H, k >= 2u * H)]);
                 }
-                for (var c = 0u; c < 8u; c++) { rec[ri(bl, dh + j + c)] = rec[ri(bl, dh + j + c)] + acc[c]; }
+                for (var c = 0u; c < 8u; c++) { bw_dh[dh + j + c] += acc[c]; }
             }
             for (; j < H; j++) {
                 var acc = 0.0;
                 for (var k = 0u; k < 3u * H; k++) {
-                    acc += WM(whh + k * H + j) * rec[ri(bl, g + k + select(0u, H, k >= 2u * H))];
+                    acc += WM(whh + k * H + j) * bw_d[k + select(0u, H, k >= 2u * H)];
                 }
-                rec[ri(bl, dh + j)] = rec[ri(bl, dh + j)] + acc;
+                bw_dh[dh + j] += acc;
             }
             // dL/dx = W_ih^T (d_r, d_z, d_n), for the layer below
             if (l > 0u) {
                 let wih = off_wih(l);
                 j = 0u;
                 for (; j + 8u <= H; j += 8u) {
-                    let acc = mv8(bl, wih, 1u, H, 3u * H, g, j);
-                    for (var c = 0u; c < 8u; c++) { rec[ri(bl, dx + j + c)] = acc[c]; }
+                    var acc = array<f32, 8>();
+                    for (var k = 0u; k < 3u * H; k++) { acc = axpy8(acc, w8_WM(wih + j + k * H, 1u), bw_d[k]); }
+                    for (var c = 0u; c < 8u; c++) { bw_dx[j + c] = acc[c]; }
                 }
-                for (; j < H; j++) { rec[ri(bl, dx + j)] = mv1(bl, wih, 1u, H, 3u * H, g, j); }
+                for (; j < H; j++) {
+                    var acc = 0.0;
+                    for (var k = 0u; k < 3u * H; k++) { acc += WM(wih + j + k * H) * bw_d[k]; }
+                    bw_dx[j] = acc;
+                }
             }
         }
+    }
+    // the next dispatch (earlier steps) goes on from here
+    if (t0 > 0u) {
+        for (var k = 0u; k < LH; k++) { rec[ri(bl, CARRY + k)] = bw_dh[k]; }
+        for (var k = 0u; k < H; k++) { rec[ri(bl, dx + k)] = bw_dx[k]; }
     }
 }

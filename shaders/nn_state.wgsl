@@ -1,14 +1,14 @@
 // The eval state buffer of the eval forward kernels (nn_forward, td_target; they declare `st`):
-// the recurrent state of every layer [LH] of each of 2 nets, in two halves by step parity
-// (gru.wgsl), in blocks of TILE slots, field-major within a block so that neighbouring
-// invocations touch neighbouring addresses: value k of half p of net `net` for slot i at
-// (i / TILE) * 4 * LH * TILE + ((net * 2 + p) * LH + k) * TILE + i % TILE.
-fn hs_index(net: u32, i: u32, p: u32, k: u32) -> u32 {
-    return (i / TILE) * (4u * LH * TILE) + ((net * 2u + p) * LH + k) * TILE + i % TILE;
+// the recurrent state of every layer [LH] of each of 2 nets where one dispatch of a split
+// forward leaves it for the next (gru.wgsl), in blocks of TILE slots, field-major within a block
+// so that neighbouring invocations touch neighbouring addresses: value k of net `net` for slot i
+// at (i / TILE) * 2 * LH * TILE + (net * LH + k) * TILE + i % TILE.
+fn hs_index(net: u32, i: u32, k: u32) -> u32 {
+    return (i / TILE) * (2u * LH * TILE) + (net * LH + k) * TILE + i % TILE;
 }
-fn hs(net: u32, i: u32, p: u32, k: u32) -> f32 {
-    return st[hs_index(net, i, p, k)];
+fn hs(net: u32, i: u32, k: u32) -> f32 {
+    return st[hs_index(net, i, k)];
 }
-fn hs_set(net: u32, i: u32, p: u32, k: u32, v: f32) {
-    st[hs_index(net, i, p, k)] = v;
+fn hs_set(net: u32, i: u32, k: u32, v: f32) {
+    st[hs_index(net, i, k)] = v;
 }

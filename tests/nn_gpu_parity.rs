@@ -11,11 +11,11 @@ mod common;
 use common::assert_close;
 use common::test_adapter;
 use gridnav::gpu;
-use gridnav::gpu::nn::{GpuUpdater, UpdatePlan, UpdaterOptions, WeightAccess, WeightFetch};
+use gridnav::gpu::nn::{GpuUpdater, LoopCosts, UpdatePlan, UpdaterOptions, WeightAccess, WeightFetch};
 use gridnav::nn::{cpu, loss, Batch, CpuUpdater, Loss, LossKind, NetSpec, OptimKind, UpdateConfig};
 
 fn case(spec: NetSpec, cfg: UpdateConfig, b: usize, max_rows: Option<usize>, access: WeightAccess) {
-    case_with(spec, cfg, b, UpdaterOptions { max_rows, fetch: None }, access, 2);
+    case_with(spec, cfg, b, UpdaterOptions { max_rows, fetch: None, loop_budget: None }, access, 2);
 }
 
 /// [`case`] with `more` updates after the first before the parameters are compared; returns
@@ -72,9 +72,22 @@ fn paper_net_h8_l3_n8_with_dropout() {
 
 /// The plain weight fetch (what a GPU uses) on the adapter that otherwise shares weights by
 /// subgroup shuffles, with a batch that ends inside a subgroup of 8.
+/// Every pass split into dispatches of a few window steps (a loop budget far below the
+/// adapter's), with dropout: the recurrent state handed from one dispatch to the next through
+/// the eval state buffer and the tape.
+#[test]
+fn paper_net_with_every_pass_split() {
+    let spec = NetSpec::paper().with_dropout(0.1);
+    let c = LoopCosts::new(&spec);
+    let budget = (2 * c.eval_step + 2 * c.eval_head).max(c.train_step + c.train_head).max(3 * c.backward_step);
+    let opts = UpdaterOptions { max_rows: None, fetch: None, loop_budget: Some(budget) };
+    let plan = case_with(spec, adam(LossKind::Mse), 300, opts, WeightAccess::Uniform, 2);
+    assert!(plan.td.len() > 1 && plan.train.len() > 1 && plan.backward.len() > 1, "{plan:?}");
+}
+
 #[test]
 fn paper_net_with_the_plain_weight_fetch() {
-    let opts = UpdaterOptions { max_rows: None, fetch: Some(WeightFetch::Plain) };
+    let opts = UpdaterOptions { max_rows: None, fetch: Some(WeightFetch::Plain), loop_budget: None };
     case_with(NetSpec::paper(), adam(LossKind::Huber), 301, opts, WeightAccess::Uniform, 2);
 }
 

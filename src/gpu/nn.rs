@@ -35,8 +35,8 @@
 //! the same adapter give the same bits.
 //!
 //! Steps across dispatches: the recurrent state between window steps lives in storage (the
-//! tape; the eval state buffer of the eval forwards), never in private arrays, so a pass can be
-//! split into dispatches of a few steps each. lavapipe (Mesa 22.3) ends the loops of an
+//! tape), or, in the eval forwards, in private arrays that go through the eval state buffer
+//! between dispatches, so a pass can be split into dispatches of a few steps each. lavapipe (Mesa 22.3) ends the loops of an
 //! invocation once they have run 65535 iterations in all, silently: a wide net's window (H = 64,
 //! n = 8: about 200k) would come out wrong. On adapters of the CPU type each pass is therefore
 //! split so that one dispatch stays within [`CPU_LOOP_BUDGET`] ([`LoopCosts`]); on hardware
@@ -282,16 +282,23 @@ impl LoopCosts {
                 let inp = |k: usize| spec.gru_input(k) as u64;
                 // blocks of 8 units over the inputs and the state, the last units one by one
                 let layer = |k: usize| h / 8 * (inp(k) + h + 12) + h % 8 * (inp(k) + h + 4) + 4;
-                let eval_step: u64 = (0..l).map(layer).sum::<u64>() + 2;
-                let train_step = eval_step + d + h + 2 * l as u64;
-                let bwd = |k: usize| 3 * h + 6 + mv(h, 3 * h) + if k > 0 { mv(h, 3 * h) } else { 0 };
+                let steps: u64 = (0..l).map(layer).sum::<u64>() + 2;
+                // the train forward also copies each layer's input and new state (2H) and loads
+                // the state once per dispatch (counted in every step)
+                let train_step = steps + d + h + 2 * l as u64 + l as u64 * (3 * h + 3) + 2;
+                // the eval forward also writes each layer's new state back (H) and loads and
+                // saves the state once per dispatch (counted in every step, from above)
+                let eval_step = steps + l as u64 * (h + 1) + 2 * l as u64 * h + 4;
+                // (with the deltas' copy to the tape, 4H; the carry's load and save once per
+                // dispatch are counted in every step below)
+                let bwd = |k: usize| 7 * h + 7 + mv(h, 3 * h) + if k > 0 { mv(h, 3 * h) } else { 0 };
                 let carry = (l as u64 + 1) * h;
                 LoopCosts {
                     eval_step: margin(eval_step),
                     eval_head: margin(f * (dot(h) + a + 2) + 2 * a + carry),
                     train_step: margin(train_step),
                     train_head: margin(mv(f, h) + f + mv(a, f) + 2 * a + mv(f, a) + carry + mv(h, f)),
-                    backward_step: margin((0..l).map(bwd).sum::<u64>() + 2),
+                    backward_step: margin((0..l).map(bwd).sum::<u64>() + 2 + 2 * (carry + 2)),
                 }
             }
             Model::Mlp => {
@@ -367,7 +374,7 @@ pub struct UpdatePlan {
     pub tape_bytes: u64,
     /// Bytes of the partial gradients (rows x P floats).
     pub partial_bytes: u64,
-    /// Bytes of the TD target's eval state (2 nets x 2 halves x L x H per sample of a wave).
+    /// Bytes of the TD target's eval state (2 nets x L x H per sample of a wave).
     pub state_bytes: u64,
     /// The window steps of each dispatch of `td_target`, `train` and `backward` (the last in
     /// descending order of steps: the first dispatch takes the window's end).
@@ -398,7 +405,7 @@ impl UpdatePlan {
             Model::Gru => spec.layers * spec.hidden,
             Model::Mlp => 1,
         };
-        let row_state = |tile: usize| (tile * 4 * lh * 4) as u64;
+        let row_state = |tile: usize| (tile * 2 * lh * 4) as u64;
         let max_wg = limits.max_compute_invocations_per_workgroup.min(limits.max_compute_workgroup_size_x) as usize;
         let mut tile = PREFERRED_TILE;
         while tile > MIN_TILE && (tile > max_wg || row_tape(tile) > tape_budget || row_state(tile) > binding) {
@@ -724,6 +731,9 @@ pub struct UpdaterOptions {
     pub max_rows: Option<usize>,
     /// The weight fetch (None: [`WeightFetch::for_adapter`]).
     pub fetch: Option<WeightFetch>,
+    /// A loop budget per dispatch in place of the adapter's ([`loop_budget`]; tests set a small
+    /// one so that every pass is split into dispatches).
+    pub loop_budget: Option<u64>,
 }
 
 /// One double-DQN learner on a wgpu device: main and target weights, Adam state, the batch
@@ -784,7 +794,7 @@ impl GpuUpdater {
         main: &[f32],
         max_rows: Option<usize>,
     ) -> Result<Self, GpuError> {
-        Self::with_options(ctx, spec, cfg, batch, main, &UpdaterOptions { max_rows, fetch: None })
+        Self::with_options(ctx, spec, cfg, batch, main, &UpdaterOptions { max_rows, fetch: None, loop_budget: None })
     }
 
     /// As [`GpuUpdater::new`] with the layout and weight fetch forced (tests).
@@ -809,7 +819,7 @@ impl GpuUpdater {
         kernel::check_size(ctx, "nn weights", p as u64 * 4, true)?;
         let wl = spec.window_len();
         kernel::check_size(ctx, "nn windows", (batch * wl) as u64 * 4, true)?;
-        let budget = loop_budget(ctx);
+        let budget = opts.loop_budget.or(loop_budget(ctx));
         let plan = UpdatePlan::new(spec, batch, &ctx.limits, budget, max_rows)?;
         eval_segments(spec, budget)?;
         let kernels = NetKernels::new(ctx, spec, plan.tile, opts.fetch)?;
@@ -1108,7 +1118,7 @@ impl GpuUpdater {
         };
         // whole workgroups of slots (the kernel never returns early)
         let slots = count.div_ceil(WORKGROUP_SIZE as usize) * WORKGROUP_SIZE as usize;
-        let state = kernel::storage_zeroed(ctx, "nn eval state", (slots * 4 * lh * 4) as u64)?;
+        let state = kernel::storage_zeroed(ctx, "nn eval state", (slots * 2 * lh * 4) as u64)?;
         let mut passes = Vec::new();
         let mut groups = Vec::new();
         for (t0, t1) in eval_segments(spec, self.budget)? {
