@@ -19,8 +19,8 @@ struct Desc {
 }
 @group(0) @binding(0) var<uniform> ps: Pass;
 @group(0) @binding(1) var<uniform> desc: array<Desc, NT>;
-// the tapes, read 4 samples at a time (TILE is a multiple of 4)
-@group(0) @binding(2) var<storage, read> rec: array<vec4<f32>>;
+// binding 2: the tapes, read 4 samples at a time by tape4 (TILE is a multiple of 4), declared
+// by nn_tape_storage.wgsl or nn_tape_texture.wgsl
 @group(0) @binding(3) var<storage, read_write> partial: array<f32>;
 
 @compute @workgroup_size(WG)
@@ -66,16 +66,16 @@ fn block_grad(q: u32, n: u32, y: u32) {
         let d1b = base + (di1 + r * ds.dstep) * t4;
         let xb = base + (xj + r * ds.xstep) * t4;
         for (var b = 0u; b < n4; b++) {
-            let d0 = rec[d0b + b];
-            let d1 = rec[d1b + b];
+            let d0 = tape4(d0b + b);
+            let d1 = tape4(d1b + b);
             if (bias) {
                 a00 += d0;
                 a10 += d1;
             } else {
-                let x0 = rec[xb + b];
-                let x1 = rec[xb + t4 + b];
-                let x2 = rec[xb + 2u * t4 + b];
-                let x3 = rec[xb + 3u * t4 + b];
+                let x0 = tape4(xb + b);
+                let x1 = tape4(xb + t4 + b);
+                let x2 = tape4(xb + 2u * t4 + b);
+                let x3 = tape4(xb + 3u * t4 + b);
                 a00 += d0 * x0; a01 += d0 * x1; a02 += d0 * x2; a03 += d0 * x3;
                 a10 += d1 * x0; a11 += d1 * x1; a12 += d1 * x2; a13 += d1 * x3;
             }

@@ -11,16 +11,16 @@ mod common;
 use common::assert_close;
 use common::test_adapter;
 use gridnav::gpu;
-use gridnav::gpu::nn::{GpuUpdater, LoopCosts, UpdatePlan, UpdaterOptions, WeightAccess, WeightFetch};
+use gridnav::gpu::nn::{GpuUpdater, LoopCosts, TapeRead, UpdaterOptions, WeightAccess, WeightFetch};
 use gridnav::nn::{cpu, loss, Batch, CpuUpdater, Loss, LossKind, NetSpec, OptimKind, UpdateConfig};
 
 fn case(spec: NetSpec, cfg: UpdateConfig, b: usize, max_rows: Option<usize>, access: WeightAccess) {
-    case_with(spec, cfg, b, UpdaterOptions { max_rows, fetch: None, loop_budget: None }, access, 2);
+    case_with(spec, cfg, b, UpdaterOptions { max_rows, ..Default::default() }, access, 2);
 }
 
 /// [`case`] with `more` updates after the first before the parameters are compared; returns
-/// the updater's plan.
-fn case_with(spec: NetSpec, cfg: UpdateConfig, b: usize, opts: UpdaterOptions, access: WeightAccess, more: u64) -> UpdatePlan {
+/// the updater.
+fn case_with(spec: NetSpec, cfg: UpdateConfig, b: usize, opts: UpdaterOptions, access: WeightAccess, more: u64) -> GpuUpdater {
     let max_rows = opts.max_rows;
     let ctx = gpu::open(test_adapter()).expect("software adapter (run scripts/setup.sh)");
     let name = format!("{:?} D{} n{} L{} H{} p{}", spec.model, spec.obs, spec.window, spec.layers, spec.hidden, spec.dropout);
@@ -29,6 +29,9 @@ fn case_with(spec: NetSpec, cfg: UpdateConfig, b: usize, opts: UpdaterOptions, a
     assert_eq!(g.kernels.access, access, "{name}");
     if let Some(f) = opts.fetch {
         assert_eq!(g.kernels.fetch, f, "{name}");
+    }
+    if let Some(t) = opts.tape {
+        assert_eq!(g.kernels.tape, t, "{name}");
     }
     if let Some(r) = max_rows {
         assert!(g.plan.rows <= r && g.plan.waves > 1, "{name}: {:?}", g.plan);
@@ -58,7 +61,7 @@ fn case_with(spec: NetSpec, cfg: UpdateConfig, b: usize, opts: UpdaterOptions, a
         c.update(&bk);
     }
     assert_close(&format!("{name}: parameters after {} updates", more + 1), &g.params(&ctx).unwrap(), &c.main, 1e-4);
-    g.plan
+    g
 }
 
 fn adam(loss: impl Into<Loss>) -> UpdateConfig {
@@ -80,14 +83,22 @@ fn paper_net_with_every_pass_split() {
     let spec = NetSpec::paper().with_dropout(0.1);
     let c = LoopCosts::new(&spec);
     let budget = (2 * c.eval_step + 2 * c.eval_head).max(c.train_step + c.train_head).max(3 * c.backward_step);
-    let opts = UpdaterOptions { max_rows: None, fetch: None, loop_budget: Some(budget) };
-    let plan = case_with(spec, adam(LossKind::Mse), 300, opts, WeightAccess::Uniform, 2);
+    let opts = UpdaterOptions { loop_budget: Some(budget), ..Default::default() };
+    let plan = case_with(spec, adam(LossKind::Mse), 300, opts, WeightAccess::Uniform, 2).plan;
     assert!(plan.td.len() > 1 && plan.train.len() > 1 && plan.backward.len() > 1, "{plan:?}");
+}
+
+/// The tapes read from their storage buffer (what a GPU does) on the adapter that otherwise
+/// reads them from a texture copy, with an update in several waves.
+#[test]
+fn gradient_from_the_tape_buffer() {
+    let opts = UpdaterOptions { max_rows: Some(2), tape: Some(TapeRead::Storage), ..Default::default() };
+    case_with(NetSpec::paper().with_dropout(0.1), adam(LossKind::Huber), 300, opts, WeightAccess::Uniform, 2);
 }
 
 #[test]
 fn paper_net_with_the_plain_weight_fetch() {
-    let opts = UpdaterOptions { max_rows: None, fetch: Some(WeightFetch::Plain), loop_budget: None };
+    let opts = UpdaterOptions { fetch: Some(WeightFetch::Plain), ..Default::default() };
     case_with(NetSpec::paper(), adam(LossKind::Huber), 301, opts, WeightAccess::Uniform, 2);
 }
 
@@ -172,9 +183,9 @@ fn other_fc_widths() {
 #[test]
 fn gru_h64_b4096_fits_in_256_mib() {
     let spec = NetSpec::gru(11, 8, 3, 64);
-    let plan = case_with(spec.clone(), adam(LossKind::Huber), 4096, UpdaterOptions::default(), WeightAccess::Storage, 1);
-    let bytes = plan.buffer_bytes(&spec, 4096);
-    eprintln!("H64 B4096: {plan:?}, {} MiB of buffers", bytes >> 20);
+    let g = case_with(spec.clone(), adam(LossKind::Huber), 4096, UpdaterOptions::default(), WeightAccess::Storage, 1);
+    let bytes = g.buffer_bytes();
+    eprintln!("H64 B4096: {:?}, tapes read as {:?}, {} MiB of buffers and textures", g.plan, g.kernels.tape, bytes >> 20);
     assert!(bytes <= 256 << 20, "{bytes} bytes");
     assert!((4096 * spec.num_params() * 4) as u64 > 4 * bytes);
 }

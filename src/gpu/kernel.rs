@@ -17,6 +17,8 @@ pub enum Binding {
     ReadOnly,
     /// `var<storage, read_write>`.
     ReadWrite,
+    /// `texture_2d<f32>` of unfilterable floats, read with `textureLoad`.
+    Texture,
 }
 
 /// One compute pipeline with its explicit bind-group layout (group 0).
@@ -57,14 +59,21 @@ impl Kernel {
             .map(|(i, b)| wgpu::BindGroupLayoutEntry {
                 binding: i as u32,
                 visibility: wgpu::ShaderStages::COMPUTE,
-                ty: wgpu::BindingType::Buffer {
-                    ty: match b {
-                        Binding::Uniform => wgpu::BufferBindingType::Uniform,
-                        Binding::ReadOnly => wgpu::BufferBindingType::Storage { read_only: true },
-                        Binding::ReadWrite => wgpu::BufferBindingType::Storage { read_only: false },
+                ty: match b {
+                    Binding::Texture => wgpu::BindingType::Texture {
+                        sample_type: wgpu::TextureSampleType::Float { filterable: false },
+                        view_dimension: wgpu::TextureViewDimension::D2,
+                        multisampled: false,
                     },
-                    has_dynamic_offset: false,
-                    min_binding_size: None,
+                    buffer => wgpu::BindingType::Buffer {
+                        ty: match buffer {
+                            Binding::Uniform => wgpu::BufferBindingType::Uniform,
+                            Binding::ReadOnly => wgpu::BufferBindingType::Storage { read_only: true },
+                            _ => wgpu::BufferBindingType::Storage { read_only: false },
+                        },
+                        has_dynamic_offset: false,
+                        min_binding_size: None,
+                    },
                 },
                 count: None,
             })
@@ -91,9 +100,14 @@ impl Kernel {
 
     /// A bind group over `buffers`, one per binding in order (whole buffers).
     pub fn bind(&self, ctx: &GpuContext, buffers: &[&wgpu::Buffer]) -> wgpu::BindGroup {
-        assert_eq!(buffers.len(), self.bindings.len(), "kernel {}: wrong number of buffers", self.label);
+        self.bind_resources(ctx, buffers.iter().map(|b| b.as_entire_binding()).collect())
+    }
+
+    /// A bind group over `resources` (whole buffers, texture views), one per binding in order.
+    pub fn bind_resources(&self, ctx: &GpuContext, resources: Vec<wgpu::BindingResource<'_>>) -> wgpu::BindGroup {
+        assert_eq!(resources.len(), self.bindings.len(), "kernel {}: wrong number of resources", self.label);
         let entries: Vec<wgpu::BindGroupEntry> =
-            buffers.iter().enumerate().map(|(i, b)| wgpu::BindGroupEntry { binding: i as u32, resource: b.as_entire_binding() }).collect();
+            resources.into_iter().enumerate().map(|(i, resource)| wgpu::BindGroupEntry { binding: i as u32, resource }).collect();
         ctx.device.create_bind_group(&wgpu::BindGroupDescriptor { label: Some(self.label), layout: &self.layout, entries: &entries })
     }
 

@@ -102,6 +102,41 @@ pub enum WeightAccess {
     Storage,
 }
 
+/// How `grad_partial` reads the tapes (nn_tape_*.wgsl).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum TapeRead {
+    /// From the tape's storage buffer.
+    Storage,
+    /// From a copy of the tape buffer in a 2-D rgba32float texture `width` texels wide, made
+    /// after each wave's backward: on lavapipe a storage load is a loop over the lanes, and a
+    /// texel fetch of 4 floats costs about a tenth of a storage load of 4 (adapters of the CPU
+    /// type).
+    Texture { width: u32 },
+}
+
+/// Texels per row of the tape texture (64 KiB rows), at most the adapter's largest 2-D texture.
+pub const TAPE_TEXTURE_WIDTH: u32 = 4096;
+
+impl TapeRead {
+    /// The read for tapes of `tape_bytes` on `ctx`'s adapter: a texture on a software adapter
+    /// where the texture fits its largest 2-D texture, else the storage buffer.
+    pub fn for_adapter(ctx: &GpuContext, tape_bytes: u64) -> TapeRead {
+        let max = ctx.limits.max_texture_dimension_2d;
+        let width = TAPE_TEXTURE_WIDTH.min(max);
+        let cpu = ctx.info.device_type == wgpu::DeviceType::Cpu;
+        if cpu && tape_texture_rows(tape_bytes, width) <= max as u64 {
+            TapeRead::Texture { width }
+        } else {
+            TapeRead::Storage
+        }
+    }
+}
+
+/// Rows of a tape texture `width` texels wide for `tape_bytes` of tape (16 bytes a texel).
+fn tape_texture_rows(tape_bytes: u64, width: u32) -> u64 {
+    tape_bytes.div_ceil(16).div_ceil(width as u64).max(1)
+}
+
 /// Per-sample tape of a training forward (offsets in floats). GRU: for layer l and step t a
 /// block [x (in_l) | h_prev (H) | r z nn hn (4H)] (the gates become deltas in backward), then
 /// the head, then the backward's carry; mlp: the head only. Head: for dense layer k, its input
@@ -570,9 +605,16 @@ pub struct KernelSources {
 }
 
 impl KernelSources {
-    pub fn new(spec: &NetSpec, access: WeightAccess, tile: usize, fetch: WeightFetch) -> Self {
+    pub fn new(spec: &NetSpec, access: WeightAccess, tile: usize, fetch: WeightFetch, tape: TapeRead) -> Self {
         let mut consts = consts(spec);
         consts.push(Const::u32("TILE", tile));
+        let tape_read = match tape {
+            TapeRead::Storage => shader::NN_TAPE_STORAGE,
+            TapeRead::Texture { width } => {
+                consts.push(Const::u32("TAPE_TW", width as usize));
+                shader::NN_TAPE_TEXTURE
+            }
+        };
         let f = match fetch {
             WeightFetch::Plain => shader::NN_FETCH_PLAIN,
             WeightFetch::Shuffle(sg) => {
@@ -600,7 +642,7 @@ impl KernelSources {
             forward: nn("nn forward", &[wm, fm, state, eval.instance("WM"), shader::NN_FORWARD]),
             td_target: nn_wg("nn td_target", tile, &[wm, wt, fm, ft, state, eval.instance("WM"), eval.instance("WT"), shader::TD_TARGET]),
             train: nn_wg("nn train", tile, &[wm, fm, shader::DENSE, train, shader::TRAIN]),
-            grad_partial: nn("nn grad_partial", &[shader::GRAD_PARTIAL]),
+            grad_partial: nn("nn grad_partial", &[tape_read, shader::GRAD_PARTIAL]),
             grad_sum: nn("nn grad_sum", &[shader::GRAD_SUM]),
             optim: nn("nn optim", &[shader::OPTIM]),
         }
@@ -612,6 +654,7 @@ pub struct NetKernels {
     pub spec: NetSpec,
     pub access: WeightAccess,
     pub fetch: WeightFetch,
+    pub tape: TapeRead,
     /// Samples per tile of the tapes.
     pub tile: usize,
     pub forward: Kernel,
@@ -626,8 +669,8 @@ pub struct NetKernels {
 
 impl NetKernels {
     /// The kernels for tiles of `tile` samples, fetching weights as `fetch` asks (None: as
-    /// [`WeightFetch::for_adapter`] says).
-    pub fn new(ctx: &GpuContext, spec: &NetSpec, tile: usize, fetch: Option<WeightFetch>) -> Result<Self, GpuError> {
+    /// [`WeightFetch::for_adapter`] says), `grad_partial` reading the tapes as `tape` says.
+    pub fn new(ctx: &GpuContext, spec: &NetSpec, tile: usize, fetch: Option<WeightFetch>, tape: TapeRead) -> Result<Self, GpuError> {
         spec.validate().map_err(|e| GpuError::Invalid(e.to_string()))?;
         let p = spec.num_params();
         let access = if (p.div_ceil(4) * 16) as u64 <= ctx.limits.max_uniform_buffer_binding_size {
@@ -644,15 +687,19 @@ impl NetKernels {
             WeightFetch::Shuffle(sg) if (sg as usize) > tile => WeightFetch::Plain,
             f => f,
         };
-        let src = KernelSources::new(spec, access, tile, fetch);
+        let src = KernelSources::new(spec, access, tile, fetch, tape);
         use Binding::{ReadOnly as R, ReadWrite as RW, Uniform as U};
+        let tape_binding = match tape {
+            TapeRead::Storage => R,
+            TapeRead::Texture { .. } => Binding::Texture,
+        };
         let forward = Kernel::new(ctx, "nn forward", &src.forward, "forward", &[w, U, R, RW, RW])?;
         let t = tile as u32;
         let td_target = Kernel::sized(ctx, "nn td_target", &src.td_target, "td_target", &[w, w, U, R, R, RW, RW], t)?;
         let train_layout = [w, U, U, R, R, R, RW, RW, R];
         let train = Kernel::sized(ctx, "nn train", &src.train, "train", &train_layout, t)?;
         let backward = Kernel::sized(ctx, "nn backward", &src.train, "backward", &train_layout, t)?;
-        let grad_partial = Kernel::new(ctx, "nn grad_partial", &src.grad_partial, "grad_partial", &[U, U, R, RW])?;
+        let grad_partial = Kernel::new(ctx, "nn grad_partial", &src.grad_partial, "grad_partial", &[U, U, tape_binding, RW])?;
         let grad_sum = Kernel::new(ctx, "nn grad_sum", &src.grad_sum, "grad_sum", &[U, R, RW])?;
         let optim_layout = [U, RW, R, R, RW, RW, RW];
         let grad_norm = Kernel::new(ctx, "nn grad_norm", &src.optim, "grad_norm", &optim_layout)?;
@@ -661,6 +708,7 @@ impl NetKernels {
             spec: spec.clone(),
             access,
             fetch,
+            tape,
             tile,
             forward,
             td_target,
@@ -734,6 +782,8 @@ pub struct UpdaterOptions {
     /// A loop budget per dispatch in place of the adapter's ([`loop_budget`]; tests set a small
     /// one so that every pass is split into dispatches).
     pub loop_budget: Option<u64>,
+    /// How `grad_partial` reads the tapes (None: [`TapeRead::for_adapter`]).
+    pub tape: Option<TapeRead>,
 }
 
 /// One double-DQN learner on a wgpu device: main and target weights, Adam state, the batch
@@ -774,6 +824,9 @@ pub struct GpuUpdater {
     dispatches: Vec<Dispatch>,
     g_norm: wgpu::BindGroup,
     g_step: wgpu::BindGroup,
+    /// The tapes of one wave, and their copy that `grad_partial` reads with [`TapeRead::Texture`].
+    tape: wgpu::Buffer,
+    tape_texture: Option<wgpu::Texture>,
     // buffers only the bind groups above read, kept with them
     _held: Vec<wgpu::Buffer>,
 }
@@ -794,7 +847,7 @@ impl GpuUpdater {
         main: &[f32],
         max_rows: Option<usize>,
     ) -> Result<Self, GpuError> {
-        Self::with_options(ctx, spec, cfg, batch, main, &UpdaterOptions { max_rows, fetch: None, loop_budget: None })
+        Self::with_options(ctx, spec, cfg, batch, main, &UpdaterOptions { max_rows, ..Default::default() })
     }
 
     /// As [`GpuUpdater::new`] with the layout and weight fetch forced (tests).
@@ -822,7 +875,8 @@ impl GpuUpdater {
         let budget = opts.loop_budget.or(loop_budget(ctx));
         let plan = UpdatePlan::new(spec, batch, &ctx.limits, budget, max_rows)?;
         eval_segments(spec, budget)?;
-        let kernels = NetKernels::new(ctx, spec, plan.tile, opts.fetch)?;
+        let tape_read = opts.tape.unwrap_or_else(|| TapeRead::for_adapter(ctx, plan.tape_bytes));
+        let kernels = NetKernels::new(ctx, spec, plan.tile, opts.fetch, tape_read)?;
         let f4 = 4u64;
         let w = kernel::storage_from(ctx, "nn w", main)?;
         let wt = kernel::storage_from(ctx, "nn w target", main)?;
@@ -839,7 +893,26 @@ impl GpuUpdater {
         let loss = kernel::storage_zeroed(ctx, "nn loss", batch as u64 * f4)?;
         let weight = kernel::storage_from(ctx, "nn importance weights", &vec![1.0f32; batch])?;
         let state = kernel::storage_zeroed(ctx, "nn td state", plan.state_bytes)?;
-        let tape = kernel::storage_zeroed(ctx, "nn training tape", plan.tape_bytes)?;
+        // the texture's copy takes whole rows of texels: the buffer is padded to them
+        let tape_texture = match tape_read {
+            TapeRead::Storage => None,
+            TapeRead::Texture { width } => {
+                let size = wgpu::Extent3d { width, height: tape_texture_rows(plan.tape_bytes, width) as u32, depth_or_array_layers: 1 };
+                Some(ctx.device.create_texture(&wgpu::TextureDescriptor {
+                    label: Some("nn training tape texture"),
+                    size,
+                    mip_level_count: 1,
+                    sample_count: 1,
+                    dimension: wgpu::TextureDimension::D2,
+                    format: wgpu::TextureFormat::Rgba32Float,
+                    usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+                    view_formats: &[],
+                }))
+            }
+        };
+        let tape_bytes = tape_texture.as_ref().map_or(plan.tape_bytes, |t| t.width() as u64 * t.height() as u64 * 16);
+        let tape = kernel::storage_zeroed(ctx, "nn training tape", tape_bytes)?;
+        let tape_view = tape_texture.as_ref().map(|t| t.create_view(&Default::default()));
         let partials = kernel::storage_zeroed(ctx, "nn partial gradients", plan.partial_bytes)?;
         let stats = kernel::storage_zeroed(ctx, "nn stats", 16)?;
         let descs = kernel::uniform_from(ctx, "nn grad descriptors", &grad_descs(spec))?;
@@ -859,7 +932,17 @@ impl GpuUpdater {
                     0 => (k.td_target.bind(ctx, &[wm_view, wt_view, &ub, &s2, &rgd, &state, &y]), (invocations, 1)),
                     1 => (k.train.bind(ctx, &[wm_view, &ub, &up, &s, &actions, &y, &loss, &tape, &weight]), (invocations, 1)),
                     2 => (k.backward.bind(ctx, &[wm_view, &ub, &up, &s, &actions, &y, &loss, &tape, &weight]), (invocations, 1)),
-                    _ => (k.grad_partial.bind(ctx, &[&ub, &descs, &tape, &partials]), (param_blocks, pp.rows)),
+                    _ => {
+                        let tapes = match &tape_view {
+                            Some(view) => wgpu::BindingResource::TextureView(view),
+                            None => tape.as_entire_binding(),
+                        };
+                        let group = k.grad_partial.bind_resources(
+                            ctx,
+                            vec![ub.as_entire_binding(), descs.as_entire_binding(), tapes, partials.as_entire_binding()],
+                        );
+                        (group, (param_blocks, pp.rows))
+                    }
                 };
                 dispatches.push(Dispatch { stage, group, size });
                 held.push(ub);
@@ -878,7 +961,7 @@ impl GpuUpdater {
         }
         let rows = uniform_rw(ctx, "nn rows", &plan.pass(batch, 0, (0, 0)))?;
         dispatches.push(Dispatch { stage: 4, group: k.grad_sum.bind(ctx, &[&rows, &partials, &grad]), size: (p as u32, 1) });
-        held.extend([rows, descs, state, tape, partials]);
+        held.extend([rows, descs, state, partials]);
         let g_norm = kernels.grad_norm.bind(ctx, &[&up, &stats, &grad, &loss, &w, &adam_m, &adam_v]);
         let g_step = kernels.step.bind(ctx, &[&up, &stats, &grad, &loss, &w, &adam_m, &adam_v]);
         Ok(GpuUpdater {
@@ -908,6 +991,8 @@ impl GpuUpdater {
             dispatches,
             g_norm,
             g_step,
+            tape,
+            tape_texture,
             _held: held,
         })
     }
@@ -984,25 +1069,54 @@ impl GpuUpdater {
     }
 
     /// Record the dispatches of one update whose stage passes `keep`, in order.
-    fn encode(&self, pass: &mut wgpu::ComputePass<'_>, keep: impl Fn(usize) -> bool) {
+    /// Record the dispatches of the stages `keep` takes, in compute passes on `enc`; with
+    /// [`TapeRead::Texture`] each `grad_partial` is preceded by the copy of the tapes into the
+    /// texture (between two passes).
+    fn encode(&self, enc: &mut wgpu::CommandEncoder, keep: impl Fn(usize) -> bool) {
         let k = &self.kernels;
+        let desc = wgpu::ComputePassDescriptor { label: Some("nn update"), timestamp_writes: None };
+        let mut pass = enc.begin_compute_pass(&desc).forget_lifetime();
         for d in self.dispatches.iter().filter(|d| keep(d.stage)) {
             match d.stage {
-                0 => k.td_target.dispatch(pass, &d.group, d.size.0),
-                1 => k.train.dispatch(pass, &d.group, d.size.0),
-                2 => k.backward.dispatch(pass, &d.group, d.size.0),
+                0 => k.td_target.dispatch(&mut pass, &d.group, d.size.0),
+                1 => k.train.dispatch(&mut pass, &d.group, d.size.0),
+                2 => k.backward.dispatch(&mut pass, &d.group, d.size.0),
                 3 => {
+                    if let Some(texture) = &self.tape_texture {
+                        drop(pass);
+                        self.copy_tapes(enc, texture);
+                        pass = enc.begin_compute_pass(&desc).forget_lifetime();
+                    }
                     pass.set_pipeline(&k.grad_partial.pipeline);
                     pass.set_bind_group(0, &d.group, &[]);
                     pass.dispatch_workgroups(d.size.0, d.size.1, 1);
                 }
-                _ => k.grad_sum.dispatch(pass, &d.group, d.size.0),
+                _ => k.grad_sum.dispatch(&mut pass, &d.group, d.size.0),
             }
         }
         if keep(5) {
-            k.grad_norm.dispatch(pass, &self.g_norm, WORKGROUP_SIZE);
-            k.step.dispatch(pass, &self.g_step, self.spec().num_params() as u32);
+            k.grad_norm.dispatch(&mut pass, &self.g_norm, WORKGROUP_SIZE);
+            k.step.dispatch(&mut pass, &self.g_step, self.spec().num_params() as u32);
         }
+    }
+
+    /// The tape buffer into its texture, texel i = vec4 i, row-major.
+    fn copy_tapes(&self, enc: &mut wgpu::CommandEncoder, texture: &wgpu::Texture) {
+        enc.copy_buffer_to_texture(
+            wgpu::TexelCopyBufferInfo {
+                buffer: &self.tape,
+                layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(texture.width() * 16), rows_per_image: None },
+            },
+            texture.as_image_copy(),
+            texture.size(),
+        );
+    }
+
+    /// Bytes of every buffer and texture this learner allocated ([`UpdatePlan::buffer_bytes`],
+    /// the tape's padding to whole texture rows and its texture).
+    pub fn buffer_bytes(&self) -> u64 {
+        let texture = self.tape_texture.as_ref().map_or(0, |t| t.width() as u64 * t.height() as u64 * 16);
+        self.plan.buffer_bytes(self.spec(), self.batch) - self.plan.tape_bytes + self.tape.size() + texture
     }
 
     /// One update on the uploaded batch: recorded in one pass and submitted; nothing waits.
@@ -1010,10 +1124,7 @@ impl GpuUpdater {
         ctx.queue.write_buffer(&self.up, 0, bytemuck::bytes_of(&self.update_params()));
         let p = self.spec().num_params() as u64;
         let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("nn update") });
-        {
-            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("nn update"), timestamp_writes: None });
-            self.encode(&mut pass, |_| true);
-        }
+        self.encode(&mut enc, |_| true);
         if let Some(wu) = &self.wu {
             enc.copy_buffer_to_buffer(&self.w, 0, wu, 0, p * 4);
         }
@@ -1070,10 +1181,7 @@ impl GpuUpdater {
             let t0 = std::time::Instant::now();
             for _ in 0..reps {
                 let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(name) });
-                {
-                    let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some(name), timestamp_writes: None });
-                    self.encode(&mut pass, |s| s == stage);
-                }
+                self.encode(&mut enc, |s| s == stage);
                 ctx.queue.submit([enc.finish()]);
             }
             kernel::wait_idle(ctx)?;
@@ -1192,10 +1300,11 @@ mod tests {
     fn every_kernel_source_validates() {
         for spec in [NetSpec::paper(), NetSpec::paper().with_dropout(0.1), NetSpec::gru(5, 2, 1, 3), NetSpec::mlp(11, 8).with_dropout(0.2)]
         {
-            for (access, tile, fetch) in
-                [(WeightAccess::Uniform, 64, WeightFetch::Shuffle(8)), (WeightAccess::Storage, 16, WeightFetch::Plain)]
-            {
-                let s = KernelSources::new(&spec, access, tile, fetch);
+            for (access, tile, fetch, tape) in [
+                (WeightAccess::Uniform, 64, WeightFetch::Shuffle(8), TapeRead::Texture { width: TAPE_TEXTURE_WIDTH }),
+                (WeightAccess::Storage, 16, WeightFetch::Plain, TapeRead::Storage),
+            ] {
+                let s = KernelSources::new(&spec, access, tile, fetch, tape);
                 assert!(s.train.contains(&format!("const TILE: u32 = {tile}u;")) && s.train.contains(&format!("const WG: u32 = {tile}u;")));
                 for (name, src) in [
                     ("forward", &s.forward),

@@ -92,6 +92,8 @@ pub const NN_FORWARD: Module = wgsl!("nn_forward");
 pub const TD_TARGET: Module = wgsl!("td_target");
 pub const TRAIN: Module = wgsl!("train");
 pub const GRAD_PARTIAL: Module = wgsl!("grad_partial");
+pub const NN_TAPE_STORAGE: Module = wgsl!("nn_tape_storage");
+pub const NN_TAPE_TEXTURE: Module = wgsl!("nn_tape_texture");
 pub const GRAD_SUM: Module = wgsl!("grad_sum");
 pub const OPTIM: Module = wgsl!("optim");
 
@@ -130,6 +132,8 @@ pub const ALL: &[Module] = &[
     TD_TARGET,
     TRAIN,
     GRAD_PARTIAL,
+    NN_TAPE_STORAGE,
+    NN_TAPE_TEXTURE,
     GRAD_SUM,
     OPTIM,
 ];
@@ -316,6 +320,7 @@ pub(crate) mod tests {
             crate::gpu::nn::WeightAccess::Uniform,
             64,
             crate::gpu::nn::WeightFetch::Plain,
+            crate::gpu::nn::TapeRead::Storage,
         );
         let partial = validate("grad_partial", &src.grad_partial);
         assert_eq!(struct_size(&partial, "Pass"), size_of::<PassParams>(), "Pass");
