@@ -66,9 +66,15 @@ fn train_steps(bl: u32, bg: u32, t0: u32, t1: u32) {
                     hz = axpy8(hz, w8_WM(rh + H * H + j, H), h);
                     hh = axpy8(hh, w8_WM(rh + 2u * H * H + j, H), h);
                 }
-                for (var c = 0u; c < 8u; c++) {
-                    train_unit(bl, bg, l, t, u0 + c, vec3<f32>(ar[c], az[c], an[c]), vec3<f32>(hr[c], hz[c], hh[c]));
-                }
+                // constant indices into the block's sums (see eval_unit in gru.wgsl)
+                train_unit(bl, bg, l, t, u0, vec3<f32>(ar[0], az[0], an[0]), vec3<f32>(hr[0], hz[0], hh[0]));
+                train_unit(bl, bg, l, t, u0 + 1u, vec3<f32>(ar[1], az[1], an[1]), vec3<f32>(hr[1], hz[1], hh[1]));
+                train_unit(bl, bg, l, t, u0 + 2u, vec3<f32>(ar[2], az[2], an[2]), vec3<f32>(hr[2], hz[2], hh[2]));
+                train_unit(bl, bg, l, t, u0 + 3u, vec3<f32>(ar[3], az[3], an[3]), vec3<f32>(hr[3], hz[3], hh[3]));
+                train_unit(bl, bg, l, t, u0 + 4u, vec3<f32>(ar[4], az[4], an[4]), vec3<f32>(hr[4], hz[4], hh[4]));
+                train_unit(bl, bg, l, t, u0 + 5u, vec3<f32>(ar[5], az[5], an[5]), vec3<f32>(hr[5], hz[5], hh[5]));
+                train_unit(bl, bg, l, t, u0 + 6u, vec3<f32>(ar[6], az[6], an[6]), vec3<f32>(hr[6], hz[6], hh[6]));
+                train_unit(bl, bg, l, t, u0 + 7u, vec3<f32>(ar[7], az[7], an[7]), vec3<f32>(hr[7], hz[7], hh[7]));
             }
             // the units past the last block of 8, one at a time
             for (var u = H / 8u * 8u; u < H; u++) {
