@@ -120,7 +120,7 @@ fn train_unit(bl: u32, bg: u32, l: u32, t: u32, u: u32, ax: vec3<f32>, ah: vec3<
         tr_xn[u] = hn * m;
         rec[ri(bl, block(l + 1u, t) + u)] = hn * m;
     } else if (t + 1u == N) {
-        rec[ri(bl, IN0 + u)] = hn;
+        hd_set(bl, IN0 + u, hn);
     }
 }
 

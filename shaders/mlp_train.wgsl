@@ -5,7 +5,7 @@ fn train_steps(bl: u32, bg: u32, t0: u32, t1: u32) {}
 
 fn train_head(bl: u32, bg: u32) {
     let xb = (bg * N + N - 1u) * D;
-    for (var j = 0u; j < D; j++) { rec[ri(bl, IN0 + j)] = win[xb + j]; }
+    for (var j = 0u; j < D; j++) { hd_set(bl, IN0 + j, win[xb + j]); }
     dense_fwd(bl, DW0, DB0, D, F, IN0, DL0);
     relu_drop(bl, DL0, IN1, F, bg, 0u);
     dense_fwd(bl, DW1, DB1, F, F, IN1, DL1);

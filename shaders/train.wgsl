@@ -46,9 +46,9 @@ fn train(
     train_head(bl, bg);
     let a = actions[bg];
     // advantage learning (nn::Loss): y - action_gap (max_b Q(s, b) - Q(s, a))
-    var q_max = rec[ri(bl, DQ)];
-    for (var k = 1u; k < A; k++) { q_max = max(q_max, rec[ri(bl, DQ + k)]); }
-    let q_a = rec[ri(bl, DQ + a)];
+    var q_max = hd(DQ);
+    for (var k = 1u; k < A; k++) { q_max = max(q_max, hd(DQ + k)); }
+    let q_a = hd(DQ + a);
     let d = q_a - (y[bg] - up.action_gap * (q_max - q_a));
     let inv_b = 1.0 / f32(up.batch);
     var l = d * d;
@@ -66,7 +66,7 @@ fn train(
     // dL/dQ of the weighted mean (the loss above is unweighted); 0 for an invocation past the
     // batch, so that all its deltas are 0 and its tape slots add nothing in grad_partial.wgsl
     g = g * weight[bg];
-    for (var k = 0u; k < A; k++) { rec[ri(bl, DQ + k)] = select(0.0, g, valid && k == a); }
+    for (var k = 0u; k < A; k++) { hd_set(bl, DQ + k, select(0.0, g, valid && k == a)); }
     head_backward(bl, bg);
 }
 

@@ -578,6 +578,9 @@ pub fn consts(spec: &NetSpec) -> Vec<Const> {
         Const::u32("REC", rl.len),
         Const::u32("DQ", *rl.dense_pre.last().unwrap()),
         Const::u32("CARRY", rl.carry),
+        // the head's fields (dense inputs, pre-activations, Q), mirrored in private memory
+        Const::u32("HEAD0", rl.dense_in[0]),
+        Const::u32("HEAD_LEN", rl.carry - rl.dense_in[0]),
         Const::u32("BLOCKS", grad_blocks(spec)),
     ];
     for (k, d) in spec.dense_offsets().iter().enumerate() {
