@@ -2,9 +2,9 @@
 // the tile's row y of the partial gradients (written, not added, in the first wave:
 // ps.accumulate = 0). Workgroup (x, y) takes WG consecutive blocks of tile ps.first + y (and every
 // X-th group of blocks after, for a grid of X workgroups across), one invocation per block of
-// 2 rows x 4 columns of one tensor (a bias: 2 rows), so that each tape value read serves 2 or 4
+// 4 rows x 4 columns of one tensor (a bias: 4 rows), so that each tape value read serves 4
 // products. Each tensor k has a descriptor desc[k] (gpu::nn::GradDesc); its blocks are
-// tile0 .. tile0 + ceil(rows / 2) * tcols - 1 and
+// tile0 .. tile0 + ceil(rows / 4) * tcols - 1 and
 //   partial[y, offset + i * cols + j] += sum_{r < per_sample} sum_{b < n}
 //       tape[b, d0 + r * dstep + i + (i >= gap_at ? gap : 0)] * (cols == 0 ? 1 : tape[b, x0 + r * xstep + j])
 // (per_sample: the window's steps for a GRU tensor, 1 for a dense one; n: the tile's samples),
@@ -48,12 +48,14 @@ fn block_grad(q: u32, n: u32, y: u32) {
     }
     let ds = desc[k];
     let e = q - ds.tile0;
-    let i0 = (e / ds.tcols) * 2u;
+    let i0 = (e / ds.tcols) * 4u;
     let j0 = (e % ds.tcols) * 4u;
     let bias = ds.cols == 0u;
-    // the two rows' delta fields (a row past the tensor reads some field of the tape, unused)
-    let di0 = ds.d0 + i0 + select(0u, ds.gap, i0 >= ds.gap_at);
+    // the four rows' delta fields (a row past the tensor reads some field of the tape, unused)
+    let di0 = ds.d0 + i0 + 0u + select(0u, ds.gap, i0 + 0u >= ds.gap_at);
     let di1 = ds.d0 + i0 + 1u + select(0u, ds.gap, i0 + 1u >= ds.gap_at);
+    let di2 = ds.d0 + i0 + 2u + select(0u, ds.gap, i0 + 2u >= ds.gap_at);
+    let di3 = ds.d0 + i0 + 3u + select(0u, ds.gap, i0 + 3u >= ds.gap_at);
     let xj = ds.x0 + j0;
     // vec4 index of tape field 0 of the row's tile; vec4s of samples in the tile
     let t4 = TILE / 4u;
@@ -61,16 +63,24 @@ fn block_grad(q: u32, n: u32, y: u32) {
     let n4 = (n + 3u) / 4u;
     var a00 = vec4<f32>(0.0); var a01 = vec4<f32>(0.0); var a02 = vec4<f32>(0.0); var a03 = vec4<f32>(0.0);
     var a10 = vec4<f32>(0.0); var a11 = vec4<f32>(0.0); var a12 = vec4<f32>(0.0); var a13 = vec4<f32>(0.0);
+    var a20 = vec4<f32>(0.0); var a21 = vec4<f32>(0.0); var a22 = vec4<f32>(0.0); var a23 = vec4<f32>(0.0);
+    var a30 = vec4<f32>(0.0); var a31 = vec4<f32>(0.0); var a32 = vec4<f32>(0.0); var a33 = vec4<f32>(0.0);
     for (var r = 0u; r < ds.per_sample; r++) {
         let d0b = base + (di0 + r * ds.dstep) * t4;
         let d1b = base + (di1 + r * ds.dstep) * t4;
+        let d2b = base + (di2 + r * ds.dstep) * t4;
+        let d3b = base + (di3 + r * ds.dstep) * t4;
         let xb = base + (xj + r * ds.xstep) * t4;
         for (var b = 0u; b < n4; b++) {
             let d0 = tape4(d0b + b);
             let d1 = tape4(d1b + b);
+            let d2 = tape4(d2b + b);
+            let d3 = tape4(d3b + b);
             if (bias) {
                 a00 += d0;
                 a10 += d1;
+                a20 += d2;
+                a30 += d3;
             } else {
                 let x0 = tape4(xb + b);
                 let x1 = tape4(xb + t4 + b);
@@ -78,12 +88,19 @@ fn block_grad(q: u32, n: u32, y: u32) {
                 let x3 = tape4(xb + 3u * t4 + b);
                 a00 += d0 * x0; a01 += d0 * x1; a02 += d0 * x2; a03 += d0 * x3;
                 a10 += d1 * x0; a11 += d1 * x1; a12 += d1 * x2; a13 += d1 * x3;
+                a20 += d2 * x0; a21 += d2 * x1; a22 += d2 * x2; a23 += d2 * x3;
+                a30 += d3 * x0; a31 += d3 * x1; a32 += d3 * x2; a33 += d3 * x3;
             }
         }
     }
     let cols = max(ds.cols, 1u);
-    let sums = array<vec4<f32>, 2>(vec4<f32>(hsum(a00), hsum(a01), hsum(a02), hsum(a03)), vec4<f32>(hsum(a10), hsum(a11), hsum(a12), hsum(a13)));
-    for (var ii = 0u; ii < 2u; ii++) {
+    let sums = array<vec4<f32>, 4>(
+        vec4<f32>(hsum(a00), hsum(a01), hsum(a02), hsum(a03)),
+        vec4<f32>(hsum(a10), hsum(a11), hsum(a12), hsum(a13)),
+        vec4<f32>(hsum(a20), hsum(a21), hsum(a22), hsum(a23)),
+        vec4<f32>(hsum(a30), hsum(a31), hsum(a32), hsum(a33)),
+    );
+    for (var ii = 0u; ii < 4u; ii++) {
         let i = i0 + ii;
         if (i >= ds.rows) { break; }
         for (var jj = 0u; jj < 4u; jj++) {

@@ -22,8 +22,8 @@
 //! purpose. The spec's sizes are compiled into each shader as constants ([`consts`]), so each
 //! spec gets its own pipelines; [`KernelSources`] composes them.
 //!
-//! Gradient: `grad_partial` takes blocks of 2 rows x 4 columns of a tensor per invocation,
-//! reading the tapes 4 samples at a time.
+//! Gradient: `grad_partial` takes blocks of 4 rows x 4 columns of a tensor per invocation,
+//! reading the tapes 4 samples at a time (from a texture copy on software adapters, [`TapeRead`]).
 //!
 //! Gradient without per-sample records of the parameters: each sample's tape holds a few floats
 //! per unit and step ([`RecordLayout`]: inputs, gates, then deltas); `grad_partial` sums each
@@ -196,8 +196,8 @@ pub struct GradDesc {
     pub gap: u32,
     pub x0: u32,
     pub xstep: u32,
-    /// The tensor's first block of 2 rows x 4 columns in grad_partial's numbering, and its
-    /// blocks per row pair (1 for a bias).
+    /// The tensor's first block of 4 rows x 4 columns in grad_partial's numbering, and its
+    /// blocks per group of 4 rows (1 for a bias).
     pub tile0: u32,
     pub tcols: u32,
 }
@@ -252,19 +252,19 @@ pub fn grad_descs(spec: &NetSpec) -> Vec<GradDesc> {
         out.push(g(d.w, d.input));
         out.push(g(d.b, 0));
     }
-    // number the blocks of 2 rows x 4 columns tensor by tensor
+    // number the blocks of 4 rows x 4 columns tensor by tensor
     let mut next = 0;
     for d in &mut out {
         d.tcols = d.cols.max(1).div_ceil(4);
         d.tile0 = next;
-        next += d.rows.div_ceil(2) * d.tcols;
+        next += d.rows.div_ceil(4) * d.tcols;
     }
     out
 }
 
-/// Blocks of 2 rows x 4 columns of all tensors (the invocations of `grad_partial` per tile).
+/// Blocks of 4 rows x 4 columns of all tensors (the invocations of `grad_partial` per tile).
 pub fn grad_blocks(spec: &NetSpec) -> usize {
-    grad_descs(spec).iter().map(|d| (d.rows.div_ceil(2) * d.tcols) as usize).sum()
+    grad_descs(spec).iter().map(|d| (d.rows.div_ceil(4) * d.tcols) as usize).sum()
 }
 
 /// `struct Pass` of the shaders: one dispatch's samples and window steps.
