@@ -4,7 +4,7 @@
 
 // The head's tape fields [HEAD0, HEAD0 + HEAD_LEN) (every dense layer's input and
 // pre-activation or delta, Q and dL/dQ last) mirrored in private memory, where the head reads
-// them (a storage load costs lavapipe about 25 times a private one); the tape gets every value
+// them (a storage load costs lavapipe about ten times a private one); the tape gets every value
 // too, for grad_partial.wgsl.
 var<private> head: array<f32, HEAD_LEN>;
 fn hd(k: u32) -> f32 { return head[k - HEAD0]; }

@@ -2,15 +2,15 @@
 // t0 .. t1 - 1 of the window, all layers inside each step. The recurrent state lives in private
 // arrays and, between the dispatches of a split forward, in the kernel's eval state buffer (hs /
 // hs_set, nn_state.wgsl): lavapipe ends every loop of an invocation after 65535 iterations in
-// all, and a long window of a wide net takes more (src/gpu/nn.rs, `UpdatePlan`). The dot products take 8
-// weights at a time (w8, nn_fetch_*.wgsl), the rest one by one; every invocation runs every
-// loop (no early return: the subgroup fetch needs all lanes).
+// all, and a long window of a wide net takes more (src/gpu/nn.rs, `UpdatePlan`). The dot
+// products take 8 weights at a time (w8, nn_fetch_*.wgsl), the rest one by one; every
+// invocation runs every loop (no early return: the subgroup fetch needs all lanes).
 // A template (gpu::shader::Module::instance): composed once per weight buffer with every `WGT`
 // replaced by the accessor (WM = main net, WT = target net), so this defines eval_steps_WM /
 // eval_head_WM and eval_steps_WT / eval_head_WT. Input: window xi at win[xi * N * D], [N, D].
 
 // The recurrent state of every layer [LH] during a dispatch, in registers (private memory): a
-// storage access costs lavapipe about 25 times a private one. It goes through the eval state
+// storage access costs lavapipe about ten times a private one. It goes through the eval state
 // buffer only between the dispatches of a split forward.
 var<private> h_WGT: array<f32, LH>;
 // one layer's new state, written back after all its units (they read the old one)

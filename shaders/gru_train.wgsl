@@ -8,7 +8,7 @@
 // after the ReLU.
 
 // The train forward's working values in private memory (a storage access costs lavapipe about
-// 25 times a private one): the tape is written for the backward but not read back here.
+// ten times a private one): the tape is written for the backward but not read back here.
 // tr_h: every layer's state [LH]; tr_x: the current layer's input; tr_xn: the next layer's
 // input (the new state with dropout), tr_hn: the new state, written back after all units.
 const XW: u32 = max(D, H);

@@ -34,13 +34,14 @@
 //! `grad_sum` adds the rows in a fixed pairwise tree: no float atomics, and the same inputs on
 //! the same adapter give the same bits.
 //!
-//! Steps across dispatches: the recurrent state between window steps lives in storage (the
-//! tape), or, in the eval forwards, in private arrays that go through the eval state buffer
-//! between dispatches, so a pass can be split into dispatches of a few steps each. lavapipe (Mesa 22.3) ends the loops of an
-//! invocation once they have run 65535 iterations in all, silently: a wide net's window (H = 64,
-//! n = 8: about 200k) would come out wrong. On adapters of the CPU type each pass is therefore
-//! split so that one dispatch stays within [`CPU_LOOP_BUDGET`] ([`LoopCosts`]); on hardware
-//! GPUs each pass is one dispatch.
+//! Steps across dispatches: within a dispatch each kernel keeps its working values (recurrent
+//! state, the backward's carry, the head's fields) in private arrays, which on lavapipe cost a
+//! tenth of a storage load; between dispatches they go through storage (the tape, the eval state
+//! buffer of the eval forwards), so a pass can be split into dispatches of a few steps each.
+//! lavapipe (Mesa 22.3) ends the loops of an invocation once they have run 65535 iterations in
+//! all, silently: a wide net's window (H = 64, n = 8: about 200k) would come out wrong. On
+//! adapters of the CPU type each pass is therefore split so that one dispatch stays within
+//! [`CPU_LOOP_BUDGET`] ([`LoopCosts`]); on hardware GPUs each pass is one dispatch.
 
 use super::kernel::{self, Binding, Kernel};
 use super::shader::{self, compose_with, Const, Module, WORKGROUP_SIZE};
