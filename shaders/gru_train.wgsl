@@ -152,6 +152,22 @@ var<private> bw_dh: array<f32, LH>;
 var<private> bw_dx: array<f32, H>;
 var<private> bw_d: array<f32, H4>;
 
+// W^T d for a gate matrix W [3H, H] at `w` and the layer's deltas bw_d: output j + c (c < 8) of
+// bw_wt8, output j of bw_wt1, summed over the 3H gate rows k in order. With `hn` the n rows take
+// d_hn (W_hh acts on the n gate's hidden part, which sits H further on), else d_n (W_ih).
+fn bw_wt8(w: u32, j: u32, hn: bool) -> array<f32, 8> {
+    var acc = array<f32, 8>();
+    for (var k = 0u; k < 3u * H; k++) {
+        acc = axpy8(acc, w8_WM(w + k * H + j, 1u), bw_d[k + select(0u, H, hn && k >= 2u * H)]);
+    }
+    return acc;
+}
+fn bw_wt1(w: u32, j: u32, hn: bool) -> f32 {
+    var acc = 0.0;
+    for (var k = 0u; k < 3u * H; k++) { acc += WM(w + k * H + j) * bw_d[k + select(0u, H, hn && k >= 2u * H)]; }
+    return acc;
+}
+
 // Backward steps t1 - 1 down to t0 of local sample bl.
 fn backward_steps(bl: u32, bg: u32, t0: u32, t1: u32) {
     let dx = CARRY + LH;
@@ -190,38 +206,23 @@ fn backward_steps(bl: u32, bg: u32, t0: u32, t1: u32) {
                 bw_dh[dh + u] = d * z;
             }
             for (var k = 0u; k < H4; k++) { rec[ri(bl, g + k)] = bw_d[k]; }
-            // dL/dh_prev += W_hh^T (d_r, d_z, d_hn) (d_hn sits H further on than its gate row);
-            // 8 outputs at a time: one read of each delta per block
+            // dL/dh_prev += W_hh^T (d_r, d_z, d_hn), 8 outputs at a time, then one by one
             let whh = off_whh(l);
             var j = 0u;
             for (; j + 8u <= H; j += 8u) {
-                var acc = array<f32, 8>();
-                for (var k = 0u; k < 3u * H; k++) {
-                    acc = axpy8(acc, w8_WM(whh + k * H + j, 1u), bw_d[k + select(0u, H, k >= 2u * H)]);
-                }
+                let acc = bw_wt8(whh, j, true);
                 for (var c = 0u; c < 8u; c++) { bw_dh[dh + j + c] += acc[c]; }
             }
-            for (; j < H; j++) {
-                var acc = 0.0;
-                for (var k = 0u; k < 3u * H; k++) {
-                    acc += WM(whh + k * H + j) * bw_d[k + select(0u, H, k >= 2u * H)];
-                }
-                bw_dh[dh + j] += acc;
-            }
+            for (; j < H; j++) { bw_dh[dh + j] += bw_wt1(whh, j, true); }
             // dL/dx = W_ih^T (d_r, d_z, d_n), for the layer below
             if (l > 0u) {
                 let wih = off_wih(l);
                 j = 0u;
                 for (; j + 8u <= H; j += 8u) {
-                    var acc = array<f32, 8>();
-                    for (var k = 0u; k < 3u * H; k++) { acc = axpy8(acc, w8_WM(wih + j + k * H, 1u), bw_d[k]); }
+                    let acc = bw_wt8(wih, j, false);
                     for (var c = 0u; c < 8u; c++) { bw_dx[j + c] = acc[c]; }
                 }
-                for (; j < H; j++) {
-                    var acc = 0.0;
-                    for (var k = 0u; k < 3u * H; k++) { acc += WM(wih + j + k * H) * bw_d[k]; }
-                    bw_dx[j] = acc;
-                }
+                for (; j < H; j++) { bw_dx[j] = bw_wt1(wih, j, false); }
             }
         }
     }

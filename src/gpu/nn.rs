@@ -1171,7 +1171,8 @@ impl GpuUpdater {
     /// Seconds per update spent in each stage of [`STAGES`] (td_target = both nets' eval
     /// forwards on s' and the TD target; train = train forward, loss and the head's backward;
     /// backward = BPTT; grad_partial = each tile's gradient; grad_sum; norm_step = gradient norm,
-    /// clipping and the optimiser step), each stage's dispatches submitted alone `reps` times on
+    /// clipping and the optimiser step; with [`TapeRead::Texture`] backward and grad_partial
+    /// include their copies of the tapes), each stage's dispatches submitted alone `reps` times on
     /// the uploaded batch and waited for. For the benchmark; it changes the gradient and
     /// optimiser state buffers.
     pub fn time_stages(&self, ctx: &GpuContext, reps: usize) -> Result<Vec<(&'static str, f64)>, GpuError> {
