@@ -1,11 +1,13 @@
 // The gru model in train mode, one invocation per sample, on its tape (field k at
 // rec[ri(bl, k)], layout in nn_common.wgsl). The forward records what the backward needs (step
-// t's new state is the h_prev of step t + 1 and, with dropout applied, the x of layer l + 1); it
-// computes from private copies and reads the tape back only where a dispatch starts, so the steps
-// can be split over several dispatches (see gru.wgsl). The backward (BPTT over the window) turns the recorded gates into
-// deltas in place, carrying dL/dh and dL/dx in the tape's carry fields. The gradient itself is
-// summed from the tapes by grad_partial.wgsl. Dropout: on the inputs of layers l >= 1 and
-// after the ReLU.
+// t's new state is the h_prev of step t + 1 and, with dropout applied, the x of layer l + 1;
+// each unit's gates through gate_set, nn_gates_*.wgsl: in the tape's gate fields, or a texture
+// on software adapters); it computes from private copies and reads the tape back only where a
+// dispatch starts, so the steps can be split over several dispatches (see gru.wgsl). The
+// backward (BPTT over the window) turns the recorded gates into deltas in the tape's gate
+// fields, carrying dL/dh and dL/dx in the tape's carry fields. The gradient itself is summed
+// from the tapes by grad_partial.wgsl. Dropout: on the inputs of layers l >= 1 and after the
+// ReLU.
 
 // The train forward's working values in private memory (a storage access costs lavapipe about
 // ten times a private one): the tape is written for the backward but not read back here.
@@ -101,17 +103,13 @@ fn train_steps(bl: u32, bg: u32, t0: u32, t1: u32) {
 // last step.
 fn train_unit(bl: u32, bg: u32, l: u32, t: u32, u: u32, ax: vec3<f32>, ah: vec3<f32>) {
     let inp = in_size(l);
-    let g = block(l, t) + inp + H;
     let bih = off_bih(l);
     let bhh = off_bhh(l);
     let r = sigmoid(WM(bih + u) + ax.x + WM(bhh + u) + ah.x);
     let z = sigmoid(WM(bih + H + u) + ax.y + WM(bhh + H + u) + ah.y);
     let hnv = WM(bhh + 2u * H + u) + ah.z;
     let nn = tanh_f(WM(bih + 2u * H + u) + ax.z + r * hnv);
-    rec[ri(bl, g + u)] = r;
-    rec[ri(bl, g + H + u)] = z;
-    rec[ri(bl, g + 2u * H + u)] = nn;
-    rec[ri(bl, g + 3u * H + u)] = hnv;
+    gate_set(bl, l, t, u, vec4<f32>(r, z, nn, hnv));
     let hn = (1.0 - z) * nn + z * tr_h[l * H + u];
     tr_hn[u] = hn;
     if (t + 1u < N) { rec[ri(bl, block(l, t + 1u) + inp + u)] = hn; }
@@ -189,10 +187,11 @@ fn backward_steps(bl: u32, bg: u32, t0: u32, t1: u32) {
                 }
             }
             for (var u = 0u; u < H; u++) {
-                let r = rec[ri(bl, g + u)];
-                let z = rec[ri(bl, g + H + u)];
-                let nn = rec[ri(bl, g + 2u * H + u)];
-                let hn = rec[ri(bl, g + 3u * H + u)];
+                let gu = gate(bl, l, t, u);
+                let r = gu.x;
+                let z = gu.y;
+                let nn = gu.z;
+                let hn = gu.w;
                 let d = bw_dh[dh + u];
                 let dnn = d * (1.0 - z);
                 let dz = d * (rec[ri(bl, hp + u)] - nn);

@@ -24,6 +24,8 @@
 //!
 //! Gradient: `grad_partial` takes blocks of 4 rows x 4 columns of a tensor per invocation,
 //! reading the tapes 4 samples at a time (from a texture copy on software adapters, [`TapeRead`]).
+//! On software adapters the backward also reads each unit's gates as one texel of a gate
+//! texture that the train forward writes.
 //!
 //! Gradient without per-sample records of the parameters: each sample's tape holds a few floats
 //! per unit and step ([`RecordLayout`]: inputs, gates, then deltas); `grad_partial` sums each
@@ -103,15 +105,17 @@ pub enum WeightAccess {
     Storage,
 }
 
-/// How `grad_partial` reads the tapes (nn_tape_*.wgsl).
+/// How `grad_partial` reads the tapes (nn_tape_*.wgsl), and the backward the gates the train
+/// forward recorded (nn_gates_*.wgsl).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum TapeRead {
-    /// From the tape's storage buffer.
+    /// From the tape's storage buffer, both.
     Storage,
-    /// From a copy of the tape buffer in a 2-D rgba32float texture `width` texels wide, made
-    /// after each wave's backward: on lavapipe a storage load is a loop over the lanes, and a
-    /// texel fetch of 4 floats costs about a tenth of a storage load of 4 (adapters of the CPU
-    /// type).
+    /// Through 2-D rgba32float textures `width` texels wide (adapters of the CPU type): on
+    /// lavapipe a storage load is a loop over the lanes, and a texel fetch of 4 floats costs
+    /// about a tenth of a storage load of 4. `grad_partial` reads a copy of the tape buffer made
+    /// after each wave's backward; the train forward writes each unit's gates as one texel of
+    /// the gate texture, which the backward reads.
     Texture { width: u32 },
 }
 
@@ -119,13 +123,15 @@ pub enum TapeRead {
 pub const TAPE_TEXTURE_WIDTH: u32 = 4096;
 
 impl TapeRead {
-    /// The read for tapes of `tape_bytes` on `ctx`'s adapter: a texture on a software adapter
-    /// where the texture fits its largest 2-D texture, else the storage buffer.
-    pub fn for_adapter(ctx: &GpuContext, tape_bytes: u64) -> TapeRead {
+    /// The read for the tapes of `plan` on `ctx`'s adapter: textures on a software adapter
+    /// where the tape's and the gates' textures fit its largest 2-D texture, else the storage
+    /// buffer.
+    pub fn for_adapter(ctx: &GpuContext, plan: &UpdatePlan) -> TapeRead {
         let max = ctx.limits.max_texture_dimension_2d;
         let width = TAPE_TEXTURE_WIDTH.min(max);
         let cpu = ctx.info.device_type == wgpu::DeviceType::Cpu;
-        if cpu && tape_texture_rows(tape_bytes, width) <= max as u64 {
+        let rows = texture_rows(plan.tape_bytes.div_ceil(16), width).max(texture_rows(plan.gate_texels, width));
+        if cpu && rows <= max as u64 {
             TapeRead::Texture { width }
         } else {
             TapeRead::Storage
@@ -133,9 +139,22 @@ impl TapeRead {
     }
 }
 
-/// Rows of a tape texture `width` texels wide for `tape_bytes` of tape (16 bytes a texel).
-fn tape_texture_rows(tape_bytes: u64, width: u32) -> u64 {
-    tape_bytes.div_ceil(16).div_ceil(width as u64).max(1)
+/// Rows of a texture `width` texels wide for `texels` texels.
+fn texture_rows(texels: u64, width: u32) -> u64 {
+    texels.div_ceil(width as u64).max(1)
+}
+
+/// Bytes of an rgba32float texture.
+fn texture_bytes(t: &wgpu::Texture) -> u64 {
+    t.width() as u64 * t.height() as u64 * 16
+}
+
+/// The recurrent layers and units per layer (L, H) the kernels see: (1, 1) for the mlp model.
+fn recurrent_dims(spec: &NetSpec) -> (usize, usize) {
+    match spec.model {
+        Model::Gru => (spec.layers, spec.hidden),
+        Model::Mlp => (1, 1),
+    }
 }
 
 /// Per-sample tape of a training forward (offsets in floats). GRU: for layer l and step t a
@@ -412,6 +431,8 @@ pub struct UpdatePlan {
     pub partial_bytes: u64,
     /// Bytes of the TD target's eval state (2 nets x L x H per sample of a wave).
     pub state_bytes: u64,
+    /// Texels of the gate texture of [`TapeRead::Texture`] (rows x tile x L x N x H).
+    pub gate_texels: u64,
     /// The window steps of each dispatch of `td_target`, `train` and `backward` (the last in
     /// descending order of steps: the first dispatch takes the window's end).
     pub td: Vec<(u32, u32)>,
@@ -437,11 +458,8 @@ impl UpdatePlan {
         let tape_budget = TAPE_BUDGET.min(binding);
         let partial_budget = PARTIAL_BUDGET.min(binding);
         let row_tape = |tile: usize| (tile * tape_len * 4) as u64;
-        let lh = match spec.model {
-            Model::Gru => spec.layers * spec.hidden,
-            Model::Mlp => 1,
-        };
-        let row_state = |tile: usize| (tile * 2 * lh * 4) as u64;
+        let (l, h) = recurrent_dims(spec);
+        let row_state = |tile: usize| (tile * 2 * l * h * 4) as u64;
         let max_wg = limits.max_compute_invocations_per_workgroup.min(limits.max_compute_workgroup_size_x) as usize;
         let mut tile = PREFERRED_TILE;
         while tile > MIN_TILE && (tile > max_wg || row_tape(tile) > tape_budget || row_state(tile) > binding) {
@@ -491,6 +509,7 @@ impl UpdatePlan {
             tape_bytes: row_tape(tile) * rows as u64,
             partial_bytes: (rows * p * 4) as u64,
             state_bytes: row_state(tile) * rows as u64,
+            gate_texels: (rows * tile * l * spec.window * h) as u64,
             td,
             train,
             backward,
@@ -554,10 +573,7 @@ pub struct UpdateParams {
 
 /// The WGSL constants of one spec, generated for every network kernel.
 pub fn consts(spec: &NetSpec) -> Vec<Const> {
-    let (l, h) = match spec.model {
-        Model::Gru => (spec.layers, spec.hidden),
-        Model::Mlp => (1, 1),
-    };
+    let (l, h) = recurrent_dims(spec);
     let rl = RecordLayout::new(spec);
     let p = spec.dropout;
     let inv_keep = 1.0f32 / (1.0 - p);
@@ -612,11 +628,11 @@ impl KernelSources {
     pub fn new(spec: &NetSpec, access: WeightAccess, tile: usize, fetch: WeightFetch, tape: TapeRead) -> Self {
         let mut consts = consts(spec);
         consts.push(Const::u32("TILE", tile));
-        let tape_read = match tape {
-            TapeRead::Storage => shader::NN_TAPE_STORAGE,
+        let (tape_read, gates) = match tape {
+            TapeRead::Storage => (shader::NN_TAPE_STORAGE, shader::NN_GATES_STORAGE),
             TapeRead::Texture { width } => {
                 consts.push(Const::u32("TAPE_TW", width as usize));
-                shader::NN_TAPE_TEXTURE
+                (shader::NN_TAPE_TEXTURE, shader::NN_GATES_TEXTURE)
             }
         };
         let f = match fetch {
@@ -645,7 +661,7 @@ impl KernelSources {
             fetch,
             forward: nn("nn forward", &[wm, fm, state, eval.instance("WM"), shader::NN_FORWARD]),
             td_target: nn_wg("nn td_target", tile, &[wm, wt, fm, ft, state, eval.instance("WM"), eval.instance("WT"), shader::TD_TARGET]),
-            train: nn_wg("nn train", tile, &[wm, fm, shader::DENSE, train, shader::TRAIN]),
+            train: nn_wg("nn train", tile, &[wm, fm, shader::DENSE, gates, train, shader::TRAIN]),
             grad_partial: nn("nn grad_partial", &[tape_read, shader::GRAD_PARTIAL]),
             grad_sum: nn("nn grad_sum", &[shader::GRAD_SUM]),
             optim: nn("nn optim", &[shader::OPTIM]),
@@ -700,9 +716,15 @@ impl NetKernels {
         let forward = Kernel::new(ctx, "nn forward", &src.forward, "forward", &[w, U, R, RW, RW])?;
         let t = tile as u32;
         let td_target = Kernel::sized(ctx, "nn td_target", &src.td_target, "td_target", &[w, w, U, R, R, RW, RW], t)?;
-        let train_layout = [w, U, U, R, R, R, RW, RW, R];
+        // with the gate texture (nn_gates_texture.wgsl) train writes it and backward reads it
+        let mut train_layout = vec![w, U, U, R, R, R, RW, RW, R];
+        let mut backward_layout = train_layout.clone();
+        if let TapeRead::Texture { .. } = tape {
+            train_layout.push(Binding::StorageTexture);
+            backward_layout.push(Binding::Texture);
+        }
         let train = Kernel::sized(ctx, "nn train", &src.train, "train", &train_layout, t)?;
-        let backward = Kernel::sized(ctx, "nn backward", &src.train, "backward", &train_layout, t)?;
+        let backward = Kernel::sized(ctx, "nn backward", &src.train, "backward", &backward_layout, t)?;
         let grad_partial = Kernel::new(ctx, "nn grad_partial", &src.grad_partial, "grad_partial", &[U, U, tape_binding, RW])?;
         let grad_sum = Kernel::new(ctx, "nn grad_sum", &src.grad_sum, "grad_sum", &[U, R, RW])?;
         let optim_layout = [U, RW, R, R, RW, RW, RW];
@@ -831,6 +853,9 @@ pub struct GpuUpdater {
     /// The tapes of one wave, and their copy that `grad_partial` reads with [`TapeRead::Texture`].
     tape: wgpu::Buffer,
     tape_texture: Option<wgpu::Texture>,
+    /// The gates the train forward records for the backward, with [`TapeRead::Texture`]
+    /// (nn_gates_texture.wgsl).
+    gate_texture: Option<wgpu::Texture>,
     // buffers only the bind groups above read, kept with them
     _held: Vec<wgpu::Buffer>,
 }
@@ -879,7 +904,7 @@ impl GpuUpdater {
         let budget = opts.loop_budget.or(loop_budget(ctx));
         let plan = UpdatePlan::new(spec, batch, &ctx.limits, budget, max_rows)?;
         eval_segments(spec, budget)?;
-        let tape_read = opts.tape.unwrap_or_else(|| TapeRead::for_adapter(ctx, plan.tape_bytes));
+        let tape_read = opts.tape.unwrap_or_else(|| TapeRead::for_adapter(ctx, &plan));
         let kernels = NetKernels::new(ctx, spec, plan.tile, opts.fetch, tape_read)?;
         let f4 = 4u64;
         let w = kernel::storage_from(ctx, "nn w", main)?;
@@ -898,25 +923,30 @@ impl GpuUpdater {
         let weight = kernel::storage_from(ctx, "nn importance weights", &vec![1.0f32; batch])?;
         let state = kernel::storage_zeroed(ctx, "nn td state", plan.state_bytes)?;
         // the texture's copy takes whole rows of texels: the buffer is padded to them
-        let tape_texture = match tape_read {
-            TapeRead::Storage => None,
-            TapeRead::Texture { width } => {
-                let size = wgpu::Extent3d { width, height: tape_texture_rows(plan.tape_bytes, width) as u32, depth_or_array_layers: 1 };
-                Some(ctx.device.create_texture(&wgpu::TextureDescriptor {
-                    label: Some("nn training tape texture"),
-                    size,
-                    mip_level_count: 1,
-                    sample_count: 1,
-                    dimension: wgpu::TextureDimension::D2,
-                    format: wgpu::TextureFormat::Rgba32Float,
-                    usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
-                    view_formats: &[],
-                }))
-            }
+        let texture = |label: &str, texels: u64, width: u32, usage: wgpu::TextureUsages| {
+            let size = wgpu::Extent3d { width, height: texture_rows(texels, width) as u32, depth_or_array_layers: 1 };
+            ctx.device.create_texture(&wgpu::TextureDescriptor {
+                label: Some(label),
+                size,
+                mip_level_count: 1,
+                sample_count: 1,
+                dimension: wgpu::TextureDimension::D2,
+                format: wgpu::TextureFormat::Rgba32Float,
+                usage: wgpu::TextureUsages::TEXTURE_BINDING | usage,
+                view_formats: &[],
+            })
         };
-        let tape_bytes = tape_texture.as_ref().map_or(plan.tape_bytes, |t| t.width() as u64 * t.height() as u64 * 16);
+        let (tape_texture, gate_texture) = match tape_read {
+            TapeRead::Storage => (None, None),
+            TapeRead::Texture { width } => (
+                Some(texture("nn training tape texture", plan.tape_bytes.div_ceil(16), width, wgpu::TextureUsages::COPY_DST)),
+                Some(texture("nn gate texture", plan.gate_texels, width, wgpu::TextureUsages::STORAGE_BINDING)),
+            ),
+        };
+        let tape_bytes = tape_texture.as_ref().map_or(plan.tape_bytes, texture_bytes);
         let tape = kernel::storage_zeroed(ctx, "nn training tape", tape_bytes)?;
         let tape_view = tape_texture.as_ref().map(|t| t.create_view(&Default::default()));
+        let gate_view = gate_texture.as_ref().map(|t| t.create_view(&Default::default()));
         let partials = kernel::storage_zeroed(ctx, "nn partial gradients", plan.partial_bytes)?;
         let stats = kernel::storage_zeroed(ctx, "nn stats", 16)?;
         let descs = kernel::uniform_from(ctx, "nn grad descriptors", &grad_descs(spec))?;
@@ -934,8 +964,13 @@ impl GpuUpdater {
                 let invocations = pp.rows * plan.tile as u32;
                 let (group, size) = match stage {
                     0 => (k.td_target.bind(ctx, &[wm_view, wt_view, &ub, &s2, &rgd, &state, &y]), (invocations, 1)),
-                    1 => (k.train.bind(ctx, &[wm_view, &ub, &up, &s, &actions, &y, &loss, &tape, &weight]), (invocations, 1)),
-                    2 => (k.backward.bind(ctx, &[wm_view, &ub, &up, &s, &actions, &y, &loss, &tape, &weight]), (invocations, 1)),
+                    1 | 2 => {
+                        let mut r: Vec<wgpu::BindingResource> =
+                            [wm_view, &ub, &up, &s, &actions, &y, &loss, &tape, &weight].iter().map(|b| b.as_entire_binding()).collect();
+                        r.extend(gate_view.as_ref().map(wgpu::BindingResource::TextureView));
+                        let kernel = if stage == 1 { &k.train } else { &k.backward };
+                        (kernel.bind_resources(ctx, r), (invocations, 1))
+                    }
                     _ => {
                         let tapes = match &tape_view {
                             Some(view) => wgpu::BindingResource::TextureView(view),
@@ -997,6 +1032,7 @@ impl GpuUpdater {
             g_step,
             tape,
             tape_texture,
+            gate_texture,
             _held: held,
         })
     }
@@ -1117,10 +1153,10 @@ impl GpuUpdater {
     }
 
     /// Bytes of every buffer and texture this learner allocated ([`UpdatePlan::buffer_bytes`],
-    /// the tape's padding to whole texture rows and its texture).
+    /// the tape's padding to whole texture rows, its texture and the gate texture).
     pub fn buffer_bytes(&self) -> u64 {
-        let texture = self.tape_texture.as_ref().map_or(0, |t| t.width() as u64 * t.height() as u64 * 16);
-        self.plan.buffer_bytes(self.spec(), self.batch) - self.plan.tape_bytes + self.tape.size() + texture
+        let textures: u64 = [&self.tape_texture, &self.gate_texture].iter().filter_map(|t| t.as_ref()).map(texture_bytes).sum();
+        self.plan.buffer_bytes(self.spec(), self.batch) - self.plan.tape_bytes + self.tape.size() + textures
     }
 
     /// One update on the uploaded batch: recorded in one pass and submitted; nothing waits.
@@ -1225,10 +1261,8 @@ impl GpuUpdater {
     /// once (the acting forward of a trainer).
     pub fn eval_forward(&self, ctx: &GpuContext, windows: &wgpu::Buffer, q: &wgpu::Buffer, count: usize) -> Result<EvalForward, GpuError> {
         let spec = self.spec();
-        let lh = match spec.model {
-            Model::Gru => spec.layers * spec.hidden,
-            Model::Mlp => 1,
-        };
+        let (l, h) = recurrent_dims(spec);
+        let lh = l * h;
         // whole workgroups of slots (the kernel never returns early)
         let slots = count.div_ceil(WORKGROUP_SIZE as usize) * WORKGROUP_SIZE as usize;
         let state = kernel::storage_zeroed(ctx, "nn eval state", (slots * 2 * lh * 4) as u64)?;

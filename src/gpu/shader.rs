@@ -94,6 +94,8 @@ pub const TRAIN: Module = wgsl!("train");
 pub const GRAD_PARTIAL: Module = wgsl!("grad_partial");
 pub const NN_TAPE_STORAGE: Module = wgsl!("nn_tape_storage");
 pub const NN_TAPE_TEXTURE: Module = wgsl!("nn_tape_texture");
+pub const NN_GATES_STORAGE: Module = wgsl!("nn_gates_storage");
+pub const NN_GATES_TEXTURE: Module = wgsl!("nn_gates_texture");
 pub const GRAD_SUM: Module = wgsl!("grad_sum");
 pub const OPTIM: Module = wgsl!("optim");
 
@@ -134,6 +136,8 @@ pub const ALL: &[Module] = &[
     GRAD_PARTIAL,
     NN_TAPE_STORAGE,
     NN_TAPE_TEXTURE,
+    NN_GATES_STORAGE,
+    NN_GATES_TEXTURE,
     GRAD_SUM,
     OPTIM,
 ];
