@@ -11,7 +11,7 @@ mod common;
 use common::assert_close;
 use common::test_adapter;
 use gridnav::gpu;
-use gridnav::gpu::nn::{GpuUpdater, LoopCosts, TapeRead, UpdaterOptions, WeightAccess, WeightFetch};
+use gridnav::gpu::nn::{GpuUpdater, LoopCosts, TapeRead, UpdaterOptions, WeightAccess, WeightFetch, TAPE_TEXTURE_WIDTH};
 use gridnav::nn::{cpu, loss, Batch, CpuUpdater, Loss, LossKind, NetSpec, OptimKind, UpdateConfig};
 
 fn case(spec: NetSpec, cfg: UpdateConfig, b: usize, max_rows: Option<usize>, access: WeightAccess) {
@@ -205,6 +205,33 @@ fn same_inputs_give_bit_identical_updates() {
     };
     let (a, b) = (run(), run());
     assert!(a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()));
+}
+
+/// The textures of a software adapter (the tape's copy, the gate texture) only move values:
+/// the gradient and the parameters after 2 updates are bit-identical to those of the tapes
+/// read from their storage buffer, in several waves.
+#[test]
+fn tape_textures_give_the_bits_of_the_tape_buffer() {
+    let ctx = gpu::open(test_adapter()).unwrap();
+    let spec = NetSpec::paper().with_dropout(0.1);
+    let cfg = adam(LossKind::Mse);
+    let batch = Batch::random(&spec, 300, 8);
+    let run = |tape: TapeRead| {
+        let opts = UpdaterOptions { max_rows: Some(2), tape: Some(tape), ..Default::default() };
+        let mut g = GpuUpdater::with_options(&ctx, &spec, cfg, 300, &spec.init(4), &opts).unwrap();
+        assert_eq!(g.kernels.tape, tape);
+        g.upload_batch(&ctx, &batch).unwrap();
+        g.update(&ctx);
+        let grad = g.grad(&ctx).unwrap();
+        g.update(&ctx);
+        (grad, g.params(&ctx).unwrap())
+    };
+    let (a, b) = (run(TapeRead::Texture { width: TAPE_TEXTURE_WIDTH }), run(TapeRead::Storage));
+    for (what, x, y) in [("gradient", &a.0, &b.0), ("parameters", &a.1, &b.1)] {
+        if let Some(i) = (0..x.len()).find(|&i| x[i].to_bits() != y[i].to_bits()) {
+            panic!("{what} {i}: texture {} storage {}", x[i], y[i]);
+        }
+    }
 }
 
 #[test]
