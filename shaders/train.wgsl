@@ -9,7 +9,7 @@
 //    times the sample's importance weight), and the head's backward;
 //  - `backward`: the backward (BPTT) steps ps.t1 - 1 down to ps.t0.
 // grad_partial.wgsl then sums each tile's gradient from its tapes. Binding 0 (WM) is declared
-// by nn_wm_*.wgsl.
+// by nn_wm_*.wgsl; on software adapters binding 9, the gate texture, by nn_gates_texture.wgsl.
 @group(0) @binding(1) var<uniform> ps: Pass;
 @group(0) @binding(2) var<uniform> up: Update;
 @group(0) @binding(3) var<storage, read> win: array<f32>;
