@@ -190,21 +190,37 @@ fn gru_h64_b4096_fits_in_256_mib() {
     assert!((4096 * spec.num_params() * 4) as u64 > 4 * bytes);
 }
 
+/// The paper net (dropout 0.1, MSE, Adam), tapes read as `tape` says (None: as the adapter
+/// decides), from the same initial weights: two updates on the same batch of 300 in waves of at
+/// most 2 tiles; the gradient of the first and the parameters after the second.
+fn two_updates(ctx: &gpu::GpuContext, tape: Option<TapeRead>) -> (Vec<f32>, Vec<f32>) {
+    let spec = NetSpec::paper().with_dropout(0.1);
+    let opts = UpdaterOptions { max_rows: Some(2), tape, ..Default::default() };
+    let mut g = GpuUpdater::with_options(ctx, &spec, adam(LossKind::Mse), 300, &spec.init(4), &opts).unwrap();
+    if let Some(t) = tape {
+        assert_eq!(g.kernels.tape, t);
+    }
+    g.upload_batch(ctx, &Batch::random(&spec, 300, 8)).unwrap();
+    g.update(ctx);
+    let grad = g.grad(ctx).unwrap();
+    g.update(ctx);
+    (grad, g.params(ctx).unwrap())
+}
+
+/// Panics with the first index where `a` and `b` differ in their bits.
+fn assert_same_bits(what: &str, a: &[f32], b: &[f32]) {
+    assert_eq!(a.len(), b.len(), "{what}: lengths");
+    if let Some(i) = (0..a.len()).find(|&i| a[i].to_bits() != b[i].to_bits()) {
+        panic!("{what} {i}: {} against {}", a[i], b[i]);
+    }
+}
+
 #[test]
 fn same_inputs_give_bit_identical_updates() {
     let ctx = gpu::open(test_adapter()).unwrap();
-    let spec = NetSpec::paper().with_dropout(0.1);
-    let cfg = adam(LossKind::Mse);
-    let batch = Batch::random(&spec, 300, 8);
-    let run = || {
-        let mut g = GpuUpdater::with_max_rows(&ctx, &spec, cfg, 300, &spec.init(4), Some(2)).unwrap();
-        g.upload_batch(&ctx, &batch).unwrap();
-        g.update(&ctx);
-        g.update(&ctx);
-        g.params(&ctx).unwrap()
-    };
-    let (a, b) = (run(), run());
-    assert!(a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()));
+    let (a, b) = (two_updates(&ctx, None), two_updates(&ctx, None));
+    assert_same_bits("gradient", &a.0, &b.0);
+    assert_same_bits("parameters", &a.1, &b.1);
 }
 
 /// The textures of a software adapter (the tape's copy, the gate texture) only move values:
@@ -213,25 +229,10 @@ fn same_inputs_give_bit_identical_updates() {
 #[test]
 fn tape_textures_give_the_bits_of_the_tape_buffer() {
     let ctx = gpu::open(test_adapter()).unwrap();
-    let spec = NetSpec::paper().with_dropout(0.1);
-    let cfg = adam(LossKind::Mse);
-    let batch = Batch::random(&spec, 300, 8);
-    let run = |tape: TapeRead| {
-        let opts = UpdaterOptions { max_rows: Some(2), tape: Some(tape), ..Default::default() };
-        let mut g = GpuUpdater::with_options(&ctx, &spec, cfg, 300, &spec.init(4), &opts).unwrap();
-        assert_eq!(g.kernels.tape, tape);
-        g.upload_batch(&ctx, &batch).unwrap();
-        g.update(&ctx);
-        let grad = g.grad(&ctx).unwrap();
-        g.update(&ctx);
-        (grad, g.params(&ctx).unwrap())
-    };
-    let (a, b) = (run(TapeRead::Texture { width: TAPE_TEXTURE_WIDTH }), run(TapeRead::Storage));
-    for (what, x, y) in [("gradient", &a.0, &b.0), ("parameters", &a.1, &b.1)] {
-        if let Some(i) = (0..x.len()).find(|&i| x[i].to_bits() != y[i].to_bits()) {
-            panic!("{what} {i}: texture {} storage {}", x[i], y[i]);
-        }
-    }
+    let texture = two_updates(&ctx, Some(TapeRead::Texture { width: TAPE_TEXTURE_WIDTH }));
+    let storage = two_updates(&ctx, Some(TapeRead::Storage));
+    assert_same_bits("gradient (texture against storage)", &texture.0, &storage.0);
+    assert_same_bits("parameters (texture against storage)", &texture.1, &storage.1);
 }
 
 #[test]

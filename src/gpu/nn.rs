@@ -130,7 +130,7 @@ impl TapeRead {
         let max = ctx.limits.max_texture_dimension_2d;
         let width = TAPE_TEXTURE_WIDTH.min(max);
         let cpu = ctx.info.device_type == wgpu::DeviceType::Cpu;
-        let rows = texture_rows(plan.tape_bytes.div_ceil(16), width).max(texture_rows(plan.gate_texels, width));
+        let rows = texture_rows(plan.tape_texels(), width).max(texture_rows(plan.gate_texels, width));
         if cpu && rows <= max as u64 {
             TapeRead::Texture { width }
         } else {
@@ -537,6 +537,11 @@ impl UpdatePlan {
         self.waves * (self.td.len() + self.train.len() + self.backward.len() + 1) + 3
     }
 
+    /// Texels of the tape texture of [`TapeRead::Texture`] (4 floats each).
+    pub fn tape_texels(&self) -> u64 {
+        self.tape_bytes.div_ceil(16)
+    }
+
     /// Bytes of every buffer a [`GpuUpdater`] allocates for batches of `batch` (weights, target,
     /// their uniform copies, Adam moments, gradient, batch inputs, targets, losses, TD state,
     /// tape, partial gradients).
@@ -922,7 +927,6 @@ impl GpuUpdater {
         let loss = kernel::storage_zeroed(ctx, "nn loss", batch as u64 * f4)?;
         let weight = kernel::storage_from(ctx, "nn importance weights", &vec![1.0f32; batch])?;
         let state = kernel::storage_zeroed(ctx, "nn td state", plan.state_bytes)?;
-        // the texture's copy takes whole rows of texels: the buffer is padded to them
         let texture = |label: &str, texels: u64, width: u32, usage: wgpu::TextureUsages| {
             let size = wgpu::Extent3d { width, height: texture_rows(texels, width) as u32, depth_or_array_layers: 1 };
             ctx.device.create_texture(&wgpu::TextureDescriptor {
@@ -939,10 +943,11 @@ impl GpuUpdater {
         let (tape_texture, gate_texture) = match tape_read {
             TapeRead::Storage => (None, None),
             TapeRead::Texture { width } => (
-                Some(texture("nn training tape texture", plan.tape_bytes.div_ceil(16), width, wgpu::TextureUsages::COPY_DST)),
+                Some(texture("nn training tape texture", plan.tape_texels(), width, wgpu::TextureUsages::COPY_DST)),
                 Some(texture("nn gate texture", plan.gate_texels, width, wgpu::TextureUsages::STORAGE_BINDING)),
             ),
         };
+        // the texture's copy takes whole rows of texels: the buffer is padded to them
         let tape_bytes = tape_texture.as_ref().map_or(plan.tape_bytes, texture_bytes);
         let tape = kernel::storage_zeroed(ctx, "nn training tape", tape_bytes)?;
         let tape_view = tape_texture.as_ref().map(|t| t.create_view(&Default::default()));
@@ -1207,8 +1212,8 @@ impl GpuUpdater {
     /// Seconds per update spent in each stage of [`STAGES`] (td_target = both nets' eval
     /// forwards on s' and the TD target; train = train forward, loss and the head's backward;
     /// backward = BPTT; grad_partial = each tile's gradient; grad_sum; norm_step = gradient norm,
-    /// clipping and the optimiser step; with [`TapeRead::Texture`] backward and grad_partial
-    /// include their copies of the tapes), each stage's dispatches submitted alone `reps` times on
+    /// clipping and the optimiser step; with [`TapeRead::Texture`] grad_partial includes the
+    /// copy of the tapes into their texture), each stage's dispatches submitted alone `reps` times on
     /// the uploaded batch and waited for. For the benchmark; it changes the gradient and
     /// optimiser state buffers.
     pub fn time_stages(&self, ctx: &GpuContext, reps: usize) -> Result<Vec<(&'static str, f64)>, GpuError> {
