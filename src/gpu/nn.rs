@@ -22,7 +22,7 @@
 //! purpose. The spec's sizes are compiled into each shader as constants ([`consts`]), so each
 //! spec gets its own pipelines; [`KernelSources`] composes them.
 //!
-//! Gradient: `grad_partial` takes blocks of 4 rows x 4 columns of a tensor per invocation,
+//! Gradient: `grad_partial` takes blocks of 8 rows x 4 columns of a tensor per invocation,
 //! reading the tapes 4 samples at a time (from a texture copy on software adapters, [`TapeRead`]).
 //! On software adapters the backward also reads each unit's gates as one texel of a gate
 //! texture that the train forward writes.
@@ -216,11 +216,15 @@ pub struct GradDesc {
     pub gap: u32,
     pub x0: u32,
     pub xstep: u32,
-    /// The tensor's first block of 4 rows x 4 columns in grad_partial's numbering, and its
-    /// blocks per group of 4 rows (1 for a bias).
+    /// The tensor's first block of [`GRAD_BLOCK_ROWS`] x [`GRAD_BLOCK_COLS`] in grad_partial's
+    /// numbering, and its blocks per group of rows (1 for a bias).
     pub tile0: u32,
     pub tcols: u32,
 }
+
+/// Rows and columns of a tensor's gradient one `grad_partial` invocation sums (a bias: rows).
+pub const GRAD_BLOCK_ROWS: u32 = 8;
+pub const GRAD_BLOCK_COLS: u32 = 4;
 
 /// One descriptor per tensor, in the order of [`NetSpec::tensors`].
 pub fn grad_descs(spec: &NetSpec) -> Vec<GradDesc> {
@@ -272,19 +276,20 @@ pub fn grad_descs(spec: &NetSpec) -> Vec<GradDesc> {
         out.push(g(d.w, d.input));
         out.push(g(d.b, 0));
     }
-    // number the blocks of 4 rows x 4 columns tensor by tensor
+    // number the blocks tensor by tensor
     let mut next = 0;
     for d in &mut out {
-        d.tcols = d.cols.max(1).div_ceil(4);
+        d.tcols = d.cols.max(1).div_ceil(GRAD_BLOCK_COLS);
         d.tile0 = next;
-        next += d.rows.div_ceil(4) * d.tcols;
+        next += d.rows.div_ceil(GRAD_BLOCK_ROWS) * d.tcols;
     }
     out
 }
 
-/// Blocks of 4 rows x 4 columns of all tensors (the invocations of `grad_partial` per tile).
+/// Blocks of [`GRAD_BLOCK_ROWS`] x [`GRAD_BLOCK_COLS`] of all tensors (the invocations of
+/// `grad_partial` per tile).
 pub fn grad_blocks(spec: &NetSpec) -> usize {
-    grad_descs(spec).iter().map(|d| (d.rows.div_ceil(4) * d.tcols) as usize).sum()
+    grad_descs(spec).iter().map(|d| (d.rows.div_ceil(GRAD_BLOCK_ROWS) * d.tcols) as usize).sum()
 }
 
 /// `struct Pass` of the shaders: one dispatch's samples and window steps.
@@ -604,6 +609,8 @@ pub fn consts(spec: &NetSpec) -> Vec<Const> {
         Const::u32("HEAD0", rl.dense_in[0]),
         Const::u32("HEAD_LEN", rl.carry - rl.dense_in[0]),
         Const::u32("BLOCKS", grad_blocks(spec)),
+        Const::u32("BLOCK_ROWS", GRAD_BLOCK_ROWS as usize),
+        Const::u32("BLOCK_COLS", GRAD_BLOCK_COLS as usize),
     ];
     for (k, d) in spec.dense_offsets().iter().enumerate() {
         c.push(Const::u32(format!("DW{k}"), d.w));
