@@ -11,17 +11,26 @@
 
 // The train forward's working values in private memory (a storage access costs lavapipe about
 // ten times a private one): the tape is written for the backward but not read back here.
-// tr_h: every layer's state [LH]; tr_x: the current layer's input; tr_xn: the next layer's
-// input (the new state with dropout), tr_hn: the new state, written back after all units.
-const XW: u32 = max(D, H);
+// tr_h: every layer's state [LH]; tr_xn: the next layer's input (the new state with dropout);
+// tr_hn: one layer's new state, written back after all its units (they read the old one).
 var<private> tr_h: array<f32, LH>;
-var<private> tr_x: array<f32, XW>;
 var<private> tr_xn: array<f32, H>;
 var<private> tr_hn: array<f32, H>;
 
+// Input j of layer l at step t of sample bg: the window for layer 0, else layer l - 1's new
+// state with dropout.
+fn train_x(bg: u32, l: u32, t: u32, j: u32) -> f32 {
+    if (l == 0u) { return win[(bg * N + t) * D + j]; }
+    return tr_xn[j];
+}
+
 // Forward steps t0 .. t1 - 1 of local sample bl (global index bg). The dot products take 8
 // weights at a time (w8_WM, nn_fetch_*.wgsl). A dispatch that starts later than step 0 takes
-// each layer's state from the tape (step t0's h_prev, which step t0 - 1 recorded).
+// each layer's state from the tape (step t0's h_prev, which step t0 - 1 recorded). The units
+// only compute (train_unit); what a layer's new state feeds (the tape, the next layer, the
+// head) is written after all its units, so that no unit branches: code under a branch inside
+// a loop costs lavapipe a masked store per value (measured: 29 against 14 ms for the forward
+// alone when the units branched).
 fn train_steps(bl: u32, bg: u32, t0: u32, t1: u32) {
     for (var l = 0u; l < L; l++) {
         let hp = block(l, t0) + in_size(l);
@@ -35,19 +44,11 @@ fn train_steps(bl: u32, bg: u32, t0: u32, t1: u32) {
         }
     }
     for (var t = t0; t < t1; t++) {
+        // layer 0's input on the tape (a layer above records its input below)
+        for (var j = 0u; j < D; j++) { rec[ri(bl, block(0u, t) + j)] = win[(bg * N + t) * D + j]; }
         for (var l = 0u; l < L; l++) {
-            let blk = block(l, t);
             let inp = in_size(l);
             let hb = l * H;
-            if (l == 0u) {
-                for (var j = 0u; j < D; j++) {
-                    let x = win[(bg * N + t) * D + j];
-                    tr_x[j] = x;
-                    rec[ri(bl, blk + j)] = x;
-                }
-            } else {
-                for (var j = 0u; j < H; j++) { tr_x[j] = tr_xn[j]; }
-            }
             let wih = off_wih(l);
             let whh = off_whh(l);
             // 8 units at a time: one read of each input and state value per block of 8
@@ -55,7 +56,7 @@ fn train_steps(bl: u32, bg: u32, t0: u32, t1: u32) {
                 var ar = array<f32, 8>(); var az = array<f32, 8>(); var an = array<f32, 8>();
                 let ri_ = wih + u0 * inp;
                 for (var j = 0u; j < inp; j++) {
-                    let x = tr_x[j];
+                    let x = train_x(bg, l, t, j);
                     ar = axpy8(ar, w8_WM(ri_ + j, inp), x);
                     az = axpy8(az, w8_WM(ri_ + H * inp + j, inp), x);
                     an = axpy8(an, w8_WM(ri_ + 2u * H * inp + j, inp), x);
@@ -69,40 +70,53 @@ fn train_steps(bl: u32, bg: u32, t0: u32, t1: u32) {
                     hh = axpy8(hh, w8_WM(rh + 2u * H * H + j, H), h);
                 }
                 // constant indices into the block's sums (see eval_unit in gru.wgsl)
-                train_unit(bl, bg, l, t, u0, vec3<f32>(ar[0], az[0], an[0]), vec3<f32>(hr[0], hz[0], hh[0]));
-                train_unit(bl, bg, l, t, u0 + 1u, vec3<f32>(ar[1], az[1], an[1]), vec3<f32>(hr[1], hz[1], hh[1]));
-                train_unit(bl, bg, l, t, u0 + 2u, vec3<f32>(ar[2], az[2], an[2]), vec3<f32>(hr[2], hz[2], hh[2]));
-                train_unit(bl, bg, l, t, u0 + 3u, vec3<f32>(ar[3], az[3], an[3]), vec3<f32>(hr[3], hz[3], hh[3]));
-                train_unit(bl, bg, l, t, u0 + 4u, vec3<f32>(ar[4], az[4], an[4]), vec3<f32>(hr[4], hz[4], hh[4]));
-                train_unit(bl, bg, l, t, u0 + 5u, vec3<f32>(ar[5], az[5], an[5]), vec3<f32>(hr[5], hz[5], hh[5]));
-                train_unit(bl, bg, l, t, u0 + 6u, vec3<f32>(ar[6], az[6], an[6]), vec3<f32>(hr[6], hz[6], hh[6]));
-                train_unit(bl, bg, l, t, u0 + 7u, vec3<f32>(ar[7], az[7], an[7]), vec3<f32>(hr[7], hz[7], hh[7]));
+                train_unit(bl, l, t, u0, vec3<f32>(ar[0], az[0], an[0]), vec3<f32>(hr[0], hz[0], hh[0]));
+                train_unit(bl, l, t, u0 + 1u, vec3<f32>(ar[1], az[1], an[1]), vec3<f32>(hr[1], hz[1], hh[1]));
+                train_unit(bl, l, t, u0 + 2u, vec3<f32>(ar[2], az[2], an[2]), vec3<f32>(hr[2], hz[2], hh[2]));
+                train_unit(bl, l, t, u0 + 3u, vec3<f32>(ar[3], az[3], an[3]), vec3<f32>(hr[3], hz[3], hh[3]));
+                train_unit(bl, l, t, u0 + 4u, vec3<f32>(ar[4], az[4], an[4]), vec3<f32>(hr[4], hz[4], hh[4]));
+                train_unit(bl, l, t, u0 + 5u, vec3<f32>(ar[5], az[5], an[5]), vec3<f32>(hr[5], hz[5], hh[5]));
+                train_unit(bl, l, t, u0 + 6u, vec3<f32>(ar[6], az[6], an[6]), vec3<f32>(hr[6], hz[6], hh[6]));
+                train_unit(bl, l, t, u0 + 7u, vec3<f32>(ar[7], az[7], an[7]), vec3<f32>(hr[7], hz[7], hh[7]));
             }
             // the units past the last block of 8, one at a time
             for (var u = H / 8u * 8u; u < H; u++) {
                 let ri_ = wih + u * inp;
                 var ax = vec3<f32>(0.0);
                 for (var j = 0u; j < inp; j++) {
-                    ax += vec3<f32>(WM(ri_ + j), WM(ri_ + H * inp + j), WM(ri_ + 2u * H * inp + j)) * tr_x[j];
+                    ax += vec3<f32>(WM(ri_ + j), WM(ri_ + H * inp + j), WM(ri_ + 2u * H * inp + j)) * train_x(bg, l, t, j);
                 }
                 let rh = whh + u * H;
                 var ah = vec3<f32>(0.0);
                 for (var j = 0u; j < H; j++) {
                     ah += vec3<f32>(WM(rh + j), WM(rh + H * H + j), WM(rh + 2u * H * H + j)) * tr_h[hb + j];
                 }
-                train_unit(bl, bg, l, t, u, ax, ah);
+                train_unit(bl, l, t, u, ax, ah);
             }
-            for (var u = 0u; u < H; u++) { tr_h[hb + u] = tr_hn[u]; }
+            // the new state: the h_prev of step t + 1 and the x of layer l + 1 (with dropout) or,
+            // from the last layer, the head's input after the last step. Stores without a branch
+            // (see above): one that has no field goes to the carry fields, which the head's
+            // backward overwrites (head_backward).
+            let last = t + 1u == N;
+            let top = l + 1u == L;
+            let h_next = select(block(l, t + 1u) + inp, CARRY, last);
+            let x_next = select(block(l + 1u, t), select(CARRY, IN0, last), top);
+            for (var u = 0u; u < H; u++) {
+                let hn = tr_hn[u];
+                tr_h[hb + u] = hn;
+                rec[ri(bl, h_next + u)] = hn;
+                let xn = select(hn * drop_mask(up.seed, up.iteration, bg, (l * N + t) * H + u), hn, top);
+                tr_xn[u] = xn;
+                rec[ri(bl, x_next + u)] = xn;
+            }
         }
     }
 }
 
 // Unit u of layer l at step t from its gates' input sums ax = (W_ih x)(r, z, n) and
-// ah = (W_hh h)(r, z, n): records r, z, n and the n gate's hidden part, and passes the new state
-// on: the h_prev of step t + 1, the x of layer l + 1 (with dropout), the head's input after the
-// last step.
-fn train_unit(bl: u32, bg: u32, l: u32, t: u32, u: u32, ax: vec3<f32>, ah: vec3<f32>) {
-    let inp = in_size(l);
+// ah = (W_hh h)(r, z, n): records r, z, n and the n gate's hidden part, and leaves the new state
+// in tr_hn.
+fn train_unit(bl: u32, l: u32, t: u32, u: u32, ax: vec3<f32>, ah: vec3<f32>) {
     let bih = off_bih(l);
     let bhh = off_bhh(l);
     let r = sigmoid(WM(bih + u) + ax.x + WM(bhh + u) + ah.x);
@@ -110,20 +124,13 @@ fn train_unit(bl: u32, bg: u32, l: u32, t: u32, u: u32, ax: vec3<f32>, ah: vec3<
     let hnv = WM(bhh + 2u * H + u) + ah.z;
     let nn = tanh_f(WM(bih + 2u * H + u) + ax.z + r * hnv);
     gate_set(bl, l, t, u, vec4<f32>(r, z, nn, hnv));
-    let hn = (1.0 - z) * nn + z * tr_h[l * H + u];
-    tr_hn[u] = hn;
-    if (t + 1u < N) { rec[ri(bl, block(l, t + 1u) + inp + u)] = hn; }
-    if (l + 1u < L) {
-        let m = drop_mask(up.seed, up.iteration, bg, (l * N + t) * H + u);
-        tr_xn[u] = hn * m;
-        rec[ri(bl, block(l + 1u, t) + u)] = hn * m;
-    } else if (t + 1u == N) {
-        hd_set(bl, IN0 + u, hn);
-    }
+    tr_hn[u] = (1.0 - z) * nn + z * tr_h[l * H + u];
 }
 
-// The head after the last step: Q ends up in tape fields DQ ...
+// The head after the last step (train.wgsl's `head_loss`, a dispatch of its own): its input from
+// the tape, Q ends up in tape fields DQ ...
 fn train_head(bl: u32, bg: u32) {
+    for (var u = 0u; u < H; u++) { head[IN0 + u - HEAD0] = rec[ri(bl, IN0 + u)]; }
     dense_fwd(bl, DW0, DB0, H, F, IN0, DL0);
     relu_drop(bl, DL0, IN1, F, bg, (L - 1u) * N * H);
     dense_fwd(bl, DW1, DB1, F, A, IN1, DL1);

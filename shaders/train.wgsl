@@ -3,13 +3,15 @@
 // tape), steps ps.t0 .. ps.t1 - 1 in this dispatch. Invocations past the batch run on its last
 // sample (no early return, see gru.wgsl) in tape slots of their own, write no loss and take
 // dL/dQ = 0, so that all their deltas are 0.
-//  - `train`: the train forward of the main net on s, recording the tape; after the last step
-//    the head, the loss term and dL/dQ (nn::Loss::term: MSE or Huber, mean over the whole
-//    batch, against the TD targets y of td_target.wgsl less the advantage-learning term; dL/dQ
-//    times the sample's importance weight), and the head's backward;
+//  - `train`: the train forward steps ps.t0 .. ps.t1 - 1 of the main net on s, recording the tape;
+//  - `head_loss`: after the last step, the head, the loss term and dL/dQ (nn::Loss::term: MSE or
+//    Huber, mean over the whole batch, against the TD targets y of td_target.wgsl less the
+//    advantage-learning term; dL/dQ times the sample's importance weight), and the head's
+//    backward;
 //  - `backward`: the backward (BPTT) steps ps.t1 - 1 down to ps.t0.
 // grad_partial.wgsl then sums each tile's gradient from its tapes. Binding 0 (WM) is declared
-// by nn_wm_*.wgsl; on software adapters binding 9, the gate texture, by nn_gates_texture.wgsl.
+// by nn_wm_*.wgsl; on software adapters binding 9 (the gate record for `train`, its texture for
+// `backward`) by nn_gates_texture.wgsl.
 @group(0) @binding(1) var<uniform> ps: Pass;
 @group(0) @binding(2) var<uniform> up: Update;
 @group(0) @binding(3) var<storage, read> win: array<f32>;
@@ -37,12 +39,26 @@ fn train(
 ) {
     fetch_lane = li;
     let i = linear_id(gid, nwg);
+    let bg = min(ps.first * TILE + i, ps.count - 1u);
+    tape_base = (i / TILE) * REC * TILE;
+    train_steps(i % TILE, bg, ps.t0, ps.t1);
+}
+
+// The head's entry point, a dispatch of its own after the last step's: on lavapipe the steps'
+// loops ran about 1.5x slower (26 against 17 ms at B = 4096) in an entry point that also held
+// the head's code, even where that code did not run.
+@compute @workgroup_size(WG)
+fn head_loss(
+    @builtin(global_invocation_id) gid: vec3<u32>,
+    @builtin(num_workgroups) nwg: vec3<u32>,
+    @builtin(local_invocation_index) li: u32,
+) {
+    fetch_lane = li;
+    let i = linear_id(gid, nwg);
     let valid = i < ps.rows * TILE && ps.first * TILE + i < ps.count;
     let bg = min(ps.first * TILE + i, ps.count - 1u);
     tape_base = (i / TILE) * REC * TILE;
     let bl = i % TILE;
-    train_steps(bl, bg, ps.t0, ps.t1);
-    if (ps.t1 < N) { return; }
     train_head(bl, bg);
     let a = actions[bg];
     // advantage learning (nn::Loss): y - action_gap (max_b Q(s, b) - Q(s, a))

@@ -19,8 +19,6 @@ pub enum Binding {
     ReadWrite,
     /// `texture_2d<f32>` of unfilterable floats, read with `textureLoad`.
     Texture,
-    /// `texture_storage_2d<rgba32float, write>`, written with `textureStore`.
-    StorageTexture,
 }
 
 /// One compute pipeline with its explicit bind-group layout (group 0).
@@ -66,11 +64,6 @@ impl Kernel {
                         sample_type: wgpu::TextureSampleType::Float { filterable: false },
                         view_dimension: wgpu::TextureViewDimension::D2,
                         multisampled: false,
-                    },
-                    Binding::StorageTexture => wgpu::BindingType::StorageTexture {
-                        access: wgpu::StorageTextureAccess::WriteOnly,
-                        format: wgpu::TextureFormat::Rgba32Float,
-                        view_dimension: wgpu::TextureViewDimension::D2,
                     },
                     buffer => wgpu::BindingType::Buffer {
                         ty: match buffer {

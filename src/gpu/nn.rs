@@ -62,6 +62,8 @@ pub const MIN_TILE: usize = 8;
 /// also stay within one storage binding.
 pub const TAPE_BUDGET: u64 = 128 << 20;
 pub const PARTIAL_BUDGET: u64 = 64 << 20;
+/// Most bytes of the gate record and the gate texture of one wave ([`TapeRead::Texture`]).
+pub const GATE_BUDGET: u64 = 64 << 20;
 /// Loop iterations one invocation may run per dispatch on an adapter of the CPU type (lavapipe
 /// stops an invocation's loops after 65535 in all); [`LoopCosts`] estimates them from above.
 pub const CPU_LOOP_BUDGET: u64 = 40_000;
@@ -114,8 +116,8 @@ pub enum TapeRead {
     /// Through 2-D rgba32float textures `width` texels wide (adapters of the CPU type): on
     /// lavapipe a storage load is a loop over the lanes, and a texel fetch of 4 floats costs
     /// about a tenth of a storage load of 4. `grad_partial` reads a copy of the tape buffer made
-    /// after each wave's backward; the train forward writes each unit's gates as one texel of
-    /// the gate texture, which the backward reads.
+    /// after each wave's backward; the train forward writes each unit's gates as one vec4 of a
+    /// gate record buffer, copied into the gate texture, which the backward reads.
     Texture { width: u32 },
 }
 
@@ -539,7 +541,8 @@ impl UpdatePlan {
 
     /// Dispatches of one update.
     pub fn dispatches(&self) -> usize {
-        self.waves * (self.td.len() + self.train.len() + self.backward.len() + 1) + 3
+        // each wave: the TD target's, the train steps', the head's, the backward's, grad_partial
+        self.waves * (self.td.len() + self.train.len() + 1 + self.backward.len() + 1) + 3
     }
 
     /// Texels of the tape texture of [`TapeRead::Texture`] (4 floats each).
@@ -692,6 +695,8 @@ pub struct NetKernels {
     pub forward: Kernel,
     pub td_target: Kernel,
     pub train: Kernel,
+    /// The head, loss and the head's backward after the train steps (train.wgsl).
+    pub head_loss: Kernel,
     pub backward: Kernel,
     pub grad_partial: Kernel,
     pub grad_sum: Kernel,
@@ -728,14 +733,16 @@ impl NetKernels {
         let forward = Kernel::new(ctx, "nn forward", &src.forward, "forward", &[w, U, R, RW, RW])?;
         let t = tile as u32;
         let td_target = Kernel::sized(ctx, "nn td_target", &src.td_target, "td_target", &[w, w, U, R, R, RW, RW], t)?;
-        // with the gate texture (nn_gates_texture.wgsl) train writes it and backward reads it
+        // with the gate texture (nn_gates_texture.wgsl) train and head_loss bind the gate record
+        // at binding 9 (head_loss does not use it) and backward the texture
         let mut train_layout = vec![w, U, U, R, R, R, RW, RW, R];
         let mut backward_layout = train_layout.clone();
         if let TapeRead::Texture { .. } = tape {
-            train_layout.push(Binding::StorageTexture);
+            train_layout.push(RW);
             backward_layout.push(Binding::Texture);
         }
         let train = Kernel::sized(ctx, "nn train", &src.train, "train", &train_layout, t)?;
+        let head_loss = Kernel::sized(ctx, "nn head_loss", &src.train, "head_loss", &train_layout, t)?;
         let backward = Kernel::sized(ctx, "nn backward", &src.train, "backward", &backward_layout, t)?;
         let grad_partial = Kernel::new(ctx, "nn grad_partial", &src.grad_partial, "grad_partial", &[U, U, tape_binding, RW])?;
         let grad_sum = Kernel::new(ctx, "nn grad_sum", &src.grad_sum, "grad_sum", &[U, R, RW])?;
@@ -751,6 +758,7 @@ impl NetKernels {
             forward,
             td_target,
             train,
+            head_loss,
             backward,
             grad_partial,
             grad_sum,
@@ -758,6 +766,18 @@ impl NetKernels {
             step,
         })
     }
+}
+
+/// Copy `buffer` (whole rows of rgba32float texels) into `texture`: texel i = vec4 i, row-major.
+fn copy_to_texture(enc: &mut wgpu::CommandEncoder, buffer: &wgpu::Buffer, texture: &wgpu::Texture) {
+    enc.copy_buffer_to_texture(
+        wgpu::TexelCopyBufferInfo {
+            buffer,
+            layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(texture.width() * 16), rows_per_image: None },
+        },
+        texture.as_image_copy(),
+        texture.size(),
+    );
 }
 
 fn uniform_rw<T: Pod>(ctx: &GpuContext, label: &str, v: &T) -> Result<wgpu::Buffer, GpuError> {
@@ -782,6 +802,11 @@ pub const STAGES: [&str; 6] = ["td_target", "train", "backward", "grad_partial",
 /// One recorded dispatch of an update: its stage (index into [`STAGES`]), bind group and size.
 struct Dispatch {
     stage: usize,
+    /// In the train stage: the head's entry point (`head_loss`) rather than the steps' (`train`).
+    head: bool,
+    /// Copy the gate record into the gate texture before this dispatch (the wave's first
+    /// backward, with [`TapeRead::Texture`]).
+    copy_gates: bool,
     group: wgpu::BindGroup,
     /// Invocations, or for `grad_partial` the workgroups across (parameter blocks) and down (tiles).
     size: (u32, u32),
@@ -868,6 +893,10 @@ pub struct GpuUpdater {
     /// The gates the train forward records for the backward, with [`TapeRead::Texture`]
     /// (nn_gates_texture.wgsl).
     gate_texture: Option<wgpu::Texture>,
+    /// What the train forward writes for the gate texture: one vec4 per unit and step, copied
+    /// in before the backward (on lavapipe the texture's own stores took about 12 ms at
+    /// B = 4096, more than the buffer's stores and the copy).
+    gates: Option<wgpu::Buffer>,
     // buffers only the bind groups above read, kept with them
     _held: Vec<wgpu::Buffer>,
 }
@@ -914,9 +943,16 @@ impl GpuUpdater {
         let wl = spec.window_len();
         kernel::check_size(ctx, "nn windows", (batch * wl) as u64 * 4, true)?;
         let budget = opts.loop_budget.or(loop_budget(ctx));
-        let plan = UpdatePlan::new(spec, batch, &ctx.limits, budget, max_rows)?;
+        let mut plan = UpdatePlan::new(spec, batch, &ctx.limits, budget, max_rows)?;
         eval_segments(spec, budget)?;
         let tape_read = opts.tape.unwrap_or_else(|| TapeRead::for_adapter(ctx, &plan));
+        // with the gate texture: its record buffer and the texture within GATE_BUDGET, in
+        // smaller waves where they would not fit
+        let gate_row = plan.gate_texels / plan.rows as u64 * 32;
+        if matches!(tape_read, TapeRead::Texture { .. }) && gate_row * plan.rows as u64 > GATE_BUDGET {
+            let cap = ((GATE_BUDGET / gate_row.max(1)) as usize).max(1);
+            plan = UpdatePlan::new(spec, batch, &ctx.limits, budget, Some(cap.min(max_rows.unwrap_or(usize::MAX))))?;
+        }
         let kernels = NetKernels::new(ctx, spec, plan.tile, opts.fetch, tape_read)?;
         let f4 = 4u64;
         let w = kernel::storage_from(ctx, "nn w", main)?;
@@ -951,7 +987,7 @@ impl GpuUpdater {
             TapeRead::Storage => (None, None),
             TapeRead::Texture { width } => (
                 Some(texture("nn training tape texture", plan.tape_texels(), width, wgpu::TextureUsages::COPY_DST)),
-                Some(texture("nn gate texture", plan.gate_texels, width, wgpu::TextureUsages::STORAGE_BINDING)),
+                Some(texture("nn gate texture", plan.gate_texels, width, wgpu::TextureUsages::COPY_DST)),
             ),
         };
         // the texture's copy takes whole rows of texels: the buffer is padded to them
@@ -959,6 +995,8 @@ impl GpuUpdater {
         let tape = kernel::storage_zeroed(ctx, "nn training tape", tape_bytes)?;
         let tape_view = tape_texture.as_ref().map(|t| t.create_view(&Default::default()));
         let gate_view = gate_texture.as_ref().map(|t| t.create_view(&Default::default()));
+        // the train forward's gate record, copied into the gate texture for the backward
+        let gates = gate_texture.as_ref().map(|t| kernel::storage_zeroed(ctx, "nn gate record", texture_bytes(t))).transpose()?;
         let partials = kernel::storage_zeroed(ctx, "nn partial gradients", plan.partial_bytes)?;
         let stats = kernel::storage_zeroed(ctx, "nn stats", 16)?;
         let descs = kernel::uniform_from(ctx, "nn grad descriptors", &grad_descs(spec))?;
@@ -970,7 +1008,10 @@ impl GpuUpdater {
         let mut held = Vec::new();
         let param_blocks = (grad_blocks(spec) as u32).div_ceil(k.grad_partial.workgroup_size).min(65535);
         for wave in 0..plan.waves {
-            let mut add = |stage: usize, steps: (u32, u32)| -> Result<(), GpuError> {
+            // `first`: the head's dispatch in the train stage, the wave's first in the backward
+            let mut add = |stage: usize, steps: (u32, u32), first: bool| -> Result<(), GpuError> {
+                let head = stage == 1 && first;
+                let copy_gates = stage == 2 && first && gates.is_some();
                 let pp = plan.pass(batch, wave, steps);
                 let ub = uniform_rw(ctx, STAGES[stage], &pp)?;
                 let invocations = pp.rows * plan.tile as u32;
@@ -979,8 +1020,16 @@ impl GpuUpdater {
                     1 | 2 => {
                         let mut r: Vec<wgpu::BindingResource> =
                             [wm_view, &ub, &up, &s, &actions, &y, &loss, &tape, &weight].iter().map(|b| b.as_entire_binding()).collect();
-                        r.extend(gate_view.as_ref().map(wgpu::BindingResource::TextureView));
-                        let kernel = if stage == 1 { &k.train } else { &k.backward };
+                        if stage == 1 {
+                            r.extend(gates.as_ref().map(|g| g.as_entire_binding()));
+                        } else {
+                            r.extend(gate_view.as_ref().map(wgpu::BindingResource::TextureView));
+                        }
+                        let kernel = match (stage, head) {
+                            (1, false) => &k.train,
+                            (1, true) => &k.head_loss,
+                            _ => &k.backward,
+                        };
                         (kernel.bind_resources(ctx, r), (invocations, 1))
                     }
                     _ => {
@@ -995,23 +1044,30 @@ impl GpuUpdater {
                         (group, (param_blocks, pp.rows))
                     }
                 };
-                dispatches.push(Dispatch { stage, group, size });
+                dispatches.push(Dispatch { stage, head, copy_gates, group, size });
                 held.push(ub);
                 Ok(())
             };
             for &s in &plan.td {
-                add(0, s)?;
+                add(0, s, false)?;
             }
             for &s in &plan.train {
-                add(1, s)?;
+                add(1, s, false)?;
             }
-            for &s in &plan.backward {
-                add(2, s)?;
+            add(1, (spec.window as u32, spec.window as u32), true)?;
+            for (n, &s) in plan.backward.iter().enumerate() {
+                add(2, s, n == 0)?;
             }
-            add(3, (0, 0))?;
+            add(3, (0, 0), false)?;
         }
         let rows = uniform_rw(ctx, "nn rows", &plan.pass(batch, 0, (0, 0)))?;
-        dispatches.push(Dispatch { stage: 4, group: k.grad_sum.bind(ctx, &[&rows, &partials, &grad]), size: (p as u32, 1) });
+        dispatches.push(Dispatch {
+            stage: 4,
+            head: false,
+            copy_gates: false,
+            group: k.grad_sum.bind(ctx, &[&rows, &partials, &grad]),
+            size: (p as u32, 1),
+        });
         held.extend([rows, descs, state, partials]);
         let g_norm = kernels.grad_norm.bind(ctx, &[&up, &stats, &grad, &loss, &w, &adam_m, &adam_v]);
         let g_step = kernels.step.bind(ctx, &[&up, &stats, &grad, &loss, &w, &adam_m, &adam_v]);
@@ -1045,6 +1101,7 @@ impl GpuUpdater {
             tape,
             tape_texture,
             gate_texture,
+            gates,
             _held: held,
         })
     }
@@ -1131,12 +1188,20 @@ impl GpuUpdater {
         for d in self.dispatches.iter().filter(|d| keep(d.stage)) {
             match d.stage {
                 0 => k.td_target.dispatch(&mut pass, &d.group, d.size.0),
+                1 if d.head => k.head_loss.dispatch(&mut pass, &d.group, d.size.0),
                 1 => k.train.dispatch(&mut pass, &d.group, d.size.0),
-                2 => k.backward.dispatch(&mut pass, &d.group, d.size.0),
+                2 => {
+                    if let (true, Some(texture), Some(gates)) = (d.copy_gates, &self.gate_texture, &self.gates) {
+                        drop(pass);
+                        copy_to_texture(enc, gates, texture);
+                        pass = enc.begin_compute_pass(&desc).forget_lifetime();
+                    }
+                    k.backward.dispatch(&mut pass, &d.group, d.size.0)
+                }
                 3 => {
                     if let Some(texture) = &self.tape_texture {
                         drop(pass);
-                        self.copy_tapes(enc, texture);
+                        copy_to_texture(enc, &self.tape, texture);
                         pass = enc.begin_compute_pass(&desc).forget_lifetime();
                     }
                     pass.set_pipeline(&k.grad_partial.pipeline);
@@ -1152,23 +1217,12 @@ impl GpuUpdater {
         }
     }
 
-    /// The tape buffer into its texture, texel i = vec4 i, row-major.
-    fn copy_tapes(&self, enc: &mut wgpu::CommandEncoder, texture: &wgpu::Texture) {
-        enc.copy_buffer_to_texture(
-            wgpu::TexelCopyBufferInfo {
-                buffer: &self.tape,
-                layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(texture.width() * 16), rows_per_image: None },
-            },
-            texture.as_image_copy(),
-            texture.size(),
-        );
-    }
-
     /// Bytes of every buffer and texture this learner allocated ([`UpdatePlan::buffer_bytes`],
-    /// the tape's padding to whole texture rows, its texture and the gate texture).
+    /// the tape's padding to whole texture rows, its texture, the gate record and its texture).
     pub fn buffer_bytes(&self) -> u64 {
         let textures: u64 = [&self.tape_texture, &self.gate_texture].iter().filter_map(|t| t.as_ref()).map(texture_bytes).sum();
-        self.plan.buffer_bytes(self.spec(), self.batch) - self.plan.tape_bytes + self.tape.size() + textures
+        let gates = self.gates.as_ref().map_or(0, |g| g.size());
+        self.plan.buffer_bytes(self.spec(), self.batch) - self.plan.tape_bytes + self.tape.size() + textures + gates
     }
 
     /// One update on the uploaded batch: recorded in one pass and submitted; nothing waits.
