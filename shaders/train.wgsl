@@ -44,9 +44,10 @@ fn train(
     train_steps(i % TILE, bg, ps.t0, ps.t1);
 }
 
-// The head's entry point, a dispatch of its own after the last step's: on lavapipe the steps'
-// loops ran about 1.5x slower (26 against 17 ms at B = 4096) in an entry point that also held
-// the head's code, even where that code did not run.
+// The head's entry point, a dispatch of its own after the last step's. On lavapipe the code
+// after a loop can slow the loop: in an experiment the eval forward's steps (gru.wgsl) took 26 ms
+// at B = 4096 in the train entry point with the head's code after them, never run, and 17 ms
+// without it. (For train_steps itself the split measured within the noise.)
 @compute @workgroup_size(WG)
 fn head_loss(
     @builtin(global_invocation_id) gid: vec3<u32>,
