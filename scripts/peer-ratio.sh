@@ -20,6 +20,9 @@ python=${PEERS_VENV:-/tmp/peers}/venv/bin/python
 cargo build --release --quiet
 gridnav=$PWD/target/release/gridnav
 lscpu | sed -n 's/^Model name: *//p'
+# the rounds, kept for the summary (a tee to /dev/stderr truncates a log that holds both streams)
+rows=$(mktemp)
+trap 'rm -f "$rows"' EXIT
 echo "round peer_samples_per_s gridnav_${device}_samples_per_s ratio"
 for i in $(seq "$rounds"); do
     peer=$(cd "$peers" && "$python" torch_gru_ddqn.py --cfg paper --seq 8 --batch 4096 --repeats 5 --threads 2 |
@@ -34,7 +37,10 @@ for l in sys.stdin:
     if d.get("net") == "paper" and d.get("B") == 4096: print(round(d["samples_per_s"]))')
     [ -n "$peer" ] && [ -n "$ours" ] || { echo "peer-ratio: round $i gave no rate (peer '$peer', gridnav '$ours')" >&2; exit 1; }
     echo "$i $peer $ours $(python3 -c "print(f'{$ours / $peer:.2f}')")"
-done | tee /dev/stderr | python3 -c 'import sys, statistics
-rows = [l.split() for l in sys.stdin if l[0].isdigit()]
+done | tee "$rows"
+python3 - "$rows" <<'PY'
+import sys, statistics
+rows = [l.split() for l in open(sys.argv[1]) if l[0].isdigit()]
 r = sorted(float(x[3]) for x in rows)
-print(f"ratio median {statistics.median(r):.2f}, range {r[0]:.2f}-{r[-1]:.2f} over {len(r)} rounds")'
+print(f"ratio median {statistics.median(r):.2f}, range {r[0]:.2f}-{r[-1]:.2f} over {len(r)} rounds")
+PY

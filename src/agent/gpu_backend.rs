@@ -18,7 +18,7 @@
 //! iteration is two: that one with the gather added, then the update (the loss accumulation and
 //! the Polyak step ride with the next iteration's submit), and with prioritised replay a third,
 //! the copy of the update's per-sample losses into a staging buffer ([`LaggedReadback`]). Measured on lavapipe with the default
-//! config (N = 32, B = 128), on a busy machine: an update 8-10 ms (7 dispatches; docs/BENCHMARKS.md).
+//! config (N = 32, B = 128), on a busy machine: an update 8-10 ms (7 dispatches then, 8 since the head's own entry point; docs/BENCHMARKS.md).
 //!
 //! [`CpuBackend`]: super::backend::CpuBackend
 

@@ -1,7 +1,7 @@
 //! The network kernels (DESIGN sections 4-6): the eval forward, and one double-DQN update in one
 //! compute pass: per wave of tiles of samples `td_target` (both nets' eval forwards on s', the
-//! TD target), `train` (the train forward of the main net on s recording each sample's tape,
-//! then the loss, dL/dQ and the head's backward), `backward` (BPTT) and `grad_partial` (each
+//! TD target), `train` (the train forward of the main net on s recording each sample's tape),
+//! `head_loss` (the head, the loss, dL/dQ and the head's backward), `backward` (BPTT) and `grad_partial` (each
 //! tile's gradient from its tapes); then `grad_sum` (the fixed-order tree over the tiles'
 //! gradients), `grad_norm` (global norm, clip factor, mean loss) and `step` (SGD or Adam), then a
 //! buffer copy of the new weights into the uniform copy. The host side owns their pipelines
