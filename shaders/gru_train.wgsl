@@ -28,9 +28,8 @@ fn train_x(bg: u32, l: u32, t: u32, j: u32) -> f32 {
 // weights at a time (w8_WM, nn_fetch_*.wgsl). A dispatch that starts later than step 0 takes
 // each layer's state from the tape (step t0's h_prev, which step t0 - 1 recorded). The units
 // only compute (train_unit); what a layer's new state feeds (the tape, the next layer, the
-// head) is written after all its units, so that no unit branches: code under a branch inside
-// a loop costs lavapipe a masked store per value (measured: 29 against 14 ms for the forward
-// alone when the units branched).
+// head) is written after all its units, so that no unit branches (on lavapipe code under a
+// branch inside a loop is masked; the train stage measured 38.7 against 40.1 ms at B = 4096).
 fn train_steps(bl: u32, bg: u32, t0: u32, t1: u32) {
     for (var l = 0u; l < L; l++) {
         let hp = block(l, t0) + in_size(l);
