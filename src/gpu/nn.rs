@@ -1,10 +1,10 @@
 //! The network kernels (DESIGN sections 4-6): the eval forward, and one double-DQN update in one
 //! compute pass: per wave of tiles of samples `td_target` (both nets' eval forwards on s', the
 //! TD target), `train` (the train forward of the main net on s recording each sample's tape),
-//! `head_loss` (the head, the loss, dL/dQ and the head's backward), `backward` (BPTT) and `grad_partial` (each
-//! tile's gradient from its tapes); then `grad_sum` (the fixed-order tree over the tiles'
-//! gradients), `grad_norm` (global norm, clip factor, mean loss) and `step` (SGD or Adam), then a
-//! buffer copy of the new weights into the uniform copy. The host side owns their pipelines
+//! `head_loss` (the head, the loss, dL/dQ and the head's backward), `backward` (BPTT) and
+//! `grad_partial` (each tile's gradient from its tapes); then `grad_sum` (the fixed-order tree
+//! over the tiles' gradients), `grad_norm` (global norm, clip factor, mean loss) and `step` (SGD
+//! or Adam), then a buffer copy of the new weights into the uniform copy. The host side owns their pipelines
 //! ([`NetKernels`], the registry, built once per network spec) and the buffers and bind groups
 //! of one learner ([`GpuUpdater`]), all made once.
 //!
@@ -25,7 +25,7 @@
 //! Gradient: `grad_partial` takes blocks of 8 rows x 4 columns of a tensor per invocation,
 //! reading the tapes 4 samples at a time (from a texture copy on software adapters, [`TapeRead`]).
 //! On software adapters the backward also reads each unit's gates as one texel of a gate
-//! texture that the train forward writes.
+//! texture, a copy of the gate record buffer that the train forward writes.
 //!
 //! Gradient without per-sample records of the parameters: each sample's tape holds a few floats
 //! per unit and step ([`RecordLayout`]: inputs, gates, then deltas); `grad_partial` sums each
