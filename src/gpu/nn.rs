@@ -539,12 +539,6 @@ impl UpdatePlan {
         }
     }
 
-    /// Dispatches of one update.
-    pub fn dispatches(&self) -> usize {
-        // each wave: the TD target's, the train steps', the head's, the backward's, grad_partial
-        self.waves * (self.td.len() + self.train.len() + 1 + self.backward.len() + 1) + 3
-    }
-
     /// Texels of the tape texture of [`TapeRead::Texture`] (4 floats each).
     pub fn tape_texels(&self) -> u64 {
         self.tape_bytes.div_ceil(16)
@@ -1112,7 +1106,8 @@ impl GpuUpdater {
 
     /// Dispatches recorded by one [`GpuUpdater::update`].
     pub fn dispatches_per_update(&self) -> usize {
-        self.plan.dispatches()
+        // the recorded ones, then grad_norm and step
+        self.dispatches.len() + 2
     }
 
     /// Upload a batch of exactly `self.batch` transitions (with its importance weights).
