@@ -11,16 +11,18 @@
 
 // The train forward's working values in private memory (a storage access costs lavapipe about
 // ten times a private one): the tape is written for the backward but not read back here.
-// tr_h: every layer's state [LH]; tr_xn: the next layer's input (the new state with dropout);
-// tr_hn: one layer's new state, written back after all its units (they read the old one).
+// tr_h: every layer's state [LH]; tr_x0: layer 0's input at the current step (the window's,
+// read once); tr_xn: the next layer's input (the new state with dropout); tr_hn: one layer's
+// new state, written back after all its units (they read the old one).
 var<private> tr_h: array<f32, LH>;
+var<private> tr_x0: array<f32, D>;
 var<private> tr_xn: array<f32, H>;
 var<private> tr_hn: array<f32, H>;
 
-// Input j of layer l at step t of sample bg: the window for layer 0, else layer l - 1's new
+// Input j of layer l at the current step: the window's for layer 0, else layer l - 1's new
 // state with dropout.
-fn train_x(bg: u32, l: u32, t: u32, j: u32) -> f32 {
-    if (l == 0u) { return win[(bg * N + t) * D + j]; }
+fn train_x(l: u32, j: u32) -> f32 {
+    if (l == 0u) { return tr_x0[j]; }
     return tr_xn[j];
 }
 
@@ -43,8 +45,12 @@ fn train_steps(bl: u32, bg: u32, t0: u32, t1: u32) {
         }
     }
     for (var t = t0; t < t1; t++) {
-        // layer 0's input on the tape (a layer above records its input below)
-        for (var j = 0u; j < D; j++) { rec[ri(bl, block(0u, t) + j)] = win[(bg * N + t) * D + j]; }
+        // layer 0's input, also on the tape (a layer above records its input below)
+        for (var j = 0u; j < D; j++) {
+            let x = win[(bg * N + t) * D + j];
+            tr_x0[j] = x;
+            rec[ri(bl, block(0u, t) + j)] = x;
+        }
         for (var l = 0u; l < L; l++) {
             let inp = in_size(l);
             let hb = l * H;
@@ -55,7 +61,7 @@ fn train_steps(bl: u32, bg: u32, t0: u32, t1: u32) {
                 var ar = array<f32, 8>(); var az = array<f32, 8>(); var an = array<f32, 8>();
                 let ri_ = wih + u0 * inp;
                 for (var j = 0u; j < inp; j++) {
-                    let x = train_x(bg, l, t, j);
+                    let x = train_x(l, j);
                     ar = axpy8(ar, w8_WM(ri_ + j, inp), x);
                     az = axpy8(az, w8_WM(ri_ + H * inp + j, inp), x);
                     an = axpy8(an, w8_WM(ri_ + 2u * H * inp + j, inp), x);
@@ -83,7 +89,7 @@ fn train_steps(bl: u32, bg: u32, t0: u32, t1: u32) {
                 let ri_ = wih + u * inp;
                 var ax = vec3<f32>(0.0);
                 for (var j = 0u; j < inp; j++) {
-                    ax += vec3<f32>(WM(ri_ + j), WM(ri_ + H * inp + j), WM(ri_ + 2u * H * inp + j)) * train_x(bg, l, t, j);
+                    ax += vec3<f32>(WM(ri_ + j), WM(ri_ + H * inp + j), WM(ri_ + 2u * H * inp + j)) * train_x(l, j);
                 }
                 let rh = whh + u * H;
                 var ah = vec3<f32>(0.0);

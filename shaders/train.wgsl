@@ -31,17 +31,28 @@ fn ri(b: u32, k: u32) -> u32 {
     return tape_base + k * TILE + b;
 }
 
+// What every entry point starts with: the weight fetch's lane and the invocation's tile of the
+// tape; returns the invocation's index i in the wave (its sample: wave_sample(i)).
+fn enter(gid: vec3<u32>, nwg: vec3<u32>, li: u32) -> u32 {
+    fetch_lane = li;
+    let i = linear_id(gid, nwg);
+    tape_base = (i / TILE) * REC * TILE;
+    return i;
+}
+
+// The global sample of invocation i of the wave (past the batch: its last sample).
+fn wave_sample(i: u32) -> u32 {
+    return min(ps.first * TILE + i, ps.count - 1u);
+}
+
 @compute @workgroup_size(WG)
 fn train(
     @builtin(global_invocation_id) gid: vec3<u32>,
     @builtin(num_workgroups) nwg: vec3<u32>,
     @builtin(local_invocation_index) li: u32,
 ) {
-    fetch_lane = li;
-    let i = linear_id(gid, nwg);
-    let bg = min(ps.first * TILE + i, ps.count - 1u);
-    tape_base = (i / TILE) * REC * TILE;
-    train_steps(i % TILE, bg, ps.t0, ps.t1);
+    let i = enter(gid, nwg, li);
+    train_steps(i % TILE, wave_sample(i), ps.t0, ps.t1);
 }
 
 // The head's entry point, a dispatch of its own after the last step's. On lavapipe the code
@@ -54,11 +65,9 @@ fn head_loss(
     @builtin(num_workgroups) nwg: vec3<u32>,
     @builtin(local_invocation_index) li: u32,
 ) {
-    fetch_lane = li;
-    let i = linear_id(gid, nwg);
+    let i = enter(gid, nwg, li);
     let valid = i < ps.rows * TILE && ps.first * TILE + i < ps.count;
-    let bg = min(ps.first * TILE + i, ps.count - 1u);
-    tape_base = (i / TILE) * REC * TILE;
+    let bg = wave_sample(i);
     let bl = i % TILE;
     train_head(bl, bg);
     let a = actions[bg];
@@ -93,9 +102,6 @@ fn backward(
     @builtin(num_workgroups) nwg: vec3<u32>,
     @builtin(local_invocation_index) li: u32,
 ) {
-    fetch_lane = li;
-    let i = linear_id(gid, nwg);
-    let bg = min(ps.first * TILE + i, ps.count - 1u);
-    tape_base = (i / TILE) * REC * TILE;
-    backward_steps(i % TILE, bg, ps.t0, ps.t1);
+    let i = enter(gid, nwg, li);
+    backward_steps(i % TILE, wave_sample(i), ps.t0, ps.t1);
 }

@@ -942,7 +942,8 @@ impl GpuUpdater {
         let tape_read = opts.tape.unwrap_or_else(|| TapeRead::for_adapter(ctx, &plan));
         // with the gate texture: its record buffer and the texture within GATE_BUDGET, in
         // smaller waves where they would not fit
-        let gate_row = plan.gate_texels / plan.rows as u64 * 32;
+        // bytes per row of the wave: 16 per texel in the record and again in the texture
+        let gate_row = plan.gate_texels / plan.rows as u64 * 2 * 16;
         if matches!(tape_read, TapeRead::Texture { .. }) && gate_row * plan.rows as u64 > GATE_BUDGET {
             let cap = ((GATE_BUDGET / gate_row.max(1)) as usize).max(1);
             plan = UpdatePlan::new(spec, batch, &ctx.limits, budget, Some(cap.min(max_rows.unwrap_or(usize::MAX))))?;
