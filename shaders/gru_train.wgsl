@@ -56,6 +56,8 @@ fn train_steps(bl: u32, bg: u32, t0: u32, t1: u32) {
             let hb = l * H;
             let wih = off_wih(l);
             let whh = off_whh(l);
+            let bih = off_bih(l);
+            let bhh = off_bhh(l);
             // 8 units at a time: one read of each input and state value per block of 8
             for (var u0 = 0u; u0 + 8u <= H; u0 += 8u) {
                 var ar = array<f32, 8>(); var az = array<f32, 8>(); var an = array<f32, 8>();
@@ -75,14 +77,17 @@ fn train_steps(bl: u32, bg: u32, t0: u32, t1: u32) {
                     hh = axpy8(hh, w8_WM(rh + 2u * H * H + j, H), h);
                 }
                 // constant indices into the block's sums (see eval_unit in gru.wgsl)
-                train_unit(bl, l, t, u0, vec3<f32>(ar[0], az[0], an[0]), vec3<f32>(hr[0], hz[0], hh[0]));
-                train_unit(bl, l, t, u0 + 1u, vec3<f32>(ar[1], az[1], an[1]), vec3<f32>(hr[1], hz[1], hh[1]));
-                train_unit(bl, l, t, u0 + 2u, vec3<f32>(ar[2], az[2], an[2]), vec3<f32>(hr[2], hz[2], hh[2]));
-                train_unit(bl, l, t, u0 + 3u, vec3<f32>(ar[3], az[3], an[3]), vec3<f32>(hr[3], hz[3], hh[3]));
-                train_unit(bl, l, t, u0 + 4u, vec3<f32>(ar[4], az[4], an[4]), vec3<f32>(hr[4], hz[4], hh[4]));
-                train_unit(bl, l, t, u0 + 5u, vec3<f32>(ar[5], az[5], an[5]), vec3<f32>(hr[5], hz[5], hh[5]));
-                train_unit(bl, l, t, u0 + 6u, vec3<f32>(ar[6], az[6], an[6]), vec3<f32>(hr[6], hz[6], hh[6]));
-                train_unit(bl, l, t, u0 + 7u, vec3<f32>(ar[7], az[7], an[7]), vec3<f32>(hr[7], hz[7], hh[7]));
+                // the block's biases, 8 at a time (a scalar load of a weight is a gather)
+                let bir = w8_WM(bih + u0, 1u); let biz = w8_WM(bih + H + u0, 1u); let bin = w8_WM(bih + 2u * H + u0, 1u);
+                let bhr = w8_WM(bhh + u0, 1u); let bhz = w8_WM(bhh + H + u0, 1u); let bhn = w8_WM(bhh + 2u * H + u0, 1u);
+                train_unit(bl, l, t, u0, vec3<f32>(ar[0], az[0], an[0]), vec3<f32>(hr[0], hz[0], hh[0]), vec3<f32>(bir[0], biz[0], bin[0]), vec3<f32>(bhr[0], bhz[0], bhn[0]));
+                train_unit(bl, l, t, u0 + 1u, vec3<f32>(ar[1], az[1], an[1]), vec3<f32>(hr[1], hz[1], hh[1]), vec3<f32>(bir[1], biz[1], bin[1]), vec3<f32>(bhr[1], bhz[1], bhn[1]));
+                train_unit(bl, l, t, u0 + 2u, vec3<f32>(ar[2], az[2], an[2]), vec3<f32>(hr[2], hz[2], hh[2]), vec3<f32>(bir[2], biz[2], bin[2]), vec3<f32>(bhr[2], bhz[2], bhn[2]));
+                train_unit(bl, l, t, u0 + 3u, vec3<f32>(ar[3], az[3], an[3]), vec3<f32>(hr[3], hz[3], hh[3]), vec3<f32>(bir[3], biz[3], bin[3]), vec3<f32>(bhr[3], bhz[3], bhn[3]));
+                train_unit(bl, l, t, u0 + 4u, vec3<f32>(ar[4], az[4], an[4]), vec3<f32>(hr[4], hz[4], hh[4]), vec3<f32>(bir[4], biz[4], bin[4]), vec3<f32>(bhr[4], bhz[4], bhn[4]));
+                train_unit(bl, l, t, u0 + 5u, vec3<f32>(ar[5], az[5], an[5]), vec3<f32>(hr[5], hz[5], hh[5]), vec3<f32>(bir[5], biz[5], bin[5]), vec3<f32>(bhr[5], bhz[5], bhn[5]));
+                train_unit(bl, l, t, u0 + 6u, vec3<f32>(ar[6], az[6], an[6]), vec3<f32>(hr[6], hz[6], hh[6]), vec3<f32>(bir[6], biz[6], bin[6]), vec3<f32>(bhr[6], bhz[6], bhn[6]));
+                train_unit(bl, l, t, u0 + 7u, vec3<f32>(ar[7], az[7], an[7]), vec3<f32>(hr[7], hz[7], hh[7]), vec3<f32>(bir[7], biz[7], bin[7]), vec3<f32>(bhr[7], bhz[7], bhn[7]));
             }
             // the units past the last block of 8, one at a time
             for (var u = H / 8u * 8u; u < H; u++) {
@@ -96,7 +101,7 @@ fn train_steps(bl: u32, bg: u32, t0: u32, t1: u32) {
                 for (var j = 0u; j < H; j++) {
                     ah += vec3<f32>(WM(rh + j), WM(rh + H * H + j), WM(rh + 2u * H * H + j)) * tr_h[hb + j];
                 }
-                train_unit(bl, l, t, u, ax, ah);
+                train_unit(bl, l, t, u, ax, ah, vec3<f32>(WM(bih + u), WM(bih + H + u), WM(bih + 2u * H + u)), vec3<f32>(WM(bhh + u), WM(bhh + H + u), WM(bhh + 2u * H + u)));
             }
             // the new state: the h_prev of step t + 1 and the x of layer l + 1 (with dropout) or,
             // from the last layer, the head's input after the last step. Stores without a branch
@@ -121,13 +126,11 @@ fn train_steps(bl: u32, bg: u32, t0: u32, t1: u32) {
 // Unit u of layer l at step t from its gates' input sums ax = (W_ih x)(r, z, n) and
 // ah = (W_hh h)(r, z, n): records r, z, n and the n gate's hidden part, and leaves the new state
 // in tr_hn.
-fn train_unit(bl: u32, l: u32, t: u32, u: u32, ax: vec3<f32>, ah: vec3<f32>) {
-    let bih = off_bih(l);
-    let bhh = off_bhh(l);
-    let r = sigmoid(WM(bih + u) + ax.x + WM(bhh + u) + ah.x);
-    let z = sigmoid(WM(bih + H + u) + ax.y + WM(bhh + H + u) + ah.y);
-    let hnv = WM(bhh + 2u * H + u) + ah.z;
-    let nn = tanh_f(WM(bih + 2u * H + u) + ax.z + r * hnv);
+fn train_unit(bl: u32, l: u32, t: u32, u: u32, ax: vec3<f32>, ah: vec3<f32>, bi: vec3<f32>, bh: vec3<f32>) {
+    let r = sigmoid(bi.x + ax.x + bh.x + ah.x);
+    let z = sigmoid(bi.y + ax.y + bh.y + ah.y);
+    let hnv = bh.z + ah.z;
+    let nn = tanh_f(bi.z + ax.z + r * hnv);
     gate_set(bl, l, t, u, vec4<f32>(r, z, nn, hnv));
     tr_hn[u] = (1.0 - z) * nn + z * tr_h[l * H + u];
 }
@@ -167,11 +170,28 @@ var<private> bw_d: array<f32, H4>;
 // d_hn (W_hh acts on the n gate's hidden part, which sits H further on), else d_n (W_ih).
 fn bw_wt8(w: u32, j: u32, hn: bool) -> array<f32, 8> {
     var acc = array<f32, 8>();
-    for (var k = 0u; k < 3u * H; k++) {
+    // rows k in blocks of 8 written out: constant indices into bw_d (an index that varies at run
+    // time costs lavapipe a gather from the stack; the backward measured 50 against 55 ms at
+    // B = 4096 with one lavapipe thread). BW_ROWS8: the rows so taken, all of them where no
+    // block straddles the n gate's start 2H (H a multiple of 4), none otherwise.
+    for (var k = 0u; k + 8u <= BW_ROWS8; k += 8u) {
+        let o = k + select(0u, H, hn && k >= 2u * H);
+        acc = axpy8(acc, w8_WM(w + k * H + j, 1u), bw_d[o]);
+        acc = axpy8(acc, w8_WM(w + (k + 1u) * H + j, 1u), bw_d[o + 1u]);
+        acc = axpy8(acc, w8_WM(w + (k + 2u) * H + j, 1u), bw_d[o + 2u]);
+        acc = axpy8(acc, w8_WM(w + (k + 3u) * H + j, 1u), bw_d[o + 3u]);
+        acc = axpy8(acc, w8_WM(w + (k + 4u) * H + j, 1u), bw_d[o + 4u]);
+        acc = axpy8(acc, w8_WM(w + (k + 5u) * H + j, 1u), bw_d[o + 5u]);
+        acc = axpy8(acc, w8_WM(w + (k + 6u) * H + j, 1u), bw_d[o + 6u]);
+        acc = axpy8(acc, w8_WM(w + (k + 7u) * H + j, 1u), bw_d[o + 7u]);
+    }
+    for (var k = BW_ROWS8 / 8u * 8u; k < 3u * H; k++) {
         acc = axpy8(acc, w8_WM(w + k * H + j, 1u), bw_d[k + select(0u, H, hn && k >= 2u * H)]);
     }
     return acc;
 }
+// 3H where H % 4 == 0 (2H then a multiple of 8), else 0 (see bw_wt8)
+const BW_ROWS8: u32 = select(0u, 3u * H, H % 4u == 0u);
 fn bw_wt1(w: u32, j: u32, hn: bool) -> f32 {
     var acc = 0.0;
     for (var k = 0u; k < 3u * H; k++) { acc += WM(w + k * H + j) * bw_d[k + select(0u, H, hn && k >= 2u * H)]; }

@@ -177,6 +177,15 @@ fn other_fc_widths() {
     case(NetSpec { fc: 37, ..NetSpec::gru(11, 4, 2, 16) }, adam(LossKind::Mse), 300, None, WeightAccess::Uniform);
 }
 
+/// Hidden widths that are not a multiple of 8 (the units past the last block of 8, one by one)
+/// and not a multiple of 4 (H = 10: the backward takes its gate rows one by one, `BW_ROWS8` = 0),
+/// with dropout.
+#[test]
+fn hidden_widths_off_the_blocks_of_8() {
+    case(NetSpec::gru(11, 3, 2, 12).with_dropout(0.1), adam(LossKind::Huber), 300, None, WeightAccess::Uniform);
+    case(NetSpec::gru(11, 3, 3, 10).with_dropout(0.1), adam(LossKind::Mse), 300, None, WeightAccess::Uniform);
+}
+
 /// H = 64 at B = 4096 (69,384 parameters): per-sample gradient records would take B x P floats
 /// = 1.1 GB; the tapes of one wave of tiles and the rows of partial gradients fit the software
 /// adapter's 128 MiB bindings (two waves there) and all the updater's buffers stay within 256 MiB.
