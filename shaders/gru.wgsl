@@ -22,15 +22,13 @@ fn eval_x_WGT(xi: u32, l: u32, t: u32, j: u32) -> f32 {
     return h_WGT[(l - 1u) * H + j];
 }
 
-// Unit u of layer l from its gates' input sums (W_ih x) (ar, az, an) and (W_hh h) (hr, hz, hh):
-// the new state into hn. Called once per unit of a block with constant indices into the
+// Unit u of layer l from its gates' input sums (W_ih x) (ar, az, an) and (W_hh h) (hr, hz, hh)
+// and its biases bi = b_ih (r, z, n), bh = b_hh (r, z, n): the new state into hn. Called once per unit of a block with constant indices into the
 // block's sums (an index that varies at run time costs lavapipe a select over all 8).
-fn eval_unit_WGT(l: u32, u: u32, ar: f32, az: f32, an: f32, hr: f32, hz: f32, hh: f32) {
-    let bih = off_bih(l);
-    let bhh = off_bhh(l);
-    let r = sigmoid(WGT(bih + u) + ar + WGT(bhh + u) + hr);
-    let z = sigmoid(WGT(bih + H + u) + az + WGT(bhh + H + u) + hz);
-    let nn = tanh_f(WGT(bih + 2u * H + u) + an + r * (WGT(bhh + 2u * H + u) + hh));
+fn eval_unit_WGT(l: u32, u: u32, ar: f32, az: f32, an: f32, hr: f32, hz: f32, hh: f32, bi: vec3<f32>, bh: vec3<f32>) {
+    let r = sigmoid(bi.x + ar + bh.x + hr);
+    let z = sigmoid(bi.y + az + bh.y + hz);
+    let nn = tanh_f(bi.z + an + r * (bh.z + hh));
     hn_WGT[u] = (1.0 - z) * nn + z * h_WGT[l * H + u];
 }
 
@@ -68,14 +66,18 @@ fn eval_steps_WGT(i: u32, xi: u32, t0: u32, t1: u32) {
                     hz = axpy8(hz, w8_WGT(rh + H * H + j, H), h);
                     hh = axpy8(hh, w8_WGT(rh + 2u * H * H + j, H), h);
                 }
-                eval_unit_WGT(l, u0, ar[0], az[0], an[0], hr[0], hz[0], hh[0]);
-                eval_unit_WGT(l, u0 + 1u, ar[1], az[1], an[1], hr[1], hz[1], hh[1]);
-                eval_unit_WGT(l, u0 + 2u, ar[2], az[2], an[2], hr[2], hz[2], hh[2]);
-                eval_unit_WGT(l, u0 + 3u, ar[3], az[3], an[3], hr[3], hz[3], hh[3]);
-                eval_unit_WGT(l, u0 + 4u, ar[4], az[4], an[4], hr[4], hz[4], hh[4]);
-                eval_unit_WGT(l, u0 + 5u, ar[5], az[5], an[5], hr[5], hz[5], hh[5]);
-                eval_unit_WGT(l, u0 + 6u, ar[6], az[6], an[6], hr[6], hz[6], hh[6]);
-                eval_unit_WGT(l, u0 + 7u, ar[7], az[7], an[7], hr[7], hz[7], hh[7]);
+                // the block's biases b_ih (bi*) and b_hh (bh*), 8 at a time (a scalar load of a
+                // weight is a gather on lavapipe: TD target 57 against 53 ms with one thread)
+                let bir = w8_WGT(bih + u0, 1u); let biz = w8_WGT(bih + H + u0, 1u); let bin = w8_WGT(bih + 2u * H + u0, 1u);
+                let bhr = w8_WGT(bhh + u0, 1u); let bhz = w8_WGT(bhh + H + u0, 1u); let bhn = w8_WGT(bhh + 2u * H + u0, 1u);
+                eval_unit_WGT(l, u0, ar[0], az[0], an[0], hr[0], hz[0], hh[0], vec3<f32>(bir[0], biz[0], bin[0]), vec3<f32>(bhr[0], bhz[0], bhn[0]));
+                eval_unit_WGT(l, u0 + 1u, ar[1], az[1], an[1], hr[1], hz[1], hh[1], vec3<f32>(bir[1], biz[1], bin[1]), vec3<f32>(bhr[1], bhz[1], bhn[1]));
+                eval_unit_WGT(l, u0 + 2u, ar[2], az[2], an[2], hr[2], hz[2], hh[2], vec3<f32>(bir[2], biz[2], bin[2]), vec3<f32>(bhr[2], bhz[2], bhn[2]));
+                eval_unit_WGT(l, u0 + 3u, ar[3], az[3], an[3], hr[3], hz[3], hh[3], vec3<f32>(bir[3], biz[3], bin[3]), vec3<f32>(bhr[3], bhz[3], bhn[3]));
+                eval_unit_WGT(l, u0 + 4u, ar[4], az[4], an[4], hr[4], hz[4], hh[4], vec3<f32>(bir[4], biz[4], bin[4]), vec3<f32>(bhr[4], bhz[4], bhn[4]));
+                eval_unit_WGT(l, u0 + 5u, ar[5], az[5], an[5], hr[5], hz[5], hh[5], vec3<f32>(bir[5], biz[5], bin[5]), vec3<f32>(bhr[5], bhz[5], bhn[5]));
+                eval_unit_WGT(l, u0 + 6u, ar[6], az[6], an[6], hr[6], hz[6], hh[6], vec3<f32>(bir[6], biz[6], bin[6]), vec3<f32>(bhr[6], bhz[6], bhn[6]));
+                eval_unit_WGT(l, u0 + 7u, ar[7], az[7], an[7], hr[7], hz[7], hh[7], vec3<f32>(bir[7], biz[7], bin[7]), vec3<f32>(bhr[7], bhz[7], bhn[7]));
             }
             // the units past the last block of 8, one at a time
             for (var u = H / 8u * 8u; u < H; u++) {

@@ -124,8 +124,8 @@ fn train_steps(bl: u32, bg: u32, t0: u32, t1: u32) {
 }
 
 // Unit u of layer l at step t from its gates' input sums ax = (W_ih x)(r, z, n) and
-// ah = (W_hh h)(r, z, n): records r, z, n and the n gate's hidden part, and leaves the new state
-// in tr_hn.
+// ah = (W_hh h)(r, z, n) and its biases bi = b_ih (r, z, n), bh = b_hh (r, z, n): records r, z,
+// n and the n gate's hidden part, and leaves the new state in tr_hn.
 fn train_unit(bl: u32, l: u32, t: u32, u: u32, ax: vec3<f32>, ah: vec3<f32>, bi: vec3<f32>, bh: vec3<f32>) {
     let r = sigmoid(bi.x + ax.x + bh.x + ah.x);
     let z = sigmoid(bi.y + ax.y + bh.y + ah.y);
