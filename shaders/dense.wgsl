@@ -18,7 +18,20 @@ fn hd_set(rb: u32, k: u32, v: f32) {
 // nn_fetch_*.wgsl); mv1: one output.
 fn mv8(rb: u32, a: u32, so: u32, sk: u32, n: u32, x: u32, o0: u32) -> array<f32, 8> {
     var acc = array<f32, 8>();
-    for (var k = 0u; k < n; k++) { acc = axpy8(acc, w8_WM(a + o0 * so + k * sk, so), hd(x + k)); }
+    let w = a + o0 * so;
+    // the inputs in blocks of 8 written out: constant indices into the head's private mirror,
+    // which lavapipe keeps on the stack (an index that varies at run time is a gather there)
+    for (var k = 0u; k + 8u <= n; k += 8u) {
+        acc = axpy8(acc, w8_WM(w + k * sk, so), hd(x + k));
+        acc = axpy8(acc, w8_WM(w + (k + 1u) * sk, so), hd(x + k + 1u));
+        acc = axpy8(acc, w8_WM(w + (k + 2u) * sk, so), hd(x + k + 2u));
+        acc = axpy8(acc, w8_WM(w + (k + 3u) * sk, so), hd(x + k + 3u));
+        acc = axpy8(acc, w8_WM(w + (k + 4u) * sk, so), hd(x + k + 4u));
+        acc = axpy8(acc, w8_WM(w + (k + 5u) * sk, so), hd(x + k + 5u));
+        acc = axpy8(acc, w8_WM(w + (k + 6u) * sk, so), hd(x + k + 6u));
+        acc = axpy8(acc, w8_WM(w + (k + 7u) * sk, so), hd(x + k + 7u));
+    }
+    for (var k = n / 8u * 8u; k < n; k++) { acc = axpy8(acc, w8_WM(w + k * sk, so), hd(x + k)); }
     return acc;
 }
 fn mv1(rb: u32, a: u32, so: u32, sk: u32, n: u32, x: u32, o: u32) -> f32 {
