@@ -1,6 +1,9 @@
 // The mlp model's eval forward on the newest observation of the window (template: see
 // gru.wgsl): no recurrent state, so the steps are empty and the head does everything.
 fn eval_steps_WGT(i: u32, xi: u32, t0: u32, t1: u32) {}
+fn eval_begin_WGT(i: u32, t0: u32) {}
+fn eval_step_WGT() {}
+fn eval_end_WGT(i: u32, t1: u32) {}
 
 fn eval_head_WGT(i: u32, xi: u32) -> array<f32, A> {
     let xb = (xi * N + N - 1u) * D;

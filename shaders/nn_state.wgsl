@@ -12,3 +12,10 @@ fn hs(net: u32, i: u32, k: u32) -> f32 {
 fn hs_set(net: u32, i: u32, k: u32, v: f32) {
     st[hs_index(net, i, k)] = v;
 }
+
+// Layer 0's input at the current step of the eval forward (gru.wgsl's eval_x): window xi's step
+// t, read once per step (in the TD target, once for both nets).
+var<private> ev_x0: array<f32, D>;
+fn eval_read_x0(xi: u32, t: u32) {
+    for (var j = 0u; j < D; j++) { ev_x0[j] = win[(xi * N + t) * D + j]; }
+}

@@ -23,8 +23,17 @@ fn td_target(
     let bg = ps.first * TILE + i;
     let valid = i < ps.rows * TILE && bg < ps.count;
     let xi = min(bg, ps.count - 1u);
-    eval_steps_WM(i, xi, ps.t0, ps.t1);
-    eval_steps_WT(i, xi, ps.t0, ps.t1);
+    // both nets step by step, side by side: each step's input is read once (gru.wgsl; the mlp
+    // has no steps, L = 0)
+    eval_begin_WM(i, ps.t0);
+    eval_begin_WT(i, ps.t0);
+    for (var t = ps.t0; t < ps.t1 && L > 0u; t++) {
+        eval_read_x0(xi, t);
+        eval_step_WM();
+        eval_step_WT();
+    }
+    eval_end_WM(i, ps.t1);
+    eval_end_WT(i, ps.t1);
     if (ps.t1 == N) {
         let qm = eval_head_WM(i, xi);
         var best = 0u;
