@@ -2,15 +2,16 @@
 // the tile's row y of the partial gradients (written, not added, in the first wave:
 // ps.accumulate = 0). Workgroup (x, y) takes WG consecutive blocks of tile ps.first + y (and every
 // X-th group of blocks after, for a grid of X workgroups across), one invocation per block of
-// BLOCK_ROWS = 8 rows x 4 columns of one tensor (a bias: 8 rows), so that each delta read serves
-// 4 products and each input 8 (on lavapipe the texel fetches bound this kernel: 8 rows took
-// about 15% less time than 4). Each tensor k has a descriptor desc[k] (gpu::nn::GradDesc); its
+// BLOCK_ROWS = 8 rows x BLOCK_COLS = 8 columns of one tensor (a bias: 8 rows), so that each
+// delta read serves 8 products and each input 8 (on lavapipe the texel fetches bound this
+// kernel; paper net at B = 4096, one lavapipe thread: 8 x 4 with vec4 sums 31.3 ms, with scalar
+// sums 29.3, 8 x 8 24.3; 8 x 4 had taken 15% less time than 4 x 4). Each tensor k has a descriptor desc[k] (gpu::nn::GradDesc); its
 // blocks are tile0 .. tile0 + ceil(rows / 8) * tcols - 1 and
 //   partial[y, offset + i * cols + j] += sum_{r < per_sample} sum_{b < n}
 //       tape[b, d0 + r * dstep + i + (i >= gap_at ? gap : 0)] * (cols == 0 ? 1 : tape[b, x0 + r * xstep + j])
 // (per_sample: the window's steps for a GRU tensor, 1 for a dense one; n: the tile's samples),
-// summed in that order, samples b = 4c + m into four running sums by m, added pairwise at the
-// end. Tape field k of local sample b is at float (y * REC + k) * TILE + b. The slots of a short
+// summed in that order, each vec4 of samples b = 4c .. 4c + 3 as a dot product (or, for a bias,
+// a pairwise sum) added to one running sum. Tape field k of local sample b is at float (y * REC + k) * TILE + b. The slots of a short
 // last tile past its n samples hold invocations past the batch, whose deltas are all 0
 // (train.wgsl): they are read with the last vec4 of samples and add nothing, so no mask.
 struct Desc {
@@ -41,7 +42,7 @@ fn hsum(v: vec4<f32>) -> f32 {
     return (v.x + v.y) + (v.z + v.w);
 }
 
-const_assert BLOCK_ROWS == 8u && BLOCK_COLS == 4u;
+const_assert BLOCK_ROWS == 8u && BLOCK_COLS == 8u;
 
 // Block q of the tile in row y (n samples).
 fn block_grad(q: u32, n: u32, y: u32) {
@@ -68,15 +69,16 @@ fn block_grad(q: u32, n: u32, y: u32) {
     let t4 = TILE / 4u;
     let base = y * REC * t4;
     let n4 = (n + 3u) / 4u;
-    // a{row}_{column}: running sums over 4 samples each (one per lane of the vec4)
-    var a0_0 = vec4<f32>(0.0); var a0_1 = vec4<f32>(0.0); var a0_2 = vec4<f32>(0.0); var a0_3 = vec4<f32>(0.0);
-    var a1_0 = vec4<f32>(0.0); var a1_1 = vec4<f32>(0.0); var a1_2 = vec4<f32>(0.0); var a1_3 = vec4<f32>(0.0);
-    var a2_0 = vec4<f32>(0.0); var a2_1 = vec4<f32>(0.0); var a2_2 = vec4<f32>(0.0); var a2_3 = vec4<f32>(0.0);
-    var a3_0 = vec4<f32>(0.0); var a3_1 = vec4<f32>(0.0); var a3_2 = vec4<f32>(0.0); var a3_3 = vec4<f32>(0.0);
-    var a4_0 = vec4<f32>(0.0); var a4_1 = vec4<f32>(0.0); var a4_2 = vec4<f32>(0.0); var a4_3 = vec4<f32>(0.0);
-    var a5_0 = vec4<f32>(0.0); var a5_1 = vec4<f32>(0.0); var a5_2 = vec4<f32>(0.0); var a5_3 = vec4<f32>(0.0);
-    var a6_0 = vec4<f32>(0.0); var a6_1 = vec4<f32>(0.0); var a6_2 = vec4<f32>(0.0); var a6_3 = vec4<f32>(0.0);
-    var a7_0 = vec4<f32>(0.0); var a7_1 = vec4<f32>(0.0); var a7_2 = vec4<f32>(0.0); var a7_3 = vec4<f32>(0.0);
+    // a{row}_{column}: the running sums, scalars (a vec4 of sums is four vectors on lavapipe, and
+    // a block's vectors live on the stack)
+    var a0_0 = 0.0; var a0_1 = 0.0; var a0_2 = 0.0; var a0_3 = 0.0; var a0_4 = 0.0; var a0_5 = 0.0; var a0_6 = 0.0; var a0_7 = 0.0;
+    var a1_0 = 0.0; var a1_1 = 0.0; var a1_2 = 0.0; var a1_3 = 0.0; var a1_4 = 0.0; var a1_5 = 0.0; var a1_6 = 0.0; var a1_7 = 0.0;
+    var a2_0 = 0.0; var a2_1 = 0.0; var a2_2 = 0.0; var a2_3 = 0.0; var a2_4 = 0.0; var a2_5 = 0.0; var a2_6 = 0.0; var a2_7 = 0.0;
+    var a3_0 = 0.0; var a3_1 = 0.0; var a3_2 = 0.0; var a3_3 = 0.0; var a3_4 = 0.0; var a3_5 = 0.0; var a3_6 = 0.0; var a3_7 = 0.0;
+    var a4_0 = 0.0; var a4_1 = 0.0; var a4_2 = 0.0; var a4_3 = 0.0; var a4_4 = 0.0; var a4_5 = 0.0; var a4_6 = 0.0; var a4_7 = 0.0;
+    var a5_0 = 0.0; var a5_1 = 0.0; var a5_2 = 0.0; var a5_3 = 0.0; var a5_4 = 0.0; var a5_5 = 0.0; var a5_6 = 0.0; var a5_7 = 0.0;
+    var a6_0 = 0.0; var a6_1 = 0.0; var a6_2 = 0.0; var a6_3 = 0.0; var a6_4 = 0.0; var a6_5 = 0.0; var a6_6 = 0.0; var a6_7 = 0.0;
+    var a7_0 = 0.0; var a7_1 = 0.0; var a7_2 = 0.0; var a7_3 = 0.0; var a7_4 = 0.0; var a7_5 = 0.0; var a7_6 = 0.0; var a7_7 = 0.0;
     for (var r = 0u; r < ds.per_sample; r++) {
         let d0b = base + (di0 + r * ds.dstep) * t4;
         let d1b = base + (di1 + r * ds.dstep) * t4;
@@ -97,40 +99,44 @@ fn block_grad(q: u32, n: u32, y: u32) {
             let d6 = tape4(d6b + b);
             let d7 = tape4(d7b + b);
             if (bias) {
-                a0_0 += d0;
-                a1_0 += d1;
-                a2_0 += d2;
-                a3_0 += d3;
-                a4_0 += d4;
-                a5_0 += d5;
-                a6_0 += d6;
-                a7_0 += d7;
+                a0_0 += hsum(d0);
+                a1_0 += hsum(d1);
+                a2_0 += hsum(d2);
+                a3_0 += hsum(d3);
+                a4_0 += hsum(d4);
+                a5_0 += hsum(d5);
+                a6_0 += hsum(d6);
+                a7_0 += hsum(d7);
             } else {
                 let x0 = tape4(xb + 0u * t4 + b);
                 let x1 = tape4(xb + 1u * t4 + b);
                 let x2 = tape4(xb + 2u * t4 + b);
                 let x3 = tape4(xb + 3u * t4 + b);
-                a0_0 += d0 * x0; a0_1 += d0 * x1; a0_2 += d0 * x2; a0_3 += d0 * x3;
-                a1_0 += d1 * x0; a1_1 += d1 * x1; a1_2 += d1 * x2; a1_3 += d1 * x3;
-                a2_0 += d2 * x0; a2_1 += d2 * x1; a2_2 += d2 * x2; a2_3 += d2 * x3;
-                a3_0 += d3 * x0; a3_1 += d3 * x1; a3_2 += d3 * x2; a3_3 += d3 * x3;
-                a4_0 += d4 * x0; a4_1 += d4 * x1; a4_2 += d4 * x2; a4_3 += d4 * x3;
-                a5_0 += d5 * x0; a5_1 += d5 * x1; a5_2 += d5 * x2; a5_3 += d5 * x3;
-                a6_0 += d6 * x0; a6_1 += d6 * x1; a6_2 += d6 * x2; a6_3 += d6 * x3;
-                a7_0 += d7 * x0; a7_1 += d7 * x1; a7_2 += d7 * x2; a7_3 += d7 * x3;
+                let x4 = tape4(xb + 4u * t4 + b);
+                let x5 = tape4(xb + 5u * t4 + b);
+                let x6 = tape4(xb + 6u * t4 + b);
+                let x7 = tape4(xb + 7u * t4 + b);
+                a0_0 += dot(d0, x0); a0_1 += dot(d0, x1); a0_2 += dot(d0, x2); a0_3 += dot(d0, x3); a0_4 += dot(d0, x4); a0_5 += dot(d0, x5); a0_6 += dot(d0, x6); a0_7 += dot(d0, x7);
+                a1_0 += dot(d1, x0); a1_1 += dot(d1, x1); a1_2 += dot(d1, x2); a1_3 += dot(d1, x3); a1_4 += dot(d1, x4); a1_5 += dot(d1, x5); a1_6 += dot(d1, x6); a1_7 += dot(d1, x7);
+                a2_0 += dot(d2, x0); a2_1 += dot(d2, x1); a2_2 += dot(d2, x2); a2_3 += dot(d2, x3); a2_4 += dot(d2, x4); a2_5 += dot(d2, x5); a2_6 += dot(d2, x6); a2_7 += dot(d2, x7);
+                a3_0 += dot(d3, x0); a3_1 += dot(d3, x1); a3_2 += dot(d3, x2); a3_3 += dot(d3, x3); a3_4 += dot(d3, x4); a3_5 += dot(d3, x5); a3_6 += dot(d3, x6); a3_7 += dot(d3, x7);
+                a4_0 += dot(d4, x0); a4_1 += dot(d4, x1); a4_2 += dot(d4, x2); a4_3 += dot(d4, x3); a4_4 += dot(d4, x4); a4_5 += dot(d4, x5); a4_6 += dot(d4, x6); a4_7 += dot(d4, x7);
+                a5_0 += dot(d5, x0); a5_1 += dot(d5, x1); a5_2 += dot(d5, x2); a5_3 += dot(d5, x3); a5_4 += dot(d5, x4); a5_5 += dot(d5, x5); a5_6 += dot(d5, x6); a5_7 += dot(d5, x7);
+                a6_0 += dot(d6, x0); a6_1 += dot(d6, x1); a6_2 += dot(d6, x2); a6_3 += dot(d6, x3); a6_4 += dot(d6, x4); a6_5 += dot(d6, x5); a6_6 += dot(d6, x6); a6_7 += dot(d6, x7);
+                a7_0 += dot(d7, x0); a7_1 += dot(d7, x1); a7_2 += dot(d7, x2); a7_3 += dot(d7, x3); a7_4 += dot(d7, x4); a7_5 += dot(d7, x5); a7_6 += dot(d7, x6); a7_7 += dot(d7, x7);
             }
         }
     }
     let cols = max(ds.cols, 1u);
-    var sums: array<array<f32, 4>, 8>;
-    sums[0] = array<f32, 4>(hsum(a0_0), hsum(a0_1), hsum(a0_2), hsum(a0_3));
-    sums[1] = array<f32, 4>(hsum(a1_0), hsum(a1_1), hsum(a1_2), hsum(a1_3));
-    sums[2] = array<f32, 4>(hsum(a2_0), hsum(a2_1), hsum(a2_2), hsum(a2_3));
-    sums[3] = array<f32, 4>(hsum(a3_0), hsum(a3_1), hsum(a3_2), hsum(a3_3));
-    sums[4] = array<f32, 4>(hsum(a4_0), hsum(a4_1), hsum(a4_2), hsum(a4_3));
-    sums[5] = array<f32, 4>(hsum(a5_0), hsum(a5_1), hsum(a5_2), hsum(a5_3));
-    sums[6] = array<f32, 4>(hsum(a6_0), hsum(a6_1), hsum(a6_2), hsum(a6_3));
-    sums[7] = array<f32, 4>(hsum(a7_0), hsum(a7_1), hsum(a7_2), hsum(a7_3));
+    var sums: array<array<f32, 8>, 8>;
+    sums[0] = array<f32, 8>(a0_0, a0_1, a0_2, a0_3, a0_4, a0_5, a0_6, a0_7);
+    sums[1] = array<f32, 8>(a1_0, a1_1, a1_2, a1_3, a1_4, a1_5, a1_6, a1_7);
+    sums[2] = array<f32, 8>(a2_0, a2_1, a2_2, a2_3, a2_4, a2_5, a2_6, a2_7);
+    sums[3] = array<f32, 8>(a3_0, a3_1, a3_2, a3_3, a3_4, a3_5, a3_6, a3_7);
+    sums[4] = array<f32, 8>(a4_0, a4_1, a4_2, a4_3, a4_4, a4_5, a4_6, a4_7);
+    sums[5] = array<f32, 8>(a5_0, a5_1, a5_2, a5_3, a5_4, a5_5, a5_6, a5_7);
+    sums[6] = array<f32, 8>(a6_0, a6_1, a6_2, a6_3, a6_4, a6_5, a6_6, a6_7);
+    sums[7] = array<f32, 8>(a7_0, a7_1, a7_2, a7_3, a7_4, a7_5, a7_6, a7_7);
     for (var ii = 0u; ii < BLOCK_ROWS; ii++) {
         let i = i0 + ii;
         if (i >= ds.rows) { break; }

@@ -22,7 +22,7 @@
 //! purpose. The spec's sizes are compiled into each shader as constants ([`consts`]), so each
 //! spec gets its own pipelines; [`KernelSources`] composes them.
 //!
-//! Gradient: `grad_partial` takes blocks of 8 rows x 4 columns of a tensor per invocation,
+//! Gradient: `grad_partial` takes blocks of 8 rows x 8 columns of a tensor per invocation,
 //! reading the tapes 4 samples at a time (from a texture copy on software adapters, [`TapeRead`]).
 //! On software adapters the backward also reads each unit's gates as one texel of a gate
 //! texture, a copy of the gate record buffer that the train forward writes.
@@ -226,7 +226,7 @@ pub struct GradDesc {
 
 /// Rows and columns of a tensor's gradient one `grad_partial` invocation sums (a bias: rows).
 pub const GRAD_BLOCK_ROWS: u32 = 8;
-pub const GRAD_BLOCK_COLS: u32 = 4;
+pub const GRAD_BLOCK_COLS: u32 = 8;
 
 /// One descriptor per tensor, in the order of [`NetSpec::tensors`].
 pub fn grad_descs(spec: &NetSpec) -> Vec<GradDesc> {
