@@ -52,12 +52,21 @@ use crate::nn::{optim, spec::Model, Batch, NetSpec, OptimKind, UpdateConfig, Upd
 use bytemuck::{Pod, Zeroable};
 
 /// Samples per tile (the tape's unit: tile t's samples share slot t of the tape buffer and one
-/// row of partial gradients, and one workgroup of the per-sample kernels); halved while one
-/// tile's tapes do not fit the budget or the adapter's workgroup limits, down to [`MIN_TILE`]
-/// (8 fits every adapter; the subgroup weight fetch shares weights among 8 invocations, the
-/// gradient kernel reads the tapes 4 samples at a time).
-pub const PREFERRED_TILE: usize = 64;
+/// workgroup of the per-sample kernels); halved while one tile's tapes do not fit the budget or
+/// the adapter's workgroup limits, down to [`MIN_TILE`] (8 fits every adapter; the subgroup
+/// weight fetch shares weights among 8 invocations, the gradient kernel reads the tapes 4
+/// samples at a time). 32: on lavapipe the train forward and the backward of the paper net at
+/// B = 4096 took about 10% less time than with tiles of 64 (16: no better).
+pub const PREFERRED_TILE: usize = 32;
 pub const MIN_TILE: usize = 8;
+/// Samples one row of partial gradients sums (`grad_partial`): [`row_tiles`] tiles of a wave
+/// each. With a row per tile of 32 samples grad_partial and grad_sum took 1.3x and 2x the time.
+pub const ROW_SAMPLES: usize = 64;
+
+/// Tiles of `tile` samples per row of partial gradients.
+pub fn row_tiles(tile: usize) -> usize {
+    (ROW_SAMPLES / tile).max(1)
+}
 /// Most bytes of the tape buffer (one wave of tiles), and of the partial-gradient buffer; both
 /// also stay within one storage binding.
 pub const TAPE_BUDGET: u64 = 128 << 20;
@@ -426,15 +435,18 @@ pub fn eval_segments(spec: &NetSpec, budget: Option<u64>) -> Result<Vec<(u32, u3
 pub struct UpdatePlan {
     /// Samples per tile.
     pub tile: usize,
-    /// Tiles per wave = rows of partial gradients.
+    /// Tiles per wave.
     pub rows: usize,
+    /// Rows of partial gradients: [`row_tiles`] tiles of a wave each, the same rows in every
+    /// wave.
+    pub partial_rows: usize,
     /// Waves of one update (each tile of the batch in one).
     pub waves: usize,
     /// Floats of one sample's tape.
     pub tape_len: usize,
     /// Bytes of the tape buffer (rows x tile x tape_len floats).
     pub tape_bytes: u64,
-    /// Bytes of the partial gradients (rows x P floats).
+    /// Bytes of the partial gradients (partial_rows x P floats).
     pub partial_bytes: u64,
     /// Bytes of the TD target's eval state (2 nets x L x H per sample of a wave).
     pub state_bytes: u64,
@@ -490,7 +502,7 @@ impl UpdatePlan {
         }
         let tiles = batch.div_ceil(tile).max(1);
         let fit = ((tape_budget / row_tape(tile)) as usize)
-            .min((partial_budget / (p as u64 * 4)) as usize)
+            .min((partial_budget / (p as u64 * 4)) as usize * row_tiles(tile))
             .min((binding / row_state(tile)) as usize)
             .min(65535);
         let cap = fit.min(max_rows.unwrap_or(usize::MAX)).max(1);
@@ -508,13 +520,15 @@ impl UpdatePlan {
                 .collect(),
             Model::Mlp => Vec::new(),
         };
+        let partial_rows = rows.div_ceil(row_tiles(tile));
         Ok(UpdatePlan {
             tile,
             rows,
+            partial_rows,
             waves,
             tape_len,
             tape_bytes: row_tape(tile) * rows as u64,
-            partial_bytes: (rows * p * 4) as u64,
+            partial_bytes: (partial_rows * p * 4) as u64,
             state_bytes: row_state(tile) * rows as u64,
             gate_texels: (rows * tile * l * spec.window * h) as u64,
             td,
@@ -637,6 +651,7 @@ impl KernelSources {
     pub fn new(spec: &NetSpec, access: WeightAccess, tile: usize, fetch: WeightFetch, tape: TapeRead) -> Self {
         let mut consts = consts(spec);
         consts.push(Const::u32("TILE", tile));
+        consts.push(Const::u32("ROW_TILES", row_tiles(tile)));
         let (tape_read, gates) = match tape {
             TapeRead::Storage => (shader::NN_TAPE_STORAGE, shader::NN_GATES_STORAGE),
             TapeRead::Texture { width } => {
@@ -1036,7 +1051,7 @@ impl GpuUpdater {
                             ctx,
                             vec![ub.as_entire_binding(), descs.as_entire_binding(), tapes, partials.as_entire_binding()],
                         );
-                        (group, (param_blocks, pp.rows))
+                        (group, (param_blocks, pp.rows.div_ceil(row_tiles(plan.tile) as u32)))
                     }
                 };
                 dispatches.push(Dispatch { stage, head, copy_gates, group, size });
@@ -1055,7 +1070,7 @@ impl GpuUpdater {
             }
             add(3, (0, 0), false)?;
         }
-        let rows = uniform_rw(ctx, "nn rows", &plan.pass(batch, 0, (0, 0)))?;
+        let rows = uniform_rw(ctx, "nn rows", &PassParams { rows: plan.partial_rows as u32, ..plan.pass(batch, 0, (0, 0)) })?;
         dispatches.push(Dispatch {
             stage: 4,
             head: false,
@@ -1486,16 +1501,20 @@ mod tests {
             assert_eq!(covered as usize, tiles);
             assert!(plan.tape_bytes <= TAPE_BUDGET && plan.partial_bytes <= PARTIAL_BUDGET, "{plan:?}");
             assert_eq!(plan.tape_bytes, (plan.rows * plan.tile * RecordLayout::new(&spec).len * 4) as u64);
+            // each row of partial gradients sums ROW_SAMPLES samples of a wave
+            assert_eq!(plan.partial_rows, (plan.rows * plan.tile).div_ceil(ROW_SAMPLES), "{plan:?}");
+            assert_eq!(plan.partial_bytes, (plan.partial_rows * spec.num_params() * 4) as u64);
         }
-        // H = 64, B = 4096: the tapes of 64 samples are 2.3 MB, so 64 tiles take two waves
+        // H = 64, B = 4096: the tapes of 32 samples are 1.15 MB, so 128 tiles take two waves, of
+        // 32 rows of partial gradients
         let plan = UpdatePlan::new(&h64, 4096, &limits, None, None).unwrap();
-        assert_eq!((plan.tile, plan.rows, plan.waves), (64, 32, 2));
+        assert_eq!((plan.tile, plan.rows, plan.waves, plan.partial_rows), (32, 64, 2, 32));
         assert!(plan.buffer_bytes(&h64, 4096) <= 256 << 20, "{}", plan.buffer_bytes(&h64, 4096));
         // forced to 3 rows
         let plan = UpdatePlan::new(&NetSpec::paper(), 300, &limits, None, Some(3)).unwrap();
-        assert_eq!((plan.rows, plan.waves), (3, 2));
-        let want = PassParams { count: 300, rows: 2, first: 3, accumulate: 1, t0: 2, t1: 5, slots: 192, pad: 0 };
-        assert_eq!(plan.pass(300, 1, (2, 5)), want);
+        assert_eq!((plan.tile, plan.rows, plan.waves, plan.partial_rows), (32, 3, 4, 2));
+        let want = PassParams { count: 300, rows: 1, first: 9, accumulate: 1, t0: 2, t1: 5, slots: 96, pad: 0 };
+        assert_eq!(plan.pass(300, 3, (2, 5)), want);
         // a small binding: the tile shrinks until one tile's tape fits
         let tiny = wgpu::Limits { max_storage_buffer_binding_size: 1 << 20, ..wgpu::Limits::default() };
         let plan = UpdatePlan::new(&h64, 4096, &tiny, None, None).unwrap();
