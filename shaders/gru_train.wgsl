@@ -236,7 +236,18 @@ fn backward_steps(bl: u32, bg: u32, t0: u32, t1: u32) {
                 // dL/dh_prev through the state path; the gates' part is added below
                 bw_dh[dh + u] = d * z;
             }
-            for (var k = 0u; k < H4; k++) { rec[ri(bl, g + k)] = bw_d[k]; }
+            // the deltas onto the tape, 8 at a time written out (constant indices into bw_d)
+            for (var k = 0u; k + 8u <= H4; k += 8u) {
+                rec[ri(bl, g + k)] = bw_d[k];
+                rec[ri(bl, g + k + 1u)] = bw_d[k + 1u];
+                rec[ri(bl, g + k + 2u)] = bw_d[k + 2u];
+                rec[ri(bl, g + k + 3u)] = bw_d[k + 3u];
+                rec[ri(bl, g + k + 4u)] = bw_d[k + 4u];
+                rec[ri(bl, g + k + 5u)] = bw_d[k + 5u];
+                rec[ri(bl, g + k + 6u)] = bw_d[k + 6u];
+                rec[ri(bl, g + k + 7u)] = bw_d[k + 7u];
+            }
+            for (var k = H4 / 8u * 8u; k < H4; k++) { rec[ri(bl, g + k)] = bw_d[k]; }
             // dL/dh_prev += W_hh^T (d_r, d_z, d_hn), 8 outputs at a time, then one by one
             let whh = off_whh(l);
             var j = 0u;
