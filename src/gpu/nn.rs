@@ -28,11 +28,12 @@
 //! texture, a copy of the gate record buffer that the train forward writes.
 //!
 //! Gradient without per-sample records of the parameters: each sample's tape holds a few floats
-//! per unit and step ([`RecordLayout`]: inputs, gates, then deltas); `grad_partial` sums each
-//! tile's gradient from its tapes, workgroups of consecutive parameters of one tile, one
-//! invocation per parameter, into the tile's row of the partial buffer. A batch with more tiles
-//! than the budgets give rows is done in waves that reuse the tapes and add to the rows, so the
-//! memory is rows x (tapes of one tile + P) floats ([`UpdatePlan`]), whatever the batch.
+//! per unit and step ([`RecordLayout`]: inputs, gates, then deltas); `grad_partial` sums the
+//! gradient of each row of [`row_tiles`] tiles ([`ROW_SAMPLES`] samples) from their tapes,
+//! workgroups of consecutive blocks of parameters of one row, one invocation per block, into the
+//! row of the partial buffer. A batch with more tiles than the budgets allow in one wave is done
+//! in waves that reuse the tapes and add to the rows, so the memory is one wave's tapes plus rows
+//! x P floats ([`UpdatePlan`]), whatever the batch.
 //! `grad_sum` adds the rows in a fixed pairwise tree: no float atomics, and the same inputs on
 //! the same adapter give the same bits.
 //!
