@@ -8,8 +8,8 @@
 // delta read serves 8 products and each input 8 (on lavapipe the texel fetches bound this
 // kernel; paper net at B = 4096, one lavapipe thread: 8 x 4 with vec4 sums 31.3 ms, with scalar
 // sums 29.3, 8 x 8 24.3; 8 x 4 had taken 15% less time than 4 x 4). Each tensor k has a
-// descriptor desc[k] (gpu::nn::GradDesc); its blocks are tile0 .. tile0 + ceil(rows / 8) * tcols
-// - 1 and
+// descriptor desc[k] (gpu::nn::GradDesc); its blocks are
+// tile0 .. tile0 + ceil(rows / 8) * tcols - 1, and
 //   partial[y, offset + i * cols + j] += sum_{tiles} sum_{r < per_sample} sum_{b < n}
 //       tape[b, d0 + r * dstep + i + (i >= gap_at ? gap : 0)] * (cols == 0 ? 1 : tape[b, x0 + r * xstep + j])
 // (per_sample: the window's steps for a GRU tensor, 1 for a dense one; n: a tile's samples),

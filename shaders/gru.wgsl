@@ -24,8 +24,9 @@ fn eval_x_WGT(l: u32, j: u32) -> f32 {
 }
 
 // Unit u of layer l from its gates' input sums (W_ih x) (ar, az, an) and (W_hh h) (hr, hz, hh)
-// and its biases bi = b_ih (r, z, n), bh = b_hh (r, z, n): the new state into hn. Called once per unit of a block with constant indices into the
-// block's sums (an index that varies at run time costs lavapipe a select over all 8).
+// and its biases bi = b_ih (r, z, n), bh = b_hh (r, z, n): the new state into hn. Called once
+// per unit of a block with constant indices into the block's sums (an index that varies at run
+// time costs lavapipe a select over all 8), and for each unit past the last block.
 fn eval_unit_WGT(l: u32, u: u32, ar: f32, az: f32, an: f32, hr: f32, hz: f32, hh: f32, bi: vec3<f32>, bh: vec3<f32>) {
     let r = sigmoid(bi.x + ar + bh.x + hr);
     let z = sigmoid(bi.y + az + bh.y + hz);
@@ -111,10 +112,9 @@ fn eval_step_WGT() {
             for (var j = 0u; j < H; j++) {
                 ah += vec3<f32>(WGT(rh + j), WGT(zh + j), WGT(nh + j)) * h_WGT[hb + j];
             }
-            let r = sigmoid(WGT(bih + u) + ax.x + WGT(bhh + u) + ah.x);
-            let z = sigmoid(WGT(bih + H + u) + ax.y + WGT(bhh + H + u) + ah.y);
-            let nn = tanh_f(WGT(bih + 2u * H + u) + ax.z + r * (WGT(bhh + 2u * H + u) + ah.z));
-            hn_WGT[u] = (1.0 - z) * nn + z * h_WGT[hb + u];
+            let bi = vec3<f32>(WGT(bih + u), WGT(bih + H + u), WGT(bih + 2u * H + u));
+            let bh = vec3<f32>(WGT(bhh + u), WGT(bhh + H + u), WGT(bhh + 2u * H + u));
+            eval_unit_WGT(l, u, ax.x, ax.y, ax.z, ah.x, ah.y, ah.z, bi, bh);
         }
         for (var u = 0u; u < H; u++) { h_WGT[hb + u] = hn_WGT[u]; }
     }

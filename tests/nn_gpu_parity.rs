@@ -148,10 +148,12 @@ fn importance_weighted_updates() {
 }
 
 /// 19624 parameters: too large for a 64 KiB uniform binding, so the weights are read from
-/// storage; 5 tiles in 3 waves of at most 2.
+/// storage; 10 tiles of 32 in 5 waves of 2 (one row of partial gradients each), then in 4 waves
+/// of at most 3 (rows of two tiles and of one; the last wave adds to the first row only).
 #[test]
 fn gru_h32_l3_n1_weights_in_storage_in_waves() {
     case(NetSpec::gru(11, 1, 3, 32), adam(LossKind::Mse), 300, Some(2), WeightAccess::Storage);
+    case(NetSpec::gru(11, 1, 3, 32), adam(LossKind::Mse), 300, Some(3), WeightAccess::Storage);
 }
 
 #[test]
